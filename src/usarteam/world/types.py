@@ -1,0 +1,74 @@
+"""Plain data exchanged between the world and the layers above it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from usarteam.scene.types import Pose
+
+
+class Primitive(IntEnum):
+    """Primitive actions a robot executes in the world."""
+
+    ROTATE_LEFT = 0
+    """Rotate 45 deg counter-clockwise in place."""
+    ROTATE_RIGHT = 1
+    """Rotate 45 deg clockwise in place."""
+    FORWARD = 2
+    """Move one cell along the heading."""
+    BACKWARD = 3
+    """Move one cell against the heading."""
+    TAG = 4
+    """Tag a victim at a target cell (default: the cell in front)."""
+    STANDBY = 5
+    """Stay in place for a short time."""
+
+
+@dataclass(frozen=True)
+class DepthScan:
+    """The 3D points of the four depth sensors of a group of robots, in the world frame.
+
+    The world transforms the sensor-frame points with each robot's INS pose, so every consumer
+    sees world coordinates (``x_m`` east with ``col``, ``y_m`` south with ``row``, ``z_m`` up).
+    """
+
+    points_m: np.ndarray
+    """``float32 [N, 3]``: ``(x_m, y_m, z_m)`` of each point."""
+    robot: np.ndarray
+    """``int32 [N]``: index of the robot whose sensors saw the point."""
+    sensor: np.ndarray
+    """``uint8 [N]``: 0 front, 1 left, 2 right, 3 back."""
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One forward RGB camera frame (320x240), rendered only when asked."""
+
+    rgb: np.ndarray
+    """``uint8 [240, 320, 3]``."""
+    depth_m: np.ndarray
+    """``float32 [240, 320]``: range to the surface seen by each pixel; ``inf`` where none."""
+    points_m: np.ndarray
+    """``float32 [240, 320, 3]``: world ``(x_m, y_m, z_m)`` of that surface; ``nan`` where none."""
+    robot: int
+    pose: Pose
+    time_s: float
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What happened when the clock advanced to the next completion."""
+
+    time_s: float
+    """Clock time after the advance (simulated seconds)."""
+    robots: np.ndarray
+    """``int64 [k]``: robots whose primitive completed at ``time_s`` (now idle), ascending."""
+    primitives: np.ndarray
+    """``int64 [k]``: the :class:`Primitive` each of them completed."""
+    collided: np.ndarray
+    """``bool [k]``: whether that primitive ended in a collision (robot stayed in place)."""
+    scan: DepthScan
+    """Depth scans taken by those robots at their new poses."""
