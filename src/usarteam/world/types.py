@@ -41,6 +41,10 @@ class DepthScan:
     """``int32 [N]``: index of the robot whose sensors saw the point."""
     sensor: np.ndarray
     """``uint8 [N]``: 0 front, 1 left, 2 right, 3 back."""
+    counts: np.ndarray | None = None
+    """``int64 [k]``: points per scanning robot, in the order of the scanning robots (the
+    world's scans group the points by robot in ascending id, so ``np.split(points_m,
+    np.cumsum(counts)[:-1])`` gives each robot's points). ``None`` if not provided."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,338 @@
+"""The four depth sensors: vectorised ray casting with line of sight on the 2.5D heightmap.
+
+Every robot sits at a cell centre on one of 8 headings, so the ray pattern of a sensor head,
+expressed as heightmap-pixel offsets from the robot's pixel, takes only 8 forms. They are
+computed once per world (:class:`DepthSensors`); a scan of ``k`` robots is then a handful of
+numpy operations on a ``[k, samples, rays]`` array:
+
+1. gather the heights at ``robot pixel + offsets[heading]``;
+2. elevation tangent of each sample seen from the sensor, ``(z - z_sensor) / distance``;
+3. line of sight: a sample is visible iff its elevation is >= the running maximum of the
+   elevations of the nearer samples of its ray (a cumulative max along the samples);
+4. keep the visible samples that survive the precomputed thinning mask (distinct pixels only,
+   ordered dithering near the robot where rays oversample the floor), return their pixel
+   centres and heights as world points, with range noise along each beam.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.scene.types import Scene
+from usarteam.world.config import DepthSensorConfig
+from usarteam.world.types import DepthScan
+
+SENSOR_NAMES: tuple[str, ...] = ("front", "left", "right", "back")
+"""Names of the four sensors, in the order of ``DepthScan.sensor`` codes 0..3."""
+
+SENSOR_CENTRES_RAD: np.ndarray = np.array([0.0, 0.5 * np.pi, -0.5 * np.pi, np.pi])
+"""Direction of each sensor's axis relative to the heading (counter-clockwise positive)."""
+
+OUTSIDE_HEIGHT_M: float = -1.0e3
+"""Height stored around the scene in the padded heightmap: far below every elevation, so it
+never occludes and is never visible; samples there are dropped explicitly."""
+
+_OUTSIDE_TEST_M: float = -100.0
+
+@dataclass(frozen=True)
+class PaddedHeights:
+    """The scene heightmap with a border of :data:`OUTSIDE_HEIGHT_M`, flattened for gathers."""
+
+    flat: np.ndarray
+    """``float32 [(H + 2 pad) * (W + 2 pad)]`` padded heights, C order."""
+    albedo_flat: np.ndarray
+    """``uint8 [(H + 2 pad) * (W + 2 pad), 3]`` padded albedo (black outside)."""
+    pad_px: int
+    """Border width in heightmap pixels."""
+    width_px: int
+    """Width of the padded heightmap (the row stride of ``flat``)."""
+    px_m: float
+    """Heightmap resolution (metres per pixel)."""
+    px_per_cell: int
+
+    @classmethod
+    def from_scene(cls, scene: Scene, pad_px: int) -> PaddedHeights:
+        """Pad ``scene.heightmap_m`` (and its albedo) by ``pad_px`` pixels on every side."""
+        hm = np.asarray(scene.heightmap_m, dtype=np.float32)
+        if hm.ndim != 2:
+            raise ValueError(f"scene.heightmap_m must be 2-D, got shape {hm.shape}")
+        rows, cols = scene.shape
+        ppc = int(scene.px_per_cell)
+        if hm.shape != (rows * ppc, cols * ppc):
+            raise ValueError(
+                f"scene.heightmap_m has shape {hm.shape}, expected {(rows * ppc, cols * ppc)} "
+                f"for a {rows}x{cols} cell grid at px_per_cell={ppc}"
+            )
+        padded = np.pad(hm, pad_px, mode="constant", constant_values=OUTSIDE_HEIGHT_M)
+        albedo = np.asarray(scene.albedo, dtype=np.uint8)
+        if albedo.shape != (*hm.shape, 3):
+            raise ValueError(
+                f"scene.albedo has shape {albedo.shape}, expected {(*hm.shape, 3)} (RGB per "
+                "heightmap sample)"
+            )
+        albedo_p = np.pad(albedo, ((pad_px, pad_px), (pad_px, pad_px), (0, 0)))
+        return cls(
+            flat=np.ascontiguousarray(padded).ravel(),
+            albedo_flat=np.ascontiguousarray(albedo_p).reshape(-1, 3),
+            pad_px=int(pad_px),
+            width_px=int(padded.shape[1]),
+            px_m=float(scene.cell_size_m) / ppc,
+            px_per_cell=ppc,
+        )
+
+    def robot_pixel(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Flat padded-pixel index of the centre pixel of each cell ``(rows, cols)``."""
+        c0 = self.px_per_cell // 2 + self.pad_px
+        return (rows * self.px_per_cell + c0) * self.width_px + (cols * self.px_per_cell + c0)
+
+    def pixel_xy_m(self, flat_idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World ``(x_m, y_m)`` (float32) of the centres of padded pixels ``flat_idx``."""
+        prow, pcol = np.divmod(flat_idx, self.width_px)
+        shift = self.pad_px - 0.5
+        x = ((pcol - shift) * self.px_m).astype(np.float32)
+        y = ((prow - shift) * self.px_m).astype(np.float32)
+        return x, y
+
+
+def _running_max(e: np.ndarray) -> np.ndarray:
+    """Cumulative max along axis 1 of a ``[k, S, R]`` array (log-step Hillis-Steele scan).
+
+    ``np.maximum.accumulate`` along a middle axis is slow for short axes; five shifted
+    ``np.maximum`` calls over the whole array are several times faster for S ~ 28.
+    """
+    n = e.shape[1]
+    cur = e
+    shift = 1
+    while shift < n:
+        nxt = np.empty_like(cur)
+        nxt[:, :shift] = cur[:, :shift]
+        np.maximum(cur[:, shift:], cur[:, :-shift], out=nxt[:, shift:])
+        cur = nxt
+        shift *= 2
+    return cur
+
+
+def _ray_pixels(
+    heading: int, ray_rel: np.ndarray, dist: np.ndarray, px_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel offsets ``(d_row, d_col)`` of every sample, ``int64 [S, R]``, for one heading."""
+    beta = heading * (np.pi / 4.0) + ray_rel
+    dc = np.rint(np.cos(beta)[None, :] * dist[:, None] / px_m).astype(np.int64)
+    dr = np.rint(-np.sin(beta)[None, :] * dist[:, None] / px_m).astype(np.int64)
+    return dr, dc
+
+
+def _farthest_points(pos: np.ndarray, centre: np.ndarray, n: int) -> np.ndarray:
+    """Indices of ``n`` well-spread rows of ``pos``: the one nearest ``centre``, then greedy
+    farthest-point sampling (the plane fit of a cell wants its points spread out)."""
+    chosen = [int(np.argmin(((pos - centre) ** 2).sum(axis=1)))]
+    d2 = ((pos - pos[chosen[0]]) ** 2).sum(axis=1)
+    while len(chosen) < n:
+        j = int(np.argmax(d2))
+        chosen.append(j)
+        d2 = np.minimum(d2, ((pos - pos[j]) ** 2).sum(axis=1))
+    return np.array(chosen, dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=16)
+def _keep_masks(
+    config: DepthSensorConfig, ppc: int, px_m: float, ray_rel_b: bytes, dist_b: bytes
+) -> np.ndarray:
+    """``bool [8, S * R]``: the samples whose visible points are returned, per heading.
+
+    Only distinct pixels (the nearest sample of a pixel wins), none in the robot's own cell,
+    and, if ``config.points_per_cell > 0``, at most that many per cell, spread over the cell.
+    Cached: it depends on the geometry only, not on the scene's size.
+    """
+    ray_rel = np.frombuffer(ray_rel_b, dtype=np.float64)
+    dist = np.frombuffer(dist_b, dtype=np.float64)
+    n_s, n_r = dist.size, ray_rel.size
+    keep = np.zeros((8, n_s * n_r), dtype=bool)
+    half = ppc // 2
+    target = math.ceil(config.points_per_cell)
+    for h in range(8):
+        dr, dc = _ray_pixels(h, ray_rel, dist, px_m)
+        dr, dc = dr.ravel(), dc.ravel()
+        span = int(max(np.abs(dr).max(), np.abs(dc).max())) + 1
+        key = (dr + span) * (2 * span + 1) + (dc + span)
+        _, first = np.unique(key, return_index=True)
+        cand = first[~((np.abs(dr[first]) <= half) & (np.abs(dc[first]) <= half))]
+        if target <= 0:
+            keep[h, cand] = True
+            continue
+        # Relative cell of each candidate (the robot pixel is the cell's centre pixel).
+        cr = np.floor_divide(dr[cand] + half, ppc)
+        cc = np.floor_divide(dc[cand] + half, ppc)
+        cell_key = (cr + span) * (2 * span + 1) + (cc + span)
+        order = np.argsort(cell_key, kind="stable")
+        cand, cr, cc, cell_key = cand[order], cr[order], cc[order], cell_key[order]
+        starts = np.flatnonzero(np.r_[True, cell_key[1:] != cell_key[:-1]])
+        ends = np.r_[starts[1:], cand.size]
+        for a, b in zip(starts, ends, strict=True):
+            group = cand[a:b]
+            if group.size <= target:
+                keep[h, group] = True
+                continue
+            pos = np.stack([dr[group], dc[group]], axis=1).astype(np.float64)
+            centre = np.array([cr[a] * ppc, cc[a] * ppc], dtype=np.float64)
+            keep[h, group[_farthest_points(pos, centre, target)]] = True
+    keep.flags.writeable = False
+    return keep
+
+
+class DepthSensors:
+    """Precomputed ray tables of the four depth sensors for one scene."""
+
+    def __init__(self, heights: PaddedHeights, config: DepthSensorConfig) -> None:
+        """Build the per-heading ray tables.
+
+        Args:
+            heights: The padded heightmap (its ``pad_px`` must cover ``config.range_m``).
+            config: Sensor geometry, thinning and noise.
+        """
+        self.config = config
+        self.heights = heights
+        px = heights.px_m
+        if heights.pad_px * px < config.range_m + px:
+            raise ValueError(
+                f"padded heightmap border {heights.pad_px} px x {px} m is narrower than the "
+                f"depth range {config.range_m} m"
+            )
+        n_rays = int(config.rays_per_sensor)
+        fov = math.radians(config.fov_deg)
+        rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
+        ray_rel = (SENSOR_CENTRES_RAD[:, None] + rel[None, :]).ravel()  # sensor-major
+        n_total = ray_rel.size
+        n_samples = math.floor((config.range_m - config.min_range_m) / config.sample_step_m) + 1
+        dist = config.min_range_m + config.sample_step_m * np.arange(n_samples)
+        self.n_samples = n_samples
+        self.n_rays = n_total
+        self.sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
+        sr = n_samples * n_total
+
+        off = np.empty((8, sr), dtype=np.intp)
+        inv_dist = np.empty((8, sr), dtype=np.float32)
+        for h in range(8):
+            dr, dc = _ray_pixels(h, ray_rel, dist, px)
+            off[h] = (dr * heights.width_px + dc).ravel()
+            inv_dist[h] = (1.0 / (np.maximum(np.hypot(dr, dc), 0.5) * px)).ravel()
+        self._off = off
+        self._inv_dist = inv_dist
+        self._keep = _keep_masks(
+            config, heights.px_per_cell, px, ray_rel.tobytes(), dist.tobytes()
+        )
+        self._edge_step_m = np.float32(self.EDGE_STEP_M)
+
+    EDGE_STEP_M: float = 0.08
+    """A visible sample whose surface is this much higher than the previous sample of its ray
+    is a rising edge (the front of a wall or pile) and is always returned, thinned or not."""
+
+    @property
+    def samples_per_robot(self) -> int:
+        """Samples evaluated per robot and scan (rays x samples per ray)."""
+        return self.n_samples * self.n_rays
+
+    def max_points_per_robot(self) -> int:
+        """Upper bound of points per robot and scan (the kept samples of a heading)."""
+        return int(self._keep.sum(axis=1).max())
+
+    def scan(
+        self,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        headings: np.ndarray,
+        robots: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        ins_xy_noise_m: float = 0.0,
+        ins_heading_noise_rad: float = 0.0,
+    ) -> DepthScan:
+        """Scan from ``k`` robot poses at once.
+
+        Args:
+            rows: ``int [k]`` cell rows of the robots.
+            cols: ``int [k]`` cell cols.
+            headings: ``int [k]`` headings 0..7.
+            robots: ``int [k]`` robot ids stored in ``DepthScan.robot``.
+            rng: Source of the range noise (drawn once per scan, in point order).
+            ins_xy_noise_m: Sigma of the INS position error used to place the points.
+            ins_heading_noise_rad: Sigma of the INS heading error.
+
+        Returns:
+            The visible points, grouped by robot in the order given, with ``counts``.
+        """
+        k = int(rows.shape[0])
+        if k == 0:
+            return DepthScan(
+                points_m=np.empty((0, 3), dtype=np.float32),
+                robot=np.empty(0, dtype=np.int32),
+                sensor=np.empty(0, dtype=np.uint8),
+                counts=np.zeros(0, dtype=np.int64),
+            )
+        hp = self.heights.flat
+        S, R = self.n_samples, self.n_rays
+        sr = S * R
+        base = self.heights.robot_pixel(rows, cols)
+        idx = self._off[headings]
+        idx += base[:, None]
+        h = hp[idx]
+        z0 = hp[base] + np.float32(self.config.height_m)
+        e = (h - z0[:, None]) * self._inv_dist[headings]
+        e3 = e.reshape(k, S, R)
+        vis = e3 >= _running_max(e3)
+        # Rising edges (fronts of walls and piles) are returned even where thinned out.
+        h3 = h.reshape(k, S, R)
+        sel = self._keep[headings].reshape(k, S, R)
+        sel[:, 1:] |= (h3[:, 1:] - h3[:, :-1]) > self._edge_step_m
+        vis &= sel
+        vis = vis.reshape(k, sr)
+        vis &= h > _OUTSIDE_TEST_M
+        f = np.flatnonzero(vis)
+        ki = f // sr
+        pix = idx.ravel()[f]
+        x, y = self.heights.pixel_xy_m(pix)
+        z = h.ravel()[f]
+        n = f.shape[0]
+        sigma = self.config.range_noise_m
+        if sigma > 0 or ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
+            sx, sy = self.heights.pixel_xy_m(base)
+            dx = x - sx[ki]
+            dy = y - sy[ki]
+            if sigma > 0:
+                dz = z - z0[ki]
+                rho = np.sqrt(dx * dx + dy * dy + dz * dz)
+                g = rng.standard_normal(n, dtype=np.float32)
+                g *= np.float32(sigma)
+                g /= rho
+                dx += dx * g
+                dy += dy * g
+                z = z + dz * g
+            if ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
+                err = rng.standard_normal((k, 3))
+                ex = (err[:, 0] * ins_xy_noise_m).astype(np.float32)
+                ey = (err[:, 1] * ins_xy_noise_m).astype(np.float32)
+                # Heading error rotates the sensed points about the robot; y is south so a
+                # counter-clockwise map rotation by a is (x, y) -> (x c + y s, -x s + y c).
+                a = err[:, 2] * ins_heading_noise_rad
+                ca = np.cos(a).astype(np.float32)[ki]
+                sa = np.sin(a).astype(np.float32)[ki]
+                dx, dy = dx * ca + dy * sa, -dx * sa + dy * ca
+                sx = sx + ex
+                sy = sy + ey
+            x = sx[ki] + dx
+            y = sy[ki] + dy
+        points = np.empty((n, 3), dtype=np.float32)
+        points[:, 0] = x
+        points[:, 1] = y
+        points[:, 2] = z
+        ray = (f % sr) % R
+        return DepthScan(
+            points_m=points,
+            robot=np.asarray(robots, dtype=np.int32)[ki],
+            sensor=self.sensor_of_ray[ray],
+            counts=np.bincount(ki, minlength=k).astype(np.int64),
+        )

@@ -1,0 +1,573 @@
+"""The fast 2.5D world: robots, primitives with durations, a discrete-event clock, collisions.
+
+Robots stand on cell centres with one of 8 headings. A primitive started with
+:meth:`World.command` takes a duration in simulated seconds (from speed and the terrain of the
+target cell) and takes effect when it completes: :meth:`World.advance` jumps the clock to the
+earliest completion, applies every primitive that completes at that tick (ascending robot id),
+and returns the depth scans of those robots, computed in one vectorised call.
+
+The clock counts integer ticks of ``WorldConfig.time_quantum_s``; durations are rounded to
+whole ticks so that robots finishing together are batched exactly.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from usarteam.scene.cells import HEADING_ANGLES_RAD, HEADING_DELTAS, CellClass
+from usarteam.scene.types import Pose, Scene
+from usarteam.world.config import WorldConfig
+from usarteam.world.sensors import DepthSensors, PaddedHeights
+from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
+
+_N_PRIMITIVES = len(Primitive)
+_ROT_L = int(Primitive.ROTATE_LEFT)
+_ROT_R = int(Primitive.ROTATE_RIGHT)
+_FWD = int(Primitive.FORWARD)
+_BWD = int(Primitive.BACKWARD)
+_TAG = int(Primitive.TAG)
+_STANDBY = int(Primitive.STANDBY)
+
+_BLOCKED = 0
+_OPEN = 1
+_CLIMB = 2
+
+
+class WorldError(RuntimeError):
+    """A command that the world's state does not allow (e.g. commanding a busy robot)."""
+
+
+class RobotBusyError(WorldError):
+    """The robot is still executing a primitive."""
+
+
+class NoRobotBusyError(WorldError):
+    """:meth:`World.advance` was called while no robot executes a primitive."""
+
+
+@dataclass(frozen=True)
+class Tag:
+    """A victim tag placed by a robot; the world records tags but does not judge them."""
+
+    robot: int
+    row: int
+    col: int
+    time_s: float
+
+
+def _as_generator(seed: Any) -> np.random.Generator:
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+        if seed is not None and int(seed) < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+        return np.random.default_rng(seed)
+    raise ValueError(
+        f"seed must be an int, a numpy Generator or None, got {seed!r} ({type(seed).__name__})"
+    )
+
+
+class World:
+    """Robots on a :class:`~usarteam.scene.types.Scene`, advanced by a discrete-event clock.
+
+    State (numpy arrays indexed by robot id, read-only views; do not keep them across steps
+    expecting them to stay unchanged): ``rows``, ``cols``, ``headings`` (``int64 [n]``),
+    ``busy_until_s`` (``float64 [n]``), ``current`` (``int64 [n]``, the running
+    :class:`Primitive` or ``-1`` when idle), ``collisions`` / ``robot_collisions`` /
+    ``env_collisions`` (``int64 [n]``), ``time_s``; ``tags`` (list of :class:`Tag`).
+
+    Example:
+        >>> world = World(scene, 5, seed=0)
+        >>> first = world.reset(seed=0)
+        >>> for r in world.idle_robots():
+        ...     world.command(r, Primitive.FORWARD)
+        >>> step = world.advance()
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        n_robots: int,
+        config: WorldConfig | None = None,
+        *,
+        seed: int | np.random.Generator | None = None,
+    ) -> None:
+        """Place ``n_robots`` robots at ``scene.starts[:n_robots]`` with the clock at 0.
+
+        The state is ready for :meth:`command` right away; :meth:`reset` additionally returns
+        the initial depth scans.
+
+        Args:
+            scene: The scene to simulate.
+            n_robots: Team size (at least 1, at most ``len(scene.starts)``).
+            config: Kinematics, clock and sensors; ``WorldConfig()`` by default.
+            seed: Seed or Generator of all the world's noise.
+
+        Raises:
+            ValueError: Too few start poses, a start pose off the grid, on a blocked cell or
+                shared by two robots, or a bad seed.
+        """
+        if config is None:
+            config = WorldConfig()
+        if not isinstance(config, WorldConfig):
+            raise ValueError(f"config must be a WorldConfig, got {config!r}")
+        if isinstance(n_robots, bool) or int(n_robots) != n_robots or n_robots < 1:
+            raise ValueError(f"n_robots must be a positive int, got {n_robots!r}")
+        n_robots = int(n_robots)
+        if len(scene.starts) < n_robots:
+            raise ValueError(
+                f"scene {scene.name!r} has {len(scene.starts)} start poses but n_robots="
+                f"{n_robots}; generate the scene for at least {n_robots} robots or use fewer"
+            )
+        self.scene = scene
+        self.config = config
+        self.n_robots = n_robots
+        n_rows, n_cols = scene.shape
+        self._shape = (n_rows, n_cols)
+        terrain = np.asarray(scene.terrain)
+        if terrain.shape != (n_rows, n_cols):
+            raise ValueError(f"scene.terrain has shape {terrain.shape}, expected 2-D grid")
+        # Motion class per cell, padded by one blocked cell so that moves off the grid collide
+        # without bounds checks.
+        move = np.full((n_rows + 2, n_cols + 2), _BLOCKED, dtype=np.int64)
+        move[1:-1, 1:-1] = np.where(
+            terrain == CellClass.OPEN, _OPEN, np.where(terrain == CellClass.CLIMBABLE, _CLIMB, 0)
+        )
+        self._move = move
+        starts: tuple[Pose, ...] = tuple(scene.starts[:n_robots])
+        seen: dict[tuple[int, int], int] = {}
+        for i, p in enumerate(starts):
+            if not (0 <= p.row < n_rows and 0 <= p.col < n_cols and 0 <= p.heading < 8):
+                raise ValueError(
+                    f"start pose {i} {p} is off the {n_rows}x{n_cols} grid or has a heading "
+                    "outside 0..7"
+                )
+            if move[p.row + 1, p.col + 1] == _BLOCKED:
+                raise ValueError(
+                    f"start pose {i} {p} is on a cell of class "
+                    f"{CellClass(int(terrain[p.row, p.col])).name}; starts must be traversable"
+                )
+            if (p.row, p.col) in seen:
+                raise ValueError(
+                    f"start poses {seen[(p.row, p.col)]} and {i} share cell ({p.row}, {p.col})"
+                )
+            seen[(p.row, p.col)] = i
+        self._starts = starts
+        q = config.time_quantum_s
+        self._quantum_s = q
+        cell = float(scene.cell_size_m)
+        straight = cell / config.speed_m_s
+        # _move_ticks[diagonal, motion class of the target]; a blocked attempt costs the full
+        # open-floor move (the robot drives until it bumps).
+        self._move_ticks = np.array(
+            [
+                [self._ticks(straight), self._ticks(straight),
+                 self._ticks(straight / config.climb_speed_factor)],
+                [self._ticks(straight * math.sqrt(2)), self._ticks(straight * math.sqrt(2)),
+                 self._ticks(straight * math.sqrt(2) / config.climb_speed_factor)],
+            ],
+            dtype=np.int64,
+        )
+        self._fixed_ticks = np.zeros(_N_PRIMITIVES, dtype=np.int64)
+        self._fixed_ticks[_ROT_L] = self._ticks(config.turn_time_s)
+        self._fixed_ticks[_ROT_R] = self._ticks(config.turn_time_s)
+        self._fixed_ticks[_TAG] = self._ticks(config.tag_time_s)
+        self._fixed_ticks[_STANDBY] = self._ticks(config.standby_time_s)
+        reach_m = max(config.depth.range_m, config.camera.max_range_m * 1.5)
+        pad_px = math.ceil(reach_m * scene.px_per_cell / cell) + 4
+        self._heights = PaddedHeights.from_scene(scene, pad_px)
+        self._depth = DepthSensors(self._heights, config.depth)
+        self._camera: Any = None  # built on first render
+        self._rng = _as_generator(seed)
+        self._init_state()
+
+    # ------------------------------------------------------------------ state
+
+    def _ticks(self, duration_s: float) -> int:
+        return max(1, round(duration_s / self._quantum_s))
+
+    def _init_state(self) -> None:
+        n = self.n_robots
+        self._rows = np.array([p.row for p in self._starts], dtype=np.int64)
+        self._cols = np.array([p.col for p in self._starts], dtype=np.int64)
+        self._headings = np.array([p.heading for p in self._starts], dtype=np.int64)
+        self._current = np.full(n, -1, dtype=np.int64)
+        self._until = np.zeros(n, dtype=np.int64)
+        self._target = np.zeros((n, 2), dtype=np.int64)
+        self._collisions = np.zeros(n, dtype=np.int64)
+        self._robot_collisions = np.zeros(n, dtype=np.int64)
+        self._env_collisions = np.zeros(n, dtype=np.int64)
+        self._occ = np.full(self._shape, -1, dtype=np.int64)
+        self._occ[self._rows, self._cols] = np.arange(n)
+        self._tick = 0
+        self._events_heap: list[tuple[int, int]] = []
+        self.tags: list[Tag] = []
+        """Tags placed so far, in completion order."""
+        self.events: list[tuple[float, int, int, bool, int, int, int]] = []
+        """``(time_s, robot, primitive, collided, row, col, heading)`` per completed primitive
+        (only with ``WorldConfig.record_events``)."""
+        self.n_steps = 0
+        """Primitives completed since the last reset (robot-primitive-steps)."""
+
+    @staticmethod
+    def _ro(a: np.ndarray) -> np.ndarray:
+        v = a.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def rows(self) -> np.ndarray:
+        """``int64 [n]`` cell row of each robot."""
+        return self._ro(self._rows)
+
+    @property
+    def cols(self) -> np.ndarray:
+        """``int64 [n]`` cell col of each robot."""
+        return self._ro(self._cols)
+
+    @property
+    def headings(self) -> np.ndarray:
+        """``int64 [n]`` heading (0..7) of each robot."""
+        return self._ro(self._headings)
+
+    @property
+    def current(self) -> np.ndarray:
+        """``int64 [n]`` running :class:`Primitive` of each robot, ``-1`` when idle."""
+        return self._ro(self._current)
+
+    @property
+    def busy_until_s(self) -> np.ndarray:
+        """``float64 [n]`` completion time of each robot's current (or last) primitive."""
+        return self._until * self._quantum_s
+
+    @property
+    def collisions(self) -> np.ndarray:
+        """``int64 [n]`` collisions of each robot (robot-robot plus environment)."""
+        return self._ro(self._collisions)
+
+    @property
+    def robot_collisions(self) -> np.ndarray:
+        """``int64 [n]`` collisions with another robot."""
+        return self._ro(self._robot_collisions)
+
+    @property
+    def env_collisions(self) -> np.ndarray:
+        """``int64 [n]`` collisions with non-traversable cells or the scene border."""
+        return self._ro(self._env_collisions)
+
+    @property
+    def time_s(self) -> float:
+        """The clock (simulated seconds)."""
+        return self._tick * self._quantum_s
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The world's random generator (all sensor and INS noise)."""
+        return self._rng
+
+    @property
+    def depth_sensors(self) -> DepthSensors:
+        """The depth sensor tables (geometry, ``samples_per_robot``)."""
+        return self._depth
+
+    def pose(self, robot: int) -> Pose:
+        """Ground-truth pose of ``robot`` on the cell grid."""
+        r = self._check_robot(robot)
+        return Pose(int(self._rows[r]), int(self._cols[r]), int(self._headings[r]))
+
+    def idle_robots(self) -> np.ndarray:
+        """``int64`` ids of the robots that are not executing a primitive, ascending."""
+        return np.flatnonzero(self._current < 0)
+
+    def busy_robots(self) -> np.ndarray:
+        """``int64`` ids of the robots executing a primitive, ascending."""
+        return np.flatnonzero(self._current >= 0)
+
+    def reset(self, *, seed: int | np.random.Generator | None = None) -> StepResult:
+        """Put every robot back at its start pose, clock 0, counters 0; scan all robots.
+
+        Args:
+            seed: If given, re-seed the world's generator (Gymnasium style); otherwise the
+                generator continues.
+
+        Returns:
+            A :class:`StepResult` at time 0 with every robot, ``primitives`` all ``-1`` and
+            the initial depth scans.
+        """
+        if seed is not None:
+            self._rng = _as_generator(seed)
+        self._init_state()
+        robots = np.arange(self.n_robots, dtype=np.int64)
+        return StepResult(
+            time_s=0.0,
+            robots=robots,
+            primitives=np.full(self.n_robots, -1, dtype=np.int64),
+            collided=np.zeros(self.n_robots, dtype=bool),
+            scan=self.scan(robots),
+        )
+
+    # ------------------------------------------------------------------ commands
+
+    def _check_robot(self, robot: Any) -> int:
+        if isinstance(robot, bool) or not isinstance(robot, (int, np.integer)):
+            raise ValueError(f"robot must be an int id, got {robot!r}")
+        r = int(robot)
+        if not 0 <= r < self.n_robots:
+            raise ValueError(f"robot id {r} is out of range 0..{self.n_robots - 1}")
+        return r
+
+    @staticmethod
+    def _check_primitive(primitive: Any) -> int:
+        if isinstance(primitive, bool) or not isinstance(primitive, (int, np.integer)):
+            raise ValueError(
+                f"primitive must be a Primitive (0..{_N_PRIMITIVES - 1}), got {primitive!r}"
+            )
+        p = int(primitive)
+        if not 0 <= p < _N_PRIMITIVES:
+            raise ValueError(f"primitive must be a Primitive (0..{_N_PRIMITIVES - 1}), got {p}")
+        return p
+
+    def _move_target(self, robot: int, primitive: int) -> tuple[int, int, int, int]:
+        h = int(self._headings[robot])
+        dr, dc = int(HEADING_DELTAS[h, 0]), int(HEADING_DELTAS[h, 1])
+        if primitive == _BWD:
+            dr, dc = -dr, -dc
+        return int(self._rows[robot]) + dr, int(self._cols[robot]) + dc, dr, dc
+
+    def _duration_ticks(self, robot: int, primitive: int) -> int:
+        if primitive in (_FWD, _BWD):
+            tr, tc, dr, dc = self._move_target(robot, primitive)
+            return int(self._move_ticks[int(dr != 0 and dc != 0), self._move[tr + 1, tc + 1]])
+        return int(self._fixed_ticks[primitive])
+
+    def duration_s(self, robot: int, primitive: Primitive | int) -> float:
+        """Duration of ``primitive`` if ``robot`` started it now (rounded to the quantum).
+
+        Moves take ``cell_size_m / speed_m_s`` (x sqrt(2) on diagonals), divided by
+        ``climb_speed_factor`` into a climbable cell; a move into a blocked cell costs the
+        open-floor attempt. Rotations, tags and standby take their configured times.
+        """
+        r = self._check_robot(robot)
+        p = self._check_primitive(primitive)
+        return self._duration_ticks(r, p) * self._quantum_s
+
+    def command(
+        self,
+        robot: int,
+        primitive: Primitive | int,
+        target: tuple[int, int] | None = None,
+    ) -> float:
+        """Start ``primitive`` on the idle ``robot``.
+
+        Args:
+            robot: Robot id.
+            primitive: The primitive to execute.
+            target: ``(row, col)`` of the cell to tag; TAG only (default: the cell in front).
+
+        Returns:
+            The primitive's duration in seconds; it completes at ``time_s + duration``.
+
+        Raises:
+            ValueError: Bad robot id, primitive or target.
+            RobotBusyError: The robot is still executing a primitive.
+        """
+        r = self._check_robot(robot)
+        p = self._check_primitive(primitive)
+        if self._current[r] >= 0:
+            raise RobotBusyError(
+                f"robot {r} is busy with {Primitive(int(self._current[r])).name} until "
+                f"{self._until[r] * self._quantum_s:.2f} s (now {self.time_s:.2f} s); command "
+                "only robots from idle_robots()"
+            )
+        if p == _TAG:
+            if target is None:
+                tr, tc, _, _ = self._move_target(r, _FWD)
+            else:
+                try:
+                    tr, tc = (int(v) for v in target)
+                except (TypeError, ValueError):
+                    raise ValueError(f"TAG target must be (row, col), got {target!r}") from None
+            if not (0 <= tr < self._shape[0] and 0 <= tc < self._shape[1]):
+                raise ValueError(
+                    f"TAG target ({tr}, {tc}) of robot {r} is off the {self._shape[0]}x"
+                    f"{self._shape[1]} grid (default target: the cell in front of the robot)"
+                )
+            self._target[r, 0] = tr
+            self._target[r, 1] = tc
+        elif target is not None:
+            raise ValueError(
+                f"target is only for TAG, got target={target!r} with {Primitive(p).name}"
+            )
+        ticks = self._duration_ticks(r, p)
+        self._current[r] = p
+        until = self._tick + ticks
+        self._until[r] = until
+        heapq.heappush(self._events_heap, (until, r))
+        return ticks * self._quantum_s
+
+    def command_many(self, robots: np.ndarray, primitives: np.ndarray) -> np.ndarray:
+        """Start one primitive on each of several idle robots (TAG targets the cell in front).
+
+        Args:
+            robots: ``int [m]`` distinct idle robot ids.
+            primitives: ``int [m]`` their primitives.
+
+        Returns:
+            ``float64 [m]`` durations in seconds.
+        """
+        robots = np.asarray(robots, dtype=np.int64)
+        primitives = np.asarray(primitives, dtype=np.int64)
+        if robots.shape != primitives.shape or robots.ndim != 1:
+            raise ValueError(
+                f"robots and primitives must be 1-D of one length, got shapes {robots.shape} "
+                f"and {primitives.shape}"
+            )
+        out = np.empty(robots.shape[0], dtype=np.float64)
+        for i in range(robots.shape[0]):
+            out[i] = self.command(int(robots[i]), int(primitives[i]))
+        return out
+
+    # ------------------------------------------------------------------ clock
+
+    def advance(self) -> StepResult:
+        """Jump the clock to the next completion and apply every primitive completing then.
+
+        Completing robots are applied in ascending id: rotations turn; FORWARD / BACKWARD move
+        to the neighbour cell unless it is non-traversable or off the grid, the diagonal cuts a
+        corner between two non-traversable cells, or another robot stands there (positions at
+        that moment, including robots that moved earlier in the batch) - then the robot stays
+        and the collision is counted. TAG records a :class:`Tag`. STANDBY does nothing. The
+        robots' depth scans are then taken in one vectorised call.
+
+        Returns:
+            The :class:`StepResult` of the completed robots.
+
+        Raises:
+            NoRobotBusyError: No robot is executing a primitive (command idle robots first).
+        """
+        heap = self._events_heap
+        if not heap:
+            raise NoRobotBusyError(
+                f"advance() at {self.time_s:.2f} s with no robot busy: command idle robots "
+                "(idle_robots()) first"
+            )
+        tick = heap[0][0]
+        done = []
+        while heap and heap[0][0] == tick:
+            done.append(heapq.heappop(heap)[1])
+        done.sort()
+        self._tick = tick
+        t_s = tick * self._quantum_s
+        k = len(done)
+        prims = np.empty(k, dtype=np.int64)
+        collided = np.zeros(k, dtype=bool)
+        rows, cols, heads, cur = self._rows, self._cols, self._headings, self._current
+        move, occ = self._move, self._occ
+        for i, r in enumerate(done):
+            p = int(cur[r])
+            prims[i] = p
+            cur[r] = -1
+            if p == _ROT_L:
+                heads[r] = (heads[r] + 1) % 8
+            elif p == _ROT_R:
+                heads[r] = (heads[r] + 7) % 8
+            elif p in (_FWD, _BWD):
+                r0, c0 = int(rows[r]), int(cols[r])
+                tr, tc, dr, dc = self._move_target(r, p)
+                env_blocked = move[tr + 1, tc + 1] == _BLOCKED or (
+                    dr != 0
+                    and dc != 0
+                    and move[tr + 1, c0 + 1] == _BLOCKED
+                    and move[r0 + 1, tc + 1] == _BLOCKED
+                )
+                if env_blocked:
+                    collided[i] = True
+                    self._env_collisions[r] += 1
+                    self._collisions[r] += 1
+                elif occ[tr, tc] >= 0:
+                    collided[i] = True
+                    self._robot_collisions[r] += 1
+                    self._collisions[r] += 1
+                else:
+                    occ[r0, c0] = -1
+                    occ[tr, tc] = r
+                    rows[r] = tr
+                    cols[r] = tc
+            elif p == _TAG:
+                self.tags.append(
+                    Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
+                )
+        robots = np.array(done, dtype=np.int64)
+        if self.config.record_events:
+            for i, r in enumerate(done):
+                self.events.append(
+                    (t_s, r, int(prims[i]), bool(collided[i]), int(rows[r]), int(cols[r]),
+                     int(heads[r]))
+                )
+        self.n_steps += k
+        return StepResult(
+            time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=self.scan(robots)
+        )
+
+    # ------------------------------------------------------------------ sensors
+
+    def scan(self, robots: np.ndarray) -> DepthScan:
+        """Depth scans of ``robots`` (ascending ids) at their current poses, in one call.
+
+        Draws the range noise (and INS noise, if configured) from the world's generator.
+        """
+        robots = np.asarray(robots, dtype=np.int64)
+        cfg = self.config
+        return self._depth.scan(
+            self._rows[robots],
+            self._cols[robots],
+            self._headings[robots],
+            robots,
+            self._rng,
+            ins_xy_noise_m=cfg.ins_xy_noise_m,
+            ins_heading_noise_rad=cfg.ins_heading_noise_rad,
+        )
+
+    def ins_pose(self, robot: int) -> tuple[float, float, float]:
+        """The INS reading of ``robot``: ``(x_m, y_m, heading_rad)``.
+
+        ``x_m`` grows east (with col), ``y_m`` south (with row); ``heading_rad`` is
+        counter-clockwise from east with north up (``HEADING_ANGLES_RAD``), so the forward
+        direction in ``(x_m, y_m)`` is ``(cos a, -sin a)``. Exact unless the config sets INS
+        noise (then a fresh Gaussian error per reading, drawn from the world's generator).
+        """
+        r = self._check_robot(robot)
+        cell = float(self.scene.cell_size_m)
+        x = (int(self._cols[r]) + 0.5) * cell
+        y = (int(self._rows[r]) + 0.5) * cell
+        a = float(HEADING_ANGLES_RAD[int(self._headings[r])])
+        cfg = self.config
+        if cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0:
+            e = self._rng.standard_normal(3)
+            x += float(e[0]) * cfg.ins_xy_noise_m
+            y += float(e[1]) * cfg.ins_xy_noise_m
+            a += float(e[2]) * cfg.ins_heading_noise_rad
+        return x, y, a
+
+    def render_camera(self, robot: int) -> CameraFrame:
+        """Render the forward RGB camera of ``robot`` (320x240 by default); never automatic."""
+        r = self._check_robot(robot)
+        if self._camera is None:
+            from usarteam.world.camera import CameraRenderer
+
+            self._camera = CameraRenderer(self._heights, self.config.camera)
+        others = np.flatnonzero(np.arange(self.n_robots) != r)
+        return self._camera.render(
+            int(self._rows[r]),
+            int(self._cols[r]),
+            int(self._headings[r]),
+            robot=r,
+            time_s=self.time_s,
+            other_rows=self._rows[others],
+            other_cols=self._cols[others],
+        )
