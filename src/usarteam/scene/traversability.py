@@ -55,12 +55,118 @@ def classify_surface(
     t = thresholds
     slope_deg, step_m, height_m = np.broadcast_arrays(slope_deg, step_m, height_m)
     out = np.full(slope_deg.shape, CellClass.CLIMBABLE, dtype=np.uint8)
-    is_open = (slope_deg <= t.open_slope_deg) & (step_m <= t.open_step_m) & (
-        height_m <= t.open_step_m
+    is_open = (
+        (slope_deg <= t.open_slope_deg) & (step_m <= t.open_step_m) & (height_m <= t.open_step_m)
     )
-    non_climb = (slope_deg > t.climb_slope_deg) | (step_m > t.climb_step_m) | (
-        height_m > t.climb_height_m
+    non_climb = (
+        (slope_deg > t.climb_slope_deg) | (step_m > t.climb_step_m) | (height_m > t.climb_height_m)
     )
     out[is_open] = CellClass.OPEN
     out[non_climb] = CellClass.NON_CLIMBABLE
     return out
+
+
+HEIGHTMAP_SAMPLE_M: float = 0.1
+"""Spacing of heightmap samples (0.5 m cells with 5 samples per side)."""
+
+
+def cell_surface_stats(
+    heightmap_m: np.ndarray, px_per_cell: int, sample_m: float = HEIGHTMAP_SAMPLE_M
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fit ``z = a x + b y + c`` to each cell's samples; return its slope, step and height.
+
+    The fit is vectorised over all cells at once. The samples of a cell sit on a regular
+    ``px_per_cell x px_per_cell`` grid, so with coordinates centred in the cell the normal
+    equations decouple: ``a = sum(u z) / sum(u^2)``, ``b = sum(v z) / sum(v^2)``,
+    ``c = mean(z)``.
+
+    * ``slope_deg = atan(hypot(a, b))`` in degrees.
+    * ``step_m = max(residual) - min(residual)`` with ``residual = z - plane``: the rise of the
+      surface that the plane does not explain (a ledge, a body lying on the floor, a terrace).
+      It only uses the cell's own samples, so a floor cell next to a wall stays a floor cell.
+      Perception estimates the same quantity from the residuals of its fit to depth points.
+    * ``height_m = c``: the mean height of the cell above the floor (z = 0).
+
+    Args:
+        heightmap_m: ``[rows * px_per_cell, cols * px_per_cell]`` surface heights in metres.
+        px_per_cell: Samples per cell side.
+        sample_m: Spacing of the samples in metres.
+
+    Returns:
+        ``(slope_deg, step_m, height_m)``, each ``float32 [rows, cols]``.
+    """
+    if heightmap_m.ndim != 2:
+        raise ValueError(f"heightmap_m must be 2-D, got shape {heightmap_m.shape}")
+    h_px, w_px = heightmap_m.shape
+    p = int(px_per_cell)
+    if p < 2 or h_px % p or w_px % p:
+        raise ValueError(
+            f"heightmap shape {heightmap_m.shape} is not a whole number of {p}x{p}-sample cells"
+        )
+    rows, cols = h_px // p, w_px // p
+    z = heightmap_m.astype(np.float64, copy=False).reshape(rows, p, cols, p)
+    offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
+    denom = p * float(np.sum(offs**2))
+    c = z.mean(axis=(1, 3))
+    a = np.einsum("ricj,j->rc", z, offs) / denom  # dz per sample along x (cols)
+    b = np.einsum("ricj,i->rc", z, offs) / denom  # dz per sample along y (rows)
+    resid = (
+        z
+        - c[:, None, :, None]
+        - a[:, None, :, None] * offs[None, None, None, :]
+        - b[:, None, :, None] * offs[None, :, None, None]
+    )
+    step = resid.max(axis=(1, 3)) - resid.min(axis=(1, 3))
+    slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
+    return slope.astype(np.float32), step.astype(np.float32), c.astype(np.float32)
+
+
+def ground_truth_terrain(
+    heightmap_m: np.ndarray,
+    px_per_cell: int,
+    thresholds: TerrainThresholds = DEFAULT_THRESHOLDS,
+    sample_m: float = HEIGHTMAP_SAMPLE_M,
+) -> np.ndarray:
+    """Ground-truth class of every cell: plane fit of its true samples, then the shared rule.
+
+    Args:
+        heightmap_m: ``[rows * px_per_cell, cols * px_per_cell]`` surface heights in metres.
+        px_per_cell: Samples per cell side.
+        thresholds: Thresholds of :func:`classify_surface`.
+        sample_m: Spacing of the samples in metres.
+
+    Returns:
+        ``uint8 [rows, cols]`` of :class:`CellClass` (OPEN, CLIMBABLE, NON_CLIMBABLE).
+    """
+    slope, step, height = cell_surface_stats(heightmap_m, px_per_cell, sample_m)
+    return classify_surface(slope, step, height, thresholds)
+
+
+def traversable(terrain: np.ndarray) -> np.ndarray:
+    """``bool`` mask of cells a robot may drive on (OPEN or CLIMBABLE)."""
+    return (terrain == CellClass.OPEN) | (terrain == CellClass.CLIMBABLE)
+
+
+FOUR_CONNECTIVITY: np.ndarray = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
+"""Structuring element of reachability. Robots move to their 8 neighbours, but a diagonal move
+needs both orthogonal neighbours traversable (no corner cutting), so every diagonal move can be
+replaced by two orthogonal ones: 8-moves without corner cutting reach exactly the 4-connected
+component."""
+
+
+def reachable_from(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Cells of ``passable`` 4-connected to any ``True`` cell of ``seeds`` (itself passable).
+
+    Args:
+        passable: ``bool [rows, cols]``.
+        seeds: ``bool [rows, cols]`` start cells; seeds outside ``passable`` are ignored.
+
+    Returns:
+        ``bool [rows, cols]``.
+    """
+    from scipy import ndimage  # local import keeps module import light
+
+    labels, _ = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
+    hit = np.unique(labels[seeds & passable])
+    hit = hit[hit > 0]
+    return np.isin(labels, hit)

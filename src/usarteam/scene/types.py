@@ -113,7 +113,7 @@ class Scene:
     albedo: np.ndarray
     """``uint8 [rows * px_per_cell, cols * px_per_cell, 3]``: RGB surface colour for the camera."""
     terrain: np.ndarray
-    """``uint8 [rows, cols]``: ground-truth :class:`CellClass` (OPEN / CLIMBABLE / NON_CLIMBABLE)."""
+    """``uint8 [rows, cols]``: ground-truth :class:`CellClass` (OPEN, CLIMBABLE, NON_CLIMBABLE)."""
     region: np.ndarray
     """``int16 [rows, cols]``: sub-scene index of each cell; ``-1`` for structural walls and
     cells outside every sub-scene; ``len(subscenes)`` for the start hall (see ``hall_region``)."""

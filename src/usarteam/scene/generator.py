@@ -1,0 +1,574 @@
+"""Procedural USAR scenes: a start hall, sub-scenes behind doorways, rubble, victims.
+
+:func:`generate_scene` reads like a recipe (in the spirit of Minigrid's ``_gen_grid``):
+
+1. lay out the hall and the sub-scenes (a row of sub-scenes above and one below a hall that
+   spans the scene, all inside one-cell structural walls);
+2. cut a doorway from every sub-scene into the hall, and some between neighbours;
+3. furnish every sub-scene: place rubble, victims and distractors, checking the ground truth
+   as it goes (no rubble may cut off traversable space; victims must be reachable and
+   visible); a sub-scene that cannot be furnished is cleared and furnished again;
+4. place the robot starts in the hall;
+5. derive terrain and accessibility from the heightmap.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
+from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
+from usarteam.scene.render import (
+    render_distractor,
+    render_object,
+    render_victim,
+    victim_cells,
+    victim_skin_count,
+)
+from usarteam.scene.traversability import (
+    FOUR_CONNECTIVITY,
+    reachable_from,
+    traversable,
+)
+from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene, Victim
+from usarteam.scene.visibility import VIEW_RANGE_M, visible_viewpoints
+
+SUBSCENE_MIN_M2: float = 32.0
+"""Smallest sub-scene (paper, section 5.1)."""
+SUBSCENE_MAX_M2: float = 80.0
+"""Largest sub-scene (paper, section 5.1)."""
+MAX_COVERED_FRACTION: float = 0.6
+"""Victims are at most this much covered by debris."""
+
+
+@dataclass(frozen=True)
+class LayoutConfig:
+    """Knobs of the layout and furnishing steps."""
+
+    depth_range_cells: tuple[int, int] = (8, 20)
+    """Allowed depth (rows) of a row of sub-scenes, in cells."""
+    hall_rows_range: tuple[int, int] = (2, 4)
+    """Allowed height of the start hall, in cells."""
+    max_aspect: float = 3.0
+    """Largest side ratio of a sub-scene."""
+    side_door_prob: float = 0.35
+    """Chance of an extra doorway between two neighbouring sub-scenes."""
+    doorway_cells: int = 2
+    """Width of a doorway in cells (1 m)."""
+    min_starts_per_subscene: int = 5
+    """The hall holds at least ``max(20, this x n_subscenes)`` start cells."""
+    nc_share_range: tuple[float, float] = (0.3, 0.5)
+    """Share of a sub-scene's rubble (by cells) that is non-climbable."""
+    distractors_range: tuple[int, int] = (0, 2)
+    """Distractors per sub-scene (inclusive)."""
+    furnish_attempts: int = 30
+    """Attempts per sub-scene before giving up."""
+
+
+DEFAULT_LAYOUT = LayoutConfig()
+
+
+def generate_scene(
+    area_m2: float,
+    n_subscenes: int,
+    clutter: tuple[float, float] = (0.60, 0.75),
+    victims_per_subscene: tuple[int, int] = (1, 4),
+    seed: int | np.random.Generator | None = 0,
+    *,
+    name: str = "generated",
+    layout: LayoutConfig = DEFAULT_LAYOUT,
+) -> Scene:
+    """Generate a scene.
+
+    Args:
+        area_m2: Total area of the scene (hall, sub-scenes and walls), in m2. The layout picks
+            whole cells, so the result is within a few percent.
+        n_subscenes: Number of sub-scenes (each 32-80 m2).
+        clutter: ``(lo, hi)`` fraction of every sub-scene's cells covered by rubble.
+        victims_per_subscene: ``(lo, hi)`` number of victims per sub-scene, inclusive.
+        seed: An ``int`` seed or a ``numpy.random.Generator`` (all randomness comes from it).
+        name: Name of the scene.
+        layout: Layout and furnishing knobs.
+
+    Returns:
+        A frozen :class:`Scene`.
+
+    Raises:
+        ValueError: If the arguments are out of range or no layout fits them.
+    """
+    lo, hi = (float(v) for v in clutter)
+    vlo, vhi = (int(v) for v in victims_per_subscene)
+    if not 0.0 <= lo <= hi < 0.9:
+        raise ValueError(f"clutter must be 0 <= lo <= hi < 0.9, got {clutter!r}")
+    if not 0 <= vlo <= vhi <= 6:
+        raise ValueError(
+            f"victims_per_subscene must be 0 <= lo <= hi <= 6, got {victims_per_subscene!r}"
+        )
+    if int(n_subscenes) < 1:
+        raise ValueError(f"n_subscenes must be >= 1, got {n_subscenes!r}")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    int_seed = None if isinstance(seed, np.random.Generator) else seed
+
+    rows, cols, hall, rects = _lay_out(float(area_m2), int(n_subscenes), layout, rng)
+    canvas = Canvas(rows, cols, rng)
+    _carve_regions(canvas, hall, rects)
+    _cut_doorways(canvas, hall, rects, layout, rng)
+    fractions = [
+        _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
+        for i, rect in enumerate(rects)
+    ]
+    starts = _place_starts(hall)
+    meta = {
+        "generator": {
+            "area_m2": float(area_m2),
+            "n_subscenes": int(n_subscenes),
+            "clutter": [lo, hi],
+            "victims_per_subscene": [vlo, vhi],
+        },
+        "hall": [hall.row0, hall.col0, hall.row1, hall.col1],
+        "clutter_fractions": fractions,
+    }
+    scene = canvas.finish(name, starts, int_seed, meta)
+    _check_connected(scene)
+    return scene
+
+
+# --- 1. layout ------------------------------------------------------------------------------
+
+
+def _row_width_bounds(depth: int, layout: LayoutConfig) -> tuple[int, int]:
+    """Allowed widths (cells) of a sub-scene of ``depth`` rows."""
+    cell_m2 = CELL_SIZE_M**2
+    w_min = max(
+        4, math.ceil(SUBSCENE_MIN_M2 / cell_m2 / depth), math.ceil(depth / layout.max_aspect)
+    )
+    w_max = min(
+        math.floor(SUBSCENE_MAX_M2 / cell_m2 / depth), math.floor(depth * layout.max_aspect)
+    )
+    return w_min, w_max
+
+
+def _lay_out(
+    area_m2: float, n: int, layout: LayoutConfig, rng: np.random.Generator
+) -> tuple[int, int, Rect, list[Rect]]:
+    """Choose the grid size, the hall and the sub-scene rectangles."""
+    target_cells = area_m2 / CELL_SIZE_M**2
+    k_top, k_bot = (n + 1) // 2, n // 2
+    min_hall = max(20, layout.min_starts_per_subscene * n)
+    d_lo, d_hi = layout.depth_range_cells
+    options: list[tuple[float, int, int, int, int]] = []
+    for d_top in range(d_lo, d_hi + 1):
+        for d_bot in range(d_lo, d_hi + 1) if k_bot else (0,):
+            for h_hall in range(layout.hall_rows_range[0], layout.hall_rows_range[1] + 1):
+                n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
+                for n_cols in {math.floor(target_cells / n_rows), math.ceil(target_cells / n_rows)}:
+                    if h_hall * (n_cols - 2) < min_hall:
+                        continue
+                    if not _row_fits(k_top, d_top, n_cols, layout):
+                        continue
+                    if k_bot and not _row_fits(k_bot, d_bot, n_cols, layout):
+                        continue
+                    err = abs(n_rows * n_cols - target_cells) / target_cells
+                    options.append((err, d_top, d_bot, h_hall, n_cols))
+    if not options:
+        raise ValueError(
+            f"no layout fits area_m2={area_m2} with n_subscenes={n} (sub-scenes must be "
+            f"{SUBSCENE_MIN_M2:g}-{SUBSCENE_MAX_M2:g} m2 and the hall >= {min_hall} cells)"
+        )
+    best = min(o[0] for o in options)
+    near = [o for o in options if o[0] <= best + 0.01]
+    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
+    n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
+    rects: list[Rect] = []
+    r0 = 1
+    col = 1
+    for w in _split_widths(k_top, d_top, n_cols, layout, rng):
+        rects.append(Rect(r0, col, r0 + d_top, col + w))
+        col += w + 1
+    hall_r0 = r0 + d_top + 1
+    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
+    if k_bot:
+        r0 = hall.row1 + 1
+        col = 1
+        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
+            rects.append(Rect(r0, col, r0 + d_bot, col + w))
+            col += w + 1
+    return n_rows, n_cols, hall, rects
+
+
+def _row_fits(k: int, depth: int, n_cols: int, layout: LayoutConfig) -> bool:
+    w_min, w_max = _row_width_bounds(depth, layout)
+    total = n_cols - 1 - k  # outer walls and the walls between the k sub-scenes
+    return w_min <= w_max and k * w_min <= total <= k * w_max
+
+
+def _split_widths(
+    k: int, depth: int, n_cols: int, layout: LayoutConfig, rng: np.random.Generator
+) -> list[int]:
+    """Random widths of ``k`` sub-scenes filling a row exactly, each within the bounds."""
+    w_min, w_max = _row_width_bounds(depth, layout)
+    extra = n_cols - 1 - k - k * w_min
+    share = rng.dirichlet(np.full(k, 3.0))
+    add = np.minimum(np.floor(share * extra).astype(int), w_max - w_min)
+    while add.sum() < extra:  # hand out the remainder one cell at a time
+        room = np.flatnonzero(add < w_max - w_min)
+        add[room[int(rng.integers(len(room)))]] += 1
+    return [int(w_min + a) for a in add]
+
+
+# --- 2. regions and doorways ----------------------------------------------------------------
+
+
+def _carve_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
+    for i, rect in enumerate(rects):
+        canvas.carve_region(rect, i)
+        canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
+    canvas.carve_region(hall, len(rects), hall=True)
+
+
+def _cut_doorways(
+    canvas: Canvas, hall: Rect, rects: list[Rect], layout: LayoutConfig, rng: np.random.Generator
+) -> None:
+    """A doorway from every sub-scene into the hall; some between neighbours in a row."""
+    w = layout.doorway_cells
+    hall_id = len(rects)
+    for i, rect in enumerate(rects):
+        wall_row = rect.row1 if rect.row1 == hall.row0 - 1 else rect.row0 - 1
+        c = int(rng.integers(rect.col0 + 1, rect.col1 - w))  # not in the corner
+        canvas.cut_doorway([(wall_row, c + j) for j in range(w)], i, hall_id)
+    for i in range(len(rects) - 1):
+        a, b = rects[i], rects[i + 1]
+        if a.row0 != b.row0 or a.col1 + 1 != b.col0 or rng.random() >= layout.side_door_prob:
+            continue
+        r = int(rng.integers(a.row0 + 1, a.row1 - w))
+        canvas.cut_doorway([(r + j, a.col1) for j in range(w)], i, i + 1)
+
+
+def _entry_mask(canvas: Canvas, rect: Rect, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cells of ``rect`` just inside its doorways: ``(all entries, entries from the hall)``."""
+    shape = (rect.row1 - rect.row0, rect.col1 - rect.col0)
+    entries = np.zeros(shape, dtype=bool)
+    hall_entries = np.zeros(shape, dtype=bool)
+    hall_id = len(canvas.subscenes)
+    for door in canvas.doorways:
+        if index not in (door.region_a, door.region_b):
+            continue
+        for r, c in door.cells:
+            for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+                rr, cc = r + dr, c + dc
+                if rect.contains(rr, cc):
+                    entries[rr - rect.row0, cc - rect.col0] = True
+                    if hall_id in (door.region_a, door.region_b):
+                        hall_entries[rr - rect.row0, cc - rect.col0] = True
+    return entries, hall_entries
+
+
+# --- 3. furnishing a sub-scene --------------------------------------------------------------
+
+
+@dataclass
+class _Work:
+    """State of one sub-scene while it is being furnished (local cell coordinates)."""
+
+    rect: Rect
+    covered: np.ndarray  # cells under rubble
+    blocked: np.ndarray  # cells the robots cannot cross (intended)
+    keep_clear: np.ndarray  # doorway entries
+    hall_entries: np.ndarray
+    occupied: np.ndarray  # victims, distractors and their surroundings
+    objects: list[RubbleObject]
+    victims: list[Victim]
+    distractors: list[Distractor]
+
+
+def _furnish_subscene(
+    canvas: Canvas,
+    rect: Rect,
+    index: int,
+    clutter: tuple[float, float],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> float:
+    """Place rubble, victims and distractors in one sub-scene; return its clutter fraction."""
+    p = canvas.px_per_cell
+    prs, pcs = rect.px_slices(p)
+    hm0 = canvas.heightmap_m[prs, pcs].copy()
+    al0 = canvas.albedo[prs, pcs].copy()
+    n_cells = rect.n_cells
+    lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
+    hi_n = math.floor(clutter[1] * n_cells + 1e-9)
+    if lo_n > hi_n:
+        raise ValueError(
+            f"clutter range {clutter} holds no whole number of cells in a sub-scene of "
+            f"{n_cells} cells; widen it"
+        )
+    entries, hall_entries = _entry_mask(canvas, rect, index)
+    for _ in range(layout.furnish_attempts):
+        canvas.heightmap_m[prs, pcs] = hm0
+        canvas.albedo[prs, pcs] = al0
+        shape = entries.shape
+        work = _Work(
+            rect,
+            np.zeros(shape, bool),
+            np.zeros(shape, bool),
+            entries.copy(),
+            hall_entries,
+            np.zeros(shape, bool),
+            [],
+            [],
+            [],
+        )
+        target = int(rng.integers(lo_n, hi_n + 1))
+        if not _place_rubble(canvas, work, target, layout, rng):
+            continue
+        if int(work.covered.sum()) > hi_n:
+            continue
+        n_victims = int(rng.integers(victims[0], victims[1] + 1))
+        if not all(_place_victim(canvas, work, index, rng) for _ in range(n_victims)):
+            continue
+        d_lo, d_hi = layout.distractors_range
+        n_distractors = int(rng.integers(d_lo, d_hi + 1))
+        for _ in range(n_distractors):
+            _place_distractor(canvas, work, index, rng)
+        canvas.objects.extend(work.objects)
+        canvas.victims.extend(work.victims)
+        canvas.distractors.extend(work.distractors)
+        return float(work.covered.sum()) / n_cells
+    raise ValueError(
+        f"could not furnish sub-scene {index} ({rect.row1 - rect.row0}x{rect.col1 - rect.col0} "
+        f"cells) with clutter {clutter} and victims {victims} in {layout.furnish_attempts} attempts"
+    )
+
+
+def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
+    """True if every passable cell is 4-connected to a seed."""
+    return bool((reachable_from(passable, seeds) == passable).all())
+
+
+_NC_KINDS = (ObjectKind.NON_CLIMBABLE_PILE, ObjectKind.WALL, ObjectKind.FURNITURE)
+_NC_WEIGHTS = np.array([0.45, 0.2, 0.35])
+
+
+def _nc_object_size(kind: ObjectKind, rng: np.random.Generator) -> tuple[int, int, float]:
+    """``(rows, cols, height_m)`` of a new non-climbable object."""
+    if kind == ObjectKind.NON_CLIMBABLE_PILE:
+        h, w = int(rng.integers(2, 5)), int(rng.integers(2, 5))
+        return h, w, float(rng.uniform(0.6, 1.4))
+    if kind == ObjectKind.WALL:
+        length = int(rng.integers(2, 7))
+        h, w = (1, length) if rng.random() < 0.5 else (length, 1)
+        return h, w, float(rng.uniform(1.0, 2.0))
+    a, b = int(rng.integers(1, 3)), int(rng.integers(2, 5))
+    h, w = (a, b) if rng.random() < 0.5 else (b, a)
+    return h, w, float(rng.uniform(0.5, 0.9))
+
+
+def _add_object(
+    canvas: Canvas,
+    work: _Work,
+    kind: ObjectKind,
+    r: int,
+    c: int,
+    h: int,
+    w: int,
+    height_m: float,
+    rng: np.random.Generator,
+) -> None:
+    rect = work.rect
+    obj = RubbleObject(
+        kind, rect.row0 + r, rect.col0 + c, rect.row0 + r + h, rect.col0 + c + w, round(height_m, 3)
+    )
+    work.covered[r : r + h, c : c + w] = True
+    if kind != ObjectKind.CLIMBABLE_PILE:
+        work.blocked[r : r + h, c : c + w] = True
+    work.objects.append(obj)
+    render_object(canvas.heightmap_m, canvas.albedo, obj, canvas.px_per_cell, rng)
+
+
+def _place_rubble(
+    canvas: Canvas, work: _Work, target: int, layout: LayoutConfig, rng: np.random.Generator
+) -> bool:
+    """Cover exactly ``target`` cells with rubble without cutting off traversable space."""
+    n_rows, n_cols = work.covered.shape
+    nc_target = round(target * rng.uniform(*layout.nc_share_range))
+    # Non-climbable objects first, each checked not to wall off any free cell.
+    for _ in range(80):
+        if work.covered.sum() >= nc_target:
+            break
+        kind = _NC_KINDS[int(rng.choice(len(_NC_KINDS), p=_NC_WEIGHTS))]
+        h, w, height_m = _nc_object_size(kind, rng)
+        if h > n_rows or w > n_cols or work.covered.sum() + h * w > target:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        blocked = work.blocked.copy()
+        blocked[r : r + h, c : c + w] = True
+        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
+            continue
+        _add_object(canvas, work, kind, r, c, h, w, height_m, rng)
+    # Climbable piles (they never disconnect anything), then single-cell debris to the target.
+    for _ in range(120):
+        left = target - int(work.covered.sum())
+        if left < 4:
+            break
+        h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
+        if h > n_rows or w > n_cols or h * w > left:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        _add_object(
+            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, h, w, float(rng.uniform(0.12, 0.30)), rng
+        )
+    left = target - int(work.covered.sum())
+    free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
+    if left > free.size:
+        return False
+    for flat in rng.choice(free, size=left, replace=False) if left > 0 else ():
+        r, c = divmod(int(flat), n_cols)
+        _add_object(
+            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, 1, 1, float(rng.uniform(0.12, 0.30)), rng
+        )
+    # Verify against the ground truth; traversable pockets left unreachable become obstacles.
+    terrain = canvas.terrain(work.rect)
+    passable = traversable(terrain)
+    pockets = passable & ~reachable_from(passable, work.hall_entries)
+    for r, c in np.argwhere(pockets):
+        _add_object(canvas, work, ObjectKind.NON_CLIMBABLE_PILE, int(r), int(c), 1, 1, 0.6, rng)
+    return True
+
+
+def _neighbours4(cells: list[tuple[int, int]], shape: tuple[int, int]) -> list[tuple[int, int]]:
+    out = set()
+    for r, c in cells:
+        for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < shape[0] and 0 <= cc < shape[1] and (rr, cc) not in cells:
+                out.add((rr, cc))
+    return sorted(out)
+
+
+def _dilate8(mask_cells: list[tuple[int, int]], shape: tuple[int, int]) -> np.ndarray:
+    m = np.zeros(shape, dtype=bool)
+    for r, c in mask_cells:
+        m[max(0, r - 1) : r + 2, max(0, c - 1) : c + 2] = True
+    return m
+
+
+def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> bool:
+    """Place one victim on open floor, reachable and visible from an accessible cell."""
+    rect = work.rect
+    p = canvas.px_per_cell
+    prs, pcs = rect.px_slices(p)
+    terrain = canvas.terrain(rect)
+    free = (terrain == CellClass.OPEN) & ~work.covered & ~work.keep_clear & ~work.occupied
+    candidates = np.argwhere(free)
+    if len(candidates) == 0:
+        return False
+    n_skin = victim_skin_count()
+    for _ in range(40):
+        r, c = (int(v) for v in candidates[int(rng.integers(len(candidates)))])
+        heading = int(rng.choice([Heading.E, Heading.N, Heading.W, Heading.S]))
+        covered = int(rng.integers(0, math.floor(MAX_COVERED_FRACTION * n_skin) + 1)) / n_skin
+        victim = Victim(rect.row0 + r, rect.col0 + c, covered, heading, index)
+        _, (fr, fc) = victim_cells(victim)
+        fr, fc = fr - rect.row0, fc - rect.col0
+        if not (0 <= fr < free.shape[0] and 0 <= fc < free.shape[1]) or not free[fr, fc]:
+            continue
+        hm0 = canvas.heightmap_m[prs, pcs].copy()
+        al0 = canvas.albedo[prs, pcs].copy()
+        skin_px = render_victim(canvas.heightmap_m, canvas.albedo, victim, p, rng)
+        if _victim_ok(canvas, work, [(r, c), (fr, fc)], skin_px):
+            work.victims.append(victim)
+            work.occupied |= _dilate8([(r, c), (fr, fc)], free.shape)
+            return True
+        canvas.heightmap_m[prs, pcs] = hm0
+        canvas.albedo[prs, pcs] = al0
+    return False
+
+
+def _victim_ok(
+    canvas: Canvas, work: _Work, body: list[tuple[int, int]], skin_px: np.ndarray
+) -> bool:
+    """The body cuts nothing off, has an accessible neighbour and is visible from one."""
+    rect = work.rect
+    p = canvas.px_per_cell
+    terrain = canvas.terrain(rect)
+    passable = traversable(terrain)
+    reach = reachable_from(passable, work.hall_entries)
+    if (passable & ~reach).any():
+        return False
+    if not any(reach[r, c] for r, c in _neighbours4(body, reach.shape)):
+        return False
+    if skin_px.size == 0:
+        return False
+    cs = canvas.cell_size_m
+    sample_m = cs / p
+    targets = np.empty((len(skin_px), 3))
+    targets[:, 0] = (skin_px[:, 1] + 0.5) * sample_m
+    targets[:, 1] = (skin_px[:, 0] + 0.5) * sample_m
+    targets[:, 2] = canvas.heightmap_m[skin_px[:, 0], skin_px[:, 1]]
+    # Candidate viewpoints: accessible cells of the sub-scene near the body.
+    head_r, head_c = body[0]
+    rr, cc = np.nonzero(reach)
+    near = np.hypot(rr - head_r, cc - head_c) * cs <= VIEW_RANGE_M + cs
+    vps = np.stack([rr[near] + rect.row0, cc[near] + rect.col0], axis=1)
+    cell_mean = _cell_means(canvas)
+    return bool(visible_viewpoints(canvas.heightmap_m, cell_mean, p, cs, vps, targets).any())
+
+
+def _cell_means(canvas: Canvas) -> np.ndarray:
+    p = canvas.px_per_cell
+    return canvas.heightmap_m.reshape(canvas.rows, p, canvas.cols, p).mean(axis=(1, 3))
+
+
+def _place_distractor(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> None:
+    """Lay a plank or a sheet of cardboard on a free floor cell away from the victims."""
+    rect = work.rect
+    terrain = canvas.terrain(rect)
+    free = (terrain == CellClass.OPEN) & ~work.covered & ~work.keep_clear & ~work.occupied
+    candidates = np.argwhere(free)
+    if len(candidates) == 0:
+        return
+    r, c = (int(v) for v in candidates[int(rng.integers(len(candidates)))])
+    kind = DistractorKind(int(rng.integers(len(DistractorKind))))
+    d = Distractor(rect.row0 + r, rect.col0 + c, kind, index)
+    render_distractor(canvas.heightmap_m, canvas.albedo, d, canvas.px_per_cell, rng)
+    work.distractors.append(d)
+    work.occupied[r, c] = True
+
+
+# --- 4. starts and 5. checks ----------------------------------------------------------------
+
+
+def _place_starts(hall: Rect) -> list[Pose]:
+    """Every hall cell is a start, nearest the hall's centre first; robots face the nearer
+    long wall (towards the sub-scenes)."""
+    cy = (hall.row0 + hall.row1 - 1) / 2.0
+    cx = (hall.col0 + hall.col1 - 1) / 2.0
+    cells = [(r, c) for r in range(hall.row0, hall.row1) for c in range(hall.col0, hall.col1)]
+    cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
+    return [
+        Pose(r, c, int(Heading.N if r - hall.row0 < (hall.row1 - hall.row0) / 2.0 else Heading.S))
+        for r, c in cells
+    ]
+
+
+def _check_connected(scene: Scene) -> None:
+    """Internal guarantee: every traversable cell of the hall and the sub-scenes is accessible."""
+    trav = traversable(scene.terrain) & (scene.region >= 0)
+    lost = trav & ~scene.accessible
+    if lost.any():
+        r, c = (int(v) for v in np.argwhere(lost)[0])
+        raise RuntimeError(
+            f"generator bug: traversable cell ({r}, {c}) of region {scene.region[r, c]} is not "
+            f"reachable from the starts ({int(lost.sum())} such cells)"
+        )
+
+
+__all__ = ["DEFAULT_LAYOUT", "FOUR_CONNECTIVITY", "LayoutConfig", "generate_scene"]
