@@ -1,0 +1,652 @@
+"""MAXQ-Q learning (Dietterich 2000, Table 4) run as an explicit, resumable task stack.
+
+Each :class:`MaxQAgent` keeps its stack of active subtasks as data instead of recursive calls,
+so that many agents can act concurrently, each one primitive at a time, and a human can take
+an agent over (:meth:`MaxQAgent.suspend`) and hand it back (:meth:`MaxQAgent.resume`) while
+what the human does still trains the tables (:meth:`MaxQAgent.observe_external`).
+
+One step of an agent::
+
+    primitive = agent.act(state)          # descends the stack to a primitive
+    ...environment executes primitive.action...
+    agent.observe(reward, next_state, duration=1.0, terminated=False)
+
+Learning (all-states updating, Dietterich's Table 4 with pseudo-rewards). When child ``a`` of
+subtask ``i`` terminates in ``s'`` at time ``t'``, for every state ``s_j`` visited while ``a``
+ran (at time ``t_j``), with ``N = t' - t_j``::
+
+    C(i, s_j, a)  <- (1 - alpha) C(i, s_j, a)
+                     + alpha gamma^N [C(i, s', a*) + V(a*, s')]
+    C~(i, s_j, a) <- (1 - alpha) C~(i, s_j, a)
+                     + alpha gamma^N [R~_i(s') + C~(i, s', a*) + V(a*, s')]
+    a* = argmax_a' [C~(i, s', a') + V(a', s')]
+
+where the bracket is 0 (C) and ``R~_i(s')`` (C~) if ``i`` itself ended in ``s'``. Primitives
+update ``V(p, s) <- (1 - alpha) V(p, s) + alpha r``. A composite's value is
+``V(i, s) = V(a_g, s) + C(i, s, a_g)`` with ``a_g`` its locally greedy child (by C~ + V).
+
+Termination: after every primitive, the stack is checked from the root down; the highest
+subtask whose predicate holds ends, and every subtask below it ends with it (their completion
+updates see them as ended). ``terminated=True`` (the environment's episode ended) ends all.
+
+Durations: ``duration`` is how long the primitive took, in primitive steps or in seconds; the
+discount of a completion update is ``gamma ** (elapsed duration)`` so with ``duration=1`` it is
+Dietterich's ``gamma^N`` over ``N`` primitive steps. The reward passed to ``observe`` is the
+(undiscounted) reward accumulated during the primitive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from usarteam.maxq.errors import StackError
+from usarteam.maxq.hierarchy import Hierarchy, Primitive, StateKey, constant_key
+from usarteam.maxq.schedules import (
+    Constant,
+    EpsilonGreedy,
+    Exploration,
+    Schedule,
+    UniformStream,
+    argmax_first,
+)
+from usarteam.maxq.tables import MaxQTables
+
+if TYPE_CHECKING:
+    from usarteam.maxq.team import Team
+
+# Frame layout (a list, for speed): node index, child position (-1: not chosen), start index
+# of the current child's states in the trajectory.
+_NODE, _CHILD, _START = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Learning parameters of a :class:`MaxQAgent`."""
+
+    gamma: float = 1.0
+    """Discount per unit of duration (per primitive step when ``duration=1``)."""
+    learning_rate: Schedule = field(default_factory=lambda: Constant(0.25))
+    """alpha as a function of the agent's number of learning updates so far."""
+    exploration: Exploration = field(default_factory=lambda: EpsilonGreedy(Constant(0.1)))
+    """Default exploration of every subtask without its own ``Subtask.exploration``; evaluated
+    at the node's number of choices so far."""
+    all_states_updating: bool = True
+    """Update C for every state visited while a child ran (Dietterich's Table 4); ``False``:
+    only the state where the child started."""
+    max_update_states: int | None = None
+    """Cap on the states updated per child termination (the most recent ones); bounds the
+    cost of very long children. ``None``: no cap."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"AgentConfig.gamma must be in [0, 1], got {self.gamma}")
+        if self.max_update_states is not None and self.max_update_states < 1:
+            raise ValueError(
+                f"AgentConfig.max_update_states must be >= 1 or None, got {self.max_update_states}"
+            )
+
+
+class _Compiled:
+    """Per-node lookups of a hierarchy flattened into lists (hot-path speed)."""
+
+    def __init__(self, h: Hierarchy, config: AgentConfig) -> None:
+        n = len(h.nodes)
+        self.is_prim = [nd.is_primitive for nd in h.nodes]
+        self.children = [nd.children for nd in h.nodes]
+        self.params = [nd.params for nd in h.nodes]
+        self.names = [nd.name for nd in h.nodes]
+        self.primitive: list[Primitive | None] = [nd.primitive for nd in h.nodes]
+        self.pkey: list[Callable[[Any], StateKey] | None] = [None] * n
+        self.term: list[Callable[[Any, Any], bool] | None] = [None] * n
+        self.keyfns: list[tuple[Callable[[Any, Any], StateKey], ...]] = [()] * n
+        self.group: list[tuple[int, ...]] = [()] * n
+        self.coord: list[Callable[[tuple[str, ...]], StateKey] | None] = [None] * n
+        self.pseudo: list[Callable[[Any, Any], float] | None] = [None] * n
+        self.avail: list[Callable[[Any, Any], Sequence[bool]] | None] = [None] * n
+        self.explore: list[Exploration] = [config.exploration] * n
+        self.child_pos: list[dict[int, int]] = [{} for _ in range(n)]
+        for nd in h.nodes:
+            i = nd.index
+            if nd.is_primitive:
+                assert nd.primitive is not None
+                fn = nd.primitive.abstraction
+                self.pkey[i] = None if fn is constant_key else fn
+                continue
+            st = nd.subtask
+            assert st is not None
+            self.term[i] = st.terminal
+            self.coord[i] = st.coordination
+            self.pseudo[i] = st.pseudo_reward
+            self.avail[i] = st.available
+            if st.exploration is not None:
+                self.explore[i] = st.exploration
+            fns: list[Callable[[Any, Any], StateKey]] = []
+            groups = []
+            for c in nd.children:
+                child = h.nodes[c]
+                fn = st.child_abstractions.get(
+                    child.name, st.child_abstractions.get(child.template, st.abstraction)
+                )
+                if fn not in fns:
+                    fns.append(fn)
+                groups.append(fns.index(fn))
+            self.keyfns[i] = tuple(fns)
+            self.group[i] = tuple(groups)
+            self.child_pos[i] = {c: k for k, c in enumerate(nd.children)}
+
+
+class MaxQAgent:
+    """One agent running a MAXQ hierarchy as a resumable stack, learning with MAXQ-Q.
+
+    Args:
+        hierarchy: The task hierarchy.
+        config: Learning parameters.
+        rng: The agent's random generator (exploration); pass one derived from the run seed.
+        tables: Tables to learn into; pass the same object to several agents to share them.
+            ``None``: fresh tables of its own.
+        team: Optional :class:`usarteam.maxq.team.Team` for the cooperative extension.
+        agent_id: Identifier within the team (hashable); default: the join order.
+
+    Attributes:
+        tables: The :class:`MaxQTables` being learned.
+        training: If ``False``, ``act`` is greedy (no exploration) and ``observe`` updates no
+            table; the stack still runs.
+    """
+
+    def __init__(
+        self,
+        hierarchy: Hierarchy,
+        config: AgentConfig | None = None,
+        rng: np.random.Generator | None = None,
+        tables: MaxQTables | None = None,
+        team: Team | None = None,
+        agent_id: Hashable | None = None,
+    ) -> None:
+        self.hierarchy = hierarchy
+        self.config = config if config is not None else AgentConfig()
+        if rng is None:
+            rng = np.random.default_rng(0)
+        self._u = UniformStream(rng)
+        if tables is None:
+            tables = MaxQTables(hierarchy)
+        elif tables.hierarchy is not hierarchy:
+            raise ValueError(
+                "tables belong to a different Hierarchy object; build tables with "
+                "MaxQTables(hierarchy) or load them for this hierarchy"
+            )
+        self.tables = tables
+        self._cp = _Compiled(hierarchy, self.config)
+        self._stack: list[list[int]] = []
+        self._traj: list[tuple[Any, float, list[list[StateKey]]]] = []
+        self._pending: int = -1
+        self._pending_key: StateKey = ()
+        self._last_obs: Any = None
+        self._has_obs = False
+        self._time = 0.0
+        self._suspended = False
+        self.training = True
+        self.updates = 0
+        """Number of learning steps taken (primitive transitions observed while training)."""
+        self._choice_count = [0] * len(hierarchy.nodes)
+        self.team = team
+        self.agent_id: Hashable = agent_id
+        if team is not None:
+            self.agent_id = team.join(self, agent_id)
+
+    # -- inspection -------------------------------------------------------------------------
+
+    @property
+    def stack(self) -> list[str]:
+        """Names of the active nodes, root first, ending with the pending primitive if any."""
+        names = [self._cp.names[f[_NODE]] for f in self._stack]
+        if self._pending >= 0:
+            names.append(self._cp.names[self._pending])
+        return names
+
+    @property
+    def suspended(self) -> bool:
+        """Whether something else (a human) is driving the agent."""
+        return self._suspended
+
+    @property
+    def time(self) -> float:
+        """Sum of the durations observed in the current episode."""
+        return self._time
+
+    def current_child(self, subtask: str) -> str | None:
+        """Name of the child the agent is executing in ``subtask``, if it is on the stack."""
+        idx = self.hierarchy.index(subtask)
+        for f in self._stack:
+            if f[_NODE] == idx and f[_CHILD] >= 0:
+                return self._cp.names[self._cp.children[idx][f[_CHILD]]]
+        return None
+
+    # -- keys and values --------------------------------------------------------------------
+
+    def _keys(self, i: int, obs: Any) -> list[StateKey]:
+        cp = self._cp
+        p = cp.params[i]
+        keys = [fn(obs, p) for fn in cp.keyfns[i]]
+        coord = cp.coord[i]
+        if coord is not None:
+            ctx = coord(self.team.others(self.agent_id, i)) if self.team is not None else coord(())
+            keys = [(k, ctx) for k in keys]
+        return keys
+
+    def _candidates(
+        self, i: int, obs: Any, keys: list[StateKey], memo: dict[int, float | None]
+    ) -> tuple[list[int], list[float], list[float]]:
+        """Available child positions with their C~ + V and C + V values at ``obs``."""
+        cp = self._cp
+        tab = self.tables
+        kids = cp.children[i]
+        group = cp.group[i]
+        c_tab = tab.C[i]
+        ct_tab = tab.C_tilde[i]
+        assert c_tab is not None and ct_tab is not None
+        mask = None
+        avail = cp.avail[i]
+        if avail is not None:
+            mask = avail(obs, cp.params[i])
+            if len(mask) != len(kids):
+                raise StackError(
+                    f"subtask {cp.names[i]!r}: available() returned {len(mask)} flags for "
+                    f"{len(kids)} children"
+                )
+        cands: list[int] = []
+        qt: list[float] = []
+        q: list[float] = []
+        is_prim = cp.is_prim
+        for k, c in enumerate(kids):
+            if mask is not None and not mask[k]:
+                continue
+            if is_prim[c]:
+                pk = cp.pkey[c]
+                v = tab.V[c].get(() if pk is None else pk(obs), 0.0)  # type: ignore[union-attr]
+            else:
+                v = self._value(c, obs, memo)
+                if v is None:
+                    continue
+            key = keys[group[k]]
+            cands.append(k)
+            cv = c_tab[k].get(key, 0.0)
+            q.append(cv + v)
+            qt.append(cv + v if ct_tab is c_tab else ct_tab[k].get(key, 0.0) + v)
+        return cands, qt, q
+
+    def _value(self, i: int, obs: Any, memo: dict[int, float | None]) -> float | None:
+        """V(i, obs) for a subtask node; ``None`` if it is terminal or has no available child."""
+        if i in memo:
+            return memo[i]
+        cp = self._cp
+        term = cp.term[i]
+        assert term is not None
+        if term(obs, cp.params[i]):
+            memo[i] = None
+            return None
+        memo[i] = None  # guards against re-entry while computing
+        cands, qt, q = self._candidates(i, obs, self._keys(i, obs), memo)
+        v = q[argmax_first(qt)] if cands else None
+        memo[i] = v
+        return v
+
+    def value(self, node: str, obs: Any) -> float:
+        """V(node, obs): expected reward of executing ``node`` from ``obs`` greedily.
+
+        Raises:
+            StackError: If the subtask is terminal or has no available child at ``obs``.
+        """
+        i = self.hierarchy.index(node)
+        if self._cp.is_prim[i]:
+            pk = self._cp.pkey[i]
+            return self.tables.V[i].get(() if pk is None else pk(obs), 0.0)  # type: ignore[union-attr]
+        v = self._value(i, obs, {})
+        if v is None:
+            raise StackError(f"subtask {node!r} is terminal or has no available child here")
+        return v
+
+    def q_values(self, subtask: str, obs: Any, pseudo: bool = False) -> dict[str, float]:
+        """Q(subtask, obs, a) = V(a, obs) + C(subtask, obs, a) for each available child ``a``.
+
+        Args:
+            subtask: Subtask node name.
+            obs: The state.
+            pseudo: Use C~ (the locally optimal policy's values) instead of C.
+        """
+        i = self.hierarchy.index(subtask)
+        if self._cp.is_prim[i]:
+            raise ValueError(f"q_values needs a subtask, {subtask!r} is a primitive")
+        cands, qt, q = self._candidates(i, obs, self._keys(i, obs), {})
+        kids = self._cp.children[i]
+        vals = qt if pseudo else q
+        return {self._cp.names[kids[k]]: vals[n] for n, k in enumerate(cands)}
+
+    def greedy_primitive(self, obs: Any) -> Primitive:
+        """The primitive the hierarchically greedy policy takes in ``obs`` from a fresh stack.
+
+        Descends from the root choosing the available child with the largest C~ + V at every
+        level. Does not touch the agent's own stack or tables.
+
+        Raises:
+            StackError: If the root is terminal at ``obs`` or a subtask has no available child.
+        """
+        cp = self._cp
+        i = self.hierarchy.root
+        term = cp.term[i]
+        assert term is not None
+        if term(obs, cp.params[i]):
+            raise StackError(f"root {cp.names[i]!r} is terminal in state {obs!r}")
+        memo: dict[int, float | None] = {}
+        while True:
+            cands, qt, _ = self._candidates(i, obs, self._keys(i, obs), memo)
+            if not cands:
+                raise StackError(f"subtask {cp.names[i]!r} has no available child in {obs!r}")
+            c = cp.children[i][cands[argmax_first(qt)]]
+            if cp.is_prim[c]:
+                prim = cp.primitive[c]
+                assert prim is not None
+                return prim
+            i = c
+
+    # -- stack machine ----------------------------------------------------------------------
+
+    def _set_choice(self, level: int, pos: int) -> None:
+        f = self._stack[level]
+        f[_CHILD] = pos
+        if level == 0:
+            # Nothing below the root's new child needs older states: start a fresh trajectory.
+            self._traj.clear()
+        f[_START] = len(self._traj)
+        if self.team is not None:
+            i = f[_NODE]
+            name = self._cp.names[self._cp.children[i][pos]] if pos >= 0 else None
+            self.team._set_choice(self.agent_id, i, name)
+
+    def _pop(self) -> None:
+        f = self._stack.pop()
+        if self.team is not None:
+            self.team._set_choice(self.agent_id, f[_NODE], None)
+
+    def _first_terminated(self, obs: Any) -> int:
+        cp = self._cp
+        for j, f in enumerate(self._stack):
+            i = f[_NODE]
+            if cp.term[i](obs, cp.params[i]):  # type: ignore[misc]
+                return j
+        return len(self._stack)
+
+    def _sync(self, obs: Any) -> None:
+        """Pop subtasks that are terminal at ``obs`` without learning (state changed outside)."""
+        k = self._first_terminated(obs)
+        if k < len(self._stack):
+            while len(self._stack) > k:
+                self._pop()
+            if self._stack:
+                self._set_choice(len(self._stack) - 1, -1)
+            else:
+                self._traj.clear()
+        self._last_obs = obs
+        self._has_obs = True
+
+    def act(self, obs: Any) -> Primitive:
+        """Choose the next primitive for state ``obs``, descending the stack as needed.
+
+        Explores with each subtask's exploration policy while ``training``, else greedy.
+        Children that are terminal in ``obs`` or masked by ``available`` are never chosen.
+
+        Raises:
+            StackError: If suspended, if a primitive is still pending (call ``observe``), if
+                the root is terminal at ``obs``, or if a subtask has no available child.
+        """
+        if self._suspended:
+            raise StackError("act() while suspended: the agent is driven externally; resume()")
+        if self._pending >= 0:
+            raise StackError(
+                f"act() with primitive {self._cp.names[self._pending]!r} still pending: "
+                "call observe() with its outcome first"
+            )
+        cp = self._cp
+        stack = self._stack
+        if obs is not self._last_obs and stack:
+            self._sync(obs)
+        if not stack:
+            root = self.hierarchy.root
+            if cp.term[root](obs, cp.params[root]):  # type: ignore[misc]
+                raise StackError(
+                    f"root {cp.names[root]!r} is terminal in state {obs!r}: the episode is over"
+                )
+            stack.append([root, -1, 0])
+        memo: dict[int, float | None] = {}
+        level_keys = [self._keys(f[_NODE], obs) for f in stack]
+        explore = self.training
+        while True:
+            level = len(stack) - 1
+            i = stack[level][_NODE]
+            cands, qt, _ = self._candidates(i, obs, level_keys[level], memo)
+            if not cands:
+                raise StackError(
+                    f"subtask {cp.names[i]!r} has no available child in state {obs!r} "
+                    f"(stack {self.stack})"
+                )
+            if explore:
+                n = self._choice_count[i]
+                self._choice_count[i] = n + 1
+                pos = cp.explore[i].choose(qt, cands, n, self._u)
+            else:
+                pos = cands[argmax_first(qt)]
+            self._set_choice(level, pos)
+            c = cp.children[i][pos]
+            if cp.is_prim[c]:
+                break
+            stack.append([c, -1, 0])
+            level_keys.append(self._keys(c, obs))
+        self._traj.append((obs, self._time, level_keys))
+        self._pending = c
+        pk = cp.pkey[c]
+        self._pending_key = () if pk is None else pk(obs)
+        prim = cp.primitive[c]
+        assert prim is not None
+        return prim
+
+    def observe(
+        self, reward: float, obs: Any, duration: float = 1.0, terminated: bool = False
+    ) -> None:
+        """Report the outcome of the pending primitive and learn from it.
+
+        Args:
+            reward: Reward accumulated while the primitive ran.
+            obs: The state after it.
+            duration: How long it took (primitive steps or seconds); discounting is
+                ``gamma ** duration``.
+            terminated: The environment's episode ended (every subtask ends).
+
+        Raises:
+            StackError: If no primitive is pending.
+        """
+        if self._pending < 0:
+            raise StackError("observe() without a pending primitive: call act() first")
+        p = self._pending
+        self._pending = -1
+        alpha = 0.0
+        if self.training:
+            alpha = self.config.learning_rate(self.updates)
+            self.updates += 1
+            d = self.tables.V[p]
+            assert d is not None
+            k = self._pending_key
+            old = d.get(k, 0.0)
+            d[k] = old + alpha * (reward - old)
+        self._time += duration
+        self._after_step(obs, terminated, alpha)
+
+    def _after_step(self, obs: Any, terminated: bool, alpha: float) -> None:
+        cp = self._cp
+        stack = self._stack
+        top = len(stack) - 1
+        k = 0 if terminated else self._first_terminated(obs)
+        if self.training and top >= 0:
+            tab = self.tables
+            traj = self._traj
+            gamma = self.config.gamma
+            t_now = self._time
+            n_traj = len(traj)
+            cap = self.config.max_update_states
+            lowest = k - 1 if k > 0 else 0
+            for j in range(top, lowest - 1, -1):
+                f = stack[j]
+                pos = f[_CHILD]
+                if pos < 0:
+                    continue
+                i = f[_NODE]
+                c_d = tab.C[i][pos]  # type: ignore[index]
+                ct_d = tab.C_tilde[i][pos]  # type: ignore[index]
+                separate = ct_d is not c_d
+                if j >= k:
+                    target_c = 0.0
+                    pr = cp.pseudo[i]
+                    target_ct = pr(obs, cp.params[i]) if pr is not None else 0.0
+                else:
+                    cands, qt, q = self._candidates(i, obs, self._keys(i, obs), {})
+                    if not cands:
+                        raise StackError(
+                            f"subtask {cp.names[i]!r} has no available child in state {obs!r}"
+                        )
+                    b = argmax_first(qt)
+                    target_c = q[b]
+                    target_ct = qt[b]
+                g = cp.group[i][pos]
+                start = f[_START]
+                if not self.config.all_states_updating:
+                    rng_q: Sequence[int] = (start,) if start < n_traj else ()
+                else:
+                    if cap is not None and n_traj - start > cap:
+                        start = n_traj - cap
+                    rng_q = range(start, n_traj)
+                for qi in rng_q:
+                    entry = traj[qi]
+                    key = entry[2][j][g]
+                    disc = 1.0 if gamma == 1.0 else gamma ** (t_now - entry[1])
+                    old = c_d.get(key, 0.0)
+                    c_d[key] = old + alpha * (disc * target_c - old)
+                    if separate:
+                        old = ct_d.get(key, 0.0)
+                        ct_d[key] = old + alpha * (disc * target_ct - old)
+        while len(stack) > k:
+            self._pop()
+        if stack:
+            self._set_choice(len(stack) - 1, -1)
+        else:
+            self._traj.clear()
+            self._time = 0.0
+        self._last_obs = obs
+        self._has_obs = True
+
+    # -- external control -------------------------------------------------------------------
+
+    def suspend(self) -> None:
+        """Hand the agent to an external driver (a human); the stack is kept.
+
+        Raises:
+            StackError: If a primitive is pending (report it with ``observe`` first).
+        """
+        if self._pending >= 0:
+            raise StackError(
+                f"suspend() with primitive {self._cp.names[self._pending]!r} pending: "
+                "call observe() with its outcome first"
+            )
+        self._suspended = True
+
+    def resume(self, obs: Any = None) -> None:
+        """Take control back. If ``obs`` is given, subtasks terminal in it are ended (no
+        learning, since what happened in between is unknown)."""
+        self._suspended = False
+        if obs is not None and self._stack:
+            self._sync(obs)
+
+    def observe_external(
+        self,
+        primitive: str,
+        reward: float,
+        obs: Any,
+        duration: float = 1.0,
+        terminated: bool = False,
+        state: Any = None,
+    ) -> None:
+        """Learn from a primitive executed by the external driver while suspended.
+
+        ``V(primitive, state)`` is updated. If a subtask on the stack has ``primitive`` as a
+        child, the deepest such subtask takes it as its current child (subtasks below it are
+        dropped without learning: the driver overrode them) and its completion function is
+        updated like for its own choice. In every case the step joins the states the active
+        subtasks are completing over, termination is checked and ended subtasks update their
+        parents' completion functions, exactly as in :meth:`observe`.
+
+        Args:
+            primitive: Name of the primitive node that was executed.
+            reward: Reward accumulated while it ran.
+            obs: The state after it.
+            duration: How long it took (see :meth:`observe`).
+            terminated: The environment's episode ended.
+            state: The state it was executed in; default: the agent's last observation.
+
+        Raises:
+            StackError: If not suspended, or no state is known.
+            ValueError: If ``primitive`` is not a primitive node of the hierarchy.
+        """
+        if not self._suspended:
+            raise StackError("observe_external() needs suspend() first")
+        cp = self._cp
+        p = self.hierarchy.index(primitive)
+        if not cp.is_prim[p]:
+            raise ValueError(f"observe_external: {primitive!r} is a subtask, not a primitive")
+        if state is None:
+            if not self._has_obs:
+                raise StackError("observe_external(): no state known yet; pass state=")
+            state = self._last_obs
+        alpha = 0.0
+        if self.training:
+            alpha = self.config.learning_rate(self.updates)
+            self.updates += 1
+            pk = cp.pkey[p]
+            d = self.tables.V[p]
+            assert d is not None
+            key = () if pk is None else pk(state)
+            old = d.get(key, 0.0)
+            d[key] = old + alpha * (reward - old)
+        stack = self._stack
+        if not stack:
+            root = self.hierarchy.root
+            if not cp.term[root](state, cp.params[root]):  # type: ignore[misc]
+                stack.append([root, -1, 0])
+                self._traj.clear()
+        for j in range(len(stack) - 1, -1, -1):
+            pos = cp.child_pos[stack[j][_NODE]].get(p)
+            if pos is not None:
+                while len(stack) > j + 1:
+                    self._pop()
+                self._set_choice(j, pos)
+                break
+        if stack:
+            self._traj.append((state, self._time, [self._keys(f[_NODE], state) for f in stack]))
+        self._time += duration
+        self._after_step(obs, terminated, alpha)
+
+    def reset(self) -> None:
+        """Drop the stack (e.g. at a time-limit truncation); tables and counters are kept.
+
+        Completion updates still pending for the dropped subtasks are discarded.
+        """
+        while self._stack:
+            self._pop()
+        self._traj.clear()
+        self._pending = -1
+        self._time = 0.0
+        self._last_obs = None
+        self._has_obs = False
+
+
+__all__ = ["AgentConfig", "MaxQAgent"]

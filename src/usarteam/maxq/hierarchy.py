@@ -1,0 +1,420 @@
+"""Declarative MAXQ task hierarchies (Dietterich 2000): primitives, subtasks, parameters.
+
+A hierarchy is declared as a list of :class:`Primitive` and :class:`Subtask` *templates* and a
+root name. A subtask lists its children either by name or, for a parameterised child, as a
+:class:`Call` that binds the child's parameters (Dietterich's ``Navigate(t)`` is one template
+with parameter ``t``; ``Get`` lists ``Call("Navigate", {"t": 0})`` ... ``{"t": 3}`` as four
+children). Building a :class:`Hierarchy` validates the declaration and expands it into
+*nodes*: one node per distinct (template, bound parameters), shared by every parent that calls
+it (``Get`` and ``Put`` share the four ``Navigate(t=...)`` nodes and so their tables).
+
+Callables receive the environment state as the agent observes it, plus the node's bound
+parameters as a read-only mapping (empty for unparameterised subtasks):
+
+- ``terminal(state, params) -> bool``: the subtask's termination predicate.
+- ``abstraction(state, params) -> key``: the state abstraction of the subtask's completion
+  function; ``child_abstractions`` overrides it per child (Dietterich abstracts C(i, s, a)
+  per child ``a``).
+- ``pseudo_reward(state, params) -> float``: Dietterich's R~ for a terminal state ``state``.
+- ``available(state, params) -> sequence of bool``: which children may be chosen now, one flag
+  per declared child in declaration order.
+
+Keys must be *data*: ints, strs, bools, None and (nested) tuples of them, so that tables can be
+saved as JSON (see :mod:`usarteam.maxq.checkpoint`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+from usarteam.maxq.errors import HierarchyError
+
+if TYPE_CHECKING:
+    from usarteam.maxq.schedules import Exploration
+
+StateKey = Hashable
+"""An abstract state: ints, strs, bools, None and (nested) tuples of them."""
+Params = Mapping[str, Any]
+"""The bound parameters of a node, e.g. ``{"t": 2}`` for ``Navigate(t=2)``."""
+
+_EMPTY_PARAMS: Mapping[str, Any] = MappingProxyType({})
+
+
+def constant_key(state: Any) -> StateKey:
+    """Abstraction that ignores the state (use when a value is the same everywhere).
+
+    The engine recognises this function and skips calling it.
+    """
+    return ()
+
+
+def identity_key(state: Any) -> StateKey:
+    """Abstraction that keeps the whole state (which must then be a valid key)."""
+    return state
+
+
+@dataclass(frozen=True)
+class Primitive:
+    """A primitive action: executed by the environment, valued by V(a, s)."""
+
+    name: str
+    """Unique name in the hierarchy."""
+    action: Any = None
+    """What the environment executes (e.g. an int for Gymnasium); ``None`` means ``name``."""
+    abstraction: Callable[[Any], StateKey] = identity_key
+    """``state -> key`` for V(a, s). :func:`constant_key` if the reward never depends on the
+    state; the default keeps the whole state."""
+
+    def __post_init__(self) -> None:
+        if self.action is None:
+            object.__setattr__(self, "action", self.name)
+
+
+@dataclass(frozen=True)
+class Call:
+    """A reference from a subtask to a parameterised child, binding its parameters."""
+
+    task: str
+    """Name of the child template."""
+    params: Mapping[str, Any] = field(default_factory=dict)
+    """Parameter name -> value (data: int, str, bool, None or tuples of them)."""
+
+
+ChildSpec = str | Call
+
+
+@dataclass(frozen=True)
+class Subtask:
+    """A composite task M_i: children, termination, abstraction, optional pseudo-reward."""
+
+    name: str
+    """Unique template name (instances of a parameterised subtask get ``name(p=v)``)."""
+    children: Sequence[ChildSpec]
+    """Child names or :class:`Call` s, in a fixed order (the order of ``available`` masks)."""
+    terminal: Callable[[Any, Params], bool]
+    """``(state, params) -> bool``: T_i, the termination predicate."""
+    abstraction: Callable[[Any, Params], StateKey]
+    """``(state, params) -> key`` for C(i, s, a) of every child without its own entry in
+    ``child_abstractions``."""
+    child_abstractions: Mapping[str, Callable[[Any, Params], StateKey]] = field(
+        default_factory=dict
+    )
+    """Per-child abstraction of C(i, s, a), keyed by child template name or node name."""
+    pseudo_reward: Callable[[Any, Params], float] | None = None
+    """``(terminal state, params) -> R~``; ``None``: no pseudo-reward, so C~ = C and the engine
+    keeps one table."""
+    available: Callable[[Any, Params], Sequence[bool]] | None = None
+    """``(state, params) -> mask`` over ``children``; ``None``: all children available. A child
+    whose termination predicate holds is never available."""
+    params: Sequence[str] = ()
+    """Parameter names of this template (its arity is ``len(params)``)."""
+    coordination: Callable[[tuple[str, ...]], StateKey] | None = None
+    """Cooperative extension: if set, the key of C(i, s, a) also holds
+    ``coordination(others)``, where ``others`` are the sorted current child names of the other
+    agents of the same team group executing this same node (the paper's A_o). Use
+    :func:`identity_key` to keep them as they are."""
+    exploration: Exploration | None = None
+    """Exploration policy for choices in this subtask; ``None``: the agent's default."""
+
+
+@dataclass(frozen=True)
+class Node:
+    """One node of an expanded hierarchy: a primitive or a subtask with bound parameters."""
+
+    index: int
+    """Position in :attr:`Hierarchy.nodes`."""
+    name: str
+    """``template`` for unparameterised nodes, else ``template(p=v, ...)``."""
+    template: str
+    params: Mapping[str, Any]
+    is_primitive: bool
+    children: tuple[int, ...]
+    """Child node indices in declaration order (empty for primitives)."""
+    primitive: Primitive | None
+    subtask: Subtask | None
+
+
+def _check_param_value(value: Any, where: str) -> None:
+    if isinstance(value, tuple):
+        for item in value:
+            _check_param_value(item, where)
+        return
+    if value is None or isinstance(value, int | str | bool):
+        return
+    raise HierarchyError(
+        f"{where}: parameter value {value!r} of type {type(value).__name__} is not data "
+        "(use int, str, bool, None or tuples of them)"
+    )
+
+
+def _instance_name(template: str, params: Mapping[str, Any]) -> str:
+    if not params:
+        return template
+    inner = ", ".join(f"{k}={params[k]!r}" for k in sorted(params))
+    return f"{template}({inner})"
+
+
+class Hierarchy:
+    """A validated, expanded MAXQ task hierarchy.
+
+    Args:
+        root: Name of the root subtask (it takes no parameters).
+        tasks: Every primitive and subtask template of the hierarchy.
+
+    Raises:
+        HierarchyError: On duplicate names, unknown children, a composite without children,
+            parameter mismatches, cycles, unreachable tasks or bad callables; the message
+            names the task and what is wrong.
+    """
+
+    def __init__(self, root: str, tasks: Sequence[Primitive | Subtask]) -> None:
+        templates: dict[str, Primitive | Subtask] = {}
+        for task in tasks:
+            if not isinstance(task, Primitive | Subtask):
+                raise HierarchyError(
+                    f"tasks must be Primitive or Subtask, got {type(task).__name__}: {task!r}"
+                )
+            if not isinstance(task.name, str) or not task.name:
+                raise HierarchyError(f"task name must be a non-empty str, got {task.name!r}")
+            if task.name in templates:
+                raise HierarchyError(f"duplicate task name {task.name!r}")
+            templates[task.name] = task
+        if root not in templates:
+            raise HierarchyError(f"root {root!r} is not among the tasks {sorted(templates)}")
+        if not isinstance(templates[root], Subtask):
+            raise HierarchyError(f"root {root!r} must be a Subtask, not a Primitive")
+        if templates[root].params:
+            raise HierarchyError(
+                f"root {root!r} must not take parameters, declares {list(templates[root].params)}"
+            )
+        for task in templates.values():
+            if isinstance(task, Subtask):
+                self._check_subtask(task, templates)
+            elif not callable(task.abstraction):
+                raise HierarchyError(f"primitive {task.name!r}: abstraction is not callable")
+        self._check_acyclic(root, templates)
+        reachable = self._reachable(root, templates)
+        unreachable = sorted(set(templates) - reachable)
+        if unreachable:
+            raise HierarchyError(
+                f"tasks {unreachable} are not reachable from root {root!r}: "
+                "add them as children or leave them out"
+            )
+        self._templates = templates
+        self._expand(root)
+
+    # -- validation -------------------------------------------------------------------------
+
+    @staticmethod
+    def _check_subtask(task: Subtask, templates: Mapping[str, Primitive | Subtask]) -> None:
+        where = f"subtask {task.name!r}"
+        if len(task.children) == 0:
+            raise HierarchyError(f"{where} has no children (a composite task needs at least one)")
+        for attr in ("terminal", "abstraction"):
+            if not callable(getattr(task, attr)):
+                raise HierarchyError(f"{where}: {attr} is not callable")
+        for attr in ("pseudo_reward", "available", "coordination"):
+            value = getattr(task, attr)
+            if value is not None and not callable(value):
+                raise HierarchyError(f"{where}: {attr} must be callable or None, got {value!r}")
+        if len(set(task.params)) != len(task.params):
+            raise HierarchyError(f"{where}: duplicate parameter names {list(task.params)}")
+        seen: set[tuple[str, tuple[tuple[str, Any], ...]]] = set()
+        child_names: set[str] = set()
+        for child in task.children:
+            call = Call(child) if isinstance(child, str) else child
+            if not isinstance(call, Call):
+                raise HierarchyError(f"{where}: child {child!r} must be a name or a Call")
+            if call.task not in templates:
+                raise HierarchyError(
+                    f"{where}: child {call.task!r} is not defined (known: {sorted(templates)})"
+                )
+            target = templates[call.task]
+            declared = set(target.params) if isinstance(target, Subtask) else set()
+            given = set(call.params)
+            if given != declared:
+                raise HierarchyError(
+                    f"{where}: child {call.task!r} binds parameters {sorted(given)} but "
+                    f"{call.task!r} declares {sorted(declared)}"
+                )
+            for key, value in call.params.items():
+                _check_param_value(value, f"{where}: child {call.task!r} parameter {key!r}")
+            ident = (call.task, tuple(sorted(call.params.items())))
+            if ident in seen:
+                raise HierarchyError(f"{where}: child {_instance_name(*_unpack(ident))!r} twice")
+            seen.add(ident)
+            child_names.add(call.task)
+            child_names.add(_instance_name(call.task, call.params))
+        for name, fn in task.child_abstractions.items():
+            if name not in child_names:
+                raise HierarchyError(
+                    f"{where}: child_abstractions names {name!r}, which is not a child "
+                    f"(children: {sorted(child_names)})"
+                )
+            if not callable(fn):
+                raise HierarchyError(f"{where}: child_abstractions[{name!r}] is not callable")
+
+    @staticmethod
+    def _children_templates(task: Primitive | Subtask) -> list[str]:
+        if isinstance(task, Primitive):
+            return []
+        return [c if isinstance(c, str) else c.task for c in task.children]
+
+    def _check_acyclic(self, root: str, templates: Mapping[str, Primitive | Subtask]) -> None:
+        state: dict[str, int] = {}  # 1 = on the DFS path, 2 = done
+        path: list[str] = []
+
+        def visit(name: str) -> None:
+            state[name] = 1
+            path.append(name)
+            for child in self._children_templates(templates[name]):
+                if state.get(child) == 1:
+                    cycle = [*path[path.index(child) :], child]
+                    raise HierarchyError(
+                        f"subtask {name!r} closes a cycle: {' -> '.join(cycle)} "
+                        "(a MAXQ hierarchy must be acyclic)"
+                    )
+                if child not in state:
+                    visit(child)
+            path.pop()
+            state[name] = 2
+
+        for name in templates:
+            if name not in state:
+                visit(name)
+
+    def _reachable(self, root: str, templates: Mapping[str, Primitive | Subtask]) -> set[str]:
+        seen = {root}
+        todo = [root]
+        while todo:
+            for child in self._children_templates(templates[todo.pop()]):
+                if child not in seen:
+                    seen.add(child)
+                    todo.append(child)
+        return seen
+
+    # -- expansion --------------------------------------------------------------------------
+
+    def _expand(self, root: str) -> None:
+        index: dict[tuple[str, tuple[tuple[str, Any], ...]], int] = {}
+        order: list[tuple[str, Mapping[str, Any]]] = []
+
+        def node_of(template: str, params: Mapping[str, Any]) -> int:
+            ident = (template, tuple(sorted(params.items())))
+            if ident not in index:
+                index[ident] = len(order)
+                frozen = MappingProxyType(dict(params)) if params else _EMPTY_PARAMS
+                order.append((template, frozen))
+            return index[ident]
+
+        node_of(root, {})
+        children: list[tuple[int, ...]] = []
+        i = 0
+        while i < len(order):
+            template, _ = order[i]
+            task = self._templates[template]
+            if isinstance(task, Subtask):
+                kids = []
+                for child in task.children:
+                    call = Call(child) if isinstance(child, str) else child
+                    kids.append(node_of(call.task, call.params))
+                children.append(tuple(kids))
+            else:
+                children.append(())
+            i += 1
+        nodes = []
+        for idx, (template, params) in enumerate(order):
+            task = self._templates[template]
+            nodes.append(
+                Node(
+                    index=idx,
+                    name=_instance_name(template, params),
+                    template=template,
+                    params=params,
+                    is_primitive=isinstance(task, Primitive),
+                    children=children[idx],
+                    primitive=task if isinstance(task, Primitive) else None,
+                    subtask=task if isinstance(task, Subtask) else None,
+                )
+            )
+        self.nodes: tuple[Node, ...] = tuple(nodes)
+        """All nodes; ``nodes[0]`` is the root."""
+        self.root: int = 0
+        """Index of the root node."""
+        self._by_name = {n.name: n.index for n in nodes}
+
+    # -- queries ----------------------------------------------------------------------------
+
+    def index(self, name: str) -> int:
+        """Node index of a node name such as ``"Get"`` or ``"Navigate(t=0)"``.
+
+        Raises:
+            HierarchyError: If no node has that name.
+        """
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise HierarchyError(
+                f"no node named {name!r} in the hierarchy (nodes: {sorted(self._by_name)})"
+            ) from None
+
+    def node(self, name: str) -> Node:
+        """The node called ``name`` (see :meth:`index`)."""
+        return self.nodes[self.index(name)]
+
+    @property
+    def names(self) -> list[str]:
+        """Node names in node order."""
+        return [n.name for n in self.nodes]
+
+    def fingerprint(self) -> dict[str, Any]:
+        """Structure as data: per node its name, kind, template, parameter names and children.
+
+        The callables are not part of it. Checkpoints store it so that tables are never loaded
+        into a differently shaped hierarchy.
+        """
+        out = []
+        for n in self.nodes:
+            params = list(n.subtask.params) if n.subtask is not None else []
+            out.append(
+                {
+                    "name": n.name,
+                    "kind": "primitive" if n.is_primitive else "subtask",
+                    "template": n.template,
+                    "params": params,
+                    "children": [self.nodes[c].name for c in n.children],
+                    "pseudo_reward": bool(n.subtask is not None and n.subtask.pseudo_reward),
+                }
+            )
+        return {"root": self.nodes[0].name, "nodes": out}
+
+    def fingerprint_sha256(self) -> str:
+        """Hex sha256 of the canonical JSON of :meth:`fingerprint`."""
+        text = json.dumps(self.fingerprint(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def __repr__(self) -> str:
+        return f"Hierarchy(root={self.nodes[0].name!r}, nodes={len(self.nodes)})"
+
+
+def _unpack(ident: tuple[str, tuple[tuple[str, Any], ...]]) -> tuple[str, dict[str, Any]]:
+    return ident[0], dict(ident[1])
+
+
+__all__ = [
+    "Call",
+    "ChildSpec",
+    "Hierarchy",
+    "Node",
+    "Params",
+    "Primitive",
+    "StateKey",
+    "Subtask",
+    "constant_key",
+    "identity_key",
+]

@@ -1,0 +1,66 @@
+"""MAXQ-Q on Gymnasium's rainy Taxi with Dietterich's hierarchy, judged exactly on the model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usarteam.maxq import AgentConfig, Constant, EpsilonGreedy, ExponentialDecay
+from usarteam.maxq.examples.taxi import (
+    TaxiRun,
+    decode,
+    evaluate_policy,
+    mean_initial_return,
+    optimal_values,
+    taxi_hierarchy,
+    taxi_model,
+    train_maxq,
+)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return taxi_model(rainy=True)
+
+
+def test_model_is_rainy_taxi(model) -> None:
+    # State 0 = taxi (0, 0), passenger at R, destination R; South goes where asked w.p. 0.8.
+    assert decode(0) == (0, 0, 0, 0)
+    probs = sorted(model.prob[0, 0][model.prob[0, 0] > 0].tolist())
+    assert probs == pytest.approx([0.1, 0.1, 0.8])
+    assert np.count_nonzero(model.initial) == 300
+
+
+def test_optimal_policy_value_matches_value_iteration(model) -> None:
+    v_opt = optimal_values(model)
+    r = (model.prob * model.reward).sum(axis=2)
+    q = r + (model.prob * ~model.done * v_opt[model.next_state]).sum(axis=2)
+    greedy = q.argmax(axis=1)
+    v_greedy = evaluate_policy(model, greedy)
+    assert mean_initial_return(model, v_greedy) == pytest.approx(
+        mean_initial_return(model, v_opt), abs=1e-6
+    )
+
+
+def test_hierarchy_shape() -> None:
+    h = taxi_hierarchy()
+    assert h.names[0] == "Root"
+    assert [h.nodes[c].name for c in h.node("Get").children] == [
+        "Pickup",
+        "Navigate(t=0)",
+        "Navigate(t=1)",
+        "Navigate(t=2)",
+        "Navigate(t=3)",
+    ]
+    # Get and Put share the Navigate nodes (and therefore their tables).
+    assert h.node("Get").children[1:] == h.node("Put").children[1:]
+
+
+def test_maxq_reaches_near_optimal_within_budget(model) -> None:
+    cfg = AgentConfig(
+        learning_rate=Constant(0.3),
+        exploration=EpsilonGreedy(ExponentialDecay(0.3, 0.999, 0.01)),
+    )
+    _, result = train_maxq(cfg, TaxiRun(max_steps=60_000), seed=0, model=model)
+    assert result.steps_to_success is not None, result.curve[-5:]
+    assert result.steps_to_success <= 60_000
