@@ -434,6 +434,34 @@ class World:
 
     # ------------------------------------------------------------------ clock
 
+    def next_completion_s(self) -> float:
+        """Clock time of the next completion, or ``inf`` when no robot is busy."""
+        if not self._events_heap:
+            return float("inf")
+        return self._events_heap[0][0] * self._quantum_s
+
+    def advance_to(self, time_s: float) -> None:
+        """Move the clock forward to ``time_s`` without completing any primitive.
+
+        Used for events outside the world (an operator's decision) that fall between two
+        completions. ``time_s`` is rounded down to the clock quantum.
+
+        Raises:
+            ValueError: ``time_s`` is in the past or after the next completion.
+        """
+        tick = int(np.floor(float(time_s) / self._quantum_s + 1e-9))
+        if tick < self._tick:
+            raise ValueError(
+                f"advance_to({time_s!r}) is before the clock ({self.time_s:.2f} s): time only "
+                "moves forward"
+            )
+        if self._events_heap and tick > self._events_heap[0][0]:
+            raise ValueError(
+                f"advance_to({time_s!r}) passes the next completion at "
+                f"{self.next_completion_s():.2f} s: call advance() first"
+            )
+        self._tick = tick
+
     def advance(self) -> StepResult:
         """Jump the clock to the next completion and apply every primitive completing then.
 
