@@ -34,7 +34,7 @@ from usarteam.scene.traversability import (
     traversable,
 )
 from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene, Victim
-from usarteam.scene.visibility import VIEW_RANGE_M, visible_viewpoints
+from usarteam.scene.visibility import skin_visible
 
 SUBSCENE_MIN_M2: float = 32.0
 """Smallest sub-scene (paper, section 5.1)."""
@@ -505,26 +505,9 @@ def _victim_ok(
         return False
     if not any(reach[r, c] for r, c in _neighbours4(body, reach.shape)):
         return False
-    if skin_px.size == 0:
-        return False
-    cs = canvas.cell_size_m
-    sample_m = cs / p
-    targets = np.empty((len(skin_px), 3))
-    targets[:, 0] = (skin_px[:, 1] + 0.5) * sample_m
-    targets[:, 1] = (skin_px[:, 0] + 0.5) * sample_m
-    targets[:, 2] = canvas.heightmap_m[skin_px[:, 0], skin_px[:, 1]]
-    # Candidate viewpoints: accessible cells of the sub-scene near the body.
-    head_r, head_c = body[0]
-    rr, cc = np.nonzero(reach)
-    near = np.hypot(rr - head_r, cc - head_c) * cs <= VIEW_RANGE_M + cs
-    vps = np.stack([rr[near] + rect.row0, cc[near] + rect.col0], axis=1)
-    cell_mean = _cell_means(canvas)
-    return bool(visible_viewpoints(canvas.heightmap_m, cell_mean, p, cs, vps, targets).any())
-
-
-def _cell_means(canvas: Canvas) -> np.ndarray:
-    p = canvas.px_per_cell
-    return canvas.heightmap_m.reshape(canvas.rows, p, canvas.cols, p).mean(axis=(1, 3))
+    mask = np.zeros((canvas.rows, canvas.cols), dtype=bool)
+    mask[rect.slices] = reach
+    return skin_visible(canvas.heightmap_m, p, canvas.cell_size_m, mask, skin_px)
 
 
 def _place_distractor(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> None:

@@ -67,3 +67,49 @@ def visible_viewpoints(
     blocked = ((ground > z + 1e-6) & ~near_target).any(axis=-1)
     seen = ~blocked & (dist <= max_range_m)
     return seen.any(axis=1)
+
+
+def skin_visible(
+    heightmap_m: np.ndarray,
+    px_per_cell: int,
+    cell_size_m: float,
+    viewpoint_mask: np.ndarray,
+    skin_px: np.ndarray,
+    camera_height_m: float = CAMERA_HEIGHT_M,
+    max_range_m: float = VIEW_RANGE_M,
+) -> bool:
+    """True if some cell of ``viewpoint_mask`` sees at least one visible skin sample.
+
+    Args:
+        heightmap_m: ``[H, W]`` surface heights (with the victim drawn in).
+        px_per_cell: Samples per cell side.
+        cell_size_m: Cell side in metres.
+        viewpoint_mask: ``bool [rows, cols]`` cells a robot can stand on (accessible).
+        skin_px: ``int [k, 2]`` ``(py, px)`` samples of uncovered skin.
+        camera_height_m: Camera height above the surface.
+        max_range_m: Largest horizontal distance.
+    """
+    skin_px = np.asarray(skin_px, dtype=np.int64).reshape(-1, 2)
+    if skin_px.size == 0:
+        return False
+    sample_m = cell_size_m / px_per_cell
+    targets = np.empty((len(skin_px), 3))
+    targets[:, 0] = (skin_px[:, 1] + 0.5) * sample_m
+    targets[:, 1] = (skin_px[:, 0] + 0.5) * sample_m
+    targets[:, 2] = heightmap_m[skin_px[:, 0], skin_px[:, 1]]
+    centre_rc = skin_px.mean(axis=0) / px_per_cell  # in cells
+    rr, cc = np.nonzero(viewpoint_mask)
+    near = np.hypot(rr + 0.5 - centre_rc[0], cc + 0.5 - centre_rc[1]) * cell_size_m
+    keep = near <= max_range_m + cell_size_m
+    if not keep.any():
+        return False
+    vps = np.stack([rr[keep], cc[keep]], axis=1)
+    rows, cols = viewpoint_mask.shape
+    p = px_per_cell
+    cell_mean = np.zeros((rows, cols))  # only the viewpoints' means are needed
+    blocks = heightmap_m.reshape(rows, p, cols, p)[vps[:, 0], :, vps[:, 1], :]
+    cell_mean[vps[:, 0], vps[:, 1]] = blocks.mean(axis=(1, 2))
+    seen = visible_viewpoints(
+        heightmap_m, cell_mean, p, cell_size_m, vps, targets, camera_height_m, max_range_m
+    )
+    return bool(seen.any())
