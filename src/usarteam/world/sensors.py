@@ -36,8 +36,6 @@ OUTSIDE_HEIGHT_M: float = -1.0e3
 """Height stored around the scene in the padded heightmap: far below every elevation, so it
 never occludes and is never visible; samples there are dropped explicitly."""
 
-_OUTSIDE_TEST_M: float = -100.0
-
 @dataclass(frozen=True)
 class PaddedHeights:
     """The scene heightmap with a border of :data:`OUTSIDE_HEIGHT_M`, flattened for gathers."""
@@ -96,24 +94,6 @@ class PaddedHeights:
         x = ((pcol - shift) * self.px_m).astype(np.float32)
         y = ((prow - shift) * self.px_m).astype(np.float32)
         return x, y
-
-
-def _running_max(e: np.ndarray) -> np.ndarray:
-    """Cumulative max along axis 1 of a ``[k, S, R]`` array (log-step Hillis-Steele scan).
-
-    ``np.maximum.accumulate`` along a middle axis is slow for short axes; five shifted
-    ``np.maximum`` calls over the whole array are several times faster for S ~ 28.
-    """
-    n = e.shape[1]
-    cur = e
-    shift = 1
-    while shift < n:
-        nxt = np.empty_like(cur)
-        nxt[:, :shift] = cur[:, :shift]
-        np.maximum(cur[:, shift:], cur[:, :-shift], out=nxt[:, shift:])
-        cur = nxt
-        shift *= 2
-    return cur
 
 
 def _ray_pixels(
@@ -212,20 +192,41 @@ class DepthSensors:
         self.n_samples = n_samples
         self.n_rays = n_total
         self.sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
-        sr = n_samples * n_total
 
-        off = np.empty((8, sr), dtype=np.intp)
-        inv_dist = np.empty((8, sr), dtype=np.float32)
+        keep = _keep_masks(config, heights.px_per_cell, px, ray_rel.tobytes(), dist.tobytes())
+        # Tables per heading, [heading, sample, ray], with a virtual sample 0 at the robot's
+        # own pixel: it is never returned, and it keeps samples outside the scene (stored far
+        # below the floor) from ever being visible, so no bounds test is needed.
+        s1 = n_samples + 1
+        self._s1 = s1
+        off = np.zeros((8, s1, n_total), dtype=np.intp)
+        inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
+        inv_dist[:, 0] = 1.0 / (0.5 * px)
+        keep3 = np.zeros((8, s1, n_total), dtype=bool)
+        rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
+        d2 = np.zeros((8, s1, n_total), dtype=np.float32)
         for h in range(8):
             dr, dc = _ray_pixels(h, ray_rel, dist, px)
-            off[h] = (dr * heights.width_px + dc).ravel()
-            inv_dist[h] = (1.0 / (np.maximum(np.hypot(dr, dc), 0.5) * px)).ravel()
+            off[h, 1:] = dr * heights.width_px + dc
+            d_px = np.maximum(np.hypot(dr, dc), 0.5)
+            inv_dist[h, 1:] = 1.0 / (d_px * px)
+            keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
+            rel[h, 1:, :, 0] = dc * px
+            rel[h, 1:, :, 1] = dr * px
+            d2[h, 1:] = (d_px * px) ** 2
         self._off = off
         self._inv_dist = inv_dist
-        self._keep = _keep_masks(
-            config, heights.px_per_cell, px, ray_rel.tobytes(), dist.tobytes()
-        )
+        self._keep = keep3
+        self._off_flat = off.reshape(-1)
+        self._rel_flat = rel.reshape(-1, 3)
+        self._d2_flat = d2.reshape(-1)
+        self._sensor_flat = np.tile(self.sensor_of_ray, 8 * s1)
+        ppc = heights.px_per_cell
+        self._cell_m = np.float32(px * ppc)
+        self._centre_m = np.float32((ppc // 2 + 0.5) * px)  # the robot pixel's centre
         self._edge_step_m = np.float32(self.EDGE_STEP_M)
+        self._height_m = np.float32(config.height_m)
+        self._sigma = np.float32(config.range_noise_m)
 
     EDGE_STEP_M: float = 0.08
     """A visible sample whose surface is this much higher than the previous sample of its ray
@@ -237,8 +238,9 @@ class DepthSensors:
         return self.n_samples * self.n_rays
 
     def max_points_per_robot(self) -> int:
-        """Upper bound of points per robot and scan (the kept samples of a heading)."""
-        return int(self._keep.sum(axis=1).max())
+        """Points per robot and scan on open floor: the kept samples of a heading (rising
+        edges can add a few more)."""
+        return int(self._keep.sum(axis=(1, 2)).max())
 
     def scan(
         self,
@@ -274,65 +276,66 @@ class DepthSensors:
                 counts=np.zeros(0, dtype=np.int64),
             )
         hp = self.heights.flat
-        S, R = self.n_samples, self.n_rays
-        sr = S * R
+        s1, n_rays = self._s1, self.n_rays
+        sr = s1 * n_rays
         base = self.heights.robot_pixel(rows, cols)
+        # Line of sight over the [k, S, R] batch.
         idx = self._off[headings]
-        idx += base[:, None]
+        idx += base[:, None, None]
         h = hp[idx]
-        z0 = hp[base] + np.float32(self.config.height_m)
-        e = (h - z0[:, None]) * self._inv_dist[headings]
-        e3 = e.reshape(k, S, R)
-        vis = e3 >= _running_max(e3)
+        z0 = hp[base] + self._height_m
+        e = h - z0[:, None, None]
+        e *= self._inv_dist[headings]
+        # Running max along the samples: a log-step (Hillis-Steele) scan, ping-ponging two
+        # buffers; several times faster than np.maximum.accumulate on a middle axis.
+        run = e.copy()
+        nxt = np.empty_like(e)
+        shift = 1
+        while shift < s1:
+            nxt[:, :shift] = run[:, :shift]
+            np.maximum(run[:, shift:], run[:, :-shift], out=nxt[:, shift:])
+            run, nxt = nxt, run
+            shift *= 2
+        vis = e >= run
         # Rising edges (fronts of walls and piles) are returned even where thinned out.
-        h3 = h.reshape(k, S, R)
-        sel = self._keep[headings].reshape(k, S, R)
-        sel[:, 1:] |= (h3[:, 1:] - h3[:, :-1]) > self._edge_step_m
+        sel = self._keep[headings]
+        sel[:, 1:] |= h[:, 1:] > h[:, :-1] + self._edge_step_m
         vis &= sel
-        vis = vis.reshape(k, sr)
-        vis &= h > _OUTSIDE_TEST_M
         f = np.flatnonzero(vis)
         ki = f // sr
-        pix = idx.ravel()[f]
-        x, y = self.heights.pixel_xy_m(pix)
-        z = h.ravel()[f]
-        n = f.shape[0]
-        sigma = self.config.range_noise_m
-        if sigma > 0 or ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
-            sx, sy = self.heights.pixel_xy_m(base)
-            dx = x - sx[ki]
-            dy = y - sy[ki]
-            if sigma > 0:
-                dz = z - z0[ki]
-                rho = np.sqrt(dx * dx + dy * dy + dz * dz)
-                g = rng.standard_normal(n, dtype=np.float32)
-                g *= np.float32(sigma)
-                g /= rho
-                dx += dx * g
-                dy += dy * g
-                z = z + dz * g
-            if ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
-                err = rng.standard_normal((k, 3))
-                ex = (err[:, 0] * ins_xy_noise_m).astype(np.float32)
-                ey = (err[:, 1] * ins_xy_noise_m).astype(np.float32)
-                # Heading error rotates the sensed points about the robot; y is south so a
-                # counter-clockwise map rotation by a is (x, y) -> (x c + y s, -x s + y c).
-                a = err[:, 2] * ins_heading_noise_rad
-                ca = np.cos(a).astype(np.float32)[ki]
-                sa = np.sin(a).astype(np.float32)[ki]
-                dx, dy = dx * ca + dy * sa, -dx * sa + dy * ca
-                sx = sx + ex
-                sy = sy + ey
-            x = sx[ki] + dx
-            y = sy[ki] + dy
-        points = np.empty((n, 3), dtype=np.float32)
-        points[:, 0] = x
-        points[:, 1] = y
-        points[:, 2] = z
-        ray = (f % sr) % R
+        # Index into the per-heading tables: f - ki * sr + heading * sr.
+        tab = f + ((headings - np.arange(k)) * sr)[ki]
+        z = hp.take(base[ki] + self._off_flat.take(tab))
+        dz = z - z0[ki]
+        points = self._rel_flat.take(tab, axis=0)  # (dx, dy, 0) from the sensor
+        points[:, 2] = dz
+        if self._sigma > 0:
+            g = rng.standard_normal(dz.shape[0], dtype=np.float32)
+            g *= self._sigma
+            g /= np.sqrt(self._d2_flat.take(tab) + dz * dz)
+            g += np.float32(1.0)
+            points *= g[:, None]  # range noise along each beam
+        origin = np.empty((k, 3), dtype=np.float32)
+        origin[:, 0] = cols * self._cell_m + self._centre_m
+        origin[:, 1] = rows * self._cell_m + self._centre_m
+        origin[:, 2] = z0
+        if ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
+            err = rng.standard_normal((k, 3))
+            origin[:, 0] += (err[:, 0] * ins_xy_noise_m).astype(np.float32)
+            origin[:, 1] += (err[:, 1] * ins_xy_noise_m).astype(np.float32)
+            # The heading error turns the sensed points about the robot; y is south, so a
+            # counter-clockwise map rotation by a is (x, y) -> (x c + y s, -x s + y c).
+            a = err[:, 2] * ins_heading_noise_rad
+            ca = np.cos(a).astype(np.float32)[ki]
+            sa = np.sin(a).astype(np.float32)[ki]
+            dx = points[:, 0].copy()
+            dy = points[:, 1].copy()
+            points[:, 0] = dx * ca + dy * sa
+            points[:, 1] = dy * ca - dx * sa
+        points += origin.take(ki, axis=0)
         return DepthScan(
             points_m=points,
-            robot=np.asarray(robots, dtype=np.int32)[ki],
-            sensor=self.sensor_of_ray[ray],
+            robot=np.asarray(robots, dtype=np.int32).take(ki),
+            sensor=self._sensor_flat.take(tab),
             counts=np.bincount(ki, minlength=k).astype(np.int64),
         )
