@@ -260,7 +260,7 @@ def victim_skin_count() -> int:
 
 
 # --- distractors -----------------------------------------------------------------------------
-DISTRACTOR_HEIGHT_M = {DistractorKind.WOOD: 0.03, DistractorKind.CARDBOARD: 0.02}
+DISTRACTOR_HEIGHT_M = {DistractorKind.WOOD: 0.025, DistractorKind.CARDBOARD: 0.02}
 """Distractors lie flat on the floor: their cells stay OPEN in the ground truth."""
 
 

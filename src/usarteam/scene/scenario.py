@@ -101,8 +101,10 @@ class GeneratorSpec(_Model):
 
     area_m2: float = Field(gt=0.0, le=20000.0)
     n_subscenes: int = Field(ge=1, le=200)
-    clutter: tuple[float, float] = (0.60, 0.75)
-    victims_per_subscene: tuple[int, int] = (1, 4)
+    clutter: list[float] = Field(default=[0.60, 0.75], min_length=2, max_length=2)
+    """``[lo, hi]`` fraction of each sub-scene covered by rubble."""
+    victims_per_subscene: list[int] = Field(default=[1, 4], min_length=2, max_length=2)
+    """``[lo, hi]`` victims per sub-scene."""
 
 
 class ScenarioFile(_Model):
@@ -146,7 +148,12 @@ def load_scene(path: str | Path, seed: int | None = None) -> Scene:
         g = spec.generator
         try:
             scene = generate_scene(
-                g.area_m2, g.n_subscenes, g.clutter, g.victims_per_subscene, s, name=name
+                g.area_m2,
+                g.n_subscenes,
+                (g.clutter[0], g.clutter[1]),
+                (g.victims_per_subscene[0], g.victims_per_subscene[1]),
+                s,
+                name=name,
             )
         except ValueError as exc:
             raise ScenarioError(f"{path}: generator: {exc}") from None
