@@ -599,3 +599,97 @@ class World:
             other_rows=self._rows[others],
             other_cols=self._cols[others],
         )
+
+    # ------------------------------------------------------------------ save / restore
+
+    def get_state(self) -> dict[str, Any]:
+        """The world's mutable state as plain data (numpy arrays, ints, floats, dicts).
+
+        Covers the robots' poses, running primitives and completion ticks, the event heap,
+        collision counters, tags, recorded events, the clock and the random generator's
+        ``bit_generator.state``; the scene and config are not included (restore into a world
+        built on the same scene and config). No object is shared with the world: mutating the
+        result does not change the world.
+
+        Returns:
+            A dict accepted by :meth:`set_state`.
+        """
+        heap = np.array(self._events_heap, dtype=np.int64).reshape(-1, 2)
+        tags = np.array(
+            [(t.robot, t.row, t.col, t.time_s) for t in self.tags], dtype=np.float64
+        ).reshape(-1, 4)
+        events = np.array(self.events, dtype=np.float64).reshape(-1, 7)
+        return {
+            "n_robots": self.n_robots,
+            "rows": self._rows.copy(),
+            "cols": self._cols.copy(),
+            "headings": self._headings.copy(),
+            "current": self._current.copy(),
+            "until": self._until.copy(),
+            "target": self._target.copy(),
+            "collisions": self._collisions.copy(),
+            "robot_collisions": self._robot_collisions.copy(),
+            "env_collisions": self._env_collisions.copy(),
+            "tick": int(self._tick),
+            "events_heap": heap,
+            "tags": tags,
+            "events": events,
+            "n_steps": int(self.n_steps),
+            "rng_state": _copy_plain(self._rng.bit_generator.state),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`get_state`; stepping on reproduces the original run.
+
+        Raises:
+            ValueError: The state is for another team size, or its random generator type
+                differs from this world's.
+        """
+        n = self.n_robots
+        if int(state["n_robots"]) != n:
+            raise ValueError(
+                f"state is for {state['n_robots']} robots but this world has {n}; build the "
+                "world with the same scene and team size"
+            )
+        rng_state = state["rng_state"]
+        kind = type(self._rng.bit_generator).__name__
+        if rng_state.get("bit_generator") != kind:
+            raise ValueError(
+                f"state's generator is {rng_state.get('bit_generator')!r}, the world's is {kind!r}"
+            )
+        self._rows = np.array(state["rows"], dtype=np.int64)
+        self._cols = np.array(state["cols"], dtype=np.int64)
+        self._headings = np.array(state["headings"], dtype=np.int64)
+        self._current = np.array(state["current"], dtype=np.int64)
+        self._until = np.array(state["until"], dtype=np.int64)
+        self._target = np.array(state["target"], dtype=np.int64).reshape(n, 2)
+        self._collisions = np.array(state["collisions"], dtype=np.int64)
+        self._robot_collisions = np.array(state["robot_collisions"], dtype=np.int64)
+        self._env_collisions = np.array(state["env_collisions"], dtype=np.int64)
+        self._occ = np.full(self._shape, -1, dtype=np.int64)
+        self._occ[self._rows, self._cols] = np.arange(n)
+        self._tick = int(state["tick"])
+        heap = [(int(t), int(r)) for t, r in np.asarray(state["events_heap"]).reshape(-1, 2)]
+        heapq.heapify(heap)
+        self._events_heap = heap
+        self.tags = [
+            Tag(int(r), int(row), int(col), float(t))
+            for r, row, col, t in np.asarray(state["tags"]).reshape(-1, 4)
+        ]
+        self.events = [
+            (float(e[0]), int(e[1]), int(e[2]), bool(e[3]), int(e[4]), int(e[5]), int(e[6]))
+            for e in np.asarray(state["events"]).reshape(-1, 7)
+        ]
+        self.n_steps = int(state["n_steps"])
+        self._rng.bit_generator.state = _copy_plain(rng_state)
+
+
+def _copy_plain(value: Any) -> Any:
+    """Deep copy of plain data (dicts, lists, numpy arrays, scalars)."""
+    if isinstance(value, dict):
+        return {k: _copy_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_copy_plain(v) for v in value)
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return value
