@@ -24,6 +24,7 @@ from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
     render_distractor,
     render_object,
+    render_unit_piles,
     render_victim,
     victim_cells,
     victim_skin_count,
@@ -429,10 +430,30 @@ def _place_rubble(
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
     if left > free.size:
         return False
-    for flat in rng.choice(free, size=left, replace=False) if left > 0 else ():
-        r, c = divmod(int(flat), n_cols)
-        _add_object(
-            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, 1, 1, float(rng.uniform(0.12, 0.30)), rng
+    if left > 0:  # one batch of single-cell piles (rendering them one by one is slow)
+        flat = np.sort(rng.choice(free, size=left, replace=False))
+        cells = np.stack(np.divmod(flat, n_cols), axis=1)
+        caps = np.round(rng.uniform(0.12, 0.30, size=left), 3)
+        rect = work.rect
+        for (r, c), cap in zip(cells.tolist(), caps.tolist(), strict=True):
+            work.objects.append(
+                RubbleObject(
+                    ObjectKind.CLIMBABLE_PILE,
+                    rect.row0 + r,
+                    rect.col0 + c,
+                    rect.row0 + r + 1,
+                    rect.col0 + c + 1,
+                    cap,
+                )
+            )
+        work.covered[cells[:, 0], cells[:, 1]] = True
+        render_unit_piles(
+            canvas.heightmap_m,
+            canvas.albedo,
+            cells + np.array([rect.row0, rect.col0]),
+            caps,
+            canvas.px_per_cell,
+            rng,
         )
     # Verify against the ground truth; traversable pockets left unreachable become obstacles.
     terrain = canvas.terrain(work.rect)

@@ -91,6 +91,14 @@ def paint_floor(
     view[...] = _grey_texture(rgb, view.shape[:2], 6, rng)
 
 
+def _climbable_z(d: np.ndarray, height_m: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Terraced pyramid of a climbable pile: rim step, gentle flanks, capped at ``height_m``."""
+    rise = np.tan(np.radians(CLIMBABLE_SLOPE_DEG)) * (d + 0.5) * PX_M
+    z = CLIMBABLE_RIM_M + rise + rng.uniform(-0.01, 0.01, size=d.shape)
+    z = np.ceil(z / CLIMBABLE_TERRACE_M) * CLIMBABLE_TERRACE_M
+    return np.minimum(z, np.maximum(height_m, CLIMBABLE_RIM_M + CLIMBABLE_TERRACE_M))
+
+
 def object_surface(
     kind: ObjectKind, h_px: int, w_px: int, height_m: float, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -108,10 +116,7 @@ def object_surface(
     """
     d = boundary_distance_px(h_px, w_px)
     if kind == ObjectKind.CLIMBABLE_PILE:
-        rise = np.tan(np.radians(CLIMBABLE_SLOPE_DEG)) * (d + 0.5) * PX_M
-        z = CLIMBABLE_RIM_M + rise + rng.uniform(-0.01, 0.01, size=d.shape)
-        z = np.ceil(z / CLIMBABLE_TERRACE_M) * CLIMBABLE_TERRACE_M
-        z = np.minimum(z, max(height_m, CLIMBABLE_RIM_M + CLIMBABLE_TERRACE_M))
+        z = _climbable_z(d, np.asarray(height_m), rng)
         rgb = _grey_texture(CONCRETE_RGB, d.shape, 14, rng)
     elif kind == ObjectKind.NON_CLIMBABLE_PILE:
         rise = np.tan(np.radians(NC_SLOPE_DEG)) * (d + 0.5) * PX_M
@@ -148,6 +153,43 @@ def render_object(
     top = z >= hv
     hv[top] = z[top]
     albedo[rs, cs][top] = rgb[top]
+
+
+def render_unit_piles(
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    cells: np.ndarray,
+    heights_m: np.ndarray,
+    px_per_cell: int,
+    rng: np.random.Generator,
+) -> None:
+    """Rasterise many one-cell climbable piles at once (the generator's fill debris).
+
+    Same shape as :func:`render_object` of a 1x1 ``CLIMBABLE_PILE``; only the noise is drawn
+    in one batch.
+
+    Args:
+        heightmap_m: Scene heights, written in place.
+        albedo: Scene colours, written in place.
+        cells: ``int [k, 2]`` ``(row, col)`` of the piles.
+        heights_m: ``float [k]`` height caps.
+        px_per_cell: Samples per cell side.
+        rng: Texture noise.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    k, p = len(cells), px_per_cell
+    if k == 0:
+        return
+    d = np.broadcast_to(boundary_distance_px(p, p), (k, p, p))
+    z = _climbable_z(d, np.asarray(heights_m, dtype=np.float64)[:, None, None], rng)
+    rgb = _grey_texture(CONCRETE_RGB, (k, p, p), 14, rng)
+    off = np.arange(p)
+    py = cells[:, 0, None, None] * p + off[None, :, None]
+    px = cells[:, 1, None, None] * p + off[None, None, :]
+    py, px = np.broadcast_arrays(py, px)
+    top = z >= heightmap_m[py, px]
+    heightmap_m[py[top], px[top]] = z[top]
+    albedo[py[top], px[top]] = rgb[top]
 
 
 # --- victims ---------------------------------------------------------------------------------

@@ -104,19 +104,22 @@ def cell_surface_stats(
             f"heightmap shape {heightmap_m.shape} is not a whole number of {p}x{p}-sample cells"
         )
     rows, cols = h_px // p, w_px // p
-    z = heightmap_m.astype(np.float64, copy=False).reshape(rows, p, cols, p)
-    offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
-    denom = p * float(np.sum(offs**2))
-    c = z.mean(axis=(1, 3))
-    a = np.einsum("ricj,j->rc", z, offs) / denom  # dz per sample along x (cols)
-    b = np.einsum("ricj,i->rc", z, offs) / denom  # dz per sample along y (rows)
-    resid = (
-        z
-        - c[:, None, :, None]
-        - a[:, None, :, None] * offs[None, None, None, :]
-        - b[:, None, :, None] * offs[None, :, None, None]
+    # [rows, cols, p*p]: each cell's samples, row-major inside the cell.
+    z = (
+        heightmap_m.astype(np.float64, copy=False)
+        .reshape(rows, p, cols, p)
+        .transpose(0, 2, 1, 3)
+        .reshape(rows, cols, p * p)
     )
-    step = resid.max(axis=(1, 3)) - resid.min(axis=(1, 3))
+    offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
+    u = np.tile(offs, p)  # x offset (along cols) of each sample
+    v = np.repeat(offs, p)  # y offset (along rows)
+    design = np.stack([u, v, np.ones(p * p)], axis=1)  # [p*p, 3]
+    # Orthogonal design: the least-squares solution is a plain projection.
+    coef = z @ (design / np.sum(design**2, axis=0))  # [rows, cols, 3] = (a, b, c)
+    resid = z - coef @ design.T
+    step = resid.max(axis=-1) - resid.min(axis=-1)
+    a, b, c = coef[..., 0], coef[..., 1], coef[..., 2]
     slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
     return slope.astype(np.float32), step.astype(np.float32), c.astype(np.float32)
 

@@ -9,6 +9,8 @@ CAMERA_HEIGHT_M: float = 0.4
 VIEW_RANGE_M: float = 3.0
 """Victims must be visible from within this distance."""
 _RAY_STEP_M: float = 0.04
+_CHUNK = 12
+"""Viewpoints tested per batch by :func:`skin_visible`."""
 _TARGET_CLEARANCE_M: float = 0.08
 """Ray samples this close (horizontally) to the target do not occlude it: they are the
 target's own sample or its immediate surroundings."""
@@ -103,13 +105,18 @@ def skin_visible(
     keep = near <= max_range_m + cell_size_m
     if not keep.any():
         return False
-    vps = np.stack([rr[keep], cc[keep]], axis=1)
+    order = np.argsort(near[keep], kind="stable")  # nearest first: most victims are seen
+    vps = np.stack([rr[keep][order], cc[keep][order]], axis=1)  # from close by
     rows, cols = viewpoint_mask.shape
     p = px_per_cell
     cell_mean = np.zeros((rows, cols))  # only the viewpoints' means are needed
     blocks = heightmap_m.reshape(rows, p, cols, p)[vps[:, 0], :, vps[:, 1], :]
     cell_mean[vps[:, 0], vps[:, 1]] = blocks.mean(axis=(1, 2))
-    seen = visible_viewpoints(
-        heightmap_m, cell_mean, p, cell_size_m, vps, targets, camera_height_m, max_range_m
-    )
-    return bool(seen.any())
+    for k in range(0, len(vps), _CHUNK):
+        chunk = vps[k : k + _CHUNK]
+        seen = visible_viewpoints(
+            heightmap_m, cell_mean, p, cell_size_m, chunk, targets, camera_height_m, max_range_m
+        )
+        if seen.any():
+            return True
+    return False
