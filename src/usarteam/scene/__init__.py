@@ -9,6 +9,7 @@ from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Head
 from usarteam.scene.errors import ScenarioError
 from usarteam.scene.generator import generate_scene
 from usarteam.scene.preview import scene_preview_rgb
+from usarteam.scene.scenario import load_scene
 from usarteam.scene.traversability import (
     DEFAULT_THRESHOLDS,
     TerrainThresholds,
@@ -50,11 +51,3 @@ __all__ = [
     "resolve_scene",
     "scene_preview_rgb",
 ]
-
-
-def __getattr__(name: str):  # the YAML loader is imported on first use
-    if name == "load_scene":
-        from usarteam.scene.scenario import load_scene
-
-        return load_scene
-    raise AttributeError(f"module 'usarteam.scene' has no attribute {name!r}")

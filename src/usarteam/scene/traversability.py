@@ -21,7 +21,7 @@ class TerrainThresholds:
 
     open_slope_deg: float = 8.0
     """Steepest plane that still counts as open floor."""
-    open_step_m: float = 0.04
+    open_step_m: float = 0.05
     """Largest step (rise of the surface inside the cell, or above the floor) on open floor."""
     climb_slope_deg: float = 30.0
     """Steepest plane the robot can climb; steeper is non-climbable."""

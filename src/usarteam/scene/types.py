@@ -116,7 +116,8 @@ class Scene:
     """``uint8 [rows, cols]``: ground-truth :class:`CellClass` (OPEN, CLIMBABLE, NON_CLIMBABLE)."""
     region: np.ndarray
     """``int16 [rows, cols]``: sub-scene index of each cell; ``-1`` for structural walls and
-    cells outside every sub-scene; ``len(subscenes)`` for the start hall (see ``hall_region``)."""
+    cells outside every sub-scene; ``len(subscenes)`` for the start hall (see ``hall_region``).
+    Doorway cells carry the id of the sub-scene they open (``Doorway.region_a``)."""
     accessible: np.ndarray
     """``bool [rows, cols]``: traversable and reachable from the start poses (ground truth)."""
     subscenes: tuple[SubScene, ...]
