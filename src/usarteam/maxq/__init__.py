@@ -15,6 +15,7 @@ See ``docs/maxq.md``. This package imports nothing else from usarteam.
 """
 
 from usarteam.maxq.agent import AgentConfig, MaxQAgent
+from usarteam.maxq.checkpoint import Checkpoint, load_checkpoint, load_tables, save_tables
 from usarteam.maxq.errors import CheckpointError, HierarchyError, MaxQError, StackError
 from usarteam.maxq.flat import FlatQConfig, FlatQLearner
 from usarteam.maxq.hierarchy import (
@@ -45,6 +46,7 @@ __all__ = [
     "AgentConfig",
     "Boltzmann",
     "Call",
+    "Checkpoint",
     "CheckpointError",
     "Constant",
     "EpsilonGreedy",
@@ -69,4 +71,7 @@ __all__ = [
     "UniformStream",
     "constant_key",
     "identity_key",
+    "load_checkpoint",
+    "load_tables",
+    "save_tables",
 ]

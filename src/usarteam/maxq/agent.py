@@ -635,6 +635,32 @@ class MaxQAgent:
         self._time += duration
         self._after_step(obs, terminated, alpha)
 
+    def snapshot(self) -> tuple[tuple[tuple[int, int], ...], int, StateKey]:
+        """The stack as data: ``((node, child position), ...)``, pending primitive node (-1:
+        none) and its V key. Pending completion updates are not part of it."""
+        return (tuple((f[_NODE], f[_CHILD]) for f in self._stack), self._pending, self._pending_key)
+
+    def restore(
+        self, snapshot: tuple[tuple[tuple[int, int], ...], int, StateKey], obs: Any
+    ) -> None:
+        """Put the stack back to a :meth:`snapshot` taken in state ``obs``.
+
+        Used to branch the agent over outcomes (exact evaluation, planning); completion
+        updates pending at snapshot time are not restored.
+        """
+        frames, pending, pending_key = snapshot
+        while self._stack:
+            self._pop()
+        self._traj.clear()
+        for level, (node, child) in enumerate(frames):
+            self._stack.append([node, -1, 0])
+            if child >= 0:
+                self._set_choice(level, child)
+        self._pending = pending
+        self._pending_key = pending_key
+        self._last_obs = obs
+        self._has_obs = True
+
     def reset(self) -> None:
         """Drop the stack (e.g. at a time-limit truncation); tables and counters are kept.
 

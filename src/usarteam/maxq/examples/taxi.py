@@ -231,6 +231,79 @@ def maxq_policy(agent: MaxQAgent) -> np.ndarray:
     return out
 
 
+def stack_policy_values(
+    agent: MaxQAgent, model: TabularModel, horizon: int = TIME_LIMIT, gamma: float = 1.0
+) -> np.ndarray:
+    """Exact expected return of the agent's greedy policy *as its stack executes it*.
+
+    The greedy agent (``training=False``) is deterministic given the environment state and its
+    stack, so it is a policy on (state, stack) pairs. Starting from every initial state with an
+    empty stack, the reachable (state, stack) pairs are enumerated by branching the agent over
+    every outcome in the model (:meth:`MaxQAgent.snapshot` / :meth:`MaxQAgent.restore`), and the
+    resulting Markov chain is evaluated with ``horizon`` exact backups, as in
+    :func:`evaluate_policy`. Returns the values of the fresh-stack starts per state (0 for
+    states with zero initial probability). The agent's stack is reset afterwards and its
+    tables are not touched.
+    """
+    was_training = agent.training
+    agent.training = False
+    agent.reset()
+    index: dict[tuple[int, Any], int] = {}
+    todo: list[tuple[int, Any]] = []
+    starts = [int(s) for s in np.flatnonzero(model.initial > 0)]
+    for s in starts:
+        index[(s, ())] = len(index)
+        todo.append((s, ()))
+    k_max = model.prob.shape[2]
+    rows: list[list[tuple[float, float, int]]] = []
+    try:
+        while todo:
+            s, frames = todo.pop()
+            agent.restore((frames, -1, ()), s)
+            prim = agent.act(s)
+            after = agent.snapshot()
+            a = prim.action
+            row = []
+            for j in range(k_max):
+                p = float(model.prob[s, a, j])
+                if p <= 0.0:
+                    continue
+                s2 = int(model.next_state[s, a, j])
+                r = float(model.reward[s, a, j])
+                done = bool(model.done[s, a, j])
+                agent.restore(after, s)
+                agent.observe(r, s2, 1.0, done)
+                if done:
+                    row.append((p, r, -1))
+                    continue
+                key = (s2, agent.snapshot()[0])
+                if key not in index:
+                    index[key] = len(index)
+                    todo.append(key)
+                row.append((p, r, index[key]))
+            rows.append((index[(s, frames)], row))  # type: ignore[arg-type]
+    finally:
+        agent.reset()
+        agent.training = was_training
+    n = len(index)
+    nxt = np.zeros((n, k_max), dtype=np.int64)
+    cont = np.zeros((n, k_max))
+    rew = np.zeros(n)
+    for i, row in rows:  # type: ignore[misc]
+        for j, (p, r, t) in enumerate(row):
+            rew[i] += p * r
+            if t >= 0:
+                nxt[i, j] = t
+                cont[i, j] = p * gamma
+    v = np.zeros(n)
+    for _ in range(horizon):
+        v = rew + (cont * v[nxt]).sum(axis=1)
+    out = np.zeros(model.n_states)
+    for s in starts:
+        out[s] = v[index[(s, ())]]
+    return out
+
+
 def flat_policy(learner: FlatQLearner) -> np.ndarray:
     """The greedy policy of a flat Q-learner as a state -> action array."""
     return np.array([learner.greedy(s) for s in range(N_STATES)], dtype=np.int64)
@@ -320,6 +393,17 @@ class TaxiRun:
     """Episode truncation during training (and the evaluation horizon)."""
     stop_at_success: bool = True
     """Stop the run at the first successful evaluation."""
+    maxq_evaluation: str = "stack"
+    """How MAXQ's greedy policy is judged: ``"stack"``, as the agent's stack executes it from a
+    fresh stack at each initial state (:func:`stack_policy_values`), or ``"polling"``, a fresh
+    greedy descent from the root at every state (:func:`maxq_policy`)."""
+
+    def __post_init__(self) -> None:
+        if self.maxq_evaluation not in ("stack", "polling"):
+            raise ValueError(
+                "TaxiRun.maxq_evaluation must be 'stack' or 'polling', "
+                f"got {self.maxq_evaluation!r}"
+            )
 
 
 @dataclass
@@ -346,9 +430,8 @@ class RunResult:
 def _run(
     model: TabularModel,
     run: TaxiRun,
-    sim: TabularSimulator,
     train_chunk: Callable[[int], None],
-    policy: Callable[[], np.ndarray],
+    values: Callable[[], np.ndarray],
 ) -> RunResult:
     target = mean_initial_return(model, optimal_values(model, run.time_limit)) - run.tolerance
     steps = 0
@@ -361,7 +444,7 @@ def _run(
         train_chunk(n)
         train_s += time.perf_counter() - t0
         steps += n
-        value = mean_initial_return(model, evaluate_policy(model, policy(), run.time_limit))
+        value = mean_initial_return(model, values())
         curve.append((steps, value))
         if found is None and value >= target:
             found = (steps, train_s)
@@ -406,7 +489,12 @@ def train_maxq(
                 t = 0
         state[0], state[1] = s, t
 
-    result = _run(model, run, sim, chunk, lambda: maxq_policy(agent))
+    def values() -> np.ndarray:
+        if run.maxq_evaluation == "stack":
+            return stack_policy_values(agent, model, run.time_limit)
+        return evaluate_policy(model, maxq_policy(agent), run.time_limit)
+
+    result = _run(model, run, chunk, values)
     return agent, result
 
 
@@ -436,7 +524,9 @@ def train_flat(
                 t = 0
         state[0], state[1] = s, t
 
-    result = _run(model, run, sim, chunk, lambda: flat_policy(learner))
+    result = _run(
+        model, run, chunk, lambda: evaluate_policy(model, flat_policy(learner), run.time_limit)
+    )
     return learner, result
 
 
@@ -458,6 +548,7 @@ __all__: Sequence[str] = [
     "mean_initial_return",
     "model_from_transitions",
     "optimal_values",
+    "stack_policy_values",
     "taxi_hierarchy",
     "taxi_model",
     "train_flat",

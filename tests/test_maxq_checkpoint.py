@@ -1,0 +1,145 @@
+"""Checkpoints: data only, versioned, checksummed, atomic; every bad file is one clear error."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from usarteam.maxq import (
+    AgentConfig,
+    CheckpointError,
+    Constant,
+    Hierarchy,
+    MaxQAgent,
+    MaxQTables,
+    Primitive,
+    Subtask,
+    load_checkpoint,
+    load_tables,
+    save_tables,
+)
+from usarteam.maxq.checkpoint import decode_key, encode_key
+from usarteam.maxq.examples.taxi import TaxiRun, maxq_policy, taxi_hierarchy, taxi_model, train_maxq
+
+
+@pytest.fixture(scope="module")
+def trained() -> MaxQAgent:
+    run = TaxiRun(max_steps=6_000, eval_every=6_000, stop_at_success=False)
+    agent, _ = train_maxq(AgentConfig(learning_rate=Constant(0.3)), run, seed=3, model=taxi_model())
+    return agent
+
+
+@pytest.fixture()
+def saved(tmp_path: Path, trained: MaxQAgent) -> Path:
+    return save_tables(tmp_path / "taxi.maxq.json", trained.tables, metadata={"steps": 6000})
+
+
+def test_round_trip_restores_tables_and_policy(saved: Path, trained: MaxQAgent) -> None:
+    h = trained.hierarchy
+    ckpt = load_checkpoint(saved, h)
+    assert ckpt.metadata == {"steps": 6000}
+    loaded = ckpt.tables["default"]
+    assert loaded.V == trained.tables.V
+    assert loaded.C == trained.tables.C
+    assert loaded.size() == trained.tables.size() > 100
+    clone = MaxQAgent(h, trained.config, np.random.default_rng(0), tables=loaded)
+    assert np.array_equal(maxq_policy(clone), maxq_policy(trained))
+    # Keys come back as the same Python values (tuples stay tuples).
+    nav = h.index("Navigate(t=0)")
+    assert set(loaded.C[nav][0]) == set(trained.tables.C[nav][0])
+    assert all(isinstance(k, tuple) for k in loaded.C[nav][0])
+
+
+def test_file_is_json_with_checksummed_header(saved: Path) -> None:
+    header_line, payload = saved.read_bytes().split(b"\n", 1)
+    header = json.loads(header_line)
+    assert header["format"] == "usarteam.maxq.tables" and header["version"] == 1
+    assert header["payload_bytes"] == len(payload)
+    body = json.loads(payload)
+    assert body["hierarchy"]["root"] == "Root"
+    assert list(saved.parent.iterdir()) == [saved]  # no temporary file left behind
+
+
+def test_several_named_table_sets(tmp_path: Path) -> None:
+    h = taxi_hierarchy()
+    a, b = MaxQTables(h), MaxQTables(h)
+    a.V[h.index("Pickup")][(0, 0, 0)] = -1.0
+    b.V[h.index("Pickup")][(0, 0, 1)] = -10.0
+    path = save_tables(tmp_path / "team.json", {"agent0": a, "agent1": b})
+    assert load_tables(path, h, name="agent1").V[h.index("Pickup")] == {(0, 0, 1): -10.0}
+    with pytest.raises(CheckpointError, match="no table set 'default'"):
+        load_tables(path, h)
+
+
+def test_overwrite_is_atomic_replacement(saved: Path, trained: MaxQAgent) -> None:
+    empty = MaxQTables(trained.hierarchy)
+    save_tables(saved, empty)
+    assert load_tables(saved, trained.hierarchy).size() == 0
+
+
+def test_truncated_file(saved: Path, trained: MaxQAgent) -> None:
+    data = saved.read_bytes()
+    saved.write_bytes(data[: len(data) - 50])
+    with pytest.raises(CheckpointError, match=r"taxi\.maxq\.json: truncated"):
+        load_tables(saved, trained.hierarchy)
+    saved.write_bytes(data[:10])
+    with pytest.raises(CheckpointError, match=r"taxi\.maxq\.json"):
+        load_tables(saved, trained.hierarchy)
+
+
+def test_corrupted_file(saved: Path, trained: MaxQAgent) -> None:
+    data = bytearray(saved.read_bytes())
+    i = data.index(b"Navigate") + 2
+    data[i] ^= 0x01
+    saved.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match="corrupted: payload sha256"):
+        load_tables(saved, trained.hierarchy)
+
+
+def test_wrong_version(saved: Path, trained: MaxQAgent) -> None:
+    header_line, payload = saved.read_bytes().split(b"\n", 1)
+    header = json.loads(header_line)
+    header["version"] = 99
+    saved.write_bytes(json.dumps(header).encode() + b"\n" + payload)
+    with pytest.raises(CheckpointError, match="version 99, this code reads version 1"):
+        load_tables(saved, trained.hierarchy)
+
+
+def test_wrong_hierarchy(saved: Path) -> None:
+    other = Hierarchy(
+        "Root",
+        [
+            Subtask("Root", ["Go"], terminal=lambda s, p: False, abstraction=lambda s, p: s),
+            Primitive("Go"),
+        ],
+    )
+    with pytest.raises(
+        CheckpointError,
+        match=r"different hierarchy: node 0 \('Root'\) has children \['Get', 'Put'\]",
+    ):
+        load_tables(saved, other)
+
+
+def test_not_a_checkpoint_and_missing(tmp_path: Path) -> None:
+    h = taxi_hierarchy()
+    junk = tmp_path / "junk.json"
+    junk.write_text('{"hello": 1}\n{}')
+    with pytest.raises(CheckpointError, match=r"junk\.json: format None"):
+        load_tables(junk, h)
+    with pytest.raises(CheckpointError, match="cannot read"):
+        load_tables(tmp_path / "absent.json", h)
+    assert issubclass(CheckpointError, ValueError)
+
+
+def test_keys_must_be_data(tmp_path: Path) -> None:
+    h = taxi_hierarchy()
+    t = MaxQTables(h)
+    t.V[h.index("Pickup")][(1.5, 2)] = 0.0
+    with pytest.raises(CheckpointError, match=r"V\(Pickup\).*1\.5 of type float"):
+        save_tables(tmp_path / "bad.json", t)
+    assert not list(tmp_path.iterdir())
+    key = (1, ("a", None, True), np.int64(4))
+    assert decode_key(json.loads(json.dumps(encode_key(key)))) == (1, ("a", None, True), 4)
