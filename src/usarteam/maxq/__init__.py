@@ -11,7 +11,7 @@
 - :mod:`~usarteam.maxq.flat`: a flat Q-learning baseline.
 - :mod:`~usarteam.maxq.examples.taxi`: Dietterich's Taxi hierarchy and exact evaluation.
 
-See ``docs/maxq.md``. This package imports nothing else from usarteam.
+See ``docs/maxq.md``. The package depends on no other part of the project.
 """
 
 from usarteam.maxq.agent import AgentConfig, MaxQAgent
