@@ -219,6 +219,20 @@ def test_availability_masks_hold_in_exploration_and_greedy(exploration) -> None:
     assert agent.act(1).name == "C"
 
 
+def test_interrupt_makes_a_subtask_choose_again() -> None:
+    agent = MaxQAgent(chain(), exact_config(), np.random.default_rng(0))
+    agent.act(0)
+    with pytest.raises(StackError, match="pending"):
+        agent.interrupt("Root")
+    agent.observe(-1.0, 1)
+    agent.interrupt("Root")
+    assert agent.stack == ["Root"]
+    with pytest.raises(StackError, match="not on the stack"):
+        agent.interrupt("Go")
+    assert agent.act(1).name == "Step"
+    assert agent.stack == ["Root", "Go", "Step"]
+
+
 def test_snapshot_restore_round_trip() -> None:
     agent = MaxQAgent(chain(), exact_config(), np.random.default_rng(0))
     agent.act(0)

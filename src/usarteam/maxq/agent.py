@@ -661,6 +661,30 @@ class MaxQAgent:
         self._last_obs = obs
         self._has_obs = True
 
+    def interrupt(self, subtask: str) -> None:
+        """End every subtask below ``subtask`` now, so that ``subtask`` chooses again at the
+        next :meth:`act` (e.g. when a trigger makes a forced child available).
+
+        The ended subtasks' pending completion updates are discarded (they did not reach a
+        terminal state).
+
+        Raises:
+            StackError: If a primitive is pending or ``subtask`` is not on the stack.
+        """
+        if self._pending >= 0:
+            raise StackError(
+                f"interrupt() with primitive {self._cp.names[self._pending]!r} pending: "
+                "call observe() first"
+            )
+        idx = self.hierarchy.index(subtask)
+        for level, f in enumerate(self._stack):
+            if f[_NODE] == idx:
+                while len(self._stack) > level + 1:
+                    self._pop()
+                self._set_choice(level, -1)
+                return
+        raise StackError(f"interrupt(): {subtask!r} is not on the stack {self.stack}")
+
     def reset(self) -> None:
         """Drop the stack (e.g. at a time-limit truncation); tables and counters are kept.
 

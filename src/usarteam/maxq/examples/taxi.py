@@ -418,13 +418,21 @@ class RunResult:
     """Primitive steps taken."""
     train_seconds: float
     """Training wall time, evaluations excluded."""
+    train_cpu_seconds: float = 0.0
+    """Training CPU time of this process, evaluations excluded (robust to a busy machine)."""
     curve: list[tuple[int, float]] = field(default_factory=list)
     """``(steps, mean expected return)`` at every evaluation."""
 
     @property
     def updates_per_s(self) -> float:
-        """Primitive learning updates (environment steps included) per second of training."""
+        """Primitive learning updates (environment steps included) per wall second."""
         return self.steps / self.train_seconds if self.train_seconds > 0 else float("nan")
+
+    @property
+    def updates_per_cpu_s(self) -> float:
+        """Primitive learning updates (environment steps included) per CPU second."""
+        cpu = self.train_cpu_seconds
+        return self.steps / cpu if cpu > 0 else float("nan")
 
 
 def _run(
@@ -436,13 +444,15 @@ def _run(
     target = mean_initial_return(model, optimal_values(model, run.time_limit)) - run.tolerance
     steps = 0
     train_s = 0.0
+    cpu_s = 0.0
     curve: list[tuple[int, float]] = []
     found: tuple[int, float] | None = None
     while steps < run.max_steps:
         n = min(run.eval_every, run.max_steps - steps)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         train_chunk(n)
         train_s += time.perf_counter() - t0
+        cpu_s += time.process_time() - c0
         steps += n
         value = mean_initial_return(model, values())
         curve.append((steps, value))
@@ -455,6 +465,7 @@ def _run(
         seconds_to_success=None if found is None else found[1],
         steps=steps,
         train_seconds=train_s,
+        train_cpu_seconds=cpu_s,
         curve=curve,
     )
 

@@ -1,0 +1,164 @@
+"""MAXQ-Q vs flat Q-learning on Gymnasium's rainy Taxi, judged exactly on the model.
+
+For each seed both learners train in the same run on ``Taxi-v4`` with ``is_rainy=True``
+(dynamics sampled from ``env.unwrapped.P``). Every ``--eval-every`` primitive steps the greedy
+policy is evaluated exactly: its expected undiscounted return over the env's 200-step limit
+from every initial state, averaged over the initial distribution, against the same mean of
+the optimum (finite-horizon value iteration on the same model). A run succeeds at the first
+evaluation within ``--tolerance`` (0.5) of the optimum. Evaluation time is excluded from the
+training seconds and from updates/s (which include the simulator's own step).
+
+MAXQ's greedy policy is evaluated as the agent executes it, with its stack, from a fresh
+stack in each initial state (``stack``); a second MAXQ row evaluates the hierarchically greedy
+*polling* policy (a fresh greedy descent from the root at every state) on the same seeds.
+
+Usage::
+
+    .venv/bin/python benchmarks/taxi.py            # 5 seeds
+    .venv/bin/python benchmarks/taxi.py --seeds 2 --max-steps 150000
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.maxq import (
+    AgentConfig,
+    Boltzmann,
+    EpsilonGreedy,
+    ExponentialDecay,
+    FlatQConfig,
+)
+from usarteam.maxq.examples.taxi import (
+    RunResult,
+    TabularSimulator,
+    TaxiRun,
+    mean_initial_return,
+    optimal_values,
+    taxi_model,
+    train_flat,
+    train_maxq,
+)
+
+# Hyperparameters: the best median of the same grid searched for both learners (see
+# docs/maxq.md, "Taxi benchmark"): learning rates {0.2, 0.3, 0.5 constant, 0.5 and 0.8
+# decaying}, exploration {epsilon 0.1, epsilon 0.3 decaying 0.999 per choice, pure greedy,
+# Boltzmann 1.0 decaying 0.999}, 3 seeds, then decaying learning rates with lower floors.
+MAXQ_CONFIG = AgentConfig(
+    gamma=1.0,
+    learning_rate=ExponentialDecay(0.5, 0.99998, 0.05),
+    exploration=EpsilonGreedy(ExponentialDecay(0.3, 0.999, 0.01)),
+)
+FLAT_CONFIG = FlatQConfig(
+    gamma=1.0,
+    learning_rate=ExponentialDecay(0.5, 0.99998, 0.05),
+    exploration=Boltzmann(ExponentialDecay(1.0, 0.999, 0.01)),
+)
+
+
+@dataclass
+class Row:
+    name: str
+    results: list[RunResult]
+
+    def steps(self) -> list[int]:
+        return [r.steps_to_success for r in self.results if r.steps_to_success is not None]
+
+    def median_steps(self) -> float | None:
+        """Median over seeds, a run that missed the budget counting as infinitely many."""
+        inf = float("inf")
+        s = [inf if r.steps_to_success is None else r.steps_to_success for r in self.results]
+        m = float(statistics.median(s))
+        return None if m == inf else m
+
+    def median_seconds(self) -> float | None:
+        inf = float("inf")
+        s = [inf if r.seconds_to_success is None else r.seconds_to_success for r in self.results]
+        m = float(statistics.median(s))
+        return None if m == inf else m
+
+    def updates_per_s(self) -> float:
+        return sum(r.steps for r in self.results) / sum(r.train_seconds for r in self.results)
+
+    def updates_per_cpu_s(self) -> float:
+        cpu = sum(r.train_cpu_seconds for r in self.results)
+        return sum(r.steps for r in self.results) / cpu
+
+
+def simulator_steps_per_s(model, n: int = 200_000) -> float:
+    """Steps/s of the model sampler alone with random actions (the environment's share)."""
+    sim = TabularSimulator(model, np.random.default_rng(0))
+    actions = np.random.default_rng(1).integers(0, 6, size=n).tolist()
+    sim.reset()
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, done = sim.step(a)
+        if done:
+            sim.reset()
+    return n / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0 .. n-1)")
+    parser.add_argument("--max-steps", type=int, default=300_000, help="step budget per run")
+    parser.add_argument("--eval-every", type=int, default=2_000, help="steps between evaluations")
+    parser.add_argument("--tolerance", type=float, default=0.5, help="distance to the optimum")
+    parser.add_argument("--no-polling", action="store_true", help="skip the polling MAXQ row")
+    args = parser.parse_args()
+
+    model = taxi_model(rainy=True)
+    optimum = mean_initial_return(model, optimal_values(model))
+    base = TaxiRun(max_steps=args.max_steps, eval_every=args.eval_every, tolerance=args.tolerance)
+    polling = TaxiRun(
+        max_steps=args.max_steps,
+        eval_every=args.eval_every,
+        tolerance=args.tolerance,
+        maxq_evaluation="polling",
+    )
+    rows = [Row("MAXQ-Q", []), Row("flat Q", [])]
+    if not args.no_polling:
+        rows.append(Row("MAXQ-Q (polling)", []))
+    for seed in range(args.seeds):
+        rows[0].results.append(train_maxq(MAXQ_CONFIG, base, seed, model)[1])
+        rows[1].results.append(train_flat(FLAT_CONFIG, base, seed, model)[1])
+        if not args.no_polling:
+            rows[2].results.append(train_maxq(MAXQ_CONFIG, polling, seed, model)[1])
+        line = ", ".join(f"{r.name} {r.results[-1].steps_to_success}" for r in rows)
+        print(f"seed {seed}: steps to success: {line}", flush=True)
+
+    print()
+    print(
+        f"Taxi-v4 is_rainy=True, {args.seeds} seeds, optimum mean expected return "
+        f"{optimum:.3f} (200-step horizon, gamma 1), success within {args.tolerance} of it, "
+        f"evaluated every {args.eval_every} steps, budget {args.max_steps} steps"
+    )
+    header = (
+        f"{'method':<18} {'reached':>8} {'median steps':>13} {'median s':>9} "
+        f"{'updates/s':>10} {'updates/cpu-s':>14}"
+    )
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        ms, sec = row.median_steps(), row.median_seconds()
+        print(
+            f"{row.name:<18} {len(row.steps())}/{len(row.results):<6} "
+            f"{'n/a' if ms is None else f'{ms:,.0f}':>13} "
+            f"{'n/a' if sec is None else f'{sec:.2f}':>9} {row.updates_per_s():>10,.0f} "
+            f"{row.updates_per_cpu_s():>14,.0f}"
+        )
+    m, f = rows[0].median_steps(), rows[1].median_steps()
+    if m is not None and f is not None:
+        print(f"ratio MAXQ-Q / flat Q (median primitive steps): {m / f:.2f}  (target <= 0.5)")
+    else:
+        print("ratio MAXQ-Q / flat Q: n/a (a method missed the budget on most seeds)")
+    print(f"model sampler alone: {simulator_steps_per_s(model):,.0f} steps/s")
+
+
+if __name__ == "__main__":
+    main()
