@@ -1,0 +1,279 @@
+"""Frontiers and distance maps on occupancy grids (vectorised, no Python loops over cells)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_array
+from scipy.sparse.csgraph import dijkstra
+
+from usarteam.scene.cells import CellClass
+
+__all__ = [
+    "NEIGHBOURS_8",
+    "distance_map",
+    "frontier_clusters",
+    "frontiers",
+    "next_step_towards",
+    "next_steps_towards",
+    "traversable_mask",
+]
+
+NEIGHBOURS_8: np.ndarray = np.array(
+    [(0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1), (1, 0), (1, 1)], dtype=np.int64
+)
+"""``(d_row, d_col)`` of the 8 neighbours, in heading order (``HEADING_DELTAS``)."""
+
+_SQRT2 = float(np.sqrt(2.0))
+
+
+def traversable_mask(grid: np.ndarray) -> np.ndarray:
+    """``bool`` mask of known traversable cells (OPEN or CLIMBABLE) of a class grid.
+
+    VICTIM cells are not traversable: a victim lies there.
+    """
+    return (grid == CellClass.OPEN) | (grid == CellClass.CLIMBABLE)
+
+
+def frontiers(grid: np.ndarray) -> np.ndarray:
+    """Frontier cells (Yamauchi 1997): known traversable cells 8-adjacent to an UNKNOWN cell.
+
+    Cells beyond the grid's edge are not unknown (there is nothing to explore there).
+
+    Args:
+        grid: ``uint8 [H, W]`` class grid (e.g. :attr:`TeamMap.merged`).
+
+    Returns:
+        ``bool [H, W]``.
+    """
+    unknown = grid == CellClass.UNKNOWN
+    # Dilate UNKNOWN by one cell in 8-connectivity with padded slicing.
+    p = np.pad(unknown, 1, constant_values=False)
+    h, w = grid.shape
+    near = np.zeros((h, w), dtype=bool)
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            if dr == 1 and dc == 1:
+                continue
+            near |= p[dr : dr + h, dc : dc + w]
+    return near & traversable_mask(grid)
+
+
+def frontier_clusters(
+    frontier: np.ndarray, min_size: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Group frontier cells into 8-connected clusters.
+
+    Args:
+        frontier: ``bool [H, W]`` frontier mask.
+        min_size: Clusters with fewer cells are dropped (label 0).
+
+    Returns:
+        ``(labels, sizes, centroids)``: ``int32 [H, W]`` label per cell (0 = none, clusters
+        ``1..K``), ``int64 [K]`` cells per cluster, ``float64 [K, 2]`` ``(row, col)`` centroids.
+    """
+    labels, k = ndimage.label(frontier, structure=np.ones((3, 3), dtype=bool))
+    labels = labels.astype(np.int32)
+    if k == 0:
+        return labels, np.zeros(0, np.int64), np.zeros((0, 2))
+    sizes = np.bincount(labels.ravel(), minlength=k + 1)[1:]
+    keep = sizes >= min_size
+    if not keep.all():
+        remap = np.zeros(k + 1, dtype=np.int32)
+        remap[1:][keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
+        labels = remap[labels]
+        sizes = sizes[keep]
+        k = int(keep.sum())
+        if k == 0:
+            return labels, np.zeros(0, np.int64), np.zeros((0, 2))
+    rr, cc = np.nonzero(labels)
+    lab = labels[rr, cc]
+    sum_r = np.bincount(lab, weights=rr, minlength=k + 1)[1:]
+    sum_c = np.bincount(lab, weights=cc, minlength=k + 1)[1:]
+    cent = np.stack([sum_r, sum_c], axis=1) / sizes[:, None]
+    return labels, sizes.astype(np.int64), cent
+
+
+def _diagonal_ok(side_a: np.ndarray, side_b: np.ndarray, strict_corners: bool) -> np.ndarray:
+    """Whether a diagonal move between two passable cells is allowed, from the passability of
+    the two orthogonal cells it passes: the world forbids cutting the corner between two
+    non-traversable cells (``strict_corners=False``); ``strict_corners=True`` needs both free."""
+    return (side_a & side_b) if strict_corners else (side_a | side_b)
+
+
+def _edges(
+    passable: np.ndarray, cost: np.ndarray, strict_corners: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Directed edges ``(src, dst, weight)`` between passable 8-neighbours (flat indices).
+
+    Diagonals follow :func:`_diagonal_ok`. The weight of a move is its length in cells (1 or
+    sqrt 2) times the mean entry cost of the two cells, so the graph is symmetric.
+    """
+    h, w = passable.shape
+    idx = np.arange(h * w, dtype=np.int64).reshape(h, w)
+    srcs, dsts, wts = [], [], []
+    # Four directions suffice (E, SE, S, SW); the reverse edges are added by symmetry.
+    for dr, dc in ((0, 1), (1, 1), (1, 0), (1, -1)):
+        r0, r1 = 0, h - dr
+        c0, c1 = max(0, -dc), min(w, w - dc)
+        a = passable[r0:r1, c0:c1]
+        b = passable[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
+        ok = a & b
+        if dr and dc:
+            # Orthogonal cells passed by the diagonal: (r, c + dc) and (r + dr, c).
+            ok &= _diagonal_ok(
+                passable[r0:r1, c0 + dc : c1 + dc],
+                passable[r0 + dr : r1 + dr, c0:c1],
+                strict_corners,
+            )
+        length = _SQRT2 if (dr and dc) else 1.0
+        s = idx[r0:r1, c0:c1][ok]
+        d = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]
+        wt = length * 0.5 * (cost.ravel()[s] + cost.ravel()[d])
+        srcs += [s, d]
+        dsts += [d, s]
+        wts += [wt, wt]
+    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(wts)
+
+
+def distance_map(
+    sources: np.ndarray,
+    passable: np.ndarray,
+    cost: np.ndarray | None = None,
+    *,
+    strict_corners: bool = False,
+) -> np.ndarray:
+    """Shortest path cost from the nearest source to every cell, over passable cells.
+
+    Multi-source: one call gives every cell its cost to the nearest source (e.g. all frontier
+    cells at once), and every robot then descends the same map with :func:`next_step_towards`.
+    8-connected moves of length 1 or sqrt(2) cells, weighted by the mean ``cost`` of the two
+    cells (e.g. climbable cells cost 2: the world drives them at half speed). No corner cutting:
+    as in the world, a diagonal move between two impassable cells is not allowed (with
+    ``strict_corners=True`` a diagonal needs both orthogonal cells passable, so paths are
+    4-connected). Unknown cells are impassable, so a planned diagonal is never one the world
+    blocks as long as ``passable`` holds only truly traversable cells. Dijkstra
+    (``scipy.sparse.csgraph``) on a graph built with array slicing.
+
+    Args:
+        sources: ``bool [H, W]`` source mask, or ``int [k, 2]`` ``(row, col)`` source cells.
+            Sources that are not passable are ignored.
+        passable: ``bool [H, W]`` cells a robot may drive through.
+        cost: ``float [H, W]`` entry cost per cell (>= 0); default 1 everywhere.
+        strict_corners: Require both orthogonal cells of a diagonal move to be passable.
+
+    Returns:
+        ``float64 [H, W]``: cost in cell lengths; ``inf`` where no source is reachable (and on
+        impassable cells).
+
+    Raises:
+        ValueError: On shape mismatches or negative costs.
+    """
+    passable = np.asarray(passable, dtype=bool)
+    h, w = passable.shape
+    if cost is None:
+        cost = np.ones((h, w))
+    cost = np.asarray(cost, dtype=np.float64)
+    if cost.shape != (h, w):
+        raise ValueError(f"cost shape {cost.shape} does not match passable shape {(h, w)}")
+    if np.any(cost[passable] < 0):
+        raise ValueError("cost must be >= 0 on passable cells")
+    src = np.asarray(sources)
+    if src.dtype == bool:
+        if src.shape != (h, w):
+            raise ValueError(f"sources mask shape {src.shape} does not match {(h, w)}")
+        src_flat = np.flatnonzero(src & passable)
+    else:
+        src = src.reshape(-1, 2).astype(np.int64)
+        inside = (src[:, 0] >= 0) & (src[:, 0] < h) & (src[:, 1] >= 0) & (src[:, 1] < w)
+        src = src[inside]
+        src = src[passable[src[:, 0], src[:, 1]]]
+        src_flat = np.unique(src[:, 0] * w + src[:, 1])
+    out = np.full(h * w, np.inf)
+    if src_flat.size == 0:
+        return out.reshape(h, w)
+    s, d, wt = _edges(passable, cost, strict_corners)
+    # Zero-cost edges would vanish from a sparse matrix: floor the weights.
+    wt = np.maximum(wt, 1e-9)
+    graph = csr_array((wt, (s, d)), shape=(h * w, h * w))
+    dist = dijkstra(graph, directed=True, indices=src_flat, min_only=True)
+    out[:] = dist
+    out[~passable.ravel()] = np.inf
+    return out.reshape(h, w)
+
+
+def next_steps_towards(
+    dist: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    passable: np.ndarray | None = None,
+    *,
+    strict_corners: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For many robots at once: the 8-neighbour with the lowest distance, descending ``dist``.
+
+    Diagonal neighbours follow the corner rule of :func:`distance_map` (same
+    ``strict_corners``), judged on ``passable``. A robot already at a local minimum
+    (a source, or unreachable) gets its own cell.
+
+    Args:
+        dist: ``float [H, W]`` from :func:`distance_map`.
+        rows: ``int [k]`` robot rows.
+        cols: ``int [k]`` robot cols.
+        passable: ``bool [H, W]`` mask used for the corner rule; default ``isfinite(dist)``.
+        strict_corners: As for :func:`distance_map`.
+
+    Returns:
+        ``(next_rows, next_cols)``, ``int64 [k]``.
+    """
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+    cols = np.asarray(cols, dtype=np.int64).reshape(-1)
+    if passable is None:
+        passable = np.isfinite(dist)
+    pad_d = np.pad(dist, 1, constant_values=np.inf)
+    pad_p = np.pad(passable, 1, constant_values=False)
+    r1, c1 = rows + 1, cols + 1
+    nr = r1[:, None] + NEIGHBOURS_8[None, :, 0]
+    nc = c1[:, None] + NEIGHBOURS_8[None, :, 1]
+    cand = pad_d[nr, nc].copy()
+    diag = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
+    side_a = pad_p[r1[:, None], nc]  # (r, c + dc)
+    side_b = pad_p[nr, c1[:, None]]  # (r + dr, c)
+    allowed = _diagonal_ok(side_a, side_b, strict_corners)
+    cand[:, diag] = np.where(allowed[:, diag], cand[:, diag], np.inf)
+    best = np.argmin(cand, axis=1)
+    best_d = cand[np.arange(rows.size), best]
+    here = pad_d[r1, c1]
+    move = best_d < here
+    out_r = np.where(move, rows + NEIGHBOURS_8[best, 0], rows)
+    out_c = np.where(move, cols + NEIGHBOURS_8[best, 1], cols)
+    return out_r, out_c
+
+
+def next_step_towards(
+    dist: np.ndarray,
+    row: int,
+    col: int,
+    passable: np.ndarray | None = None,
+    *,
+    strict_corners: bool = False,
+) -> tuple[int, int] | None:
+    """The neighbour of ``(row, col)`` with the lowest distance, or ``None`` at a minimum.
+
+    Args:
+        dist: ``float [H, W]`` from :func:`distance_map`.
+        row: Current row.
+        col: Current col.
+        passable: Mask for the corner rule (see :func:`next_steps_towards`).
+        strict_corners: As for :func:`distance_map`.
+
+    Returns:
+        ``(row, col)`` of the next cell, or ``None`` if no neighbour is closer (the cell is a
+        source, or no source is reachable).
+    """
+    r, c = next_steps_towards(
+        dist, np.array([row]), np.array([col]), passable, strict_corners=strict_corners
+    )
+    if int(r[0]) == row and int(c[0]) == col:
+        return None
+    return int(r[0]), int(c[0])

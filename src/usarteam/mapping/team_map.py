@@ -1,0 +1,340 @@
+"""The team's occupancy grids: per-robot maps, the merged map, visited and tagged cells.
+
+Paper section 4.2: a 2D occupancy grid labels cells open, climbable, non-climbable and victim;
+each robot maps what it senses and "the global map of the USAR scene can be viewed by
+combining together all the individual sub-scene maps". Here every robot keeps its own class
+grid (the latest class it observed per cell), and the team keeps one merged grid in which each
+observation is a vote: the merged class of a cell is the class with the most votes, so that an
+occasional misclassification (a far cell seen by few points) is outvoted by the many near
+observations. The sub-scene map ``M_G,i`` is the region ``i`` of the merged grid, i.e. the
+union of what the robots observed there (a robot's observations of a sub-scene count wherever
+the robot stood, for instance through a doorway); the global map is the whole merged grid.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.mapping.grid import distance_map, frontiers, traversable_mask
+from usarteam.perception.terrain import TerrainObservation
+from usarteam.scene.cells import CellClass
+
+__all__ = ["Tag", "TeamMap", "TeamMapConfig"]
+
+_N_TERRAIN = 3  # OPEN, CLIMBABLE, NON_CLIMBABLE: the classes that receive votes
+
+
+@dataclass(frozen=True)
+class TeamMapConfig:
+    """How observations are merged and how the map prices paths."""
+
+    climb_cost: float = 2.0
+    """Path cost of entering a climbable cell relative to an open one (the world drives
+    climbable rubble at half speed)."""
+    vote_weights: tuple[int, int, int] = (1, 1, 4)
+    """Votes one observation casts for OPEN, CLIMBABLE and NON_CLIMBABLE. Obstacles weigh
+    more: a small obstacle (a victim's body, a ledge over part of a cell) is visible only from
+    some viewpoints, while wrongly seeing an obstacle is rare; measured on generated scenes,
+    weight 4 raises merged agreement with the ground truth by 0.5-1 point (benchmarks/
+    perception.py)."""
+    vote_cap: int = 1_000_000
+    """Votes per class and cell are capped here so counters never overflow ``int32``."""
+
+
+@dataclass(frozen=True)
+class Tag:
+    """A victim tag on the map."""
+
+    row: int
+    col: int
+    robot: int
+    """Robot that tagged it (``-1`` for the operator)."""
+
+
+class TeamMap:
+    """Per-robot and merged occupancy grids of a robot team.
+
+    Args:
+        shape: ``(rows, cols)`` of the cell grid.
+        n_robots: Team size.
+        region: ``int [rows, cols]`` sub-scene index per cell (``Scene.region``); optional.
+        n_regions: Number of regions (sub-scenes plus the start hall); default
+            ``region.max() + 1``.
+        config: Merging and path-cost settings.
+
+    Raises:
+        ValueError: On a bad shape, team size or region grid.
+
+    Attributes:
+        robot_cls: ``uint8 [n, H, W]``: latest class each robot observed (UNKNOWN if never).
+        votes: ``int32 [3, H, W]``: observations per class (OPEN, CLIMBABLE, NON_CLIMBABLE).
+        visited: ``bool [n, H, W]``: cells each robot has stood on.
+        victim: ``bool [H, W]``: cells holding a confirmed (tagged) victim.
+        candidate_conf: ``float32 [H, W]``: highest confidence of a victim candidate seen in
+            the cell (0 = none).
+        tagged: ``bool [H, W]``: tagged cells.
+        tags: Tags in the order they were placed.
+    """
+
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        n_robots: int,
+        region: np.ndarray | None = None,
+        n_regions: int | None = None,
+        config: TeamMapConfig = TeamMapConfig(),
+    ) -> None:
+        h, w = int(shape[0]), int(shape[1])
+        if h <= 0 or w <= 0:
+            raise ValueError(f"shape must be positive (rows, cols), got {shape}")
+        if int(n_robots) < 1:
+            raise ValueError(f"n_robots must be >= 1, got {n_robots}")
+        self.shape = (h, w)
+        self.n_robots = int(n_robots)
+        self.config = config
+        if region is None:
+            region = np.zeros((h, w), dtype=np.int16)
+        region = np.asarray(region)
+        if region.shape != (h, w):
+            raise ValueError(f"region shape {region.shape} does not match map shape {(h, w)}")
+        self.region = region
+        self.n_regions = int(region.max()) + 1 if n_regions is None else int(n_regions)
+        if self.n_regions < 1 or int(region.max()) >= self.n_regions:
+            raise ValueError(
+                f"n_regions={n_regions} but the region grid holds index {int(region.max())}"
+            )
+        n = self.n_robots
+        self.robot_cls = np.zeros((n, h, w), dtype=np.uint8)
+        self.votes = np.zeros((_N_TERRAIN, h, w), dtype=np.int32)
+        self.visited = np.zeros((n, h, w), dtype=bool)
+        self.victim = np.zeros((h, w), dtype=bool)
+        self.candidate_conf = np.zeros((h, w), dtype=np.float32)
+        self.tagged = np.zeros((h, w), dtype=bool)
+        self.tags: list[Tag] = []
+        self._merged = np.zeros((h, w), dtype=np.uint8)
+        self._visited_any = np.zeros((h, w), dtype=bool)
+        self._hw = h * w
+        self._weights = np.asarray(config.vote_weights, dtype=np.int32)
+        if self._weights.shape != (_N_TERRAIN,) or int(self._weights.min()) < 1:
+            raise ValueError(
+                f"vote_weights must be 3 positive ints (OPEN, CLIMBABLE, NON_CLIMBABLE), got "
+                f"{config.vote_weights!r}"
+            )
+
+    # ------------------------------------------------------------------ updates
+
+    def update(self, obs: TerrainObservation) -> None:
+        """Fold one batch of classified cells into the per-robot and merged grids.
+
+        Each ``(robot, cell)`` entry overwrites that robot's class of the cell and adds one
+        vote for its class to the merged grid. Vectorised over the batch.
+
+        Args:
+            obs: Output of :func:`usarteam.perception.classify_terrain`.
+
+        Raises:
+            ValueError: On robot indices, cells or classes out of range.
+        """
+        m = len(obs)
+        if m == 0:
+            return
+        rob = obs.robot.astype(np.intp, copy=False)
+        row = obs.row.astype(np.intp, copy=False)
+        col = obs.col.astype(np.intp, copy=False)
+        cls = obs.cls
+        h, w = self.shape
+        if (
+            int(rob.min()) < 0
+            or int(rob.max()) >= self.n_robots
+            or int(row.min()) < 0
+            or int(row.max()) >= h
+            or int(col.min()) < 0
+            or int(col.max()) >= w
+        ):
+            raise ValueError(
+                f"observation out of range: robots [{int(rob.min())}, {int(rob.max())}] for "
+                f"{self.n_robots} robots, rows [{int(row.min())}, {int(row.max())}], cols "
+                f"[{int(col.min())}, {int(col.max())}] for a {h}x{w} map"
+            )
+        c_lo, c_hi = int(cls.min()), int(cls.max())
+        if c_lo < CellClass.OPEN or c_hi > CellClass.NON_CLIMBABLE:
+            raise ValueError(
+                f"terrain classes must be OPEN, CLIMBABLE or NON_CLIMBABLE (1..3), got "
+                f"[{c_lo}, {c_hi}]"
+            )
+        hw = self._hw
+        cell = row * w + col
+        self.robot_cls.reshape(-1)[rob * hw + cell] = cls
+        votes = self.votes.reshape(_N_TERRAIN, hw)
+        k = cls.astype(np.intp) - 1
+        np.add.at(votes.reshape(-1), k * hw + cell, self._weights[k])
+        v = votes[:, cell]
+        if int(v.max()) > self.config.vote_cap:
+            np.minimum(self.votes, self.config.vote_cap, out=self.votes)
+            v = votes[:, cell]
+        self._merged.reshape(-1)[cell] = self._winner(v)
+        self._overlay_victims(cell)
+
+    @staticmethod
+    def _winner(v: np.ndarray) -> np.ndarray:
+        """Class with most (weighted) votes per column of ``v`` [3, k]; ties go to the more
+        cautious class (NON_CLIMBABLE over CLIMBABLE over OPEN)."""
+        return (_N_TERRAIN - np.argmax(v[::-1], axis=0)).astype(np.uint8)
+
+    def _overlay_victims(self, cell: np.ndarray) -> None:
+        vic = self.victim.reshape(-1)[cell]
+        if vic.any():
+            self._merged.reshape(-1)[cell[vic]] = CellClass.VICTIM
+
+    def mark_visited(self, robots: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Record that ``robots[i]`` stood on ``(rows[i], cols[i])`` (vectorised).
+
+        The depth sensors never see the robot's own cell, but a robot can only stand on
+        traversable ground: a visited cell that no observation has classified yet reads OPEN
+        in the merged map (its first terrain votes replace that). Without this, the unseen
+        cell under every robot would make its neighbours frontiers.
+        """
+        robots = np.asarray(robots, dtype=np.intp).reshape(-1)
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        cols = np.asarray(cols, dtype=np.intp).reshape(-1)
+        if not robots.size == rows.size == cols.size:
+            raise ValueError(
+                f"robots, rows and cols must have one entry each per visit, got sizes "
+                f"{robots.size}, {rows.size}, {cols.size}"
+            )
+        self.visited[robots, rows, cols] = True
+        self._visited_any[rows, cols] = True
+        merged = self._merged[rows, cols]
+        self._merged[rows, cols] = np.where(merged == CellClass.UNKNOWN, CellClass.OPEN, merged)
+
+    def mark_victim(self, row: int, col: int) -> None:
+        """Mark a confirmed victim: the cell becomes VICTIM in the merged map."""
+        self.victim[row, col] = True
+        self._merged[row, col] = CellClass.VICTIM
+
+    def tag(self, row: int, col: int, robot: int = -1) -> None:
+        """Tag a victim at ``(row, col)`` (by ``robot``, or ``-1`` for the operator).
+
+        Tagging confirms the victim (VICTIM in the merged map); tagging a cell twice keeps one
+        tag.
+        """
+        if not self.tagged[row, col]:
+            self.tags.append(Tag(int(row), int(col), int(robot)))
+        self.tagged[row, col] = True
+        self.mark_victim(row, col)
+
+    def mark_candidate(self, row: int, col: int, confidence: float) -> None:
+        """Remember a victim candidate at ``(row, col)``; keeps the highest confidence."""
+        self.candidate_conf[row, col] = max(float(self.candidate_conf[row, col]), confidence)
+
+    # ------------------------------------------------------------------ views
+
+    @property
+    def merged(self) -> np.ndarray:
+        """``uint8 [H, W]`` merged class grid (read-only view): UNKNOWN where no robot observed
+        the cell, else the class with most votes; VICTIM where a victim is confirmed."""
+        view = self._merged.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def visited_any(self) -> np.ndarray:
+        """``bool [H, W]`` cells any robot has stood on (read-only view)."""
+        view = self._visited_any.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def known(self) -> np.ndarray:
+        """``bool [H, W]`` cells with at least one observation (or a confirmed victim)."""
+        return self._merged != CellClass.UNKNOWN
+
+    def robot_map(self, robot: int) -> np.ndarray:
+        """``uint8 [H, W]`` robot ``robot``'s own class grid with confirmed victims overlaid."""
+        out = self.robot_cls[robot].copy()
+        out[self.victim] = CellClass.VICTIM
+        return out
+
+    def subscene_mask(self, i: int) -> np.ndarray:
+        """``bool [H, W]`` cells of region ``i``."""
+        if not 0 <= i < self.n_regions:
+            raise ValueError(f"region index must be in [0, {self.n_regions}), got {i}")
+        return self.region == i
+
+    def subscene_view(self, i: int) -> tuple[np.ndarray, tuple[slice, slice]]:
+        """The sub-scene map ``M_G,i``: region ``i`` of the merged map, cropped to its box.
+
+        Cells of the bounding box outside region ``i`` read UNKNOWN; region ``-1`` (structural
+        walls) is kept, since it bounds the sub-scene.
+
+        Returns:
+            ``(grid, slices)``: a ``uint8`` copy of the cropped map and the ``(rows, cols)``
+            slices of the box in full-map coordinates.
+        """
+        mask = self.subscene_mask(i)
+        rr, cc = np.nonzero(mask)
+        if rr.size == 0:
+            return np.zeros((0, 0), dtype=np.uint8), (slice(0, 0), slice(0, 0))
+        h, w = self.shape
+        sl = (
+            slice(max(int(rr.min()) - 1, 0), min(int(rr.max()) + 2, h)),
+            slice(max(int(cc.min()) - 1, 0), min(int(cc.max()) + 2, w)),
+        )
+        grid = self._merged[sl].copy()
+        keep = mask[sl] | (self.region[sl] < 0)
+        grid[~keep] = CellClass.UNKNOWN
+        return grid, sl
+
+    def traversable(self) -> np.ndarray:
+        """``bool [H, W]`` known traversable cells (OPEN or CLIMBABLE) of the merged map."""
+        return traversable_mask(self._merged)
+
+    def frontiers(self, merged: np.ndarray | None = None) -> np.ndarray:
+        """Frontier cells of ``merged`` (default: this map's merged grid); see
+        :func:`usarteam.mapping.grid.frontiers`."""
+        return frontiers(self._merged if merged is None else merged)
+
+    def path_cost(self) -> np.ndarray:
+        """``float64 [H, W]`` cell entry costs: 1 for open, ``climb_cost`` for climbable."""
+        cost = np.ones(self.shape)
+        cost[self._merged == CellClass.CLIMBABLE] = self.config.climb_cost
+        return cost
+
+    def distance_map(
+        self,
+        sources: np.ndarray,
+        passable: np.ndarray | None = None,
+        cost: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Multi-source path cost over the merged map; see
+        :func:`usarteam.mapping.grid.distance_map`. Defaults: the known traversable cells and
+        :meth:`path_cost`."""
+        return distance_map(
+            sources,
+            self.traversable() if passable is None else passable,
+            self.path_cost() if cost is None else cost,
+        )
+
+    def coverage(self, accessible: np.ndarray) -> float:
+        """Fraction of ``accessible`` cells (ground truth) that the team has observed."""
+        acc = np.asarray(accessible, dtype=bool)
+        total = int(acc.sum())
+        return float((self.known & acc).sum()) / total if total else 0.0
+
+    def digest(self) -> str:
+        """SHA-256 of the map's grids (for determinism checks)."""
+        hsh = hashlib.sha256()
+        for arr in (
+            self.robot_cls,
+            self.votes,
+            self.visited,
+            self.victim,
+            self.tagged,
+            self.candidate_conf,
+            self._merged,
+        ):
+            hsh.update(np.ascontiguousarray(arr).tobytes())
+        return hsh.hexdigest()
