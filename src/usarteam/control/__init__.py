@@ -1,0 +1,1 @@
+"""Team controllers: the mission loop, the operator console, baselines and the MAXQ controller."""

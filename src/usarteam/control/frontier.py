@@ -1,0 +1,117 @@
+"""Nearest-frontier exploration (Yamauchi 1997; multi-robot: Yamauchi 1998), a peer baseline.
+
+Every robot drives, independently of the others, along the shortest known path to its nearest
+frontier: a known traversable cell next to unknown space that no robot has stood on yet. The
+team shares one merged map, so one multi-source distance map from all frontier cells serves
+every robot: each descends it. The mission ends when no robot can reach a frontier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.control.base import Command, TeamController, TeamView
+from usarteam.mapping.grid import next_steps_towards
+from usarteam.scene.cells import HEADING_DELTAS
+from usarteam.world.types import Primitive
+
+_DELTA_TO_DIR = {(int(dr), int(dc)): h for h, (dr, dc) in enumerate(HEADING_DELTAS)}
+
+
+def primitive_towards(heading: int, direction: int) -> Primitive:
+    """The primitive that makes progress from ``heading`` towards the neighbour ``direction``.
+
+    Straight ahead: FORWARD; straight behind: BACKWARD (no need to turn round); otherwise
+    rotate the shorter way.
+    """
+    diff = (int(direction) - int(heading)) % 8
+    if diff == 0:
+        return Primitive.FORWARD
+    if diff == 4:
+        return Primitive.BACKWARD
+    return Primitive.ROTATE_LEFT if diff < 4 else Primitive.ROTATE_RIGHT
+
+
+def direction_to(row: int, col: int, next_row: int, next_col: int) -> int:
+    """Heading index of the step from ``(row, col)`` to the 8-neighbour ``(next_row, next_col)``."""
+    return _DELTA_TO_DIR[(next_row - row, next_col - col)]
+
+
+@dataclass(frozen=True)
+class FrontierConfig:
+    """Settings of the nearest-frontier explorer."""
+
+    exclude_visited: bool = True
+    """Drop frontier cells a robot has stood on: its four depth sensors saw all around, so the
+    unknown next to it cannot be observed from there (otherwise robots would wait forever)."""
+    yield_to_robots: bool = True
+    """Wait (STANDBY) rather than drive into a cell another robot stands on."""
+
+
+class NearestFrontierExplorer(TeamController):
+    """Yamauchi's nearest-frontier explorer for a team sharing one map.
+
+    Args:
+        config: Explorer settings.
+    """
+
+    name = "frontier"
+
+    def __init__(self, config: FrontierConfig = FrontierConfig()) -> None:
+        self.config = config
+        self._dist: np.ndarray | None = None
+        self._planned_at: float = -1.0
+        self._passable: np.ndarray | None = None
+        self._next: tuple[np.ndarray, np.ndarray] | None = None
+
+    def reset(self, view: TeamView, rng: np.random.Generator) -> None:
+        self._dist = None
+        self._planned_at = -1.0
+
+    def frontier_mask(self, view: TeamView) -> np.ndarray:
+        """The frontier cells the explorer drives to."""
+        tm = view.team_map
+        mask = tm.frontiers()
+        if self.config.exclude_visited:
+            mask &= ~tm.visited_any
+        return mask
+
+    def _plan(self, view: TeamView) -> np.ndarray:
+        # The map changes only when the clock advances: one distance map per instant.
+        if self._dist is None or self._planned_at != view.time_s:
+            tm = view.team_map
+            passable = tm.traversable()
+            passable[view.rows, view.cols] = True
+            self._passable = passable
+            self._dist = tm.distance_map(self.frontier_mask(view), passable=passable)
+            # Every robot's next cell in one vectorised call; robots that move later in the
+            # same instant do not change the distance map.
+            self._next = next_steps_towards(self._dist, view.rows, view.cols, passable)
+            self._planned_at = view.time_s
+        return self._dist
+
+    def act(self, robot: int, view: TeamView) -> Command:
+        self._plan(view)
+        r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
+        nr, nc = int(self._next[0][robot]), int(self._next[1][robot])
+        if (nr, nc) == (r, c):
+            return Command(Primitive.STANDBY)
+        nxt = (nr, nc)
+        direction = direction_to(r, c, nr, nc)
+        prim = primitive_towards(h, direction)
+        if prim in (Primitive.FORWARD, Primitive.BACKWARD) and self.config.yield_to_robots:
+            others = (view.rows == nxt[0]) & (view.cols == nxt[1])
+            others[robot] = False
+            if others.any():
+                return Command(Primitive.STANDBY)
+        return Command(prim)
+
+    def reachable_frontier(self, view: TeamView) -> bool:
+        """Whether any robot can still reach a frontier."""
+        dist = self._plan(view)
+        return bool(np.isfinite(dist[view.rows, view.cols]).any())
+
+    def finished(self, view: TeamView) -> bool:
+        return not self.reachable_frontier(view)

@@ -1,0 +1,128 @@
+"""The mission loop and the nearest-frontier baseline, end to end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usarteam.control.base import Command, Mode, TeamController, TeamView
+from usarteam.control.console import Console, ConsoleError
+from usarteam.control.frontier import NearestFrontierExplorer, primitive_towards
+from usarteam.control.mission import MissionConfig, run_mission
+from usarteam.experiments.metrics import coverage_pct
+from usarteam.scene import builtin_scene
+from usarteam.world.types import Primitive
+
+
+@pytest.fixture(scope="module")
+def small_scene():
+    return builtin_scene("cluttered-96")
+
+
+def test_primitive_towards_turns_the_short_way() -> None:
+    assert primitive_towards(0, 0) == Primitive.FORWARD
+    assert primitive_towards(0, 4) == Primitive.BACKWARD
+    assert primitive_towards(0, 1) == Primitive.ROTATE_LEFT
+    assert primitive_towards(0, 3) == Primitive.ROTATE_LEFT
+    assert primitive_towards(0, 7) == Primitive.ROTATE_RIGHT
+    assert primitive_towards(6, 0) == Primitive.ROTATE_LEFT
+
+
+def test_frontier_explorer_covers_the_scene(small_scene) -> None:
+    out = run_mission(small_scene, 2, NearestFrontierExplorer(), seed=3)
+    assert out.ended_by == "controller"
+    assert coverage_pct(small_scene, out.team_map.merged) >= 95.0
+    assert out.primitives > 50
+    assert out.world.time_s > 0
+    # No reachable frontier is left at the end.
+    assert not NearestFrontierExplorer().reachable_frontier(
+        TeamView(
+            out.world.time_s + 1,
+            out.world.rows,
+            out.world.cols,
+            out.world.headings,
+            out.team_map,
+            out.world.render_camera,
+        )
+    )
+
+
+def test_same_seed_same_mission(small_scene) -> None:
+    a = run_mission(small_scene, 3, NearestFrontierExplorer(), seed=11)
+    b = run_mission(small_scene, 3, NearestFrontierExplorer(), seed=11)
+    assert a.primitives == b.primitives
+    assert a.trails == b.trails
+    assert a.team_map.digest() == b.team_map.digest()
+    assert a.world.time_s == b.world.time_s
+
+
+class _Spinner(TeamController):
+    """Rotates for ever: used to check the limits."""
+
+    def reset(self, view: TeamView, rng: np.random.Generator) -> None:
+        pass
+
+    def act(self, robot: int, view: TeamView) -> Command:
+        return Command(Primitive.ROTATE_LEFT)
+
+    def finished(self, view: TeamView) -> bool:
+        return False
+
+
+def test_time_and_primitive_limits(small_scene) -> None:
+    out = run_mission(small_scene, 2, _Spinner(), seed=0, config=MissionConfig(max_time_s=5.0))
+    assert out.ended_by == "time_limit"
+    assert 5.0 <= out.world.time_s < 6.0
+    out = run_mission(small_scene, 2, _Spinner(), seed=0, config=MissionConfig(max_primitives=7))
+    assert out.ended_by == "primitive_limit"
+    assert 7 <= out.primitives <= 8
+
+
+class _Driver:
+    """A scripted operator for the test: takes robot 1 at t=2 s, drives, hands back."""
+
+    def __init__(self) -> None:
+        self.t = 2.0
+        self.stage = 0
+
+    def reset(self, console: Console, rng: np.random.Generator) -> None:
+        self.stage = 0
+
+    def next_event_s(self) -> float:
+        return self.t if self.stage < 2 else float("inf")
+
+    def on_event(self, console: Console) -> None:
+        if self.stage == 0:
+            console.take_control(1)
+            for _ in range(4):
+                console.drive(1, Primitive.ROTATE_RIGHT)
+            with pytest.raises(ConsoleError, match="still controls robot 1"):
+                console.take_control(0)
+            with pytest.raises(ConsoleError, match="AUTO"):
+                console.drive(0, Primitive.FORWARD)
+            self.stage, self.t = 1, 6.0
+        else:
+            console.hand_back(1)
+            self.stage = 2
+
+    def notify(self, console: Console) -> None:
+        pass
+
+
+def test_operator_takes_over_and_hands_back(small_scene) -> None:
+    out = run_mission(
+        small_scene,
+        2,
+        _Spinner(),
+        seed=0,
+        operator=_Driver(),
+        config=MissionConfig(max_time_s=12.0),
+    )
+    changes = [(t, r, m) for t, r, m in out.mode_changes if r == 1]
+    assert [m for _, _, m in changes] == [Mode.AUTO, Mode.MAN, Mode.AUTO]
+    assert changes[1][0] == pytest.approx(2.0)
+    assert changes[2][0] == pytest.approx(6.0)
+    assert out.log.control_time_s(out.world.time_s) == pytest.approx(4.0)
+    assert out.log.commands == 4
+    with pytest.raises(ConsoleError, match="no robot 5"):
+        out.console.take_control(5)
