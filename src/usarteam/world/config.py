@@ -41,10 +41,22 @@ class DepthSensorConfig:
     floor, so visible samples are thinned (ordered dithering) down to about this density.
     ``0`` keeps every distinct visible sample."""
     range_noise_m: float = 0.01
-    """Sigma of the Gaussian range noise, applied along each beam (sensor to point)."""
+    """Sigma of the Gaussian noise on each point's horizontal range; the point moves along
+    its beam (sensor to point), so its height error is the range error times the slope of
+    the beam."""
+
+    noise_table_size: int = 1 << 18
+    """Size of the per-world table of standard normals the range noise is taken from (a
+    window at a random offset per scan; i.i.d. within a scan, ~20x cheaper than fresh
+    draws). Regenerated from the seed on every seeded reset. ``0`` draws fresh normals."""
 
     def __post_init__(self) -> None:
         _positive("DepthSensorConfig.fov_deg", self.fov_deg)
+        if int(self.noise_table_size) != self.noise_table_size or self.noise_table_size < 0:
+            raise ValueError(
+                f"DepthSensorConfig.noise_table_size must be an int >= 0, got "
+                f"{self.noise_table_size!r}"
+            )
         _positive("DepthSensorConfig.range_m", self.range_m)
         _non_negative("DepthSensorConfig.min_range_m", self.min_range_m)
         if self.min_range_m >= self.range_m:

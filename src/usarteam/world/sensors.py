@@ -11,7 +11,8 @@ numpy operations on a ``[k, samples, rays]`` array:
    elevations of the nearer samples of its ray (a cumulative max along the samples);
 4. keep the visible samples that survive the precomputed thinning mask (distinct pixels only,
    ordered dithering near the robot where rays oversample the floor), return their pixel
-   centres and heights as world points, with range noise along each beam.
+   centres and heights as world points, with Gaussian noise on the horizontal range (each
+   point moves along its beam).
 """
 
 from __future__ import annotations
@@ -164,6 +165,20 @@ def _keep_masks(
     return keep
 
 
+def make_noise_table(rng: np.random.Generator, size: int) -> np.ndarray | None:
+    """A table of ``size`` i.i.d. standard normals (float32) drawn from ``rng``.
+
+    Scans take their noise as a window of the table at an offset drawn from the world's
+    generator: within a scan the values are i.i.d. Gaussian, and the window moves at random
+    between scans. Drawing fresh normals costs ~10 ns each on the reference machine, the
+    largest single cost of a scan; a window costs ~0.5 ns. ``size == 0`` gives ``None``
+    (fresh draws).
+    """
+    if size <= 0:
+        return None
+    return rng.standard_normal(int(size), dtype=np.float32)
+
+
 class DepthSensors:
     """Precomputed ray tables of the four depth sensors for one scene."""
 
@@ -204,7 +219,6 @@ class DepthSensors:
         inv_dist[:, 0] = 1.0 / (0.5 * px)
         keep3 = np.zeros((8, s1, n_total), dtype=bool)
         rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
-        d2 = np.zeros((8, s1, n_total), dtype=np.float32)
         for h in range(8):
             dr, dc = _ray_pixels(h, ray_rel, dist, px)
             off[h, 1:] = dr * heights.width_px + dc
@@ -213,13 +227,16 @@ class DepthSensors:
             keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
             rel[h, 1:, :, 0] = dc * px
             rel[h, 1:, :, 1] = dr * px
-            d2[h, 1:] = (d_px * px) ** 2
-        self._off = off
-        self._inv_dist = inv_dist
-        self._keep = keep3
-        self._off_flat = off.reshape(-1)
-        self._rel_flat = rel.reshape(-1, 3)
-        self._d2_flat = d2.reshape(-1)
+        # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
+        # numpy's elementwise loops over the shifted sample slices are then contiguous and
+        # about twice as fast as over a middle axis.
+        self._off = np.ascontiguousarray(off.transpose(1, 0, 2))
+        self._inv_dist = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
+        self._keep = np.ascontiguousarray(keep3.transpose(1, 0, 2))
+        self._keep_per_heading = keep3
+        self._rel_x_flat = np.ascontiguousarray(rel[..., 0]).reshape(-1)
+        self._rel_y_flat = np.ascontiguousarray(rel[..., 1]).reshape(-1)
+        self._sigma_inv_dist_flat = (inv_dist * np.float32(config.range_noise_m)).reshape(-1)
         self._sensor_flat = np.tile(self.sensor_of_ray, 8 * s1)
         ppc = heights.px_per_cell
         self._cell_m = np.float32(px * ppc)
@@ -240,7 +257,41 @@ class DepthSensors:
     def max_points_per_robot(self) -> int:
         """Points per robot and scan on open floor: the kept samples of a heading (rising
         edges can add a few more)."""
-        return int(self._keep.sum(axis=(1, 2)).max())
+        return int(self._keep_per_heading.sum(axis=(1, 2)).max())
+
+    def origins(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Sensor origins of robots at cells ``(rows, cols)``.
+
+        Returns:
+            ``(pixel, origin)``: ``int64 [k]`` flat padded-heightmap index of each robot's
+            centre pixel, and ``float32 [k, 3]`` world ``(x_m, y_m, z_m)`` of its sensors
+            (``height_m`` above the ground under the robot).
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        pixel = self.heights.robot_pixel(rows, cols)
+        origin = np.empty((rows.shape[0], 3), dtype=np.float32)
+        origin[:, 0] = cols * self._cell_m + self._centre_m
+        origin[:, 1] = rows * self._cell_m + self._centre_m
+        origin[:, 2] = self.heights.flat[pixel] + self._height_m
+        return pixel, origin
+
+    @staticmethod
+    def _normals(rng: np.random.Generator, n: int, table: np.ndarray | None) -> np.ndarray:
+        """``n`` standard normals (float32): a window of ``table`` at a random offset."""
+        if table is None or table.shape[0] < 2 * n:
+            return rng.standard_normal(n, dtype=np.float32)
+        start = int(rng.integers(0, table.shape[0] - n + 1))
+        return table[start : start + n].copy()
+
+    def origin_of(self, row: int, col: int) -> tuple[int, float, float, float]:
+        """Scalar :meth:`origins` of one cell: ``(pixel, x_m, y_m, z_m)`` (cheap per move)."""
+        hgt = self.heights
+        c0 = hgt.px_per_cell // 2 + hgt.pad_px
+        pixel = (row * hgt.px_per_cell + c0) * hgt.width_px + col * hgt.px_per_cell + c0
+        cell, centre = float(self._cell_m), float(self._centre_m)
+        z = float(hgt.flat[pixel]) + float(self._height_m)
+        return pixel, col * cell + centre, row * cell + centre, z
 
     def scan(
         self,
@@ -267,7 +318,43 @@ class DepthSensors:
         Returns:
             The visible points, grouped by robot in the order given, with ``counts``.
         """
-        k = int(rows.shape[0])
+        pixel, origin = self.origins(rows, cols)
+        return self.scan_from(
+            pixel,
+            origin,
+            np.asarray(headings, dtype=np.int64),
+            np.asarray(robots, dtype=np.int32),
+            rng,
+            ins_xy_noise_m=ins_xy_noise_m,
+            ins_heading_noise_rad=ins_heading_noise_rad,
+        )
+
+    def scan_from(
+        self,
+        pixel: np.ndarray,
+        origin: np.ndarray,
+        headings: np.ndarray,
+        robots: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        ins_xy_noise_m: float = 0.0,
+        ins_heading_noise_rad: float = 0.0,
+        noise_table: np.ndarray | None = None,
+    ) -> DepthScan:
+        """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).
+
+        Args:
+            pixel: ``int64 [k]`` centre pixels from :meth:`origins`.
+            origin: ``float32 [k, 3]`` sensor origins from :meth:`origins`.
+            headings: ``int64 [k]`` headings.
+            robots: ``int32 [k]`` robot ids.
+            rng: Noise source.
+            ins_xy_noise_m: Sigma of the INS position error.
+            ins_heading_noise_rad: Sigma of the INS heading error.
+            noise_table: Standard normals to take the range noise from, at an offset drawn
+                from ``rng`` (see :func:`make_noise_table`); ``None`` draws fresh normals.
+        """
+        k = int(pixel.shape[0])
         if k == 0:
             return DepthScan(
                 points_m=np.empty((0, 3), dtype=np.float32),
@@ -275,67 +362,68 @@ class DepthSensors:
                 sensor=np.empty(0, dtype=np.uint8),
                 counts=np.zeros(0, dtype=np.int64),
             )
-        hp = self.heights.flat
         s1, n_rays = self._s1, self.n_rays
         sr = s1 * n_rays
-        base = self.heights.robot_pixel(rows, cols)
-        # Line of sight over the [k, S, R] batch.
-        idx = self._off[headings]
-        idx += base[:, None, None]
-        h = hp[idx]
-        z0 = hp[base] + self._height_m
-        e = h - z0[:, None, None]
-        e *= self._inv_dist[headings]
+        z0 = origin[:, 2]
+        # Line of sight over the [S, k, R] batch.
+        idx = self._off[:, headings]
+        idx += pixel[None, :, None]
+        h = self.heights.flat.take(idx)
+        e = h - z0[None, :, None]
+        e *= self._inv_dist[:, headings]
         # Running max along the samples: a log-step (Hillis-Steele) scan, ping-ponging two
-        # buffers; several times faster than np.maximum.accumulate on a middle axis.
+        # buffers; several times faster than np.maximum.accumulate.
         run = e.copy()
         nxt = np.empty_like(e)
         shift = 1
         while shift < s1:
-            nxt[:, :shift] = run[:, :shift]
-            np.maximum(run[:, shift:], run[:, :-shift], out=nxt[:, shift:])
+            nxt[:shift] = run[:shift]
+            np.maximum(run[shift:], run[:-shift], out=nxt[shift:])
             run, nxt = nxt, run
             shift *= 2
         vis = e >= run
         # Rising edges (fronts of walls and piles) are returned even where thinned out.
-        sel = self._keep[headings]
-        sel[:, 1:] |= h[:, 1:] > h[:, :-1] + self._edge_step_m
+        sel = self._keep[:, headings]
+        sel[1:] |= h[1:] > h[:-1] + self._edge_step_m
         vis &= sel
-        f = np.flatnonzero(vis)
+        # Points grouped by robot: index the [k, S, R] order.
+        f = np.flatnonzero(vis.transpose(1, 0, 2))
         ki = f // sr
         # Index into the per-heading tables: f - ki * sr + heading * sr.
         tab = f + ((headings - np.arange(k)) * sr)[ki]
-        z = hp.take(base[ki] + self._off_flat.take(tab))
-        dz = z - z0[ki]
-        points = self._rel_flat.take(tab, axis=0)  # (dx, dy, 0) from the sensor
-        points[:, 2] = dz
-        if self._sigma > 0:
-            g = rng.standard_normal(dz.shape[0], dtype=np.float32)
-            g *= self._sigma
-            g /= np.sqrt(self._d2_flat.take(tab) + dz * dz)
+        # Planar (x, y, z) arrays: numpy broadcasting over [n, 3] rows is several times
+        # slower than three flat loops.
+        dx = self._rel_x_flat.take(tab)
+        dy = self._rel_y_flat.take(tab)
+        dz = h.transpose(1, 0, 2).ravel().take(f)
+        dz -= z0.take(ki)
+        n = f.shape[0]
+        if self._sigma > 0 and n > 0:
+            # Gaussian noise on the horizontal range, the point moving along its beam.
+            g = self._normals(rng, n, noise_table)
+            g *= self._sigma_inv_dist_flat.take(tab)
             g += np.float32(1.0)
-            points *= g[:, None]  # range noise along each beam
-        origin = np.empty((k, 3), dtype=np.float32)
-        origin[:, 0] = cols * self._cell_m + self._centre_m
-        origin[:, 1] = rows * self._cell_m + self._centre_m
-        origin[:, 2] = z0
+            dx *= g
+            dy *= g
+            dz *= g
+        ox, oy, oz = origin[:, 0], origin[:, 1], z0
         if ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
             err = rng.standard_normal((k, 3))
-            origin[:, 0] += (err[:, 0] * ins_xy_noise_m).astype(np.float32)
-            origin[:, 1] += (err[:, 1] * ins_xy_noise_m).astype(np.float32)
+            ox = ox + (err[:, 0] * ins_xy_noise_m).astype(np.float32)
+            oy = oy + (err[:, 1] * ins_xy_noise_m).astype(np.float32)
             # The heading error turns the sensed points about the robot; y is south, so a
             # counter-clockwise map rotation by a is (x, y) -> (x c + y s, -x s + y c).
             a = err[:, 2] * ins_heading_noise_rad
-            ca = np.cos(a).astype(np.float32)[ki]
-            sa = np.sin(a).astype(np.float32)[ki]
-            dx = points[:, 0].copy()
-            dy = points[:, 1].copy()
-            points[:, 0] = dx * ca + dy * sa
-            points[:, 1] = dy * ca - dx * sa
-        points += origin.take(ki, axis=0)
+            ca = np.cos(a).astype(np.float32).take(ki)
+            sa = np.sin(a).astype(np.float32).take(ki)
+            dx, dy = dx * ca + dy * sa, dy * ca - dx * sa
+        points = np.empty((n, 3), dtype=np.float32)
+        np.add(dx, ox.take(ki), out=points[:, 0])
+        np.add(dy, oy.take(ki), out=points[:, 1])
+        np.add(dz, oz.take(ki), out=points[:, 2])
         return DepthScan(
             points_m=points,
-            robot=np.asarray(robots, dtype=np.int32).take(ki),
+            robot=robots.take(ki),
             sensor=self._sensor_flat.take(tab),
-            counts=np.bincount(ki, minlength=k).astype(np.int64),
+            counts=np.diff(np.searchsorted(ki, np.arange(k + 1))),
         )

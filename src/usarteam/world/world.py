@@ -22,7 +22,7 @@ import numpy as np
 from usarteam.scene.cells import HEADING_ANGLES_RAD, HEADING_DELTAS, CellClass
 from usarteam.scene.types import Pose, Scene
 from usarteam.world.config import WorldConfig
-from usarteam.world.sensors import DepthSensors, PaddedHeights
+from usarteam.world.sensors import DepthSensors, PaddedHeights, make_noise_table
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
 
 _N_PRIMITIVES = len(Primitive)
@@ -183,10 +183,21 @@ class World:
         self._heights = PaddedHeights.from_scene(scene, pad_px)
         self._depth = DepthSensors(self._heights, config.depth)
         self._camera: Any = None  # built on first render
-        self._rng = _as_generator(seed)
+        self._seed_rng(_as_generator(seed))
         self._init_state()
 
     # ------------------------------------------------------------------ state
+
+    def _seed_rng(self, rng: np.random.Generator) -> None:
+        """Adopt ``rng``; draw the seed of the range-noise table from it and build the table."""
+        self._rng = rng
+        self._set_noise_seed(int(rng.integers(0, 2**63 - 1)))
+
+    def _set_noise_seed(self, noise_seed: int) -> None:
+        self._noise_seed = noise_seed
+        self._noise = make_noise_table(
+            np.random.default_rng(noise_seed), self.config.depth.noise_table_size
+        )
 
     def _ticks(self, duration_s: float) -> int:
         return max(1, round(duration_s / self._quantum_s))
@@ -202,8 +213,7 @@ class World:
         self._collisions = np.zeros(n, dtype=np.int64)
         self._robot_collisions = np.zeros(n, dtype=np.int64)
         self._env_collisions = np.zeros(n, dtype=np.int64)
-        self._occ = np.full(self._shape, -1, dtype=np.int64)
-        self._occ[self._rows, self._cols] = np.arange(n)
+        self._refresh_derived()
         self._tick = 0
         self._events_heap: list[tuple[int, int]] = []
         self.tags: list[Tag] = []
@@ -213,6 +223,14 @@ class World:
         (only with ``WorldConfig.record_events``)."""
         self.n_steps = 0
         """Primitives completed since the last reset (robot-primitive-steps)."""
+
+    def _refresh_derived(self) -> None:
+        """Rebuild what follows from the poses: occupancy grid, sensor pixels and origins."""
+        n = self.n_robots
+        self._occ = np.full(self._shape, -1, dtype=np.int64)
+        self._occ[self._rows, self._cols] = np.arange(n)
+        self._pix, self._origin = self._depth.origins(self._rows, self._cols)
+        self._ids32 = np.arange(n, dtype=np.int32)
 
     @staticmethod
     def _ro(a: np.ndarray) -> np.ndarray:
@@ -300,7 +318,7 @@ class World:
             the initial depth scans.
         """
         if seed is not None:
-            self._rng = _as_generator(seed)
+            self._seed_rng(_as_generator(seed))
         self._init_state()
         robots = np.arange(self.n_robots, dtype=np.int64)
         return StepResult(
@@ -526,6 +544,9 @@ class World:
                     occ[tr, tc] = r
                     rows[r] = tr
                     cols[r] = tc
+                    pix, x, y, z = self._depth.origin_of(tr, tc)
+                    self._pix[r] = pix
+                    self._origin[r] = (x, y, z)
             elif p == _TAG:
                 self.tags.append(
                     Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
@@ -551,14 +572,15 @@ class World:
         """
         robots = np.asarray(robots, dtype=np.int64)
         cfg = self.config
-        return self._depth.scan(
-            self._rows[robots],
-            self._cols[robots],
-            self._headings[robots],
-            robots,
+        return self._depth.scan_from(
+            self._pix.take(robots),
+            self._origin.take(robots, axis=0),
+            self._headings.take(robots),
+            self._ids32.take(robots),
             self._rng,
             ins_xy_noise_m=cfg.ins_xy_noise_m,
             ins_heading_noise_rad=cfg.ins_heading_noise_rad,
+            noise_table=self._noise,
         )
 
     def ins_pose(self, robot: int) -> tuple[float, float, float]:
@@ -636,6 +658,7 @@ class World:
             "events": events,
             "n_steps": int(self.n_steps),
             "rng_state": _copy_plain(self._rng.bit_generator.state),
+            "noise_seed": int(self._noise_seed),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -666,8 +689,7 @@ class World:
         self._collisions = np.array(state["collisions"], dtype=np.int64)
         self._robot_collisions = np.array(state["robot_collisions"], dtype=np.int64)
         self._env_collisions = np.array(state["env_collisions"], dtype=np.int64)
-        self._occ = np.full(self._shape, -1, dtype=np.int64)
-        self._occ[self._rows, self._cols] = np.arange(n)
+        self._refresh_derived()
         self._tick = int(state["tick"])
         heap = [(int(t), int(r)) for t, r in np.asarray(state["events_heap"]).reshape(-1, 2)]
         heapq.heapify(heap)
@@ -682,6 +704,9 @@ class World:
         ]
         self.n_steps = int(state["n_steps"])
         self._rng.bit_generator.state = _copy_plain(rng_state)
+        noise_seed = int(state.get("noise_seed", self._noise_seed))
+        if noise_seed != self._noise_seed:
+            self._set_noise_seed(noise_seed)
 
 
 def _copy_plain(value: Any) -> Any:
