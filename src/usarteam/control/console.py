@@ -19,6 +19,8 @@ from usarteam.control.base import (
     TeamController,
     TeamView,
 )
+from usarteam.scene.render import victim_cells
+from usarteam.scene.types import Scene
 from usarteam.world.types import CameraFrame, Primitive
 
 
@@ -63,12 +65,20 @@ class Console:
             missions; any controller for teleoperation, where every robot is MAN).
         view: The live team view the mission loop keeps up to date.
         teleoperation: Every robot is MAN from the start and cannot be handed back.
+        truth: The scene, standing in for a person's eyes on the camera view (see
+            :meth:`looks_like_victim`); simulated operators only, never the controller.
     """
 
     def __init__(
-        self, controller: TeamController, view: TeamView, *, teleoperation: bool = False
+        self,
+        controller: TeamController,
+        view: TeamView,
+        *,
+        teleoperation: bool = False,
+        truth: Scene | None = None,
     ) -> None:
         self._controller = controller
+        self._truth = truth
         self._view = view
         self.teleoperation = teleoperation
         n = view.n_robots
@@ -113,6 +123,25 @@ class Console:
         """The robot's camera frame (the operator's camera view)."""
         self._check(robot)
         return self._view.camera(robot)
+
+    def looks_like_victim(self, cell: tuple[int, int], radius_cells: int = 1) -> bool:
+        """What a person recognises on the camera view: is there a victim at ``cell``?
+
+        A simulated operator's stand-in for human perception (a person tells a victim from
+        wood or cardboard on the video); it reads the scene's ground truth, so controllers
+        must never call it.
+
+        Raises:
+            ConsoleError: The console was built without the scene.
+        """
+        if self._truth is None:
+            raise ConsoleError("this console has no scene: human perception is not simulated")
+        r, c = int(cell[0]), int(cell[1])
+        return any(
+            max(abs(vr - r), abs(vc - c)) <= radius_cells
+            for v in self._truth.victims
+            for vr, vc in victim_cells(v)
+        )
 
     # ------------------------------------------------------------------ commands
 

@@ -132,7 +132,7 @@ def run_mission(
     team_map.update(terrain)
     team_map.mark_visited(first.robots, world.rows[first.robots], world.cols[first.robots])
     controller.reset(view, ctrl_rng)
-    console = Console(controller, view, teleoperation=config.teleoperation)
+    console = Console(controller, view, teleoperation=config.teleoperation, truth=scene)
     if operator is not None:
         operator.reset(console, op_rng)
 

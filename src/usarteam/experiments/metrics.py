@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from usarteam.scene.cells import CellClass
+from usarteam.scene.render import victim_cells
 from usarteam.scene.types import Scene
 
 TAG_RADIUS_CELLS = 1
@@ -34,24 +35,34 @@ def coverage_pct(scene: Scene, merged: np.ndarray) -> float:
     return 100.0 * seen / total
 
 
+def victim_distance_cells(scene: Scene, row: int, col: int) -> np.ndarray:
+    """Chebyshev distance (cells) from ``(row, col)`` to each victim's body (head or feet)."""
+    if not scene.victims:
+        return np.zeros(0, dtype=np.int64)
+    out = np.empty(len(scene.victims), dtype=np.int64)
+    for i, v in enumerate(scene.victims):
+        cells = np.array(victim_cells(v))
+        out[i] = int(np.min(np.max(np.abs(cells - np.array([row, col])), axis=1)))
+    return out
+
+
 def match_tags(
     scene: Scene, tags: Iterable[TagRecord], radius_cells: int = TAG_RADIUS_CELLS
 ) -> tuple[set[int], int]:
     """Match tags to victims.
+
+    A tag finds the nearest victim whose body (head or feet cell) lies within
+    ``radius_cells`` of the tagged cell.
 
     Returns:
         ``(found, false_tags)``: indices of the victims with at least one tag within
         ``radius_cells``, and the number of tags near no victim. Repeated tags of an already
         found victim are neither new finds nor false tags.
     """
-    victims = np.array([(v.row, v.col) for v in scene.victims], dtype=np.int64).reshape(-1, 2)
     found: set[int] = set()
     false_tags = 0
     for tag in tags:
-        if len(victims) == 0:
-            false_tags += 1
-            continue
-        d = np.max(np.abs(victims - np.array([tag.row, tag.col])), axis=1)
+        d = victim_distance_cells(scene, tag.row, tag.col)
         near = np.flatnonzero(d <= radius_cells)
         if len(near) == 0:
             false_tags += 1

@@ -1,0 +1,1 @@
+"""Experiments: trials, metrics, sweeps, statistics and plots."""

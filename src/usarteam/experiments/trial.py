@@ -1,0 +1,116 @@
+"""One trial: a scene, a team, a mode, a seed -> a mission and its metrics."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.control.base import TeamController
+from usarteam.control.frontier import NearestFrontierExplorer
+from usarteam.control.mission import MissionConfig, MissionOutcome, Operator, run_mission
+from usarteam.experiments.metrics import (
+    MissionMetrics,
+    TagRecord,
+    coverage_pct,
+    match_tags,
+    victims_found_pct,
+)
+from usarteam.scene.types import Scene
+from usarteam.world import WorldConfig
+
+MODES = ("frontier", "semi")
+"""Modes ``usarteam run`` knows: the nearest-frontier baseline and the MAXQ semi-autonomous
+controller with a scripted operator serving its help requests."""
+
+
+def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
+    """The controller (and operator) of a mode.
+
+    Raises:
+        ValueError: Unknown mode.
+    """
+    if mode == "frontier":
+        return NearestFrontierExplorer(), None
+    if mode == "semi":
+        from usarteam.control.semi import SemiAutonomousController
+        from usarteam.operators.scripted import ScriptedOperator
+
+        return SemiAutonomousController(), ScriptedOperator()
+    raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
+
+
+def compute_metrics(outcome: MissionOutcome, mode: str, seed: int | None) -> MissionMetrics:
+    """The paper's metrics of a finished mission."""
+    scene = outcome.scene
+    world = outcome.world
+    tags = [TagRecord(t.robot, t.row, t.col, t.time_s) for t in world.tags]
+    found, false_tags = match_tags(scene, tags)
+    control_s = outcome.log.control_time_s(world.time_s)
+    reasons = Counter(r.reason.name.lower() for r in outcome.log.requests)
+    return MissionMetrics(
+        scene=scene.name,
+        robots=world.n_robots,
+        mode=mode,
+        seed=seed,
+        coverage_pct=round(coverage_pct(scene, outcome.team_map.merged), 3),
+        victims_found_pct=round(victims_found_pct(scene, found), 3),
+        victims_total=len(scene.victims),
+        false_tags=false_tags,
+        collisions=int(world.collisions.sum()),
+        collisions_environment=int(world.env_collisions.sum()),
+        collisions_robot=int(world.robot_collisions.sum()),
+        exploration_time_s=round(float(world.time_s), 3),
+        operator_control_time_s=round(control_s, 3),
+        interaction_effort=round(control_s / world.time_s, 5) if world.time_s > 0 else 0.0,
+        primitives=outcome.primitives,
+        help_requests=dict(sorted(reasons.items())),
+        ended_by=outcome.ended_by,
+    )
+
+
+@dataclass
+class Trial:
+    """A finished trial: the raw outcome and its metrics."""
+
+    outcome: MissionOutcome
+    metrics: MissionMetrics
+
+
+def run_trial(
+    scene: Scene,
+    n_robots: int,
+    mode: str,
+    seed: int,
+    *,
+    controller: TeamController | None = None,
+    operator: Operator | None = None,
+    world_config: WorldConfig | None = None,
+    config: MissionConfig | None = None,
+) -> Trial:
+    """Run one mission in ``mode`` and compute its metrics.
+
+    Args:
+        scene: The scene.
+        n_robots: Team size.
+        mode: One of :data:`MODES` (ignored for the controller when ``controller`` is given).
+        seed: The trial's one seed.
+        controller: Use this controller instead of the mode's default.
+        operator: Use this operator instead of the mode's default.
+        world_config: World settings.
+        config: Mission limits.
+    """
+    if controller is None:
+        controller, default_op = make_controller(mode)
+        operator = operator if operator is not None else default_op
+    outcome = run_mission(
+        scene,
+        n_robots,
+        controller,
+        seed=np.random.default_rng(seed),
+        world_config=world_config,
+        operator=operator,
+        config=config if config is not None else MissionConfig(),
+    )
+    return Trial(outcome, compute_metrics(outcome, mode, seed))

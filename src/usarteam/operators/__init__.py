@@ -1,0 +1,1 @@
+"""Operators: scripted and simulated operators acting through the console."""
