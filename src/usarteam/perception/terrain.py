@@ -34,12 +34,12 @@ vectorised pass (``np.maximum.at`` / ``np.minimum.at``).
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.sparse import csc_array
 
 from usarteam.scene.cells import CellClass
 from usarteam.scene.traversability import (
@@ -149,72 +149,88 @@ class CellPlanes:
     height_m: np.ndarray
     """``float64 [G]``: mean z of the group's points."""
     coef: np.ndarray
-    """``float64 [G, 3]``: plane ``(a, b, c)`` of ``z = a dx + b dy + c`` (dx, dy in metres)."""
+    """``float64 [G, 3]``: plane ``(a, b, c)`` of ``z = a dx + b dy + c`` (in the units of
+    ``dx, dy``)."""
 
 
-# Columns of the per-group sums: count, then the sums of x, y, z and of their products.
-_N, _SX, _SY, _SZ, _SXX, _SXY, _SYY, _SXZ, _SYZ, _SZZ = range(10)
+# Rows of the per-group sums: count, then the sums of u, v, z and of their products.
+_N, _SU, _SV, _SZ = 0, 1, 2, 3
+# Second moments (rows 4..9 of the sums) as products of the means (rows 1..3): uu uv vv uz vz zz.
+_MOM_I = np.array([0, 0, 1, 0, 1, 2])
+_MOM_J = np.array([0, 1, 1, 2, 2, 2])
 
 
-def _planes_from_sums(
-    sums: np.ndarray, unit_m: float, min_points: int, fit: PlaneFitConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Solve the normal equations of every group from its sums.
+def _group_sums(
+    key: np.ndarray, u: np.ndarray, v: np.ndarray, z: np.ndarray, n_keys: int
+) -> np.ndarray:
+    """``float64 [10, n_keys]``: per key the count and the sums of u, v, z, uu, uv, vv, uz,
+    vz, zz (one ``np.bincount`` per statistic, no Python loop over points)."""
+    out = np.empty((10, n_keys))
+    out[0] = np.bincount(key, minlength=n_keys)
+    for i, w in enumerate((u, v, z, u * u, u * v, v * v, u * z, v * z, z * z), start=1):
+        out[i] = np.bincount(key, weights=w, minlength=n_keys)
+    return out
 
-    ``sums`` (float64 ``[G, 10]``) holds ``(n, Sx, Sy, Sz, Sxx, Sxy, Syy, Sxz, Syz, Szz)`` with
-    x, y in units of ``unit_m`` metres and z in metres; every group must have ``n >= 1``.
-    Returns ``(ok, slope_deg, rms_step_m, mean_z, a, b)`` with ``a, b`` per metre; ``ok``
-    marks groups with at least ``min_points`` points and a determined plane.
+
+def _fit_stats(
+    st: np.ndarray, unit_m: float, min_points: int, fit: PlaneFitConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares planes ``z = a u + b v + c`` of every group from its sums.
+
+    The 3x3 normal equations in ``(a, b, c)`` reduce exactly to the 2x2 system of the centred
+    second moments, ``[[Cuu, Cuv], [Cuv, Cvv]] (a, b) = (Cuz, Cvz)``, solved in closed form
+    for all groups at once; groups with fewer than ``min_points`` points or a (nearly)
+    collinear footprint (minor-axis spread below ``fit.min_spread_m``) get ``ok = False``.
+
+    Args:
+        st: ``float64 [10, G]`` sums (see :func:`_group_sums`), every ``n >= 1``; ``u, v`` in
+            units of ``unit_m`` metres, ``z`` in metres.
+        unit_m: Metres per unit of ``u`` and ``v``.
+        min_points: Fewest points for a fit.
+        fit: Plane-fit settings.
+
+    Returns:
+        ``(ok, slope_deg, rms_step_m, mean_z, coef)`` with ``coef`` ``[3, G]`` the plane
+        ``(a, b, c)`` in the units of ``u, v``.
     """
-    st = np.ascontiguousarray(sums.T)  # rows: contiguous per-statistic arrays
     n = st[_N]
-    inv_n = 1.0 / n
-    m = st[1:] * inv_n
-    mx, my, mz = m[0], m[1], m[2]
-    # Centred moments: the 3x3 normal equations reduce exactly to this 2x2 system.
-    cxx = m[3] - mx * mx
-    cxy = m[4] - mx * my
-    cyy = m[5] - my * my
-    cxz = m[6] - mx * mz
-    cyz = m[7] - my * mz
-    czz = np.maximum(m[8] - mz * mz, 0.0)
-    det = cxx * cyy - cxy * cxy
-    half_tr = 0.5 * (cxx + cyy)
+    m = st[1:] / n  # means of u, v, z and of the products
+    mu, mv, mz = m[0], m[1], m[2]
+    c = m[3:] - m[_MOM_I] * m[_MOM_J]  # centred moments uu uv vv uz vz zz
+    cuu, cuv, cvv, cuz, cvz, czz = c
+    det = cuu * cvv - cuv * cuv
+    half_tr = 0.5 * (cuu + cvv)
     lam_min = half_tr - np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
     spread = fit.min_spread_m / unit_m
     ok = (n >= min_points) & (lam_min >= spread * spread)
     inv_det = 1.0 / np.where(ok, det, 1.0)
-    a = (cyy * cxz - cxy * cyz) * inv_det
-    b = (cxx * cyz - cxy * cxz) * inv_det
+    a = (cvv * cuz - cuv * cvz) * inv_det
+    b = (cuu * cvz - cuv * cuz) * inv_det
     # Residual variance per point from the same moments; unbiased with n - 3 dof.
-    resid_var = np.maximum(czz - (a * cxz + b * cyz), 0.0)
-    unbiased = resid_var * n / np.maximum(n - 3.0, 1.0)
-    rms_step = fit.step_rms_scale * np.sqrt(np.maximum(unbiased - fit.noise_sigma_m**2, 0.0))
-    a *= 1.0 / unit_m
-    b *= 1.0 / unit_m
-    slope_deg = np.degrees(np.arctan(np.sqrt(a * a + b * b)))
-    return ok, slope_deg, rms_step, mz, a, b
+    resid_var = np.maximum(czz - (a * cuz + b * cvz), 0.0) * (n / np.maximum(n - 3.0, 1.0))
+    rms_step = fit.step_rms_scale * np.sqrt(np.maximum(resid_var - fit.noise_sigma_m**2, 0.0))
+    slope_deg = np.degrees(np.arctan(np.sqrt(a * a + b * b) * (1.0 / unit_m)))
+    coef = np.stack([a, b, mz - a * mu - b * mv])
+    return ok, slope_deg, rms_step, mz, coef
 
 
-def _range_step(
+def _group_range(
     g: np.ndarray,
-    x_m: np.ndarray,
-    y_m: np.ndarray,
-    z_m: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    z: np.ndarray,
+    coef: np.ndarray,
     n_groups: int,
-    a: np.ndarray,
-    b: np.ndarray,
-    c: np.ndarray,
     fit: PlaneFitConfig,
 ) -> np.ndarray:
-    """Max minus min residual per group, less the noise allowance (``step_method="range"``)."""
-    r = z_m - (a[g] * x_m + b[g] * y_m + c[g])
+    """Max minus min residual of the plane per group, less the noise allowance."""
+    cg = coef[:, g]
+    resid = z - (cg[0] * u + cg[1] * v + cg[2])
     rmax = np.full(n_groups, -np.inf)
     rmin = np.full(n_groups, np.inf)
-    np.maximum.at(rmax, g, r)
-    np.minimum.at(rmin, g, r)
-    with np.errstate(invalid="ignore"):
-        return np.maximum(rmax - rmin - fit.range_noise_k * fit.noise_sigma_m, 0.0)
+    np.maximum.at(rmax, g, resid)
+    np.minimum.at(rmin, g, resid)
+    return np.maximum(rmax - rmin - fit.range_noise_k * fit.noise_sigma_m, 0.0)
 
 
 def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
@@ -236,11 +252,11 @@ def fit_cell_planes(
 ) -> CellPlanes:
     """Fit ``z = a dx + b dy + c`` by least squares to every group of points at once.
 
-    The reference implementation (``np.bincount`` sums); :class:`TerrainClassifier` computes
-    the same fits with reusable buffers and one sparse product for speed. ``dx_m, dy_m``
-    should be small offsets (e.g. from the cell centre) so that the sums are well conditioned.
-    Groups with fewer than ``min_points`` points or a (nearly) collinear footprint (minor-axis
-    spread below ``fit.min_spread_m``) are dropped: their tilt is not determined.
+    The plain form of the fit :class:`TerrainClassifier` runs (which adds the per-robot key
+    windows and the terrain rule). ``dx_m, dy_m`` should be small offsets (e.g. from the cell
+    centre) so that the sums are well conditioned. Groups with fewer than ``min_points`` points
+    or a (nearly) collinear footprint (minor-axis spread below ``fit.min_spread_m``) are
+    dropped: their tilt is not determined.
 
     Args:
         dx_m: ``[N]`` x offsets of the points in metres.
@@ -258,48 +274,43 @@ def fit_cell_planes(
         ValueError: If ``min_points < 3`` or the step method is unknown.
     """
     _check_fit_args(min_points, fit)
-    g = np.asarray(group, dtype=np.int64)
+    g = np.asarray(group, dtype=np.intp)
     x = np.asarray(dx_m, dtype=np.float64)
     y = np.asarray(dy_m, dtype=np.float64)
     z = np.asarray(z_m, dtype=np.float64)
-    cols = (np.ones_like(x), x, y, z, x * x, x * y, y * y, x * z, y * z, z * z)
-    all_sums = np.stack([np.bincount(g, weights=w, minlength=n_groups) for w in cols], axis=1)
-    keep = np.flatnonzero(all_sums[:, _N] >= min_points)
-    sums = all_sums[keep]
-    ok, slope, step, mz, a, b = _planes_from_sums(sums, 1.0, min_points, fit)
-    c = mz - (a * sums[:, _SX] + b * sums[:, _SY]) / sums[:, _N]
+    st_all = _group_sums(g, x, y, z, n_groups)
+    keep = np.flatnonzero(st_all[_N] >= 1)
+    st = st_all[:, keep]
+    ok, slope, step, mz, coef = _fit_stats(st, 1.0, min_points, fit)
     if fit.step_method == "range":
-        lut = np.full(n_groups, -1, dtype=np.intp)
+        lut = np.empty(n_groups, dtype=np.intp)
         lut[keep] = np.arange(keep.size)
-        gi = lut[g]
-        sel = gi >= 0
-        step = _range_step(gi[sel], x[sel], y[sel], z[sel], keep.size, a, b, c, fit)
+        step = _group_range(lut[g], x, y, z, coef, keep.size, fit)
     return CellPlanes(
         group=keep[ok].astype(np.int64),
-        n_points=sums[ok, _N].astype(np.int32),
+        n_points=st[_N, ok].astype(np.int32),
         slope_deg=slope[ok],
         step_m=step[ok],
         height_m=mz[ok],
-        coef=np.stack([a[ok], b[ok], c[ok]], axis=1),
+        coef=coef[:, ok].T.copy(),
     )
 
 
 class TerrainClassifier:
-    """Plane-fit terrain classifier with reusable buffers (the fast path of one pipeline).
+    """Plane-fit terrain classifier for one grid (the implementation of
+    :func:`classify_terrain`).
 
-    Fresh 40,000-point temporaries cost page faults on every call; this object keeps its
-    work buffers between calls (grown as needed), so reuse one instance per world. Not
-    thread-safe: use one instance per thread.
-
-    Groups are keyed per robot inside the bounding box of that robot's points (a window of a
-    few hundred cells around each robot), which keeps the sums small and cache resident. The
-    ten sums per group are taken in one sparse-matrix product (float32 sums of float32 points;
-    the moments are then formed in float64).
+    A scan holds the points of a few robots (a few hundred points each), so the cost is the
+    number of numpy calls, not the points: everything is done in a fixed number of calls per
+    scan, whatever the number of robots or points. Groups are keyed per robot inside the
+    bounding box of that robot's cells (a window of some 13 x 13 cells around each robot),
+    which keeps the key space small; the ten sums of every group are ten ``np.bincount``
+    calls over that key.
 
     Args:
         shape: ``(rows, cols)`` of the cell grid.
         cell_size_m: Cell side in metres.
-        min_points: Fewest points for a cell to be classified.
+        min_points: Fewest points for a plane fit.
         thresholds: Thresholds of the shared rule (use the ground truth's).
         fit: Plane-fit and step-estimator settings.
 
@@ -327,31 +338,15 @@ class TerrainClassifier:
         self.min_points = int(min_points)
         self.thresholds = thresholds
         self.fit = fit
-        self._cap = 0
-        self._grow(4096)
-
-    def _grow(self, n: int) -> None:
-        cap = max(self._cap, 1)
-        while cap < n:
-            cap *= 2
-        if cap == self._cap:
-            return
-        self._cap = cap
-        self._feat = np.empty((10, cap), dtype=np.float32)
-        self._feat[0] = 1.0
-        self._feat_t = np.empty((cap, 10), dtype=np.float32)
-        self._ones = np.ones(cap, dtype=np.float32)
-        self._indptr = np.arange(cap + 1, dtype=np.int32)
-        self._row = np.empty(cap, dtype=np.int32)
-        self._col = np.empty(cap, dtype=np.int32)
-        self._key = np.empty(cap, dtype=np.int32)
-        self._tmp = np.empty(cap, dtype=np.float32)
+        inv = 1.0 / self.cell_size_m
+        self._scale = np.array([inv, inv, 1.0], dtype=np.float32)
+        self._limits = np.array([cols, rows], dtype=np.int64)
 
     def classify(self, scan: DepthScan, n_robots: int | None = None) -> TerrainObservation:
         """Classify every ``(robot, cell)`` of ``scan``; see :func:`classify_terrain`."""
         pts = scan.points_m
         robot = scan.robot
-        if pts.ndim != 2 or pts.shape[1] != 3 or robot.shape[0] != pts.shape[0]:
+        if pts.ndim != 2 or pts.shape[1] != 3 or robot.shape != (pts.shape[0],):
             raise ValueError(
                 f"scan.points_m must be [N, 3] with one robot index per point, got "
                 f"points {pts.shape} and robot {robot.shape}"
@@ -359,163 +354,101 @@ class TerrainClassifier:
         n = int(pts.shape[0])
         if n == 0:
             return TerrainObservation.empty()
-        rmin, rmax = int(robot.min()), int(robot.max())
-        if rmin < 0 or (n_robots is not None and rmax >= n_robots):
-            raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{rmin}, {rmax}]")
         rows, cols = self.shape
-        cs = self.cell_size_m
-        self._grow(n)
-        feat = self._feat
-        fc, fr, z = feat[1, :n], feat[2, :n], feat[3, :n]
-        inv = np.float32(1.0 / cs)
-        np.multiply(pts[:, 0], inv, out=fc)
-        np.multiply(pts[:, 1], inv, out=fr)
-        z[...] = pts[:, 2]
-        lo = min(float(fc.min()), float(fr.min()))
-        ok_x = float(fc.max()) < cols
-        ok_y = float(fr.max()) < rows
-        z_lo, z_hi = float(z.min()), float(z.max())
-        if not (lo >= 0 and ok_x and ok_y and np.isfinite(z_lo) and np.isfinite(z_hi)):
-            inside = (fc >= 0) & (fc < cols) & (fr >= 0) & (fr < rows) & np.isfinite(z)
-            inside &= np.isfinite(fc) & np.isfinite(fr)
+        seg_start, seg_robot, seg_len, order = _robot_segments(robot)
+        r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
+        if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
+            raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
+        p = pts * self._scale  # (col, row, z) in cells, cells, metres
+        if order is not None:
+            p = p[order]
+        finite = math.isfinite(float(p.sum()))
+        cell_f = np.floor(p[:, :2])
+        ij = cell_f.astype(np.int64) if finite else np.zeros((0, 2), np.int64)  # (col, row)
+        z = p[:, 2]
+        # NaN or inf would make the int cast undefined: check them first.
+        if not (finite and int(ij.min()) >= 0 and bool((ij < self._limits).all())):
+            inside = (p[:, 0] >= 0) & (p[:, 0] < cols) & (p[:, 1] >= 0) & (p[:, 1] < rows)
+            inside &= np.isfinite(z)
             if not inside.any():
                 return TerrainObservation.empty()
-            sub = DepthScan(pts[inside], robot[inside], scan.sensor[inside])
-            return self.classify(sub, n_robots)
-        col, row, key, tmp = self._col[:n], self._row[:n], self._key[:n], self._tmp[:n]
-        np.floor(fc, out=tmp)
-        col[...] = tmp
-        np.subtract(fc, tmp, out=fc)
-        fc -= np.float32(0.5)  # dx in cells, in [-0.5, 0.5)
-        np.floor(fr, out=tmp)
-        row[...] = tmp
-        np.subtract(fr, tmp, out=fr)
-        fr -= np.float32(0.5)
+            if order is not None:
+                inside = inside[np.argsort(order)]  # back to the scan's point order
+            return self.classify(DepthScan(pts[inside], robot[inside], scan.sensor[inside]))
+        d = p[:, :2] - cell_f  # offsets inside the cell, in cells, [0, 1)
+        u, v = d[:, 0], d[:, 1]
         # Per-robot windows: bounding box of each robot's cells.
-        nr = rmax + 1
-        r0, c0, width, base, area, counts = self._windows(robot, row, col, nr)
-        # key = base[robot] + row * width[robot] + col  (base folds in the window offsets)
-        if counts is not None:
-            # Sorted by robot: per-point window parameters by repetition (cheaper than a gather).
-            np.multiply(row, np.repeat(width, counts), out=key)
-            key += col
-            key += np.repeat(base, counts)
-        else:
-            r_idx = robot.astype(np.intp)
-            np.multiply(row, width[r_idx], out=key)
-            key += col
-            key += base[r_idx]
-        n_keys = int(area.sum())
-        dx, dy = fc, fr
-        np.multiply(dx, dx, out=feat[4, :n])
-        np.multiply(dx, dy, out=feat[5, :n])
-        np.multiply(dy, dy, out=feat[6, :n])
-        np.multiply(dx, z, out=feat[7, :n])
-        np.multiply(dy, z, out=feat[8, :n])
-        np.multiply(z, z, out=feat[9, :n])
-        feat_t = self._feat_t[:n]
-        for i in range(0, n, _TRANSPOSE_BLOCK):
-            # Blocked transpose: cache-friendly; the sparse product wants points as rows.
-            np.copyto(feat_t[i : i + _TRANSPOSE_BLOCK], feat[:, i : min(i + _TRANSPOSE_BLOCK, n)].T)
-        onehot = csc_array((self._ones[:n], key, self._indptr[: n + 1]), shape=(n_keys, n))
-        all_sums = onehot @ feat_t
-        k = np.flatnonzero(all_sums[:, _N] >= 1)
-        sums = all_sums[k].astype(np.float64)
-        ok, slope, step, mz, a, b = _planes_from_sums(sums, cs, self.min_points, self.fit)
+        lo_ij = np.minimum.reduceat(ij, seg_start, axis=0)
+        wh = np.maximum.reduceat(ij, seg_start, axis=0) - lo_ij + 1
+        area = wh[:, 0] * wh[:, 1]
+        offs = np.cumsum(area) - area
+        n_keys = int(offs[-1] + area[-1])
+        base = offs - lo_ij[:, 1] * wh[:, 0] - lo_ij[:, 0]
+        rep = np.repeat(np.stack([wh[:, 0], base], axis=1), seg_len, axis=0)
+        key = ij[:, 1] * rep[:, 0] + ij[:, 0] + rep[:, 1]
+        st_all = _group_sums(key, u, v, z, n_keys)
+        present = np.flatnonzero(st_all[_N])
+        st = st_all[:, present]
+        ok, slope, step, mz, coef = _fit_stats(st, self.cell_size_m, self.min_points, self.fit)
         if self.fit.step_method == "range":
-            c = mz - (a * sums[:, _SX] + b * sums[:, _SY]) * cs / sums[:, _N]
             lut = np.empty(n_keys, dtype=np.intp)
-            lut[k] = np.arange(k.size)
-            step = _range_step(lut[key], dx * cs, dy * cs, z, k.size, a, b, c, self.fit)
+            lut[present] = np.arange(present.size)
+            step = _group_range(lut[key], u, v, z, coef, present.size, self.fit)
         # Too few points for a plane, but higher than any robot can climb: the front edge of a
         # wall or tall furniture (the top is above the sensors, so only its edge is seen).
-        tall = (
-            ~ok & (sums[:, _N] >= self.fit.min_points_tall) & (mz > self.thresholds.climb_height_m)
-        )
+        n_pts = st[_N]
+        tall = ~ok & (n_pts >= self.fit.min_points_tall) & (mz > self.thresholds.climb_height_m)
         keep = ok | tall
         if not keep.all():
-            k, sums, slope, step, mz, tall = (
-                k[keep],
-                sums[keep],
-                slope[keep],
-                step[keep],
-                mz[keep],
-                tall[keep],
+            sel = np.flatnonzero(keep)
+            present, n_pts, slope, step, mz, tall = (
+                present[sel],
+                n_pts[sel],
+                slope[sel],
+                step[sel],
+                mz[sel],
+                tall[sel],
             )
-            if k.size == 0:
+            if present.size == 0:
                 return TerrainObservation.empty()
+        cls = classify_surface(slope, step, mz, self.thresholds)
         if tall.any():
             slope[tall] = np.nan
             step[tall] = np.nan
+            cls[tall] = CellClass.NON_CLIMBABLE
         # Back from window keys to (robot, row, col).
-        offs = np.cumsum(area) - area
-        # Robots without points have empty windows (same offset as the next one); the
-        # right-most window starting at or before the key is the one holding it.
-        win = np.searchsorted(offs, k, side="right") - 1
-        local = k - offs[win]
-        w_row, w_col = np.divmod(local, width[win])
-        cls = classify_surface(slope, step, mz, self.thresholds)
-        cls[tall] = CellClass.NON_CLIMBABLE
+        seg = np.searchsorted(offs, present, side="right") - 1
+        w_row, w_col = np.divmod(present - offs[seg], wh[seg, 0])
         return TerrainObservation(
-            robot=win.astype(np.int32),
-            row=(w_row + r0[win]).astype(np.int32),
-            col=(w_col + c0[win]).astype(np.int32),
-            cls=cls.astype(np.uint8, copy=False),
-            n_points=sums[:, _N].astype(np.int32),
+            robot=seg_robot[seg].astype(np.int32),
+            row=(w_row + lo_ij[seg, 1]).astype(np.int32),
+            col=(w_col + lo_ij[seg, 0]).astype(np.int32),
+            cls=cls,
+            n_points=n_pts.astype(np.int32),
             slope_deg=slope.astype(np.float32),
             step_m=step.astype(np.float32),
             height_m=mz.astype(np.float32),
         )
 
-    @staticmethod
-    def _windows(
-        robot: np.ndarray, row: np.ndarray, col: np.ndarray, nr: int
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Bounding box of each robot's cells.
 
-        Returns ``(r0, c0, width, base, area, counts)``; ``counts`` (points per robot) is given
-        only when the points are sorted by robot, else ``None``.
-        """
-        n = robot.shape[0]
-        counts: np.ndarray | None = None
-        if n == 1 or bool((robot[1:] >= robot[:-1]).all()):
-            # Sorted by robot (the world emits robot after robot): contiguous segments.
-            bounds = np.searchsorted(robot, np.arange(nr + 1))
-            counts = np.diff(bounds)
-            ids = np.flatnonzero(counts)
-            starts = bounds[ids]
-            r0 = np.zeros(nr, np.int64)
-            c0 = np.zeros(nr, np.int64)
-            r1 = np.full(nr, -1, np.int64)
-            c1 = np.full(nr, -1, np.int64)
-            r0[ids] = np.minimum.reduceat(row, starts)
-            r1[ids] = np.maximum.reduceat(row, starts)
-            c0[ids] = np.minimum.reduceat(col, starts)
-            c1[ids] = np.maximum.reduceat(col, starts)
-        else:
-            r_idx = robot.astype(np.intp)
-            big = np.iinfo(np.int64).max
-            r0 = np.full(nr, big, np.int64)
-            c0 = np.full(nr, big, np.int64)
-            r1 = np.full(nr, -1, np.int64)
-            c1 = np.full(nr, -1, np.int64)
-            np.minimum.at(r0, r_idx, row)
-            np.maximum.at(r1, r_idx, row)
-            np.minimum.at(c0, r_idx, col)
-            np.maximum.at(c1, r_idx, col)
-            absent = r1 < 0
-            r0[absent] = 0
-            c0[absent] = 0
-        present = r1 >= 0
-        width = np.where(present, c1 - c0 + 1, 0)
-        height = np.where(present, r1 - r0 + 1, 0)
-        area = width * height
-        offs = np.cumsum(area) - area
-        base = offs - r0 * width - c0
-        return r0, c0, width.astype(np.int32), base.astype(np.int32), area, counts
+def _robot_segments(
+    robot: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Contiguous runs of one robot's points: ``(start, robot, length, order)``.
+
+    The world emits robot after robot (sorted), so ``order`` is ``None``; otherwise the points
+    are stably sorted by robot first and ``order`` is that permutation.
+    """
+    order = None
+    if robot.shape[0] > 1 and not bool((robot[1:] >= robot[:-1]).all()):
+        order = np.argsort(robot, kind="stable")
+        robot = robot[order]
+    change = np.flatnonzero(robot[1:] != robot[:-1]) + 1
+    start = np.concatenate(([0], change))
+    length = np.diff(np.concatenate((start, [robot.shape[0]])))
+    return start, robot[start], length, order
 
 
-_TRANSPOSE_BLOCK = 4096
 _CACHE = threading.local()
 _CACHE_SIZE = 8
 
