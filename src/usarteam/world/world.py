@@ -166,10 +166,16 @@ class World:
         # open-floor move (the robot drives until it bumps).
         self._move_ticks = np.array(
             [
-                [self._ticks(straight), self._ticks(straight),
-                 self._ticks(straight / config.climb_speed_factor)],
-                [self._ticks(straight * math.sqrt(2)), self._ticks(straight * math.sqrt(2)),
-                 self._ticks(straight * math.sqrt(2) / config.climb_speed_factor)],
+                [
+                    self._ticks(straight),
+                    self._ticks(straight),
+                    self._ticks(straight / config.climb_speed_factor),
+                ],
+                [
+                    self._ticks(straight * math.sqrt(2)),
+                    self._ticks(straight * math.sqrt(2)),
+                    self._ticks(straight * math.sqrt(2) / config.climb_speed_factor),
+                ],
             ],
             dtype=np.int64,
         )
@@ -548,15 +554,20 @@ class World:
                     self._pix[r] = pix
                     self._origin[r] = (x, y, z)
             elif p == _TAG:
-                self.tags.append(
-                    Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
-                )
+                self.tags.append(Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s))
         robots = np.array(done, dtype=np.int64)
         if self.config.record_events:
             for i, r in enumerate(done):
                 self.events.append(
-                    (t_s, r, int(prims[i]), bool(collided[i]), int(rows[r]), int(cols[r]),
-                     int(heads[r]))
+                    (
+                        t_s,
+                        r,
+                        int(prims[i]),
+                        bool(collided[i]),
+                        int(rows[r]),
+                        int(cols[r]),
+                        int(heads[r]),
+                    )
                 )
         self.n_steps += k
         return StepResult(
@@ -604,13 +615,35 @@ class World:
             a += float(e[2]) * cfg.ins_heading_noise_rad
         return x, y, a
 
-    def render_camera(self, robot: int) -> CameraFrame:
-        """Render the forward RGB camera of ``robot`` (320x240 by default); never automatic."""
-        r = self._check_robot(robot)
+    def _renderer(self) -> Any:
         if self._camera is None:
             from usarteam.world.camera import CameraRenderer
 
             self._camera = CameraRenderer(self._heights, self.config.camera)
+        return self._camera
+
+    def render_view(self, row: int, col: int, heading: int) -> CameraFrame:
+        """Render what a robot's camera would see from cell ``(row, col)`` facing ``heading``.
+
+        For previews and operator tools; the robots' own frames come from
+        :meth:`render_camera`. All robots are drawn.
+        """
+        n_rows, n_cols = self._shape
+        if not (0 <= int(row) < n_rows and 0 <= int(col) < n_cols):
+            raise ValueError(f"cell ({row}, {col}) is off the {n_rows}x{n_cols} grid")
+        return self._renderer().render(
+            int(row),
+            int(col),
+            int(heading) % 8,
+            time_s=self.time_s,
+            other_rows=self._rows,
+            other_cols=self._cols,
+        )
+
+    def render_camera(self, robot: int) -> CameraFrame:
+        """Render the forward RGB camera of ``robot`` (320x240 by default); never automatic."""
+        r = self._check_robot(robot)
+        self._renderer()
         others = np.flatnonzero(np.arange(self.n_robots) != r)
         return self._camera.render(
             int(self._rows[r]),
