@@ -92,15 +92,19 @@ def main() -> None:
     ap.add_argument("--profile", action="store_true", help="print a cProfile of 20 robots")
     args = ap.parse_args()
     con = Console()
-    table = Table(title=f"Pipeline (depth + plane fit + map merge, camera off), quantum "
-                  f"{args.quantum} s")
+    table = Table(
+        title=f"Pipeline (depth + plane fit + map merge, camera off), quantum {args.quantum} s"
+    )
     for col in ("robots", "scene", "robot-steps/s", "robots per instant", "points per scan"):
         table.add_column(col, justify="right")
     scenes = {n: scene_for(n) for n in args.teams}
     for n in args.teams:
         r = pipeline_rate(scenes[n], n, args.seconds, args.quantum)
         table.add_row(
-            str(n), scenes[n].name, f"{r['steps_s']:,.0f}", f"{r['batch']:.1f}",
+            str(n),
+            scenes[n].name,
+            f"{r['steps_s']:,.0f}",
+            f"{r['batch']:.1f}",
             f"{r['points']:.0f}",
         )
     con.print(table)
@@ -110,7 +114,10 @@ def main() -> None:
     for n in args.teams:
         r = explorer_rate(scenes[n], n, args.quantum)
         table2.add_row(
-            str(n), scenes[n].name, f"{r['steps_s']:,.0f}", str(r["primitives"]),
+            str(n),
+            scenes[n].name,
+            f"{r['steps_s']:,.0f}",
+            str(r["primitives"]),
             f"{r['wall_s']:.1f}",
         )
     con.print(table2)

@@ -177,8 +177,7 @@ class Console:
             prim = Primitive(int(primitive))
         except ValueError:
             raise ConsoleError(
-                f"unknown primitive {primitive!r}; expected one of "
-                f"{[p.name for p in Primitive]}"
+                f"unknown primitive {primitive!r}; expected one of {[p.name for p in Primitive]}"
             ) from None
         self._queues[robot].append(Command(prim))
         self.log.commands += 1
@@ -243,12 +242,12 @@ class Console:
         self.active_robot = None
 
     def _check(self, robot: int) -> None:
-        if isinstance(robot, bool) or not isinstance(robot, int | np.integer) or not (
-            0 <= int(robot) < self.n_robots
+        if (
+            isinstance(robot, bool)
+            or not isinstance(robot, int | np.integer)
+            or not (0 <= int(robot) < self.n_robots)
         ):
-            raise ConsoleError(
-                f"no robot {robot!r}: this team has robots 0..{self.n_robots - 1}"
-            )
+            raise ConsoleError(f"no robot {robot!r}: this team has robots 0..{self.n_robots - 1}")
 
     def _require_control(self, robot: int) -> None:
         if not self._man[robot]:

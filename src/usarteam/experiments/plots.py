@@ -110,3 +110,64 @@ def save_rgb_png(path: str | Path, image: np.ndarray, *, title: str = "", dpi: i
     ax.set_xticks([])
     ax.set_yticks([])
     return _atomic_save(fig, Path(path), dpi)
+
+
+def save_timeline_png(
+    path: str | Path,
+    n_robots: int,
+    end_s: float,
+    mode_changes: Sequence[tuple[float, int, int]],
+    requests: Sequence[tuple[float, int, str]] = (),
+    *,
+    title: str = "",
+    dpi: int = 110,
+) -> Path:
+    """Write the mission timeline: who was AUTO / MAN when, and the help requests.
+
+    Args:
+        path: PNG file to write.
+        n_robots: Team size.
+        end_s: Mission end time.
+        mode_changes: ``(time_s, robot, mode)`` with mode 0 = AUTO, 1 = MAN, in time order.
+        requests: ``(time_s, robot, reason)`` of every help request.
+        title: Figure title.
+        dpi: Resolution.
+    """
+    fig, ax = plt.subplots(figsize=(9, max(2.0, 0.28 * n_robots + 1.0)))
+    current: dict[int, tuple[float, int]] = {}
+    spans: list[tuple[int, float, float, int]] = []
+    for t, robot, mode in mode_changes:
+        if robot in current:
+            t0, m0 = current[robot]
+            spans.append((robot, t0, t, m0))
+        current[robot] = (t, int(mode))
+    for robot, (t0, m0) in current.items():
+        spans.append((robot, t0, end_s, m0))
+    colours = {0: "#7fbf7f", 1: "#e06666"}
+    for robot, t0, t1, mode in spans:
+        if t1 > t0:
+            ax.barh(robot, t1 - t0, left=t0, height=0.8, color=colours[mode], lw=0)
+    markers = {"stuck": ("v", "#222222"), "victim_uncertain": ("*", "#c000c0")}
+    for reason, (marker, colour) in markers.items():
+        pts = [(t, r) for t, r, why in requests if why == reason]
+        if pts:
+            arr = np.asarray(pts)
+            ax.plot(
+                arr[:, 0],
+                arr[:, 1],
+                marker,
+                ls="",
+                color=colour,
+                ms=6,
+                label=f"help: {reason.replace('_', ' ')}",
+            )
+    ax.barh([], [], color=colours[0], label="AUTO")
+    ax.barh([], [], color=colours[1], label="MAN")
+    ax.set_xlim(0, max(end_s, 1.0))
+    ax.set_ylim(-0.6, n_robots - 0.4)
+    ax.invert_yaxis()
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("robot")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+    ax.set_title(title, fontsize=9)
+    return _atomic_save(fig, Path(path), dpi)

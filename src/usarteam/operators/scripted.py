@@ -111,8 +111,10 @@ class ScriptedOperator:
             else:
                 self._stage = "driving"
                 self._moves = self._sent = 0
-                self._start_cell = (int(console.view.rows[req.robot]),
-                                    int(console.view.cols[req.robot]))
+                self._start_cell = (
+                    int(console.view.rows[req.robot]),
+                    int(console.view.cols[req.robot]),
+                )
                 self._next_s = now
             return
         if self._stage == "inspecting":
@@ -129,8 +131,10 @@ class ScriptedOperator:
             if not console.robot_idle(req.robot):
                 return  # notify() plans the next command when the primitive is done
             prim = self._drive_primitive(console, req.robot)
-            if prim is None or self._moves >= cfg.drive_cells or self._sent >= (
-                cfg.max_drive_primitives
+            if (
+                prim is None
+                or self._moves >= cfg.drive_cells
+                or self._sent >= (cfg.max_drive_primitives)
             ):
                 self._hand_back(console)
                 return
@@ -175,5 +179,6 @@ class ScriptedOperator:
         nr, nc = next_steps_towards(dist, np.array([r]), np.array([c]), passable)
         if (int(nr[0]), int(nc[0])) == (r, c):
             return None
-        return primitive_towards(int(view.headings[robot]), direction_to(r, c, int(nr[0]),
-                                                                           int(nc[0])))
+        return primitive_towards(
+            int(view.headings[robot]), direction_to(r, c, int(nr[0]), int(nc[0]))
+        )

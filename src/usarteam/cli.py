@@ -1,0 +1,248 @@
+"""The ``usarteam`` command.
+
+Every error a user can cause (an unknown scene, a bad scenario file, a bad flag value, a bad
+checkpoint) ends the command with one line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from usarteam import __version__
+
+
+class UserError(Exception):
+    """A problem in what the user asked for; printed as one line."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+    return value
+
+
+def write_json_atomic(path: Path, data: dict) -> Path:
+    """Write JSON through a temporary file, fsync and rename: never a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=2, sort_keys=False)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _load_scene(name_or_path: str, seed: int | None):
+    from usarteam.scene import ScenarioError, resolve_scene
+
+    try:
+        return resolve_scene(name_or_path, seed=seed)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+
+
+# ---------------------------------------------------------------------------- scene show
+
+
+def _pose_facing_victim(scene) -> tuple[int, int, int]:
+    """An accessible cell 2-3 cells from the first victim, facing it (a robot's view of a
+    victim); the first start pose when the scene has no victim or no such cell."""
+    import numpy as np
+
+    from usarteam.scene.cells import HEADING_ANGLES_RAD
+
+    start = scene.starts[0]
+    if not scene.victims:
+        return start.row, start.col, start.heading
+    v = scene.victims[0]
+    rr, cc = np.nonzero(scene.accessible)
+    d = np.maximum(np.abs(rr - v.row), np.abs(cc - v.col))
+    ok = np.flatnonzero((d >= 2) & (d <= 3))
+    if ok.size == 0:
+        return start.row, start.col, start.heading
+    i = int(ok[0])
+    angle = np.arctan2(-(v.row - rr[i]), v.col - cc[i])  # map frame: north (-row) is up
+    diff = np.angle(np.exp(1j * (HEADING_ANGLES_RAD - angle)))
+    return int(rr[i]), int(cc[i]), int(np.argmin(np.abs(diff)))
+
+
+def cmd_scene_show(args: argparse.Namespace) -> int:
+    from usarteam.experiments.plots import save_rgb_png
+    from usarteam.scene import scene_preview_rgb
+    from usarteam.world import World
+
+    scene = _load_scene(args.scene, args.seed)
+    out = Path(args.out) if args.out else Path(f"{Path(args.scene).stem}.png")
+    save_rgb_png(out, scene_preview_rgb(scene), title=f"{scene.name} (seed {scene.seed})")
+    world = World(scene, 1, seed=0)
+    row, col, heading = _pose_facing_victim(scene)
+    frame = world.render_view(row, col, heading)
+    cam = out.with_name(out.stem + "-camera.png")
+    save_rgb_png(cam, frame.rgb, title=f"camera at cell ({row}, {col}), heading {heading}")
+    acc = int(scene.accessible.sum())
+    print(
+        f"{scene.name}: {scene.shape[0]}x{scene.shape[1]} cells, {scene.area_m2:.0f} m2, "
+        f"{len(scene.subscenes)} sub-scenes, {len(scene.victims)} victims, "
+        f"{len(scene.distractors)} distractors, {acc} accessible cells"
+    )
+    print(f"wrote {out} and {cam}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- run / demo
+
+
+def _write_mission_files(
+    trial, out_json: Path | None, map_png: Path | None, timeline_png: Path | None
+) -> list[Path]:
+    from usarteam.experiments.plots import save_map_png, save_timeline_png
+
+    written: list[Path] = []
+    outcome, metrics = trial.outcome, trial.metrics
+    if out_json is not None:
+        written.append(write_json_atomic(out_json, metrics.to_dict()))
+    if map_png is not None:
+        world = outcome.world
+        written.append(
+            save_map_png(
+                map_png,
+                outcome.scene,
+                outcome.team_map.merged,
+                trails=[__import__("numpy").asarray(t) for t in outcome.trails],
+                tags=[(t.row, t.col) for t in world.tags],
+                robots=list(zip(world.rows.tolist(), world.cols.tolist(), strict=True)),
+                title=metrics.summary(),
+            )
+        )
+    if timeline_png is not None:
+        written.append(
+            save_timeline_png(
+                timeline_png,
+                outcome.world.n_robots,
+                outcome.world.time_s,
+                [(t, r, int(m)) for t, r, m in outcome.mode_changes],
+                [(q.time_s, q.robot, q.reason.name.lower()) for q in outcome.log.requests],
+                title=f"{metrics.scene}: {metrics.robots} robots, {metrics.mode}",
+            )
+        )
+    return written
+
+
+def _run(scenario: str, robots: int, mode: str, seed: int, scene_seed: int | None):
+    from usarteam.experiments.trial import run_trial
+
+    scene = _load_scene(scenario, scene_seed)
+    if robots > len(scene.starts):
+        raise UserError(
+            f"--robots {robots}: scene {scene.name!r} has only {len(scene.starts)} start poses"
+        )
+    return run_trial(scene, robots, mode, seed)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    trial = _run(args.scenario, args.robots, args.mode, args.seed, args.scene_seed)
+    print(trial.metrics.summary())
+    written = _write_mission_files(
+        trial,
+        Path(args.json) if args.json else None,
+        Path(args.map) if args.map else None,
+        Path(args.timeline) if args.timeline else None,
+    )
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    trial = _run(args.scenario, args.robots, args.mode, args.seed, None)
+    print(trial.metrics.summary())
+    timeline = out / "timeline.png" if args.mode == "semi" else None
+    for p in _write_mission_files(trial, out / "metrics.json", out / "map.png", timeline):
+        print(f"wrote {p}")
+    return 0
+
+
+# ---------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from usarteam.experiments.trial import MODES
+
+    parser = argparse.ArgumentParser(
+        prog="usarteam",
+        description="Semi-autonomous USAR robot teams: scenes, missions, training, experiments.",
+    )
+    parser.add_argument("--version", action="version", version=f"usarteam {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    scene = sub.add_parser("scene", help="inspect scenes")
+    scene_sub = scene.add_subparsers(dest="scene_command", required=True, metavar="ACTION")
+    show = scene_sub.add_parser("show", help="write a PNG of a scene and of a robot's camera")
+    show.add_argument("scene", help="built-in scene name or scenario YAML file")
+    show.add_argument("--seed", type=_seed, default=None, help="layout seed (built-ins)")
+    show.add_argument("--out", default=None, help="PNG to write (default: NAME.png)")
+    show.set_defaults(func=cmd_scene_show)
+
+    run = sub.add_parser("run", help="run one mission and write its metrics")
+    run.add_argument("--scenario", default="default", help="built-in name or YAML file")
+    run.add_argument("--robots", type=_positive_int, default=5, help="team size")
+    run.add_argument("--mode", choices=MODES, default="semi", help="controller")
+    run.add_argument("--seed", type=_seed, default=0, help="mission seed")
+    run.add_argument("--scene-seed", type=_seed, default=None, help="layout seed (built-ins)")
+    run.add_argument("--json", default=None, help="metrics JSON to write")
+    run.add_argument("--map", default=None, help="map PNG to write")
+    run.add_argument("--timeline", default=None, help="timeline PNG to write")
+    run.set_defaults(func=cmd_run)
+
+    demo = sub.add_parser("demo", help="the demo mission: map PNG, timeline PNG, metrics JSON")
+    demo.add_argument("--out", default="out/demo", help="output folder")
+    demo.add_argument("--scenario", default="default", help="built-in name or YAML file")
+    demo.add_argument("--robots", type=_positive_int, default=5, help="team size")
+    demo.add_argument("--mode", choices=MODES, default="frontier", help="controller")
+    demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"usarteam: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("usarteam: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
