@@ -126,3 +126,30 @@ def test_operator_takes_over_and_hands_back(small_scene) -> None:
     assert out.log.commands == 4
     with pytest.raises(ConsoleError, match="no robot 5"):
         out.console.take_control(5)
+
+
+def test_a_bump_makes_the_cell_an_obstacle_in_the_map() -> None:
+    from usarteam.mapping import TeamMap
+    from usarteam.perception.terrain import TerrainObservation
+    from usarteam.scene.cells import CellClass
+
+    tm = TeamMap((4, 4), 2)
+    i32 = np.array([0, 0, 1], dtype=np.int32)
+    obs = TerrainObservation(
+        robot=i32,
+        row=np.array([1, 2, 1], dtype=np.int32),
+        col=np.array([1, 2, 1], dtype=np.int32),
+        cls=np.full(3, CellClass.OPEN, dtype=np.uint8),
+        n_points=np.full(3, 9, dtype=np.int32),
+        slope_deg=np.zeros(3, dtype=np.float32),
+        step_m=np.zeros(3, dtype=np.float32),
+        height_m=np.zeros(3, dtype=np.float32),
+    )
+    for _ in range(10):
+        tm.update(obs)
+    assert tm.merged[1, 1] == CellClass.OPEN
+    tm.mark_blocked(np.array([1]), np.array([1]), np.array([1]))
+    assert tm.merged[1, 1] == CellClass.NON_CLIMBABLE
+    assert tm.robot_map(1)[1, 1] == CellClass.NON_CLIMBABLE
+    assert tm.merged[2, 2] == CellClass.OPEN
+    tm.mark_blocked(np.array([0]), np.array([-1]), np.array([9]))  # off the grid: ignored

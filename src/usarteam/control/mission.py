@@ -16,6 +16,7 @@ from usarteam.control.base import Mode, TeamController, TeamView
 from usarteam.control.console import Console, ConsoleLog
 from usarteam.mapping import TeamMap
 from usarteam.perception.terrain import TerrainObservation, classify_terrain
+from usarteam.scene.cells import HEADING_DELTAS
 from usarteam.scene.types import Scene
 from usarteam.world import StepResult, World, WorldConfig
 from usarteam.world.types import Primitive
@@ -142,6 +143,7 @@ def run_mission(
     last_mode = [Mode.MAN if console.is_manual(i) else Mode.AUTO for i in range(n_robots)]
     mode_changes: list[tuple[float, int, Mode]] = [(0.0, i, m) for i, m in enumerate(last_mode)]
     primitives = 0
+    env_seen = np.zeros(n_robots, dtype=np.int64)  # env collisions already fed to the map
     ended_by = ""
     supervised = operator is not None
 
@@ -199,6 +201,16 @@ def run_mission(
             if config.record_trails:
                 for r in moved:
                     trails[int(r)].append((int(world.rows[r]), int(world.cols[r])))
+        env_now = world.env_collisions
+        bumped = result.robots[env_now[result.robots] > env_seen[result.robots]]
+        if bumped.size:
+            env_seen[bumped] = env_now[bumped]
+            moves = result.primitives[np.searchsorted(result.robots, bumped)]
+            sign = np.where(moves == Primitive.FORWARD, 1, -1)
+            delta = HEADING_DELTAS[world.headings[bumped]] * sign[:, None]
+            team_map.mark_blocked(
+                bumped, world.rows[bumped] + delta[:, 0], world.cols[bumped] + delta[:, 1]
+            )
         for r in result.robots:
             console.set_idle(int(r), True)
         controller.observe(result, terrain, view)

@@ -40,6 +40,9 @@ class TeamMapConfig:
     some viewpoints, while wrongly seeing an obstacle is rare; measured on generated scenes,
     weight 4 raises merged agreement with the ground truth by 0.5-1 point (benchmarks/
     perception.py)."""
+    bump_votes: int = 64
+    """NON_CLIMBABLE votes one bump (a collision with the environment) casts: more than many
+    plane fits, since the robot felt the obstacle (see :meth:`TeamMap.mark_blocked`)."""
     vote_cap: int = 1_000_000
     """Votes per class and cell are capped here so counters never overflow ``int32``."""
 
@@ -209,6 +212,30 @@ class TeamMap:
         self._visited_any[rows, cols] = True
         merged = self._merged[rows, cols]
         self._merged[rows, cols] = np.where(merged == CellClass.UNKNOWN, CellClass.OPEN, merged)
+
+    def mark_blocked(self, robots: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Record that ``robots[i]`` bumped into ``(rows[i], cols[i])`` (a collision with the
+        environment): the cell is an obstacle, whatever the depth points suggested.
+
+        A bump is stronger evidence than a plane fit, so it casts ``bump_votes`` votes for
+        NON_CLIMBABLE; without it a cell misread as traversable would draw robots into the
+        same collision again and again.
+        """
+        robots = np.asarray(robots, dtype=np.intp).reshape(-1)
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        cols = np.asarray(cols, dtype=np.intp).reshape(-1)
+        h, w = self.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        robots, rows, cols = robots[inside], rows[inside], cols[inside]
+        if robots.size == 0:
+            return
+        self.robot_cls[robots, rows, cols] = CellClass.NON_CLIMBABLE
+        nc = _N_TERRAIN - 1
+        np.add.at(self.votes[nc], (rows, cols), self.config.bump_votes)
+        np.minimum(self.votes[nc], self.config.vote_cap, out=self.votes[nc])
+        cell = rows * w + cols
+        self._merged.reshape(-1)[cell] = self._winner(self.votes.reshape(_N_TERRAIN, -1)[:, cell])
+        self._overlay_victims(cell)
 
     def mark_victim(self, row: int, col: int) -> None:
         """Mark a confirmed victim: the cell becomes VICTIM in the merged map."""
