@@ -36,7 +36,9 @@ def test_turn_and_straight_durations() -> None:
 
 def test_diagonal_move_is_sqrt2_longer_rounded_to_quantum() -> None:
     w = open_world(starts=((5, 5, int(Heading.NE)),))
-    assert w.duration_s(0, Primitive.FORWARD) == pytest.approx(1.4)  # 1.414 -> 28 x 0.05 s
+    assert w.duration_s(0, Primitive.FORWARD) == pytest.approx(1.5)  # 1.414 -> 6 x 0.25 s
+    fine = World(w.scene, 1, WorldConfig(time_quantum_s=0.05), seed=0)
+    assert fine.duration_s(0, Primitive.FORWARD) == pytest.approx(1.4)  # 28 x 0.05 s
     cfg = WorldConfig(time_quantum_s=0.001)
     w2 = World(w.scene, 1, cfg, seed=0)
     assert w2.duration_s(0, Primitive.FORWARD) == pytest.approx(math.sqrt(2), abs=1e-3)
@@ -282,5 +284,5 @@ def test_errors_name_the_value() -> None:
 def test_command_many_matches_command() -> None:
     w = open_world(n=2, starts=((3, 3, 0), (8, 8, 1)))
     durations = w.command_many(np.array([0, 1]), np.array([Primitive.FORWARD, Primitive.FORWARD]))
-    assert durations.tolist() == pytest.approx([1.0, 1.4])
+    assert durations.tolist() == pytest.approx([1.0, 1.5])
     assert w.idle_robots().size == 0

@@ -139,10 +139,14 @@ class WorldConfig:
     """Time to tag a victim (stop, mark the map)."""
     standby_time_s: float = 1.0
     """Time a STANDBY primitive lasts."""
-    time_quantum_s: float = 0.05
+    time_quantum_s: float = 0.25
     """Every duration is rounded to a whole number of quanta (at least one). The clock counts
     integer quanta, so robots that finish at the same instant finish at exactly the same tick
-    and are processed (and sensed) as one vectorised batch; there are no float ties."""
+    and are processed (and sensed) as one vectorised batch; there are no float ties. With the
+    defaults the durations are 0.5 s (turn), 1.0 s (move, tag, standby), 1.5 s (diagonal
+    move, exactly 1.41 s), 2.0 s (climb), 2.75 s (diagonal climb, exactly 2.83 s). A coarser
+    quantum batches more robots per instant, which is what makes the sensing pipeline fast
+    (20 robots: ~1.7 robots per instant at 0.05 s, ~5 at 0.25 s, ~10 at 0.5 s)."""
     ins_xy_noise_m: float = 0.0
     """Sigma of the Gaussian error of the INS position, drawn anew per reading (no drift).
     ``0`` gives the exact pose."""
