@@ -12,6 +12,10 @@ MAXQ's greedy policy is evaluated as the agent executes it, with its stack, from
 stack in each initial state (``stack``); a second MAXQ row evaluates the hierarchically greedy
 *polling* policy (a fresh greedy descent from the root at every state) on the same seeds.
 
+Hyperparameters: ``MAXQ_TAXI_CONFIG`` and ``FLAT_TAXI_CONFIG`` of
+``usarteam.maxq.examples.taxi``, each the best median of the same tuning grid on seeds 0-2
+(docs/maxq.md); the benchmark's seeds start at 100.
+
 Usage::
 
     .venv/bin/python benchmarks/taxi.py            # 5 seeds
@@ -27,14 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usarteam.maxq import (
-    AgentConfig,
-    Boltzmann,
-    EpsilonGreedy,
-    ExponentialDecay,
-    FlatQConfig,
-)
 from usarteam.maxq.examples.taxi import (
+    FLAT_TAXI_CONFIG,
+    MAXQ_TAXI_CONFIG,
     RunResult,
     TabularSimulator,
     TaxiRun,
@@ -43,21 +42,6 @@ from usarteam.maxq.examples.taxi import (
     taxi_model,
     train_flat,
     train_maxq,
-)
-
-# Hyperparameters: the best median of the same grid searched for both learners (see
-# docs/maxq.md, "Taxi benchmark"): learning rates {0.2, 0.3, 0.5 constant, 0.5 and 0.8
-# decaying}, exploration {epsilon 0.1, epsilon 0.3 decaying 0.999 per choice, pure greedy,
-# Boltzmann 1.0 decaying 0.999}, 3 seeds, then decaying learning rates with lower floors.
-MAXQ_CONFIG = AgentConfig(
-    gamma=1.0,
-    learning_rate=ExponentialDecay(0.5, 0.99998, 0.05),
-    exploration=EpsilonGreedy(ExponentialDecay(0.3, 0.999, 0.01)),
-)
-FLAT_CONFIG = FlatQConfig(
-    gamma=1.0,
-    learning_rate=ExponentialDecay(0.5, 0.99998, 0.05),
-    exploration=Boltzmann(ExponentialDecay(1.0, 0.999, 0.01)),
 )
 
 
@@ -105,7 +89,13 @@ def simulator_steps_per_s(model, n: int = 200_000) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="number of seeds (0 .. n-1)")
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=100,
+        help="first seed (default 100: held out from the tuning seeds 0-2)",
+    )
     parser.add_argument("--max-steps", type=int, default=300_000, help="step budget per run")
     parser.add_argument("--eval-every", type=int, default=2_000, help="steps between evaluations")
     parser.add_argument("--tolerance", type=float, default=0.5, help="distance to the optimum")
@@ -124,17 +114,18 @@ def main() -> None:
     rows = [Row("MAXQ-Q", []), Row("flat Q", [])]
     if not args.no_polling:
         rows.append(Row("MAXQ-Q (polling)", []))
-    for seed in range(args.seeds):
-        rows[0].results.append(train_maxq(MAXQ_CONFIG, base, seed, model)[1])
-        rows[1].results.append(train_flat(FLAT_CONFIG, base, seed, model)[1])
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
+        rows[0].results.append(train_maxq(MAXQ_TAXI_CONFIG, base, seed, model)[1])
+        rows[1].results.append(train_flat(FLAT_TAXI_CONFIG, base, seed, model)[1])
         if not args.no_polling:
-            rows[2].results.append(train_maxq(MAXQ_CONFIG, polling, seed, model)[1])
+            rows[2].results.append(train_maxq(MAXQ_TAXI_CONFIG, polling, seed, model)[1])
         line = ", ".join(f"{r.name} {r.results[-1].steps_to_success}" for r in rows)
         print(f"seed {seed}: steps to success: {line}", flush=True)
 
     print()
     print(
-        f"Taxi-v4 is_rainy=True, {args.seeds} seeds, optimum mean expected return "
+        f"Taxi-v4 is_rainy=True, seeds {args.first_seed}..{args.first_seed + args.seeds - 1}, "
+        "optimum mean expected return "
         f"{optimum:.3f} (200-step horizon, gamma 1), success within {args.tolerance} of it, "
         f"evaluated every {args.eval_every} steps, budget {args.max_steps} steps"
     )

@@ -5,13 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usarteam.maxq import AgentConfig, Constant, EpsilonGreedy, ExponentialDecay
+from usarteam.maxq import (
+    AgentConfig,
+    Hierarchy,
+    MaxQAgent,
+    Primitive,
+    Subtask,
+)
 from usarteam.maxq.examples.taxi import (
+    MAXQ_TAXI_CONFIG,
     TaxiRun,
     decode,
     evaluate_policy,
+    is_delivered,
+    maxq_policy,
     mean_initial_return,
     optimal_values,
+    stack_policy_values,
     taxi_hierarchy,
     taxi_model,
     train_maxq,
@@ -57,10 +67,35 @@ def test_hierarchy_shape() -> None:
 
 
 def test_maxq_reaches_near_optimal_within_budget(model) -> None:
-    cfg = AgentConfig(
-        learning_rate=Constant(0.3),
-        exploration=EpsilonGreedy(ExponentialDecay(0.3, 0.999, 0.01)),
-    )
-    _, result = train_maxq(cfg, TaxiRun(max_steps=60_000), seed=0, model=model)
+    # Flat Q needs about 80k steps (benchmarks/taxi.py); MAXQ-Q must be well inside 40k.
+    _, result = train_maxq(MAXQ_TAXI_CONFIG, TaxiRun(max_steps=40_000), seed=0, model=model)
     assert result.steps_to_success is not None, result.curve[-5:]
-    assert result.steps_to_success <= 60_000
+    assert result.steps_to_success <= 40_000
+    assert result.curve[-1][1] >= mean_initial_return(model, optimal_values(model)) - 0.5
+
+
+def test_stack_evaluation_equals_map_evaluation_for_a_one_level_hierarchy(model) -> None:
+    """With Root choosing primitives directly, executing the stack is the state -> action map."""
+    names = ["South", "North", "East", "West", "Pickup", "Dropoff"]
+    flat = Hierarchy(
+        "Root",
+        [
+            Subtask(
+                "Root",
+                children=names,
+                terminal=lambda s, p: is_delivered(s),
+                abstraction=lambda s, p: s,
+            ),
+            *(Primitive(n, action=a) for a, n in enumerate(names)),
+        ],
+    )
+    agent = MaxQAgent(flat, AgentConfig(), np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    for s in range(500):
+        for k in range(6):
+            agent.tables.C[0][k][s] = float(rng.normal())
+    by_stack = stack_policy_values(agent, model)
+    by_map = evaluate_policy(model, maxq_policy(agent))
+    init = model.initial > 0
+    assert np.allclose(by_stack[init], by_map[init])
+    assert mean_initial_return(model, by_map) < 0  # random values: a poor policy, not trivial

@@ -38,7 +38,7 @@ import numpy as np
 from usarteam.maxq.agent import AgentConfig, MaxQAgent
 from usarteam.maxq.flat import FlatQConfig, FlatQLearner
 from usarteam.maxq.hierarchy import Call, Hierarchy, Primitive, Subtask, constant_key
-from usarteam.maxq.schedules import UniformStream
+from usarteam.maxq.schedules import Constant, EpsilonGreedy, ExponentialDecay, UniformStream
 
 N_STATES = 500
 N_ACTIONS = 6
@@ -48,6 +48,20 @@ IN_TAXI = 4
 """Passenger index meaning "in the taxi"."""
 TIME_LIMIT = 200
 """Gymnasium's TimeLimit for Taxi: the evaluation horizon."""
+
+
+MAXQ_TAXI_CONFIG = AgentConfig(
+    gamma=1.0,
+    learning_rate=ExponentialDecay(1.0, 0.99996, 0.02),
+    exploration=EpsilonGreedy(Constant(0.1)),
+)
+"""MAXQ-Q's hyperparameters on rainy Taxi: the best median of the tuning grid (docs/maxq.md)."""
+FLAT_TAXI_CONFIG = FlatQConfig(
+    gamma=1.0,
+    learning_rate=Constant(0.3),
+    exploration=EpsilonGreedy(Constant(0.1)),
+)
+"""Flat Q's hyperparameters on rainy Taxi: the best median of the same grid."""
 
 
 def decode(state: int) -> tuple[int, int, int, int]:
@@ -542,8 +556,10 @@ def train_flat(
 
 
 __all__: Sequence[str] = [
+    "FLAT_TAXI_CONFIG",
     "IN_TAXI",
     "LANDMARKS",
+    "MAXQ_TAXI_CONFIG",
     "N_ACTIONS",
     "N_STATES",
     "TIME_LIMIT",
