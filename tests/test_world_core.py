@@ -10,6 +10,7 @@ import pytest
 from helpers_world import make_scene, walled_scene
 from usarteam.scene.cells import HEADING_ANGLES_RAD, CellClass, Heading
 from usarteam.world import (
+    DepthSensorConfig,
     NoRobotBusyError,
     Primitive,
     RobotBusyError,
@@ -286,3 +287,35 @@ def test_command_many_matches_command() -> None:
     durations = w.command_many(np.array([0, 1]), np.array([Primitive.FORWARD, Primitive.FORWARD]))
     assert durations.tolist() == pytest.approx([1.0, 1.5])
     assert w.idle_robots().size == 0
+
+
+def test_random_walk_on_a_generated_scene_keeps_invariants() -> None:
+    from usarteam.scene import builtin_scene
+
+    scene = builtin_scene("study-5", seed=3)
+    exact = WorldConfig(depth=DepthSensorConfig(range_noise_m=0.0))
+    w = World(scene, 5, exact, seed=0)
+    first = w.reset(seed=0)
+    assert first.scan.points_m.shape[0] > 100
+    rng = np.random.default_rng(1)
+    last_t = 0.0
+    px = scene.cell_size_m / scene.px_per_cell
+    for _ in range(300):
+        for r in w.idle_robots():
+            w.command(int(r), int(rng.choice([2, 2, 2, 0, 1, 3])))
+        step = w.advance()
+        assert step.time_s >= last_t
+        last_t = step.time_s
+        cells = scene.terrain[w.rows, w.cols]
+        assert np.isin(cells, [CellClass.OPEN, CellClass.CLIMBABLE]).all()
+        assert len(set(zip(w.rows.tolist(), w.cols.tolist(), strict=True))) == 5
+        pts = step.scan.points_m
+        if pts.shape[0]:
+            r_px = np.clip((pts[:, 1] / px).astype(int), 0, scene.heightmap_m.shape[0] - 1)
+            c_px = np.clip((pts[:, 0] / px).astype(int), 0, scene.heightmap_m.shape[1] - 1)
+            # Noise-free points are the surface at pixel centres.
+            assert np.allclose(pts[:, 2], scene.heightmap_m[r_px, c_px], atol=1e-5)
+    assert w.n_steps >= 300
+    assert int(w.collisions.sum()) == int(w.env_collisions.sum() + w.robot_collisions.sum())
+    frame = w.render_camera(0)
+    assert frame.rgb.shape == (240, 320, 3)
