@@ -14,13 +14,23 @@ from usarteam.perception.terrain import (
     classify_terrain,
     fit_cell_planes,
 )
+from usarteam.perception.victims import (
+    DEFAULT_VICTIM_DETECTOR,
+    VictimCandidate,
+    VictimDetectorConfig,
+    detect_victims,
+)
 
 __all__ = [
     "DEFAULT_PLANE_FIT",
+    "DEFAULT_VICTIM_DETECTOR",
     "CellPlanes",
     "PlaneFitConfig",
     "TerrainClassifier",
     "TerrainObservation",
+    "VictimCandidate",
+    "VictimDetectorConfig",
     "classify_terrain",
+    "detect_victims",
     "fit_cell_planes",
 ]

@@ -1,0 +1,382 @@
+"""Perception against ground truth on generated scenes: terrain agreement, victim detection.
+
+Terrain: a team explores each scene with a minimal frontier descent (every idle robot steps
+down the multi-source distance map of the frontier cells), every depth scan is classified by
+``classify_terrain`` and merged by ``TeamMap``; we print the agreement of the merged map with
+``scene.terrain`` on the observed cells (overall and per true class), the agreement of single
+observations, and the time of classification + map update per robot-scan.
+
+Victims: camera frames are rendered from accessible cells within 3 m that face a victim or a
+distractor (up to 3 per object) and from random poses. A victim is *in view* when at least 15
+of the frame's pixels see its skin (ground-truth albedo); a detection is a true positive when
+its cell is within one cell (Chebyshev) of a victim's body. We print precision and recall at
+the two confidence bands, and the confidence distributions of victims' and distractors' blobs.
+
+    .venv/bin/python benchmarks/perception.py [--seeds 3] [--steps 600] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from usarteam.mapping import TeamMap, distance_map, next_steps_towards
+from usarteam.perception import TerrainClassifier, VictimDetectorConfig, detect_victims
+from usarteam.perception.victims import skin_mask, to_ycrcb
+from usarteam.scene import HEADING_DELTAS, CellClass, Scene, builtin_scene
+from usarteam.scene.render import victim_footprint_cells
+from usarteam.world import Primitive, World, WorldConfig
+from usarteam.world.types import CameraFrame
+
+TERRAIN_CLASSES = (CellClass.OPEN, CellClass.CLIMBABLE, CellClass.NON_CLIMBABLE)
+
+
+# ---------------------------------------------------------------------------- exploration
+
+
+def _turn_towards(heading: int, want: tuple[int, int]) -> int:
+    """Primitive that turns ``heading`` one step towards the direction ``want``."""
+    target = next(h for h in range(8) if tuple(HEADING_DELTAS[h]) == want)
+    diff = (target - heading) % 8
+    return int(Primitive.ROTATE_LEFT if diff <= 4 else Primitive.ROTATE_RIGHT)
+
+
+@dataclass
+class TerrainRun:
+    """Result of one exploration run."""
+
+    scene: Scene
+    team: TeamMap
+    obs_correct: int
+    obs_total: int
+    robot_scans: int
+    classify_s: float
+    update_s: float
+    advances: int
+
+
+def explore(scene: Scene, n_robots: int, n_steps: int, seed: int) -> TerrainRun:
+    """Explore ``scene`` with a minimal frontier descent; classify and merge every scan."""
+    world = World(scene, n_robots, WorldConfig(), seed=seed)
+    team = TeamMap(scene.shape, n_robots, scene.region)
+    clf = TerrainClassifier(scene.shape, scene.cell_size_m)
+    first = world.reset()
+    team.update(clf.classify(first.scan, n_robots))
+    team.mark_visited(np.arange(n_robots), world.rows, world.cols)
+    run = TerrainRun(scene, team, 0, 0, n_robots, 0.0, 0.0, 0)
+    for _ in range(n_steps):
+        idle = world.idle_robots()
+        if idle.size:
+            frontier = team.frontiers()
+            passable = team.traversable()
+            dist = distance_map(frontier, passable, team.path_cost())
+            rows, cols = world.rows[idle], world.cols[idle]
+            nr, nc = next_steps_towards(dist, rows, cols, passable)
+            for r, r1, c1, r0, c0 in zip(idle, nr, nc, rows, cols, strict=True):
+                want = (int(r1 - r0), int(c1 - c0))
+                heading = int(world.headings[r])
+                if want == (0, 0):
+                    prim = int(Primitive.ROTATE_LEFT)  # look around
+                elif tuple(HEADING_DELTAS[heading]) == want:
+                    prim = int(Primitive.FORWARD)
+                else:
+                    prim = _turn_towards(heading, want)
+                world.command(int(r), prim)
+        step = world.advance()
+        t0 = time.perf_counter()
+        obs = clf.classify(step.scan, n_robots)
+        t1 = time.perf_counter()
+        team.update(obs)
+        team.mark_visited(step.robots, world.rows[step.robots], world.cols[step.robots])
+        t2 = time.perf_counter()
+        run.classify_s += t1 - t0
+        run.update_s += t2 - t1
+        run.robot_scans += int(step.robots.size)
+        run.advances += 1
+        run.obs_correct += int((scene.terrain[obs.row, obs.col] == obs.cls).sum())
+        run.obs_total += len(obs)
+    return run
+
+
+def terrain_report(runs: list[TerrainRun]) -> dict[str, float]:
+    """Print agreement and timings over several runs; return the headline figures."""
+    print("\n== Terrain classification (merged map vs scene.terrain, observed cells) ==")
+    print(
+        f"{'scene':<16}{'robots':>7}{'observed':>10}{'coverage':>10}{'agree':>8}"
+        f"{'open':>8}{'climb':>8}{'non-cl':>8}{'single obs':>12}"
+    )
+    tot = {c: [0, 0] for c in TERRAIN_CLASSES}
+    all_ok = all_n = obs_ok = obs_n = 0
+    for run in runs:
+        sc, tm = run.scene, run.team
+        seen = tm.votes.sum(axis=0) > 0  # observed by the depth sensors (not just visited)
+        merged, truth = tm.merged, sc.terrain
+        ok = (merged == truth) & seen
+        per = []
+        for c in TERRAIN_CLASSES:
+            m = seen & (truth == c)
+            tot[c][0] += int((ok & m).sum())
+            tot[c][1] += int(m.sum())
+            per.append(f"{(ok & m).sum() / max(m.sum(), 1):8.3f}")
+        all_ok += int(ok.sum())
+        all_n += int(seen.sum())
+        obs_ok += run.obs_correct
+        obs_n += run.obs_total
+        print(
+            f"{sc.name + '/' + str(sc.seed):<16}{tm.n_robots:>7}{int(seen.sum()):>10}"
+            f"{tm.coverage(sc.accessible):>10.3f}{ok.sum() / max(seen.sum(), 1):>8.3f}"
+            f"{''.join(per)}{run.obs_correct / max(run.obs_total, 1):>12.3f}"
+        )
+    per_class = {c.name: tot[c][0] / max(tot[c][1], 1) for c in TERRAIN_CLASSES}
+    print(
+        f"{'all':<16}{'':>7}{all_n:>10}{'':>10}{all_ok / max(all_n, 1):>8.3f}"
+        + "".join(f"{per_class[c.name]:8.3f}" for c in TERRAIN_CLASSES)
+        + f"{obs_ok / max(obs_n, 1):>12.3f}"
+    )
+    scans = sum(r.robot_scans for r in runs)
+    adv = sum(r.advances for r in runs)
+    cls_us = 1e6 * sum(r.classify_s for r in runs)
+    upd_us = 1e6 * sum(r.update_s for r in runs)
+    print(
+        f"\ntimings over {adv} advances, {scans} robot-scans "
+        f"({scans / max(adv, 1):.2f} robots per scan):"
+    )
+    print(
+        f"  classify_terrain   {cls_us / scans:7.1f} us per robot-scan "
+        f"({cls_us / adv:7.1f} us per call)"
+    )
+    print(
+        f"  TeamMap.update     {upd_us / scans:7.1f} us per robot-scan "
+        f"({upd_us / adv:7.1f} us per call)"
+    )
+    print(f"  both               {(cls_us + upd_us) / scans:7.1f} us per robot-scan")
+    return {
+        "agreement": all_ok / max(all_n, 1),
+        **{f"agreement_{k.lower()}": v for k, v in per_class.items()},
+        "us_per_robot_scan": (cls_us + upd_us) / scans,
+    }
+
+
+def distance_map_timing(scene: Scene, repeats: int = 20) -> None:
+    """Time one multi-source distance map over the ground-truth traversable cells."""
+    passable = (scene.terrain == CellClass.OPEN) | (scene.terrain == CellClass.CLIMBABLE)
+    cost = np.where(scene.terrain == CellClass.CLIMBABLE, 2.0, 1.0)
+    rng = np.random.default_rng(0)
+    rr, cc = np.nonzero(passable)
+    pick = rng.choice(rr.size, size=min(50, rr.size), replace=False)
+    sources = np.stack([rr[pick], cc[pick]], axis=1)
+    distance_map(sources, passable, cost)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        d = distance_map(sources, passable, cost)
+    dt = (time.perf_counter() - t0) / repeats
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        next_steps_towards(d, rr[pick[:20]], cc[pick[:20]], passable)
+    dn = (time.perf_counter() - t0) / repeats
+    print(
+        f"\ndistance_map on {scene.name} ({scene.shape[0]}x{scene.shape[1]} cells, "
+        f"{scene.area_m2:.0f} m2, {int(passable.sum())} passable, 50 sources): "
+        f"{dt * 1e3:.2f} ms; next_steps_towards for 20 robots: {dn * 1e6:.0f} us"
+    )
+
+
+# ---------------------------------------------------------------------------- victims
+
+
+def viewpoints(
+    scene: Scene, row: int, col: int, rng: np.random.Generator, k: int = 3, max_cells: int = 6
+) -> list[tuple[int, int, int]]:
+    """Up to ``k`` accessible poses within ``max_cells`` (3 m) whose heading faces the cell."""
+    rr, cc = np.nonzero(scene.accessible)
+    d = np.maximum(np.abs(rr - row), np.abs(cc - col))
+    sel = (d >= 1) & (d <= max_cells)
+    rr, cc = rr[sel], cc[sel]
+    bearing = np.arctan2(-(row - rr), col - cc)  # map frame: y north = -row
+    h = np.round(bearing / (np.pi / 4)).astype(np.int64) % 8
+    off = np.abs((bearing - h * np.pi / 4 + np.pi) % (2 * np.pi) - np.pi)
+    ok = off < np.radians(25.0)
+    rr, cc, h = rr[ok], cc[ok], h[ok]
+    if rr.size == 0:
+        return []
+    idx = rng.choice(rr.size, size=min(k, rr.size), replace=False)
+    return [(int(rr[i]), int(cc[i]), int(h[i])) for i in idx]
+
+
+def objects_in_view(
+    scene: Scene, frame: CameraFrame, cells: list[list[tuple[int, int]]], min_px: int = 15
+) -> list[int]:
+    """Objects (by their cells) whose skin-coloured albedo at least ``min_px`` pixels see."""
+    pts = frame.points_m.reshape(-1, 3)
+    pts = pts[np.isfinite(pts[:, 0])]
+    p = scene.px_per_cell
+    sy = np.clip(
+        (pts[:, 1] / (scene.cell_size_m / p)).astype(np.int64), 0, scene.albedo.shape[0] - 1
+    )
+    sx = np.clip(
+        (pts[:, 0] / (scene.cell_size_m / p)).astype(np.int64), 0, scene.albedo.shape[1] - 1
+    )
+    skin = skin_mask(to_ycrcb(scene.albedo[sy, sx]))
+    cell_key = (sy // p) * scene.shape[1] + sx // p
+    out = []
+    for i, obj_cells in enumerate(cells):
+        keys = np.array([r * scene.shape[1] + c for r, c in obj_cells])
+        if int((np.isin(cell_key, keys) & skin).sum()) >= min_px:
+            out.append(i)
+    return out
+
+
+@dataclass
+class FrameRecord:
+    """Detections of one frame, labelled."""
+
+    conf: np.ndarray
+    """Confidence of each candidate."""
+    label: np.ndarray
+    """1 near a victim, 0 near a distractor, -1 elsewhere."""
+    near_victim: list[set[int]]
+    """Per candidate: victims within one cell."""
+    in_view: list[int]
+    """Victims in view (ground truth)."""
+
+
+def victim_frames(
+    scene: Scene, rng: np.random.Generator, config: VictimDetectorConfig, n_random: int = 10
+) -> tuple[list[FrameRecord], float]:
+    """Render labelled frames of ``scene``; returns records and seconds spent detecting."""
+    world = World(scene, 1, WorldConfig(), seed=0)
+    vcells = [victim_footprint_cells(v) for v in scene.victims]
+    dcells = [[(d.row, d.col)] for d in scene.distractors]
+    poses = []
+    for obj in (*scene.victims, *scene.distractors):
+        poses += viewpoints(scene, obj.row, obj.col, rng)
+    rr, cc = np.nonzero(scene.accessible)
+    for i in rng.choice(rr.size, size=n_random, replace=False):
+        poses.append((int(rr[i]), int(cc[i]), int(rng.integers(8))))
+    records, det_s = [], 0.0
+    for r, c, h in poses:
+        frame = world.render_view(r, c, h)
+        t0 = time.perf_counter()
+        cands = detect_victims(
+            frame, config=config, cell_size_m=scene.cell_size_m, shape=scene.shape
+        )
+        det_s += time.perf_counter() - t0
+        conf, label, near = [], [], []
+        for cand in cands:
+
+            def cheb(cells: list[tuple[int, int]], cand=cand) -> int:
+                return min(max(abs(cand.row - a), abs(cand.col - b)) for a, b in cells)
+
+            nv = {i for i, cells in enumerate(vcells) if cheb(cells) <= 1}
+            nd = any(cheb(cells) <= 1 for cells in dcells)
+            conf.append(cand.confidence)
+            label.append(1 if nv else (0 if nd else -1))
+            near.append(nv)
+        records.append(
+            FrameRecord(
+                np.array(conf),
+                np.array(label, dtype=np.int64),
+                near,
+                objects_in_view(scene, frame, vcells),
+            )
+        )
+    return records, det_s
+
+
+def precision_recall(records: list[FrameRecord], threshold: float) -> tuple[float, float, int]:
+    """Precision and recall of detections with confidence >= ``threshold``."""
+    tp = fp = hit = total = 0
+    for rec in records:
+        sel = rec.conf >= threshold
+        tp += int((rec.label[sel] == 1).sum())
+        fp += int((rec.label[sel] != 1).sum())
+        found = (
+            set().union(*[rec.near_victim[i] for i in np.flatnonzero(sel)]) if sel.any() else set()
+        )
+        hit += len(found & set(rec.in_view))
+        total += len(rec.in_view)
+    return tp / max(tp + fp, 1), hit / max(total, 1), tp + fp
+
+
+def victim_report(
+    records: list[FrameRecord], config: VictimDetectorConfig, det_s: float
+) -> dict[str, float]:
+    """Print the confidence distributions and precision / recall at the bands."""
+    conf = np.concatenate([r.conf for r in records]) if records else np.zeros(0)
+    label = np.concatenate([r.label for r in records]) if records else np.zeros(0)
+    n_view = sum(len(r.in_view) for r in records)
+    print(
+        f"\n== Victim detection: {len(records)} frames, {n_view} victims in view, "
+        f"{conf.size} candidates ({det_s / max(len(records), 1) * 1e3:.1f} ms per frame) =="
+    )
+    bins = np.linspace(0.0, 1.0, 11)
+    print("confidence histogram (bins of 0.1 from 0 to 1):")
+    for lab, name in ((1, "victims"), (0, "distractors"), (-1, "other")):
+        c = conf[label == lab]
+        if c.size:
+            hist = np.histogram(c, bins=bins)[0]
+            print(
+                f"  {name:<12}n={c.size:<5} mean={c.mean():.2f}  "
+                + " ".join(f"{v:4d}" for v in hist)
+            )
+        else:
+            print(f"  {name:<12}n=0")
+    print(
+        f"bands: high_confidence={config.high_confidence} (tag), "
+        f"low_confidence={config.low_confidence} (ask below high, ignore below low)"
+    )
+    out = {}
+    for name, thr in (("low", config.low_confidence), ("high", config.high_confidence)):
+        p, r, n = precision_recall(records, thr)
+        print(
+            f"  confidence >= {thr:.2f} ({name}): precision {p:.3f}  recall {r:.3f}  "
+            f"({n} detections)"
+        )
+        out[f"precision_{name}"], out[f"recall_{name}"] = p, r
+    vic, dis = conf[label == 1], conf[label == 0]
+    print(
+        f"  share of victims' candidates: >= high {np.mean(vic >= config.high_confidence):.2f}, "
+        f"in band {np.mean((vic >= config.low_confidence) & (vic < config.high_confidence)):.2f}"
+        f", < low {np.mean(vic < config.low_confidence):.2f}"
+    )
+    print(
+        f"  share of distractors' candidates: >= high "
+        f"{np.mean(dis >= config.high_confidence):.2f}, in band "
+        f"{np.mean((dis >= config.low_confidence) & (dis < config.high_confidence)):.2f}, "
+        f"< low {np.mean(dis < config.low_confidence):.2f}"
+    )
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3, help="scene seeds per built-in")
+    parser.add_argument("--steps", type=int, default=600, help="advances per exploration")
+    parser.add_argument("--quick", action="store_true", help="one seed, fewer steps")
+    args = parser.parse_args()
+    seeds = 1 if args.quick else args.seeds
+    steps = 200 if args.quick else args.steps
+    specs = [("cluttered-96", 5), ("study-5", 5), ("study-10", 10), ("study-20", 20)]
+    runs = []
+    for name, n in specs:
+        for seed in range(seeds):
+            runs.append(explore(builtin_scene(name, seed=seed), n, steps, seed))
+    terrain_report(runs)
+    distance_map_timing(builtin_scene("study-20", seed=0))
+    config = VictimDetectorConfig()
+    rng = np.random.default_rng(0)
+    records: list[FrameRecord] = []
+    det_s = 0.0
+    for name, _ in specs:
+        for seed in range(seeds):
+            recs, dt = victim_frames(builtin_scene(name, seed=100 + seed), rng, config)
+            records += recs
+            det_s += dt
+    victim_report(records, config, det_s)
+
+
+if __name__ == "__main__":
+    main()
