@@ -37,6 +37,7 @@ Dietterich's ``gamma^N`` over ``N`` primitive steps. The reward passed to ``obse
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -51,7 +52,6 @@ from usarteam.maxq.schedules import (
     Exploration,
     Schedule,
     UniformStream,
-    argmax_first,
 )
 from usarteam.maxq.tables import MaxQTables
 
@@ -171,15 +171,8 @@ class MaxQAgent:
         if rng is None:
             rng = np.random.default_rng(0)
         self._u = UniformStream(rng)
-        if tables is None:
-            tables = MaxQTables(hierarchy)
-        elif tables.hierarchy is not hierarchy:
-            raise ValueError(
-                "tables belong to a different Hierarchy object; build tables with "
-                "MaxQTables(hierarchy) or load them for this hierarchy"
-            )
-        self.tables = tables
         self._cp = _Compiled(hierarchy, self.config)
+        self.tables = tables if tables is not None else MaxQTables(hierarchy)
         self._stack: list[list[int]] = []
         self._traj: list[tuple[Any, float, list[list[StateKey]]]] = []
         self._pending: int = -1
@@ -227,10 +220,62 @@ class MaxQAgent:
 
     # -- keys and values --------------------------------------------------------------------
 
+    def _build_specs(self) -> None:
+        """Per subtask node: the child rows the hot loop iterates (table dicts bound)."""
+        cp = self._cp
+        tab = self._tables
+        specs: list[Any] = []
+        for i in range(len(cp.is_prim)):
+            if cp.is_prim[i]:
+                specs.append(None)
+                continue
+            c_tab = tab.C[i]
+            ct_tab = tab.C_tilde[i]
+            assert c_tab is not None and ct_tab is not None
+            separate = ct_tab is not c_tab
+            rows = []
+            for k, c in enumerate(cp.children[i]):
+                prim = cp.is_prim[c]
+                rows.append(
+                    (
+                        k,
+                        c,
+                        prim,
+                        cp.pkey[c],
+                        tab.V[c] if prim else None,
+                        c_tab[k],
+                        ct_tab[k],
+                        cp.group[i][k],
+                    )
+                )
+            specs.append((tuple(rows), cp.avail[i], cp.params[i], separate, len(rows)))
+        self._specs = specs
+        self._all_prim = [
+            not cp.is_prim[i] and all(cp.is_prim[c] for c in cp.children[i])
+            for i in range(len(cp.is_prim))
+        ]
+        self._all_pos = [list(range(len(cp.children[i]))) for i in range(len(cp.is_prim))]
+
+    @property
+    def tables(self) -> MaxQTables:
+        """The :class:`MaxQTables` being learned (assignable, e.g. after loading)."""
+        return self._tables
+
+    @tables.setter
+    def tables(self, tables: MaxQTables) -> None:
+        if tables.hierarchy is not self.hierarchy:
+            raise ValueError(
+                "tables belong to a different Hierarchy object; build tables with "
+                "MaxQTables(hierarchy) or load them for this hierarchy"
+            )
+        self._tables = tables
+        self._build_specs()
+
     def _keys(self, i: int, obs: Any) -> list[StateKey]:
         cp = self._cp
         p = cp.params[i]
-        keys = [fn(obs, p) for fn in cp.keyfns[i]]
+        fns = cp.keyfns[i]
+        keys = [fns[0](obs, p)] if len(fns) == 1 else [fn(obs, p) for fn in fns]
         coord = cp.coord[i]
         if coord is not None:
             ctx = coord(self.team.others(self.agent_id, i)) if self.team is not None else coord(())
@@ -239,58 +284,64 @@ class MaxQAgent:
 
     def _candidates(
         self, i: int, obs: Any, keys: list[StateKey], memo: dict[int, float | None]
-    ) -> tuple[list[int], list[float], list[float]]:
-        """Available child positions with their C~ + V and C + V values at ``obs``."""
-        cp = self._cp
-        tab = self.tables
-        kids = cp.children[i]
-        group = cp.group[i]
-        c_tab = tab.C[i]
-        ct_tab = tab.C_tilde[i]
-        assert c_tab is not None and ct_tab is not None
+    ) -> tuple[list[int], list[float], list[float], int]:
+        """Available child positions at ``obs`` with their C~ + V and C + V values, and the
+        index (into those lists) of the first largest C~ + V (-1 if none is available)."""
+        rows, avail, params, separate, n_rows = self._specs[i]
         mask = None
-        avail = cp.avail[i]
         if avail is not None:
-            mask = avail(obs, cp.params[i])
-            if len(mask) != len(kids):
+            mask = avail(obs, params)
+            if len(mask) != n_rows:
                 raise StackError(
-                    f"subtask {cp.names[i]!r}: available() returned {len(mask)} flags for "
-                    f"{len(kids)} children"
+                    f"subtask {self._cp.names[i]!r}: available() returned {len(mask)} flags "
+                    f"for {n_rows} children"
                 )
         cands: list[int] = []
         qt: list[float] = []
-        q: list[float] = []
-        is_prim = cp.is_prim
-        for k, c in enumerate(kids):
+        q: list[float] = [] if separate else qt
+        best = -1
+        best_v = -math.inf
+        if mask is None and not separate and self._all_prim[i]:
+            # Fast path (e.g. a navigation subtask over primitives): no mask, no C~, no recursion.
+            for k, _, _, pk, vd, cd, _, g in rows:
+                cv = cd.get(keys[g], 0.0) + vd.get(() if pk is None else pk(obs), 0.0)
+                if cv > best_v:
+                    best_v = cv
+                    best = k  # no mask: the candidate index is the child position
+                qt.append(cv)
+            return self._all_pos[i], qt, qt, best
+        for k, c, prim, pk, vd, cd, ctd, g in rows:
             if mask is not None and not mask[k]:
                 continue
-            if is_prim[c]:
-                pk = cp.pkey[c]
-                v = tab.V[c].get(() if pk is None else pk(obs), 0.0)  # type: ignore[union-attr]
+            if prim:
+                v = vd.get(() if pk is None else pk(obs), 0.0)
             else:
                 v = self._value(c, obs, memo)
                 if v is None:
                     continue
-            key = keys[group[k]]
+            key = keys[g]
+            cv = cd.get(key, 0.0) + v
+            if separate:
+                q.append(cv)
+                cv = ctd.get(key, 0.0) + v
+            if cv > best_v:
+                best_v = cv
+                best = len(cands)
             cands.append(k)
-            cv = c_tab[k].get(key, 0.0)
-            q.append(cv + v)
-            qt.append(cv + v if ct_tab is c_tab else ct_tab[k].get(key, 0.0) + v)
-        return cands, qt, q
+            qt.append(cv)
+        return cands, qt, q, best
 
     def _value(self, i: int, obs: Any, memo: dict[int, float | None]) -> float | None:
         """V(i, obs) for a subtask node; ``None`` if it is terminal or has no available child."""
         if i in memo:
             return memo[i]
         cp = self._cp
-        term = cp.term[i]
-        assert term is not None
-        if term(obs, cp.params[i]):
+        if cp.term[i](obs, cp.params[i]):  # type: ignore[misc]
             memo[i] = None
             return None
         memo[i] = None  # guards against re-entry while computing
-        cands, qt, q = self._candidates(i, obs, self._keys(i, obs), memo)
-        v = q[argmax_first(qt)] if cands else None
+        _, _, q, best = self._candidates(i, obs, self._keys(i, obs), memo)
+        v = q[best] if best >= 0 else None
         memo[i] = v
         return v
 
@@ -320,7 +371,7 @@ class MaxQAgent:
         i = self.hierarchy.index(subtask)
         if self._cp.is_prim[i]:
             raise ValueError(f"q_values needs a subtask, {subtask!r} is a primitive")
-        cands, qt, q = self._candidates(i, obs, self._keys(i, obs), {})
+        cands, qt, q, _ = self._candidates(i, obs, self._keys(i, obs), {})
         kids = self._cp.children[i]
         vals = qt if pseudo else q
         return {self._cp.names[kids[k]]: vals[n] for n, k in enumerate(cands)}
@@ -342,10 +393,10 @@ class MaxQAgent:
             raise StackError(f"root {cp.names[i]!r} is terminal in state {obs!r}")
         memo: dict[int, float | None] = {}
         while True:
-            cands, qt, _ = self._candidates(i, obs, self._keys(i, obs), memo)
+            cands, _, _, best = self._candidates(i, obs, self._keys(i, obs), memo)
             if not cands:
                 raise StackError(f"subtask {cp.names[i]!r} has no available child in {obs!r}")
-            c = cp.children[i][cands[argmax_first(qt)]]
+            c = cp.children[i][cands[best]]
             if cp.is_prim[c]:
                 prim = cp.primitive[c]
                 assert prim is not None
@@ -421,12 +472,15 @@ class MaxQAgent:
                 )
             stack.append([root, -1, 0])
         memo: dict[int, float | None] = {}
-        level_keys = [self._keys(f[_NODE], obs) for f in stack]
+        keys_of = self._keys
+        level_keys = []
+        for f in stack:
+            level_keys.append(keys_of(f[_NODE], obs))
         explore = self.training
         while True:
             level = len(stack) - 1
             i = stack[level][_NODE]
-            cands, qt, _ = self._candidates(i, obs, level_keys[level], memo)
+            cands, qt, _, best = self._candidates(i, obs, level_keys[level], memo)
             if not cands:
                 raise StackError(
                     f"subtask {cp.names[i]!r} has no available child in state {obs!r} "
@@ -437,7 +491,7 @@ class MaxQAgent:
                 self._choice_count[i] = n + 1
                 pos = cp.explore[i].choose(qt, cands, n, self._u)
             else:
-                pos = cands[argmax_first(qt)]
+                pos = cands[best]
             self._set_choice(level, pos)
             c = cp.children[i][pos]
             if cp.is_prim[c]:
@@ -504,18 +558,18 @@ class MaxQAgent:
                 i = f[_NODE]
                 c_d = tab.C[i][pos]  # type: ignore[index]
                 ct_d = tab.C_tilde[i][pos]  # type: ignore[index]
+
                 separate = ct_d is not c_d
                 if j >= k:
                     target_c = 0.0
                     pr = cp.pseudo[i]
                     target_ct = pr(obs, cp.params[i]) if pr is not None else 0.0
                 else:
-                    cands, qt, q = self._candidates(i, obs, self._keys(i, obs), {})
-                    if not cands:
+                    _, qt, q, b = self._candidates(i, obs, self._keys(i, obs), {})
+                    if b < 0:
                         raise StackError(
                             f"subtask {cp.names[i]!r} has no available child in state {obs!r}"
                         )
-                    b = argmax_first(qt)
                     target_c = q[b]
                     target_ct = qt[b]
                 g = cp.group[i][pos]
