@@ -24,8 +24,8 @@ from usarteam.world import Primitive, World, WorldConfig
 # Built-in scene per team size (the paper's study scenes; 100 robots use the largest).
 SCENES = {5: "study-5", 20: "study-20", 100: "study-20"}
 MIX = np.array(
-    [Primitive.FORWARD] * 4 + [Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.BACKWARD,
-                               Primitive.STANDBY],
+    [Primitive.FORWARD] * 4
+    + [Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.BACKWARD, Primitive.STANDBY],
     dtype=np.int64,
 )
 
@@ -55,15 +55,20 @@ def bench_steps(n_robots: int, n_steps: int, repeats: int, config: WorldConfig) 
     world.reset(seed=0)
     rng = np.random.default_rng(0)
     run_steps(world, min(2000, n_steps), rng)  # warm up
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         steps, advances, points = run_steps(world, n_steps, rng)
         rates.append(steps / (time.perf_counter() - t0))
+        cpu_rates.append(steps / (time.process_time() - c0))
+    sensors = world.depth_sensors
+    lookups = sensors.cache_hits + sensors.cache_misses
     return {
+        "hit": sensors.cache_hits / lookups if lookups else 0.0,
         "robots": n_robots,
         "scene": scene.name,
         "best": max(rates),
+        "cpu": max(cpu_rates),
         "median": float(np.median(rates)),
         "batch": steps / advances,
         "points": points / steps,
@@ -89,11 +94,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--frames", type=int, default=100, help="camera frames per repeat")
     parser.add_argument("--quantum", type=float, default=None, help="override time_quantum_s")
+    parser.add_argument("--no-cache", action="store_true", help="turn the visibility cache off")
     parser.add_argument("--profile", action="store_true", help="cProfile 20 robots")
     args = parser.parse_args()
     config = WorldConfig()
     if args.quantum is not None:
         config = replace(config, time_quantum_s=args.quantum)
+    if args.no_cache:
+        config = replace(config, depth=replace(config.depth, visibility_cache_poses=0))
     if args.profile:
         scene = builtin_scene(SCENES[20], seed=0)
         world = World(scene, 20, config, seed=0)
@@ -102,16 +110,27 @@ def main() -> None:
         prof.runcall(run_steps, world, args.steps, np.random.default_rng(0))
         pstats.Stats(prof).sort_stats("tottime").print_stats(15)
         return
-    print(f"world core (command + advance + depth scans), quantum {config.time_quantum_s} s")
-    print(f"{'robots':>6} {'scene':>9} {'steps/s best':>13} {'median':>9} {'batch':>6} "
-          f"{'pts/scan':>8}")
+    cache = config.depth.visibility_cache_poses
+    print(
+        f"world core (command + advance + depth scans), quantum {config.time_quantum_s} s, "
+        f"visibility cache {'off' if cache == 0 else f'{cache} poses'}"
+    )
+    print(
+        f"{'robots':>6} {'scene':>9} {'steps/s best':>13} {'median':>9} {'per cpu-s':>11} "
+        f"{'batch':>6} "
+        f"{'pts/scan':>8} {'cache hits':>10}"
+    )
     for n in (5, 20, 100):
         r = bench_steps(n, args.steps, args.repeats, config)
-        print(f"{r['robots']:>6} {r['scene']:>9} {r['best']:>13,.0f} {r['median']:>9,.0f} "
-              f"{r['batch']:>6.2f} {r['points']:>8.0f}")
+        print(
+            f"{r['robots']:>6} {r['scene']:>9} {r['best']:>13,.0f} {r['median']:>9,.0f} "
+            f"{r['cpu']:>11,.0f} {r['batch']:>6.2f} {r['points']:>8.0f} {r['hit']:>10.0%}"
+        )
     best, median = bench_camera(args.frames, args.repeats)
-    print(f"camera 320x240: {best:,.1f} frames/s best, {median:,.1f} median "
-          f"({1e3 / best:.1f} ms/frame)")
+    print(
+        f"camera 320x240: {best:,.1f} frames/s best, {median:,.1f} median "
+        f"({1e3 / best:.1f} ms/frame)"
+    )
 
 
 if __name__ == "__main__":

@@ -86,8 +86,13 @@ def make_scene(
 
 
 def walled_scene(
-    rows: int = 12, cols: int = 12, *, starts: Sequence[tuple[int, int, int]] = ((2, 2, 0),),
-    boxes: Sequence[Box] = (), ramps: Sequence[Ramp] = (), patches: Sequence[Patch] = (),
+    rows: int = 12,
+    cols: int = 12,
+    *,
+    starts: Sequence[tuple[int, int, int]] = ((2, 2, 0),),
+    boxes: Sequence[Box] = (),
+    ramps: Sequence[Ramp] = (),
+    patches: Sequence[Patch] = (),
 ) -> Scene:
     """:func:`make_scene` with a 1-cell, 1 m high wall around the border."""
     border: list[Box] = [

@@ -35,9 +35,7 @@ def test_frame_shape_and_dtypes() -> None:
 
 def test_skin_patch_in_front_appears_at_its_location() -> None:
     # A skin-coloured floor patch on cells (5..6, 6), 1.5-2 m in front of the robot.
-    scene = walled_scene(
-        12, 14, starts=[(6, 2, int(Heading.E))], patches=[(5, 6, 7, 7, SKIN_RGB)]
-    )
+    scene = walled_scene(12, 14, starts=[(6, 2, int(Heading.E))], patches=[(5, 6, 7, 7, SKIN_RGB)])
     frame = World(scene, 1, seed=0).render_camera(0)
     mask = skin_mask(frame.rgb)
     assert mask.sum() > 200
@@ -52,15 +50,19 @@ def test_skin_patch_in_front_appears_at_its_location() -> None:
     # Facing away, the patch is not in view.
     back = World(
         walled_scene(12, 14, starts=[(6, 2, int(Heading.W))], patches=[(5, 6, 7, 7, SKIN_RGB)]),
-        1, seed=0,
+        1,
+        seed=0,
     ).render_camera(0)
     assert skin_mask(back.rgb).sum() == 0
 
 
 def test_wall_occludes_a_patch_behind_it() -> None:
     scene = walled_scene(
-        12, 14, starts=[(6, 2, int(Heading.E))],
-        boxes=[(3, 5, 10, 6, 1.0)], patches=[(5, 7, 7, 8, SKIN_RGB)],
+        12,
+        14,
+        starts=[(6, 2, int(Heading.E))],
+        boxes=[(3, 5, 10, 6, 1.0)],
+        patches=[(5, 7, 7, 8, SKIN_RGB)],
     )
     frame = World(scene, 1, seed=0).render_camera(0)
     assert skin_mask(frame.rgb).sum() == 0

@@ -192,8 +192,14 @@ def run_script(world: World, seed: int, n_steps: int) -> tuple[list, list]:
         step = world.advance()
         done += len(step.robots)
         traj.append(
-            (step.time_s, step.robots.tolist(), step.collided.tolist(), world.rows.tolist(),
-             world.cols.tolist(), world.headings.tolist())
+            (
+                step.time_s,
+                step.robots.tolist(),
+                step.collided.tolist(),
+                world.rows.tolist(),
+                world.cols.tolist(),
+                world.headings.tolist(),
+            )
         )
         scans.append(step.scan.points_m.copy())
     return traj, scans
@@ -201,7 +207,9 @@ def run_script(world: World, seed: int, n_steps: int) -> tuple[list, list]:
 
 def test_determinism_same_seed_identical_different_seed_differs() -> None:
     scene = walled_scene(
-        16, 16, starts=[(3, 3, 0), (3, 6, 2), (8, 8, 4), (12, 4, 6)],
+        16,
+        16,
+        starts=[(3, 3, 0), (3, 6, 2), (8, 8, 4), (12, 4, 6)],
         boxes=[(6, 6, 8, 7, 1.0), (10, 10, 12, 12, 0.2)],
     )
     a = run_script(World(scene, 4, seed=0), 7, 200)

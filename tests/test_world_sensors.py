@@ -107,9 +107,7 @@ def test_scan_at_scene_border_has_no_points_outside() -> None:
 def test_ins_noise_moves_points_rigidly_per_robot() -> None:
     scene = make_scene(20, 20, starts=[(10, 10, 0)])
     exact = World(scene, 1, EXACT, seed=0).reset().scan
-    cfg = WorldConfig(
-        ins_xy_noise_m=0.05, depth=DepthSensorConfig(range_noise_m=0.0)
-    )
+    cfg = WorldConfig(ins_xy_noise_m=0.05, depth=DepthSensorConfig(range_noise_m=0.0))
     moved = World(scene, 1, cfg, seed=3).reset().scan
     shift = moved.points_m - exact.points_m
     assert np.allclose(shift, shift[0], atol=1e-5)  # one rigid shift for the robot
@@ -126,3 +124,28 @@ def test_climbing_robot_sensor_height_follows_the_ground() -> None:
     # ... and the floor beyond the box edge only from some distance on.
     top = scan.points_m[np.isclose(scan.points_m[:, 2], 0.3)]
     assert top.shape[0] > 20
+
+
+def test_visibility_cache_gives_identical_scans() -> None:
+    starts = [(3, 3, 0), (6, 9, 3), (10, 4, 6), (12, 12, 5)]
+    scene = walled_scene(
+        16, 16, starts=starts, boxes=[(7, 5, 9, 6, 1.0)], ramps=[(2, 8, 4, 12, 0.3)]
+    )
+    cached = World(scene, 4, seed=5)
+    small = World(scene, 4, WorldConfig(depth=DepthSensorConfig(visibility_cache_poses=3)), seed=5)
+    plain = World(scene, 4, WorldConfig(depth=DepthSensorConfig(visibility_cache_poses=0)), seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        prims = rng.integers(0, 4, size=4)
+        scans = []
+        for w in (cached, small, plain):
+            for r in w.idle_robots():
+                w.command(int(r), int(prims[r]))
+            scans.append(w.advance().scan)
+        for other in scans[1:]:
+            assert np.array_equal(scans[0].points_m, other.points_m)
+            assert np.array_equal(scans[0].sensor, other.sensor)
+            assert np.array_equal(scans[0].counts, other.counts)
+    sensors = cached.depth_sensors
+    assert sensors.cache_hits > 0 and sensors.cache_misses > 0
+    assert len(small.depth_sensors._cache) <= 3

@@ -147,9 +147,7 @@ class CameraRenderer:
         # Height of each pixel's line of sight at the sample's distance: on the vertical face
         # between the previous sample's surface and this sample's (z of the sample on floor).
         f_j = self.forward_m.take(j)
-        z_los = (cam_z - (rows_px + 0.5 - self.horizon_px) * f_j / self.focal_px).astype(
-            np.float32
-        )
+        z_los = (cam_z - (rows_px + 0.5 - self.horizon_px) * f_j / self.focal_px).astype(np.float32)
         h_prev = np.empty_like(hs)
         h_prev[0] = hs[0]
         h_prev[1:] = hs[:-1]

@@ -50,8 +50,22 @@ class DepthSensorConfig:
     window at a random offset per scan; i.i.d. within a scan, ~20x cheaper than fresh
     draws). Regenerated from the seed on every seeded reset. ``0`` draws fresh normals."""
 
+    visibility_cache_poses: int = 32768
+    """Poses (cell x heading) whose visible samples are cached: the scene is static, so a
+    pose sees the same surface samples every time and only the noise is drawn anew (results
+    are identical with or without the cache). ~1 kB per pose; cleared when full. ``0`` turns
+    it off."""
+
     def __post_init__(self) -> None:
         _positive("DepthSensorConfig.fov_deg", self.fov_deg)
+        if (
+            int(self.visibility_cache_poses) != self.visibility_cache_poses
+            or self.visibility_cache_poses < 0
+        ):
+            raise ValueError(
+                f"DepthSensorConfig.visibility_cache_poses must be an int >= 0, got "
+                f"{self.visibility_cache_poses!r}"
+            )
         if int(self.noise_table_size) != self.noise_table_size or self.noise_table_size < 0:
             raise ValueError(
                 f"DepthSensorConfig.noise_table_size must be an int >= 0, got "

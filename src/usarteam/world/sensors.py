@@ -37,6 +37,7 @@ OUTSIDE_HEIGHT_M: float = -1.0e3
 """Height stored around the scene in the padded heightmap: far below every elevation, so it
 never occludes and is never visible; samples there are dropped explicitly."""
 
+
 @dataclass(frozen=True)
 class PaddedHeights:
     """The scene heightmap with a border of :data:`OUTSIDE_HEIGHT_M`, flattened for gathers."""
@@ -234,6 +235,16 @@ class DepthSensors:
         self._inv_dist = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
         self._keep = np.ascontiguousarray(keep3.transpose(1, 0, 2))
         self._keep_per_heading = keep3
+        self._off_flat = off.reshape(-1)
+        self._loc_dtype = np.int16 if s1 * n_total < 2**15 else np.int32
+        self._cache: dict[int, np.ndarray] | None = (
+            {} if config.visibility_cache_poses > 0 else None
+        )
+        self._cache_cap = int(config.visibility_cache_poses)
+        self.cache_hits = 0
+        """Scans answered from the visibility cache (poses seen before)."""
+        self.cache_misses = 0
+        """Scans whose line of sight was computed."""
         self._rel_x_flat = np.ascontiguousarray(rel[..., 0]).reshape(-1)
         self._rel_y_flat = np.ascontiguousarray(rel[..., 1]).reshape(-1)
         self._sigma_inv_dist_flat = (inv_dist * np.float32(config.range_noise_m)).reshape(-1)
@@ -275,6 +286,36 @@ class DepthSensors:
         origin[:, 1] = rows * self._cell_m + self._centre_m
         origin[:, 2] = self.heights.flat[pixel] + self._height_m
         return pixel, origin
+
+    def _line_of_sight(
+        self, pixel: np.ndarray, z0: np.ndarray, headings: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Returned samples of ``k`` poses: flat indices into ``[k, S, R]`` and their robot."""
+        s1 = self._s1
+        # Line of sight over the [S, k, R] batch.
+        idx = self._off[:, headings]
+        idx += pixel[None, :, None]
+        h = self.heights.flat.take(idx)
+        e = h - z0[None, :, None]
+        e *= self._inv_dist[:, headings]
+        # Running max along the samples: a log-step (Hillis-Steele) scan, ping-ponging two
+        # buffers; several times faster than np.maximum.accumulate.
+        run = e.copy()
+        nxt = np.empty_like(e)
+        shift = 1
+        while shift < s1:
+            nxt[:shift] = run[:shift]
+            np.maximum(run[shift:], run[:-shift], out=nxt[shift:])
+            run, nxt = nxt, run
+            shift *= 2
+        vis = e >= run
+        # Rising edges (fronts of walls and piles) are returned even where thinned out.
+        sel = self._keep[:, headings]
+        sel[1:] |= h[1:] > h[:-1] + self._edge_step_m
+        vis &= sel
+        # Points grouped by robot: index the [k, S, R] order.
+        f = np.flatnonzero(vis.transpose(1, 0, 2))
+        return f, f // (s1 * self.n_rays)
 
     @staticmethod
     def _normals(rng: np.random.Generator, n: int, table: np.ndarray | None) -> np.ndarray:
@@ -362,42 +403,49 @@ class DepthSensors:
                 sensor=np.empty(0, dtype=np.uint8),
                 counts=np.zeros(0, dtype=np.int64),
             )
-        s1, n_rays = self._s1, self.n_rays
-        sr = s1 * n_rays
+        sr = self._s1 * self.n_rays
         z0 = origin[:, 2]
-        # Line of sight over the [S, k, R] batch.
-        idx = self._off[:, headings]
-        idx += pixel[None, :, None]
-        h = self.heights.flat.take(idx)
-        e = h - z0[None, :, None]
-        e *= self._inv_dist[:, headings]
-        # Running max along the samples: a log-step (Hillis-Steele) scan, ping-ponging two
-        # buffers; several times faster than np.maximum.accumulate.
-        run = e.copy()
-        nxt = np.empty_like(e)
-        shift = 1
-        while shift < s1:
-            nxt[:shift] = run[:shift]
-            np.maximum(run[shift:], run[:-shift], out=nxt[shift:])
-            run, nxt = nxt, run
-            shift *= 2
-        vis = e >= run
-        # Rising edges (fronts of walls and piles) are returned even where thinned out.
-        sel = self._keep[:, headings]
-        sel[1:] |= h[1:] > h[:-1] + self._edge_step_m
-        vis &= sel
-        # Points grouped by robot: index the [k, S, R] order.
-        f = np.flatnonzero(vis.transpose(1, 0, 2))
-        ki = f // sr
-        # Index into the per-heading tables: f - ki * sr + heading * sr.
-        tab = f + ((headings - np.arange(k)) * sr)[ki]
+        cache = self._cache
+        if cache is None:
+            f, ki = self._line_of_sight(pixel, z0, headings)
+            tab = f + ((headings - np.arange(k)) * sr).take(ki)
+        else:
+            # The scene is static, so which samples a pose sees never changes: cache the
+            # returned sample indices per (pixel, heading); only the noise is drawn anew.
+            keys = (pixel * 8 + headings).tolist()
+            parts = [cache.get(key) for key in keys]
+            miss = [i for i, part in enumerate(parts) if part is None]
+            self.cache_misses += len(miss)
+            self.cache_hits += k - len(miss)
+            if miss:
+                m = np.array(miss, dtype=np.int64)
+                f_m, ki_m = self._line_of_sight(pixel[m], z0[m], headings[m])
+                loc_m = (f_m - ki_m * sr).astype(self._loc_dtype)
+                bounds = np.searchsorted(ki_m, np.arange(m.shape[0] + 1)).tolist()
+                if len(cache) + len(miss) > self._cache_cap:
+                    cache.clear()
+                for j, i in enumerate(miss):
+                    part = loc_m[bounds[j] : bounds[j + 1]].copy()
+                    part.flags.writeable = False
+                    cache[keys[i]] = part
+                    parts[i] = part
+            if k == 1:
+                loc = parts[0]
+                ki = np.zeros(loc.shape[0], dtype=np.int64)
+            else:
+                loc = np.concatenate(parts)
+                ki = np.repeat(np.arange(k), [part.shape[0] for part in parts])
+            tab = (headings * sr).take(ki)
+            tab += loc
         # Planar (x, y, z) arrays: numpy broadcasting over [n, 3] rows is several times
         # slower than three flat loops.
         dx = self._rel_x_flat.take(tab)
         dy = self._rel_y_flat.take(tab)
-        dz = h.transpose(1, 0, 2).ravel().take(f)
+        pix = pixel.take(ki)
+        pix += self._off_flat.take(tab)
+        dz = self.heights.flat.take(pix)
         dz -= z0.take(ki)
-        n = f.shape[0]
+        n = tab.shape[0]
         if self._sigma > 0 and n > 0:
             # Gaussian noise on the horizontal range, the point moving along its beam.
             g = self._normals(rng, n, noise_table)
