@@ -25,6 +25,19 @@ from usarteam.scene.cells import CellClass
 __all__ = ["Tag", "TeamMap", "TeamMapConfig"]
 
 _N_TERRAIN = 3  # OPEN, CLIMBABLE, NON_CLIMBABLE: the classes that receive votes
+_CAP_CHECK_EVERY = 256
+"""Updates between two applications of ``TeamMapConfig.vote_cap`` (a vote adds at most a few
+units per update, so the cap is far from overflow in between)."""
+
+
+def _umax(a: np.ndarray) -> int:
+    """Largest value of an integer array, with negatives counting as huge."""
+    if a.dtype == np.int32:
+        return int(a.view(np.uint32).max())
+    if a.dtype == np.int64:
+        return int(a.view(np.uint64).max())
+    lo = int(a.min())
+    return 2**63 if lo < 0 else int(a.max())
 
 
 @dataclass(frozen=True)
@@ -120,6 +133,8 @@ class TeamMap:
         self._merged = np.zeros((h, w), dtype=np.uint8)
         self._visited_any = np.zeros((h, w), dtype=bool)
         self._hw = h * w
+        self._n_updates = 0
+        self._n_victims = 0
         self._weights = np.asarray(config.vote_weights, dtype=np.int32)
         if self._weights.shape != (_N_TERRAIN,) or int(self._weights.min()) < 1:
             raise ValueError(
@@ -141,45 +156,35 @@ class TeamMap:
         Raises:
             ValueError: On robot indices, cells or classes out of range.
         """
-        m = len(obs)
-        if m == 0:
+        if len(obs) == 0:
             return
-        rob = obs.robot.astype(np.intp, copy=False)
-        row = obs.row.astype(np.intp, copy=False)
-        col = obs.col.astype(np.intp, copy=False)
-        cls = obs.cls
+        rob, row, col, cls = obs.robot, obs.row, obs.col, obs.cls
         h, w = self.shape
+        # One max per array checks both ends: negatives wrap to huge unsigned values.
         if (
-            int(rob.min()) < 0
-            or int(rob.max()) >= self.n_robots
-            or int(row.min()) < 0
-            or int(row.max()) >= h
-            or int(col.min()) < 0
-            or int(col.max()) >= w
+            _umax(rob) >= self.n_robots
+            or _umax(row) >= h
+            or _umax(col) >= w
+            or int((cls.astype(np.uint8) - np.uint8(1)).max()) > 2
         ):
             raise ValueError(
                 f"observation out of range: robots [{int(rob.min())}, {int(rob.max())}] for "
                 f"{self.n_robots} robots, rows [{int(row.min())}, {int(row.max())}], cols "
-                f"[{int(col.min())}, {int(col.max())}] for a {h}x{w} map"
-            )
-        c_lo, c_hi = int(cls.min()), int(cls.max())
-        if c_lo < CellClass.OPEN or c_hi > CellClass.NON_CLIMBABLE:
-            raise ValueError(
-                f"terrain classes must be OPEN, CLIMBABLE or NON_CLIMBABLE (1..3), got "
-                f"[{c_lo}, {c_hi}]"
+                f"[{int(col.min())}, {int(col.max())}] for a {h}x{w} map, classes "
+                f"[{int(cls.min())}, {int(cls.max())}] (terrain classes must be OPEN, "
+                "CLIMBABLE or NON_CLIMBABLE, 1..3)"
             )
         hw = self._hw
-        cell = row * w + col
+        cell = row.astype(np.intp) * w + col
         self.robot_cls.reshape(-1)[rob * hw + cell] = cls
-        votes = self.votes.reshape(_N_TERRAIN, hw)
         k = cls.astype(np.intp) - 1
-        np.add.at(votes.reshape(-1), k * hw + cell, self._weights[k])
-        v = votes[:, cell]
-        if int(v.max()) > self.config.vote_cap:
+        np.add.at(self.votes.reshape(-1), k * hw + cell, self._weights[k])
+        self._n_updates += 1
+        if self._n_updates % _CAP_CHECK_EVERY == 0:
             np.minimum(self.votes, self.config.vote_cap, out=self.votes)
-            v = votes[:, cell]
-        self._merged.reshape(-1)[cell] = self._winner(v)
-        self._overlay_victims(cell)
+        self._merged.reshape(-1)[cell] = self._winner(self.votes.reshape(_N_TERRAIN, hw)[:, cell])
+        if self._n_victims:
+            self._overlay_victims(cell)
 
     @staticmethod
     def _winner(v: np.ndarray) -> np.ndarray:
@@ -239,6 +244,8 @@ class TeamMap:
 
     def mark_victim(self, row: int, col: int) -> None:
         """Mark a confirmed victim: the cell becomes VICTIM in the merged map."""
+        if not self.victim[row, col]:
+            self._n_victims += 1
         self.victim[row, col] = True
         self._merged[row, col] = CellClass.VICTIM
 
