@@ -100,6 +100,12 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=2_000, help="steps between evaluations")
     parser.add_argument("--tolerance", type=float, default=0.5, help="distance to the optimum")
     parser.add_argument("--no-polling", action="store_true", help="skip the polling MAXQ row")
+    parser.add_argument(
+        "--throughput-steps",
+        type=int,
+        default=400_000,
+        help="length of the MAXQ-Q throughput run (one evaluation at the end; 0 skips it)",
+    )
     args = parser.parse_args()
 
     model = taxi_model(rainy=True)
@@ -148,6 +154,18 @@ def main() -> None:
         print(f"ratio MAXQ-Q / flat Q (median primitive steps): {m / f:.2f}  (target <= 0.5)")
     else:
         print("ratio MAXQ-Q / flat Q: n/a (a method missed the budget on most seeds)")
+    if args.throughput_steps > 0:
+        run = TaxiRun(
+            max_steps=args.throughput_steps,
+            eval_every=args.throughput_steps,
+            stop_at_success=False,
+        )
+        _, res = train_maxq(MAXQ_TAXI_CONFIG, run, args.first_seed, model)
+        print(
+            f"MAXQ-Q throughput over a {args.throughput_steps:,}-step run: "
+            f"{res.updates_per_s:,.0f} updates/s wall, {res.updates_per_cpu_s:,.0f} per CPU-s "
+            f"(final mean expected return {res.curve[-1][1]:.3f})"
+        )
     print(f"model sampler alone: {simulator_steps_per_s(model):,.0f} steps/s")
 
 
