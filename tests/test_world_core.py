@@ -327,3 +327,41 @@ def test_random_walk_on_a_generated_scene_keeps_invariants() -> None:
     assert int(w.collisions.sum()) == int(w.env_collisions.sum() + w.robot_collisions.sum())
     frame = w.render_camera(0)
     assert frame.rgb.shape == (240, 320, 3)
+
+
+def test_state_views_stay_live_across_steps_and_reset() -> None:
+    w = open_world(starts=((5, 5, 0),))
+    rows, cols, heads = w.rows, w.cols, w.headings
+    with pytest.raises(ValueError):
+        rows[0] = 1  # read-only
+    w.command(0, Primitive.FORWARD)
+    w.advance()
+    assert cols[0] == 6
+    w.command(0, Primitive.ROTATE_LEFT)
+    w.advance()
+    assert heads[0] == 1
+    w.reset()
+    assert (rows[0], cols[0], heads[0]) == (5, 5, 0)
+
+
+def test_get_state_set_state_round_trip() -> None:
+    scene = walled_scene(16, 16, starts=[(3, 3, 0), (8, 8, 2)], boxes=[(6, 6, 8, 7, 1.0)])
+    a = World(scene, 2, seed=4)
+    a.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        for r in a.idle_robots():
+            a.command(int(r), int(rng.integers(0, 6)))
+        a.advance()
+    state = a.get_state()
+    b = World(scene, 2, seed=123)
+    b.set_state(state)
+    for _ in range(20):
+        for r in a.idle_robots():
+            p = int(rng.integers(0, 6))
+            a.command(int(r), p)
+            b.command(int(r), p)
+        sa, sb = a.advance(), b.advance()
+        assert sa.time_s == sb.time_s
+        assert np.array_equal(sa.scan.points_m, sb.scan.points_m)
+    assert a.rows.tolist() == b.rows.tolist() and a.tags == b.tags

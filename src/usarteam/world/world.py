@@ -75,8 +75,9 @@ def _as_generator(seed: Any) -> np.random.Generator:
 class World:
     """Robots on a :class:`~usarteam.scene.types.Scene`, advanced by a discrete-event clock.
 
-    State (numpy arrays indexed by robot id, read-only views; do not keep them across steps
-    expecting them to stay unchanged): ``rows``, ``cols``, ``headings`` (``int64 [n]``),
+    State (numpy arrays indexed by robot id; read-only views of the world's own arrays, so
+    they stay live: a view taken once shows the current poses after every advance, reset and
+    set_state; copy them to keep a snapshot): ``rows``, ``cols``, ``headings`` (``int64 [n]``),
     ``busy_until_s`` (``float64 [n]``), ``current`` (``int64 [n]``, the running
     :class:`Primitive` or ``-1`` when idle), ``collisions`` / ``robot_collisions`` /
     ``env_collisions`` (``int64 [n]``), ``time_s``; ``tags`` (list of :class:`Tag`).
@@ -210,15 +211,27 @@ class World:
 
     def _init_state(self) -> None:
         n = self.n_robots
-        self._rows = np.array([p.row for p in self._starts], dtype=np.int64)
-        self._cols = np.array([p.col for p in self._starts], dtype=np.int64)
-        self._headings = np.array([p.heading for p in self._starts], dtype=np.int64)
-        self._current = np.full(n, -1, dtype=np.int64)
-        self._until = np.zeros(n, dtype=np.int64)
-        self._target = np.zeros((n, 2), dtype=np.int64)
-        self._collisions = np.zeros(n, dtype=np.int64)
-        self._robot_collisions = np.zeros(n, dtype=np.int64)
-        self._env_collisions = np.zeros(n, dtype=np.int64)
+        if not hasattr(self, "_rows"):
+            # Allocated once and then written in place, so that the read-only views handed
+            # out (``rows``, ``cols``, ...) stay live across reset() and set_state().
+            self._rows = np.zeros(n, dtype=np.int64)
+            self._cols = np.zeros(n, dtype=np.int64)
+            self._headings = np.zeros(n, dtype=np.int64)
+            self._current = np.zeros(n, dtype=np.int64)
+            self._until = np.zeros(n, dtype=np.int64)
+            self._target = np.zeros((n, 2), dtype=np.int64)
+            self._collisions = np.zeros(n, dtype=np.int64)
+            self._robot_collisions = np.zeros(n, dtype=np.int64)
+            self._env_collisions = np.zeros(n, dtype=np.int64)
+        self._rows[:] = [p.row for p in self._starts]
+        self._cols[:] = [p.col for p in self._starts]
+        self._headings[:] = [p.heading for p in self._starts]
+        self._current[:] = -1
+        self._until[:] = 0
+        self._target[:] = 0
+        self._collisions[:] = 0
+        self._robot_collisions[:] = 0
+        self._env_collisions[:] = 0
         self._refresh_derived()
         self._tick = 0
         self._events_heap: list[tuple[int, int]] = []
@@ -713,15 +726,16 @@ class World:
             raise ValueError(
                 f"state's generator is {rng_state.get('bit_generator')!r}, the world's is {kind!r}"
             )
-        self._rows = np.array(state["rows"], dtype=np.int64)
-        self._cols = np.array(state["cols"], dtype=np.int64)
-        self._headings = np.array(state["headings"], dtype=np.int64)
-        self._current = np.array(state["current"], dtype=np.int64)
-        self._until = np.array(state["until"], dtype=np.int64)
-        self._target = np.array(state["target"], dtype=np.int64).reshape(n, 2)
-        self._collisions = np.array(state["collisions"], dtype=np.int64)
-        self._robot_collisions = np.array(state["robot_collisions"], dtype=np.int64)
-        self._env_collisions = np.array(state["env_collisions"], dtype=np.int64)
+        # In place: views handed out by the properties stay live.
+        self._rows[:] = np.asarray(state["rows"], dtype=np.int64)
+        self._cols[:] = np.asarray(state["cols"], dtype=np.int64)
+        self._headings[:] = np.asarray(state["headings"], dtype=np.int64)
+        self._current[:] = np.asarray(state["current"], dtype=np.int64)
+        self._until[:] = np.asarray(state["until"], dtype=np.int64)
+        self._target[:] = np.asarray(state["target"], dtype=np.int64).reshape(n, 2)
+        self._collisions[:] = np.asarray(state["collisions"], dtype=np.int64)
+        self._robot_collisions[:] = np.asarray(state["robot_collisions"], dtype=np.int64)
+        self._env_collisions[:] = np.asarray(state["env_collisions"], dtype=np.int64)
         self._refresh_derived()
         self._tick = int(state["tick"])
         heap = [(int(t), int(r)) for t, r in np.asarray(state["events_heap"]).reshape(-1, 2)]
