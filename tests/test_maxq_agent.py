@@ -254,3 +254,32 @@ def test_same_seed_same_tables() -> None:
     c, _ = train_maxq(cfg, run, seed=8, model=model)
     assert a.tables.C == b.tables.C and a.tables.V == b.tables.V
     assert a.tables.C != c.tables.C
+
+
+def test_max_update_states_caps_updates_and_memory() -> None:
+    """A long child updates only its most recent states and the trajectory stays bounded."""
+    h = Hierarchy(
+        "Root",
+        [
+            Subtask(
+                "Root",
+                children=["Walk"],
+                terminal=lambda s, p: s >= 50,
+                abstraction=lambda s, p: s,
+            ),
+            Subtask(
+                "Walk",
+                children=["Step"],
+                terminal=lambda s, p: s >= 50,
+                abstraction=lambda s, p: s,
+            ),
+            Primitive("Step", abstraction=constant_key),
+        ],
+    )
+    agent = MaxQAgent(h, exact_config(gamma=1.0, max_update_states=5), np.random.default_rng(0))
+    for s in range(50):
+        agent.act(s)
+        assert len(agent._traj) <= 10
+        agent.observe(-1.0, s + 1)
+    # Walk ended in 50: only the last 5 states (45..49) got C(Root, s, Walk) updates.
+    assert sorted(agent.tables.C[h.index("Root")][0]) == [45, 46, 47, 48, 49]

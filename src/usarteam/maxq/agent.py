@@ -79,7 +79,7 @@ class AgentConfig:
     only the state where the child started."""
     max_update_states: int | None = None
     """Cap on the states updated per child termination (the most recent ones); bounds the
-    cost of very long children. ``None``: no cap."""
+    cost and the memory of very long children. ``None``: no cap."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.gamma <= 1.0:
@@ -146,6 +146,7 @@ class MaxQAgent:
         hierarchy: The task hierarchy.
         config: Learning parameters.
         rng: The agent's random generator (exploration); pass one derived from the run seed.
+            ``None``: a Generator seeded with 0.
         tables: Tables to learn into; pass the same object to several agents to share them.
             ``None``: fresh tables of its own.
         team: Optional :class:`usarteam.maxq.team.Team` for the cooperative extension.
@@ -422,6 +423,13 @@ class MaxQAgent:
         if self.team is not None:
             self.team._set_choice(self.agent_id, f[_NODE], None)
 
+    def _trim(self, keep: int) -> None:
+        """Forget all but the last ``keep`` visited states (no update would use them)."""
+        drop = len(self._traj) - keep
+        del self._traj[:drop]
+        for f in self._stack:
+            f[_START] = max(0, f[_START] - drop)
+
     def _first_terminated(self, obs: Any) -> int:
         cp = self._cp
         for j, f in enumerate(self._stack):
@@ -499,6 +507,9 @@ class MaxQAgent:
             stack.append([c, -1, 0])
             level_keys.append(self._keys(c, obs))
         self._traj.append((obs, self._time, level_keys))
+        cap = self.config.max_update_states
+        if cap is not None and len(self._traj) > 2 * cap:
+            self._trim(cap)
         self._pending = c
         pk = cp.pkey[c]
         self._pending_key = () if pk is None else pk(obs)
