@@ -372,3 +372,51 @@ class TeamMap:
         ):
             hsh.update(np.ascontiguousarray(arr).tobytes())
         return hsh.hexdigest()
+
+    # ------------------------------------------------------------------ save / restore
+
+    def get_state(self) -> dict:
+        """The map's mutable state as plain data (numpy array copies, ints).
+
+        Restore with :meth:`set_state` into a map of the same shape and team size; updates
+        after the restore then give exactly what they would have given the original.
+        """
+        tags = np.array([(t.row, t.col, t.robot) for t in self.tags], dtype=np.int64)
+        return {
+            "robot_cls": self.robot_cls.copy(),
+            "votes": self.votes.copy(),
+            "visited": self.visited.copy(),
+            "victim": self.victim.copy(),
+            "candidate_conf": self.candidate_conf.copy(),
+            "tagged": self.tagged.copy(),
+            "tags": tags.reshape(-1, 3),
+            "merged": self._merged.copy(),
+            "n_updates": int(self._n_updates),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s result (in place: views handed out stay live).
+
+        Raises:
+            ValueError: A grid's shape does not match this map (another scene or team size).
+        """
+        for name in ("robot_cls", "votes", "visited", "victim", "candidate_conf", "tagged"):
+            current = getattr(self, name)
+            value = np.asarray(state[name])
+            if value.shape != current.shape:
+                raise ValueError(
+                    f"map state field {name!r} has shape {value.shape}, expected "
+                    f"{current.shape}: the state is from another scene or team size"
+                )
+            current[...] = value
+        merged = np.asarray(state["merged"])
+        if merged.shape != self._merged.shape:
+            raise ValueError(
+                f"map state field 'merged' has shape {merged.shape}, expected "
+                f"{self._merged.shape}: the state is from another scene"
+            )
+        self._merged[...] = merged
+        self._visited_any[...] = self.visited.any(axis=0)
+        self.tags = [Tag(int(r), int(c), int(rb)) for r, c, rb in np.asarray(state["tags"])]
+        self._n_updates = int(state["n_updates"])
+        self._n_victims = int(self.victim.sum())
