@@ -99,3 +99,26 @@ def test_stack_evaluation_equals_map_evaluation_for_a_one_level_hierarchy(model)
     init = model.initial > 0
     assert np.allclose(by_stack[init], by_map[init])
     assert mean_initial_return(model, by_map) < 0  # random values: a poor policy, not trivial
+
+
+def test_agent_drives_the_real_gymnasium_env() -> None:
+    """The loop of docs/maxq.md on gymnasium.make('Taxi-v4', is_rainy=True) itself."""
+    import gymnasium as gym
+
+    env = gym.make("Taxi-v4", is_rainy=True)
+    agent = MaxQAgent(taxi_hierarchy(), MAXQ_TAXI_CONFIG, np.random.default_rng(0))
+    s, _ = env.reset(seed=0)
+    episodes = 0
+    for _ in range(3_000):
+        primitive = agent.act(s)
+        assert agent.stack[-1] == primitive.name and agent.stack[0] == "Root"
+        s, r, terminated, truncated, _ = env.step(primitive.action)
+        agent.observe(float(r), s, 1.0, terminated)
+        if terminated or truncated:
+            episodes += terminated
+            if truncated:
+                agent.reset()
+            s, _ = env.reset()
+    env.close()
+    assert episodes >= 10  # early training: long episodes, but they do end
+    assert agent.updates == 3_000
