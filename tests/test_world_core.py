@@ -55,6 +55,9 @@ def test_climbable_target_is_slower() -> None:
     assert step.time_s == pytest.approx(2.0)
     assert not step.collided[0]
     assert (w.rows[0], w.cols[0]) == (5, 6)
+    # Diagonal climb: 0.5 m x sqrt(2) / 0.25 m/s = 2.83 s -> 2.75 s (11 quanta of 0.25 s).
+    wd = open_world(starts=((6, 5, int(Heading.NE)),), boxes=[(5, 6, 6, 7, 0.2)])
+    assert wd.duration_s(0, Primitive.FORWARD) == pytest.approx(2.75)
 
 
 def test_move_into_non_climbable_collides_and_stays() -> None:

@@ -13,6 +13,15 @@ numpy operations on a ``[k, samples, rays]`` array:
    ordered dithering near the robot where rays oversample the floor), return their pixel
    centres and heights as world points, with Gaussian noise on the horizontal range (each
    point moves along its beam).
+
+The scene is static, so the samples a pose (cell, heading) returns never change: they are
+cached per pose (``DepthSensorConfig.visibility_cache_poses``) and a revisited pose only draws
+new noise; scans are identical with or without the cache.
+
+Model limits: all four sensors sit at the robot's cell centre; line of sight is per ray on
+the 2.5D heightmap (no overhangs); a vertical face shows as the points along its top edge
+(every rising edge is returned); other robots are not seen by the depth sensors (the camera
+draws them).
 """
 
 from __future__ import annotations
@@ -409,6 +418,7 @@ class DepthSensors:
         if cache is None:
             f, ki = self._line_of_sight(pixel, z0, headings)
             tab = f + ((headings - np.arange(k)) * sr).take(ki)
+            counts = np.diff(np.searchsorted(ki, np.arange(k + 1)))
         else:
             # The scene is static, so which samples a pose sees never changes: cache the
             # returned sample indices per (pixel, heading); only the noise is drawn anew.
@@ -429,12 +439,14 @@ class DepthSensors:
                     part.flags.writeable = False
                     cache[keys[i]] = part
                     parts[i] = part
+            lens = [part.shape[0] for part in parts]
+            counts = np.array(lens, dtype=np.int64)
             if k == 1:
                 loc = parts[0]
-                ki = np.zeros(loc.shape[0], dtype=np.int64)
+                ki = np.zeros(lens[0], dtype=np.int64)
             else:
                 loc = np.concatenate(parts)
-                ki = np.repeat(np.arange(k), [part.shape[0] for part in parts])
+                ki = np.repeat(np.arange(k), counts)
             tab = (headings * sr).take(ki)
             tab += loc
         # Planar (x, y, z) arrays: numpy broadcasting over [n, 3] rows is several times
@@ -473,5 +485,5 @@ class DepthSensors:
             points_m=points,
             robot=robots.take(ki),
             sensor=self._sensor_flat.take(tab),
-            counts=np.diff(np.searchsorted(ki, np.arange(k + 1))),
+            counts=counts,
         )
