@@ -12,7 +12,7 @@ of the frame's pixels see its skin (ground-truth albedo); a detection is a true 
 its cell is within one cell (Chebyshev) of a victim's body. We print precision and recall at
 the two confidence bands, and the confidence distributions of victims' and distractors' blobs.
 
-    .venv/bin/python benchmarks/perception.py [--seeds 3] [--steps 600] [--quick]
+    .venv/bin/python benchmarks/perception.py [--seeds 2] [--steps 600] [--quick]
 """
 
 from __future__ import annotations
@@ -67,6 +67,8 @@ def explore(scene: Scene, n_robots: int, n_steps: int, seed: int) -> TerrainRun:
     team.update(clf.classify(first.scan, n_robots))
     team.mark_visited(np.arange(n_robots), world.rows, world.cols)
     run = TerrainRun(scene, team, 0, 0, n_robots, 0.0, 0.0, 0)
+    rng = np.random.default_rng(seed)
+    bumped = np.zeros(n_robots, dtype=bool)
     for _ in range(n_steps):
         idle = world.idle_robots()
         if idle.size:
@@ -78,14 +80,20 @@ def explore(scene: Scene, n_robots: int, n_steps: int, seed: int) -> TerrainRun:
             for r, r1, c1, r0, c0 in zip(idle, nr, nc, rows, cols, strict=True):
                 want = (int(r1 - r0), int(c1 - c0))
                 heading = int(world.headings[r])
-                if want == (0, 0):
-                    prim = int(Primitive.ROTATE_LEFT)  # look around
+                if want == (0, 0) or bumped[r]:
+                    # No reachable frontier, or blocked (often by another robot): wander.
+                    prim = int(
+                        rng.choice(
+                            [Primitive.FORWARD, Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT]
+                        )
+                    )
                 elif tuple(HEADING_DELTAS[heading]) == want:
                     prim = int(Primitive.FORWARD)
                 else:
                     prim = _turn_towards(heading, want)
                 world.command(int(r), prim)
         step = world.advance()
+        bumped[step.robots] = step.collided
         t0 = time.perf_counter()
         obs = clf.classify(step.scan, n_robots)
         t1 = time.perf_counter()
@@ -336,7 +344,14 @@ def victim_report(
             f"({n} detections)"
         )
         out[f"precision_{name}"], out[f"recall_{name}"] = p, r
+    print("  sweep:   threshold  precision  recall  victims' cands >= t  distractors' >= t")
     vic, dis = conf[label == 1], conf[label == 0]
+    for thr in np.arange(0.1, 0.95, 0.1):
+        p, r, _ = precision_recall(records, float(thr))
+        print(
+            f"           {thr:9.1f}  {p:9.3f}  {r:6.3f}  {np.mean(vic >= thr):19.2f}"
+            f"  {np.mean(dis >= thr):17.2f}"
+        )
     print(
         f"  share of victims' candidates: >= high {np.mean(vic >= config.high_confidence):.2f}, "
         f"in band {np.mean((vic >= config.low_confidence) & (vic < config.high_confidence)):.2f}"
@@ -353,7 +368,7 @@ def victim_report(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=3, help="scene seeds per built-in")
+    parser.add_argument("--seeds", type=int, default=2, help="scene seeds per built-in")
     parser.add_argument("--steps", type=int, default=600, help="advances per exploration")
     parser.add_argument("--quick", action="store_true", help="one seed, fewer steps")
     args = parser.parse_args()

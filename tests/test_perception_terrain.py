@@ -172,6 +172,16 @@ def test_many_robots_batched_equals_one_by_one(rng: np.random.Generator) -> None
     np.testing.assert_allclose(
         together.slope_deg, np.concatenate([o.slope_deg for o in apart]), atol=1e-3
     )
+    # With the world's per-robot point counts (a faster path) the result is the same.
+    with_counts = DepthScan(
+        batched.points_m,
+        batched.robot,
+        batched.sensor,
+        counts=np.array([len(s.robot) for s in scans], dtype=np.int64),
+    )
+    counted = classify_terrain(with_counts, SHAPE, CELL_M)
+    for field in ("robot", "row", "col", "cls", "n_points"):
+        np.testing.assert_array_equal(getattr(counted, field), getattr(together, field))
     # Shuffled point order (robots interleaved) gives the same observation.
     perm = rng.permutation(len(batched.robot))
     shuffled = DepthScan(batched.points_m[perm], batched.robot[perm], batched.sensor[perm])

@@ -174,7 +174,7 @@ def _group_sums(
 
 def _fit_stats(
     st: np.ndarray, unit_m: float, min_points: int, fit: PlaneFitConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """Least-squares planes ``z = a u + b v + c`` of every group from its sums.
 
     The 3x3 normal equations in ``(a, b, c)`` reduce exactly to the 2x2 system of the centred
@@ -191,7 +191,8 @@ def _fit_stats(
 
     Returns:
         ``(ok, slope_deg, rms_step_m, mean_z, coef)`` with ``coef`` ``[3, G]`` the plane
-        ``(a, b, c)`` in the units of ``u, v``.
+        ``(a, b, c)`` in the units of ``u, v``; ``rms_step_m`` is ``None`` unless
+        ``fit.step_method == "rms"`` (the range step needs a pass over the points).
     """
     n = st[_N]
     m = st[1:] / n  # means of u, v, z and of the products
@@ -206,9 +207,11 @@ def _fit_stats(
     inv_det = 1.0 / np.where(ok, det, 1.0)
     a = (cvv * cuz - cuv * cvz) * inv_det
     b = (cuu * cvz - cuv * cuz) * inv_det
-    # Residual variance per point from the same moments; unbiased with n - 3 dof.
-    resid_var = np.maximum(czz - (a * cuz + b * cvz), 0.0) * (n / np.maximum(n - 3.0, 1.0))
-    rms_step = fit.step_rms_scale * np.sqrt(np.maximum(resid_var - fit.noise_sigma_m**2, 0.0))
+    rms_step = None
+    if fit.step_method == "rms":
+        # Residual variance per point from the same moments; unbiased with n - 3 dof.
+        resid_var = np.maximum(czz - (a * cuz + b * cvz), 0.0) * (n / np.maximum(n - 3.0, 1.0))
+        rms_step = fit.step_rms_scale * np.sqrt(np.maximum(resid_var - fit.noise_sigma_m**2, 0.0))
     slope_deg = np.degrees(np.arctan(np.sqrt(a * a + b * b) * (1.0 / unit_m)))
     coef = np.stack([a, b, mz - a * mu - b * mv])
     return ok, slope_deg, rms_step, mz, coef
@@ -355,7 +358,7 @@ class TerrainClassifier:
         if n == 0:
             return TerrainObservation.empty()
         rows, cols = self.shape
-        seg_start, seg_robot, seg_len, order = _robot_segments(robot)
+        seg_start, seg_robot, seg_len, order = _robot_segments(robot, scan.counts)
         r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
         if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
             raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
@@ -432,13 +435,20 @@ class TerrainClassifier:
 
 
 def _robot_segments(
-    robot: np.ndarray,
+    robot: np.ndarray, counts: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Contiguous runs of one robot's points: ``(start, robot, length, order)``.
 
-    The world emits robot after robot (sorted), so ``order`` is ``None``; otherwise the points
-    are stably sorted by robot first and ``order`` is that permutation.
+    The world emits robot after robot in ascending order with ``DepthScan.counts`` (points
+    per robot), so ``order`` is ``None``; otherwise the points are stably sorted by robot
+    first and ``order`` is that permutation.
     """
+    if counts is not None and int(counts.sum()) == robot.shape[0]:
+        length = counts[counts > 0]
+        start = np.cumsum(length) - length
+        ids = robot[start]
+        if ids.shape[0] == 1 or bool((ids[1:] > ids[:-1]).all()):
+            return start, ids, length, None
     order = None
     if robot.shape[0] > 1 and not bool((robot[1:] >= robot[:-1]).all()):
         order = np.argsort(robot, kind="stable")

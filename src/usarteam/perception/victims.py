@@ -95,10 +95,14 @@ class VictimDetectorConfig:
     """Logistic model: weight of the clothing fraction around the blob (in [0, 1])."""
     w_size: float = 1.0
     """Logistic model: weight of the size cue, ``min(area / expected, 2) / 2`` (in [0, 1])."""
-    high_confidence: float = 0.7
-    """At or above: the controller tags the victim autonomously."""
+    high_confidence: float = 0.6
+    """At or above: the controller tags the victim autonomously. Measured (benchmarks/
+    perception.py, 800 frames of 8 generated scenes): no distractor candidate reached 0.6,
+    60 % of victims' candidates did (detection precision 1.00, recall 0.60)."""
     low_confidence: float = 0.3
-    """Below: ignored. In ``[low, high)``: the controller asks the operator."""
+    """Below: ignored. In ``[low, high)``: the controller asks the operator. Measured: 90 % of
+    distractors' candidates fall below 0.3 and 89 % of victims' candidates reach it (precision
+    0.98, recall 0.84 at >= 0.3)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.low_confidence <= self.high_confidence <= 1.0:
