@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_array
@@ -101,39 +103,51 @@ def _diagonal_ok(side_a: np.ndarray, side_b: np.ndarray, strict_corners: bool) -
     return (side_a & side_b) if strict_corners else (side_a | side_b)
 
 
-def _edges(
-    passable: np.ndarray, cost: np.ndarray, strict_corners: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Directed edges ``(src, dst, weight)`` between passable 8-neighbours (flat indices).
+@functools.lru_cache(maxsize=8)
+def _neighbour_table(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Static 8-neighbour layout of an ``h x w`` grid, one CSR row of 8 slots per cell.
 
-    Diagonals follow :func:`_diagonal_ok`. The weight of a move is its length in cells (1 or
-    sqrt 2) times the mean entry cost of the two cells, so the graph is symmetric.
+    Returns ``(nbr, inside, side_a, side_b)``, each ``[h * w, 8]``: the flat index of each
+    neighbour (the cell itself where off the grid), whether it is on the grid, and the two
+    orthogonal cells a diagonal move passes (the cell itself for straight moves).
+    """
+    r, c = np.divmod(np.arange(h * w, dtype=np.int64), w)
+    dr, dc = NEIGHBOURS_8[:, 0], NEIGHBOURS_8[:, 1]
+    nr, nc = r[:, None] + dr, c[:, None] + dc
+    inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+    here = (r * w + c)[:, None]
+    nbr = np.where(inside, nr * w + nc, here)
+    side_a = np.where(inside, r[:, None] * w + nc, here)  # (r, c + dc)
+    side_b = np.where(inside, nr * w + c[:, None], here)  # (r + dr, c)
+    for arr in (nbr, inside, side_a, side_b):
+        arr.flags.writeable = False
+    return nbr, inside, side_a, side_b
+
+
+_STEP_LEN = np.where((NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0), _SQRT2, 1.0)
+_IS_DIAG = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
+
+
+def _graph(passable: np.ndarray, cost: np.ndarray, strict_corners: bool) -> csr_array:
+    """Move graph over ``passable`` cells: a CSR matrix with 8 slots per cell (no sorting).
+
+    A move between passable 8-neighbours weighs its length in cells (1 or sqrt 2) times the
+    mean entry cost of the two cells (symmetric); diagonals follow :func:`_diagonal_ok`.
+    Slots of impossible moves hold ``inf`` (never relaxed by Dijkstra).
     """
     h, w = passable.shape
-    idx = np.arange(h * w, dtype=np.int64).reshape(h, w)
-    srcs, dsts, wts = [], [], []
-    # Four directions suffice (E, SE, S, SW); the reverse edges are added by symmetry.
-    for dr, dc in ((0, 1), (1, 1), (1, 0), (1, -1)):
-        r0, r1 = 0, h - dr
-        c0, c1 = max(0, -dc), min(w, w - dc)
-        a = passable[r0:r1, c0:c1]
-        b = passable[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
-        ok = a & b
-        if dr and dc:
-            # Orthogonal cells passed by the diagonal: (r, c + dc) and (r + dr, c).
-            ok &= _diagonal_ok(
-                passable[r0:r1, c0 + dc : c1 + dc],
-                passable[r0 + dr : r1 + dr, c0:c1],
-                strict_corners,
-            )
-        length = _SQRT2 if (dr and dc) else 1.0
-        s = idx[r0:r1, c0:c1][ok]
-        d = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc][ok]
-        wt = length * 0.5 * (cost.ravel()[s] + cost.ravel()[d])
-        srcs += [s, d]
-        dsts += [d, s]
-        wts += [wt, wt]
-    return np.concatenate(srcs), np.concatenate(dsts), np.concatenate(wts)
+    nbr, inside, side_a, side_b = _neighbour_table(h, w)
+    p = passable.ravel()
+    c = cost.ravel()
+    ok = inside & p[:, None] & p[nbr]
+    diag_ok = _diagonal_ok(p[side_a[:, _IS_DIAG]], p[side_b[:, _IS_DIAG]], strict_corners)
+    ok[:, _IS_DIAG] &= diag_ok
+    # Zero-cost moves would be lost as explicit zeros: floor the weights.
+    wt = np.maximum(_STEP_LEN * 0.5 * (c[:, None] + c[nbr]), 1e-9)
+    wt[~ok] = np.inf
+    n = h * w
+    indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int64)
+    return csr_array((wt.ravel(), nbr.ravel(), indptr), shape=(n, n))
 
 
 def distance_map(
@@ -153,7 +167,7 @@ def distance_map(
     ``strict_corners=True`` a diagonal needs both orthogonal cells passable, so paths are
     4-connected). Unknown cells are impassable, so a planned diagonal is never one the world
     blocks as long as ``passable`` holds only truly traversable cells. Dijkstra
-    (``scipy.sparse.csgraph``) on a graph built with array slicing.
+    (``scipy.sparse.csgraph``) on a graph of 8 slots per cell, built without sorting.
 
     Args:
         sources: ``bool [H, W]`` source mask, or ``int [k, 2]`` ``(row, col)`` source cells.
@@ -192,10 +206,7 @@ def distance_map(
     out = np.full(h * w, np.inf)
     if src_flat.size == 0:
         return out.reshape(h, w)
-    s, d, wt = _edges(passable, cost, strict_corners)
-    # Zero-cost edges would vanish from a sparse matrix: floor the weights.
-    wt = np.maximum(wt, 1e-9)
-    graph = csr_array((wt, (s, d)), shape=(h * w, h * w))
+    graph = _graph(passable, cost, strict_corners)
     dist = dijkstra(graph, directed=True, indices=src_flat, min_only=True)
     out[:] = dist
     out[~passable.ravel()] = np.inf
