@@ -176,10 +176,18 @@ def test_ins_pose_exact_by_default_and_noisy_when_configured() -> None:
     assert (x, y) == pytest.approx((3.75, 2.75))
     assert a == pytest.approx(HEADING_ANGLES_RAD[2])
     noisy = World(w.scene, 1, WorldConfig(ins_xy_noise_m=0.05, ins_heading_noise_rad=0.02), seed=1)
-    readings = np.array([noisy.ins_pose(0) for _ in range(200)])
-    assert readings[:, 0].mean() == pytest.approx(3.75, abs=0.02)
-    assert 0.03 < readings[:, 0].std() < 0.07
-    assert 0.01 < readings[:, 2].std() < 0.03
+    noisy.reset()
+    readings = []
+    for _ in range(200):
+        # One reading per scan: stable between completions, fresh after each.
+        assert noisy.ins_pose(0) == noisy.ins_pose(0)
+        readings.append(noisy.ins_pose(0))
+        noisy.command(0, Primitive.STANDBY)
+        noisy.advance()
+    arr = np.array(readings)
+    assert arr[:, 0].mean() == pytest.approx(3.75, abs=0.02)
+    assert 0.03 < arr[:, 0].std() < 0.07
+    assert 0.01 < arr[:, 2].std() < 0.03
 
 
 def run_script(world: World, seed: int, n_steps: int) -> tuple[list, list]:

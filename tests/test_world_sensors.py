@@ -108,11 +108,15 @@ def test_ins_noise_moves_points_rigidly_per_robot() -> None:
     scene = make_scene(20, 20, starts=[(10, 10, 0)])
     exact = World(scene, 1, EXACT, seed=0).reset().scan
     cfg = WorldConfig(ins_xy_noise_m=0.05, depth=DepthSensorConfig(range_noise_m=0.0))
-    moved = World(scene, 1, cfg, seed=3).reset().scan
+    world = World(scene, 1, cfg, seed=3)
+    moved = world.reset().scan
     shift = moved.points_m - exact.points_m
     assert np.allclose(shift, shift[0], atol=1e-5)  # one rigid shift for the robot
     assert np.abs(shift[0, :2]).max() > 1e-4
     assert shift[0, 2] == pytest.approx(0.0)
+    # The map points and the INS reading agree.
+    x, y, _ = world.ins_pose(0)
+    assert (x - 5.25, y - 5.25) == pytest.approx((shift[0, 0], shift[0, 1]), abs=1e-5)
 
 
 def test_climbing_robot_sensor_height_follows_the_ground() -> None:

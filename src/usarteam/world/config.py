@@ -162,10 +162,10 @@ class WorldConfig:
     quantum batches more robots per instant, which is what makes the sensing pipeline fast
     (20 robots: ~1.7 robots per instant at 0.05 s, ~5 at 0.25 s, ~10 at 0.5 s)."""
     ins_xy_noise_m: float = 0.0
-    """Sigma of the Gaussian error of the INS position, drawn anew per reading (no drift).
-    ``0`` gives the exact pose."""
+    """Sigma of the Gaussian error of the INS position, drawn anew at every scan of the robot
+    (no drift); the scan's points and ``World.ins_pose`` use that reading. ``0``: exact."""
     ins_heading_noise_rad: float = 0.0
-    """Sigma of the Gaussian error of the INS heading, per reading. ``0`` is exact."""
+    """Sigma of the Gaussian error of the INS heading, drawn like the position error."""
     record_events: bool = False
     """Append one tuple per completed primitive to ``World.events`` (off: keeps steps cheap)."""
     depth: DepthSensorConfig = field(default_factory=DepthSensorConfig)

@@ -351,8 +351,7 @@ class DepthSensors:
         robots: np.ndarray,
         rng: np.random.Generator,
         *,
-        ins_xy_noise_m: float = 0.0,
-        ins_heading_noise_rad: float = 0.0,
+        ins_error: np.ndarray | None = None,
     ) -> DepthScan:
         """Scan from ``k`` robot poses at once.
 
@@ -362,8 +361,8 @@ class DepthSensors:
             headings: ``int [k]`` headings 0..7.
             robots: ``int [k]`` robot ids stored in ``DepthScan.robot``.
             rng: Source of the range noise (drawn once per scan, in point order).
-            ins_xy_noise_m: Sigma of the INS position error used to place the points.
-            ins_heading_noise_rad: Sigma of the INS heading error.
+            ins_error: ``float [k, 3]`` INS error ``(dx_m, dy_m, dheading_rad)`` per robot:
+                the points are placed with the erroneous pose (``None``: exact pose).
 
         Returns:
             The visible points, grouped by robot in the order given, with ``counts``.
@@ -375,8 +374,7 @@ class DepthSensors:
             np.asarray(headings, dtype=np.int64),
             np.asarray(robots, dtype=np.int32),
             rng,
-            ins_xy_noise_m=ins_xy_noise_m,
-            ins_heading_noise_rad=ins_heading_noise_rad,
+            ins_error=ins_error,
         )
 
     def scan_from(
@@ -387,8 +385,7 @@ class DepthSensors:
         robots: np.ndarray,
         rng: np.random.Generator,
         *,
-        ins_xy_noise_m: float = 0.0,
-        ins_heading_noise_rad: float = 0.0,
+        ins_error: np.ndarray | None = None,
         noise_table: np.ndarray | None = None,
     ) -> DepthScan:
         """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).
@@ -399,8 +396,7 @@ class DepthSensors:
             headings: ``int64 [k]`` headings.
             robots: ``int32 [k]`` robot ids.
             rng: Noise source.
-            ins_xy_noise_m: Sigma of the INS position error.
-            ins_heading_noise_rad: Sigma of the INS heading error.
+            ins_error: ``float [k, 3]`` INS error per robot, as in :meth:`scan`.
             noise_table: Standard normals to take the range noise from, at an offset drawn
                 from ``rng`` (see :func:`make_noise_table`); ``None`` draws fresh normals.
         """
@@ -467,15 +463,14 @@ class DepthSensors:
             dy *= g
             dz *= g
         ox, oy, oz = origin[:, 0], origin[:, 1], z0
-        if ins_xy_noise_m > 0 or ins_heading_noise_rad > 0:
-            err = rng.standard_normal((k, 3))
-            ox = ox + (err[:, 0] * ins_xy_noise_m).astype(np.float32)
-            oy = oy + (err[:, 1] * ins_xy_noise_m).astype(np.float32)
+        if ins_error is not None:
+            err = np.asarray(ins_error, dtype=np.float64)
+            ox = ox + err[:, 0].astype(np.float32)
+            oy = oy + err[:, 1].astype(np.float32)
             # The heading error turns the sensed points about the robot; y is south, so a
             # counter-clockwise map rotation by a is (x, y) -> (x c + y s, -x s + y c).
-            a = err[:, 2] * ins_heading_noise_rad
-            ca = np.cos(a).astype(np.float32).take(ki)
-            sa = np.sin(a).astype(np.float32).take(ki)
+            ca = np.cos(err[:, 2]).astype(np.float32).take(ki)
+            sa = np.sin(err[:, 2]).astype(np.float32).take(ki)
             dx, dy = dx * ca + dy * sa, dy * ca - dx * sa
         points = np.empty((n, 3), dtype=np.float32)
         np.add(dx, ox.take(ki), out=points[:, 0])

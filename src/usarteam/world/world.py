@@ -190,6 +190,10 @@ class World:
         self._heights = PaddedHeights.from_scene(scene, pad_px)
         self._depth = DepthSensors(self._heights, config.depth)
         self._camera: Any = None  # built on first render
+        self._ins_sigma = np.array(
+            [config.ins_xy_noise_m, config.ins_xy_noise_m, config.ins_heading_noise_rad]
+        )
+        self._ins_noisy = bool((self._ins_sigma > 0).any())
         self._seed_rng(_as_generator(seed))
         self._init_state()
 
@@ -223,6 +227,7 @@ class World:
             self._collisions = np.zeros(n, dtype=np.int64)
             self._robot_collisions = np.zeros(n, dtype=np.int64)
             self._env_collisions = np.zeros(n, dtype=np.int64)
+        self._ins_err = np.zeros((n, 3), dtype=np.float64)
         self._rows[:] = [p.row for p in self._starts]
         self._cols[:] = [p.col for p in self._starts]
         self._headings[:] = [p.heading for p in self._starts]
@@ -595,15 +600,20 @@ class World:
         Draws the range noise (and INS noise, if configured) from the world's generator.
         """
         robots = np.asarray(robots, dtype=np.int64)
-        cfg = self.config
+        ins_error = None
+        if self._ins_noisy:
+            # A fresh INS reading per scanning robot; ins_pose() reports the same reading.
+            err = self._rng.standard_normal((robots.shape[0], 3))
+            err *= self._ins_sigma
+            self._ins_err[robots] = err
+            ins_error = err
         return self._depth.scan_from(
             self._pix.take(robots),
             self._origin.take(robots, axis=0),
             self._headings.take(robots),
             self._ids32.take(robots),
             self._rng,
-            ins_xy_noise_m=cfg.ins_xy_noise_m,
-            ins_heading_noise_rad=cfg.ins_heading_noise_rad,
+            ins_error=ins_error,
             noise_table=self._noise,
         )
 
@@ -613,19 +623,16 @@ class World:
         ``x_m`` grows east (with col), ``y_m`` south (with row); ``heading_rad`` is
         counter-clockwise from east with north up (``HEADING_ANGLES_RAD``), so the forward
         direction in ``(x_m, y_m)`` is ``(cos a, -sin a)``. Exact unless the config sets INS
-        noise (then a fresh Gaussian error per reading, drawn from the world's generator).
+        noise: then the reading carries the Gaussian error drawn at the robot's last scan
+        (each completed primitive, and reset), the same error that placed that scan's points,
+        so poses and maps agree as with a real INS. Errors are independent between scans (no
+        drift).
         """
         r = self._check_robot(robot)
         cell = float(self.scene.cell_size_m)
-        x = (int(self._cols[r]) + 0.5) * cell
-        y = (int(self._rows[r]) + 0.5) * cell
-        a = float(HEADING_ANGLES_RAD[int(self._headings[r])])
-        cfg = self.config
-        if cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0:
-            e = self._rng.standard_normal(3)
-            x += float(e[0]) * cfg.ins_xy_noise_m
-            y += float(e[1]) * cfg.ins_xy_noise_m
-            a += float(e[2]) * cfg.ins_heading_noise_rad
+        x = (int(self._cols[r]) + 0.5) * cell + float(self._ins_err[r, 0])
+        y = (int(self._rows[r]) + 0.5) * cell + float(self._ins_err[r, 1])
+        a = float(HEADING_ANGLES_RAD[int(self._headings[r])]) + float(self._ins_err[r, 2])
         return x, y, a
 
     def _renderer(self) -> Any:
@@ -705,6 +712,7 @@ class World:
             "n_steps": int(self.n_steps),
             "rng_state": _copy_plain(self._rng.bit_generator.state),
             "noise_seed": int(self._noise_seed),
+            "ins_err": self._ins_err.copy(),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -751,6 +759,8 @@ class World:
         ]
         self.n_steps = int(state["n_steps"])
         self._rng.bit_generator.state = _copy_plain(rng_state)
+        if "ins_err" in state:
+            self._ins_err[:] = np.asarray(state["ins_err"], dtype=np.float64).reshape(n, 3)
         noise_seed = int(state.get("noise_seed", self._noise_seed))
         if noise_seed != self._noise_seed:
             self._set_noise_seed(noise_seed)
