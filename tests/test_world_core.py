@@ -302,10 +302,43 @@ def test_errors_name_the_value() -> None:
 
 
 def test_command_many_matches_command() -> None:
-    w = open_world(n=2, starts=((3, 3, 0), (8, 8, 1)))
-    durations = w.command_many(np.array([0, 1]), np.array([Primitive.FORWARD, Primitive.FORWARD]))
-    assert durations.tolist() == pytest.approx([1.0, 1.5])
-    assert w.idle_robots().size == 0
+    starts = [(3, 3, 0), (8, 8, 1), (5, 10, 4), (1, 1, 2)]
+    scene = walled_scene(12, 12, starts=starts, boxes=[(7, 9, 8, 10, 0.2), (5, 9, 6, 10, 1.0)])
+    a, b = World(scene, 4, seed=0), World(scene, 4, seed=0)
+    prims = np.array([Primitive.FORWARD, Primitive.FORWARD, Primitive.FORWARD, Primitive.TAG])
+    durations = a.command_many(np.arange(4), prims)
+    singles = [b.command(r, int(p)) for r, p in enumerate(prims)]
+    assert durations.tolist() == pytest.approx(singles)
+    assert durations.tolist() == pytest.approx([1.0, 2.75, 1.0, 1.0])
+    assert a.idle_robots().size == 0
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        sa, sb = a.advance(), b.advance()
+        assert sa.time_s == sb.time_s and sa.robots.tolist() == sb.robots.tolist()
+        assert np.array_equal(sa.scan.points_m, sb.scan.points_m)
+        idle = a.idle_robots()
+        p = rng.integers(0, 6, size=idle.size)
+        a.command_many(idle, p)
+        for r, q in zip(idle.tolist(), p.tolist(), strict=True):
+            b.command(r, q)
+    assert a.tags == b.tags and a.collisions.tolist() == b.collisions.tolist()
+
+
+def test_command_many_validates_everything_first() -> None:
+    w = open_world(n=2, starts=((5, 5, 0), (8, 8, 0)))
+    w.command(1, Primitive.STANDBY)
+    with pytest.raises(RobotBusyError, match="robot 1 is busy"):
+        w.command_many(np.array([0, 1]), np.array([2, 2]))
+    assert w.idle_robots().tolist() == [0]  # robot 0 was not started
+    with pytest.raises(ValueError, match="distinct"):
+        w.command_many(np.array([0, 0]), np.array([2, 2]))
+    with pytest.raises(ValueError, match="got 7"):
+        w.command_many(np.array([0]), np.array([7]))
+    with pytest.raises(ValueError, match="robot id 3"):
+        w.command_many(np.array([3]), np.array([2]))
+    edge = World(make_scene(4, 4, starts=[(0, 0, int(Heading.N))]), 1, seed=0)
+    with pytest.raises(ValueError, match="off the 4x4 grid"):
+        edge.command_many(np.array([0]), np.array([Primitive.TAG]))
 
 
 def test_random_walk_on_a_generated_scene_keeps_invariants() -> None:

@@ -398,6 +398,14 @@ class World:
         p = self._check_primitive(primitive)
         return self._duration_ticks(r, p) * self._quantum_s
 
+    def _check_idle(self, r: int) -> None:
+        if self._current[r] >= 0:
+            raise RobotBusyError(
+                f"robot {r} is busy with {Primitive(int(self._current[r])).name} until "
+                f"{self._until[r] * self._quantum_s:.2f} s (now {self.time_s:.2f} s); command "
+                "only robots from idle_robots()"
+            )
+
     def command(
         self,
         robot: int,
@@ -420,12 +428,7 @@ class World:
         """
         r = self._check_robot(robot)
         p = self._check_primitive(primitive)
-        if self._current[r] >= 0:
-            raise RobotBusyError(
-                f"robot {r} is busy with {Primitive(int(self._current[r])).name} until "
-                f"{self._until[r] * self._quantum_s:.2f} s (now {self.time_s:.2f} s); command "
-                "only robots from idle_robots()"
-            )
+        self._check_idle(r)
         if p == _TAG:
             if target is None:
                 tr, tc, _, _ = self._move_target(r, _FWD)
@@ -453,7 +456,10 @@ class World:
         return ticks * self._quantum_s
 
     def command_many(self, robots: np.ndarray, primitives: np.ndarray) -> np.ndarray:
-        """Start one primitive on each of several idle robots (TAG targets the cell in front).
+        """Start one primitive on each of several idle robots, vectorised.
+
+        Equivalent to :meth:`command` on each pair (TAG targets the cell in front), but all
+        pairs are validated first: if any is invalid nothing is started.
 
         Args:
             robots: ``int [m]`` distinct idle robot ids.
@@ -461,18 +467,74 @@ class World:
 
         Returns:
             ``float64 [m]`` durations in seconds.
+
+        Raises:
+            ValueError: Bad shapes, ids, primitives, repeated robots, or a TAG facing off the
+                grid.
+            RobotBusyError: One of the robots is busy.
         """
-        robots = np.asarray(robots, dtype=np.int64)
-        primitives = np.asarray(primitives, dtype=np.int64)
+        robots = np.asarray(robots)
+        primitives = np.asarray(primitives)
         if robots.shape != primitives.shape or robots.ndim != 1:
             raise ValueError(
                 f"robots and primitives must be 1-D of one length, got shapes {robots.shape} "
                 f"and {primitives.shape}"
             )
-        out = np.empty(robots.shape[0], dtype=np.float64)
-        for i in range(robots.shape[0]):
-            out[i] = self.command(int(robots[i]), int(primitives[i]))
-        return out
+        m = robots.shape[0]
+        if m == 0:
+            return np.empty(0, dtype=np.float64)
+        if robots.dtype.kind not in "iu" or primitives.dtype.kind not in "iu":
+            raise ValueError(
+                f"robots and primitives must be integer arrays, got dtypes {robots.dtype} "
+                f"and {primitives.dtype}"
+            )
+        robots = robots.astype(np.int64, copy=False)
+        prims = primitives.astype(np.int64, copy=False)
+        bad = (robots < 0) | (robots >= self.n_robots)
+        if bad.any():
+            raise ValueError(
+                f"robot id {int(robots[bad][0])} is out of range 0..{self.n_robots - 1}"
+            )
+        bad = (prims < 0) | (prims >= _N_PRIMITIVES)
+        if bad.any():
+            raise ValueError(
+                f"primitive must be a Primitive (0..{_N_PRIMITIVES - 1}), got {int(prims[bad][0])}"
+            )
+        if np.unique(robots).shape[0] != m:
+            raise ValueError(f"robots must be distinct, got {robots.tolist()}")
+        busy = self._current[robots] >= 0
+        if busy.any():
+            r = int(robots[busy][0])
+            self._check_idle(r)
+        heads = self._headings[robots]
+        delta = HEADING_DELTAS[heads]
+        delta[prims == _BWD] *= -1
+        tr = self._rows[robots] + delta[:, 0]
+        tc = self._cols[robots] + delta[:, 1]
+        ticks = self._fixed_ticks[prims]
+        moving = (prims == _FWD) | (prims == _BWD)
+        if moving.any():
+            diag = (delta[:, 0] != 0) & (delta[:, 1] != 0)
+            cls = self._move[tr + 1, tc + 1]
+            ticks = np.where(moving, self._move_ticks[diag.astype(np.int64), cls], ticks)
+        tagging = prims == _TAG
+        if tagging.any():
+            off = tagging & ((tr < 0) | (tr >= self._shape[0]) | (tc < 0) | (tc >= self._shape[1]))
+            if off.any():
+                i = int(np.flatnonzero(off)[0])
+                raise ValueError(
+                    f"TAG target ({int(tr[i])}, {int(tc[i])}) of robot {int(robots[i])} is off "
+                    f"the {self._shape[0]}x{self._shape[1]} grid (the cell in front of it)"
+                )
+            self._target[robots[tagging], 0] = tr[tagging]
+            self._target[robots[tagging], 1] = tc[tagging]
+        self._current[robots] = prims
+        until = ticks + self._tick
+        self._until[robots] = until
+        heap = self._events_heap
+        for u, r in zip(until.tolist(), robots.tolist(), strict=True):
+            heapq.heappush(heap, (u, r))
+        return ticks * self._quantum_s
 
     # ------------------------------------------------------------------ clock
 
