@@ -1,6 +1,6 @@
 """World core speed: robot-primitive-steps/s with depth sensing on, and camera frames/s.
 
-Measures the world alone (``World.command`` + ``World.advance``, which includes the depth
+Measures the world alone (``World.command_many`` + ``World.advance``, which includes the depth
 scans of the robots that complete); perception and mapping are not included (see
 ``benchmarks/world.py`` for the whole pipeline). Robots pick random primitives (forward-heavy,
 as explorers are). Prints a table; run with ``--profile`` to print the top of a cProfile run.
@@ -35,9 +35,7 @@ def run_steps(world: World, n_steps: int, rng: np.random.Generator) -> tuple[int
     steps = advances = points = 0
     while steps < n_steps:
         idle = world.idle_robots()
-        prims = MIX[rng.integers(0, MIX.size, idle.size)]
-        for r, p in zip(idle.tolist(), prims.tolist(), strict=True):
-            world.command(r, p)
+        world.command_many(idle, MIX[rng.integers(0, MIX.size, idle.size)])
         res = world.advance()
         steps += res.robots.size
         advances += 1
@@ -112,7 +110,7 @@ def main() -> None:
         return
     cache = config.depth.visibility_cache_poses
     print(
-        f"world core (command + advance + depth scans), quantum {config.time_quantum_s} s, "
+        f"world core (command_many + advance + depth scans), quantum {config.time_quantum_s} s, "
         f"visibility cache {'off' if cache == 0 else f'{cache} poses'}"
     )
     print(
