@@ -13,6 +13,7 @@ its cell is within one cell (Chebyshev) of a victim's body. We print precision a
 the two confidence bands, and the confidence distributions of victims' and distractors' blobs.
 
     .venv/bin/python benchmarks/perception.py [--seeds 2] [--steps 600] [--quick]
+        [--step-method range|rms] [--vote-weights 1,1,4] [--no-victims]
 """
 
 from __future__ import annotations
@@ -23,14 +24,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usarteam.mapping import TeamMap, distance_map, next_steps_towards
-from usarteam.perception import TerrainClassifier, VictimDetectorConfig, detect_victims
+from usarteam.mapping import TeamMap, TeamMapConfig, distance_map, next_steps_towards
+from usarteam.perception import (
+    DEFAULT_PLANE_FIT,
+    PlaneFitConfig,
+    TerrainClassifier,
+    VictimDetectorConfig,
+    detect_victims,
+)
 from usarteam.perception.victims import skin_mask, to_ycrcb
 from usarteam.scene import HEADING_DELTAS, CellClass, Scene, builtin_scene
 from usarteam.scene.render import victim_footprint_cells
 from usarteam.world import Primitive, World, WorldConfig
 from usarteam.world.types import CameraFrame
 
+DEFAULT_TEAM_MAP = TeamMapConfig()
 TERRAIN_CLASSES = (CellClass.OPEN, CellClass.CLIMBABLE, CellClass.NON_CLIMBABLE)
 
 
@@ -58,11 +66,18 @@ class TerrainRun:
     advances: int
 
 
-def explore(scene: Scene, n_robots: int, n_steps: int, seed: int) -> TerrainRun:
+def explore(
+    scene: Scene,
+    n_robots: int,
+    n_steps: int,
+    seed: int,
+    fit: PlaneFitConfig = DEFAULT_PLANE_FIT,
+    map_config: TeamMapConfig = DEFAULT_TEAM_MAP,
+) -> TerrainRun:
     """Explore ``scene`` with a minimal frontier descent; classify and merge every scan."""
     world = World(scene, n_robots, WorldConfig(), seed=seed)
-    team = TeamMap(scene.shape, n_robots, scene.region)
-    clf = TerrainClassifier(scene.shape, scene.cell_size_m)
+    team = TeamMap(scene.shape, n_robots, scene.region, config=map_config)
+    clf = TerrainClassifier(scene.shape, scene.cell_size_m, fit=fit)
     first = world.reset()
     team.update(clf.classify(first.scan, n_robots))
     team.mark_visited(np.arange(n_robots), world.rows, world.cols)
@@ -352,6 +367,11 @@ def victim_report(
             f"           {thr:9.1f}  {p:9.3f}  {r:6.3f}  {np.mean(vic >= thr):19.2f}"
             f"  {np.mean(dis >= thr):17.2f}"
         )
+    if dis.size and vic.size:
+        print(
+            f"  highest distractor confidence {dis.max():.3f}; lowest victim confidence "
+            f"{vic.min():.3f}"
+        )
     print(
         f"  share of victims' candidates: >= high {np.mean(vic >= config.high_confidence):.2f}, "
         f"in band {np.mean((vic >= config.low_confidence) & (vic < config.high_confidence)):.2f}"
@@ -371,15 +391,29 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=2, help="scene seeds per built-in")
     parser.add_argument("--steps", type=int, default=600, help="advances per exploration")
     parser.add_argument("--quick", action="store_true", help="one seed, fewer steps")
+    parser.add_argument(
+        "--step-method", choices=("range", "rms"), default="range", help="step estimator"
+    )
+    parser.add_argument("--no-victims", action="store_true", help="terrain part only")
+    parser.add_argument(
+        "--vote-weights",
+        default="1,1,4",
+        help="TeamMap votes of OPEN,CLIMBABLE,NON_CLIMBABLE observations (default 1,1,4)",
+    )
     args = parser.parse_args()
     seeds = 1 if args.quick else args.seeds
     steps = 200 if args.quick else args.steps
     specs = [("cluttered-96", 5), ("study-5", 5), ("study-10", 10), ("study-20", 20)]
+    weights = tuple(int(v) for v in args.vote_weights.split(","))
+    map_cfg = TeamMapConfig(vote_weights=weights)  # type: ignore[arg-type]
     runs = []
     for name, n in specs:
         for seed in range(seeds):
-            runs.append(explore(builtin_scene(name, seed=seed), n, steps, seed))
+            fit = PlaneFitConfig(step_method=args.step_method)
+            runs.append(explore(builtin_scene(name, seed=seed), n, steps, seed, fit, map_cfg))
     terrain_report(runs)
+    if args.no_victims:
+        return
     distance_map_timing(builtin_scene("study-20", seed=0))
     config = VictimDetectorConfig()
     rng = np.random.default_rng(0)

@@ -50,9 +50,9 @@ class TeamMapConfig:
     vote_weights: tuple[int, int, int] = (1, 1, 4)
     """Votes one observation casts for OPEN, CLIMBABLE and NON_CLIMBABLE. Obstacles weigh
     more: a small obstacle (a victim's body, a ledge over part of a cell) is visible only from
-    some viewpoints, while wrongly seeing an obstacle is rare; measured on generated scenes,
-    weight 4 raises merged agreement with the ground truth by 0.5-1 point (benchmarks/
-    perception.py)."""
+    some viewpoints, while wrongly seeing an obstacle is rare. Measured by
+    ``benchmarks/perception.py`` on 8 generated scenes: merged agreement with the ground truth
+    0.998 with weights (1, 1, 4), 0.993 with plain counts (``--vote-weights 1,1,1``)."""
     bump_votes: int = 64
     """NON_CLIMBABLE votes one bump (a collision with the environment) casts: more than many
     plane fits, since the robot felt the obstacle (see :meth:`TeamMap.mark_blocked`)."""
