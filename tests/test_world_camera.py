@@ -80,3 +80,21 @@ def test_other_robots_are_dark_boxes() -> None:
     assert dark.sum() > 100
     pts = frame.points_m[dark]
     assert (np.floor(pts[:, 0] / 0.5) == 6).all() and (np.floor(pts[:, 1] / 0.5) == 6).all()
+
+
+def test_diagonal_heading_sees_a_patch_on_its_diagonal() -> None:
+    scene = walled_scene(
+        14, 14, starts=[(10, 3, int(Heading.NE))], patches=[(7, 6, 8, 7, SKIN_RGB)]
+    )
+    w = World(scene, 1, seed=0)
+    frame = w.render_camera(0)
+    mask = skin_mask(frame.rgb)
+    assert mask.sum() > 100
+    pts = frame.points_m[mask]
+    assert (np.floor(pts[:, 0] / 0.5) == 6).all() and (np.floor(pts[:, 1] / 0.5) == 7).all()
+    # The patch is straight ahead: centred in the frame.
+    cols = np.flatnonzero(mask.any(axis=0))
+    assert abs(cols.mean() - 160) < 20
+    # A preview from the robot's own cell does not draw the robot itself.
+    view = w.render_view(10, 3, int(Heading.NE))
+    assert np.array_equal(view.rgb, frame.rgb)

@@ -107,6 +107,7 @@ class CameraRenderer:
         if other_rows is not None and other_cols is not None and len(other_rows) > 0:
             reach = math.ceil(cfg.max_range_m / (ppc * self.heights.px_m)) + 1
             near = (np.abs(other_rows - row) <= reach) & (np.abs(other_cols - col) <= reach)
+            near &= (other_rows != row) | (other_cols != col)  # not a robot at the camera
             dr, dc = self._dr[heading], self._dc[heading]
             half = ppc // 2
             for orow, ocol in zip(other_rows[near], other_cols[near], strict=True):
