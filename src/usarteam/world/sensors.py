@@ -3,16 +3,17 @@
 Every robot sits at a cell centre on one of 8 headings, so the ray pattern of a sensor head,
 expressed as heightmap-pixel offsets from the robot's pixel, takes only 8 forms. They are
 computed once per world (:class:`DepthSensors`); a scan of ``k`` robots is then a handful of
-numpy operations on a ``[k, samples, rays]`` array:
+numpy operations on a ``[samples, k, rays]`` array:
 
 1. gather the heights at ``robot pixel + offsets[heading]``;
 2. elevation tangent of each sample seen from the sensor, ``(z - z_sensor) / distance``;
 3. line of sight: a sample is visible iff its elevation is >= the running maximum of the
    elevations of the nearer samples of its ray (a cumulative max along the samples);
 4. keep the visible samples that survive the precomputed thinning mask (distinct pixels only,
-   ordered dithering near the robot where rays oversample the floor), return their pixel
-   centres and heights as world points, with Gaussian noise on the horizontal range (each
-   point moves along its beam).
+   at most ``points_per_cell`` well-spread samples per cell, since near the robot the rays
+   oversample the floor; plus every rising edge such as the front of a wall), and return
+   their pixel centres and heights as world points, with Gaussian noise on the horizontal
+   range (each point moves along its beam).
 
 The scene is static, so the samples a pose (cell, heading) returns never change: they are
 cached per pose (``DepthSensorConfig.visibility_cache_poses``) and a revisited pose only draws
@@ -44,7 +45,8 @@ SENSOR_CENTRES_RAD: np.ndarray = np.array([0.0, 0.5 * np.pi, -0.5 * np.pi, np.pi
 
 OUTSIDE_HEIGHT_M: float = -1.0e3
 """Height stored around the scene in the padded heightmap: far below every elevation, so it
-never occludes and is never visible; samples there are dropped explicitly."""
+never occludes, and behind the virtual first sample at the robot's own pixel it is never
+visible either (the camera treats it as background)."""
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ earliest completion, applies every primitive that completes at that tick (ascend
 and returns the depth scans of those robots, computed in one vectorised call.
 
 The clock counts integer ticks of ``WorldConfig.time_quantum_s``; durations are rounded to
-whole ticks so that robots finishing together are batched exactly.
+whole ticks so that robots finishing together are batched exactly. A move succeeds only into a
+ground-truth OPEN or CLIMBABLE cell (anything else, or off the grid, is an environment
+collision) that no other robot occupies (a robot-robot collision).
 """
 
 from __future__ import annotations
