@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from helpers_world import make_scene, walled_scene
 from usarteam.scene.cells import HEADING_ANGLES_RAD, CellClass, Heading
@@ -409,3 +411,28 @@ def test_get_state_set_state_round_trip() -> None:
         assert sa.time_s == sb.time_s
         assert np.array_equal(sa.scan.points_m, sb.scan.points_m)
     assert a.rows.tolist() == b.rows.tolist() and a.tags == b.tags
+
+
+@settings(max_examples=8, deadline=None)
+@given(scene_seed=st.integers(0, 10_000), action_seed=st.integers(0, 10_000))
+def test_invariants_hold_on_random_cluttered_scenes(scene_seed: int, action_seed: int) -> None:
+    from usarteam.scene import builtin_scene
+
+    scene = builtin_scene("cluttered-96", seed=scene_seed)
+    n = min(4, len(scene.starts))
+    w = World(scene, n, seed=scene_seed)
+    w.reset()
+    rng = np.random.default_rng(action_seed)
+    last = 0.0
+    for _ in range(60):
+        idle = w.idle_robots()
+        w.command_many(idle, rng.integers(0, 6, size=idle.size))
+        step = w.advance()
+        assert step.time_s > last  # strictly: at least one quantum per primitive
+        last = step.time_s
+        assert np.isin(scene.terrain[w.rows, w.cols], [CellClass.OPEN, CellClass.CLIMBABLE]).all()
+        assert np.unique(w.rows * scene.shape[1] + w.cols).size == n
+        assert step.scan.counts is not None
+        assert step.scan.counts.sum() == step.scan.points_m.shape[0]
+        assert np.isfinite(step.scan.points_m).all()
+    assert (w.collisions == w.env_collisions + w.robot_collisions).all()
