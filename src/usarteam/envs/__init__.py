@@ -1,0 +1,35 @@
+"""Standard RL interfaces to the rescue world: Gymnasium (one robot) and PettingZoo (the team).
+
+Importing this package registers the Gymnasium id ``usarteam/Rescue-v0``
+(:class:`RescueEnv`); the team is the PettingZoo module :mod:`usarteam.envs.rescue_team_v0`
+(``parallel_env`` / ``env``), re-exported here as :func:`parallel_env` and :func:`env`.
+See ``docs/envs.md``.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from usarteam.envs.rescue import RescueEnv
+from usarteam.envs.rescue_team import RescueTeamEnv
+from usarteam.envs.rescue_team_v0 import env, parallel_env, raw_env
+from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
+
+__all__ = [
+    "GYM_ID",
+    "RescueEnv",
+    "RescueTeamEnv",
+    "RewardFn",
+    "Transition",
+    "earns_bonus",
+    "env",
+    "parallel_env",
+    "raw_env",
+    "table_reward",
+]
+
+GYM_ID = "usarteam/Rescue-v0"
+"""Gymnasium id of :class:`RescueEnv`: ``gymnasium.make("usarteam/Rescue-v0")``."""
+
+if GYM_ID not in gymnasium.registry:
+    gymnasium.register(GYM_ID, entry_point="usarteam.envs.rescue:RescueEnv")

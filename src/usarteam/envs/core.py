@@ -1,0 +1,453 @@
+"""The simulation core shared by the Gymnasium and the PettingZoo env.
+
+One :class:`RescueSim` runs the mission loop's pipeline (``usarteam.control.mission``):
+``World.advance`` -> ``classify_terrain`` -> ``TeamMap.update`` / ``mark_visited``, keeps one
+observation per robot (stacked arrays), scores each completed primitive with a reward
+function, decides the mission's end with the nearest-frontier explorer's rule, and saves and
+restores all of it as plain data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from usarteam.control.base import TeamView
+from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
+from usarteam.control.mission import new_team_map
+from usarteam.envs.render import map_picture
+from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
+from usarteam.mapping import TeamMap
+from usarteam.mapping.grid import next_steps_towards
+from usarteam.perception.terrain import TerrainObservation, classify_terrain
+from usarteam.perception.victims import detect_victims
+from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.scene.types import Scene
+from usarteam.world import CameraFrame, StepResult, World, WorldConfig
+from usarteam.world.types import Primitive
+
+__all__ = [
+    "NO_DIRECTION",
+    "N_DIRECTIONS",
+    "RescueSim",
+    "StepOutcome",
+    "observation_space",
+]
+
+N_DIRECTIONS = 8
+"""Directions relative to the heading: ``k`` = ``k`` x 45 deg counter-clockwise from ahead."""
+NO_DIRECTION = 8
+"""The ``direction`` observation when no frontier is reachable."""
+LOCAL_CHANNELS = 4
+"""Channels of the ``local_map`` observation: class, visited, robots, victim candidates."""
+
+_FWD = int(Primitive.FORWARD)
+_BWD = int(Primitive.BACKWARD)
+_TAG = int(Primitive.TAG)
+# Heading index of a (d_row, d_col) step, looked up as _DELTA_DIR[d_row + 1, d_col + 1].
+_DELTA_DIR = np.full((3, 3), -1, dtype=np.int64)
+for _h, (_dr, _dc) in enumerate(HEADING_DELTAS):
+    _DELTA_DIR[_dr + 1, _dc + 1] = _h
+_OBS_KEYS = (
+    "neighbours",
+    "robots_adjacent",
+    "direction",
+    "heading",
+    "local_map",
+    "victim_confidence",
+)
+
+
+def observation_space(crop_size: int) -> spaces.Dict:
+    """A fresh observation space of one robot (see the env docstrings for the fields)."""
+    high = np.empty((LOCAL_CHANNELS, crop_size, crop_size), dtype=np.uint8)
+    high[0] = max(CellClass)
+    high[1:] = 1
+    return spaces.Dict(
+        {
+            "neighbours": spaces.MultiDiscrete(np.full(N_DIRECTIONS, len(CellClass))),
+            "robots_adjacent": spaces.MultiBinary(N_DIRECTIONS),
+            "direction": spaces.Discrete(N_DIRECTIONS + 1),
+            "heading": spaces.Discrete(N_DIRECTIONS),
+            "local_map": spaces.Box(0, high, dtype=np.uint8),
+            "victim_confidence": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+        }
+    )
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one clock advance did, per completed robot."""
+
+    time_s: float
+    """Clock after the advance."""
+    robots: np.ndarray
+    """``int64 [k]`` robots that completed a primitive (ascending)."""
+    primitives: np.ndarray
+    """``int64 [k]`` what each completed."""
+    collided: np.ndarray
+    """``bool [k]``."""
+    durations_s: np.ndarray
+    """``float64 [k]`` how long each primitive ran."""
+    rewards: np.ndarray
+    """``float64 [k]`` the reward function's score of each."""
+
+
+class RescueSim:
+    """World, perception, team map, observations and rewards of one team on one scene.
+
+    Args:
+        scene: The scene.
+        n_robots: Team size.
+        world_config: Kinematics and sensors of the world.
+        crop_size: Side of the ``local_map`` crop in cells (odd, >= 3).
+        victim_check_interval: Render a robot's camera and look for victims at the start and
+            after every ``k``-th primitive it completes; ``0`` never renders.
+        reward_fn: Scores each completed primitive (default
+            :func:`~usarteam.envs.rewards.table_reward`).
+
+    Raises:
+        ValueError: On a bad crop size or interval (and whatever the world rejects).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        n_robots: int,
+        world_config: WorldConfig,
+        *,
+        crop_size: int = 11,
+        victim_check_interval: int = 0,
+        reward_fn: RewardFn = table_reward,
+    ) -> None:
+        if isinstance(crop_size, bool) or int(crop_size) != crop_size or crop_size < 3:
+            raise ValueError(f"crop_size must be an odd int >= 3, got {crop_size!r}")
+        if crop_size % 2 == 0:
+            raise ValueError(f"crop_size must be odd (the robot is the centre), got {crop_size}")
+        if int(victim_check_interval) != victim_check_interval or victim_check_interval < 0:
+            raise ValueError(
+                f"victim_check_interval must be an int >= 0 (0 = never), got "
+                f"{victim_check_interval!r}"
+            )
+        self.scene = scene
+        self.n_robots = int(n_robots)
+        self.crop_size = int(crop_size)
+        self.victim_check_interval = int(victim_check_interval)
+        self.reward_fn = reward_fn
+        self.world = World(scene, self.n_robots, world_config, seed=0)
+        self.team_map: TeamMap = new_team_map(scene, self.n_robots)
+        self.view: TeamView = self._new_view()
+        """The team as a controller sees it (live: updated on every advance). With
+        :attr:`last_result` and :attr:`last_terrain` it lets a
+        :class:`~usarteam.control.base.TeamController` drive the env (``act`` / ``observe``)."""
+        self.last_result: StepResult | None = None
+        """The world's last :class:`StepResult` (the reset scan, then each advance's)."""
+        self.last_terrain: TerrainObservation | None = None
+        """The terrain classification of :attr:`last_result`'s scans."""
+        self._explorer = NearestFrontierExplorer(FrontierConfig())
+        self._pad = self.crop_size // 2
+        self._victim_cells = np.zeros(scene.shape, dtype=bool)
+        for v in scene.victims:
+            self._victim_cells[v.row, v.col] = True
+        n, c = self.n_robots, self.crop_size
+        self._obs: dict[str, np.ndarray] = {
+            "neighbours": np.zeros((n, N_DIRECTIONS), dtype=np.int64),
+            "robots_adjacent": np.zeros((n, N_DIRECTIONS), dtype=np.int8),
+            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "heading": np.zeros(n, dtype=np.int64),
+            "local_map": np.zeros((n, LOCAL_CHANNELS, c, c), dtype=np.uint8),
+            "victim_confidence": np.zeros((n, 1), dtype=np.float32),
+        }
+        # What each robot saw when it was last commanded (the reward's "before" facts).
+        self._cmd = {
+            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "heading": np.zeros(n, dtype=np.int64),
+            "row": np.zeros(n, dtype=np.int64),
+            "col": np.zeros(n, dtype=np.int64),
+            "front_blocked": np.zeros(n, dtype=bool),
+            "start_s": np.zeros(n, dtype=np.float64),
+        }
+        # Cells on which each robot has earned its avoidance / turning bonus (paid once).
+        self._bonus_used = np.zeros((n, *scene.shape), dtype=bool)
+        # Primitives each robot has completed (paces the camera-based victim checks).
+        self._n_done = np.zeros(n, dtype=np.int64)
+        self._reachable = True
+        self._frontier = np.zeros(scene.shape, dtype=bool)
+        # Padded work layers of the observations, reused every step; beyond the grid reads
+        # NON_CLIMBABLE (the world's walls), unvisited, no robot, no candidate.
+        pad = self._pad
+        rows, cols = scene.shape
+        self._layers = np.zeros((LOCAL_CHANNELS, rows + 2 * pad, cols + 2 * pad), np.uint8)
+        self._layers[0] = CellClass.NON_CLIMBABLE
+        self._conf = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float32)
+        self._had_candidates = True  # first observation writes the candidate layers
+
+    # ------------------------------------------------------------------ pipeline
+
+    def _new_view(self) -> TeamView:
+        w = self.world
+        return TeamView(
+            time_s=w.time_s,
+            rows=w.rows,
+            cols=w.cols,
+            headings=w.headings,
+            team_map=self.team_map,
+            camera=w.render_camera,
+        )
+
+    def reset(self, seed: int | np.random.Generator) -> None:
+        """Start a mission: robots at their start poses, clock 0, empty map, first scans."""
+        first = self.world.reset(seed=seed)
+        self.team_map = new_team_map(self.scene, self.n_robots)
+        self.view = self._new_view()
+        for v in self._cmd.values():
+            v[...] = 0
+        self._cmd["direction"][...] = NO_DIRECTION
+        self._bonus_used[...] = False
+        self._n_done[...] = 0
+        self._had_candidates = True
+        self._ingest(first, first.robots)
+        self._check_victims(first.robots)
+        self._observe(first.robots)
+
+    def _ingest(
+        self, result: StepResult, moved: np.ndarray, env_before: np.ndarray | None = None
+    ) -> None:
+        """The mission loop's map update (``usarteam.control.mission.run_mission``): classify
+        the scans, fold them in, mark the visits, and mark the cells robots bumped into."""
+        w = self.world
+        terrain = classify_terrain(
+            result.scan, self.scene.shape, self.scene.cell_size_m, n_robots=self.n_robots
+        )
+        self.last_result, self.last_terrain = result, terrain
+        self.view.time_s = result.time_s
+        self.team_map.update(terrain)
+        if moved.size:
+            self.team_map.mark_visited(moved, w.rows[moved], w.cols[moved])
+        if env_before is not None:
+            robots = result.robots
+            bumped_mask = w.env_collisions[robots] > env_before[robots]
+            if bumped_mask.any():
+                bumped = robots[bumped_mask]
+                sign = np.where(result.primitives[bumped_mask] == _FWD, 1, -1)
+                delta = HEADING_DELTAS[w.headings[bumped]] * sign[:, None]
+                self.team_map.mark_blocked(
+                    bumped, w.rows[bumped] + delta[:, 0], w.cols[bumped] + delta[:, 1]
+                )
+        self._refresh_plan()
+
+    def _check_victims(self, robots: np.ndarray) -> None:
+        """Every ``victim_check_interval``-th completion of a robot: render its camera, detect
+        skin-coloured blobs and mark them as victim candidates on the team map."""
+        k = self.victim_check_interval
+        if k == 0:
+            return
+        due = robots[self._n_done[robots] % k == 0]
+        for r in due:
+            frame = self.world.render_camera(int(r))
+            for cand in detect_victims(
+                frame, cell_size_m=self.scene.cell_size_m, shape=self.scene.shape
+            ):
+                self.team_map.mark_candidate(cand.row, cand.col, cand.confidence)
+
+    def _observe(self, robots: np.ndarray) -> None:
+        """Recompute the stacked observations of ``robots`` from the current map."""
+        if robots.size == 0:
+            return
+        w, tm, p = self.world, self.team_map, self._pad
+        h, wd = self.scene.shape
+        layers, conf = self._layers, self._conf
+        inner = (slice(p, p + h), slice(p, p + wd))
+        layers[0][inner] = tm.merged
+        layers[1][inner] = tm.visited_any
+        layers[2][inner] = 0
+        layers[2, p + w.rows, p + w.cols] = 1
+        has_candidates = bool(tm.candidate_conf.any())
+        if has_candidates or self._had_candidates:
+            untagged = np.where(tm.tagged, 0.0, tm.candidate_conf)
+            conf[inner] = untagged
+            layers[3][inner] = untagged > 0
+        self._had_candidates = has_candidates
+        rows = w.rows[robots]
+        cols = w.cols[robots]
+        heads = w.headings[robots]
+        dirs = (heads[:, None] + np.arange(N_DIRECTIONS)[None, :]) % N_DIRECTIONS
+        nr = rows[:, None] + HEADING_DELTAS[dirs, 0] + p
+        nc = cols[:, None] + HEADING_DELTAS[dirs, 1] + p
+        obs = self._obs
+        obs["neighbours"][robots] = layers[0][nr, nc]
+        obs["robots_adjacent"][robots] = layers[2][nr, nc]
+        span = np.arange(self.crop_size)
+        rr = rows[:, None] + span[None, :]
+        cc = cols[:, None] + span[None, :]
+        obs["local_map"][robots] = layers[:, rr[:, :, None], cc[:, None, :]].transpose(1, 0, 2, 3)
+        nxt_r, nxt_c = next_steps_towards(self._dist, rows, cols, self._passable)
+        step = (nxt_r != rows) | (nxt_c != cols)
+        absolute = _DELTA_DIR[nxt_r - rows + 1, nxt_c - cols + 1]
+        obs["direction"][robots] = np.where(step, (absolute - heads) % N_DIRECTIONS, NO_DIRECTION)
+        obs["heading"][robots] = heads
+        obs["victim_confidence"][robots, 0] = conf[rr[:, :, None], cc[:, None, :]].max(axis=(1, 2))
+
+    def command(self, robot: int, primitive: int) -> None:
+        """Start ``primitive`` on the idle ``robot`` and remember what it saw (for the reward)."""
+        obs, cmd, w = self._obs, self._cmd, self.world
+        cmd["direction"][robot] = obs["direction"][robot]
+        cmd["heading"][robot] = w.headings[robot]
+        cmd["row"][robot] = w.rows[robot]
+        cmd["col"][robot] = w.cols[robot]
+        cmd["front_blocked"][robot] = bool(
+            obs["neighbours"][robot, 0] >= CellClass.NON_CLIMBABLE
+            or obs["robots_adjacent"][robot, 0]
+        )
+        cmd["start_s"][robot] = w.time_s
+        w.command(robot, primitive)
+
+    def advance(self) -> StepOutcome:
+        """Advance the clock to the next completion(s); update map, observations, rewards."""
+        w = self.world
+        env_before = w.env_collisions.copy()
+        result = w.advance()
+        robots, prims, collided = result.robots, result.primitives, result.collided
+        is_move = (prims == _FWD) | (prims == _BWD)
+        moved_mask = is_move & ~collided
+        moved = robots[moved_mask]
+        # Unvisited is judged on the map before this batch's visits are marked.
+        fresh = ~self.team_map.visited_any[w.rows[robots], w.cols[robots]] & moved_mask
+        # The world appended this batch's tags in ascending robot order: the map records them.
+        n_tags = int(np.count_nonzero(prims == _TAG))
+        tag_on_victim: dict[int, bool] = {}
+        for tag in w.tags[len(w.tags) - n_tags :] if n_tags else []:
+            self.team_map.tag(tag.row, tag.col, tag.robot)
+            tag_on_victim[tag.robot] = bool(self._victim_cells[tag.row, tag.col])
+        self._ingest(result, moved, env_before)
+        self._n_done[robots] += 1
+        self._check_victims(robots)
+        self._observe(robots)
+        cmd = self._cmd
+        durations = result.time_s - cmd["start_s"][robots]
+        faced = self._faced_unvisited(robots)
+        rewards = np.empty(robots.size, dtype=np.float64)
+        for i, r in enumerate(robots):
+            r = int(r)
+            r0, c0 = int(cmd["row"][r]), int(cmd["col"][r])
+            t = Transition(
+                robot=r,
+                primitive=int(prims[i]),
+                duration_s=float(durations[i]),
+                heading_before=int(cmd["heading"][r]),
+                heading_after=int(w.headings[r]),
+                desired_direction=int(cmd["direction"][r]),
+                collided=bool(collided[i]),
+                moved=bool(moved_mask[i]),
+                entered_unvisited=bool(fresh[i]),
+                front_blocked_before=bool(cmd["front_blocked"][r]),
+                faced_unvisited=bool(faced[i]),
+                bonus_used=bool(self._bonus_used[r, r0, c0]),
+                tag_on_victim=tag_on_victim.get(r, False),
+            )
+            rewards[i] = self.reward_fn(t)
+            if earns_bonus(t):
+                self._bonus_used[r, r0, c0] = True
+        return StepOutcome(
+            time_s=result.time_s,
+            robots=robots,
+            primitives=prims,
+            collided=collided,
+            durations_s=durations,
+            rewards=rewards,
+        )
+
+    def _faced_unvisited(self, robots: np.ndarray) -> np.ndarray:
+        """Whether the cell in front of each robot is known traversable and unvisited."""
+        w, tm = self.world, self.team_map
+        h, wd = self.scene.shape
+        heads = w.headings[robots]
+        fr = w.rows[robots] + HEADING_DELTAS[heads, 0]
+        fc = w.cols[robots] + HEADING_DELTAS[heads, 1]
+        inside = (fr >= 0) & (fr < h) & (fc >= 0) & (fc < wd)
+        fr, fc = np.clip(fr, 0, h - 1), np.clip(fc, 0, wd - 1)
+        cls = tm.merged[fr, fc]
+        open_ = (cls == CellClass.OPEN) | (cls == CellClass.CLIMBABLE)
+        return inside & open_ & ~tm.visited_any[fr, fc]
+
+    # ------------------------------------------------------------------ views
+
+    @property
+    def mission_over(self) -> bool:
+        """No robot can reach a frontier (the nearest-frontier explorer's end rule)."""
+        return not self._reachable
+
+    def observation(self, robot: int) -> dict[str, Any]:
+        """A fresh observation dict of ``robot`` (copies: nothing is shared between calls)."""
+        obs = self._obs
+        return {
+            "neighbours": obs["neighbours"][robot].copy(),
+            "robots_adjacent": obs["robots_adjacent"][robot].copy(),
+            "direction": int(obs["direction"][robot]),
+            "heading": int(obs["heading"][robot]),
+            "local_map": obs["local_map"][robot].copy(),
+            "victim_confidence": obs["victim_confidence"][robot].copy(),
+        }
+
+    def coverage(self) -> float:
+        """Fraction of the scene's accessible cells the team has observed (ground truth)."""
+        return self.team_map.coverage(self.scene.accessible)
+
+    def camera(self, robot: int) -> CameraFrame:
+        """Render ``robot``'s camera now (costly: only on request)."""
+        return self.world.render_camera(robot)
+
+    def picture(self, scale_px: int = 8) -> np.ndarray:
+        """The merged map with trails, frontiers and robots as ``uint8 [H, W, 3]``."""
+        w = self.world
+        return map_picture(
+            self.team_map.merged,
+            self.team_map.visited_any,
+            self._frontier,
+            w.rows,
+            w.cols,
+            w.headings,
+            scale_px,
+        )
+
+    # ------------------------------------------------------------------ save / restore
+
+    def get_state(self) -> dict[str, Any]:
+        """World, map, observations and command context as plain data (copies)."""
+        return {
+            "world": self.world.get_state(),
+            "map": self.team_map.get_state(),
+            "obs": {k: v.copy() for k, v in self._obs.items()},
+            "cmd": {k: v.copy() for k, v in self._cmd.items()},
+            "bonus_used": self._bonus_used.copy(),
+            "n_done": self._n_done.copy(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`'s result; stepping on reproduces the original run."""
+        self.world.set_state(state["world"])
+        self.team_map.set_state(state["map"])
+        w, v = self.world, self.view
+        v.time_s, v.rows, v.cols, v.headings = w.time_s, w.rows, w.cols, w.headings
+        self.last_result = self.last_terrain = None
+        for k in _OBS_KEYS:
+            self._obs[k][...] = np.asarray(state["obs"][k])
+        for k, v in self._cmd.items():
+            v[...] = np.asarray(state["cmd"][k])
+        self._bonus_used[...] = np.asarray(state["bonus_used"])
+        self._n_done[...] = np.asarray(state["n_done"])
+        self._had_candidates = True  # rewrite the candidate layers on the next observation
+        self._refresh_plan()
+
+    def _refresh_plan(self) -> None:
+        """The frontier distance map: every robot's desired direction and the end rule."""
+        w, tm = self.world, self.team_map
+        self._frontier = self._explorer.frontier_mask(self.view)
+        passable = tm.traversable()
+        passable[w.rows, w.cols] = True
+        self._passable = passable
+        self._dist = tm.distance_map(self._frontier, passable=passable)
+        self._reachable = bool(np.isfinite(self._dist[w.rows, w.cols]).any())

@@ -1,0 +1,257 @@
+"""The Gymnasium single-robot env: check_env, registration, our conformance checks."""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from usarteam.control.frontier import primitive_towards
+from usarteam.envs import GYM_ID, RescueEnv, RescueTeamEnv
+from usarteam.envs import rewards as rw
+from usarteam.envs.core import NO_DIRECTION
+from usarteam.envs.rewards import Transition, earns_bonus, table_reward
+from usarteam.scene import BUILTIN_SCENES
+from usarteam.testing import (
+    ConformanceError,
+    check_env_determinism,
+    check_no_shared_observations,
+    check_spaces_cached,
+    check_state_roundtrip,
+)
+from usarteam.world.types import Primitive
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = str(ROOT / "scenarios" / "small-handmade.yaml")
+
+
+@pytest.mark.parametrize("scenario", BUILTIN_SCENES)
+def test_check_env_and_conformance_on_every_builtin(scenario: str) -> None:
+    # Through gymnasium.make, so that the env has a spec and check_env tests its render modes.
+    check_env(gymnasium.make(GYM_ID, scenario=scenario, render_mode="rgb_array").unwrapped)
+
+    def make() -> RescueEnv:
+        return RescueEnv(scenario)
+
+    check_env_determinism(make, seed=1, steps=60)
+    check_no_shared_observations(make, seed=2, steps=25)
+    check_spaces_cached(make)
+    check_state_roundtrip(make, seed=3, steps_before=20, steps_after=40)
+
+
+def test_registered_under_a_versioned_id() -> None:
+    env = gymnasium.make(GYM_ID, scenario="cluttered-96", max_steps=5)
+    assert GYM_ID == "usarteam/Rescue-v0"
+    assert isinstance(env.unwrapped, RescueEnv)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    for i in range(5):
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        assert not term and trunc == (i == 4)
+
+
+def test_frontier_policy_explores_the_small_scene() -> None:
+    env = RescueEnv(SMALL, max_steps=4000)
+    obs, info = env.reset(seed=0)
+    total, term, trunc = 0.0, False, False
+    while not (term or trunc):
+        d = int(obs["direction"])
+        act = Primitive.STANDBY if d == NO_DIRECTION else primitive_towards(0, d)
+        obs, rew, term, trunc, info = env.step(int(act))
+        total += rew
+    assert term and not trunc
+    assert info["coverage"] > 0.9
+    assert total > 0  # the desired direction leads onto unvisited cells: +10 each
+
+
+def test_observation_contents() -> None:
+    env = RescueEnv("cluttered-96", crop_size=7)
+    obs, _ = env.reset(seed=0)
+    assert obs["local_map"].shape == (4, 7, 7)
+    sim = env.sim
+    r, c, h = int(sim.world.rows[0]), int(sim.world.cols[0]), int(sim.world.headings[0])
+    merged = sim.team_map.merged
+    # Centre of the crop is the robot's own cell (visited, robot present).
+    assert obs["local_map"][0, 3, 3] == merged[r, c]
+    assert obs["local_map"][1, 3, 3] == 1 and obs["local_map"][2, 3, 3] == 1
+    # neighbours[0] is the cell ahead.
+    from usarteam.scene.cells import HEADING_DELTAS
+
+    dr, dc = HEADING_DELTAS[h]
+    assert obs["neighbours"][0] == merged[r + dr, c + dc]
+    assert obs["heading"] == h
+    assert obs["victim_confidence"][0] == 0.0
+
+
+def test_collision_reward_and_info() -> None:
+    env = RescueEnv("cluttered-96")
+    env.reset(seed=0)
+    # Drive forward until something is hit: -25 and info["collided"].
+    for _ in range(200):
+        _, rew, _, _, info = env.step(int(Primitive.FORWARD))
+        if info["collided"]:
+            assert rew == -25.0
+            break
+    else:
+        pytest.fail("driving straight for 200 steps never collided")
+
+
+def _transition(**kw: object) -> Transition:
+    base: dict = dict(
+        robot=0,
+        primitive=2,
+        duration_s=1.0,
+        heading_before=0,
+        heading_after=0,
+        desired_direction=0,
+        collided=False,
+        moved=False,
+        entered_unvisited=False,
+        front_blocked_before=False,
+        faced_unvisited=False,
+        bonus_used=False,
+        tag_on_victim=False,
+    )
+    return Transition(**{**base, **kw})
+
+
+def test_table_reward_values() -> None:
+    assert table_reward(_transition(collided=True)) == rw.COLLISION
+    fresh = _transition(moved=True, entered_unvisited=True)
+    assert table_reward(fresh) == rw.UNVISITED_DESIRED
+    assert _transition(desired_direction=2, heading_before=7).desired_heading == 1
+    assert _transition(desired_direction=8).desired_heading is None
+    assert table_reward(_transition(primitive=4, tag_on_victim=True)) == rw.TAG_VICTIM
+    assert table_reward(_transition(primitive=4)) == rw.TAG_FALSE
+    assert table_reward(_transition(primitive=5)) == rw.WAIT
+    # Turning away from a blocked front cell earns the avoidance bonus once per cell.
+    turn = _transition(primitive=0, heading_after=1, desired_direction=1, front_blocked_before=True)
+    assert table_reward(turn) == rw.VISITED + rw.AVOID_OBSTACLE
+    assert earns_bonus(turn)
+    used = _transition(
+        primitive=0,
+        heading_after=1,
+        desired_direction=1,
+        front_blocked_before=True,
+        bonus_used=True,
+    )
+    assert table_reward(used) == rw.VISITED and not earns_bonus(used)
+
+
+def test_custom_reward_fn_and_camera_in_info() -> None:
+    seen: list[Transition] = []
+
+    def reward(t: Transition) -> float:
+        seen.append(t)
+        return t.duration_s
+
+    env = RescueEnv("cluttered-96", reward_fn=reward, camera_in_info=True)
+    _, info = env.reset(seed=0)
+    assert info["camera"].rgb.shape == (240, 320, 3)
+    _, rew, _, _, info = env.step(int(Primitive.ROTATE_LEFT))
+    assert rew == pytest.approx(0.5) and seen[-1].primitive == Primitive.ROTATE_LEFT
+    assert info["camera"].pose.heading == env.sim.world.headings[0]
+
+
+def test_bad_arguments_raise_clear_errors() -> None:
+    with pytest.raises(ValueError, match="crop_size must be odd"):
+        RescueEnv(crop_size=10)
+    with pytest.raises(ValueError, match="max_steps"):
+        RescueEnv(max_steps=0)
+    with pytest.raises(ValueError, match="one robot"):
+        RescueEnv().reset(options={"n_robots": 3})
+    env = RescueEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="int primitive"):
+        env.step("forward")
+    with pytest.warns(UserWarning, match="not used"):
+        env.reset(options={"scenaro": "default"})
+
+
+def test_checkers_catch_a_broken_env() -> None:
+    """The conformance checks fail on an env that reuses its observation buffer."""
+
+    class Reusing(RescueEnv):
+        def reset(self, **kw):  # type: ignore[no-untyped-def]
+            obs, info = super().reset(**kw)
+            self._buf = obs
+            return obs, info
+
+        def step(self, action):  # type: ignore[no-untyped-def]
+            obs, *rest = super().step(action)
+            self._buf["local_map"][...] = obs["local_map"]
+            return (self._buf, *rest)
+
+    with pytest.raises(ConformanceError, match="shares memory"):
+        check_no_shared_observations(lambda: Reusing("cluttered-96"), seed=0, steps=5)
+
+    class Forgetful(RescueEnv):
+        def set_state(self, state):  # type: ignore[no-untyped-def]
+            super().set_state(state)
+            self.sim.world.reset(seed=99)
+
+    with pytest.raises(ConformanceError, match="differs"):
+        check_state_roundtrip(
+            lambda: Forgetful("cluttered-96"), seed=0, steps_before=5, steps_after=10
+        )
+
+
+def test_docs_carry_the_class_docstrings() -> None:
+    text = (ROOT / "docs" / "envs.md").read_text(encoding="utf-8")
+    for cls in (RescueEnv, RescueTeamEnv):
+        doc = inspect.cleandoc(cls.__doc__ or "")
+        # The page nests the docstring's "## Section" headings one level deeper.
+        doc = "\n".join("#" + ln if ln.startswith("## ") else ln for ln in doc.splitlines())
+        assert doc in text, f"docs/envs.md does not hold {cls.__name__}'s docstring verbatim"
+    for section in (
+        "Action Space",
+        "Observation Space",
+        "Rewards",
+        "Starting State",
+        "Episode End",
+        "Arguments",
+        "Version History",
+    ):
+        assert f"## {section}" in inspect.cleandoc(RescueEnv.__doc__ or "")
+
+
+def test_render_picture() -> None:
+    env = RescueEnv("cluttered-96", render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    rows, cols = env.sim.scene.shape
+    assert img.shape == (rows * 8, cols * 8, 3) and img.dtype == np.uint8
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) >= 4  # classes, robot, heading tick
+
+
+def test_victim_checks_feed_the_confidence_observation() -> None:
+    env = RescueEnv("cluttered-96", victim_check_interval=4, max_steps=400)
+    obs, _ = env.reset(seed=0)
+    best, done = 0.0, False
+    while not done:
+        d = int(obs["direction"])
+        act = Primitive.STANDBY if d == NO_DIRECTION else primitive_towards(0, d)
+        obs, _, term, trunc, _ = env.step(int(act))
+        best = max(best, float(obs["victim_confidence"][0]))
+        if obs["victim_confidence"][0] > 0:
+            assert obs["local_map"][3].any()  # the candidate shows in the crop
+        done = term or trunc
+    assert best > 0.5
+    assert (env.sim.team_map.candidate_conf > 0).any()
+    # Off by default: no camera, confidence 0.
+    plain = RescueEnv("cluttered-96")
+    plain.reset(seed=0)
+    assert plain.step(2)[0]["victim_confidence"][0] == 0.0
+
+
+def test_state_roundtrip_with_victim_checks() -> None:
+    check_state_roundtrip(
+        lambda: RescueEnv("cluttered-96", victim_check_interval=3),
+        seed=0,
+        steps_before=15,
+        steps_after=30,
+    )
