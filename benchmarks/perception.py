@@ -13,7 +13,7 @@ its cell is within one cell (Chebyshev) of a victim's body. We print precision a
 the two confidence bands, and the confidence distributions of victims' and distractors' blobs.
 
     .venv/bin/python benchmarks/perception.py [--seeds 2] [--steps 600] [--quick]
-        [--step-method range|rms] [--vote-weights 1,1,4] [--no-victims]
+        [--step-method range|rms] [--vote-weights 1,1,4] [--ins-noise 0.02] [--no-victims]
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from usarteam.world import Primitive, World, WorldConfig
 from usarteam.world.types import CameraFrame
 
 DEFAULT_TEAM_MAP = TeamMapConfig()
+DEFAULT_WORLD = WorldConfig()
 TERRAIN_CLASSES = (CellClass.OPEN, CellClass.CLIMBABLE, CellClass.NON_CLIMBABLE)
 
 
@@ -73,9 +74,10 @@ def explore(
     seed: int,
     fit: PlaneFitConfig = DEFAULT_PLANE_FIT,
     map_config: TeamMapConfig = DEFAULT_TEAM_MAP,
+    world_config: WorldConfig = DEFAULT_WORLD,
 ) -> TerrainRun:
     """Explore ``scene`` with a minimal frontier descent; classify and merge every scan."""
-    world = World(scene, n_robots, WorldConfig(), seed=seed)
+    world = World(scene, n_robots, world_config, seed=seed)
     team = TeamMap(scene.shape, n_robots, scene.region, config=map_config)
     clf = TerrainClassifier(scene.shape, scene.cell_size_m, fit=fit)
     first = world.reset()
@@ -396,6 +398,12 @@ def main() -> None:
     )
     parser.add_argument("--no-victims", action="store_true", help="terrain part only")
     parser.add_argument(
+        "--ins-noise",
+        type=float,
+        default=0.0,
+        help="INS position noise sigma in m (heading noise: half of it in rad)",
+    )
+    parser.add_argument(
         "--vote-weights",
         default="1,1,4",
         help="TeamMap votes of OPEN,CLIMBABLE,NON_CLIMBABLE observations (default 1,1,4)",
@@ -406,11 +414,16 @@ def main() -> None:
     specs = [("cluttered-96", 5), ("study-5", 5), ("study-10", 10), ("study-20", 20)]
     weights = tuple(int(v) for v in args.vote_weights.split(","))
     map_cfg = TeamMapConfig(vote_weights=weights)  # type: ignore[arg-type]
+    world_cfg = WorldConfig(
+        ins_xy_noise_m=args.ins_noise, ins_heading_noise_rad=args.ins_noise / 2.0
+    )
     runs = []
     for name, n in specs:
         for seed in range(seeds):
             fit = PlaneFitConfig(step_method=args.step_method)
-            runs.append(explore(builtin_scene(name, seed=seed), n, steps, seed, fit, map_cfg))
+            runs.append(
+                explore(builtin_scene(name, seed=seed), n, steps, seed, fit, map_cfg, world_cfg)
+            )
     terrain_report(runs)
     if args.no_victims:
         return
