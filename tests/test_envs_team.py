@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, state_test
 
 from usarteam.control.frontier import primitive_towards
 from usarteam.envs import RescueTeamEnv, env, parallel_env, rescue_team_v0
@@ -55,6 +55,16 @@ def test_aec_api() -> None:
     api_test(env(n_robots=2), num_cycles=30)
     assert rescue_team_v0.env is env
     assert rescue_team_v0.parallel_env is parallel_env
+
+
+def test_global_state_for_centralised_training() -> None:
+    state_test(env(n_robots=2, scenario="cluttered-96"), parallel_env(n_robots=2), num_cycles=10)
+    par = parallel_env(scenario="cluttered-96", n_robots=2)
+    par.reset(seed=0)
+    st = par.state()
+    assert par.state_space.contains(st)
+    np.testing.assert_array_equal(st[0], par.sim.team_map.merged)
+    assert st[2].sum() == 2
 
 
 def test_metadata_agents_and_spaces() -> None:

@@ -13,6 +13,7 @@ from pettingzoo import ParallelEnv
 from usarteam.envs.base import EnvSettings, SimEnvCore
 from usarteam.envs.core import observation_space
 from usarteam.envs.rewards import RewardFn, table_reward
+from usarteam.scene.cells import CellClass
 from usarteam.world import WorldConfig
 from usarteam.world.types import Primitive
 
@@ -116,7 +117,8 @@ class RescueTeamEnv(ParallelEnv):
     agent into ``info["camera"]`` (a ``CameraFrame``; costly). ``render_mode="rgb_array"``:
     ``render()`` returns the merged map (8 px per cell) with trails, frontiers and robots.
     ``get_state()`` / ``set_state(state)`` save and restore the whole episode as plain data
-    (numpy arrays, dicts).
+    (numpy arrays, dicts). ``state()`` is the global state for centralised training: ``uint8
+    [3, rows, cols]``, the merged map's classes, visited cells and the robots' cells.
 
     ## Version History
 
@@ -167,6 +169,7 @@ class RescueTeamEnv(ParallelEnv):
         self.max_cycles = int(max_cycles)
         self._obs_spaces: dict[str, spaces.Dict] = {}
         self._act_spaces: dict[str, spaces.Discrete] = {}
+        self._state_space: spaces.Box | None = None
         self._name_agents()
         self.agents: list[str] = []
 
@@ -288,6 +291,30 @@ class RescueTeamEnv(ParallelEnv):
         if terminated or truncated:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
+
+    @property
+    def state_space(self) -> spaces.Box:
+        """Space of :meth:`state`: ``Box(0, [4, 1, 1], (3, rows, cols), uint8)``."""
+        shape = self._core.sim.scene.shape
+        if self._state_space is None or self._state_space.shape[1:] != shape:
+            high = np.empty((3, *shape), dtype=np.uint8)
+            high[0] = max(CellClass)
+            high[1:] = 1
+            self._state_space = spaces.Box(0, high, dtype=np.uint8)
+        return self._state_space
+
+    def state(self) -> np.ndarray:
+        """The global state for centralised training (e.g. QMIX, MAPPO critics).
+
+        ``uint8 [3, rows, cols]``: the merged map's classes, cells visited by any robot, and
+        the robots' cells (1 where a robot stands).
+        """
+        sim = self._core.sim
+        out = np.zeros(self.state_space.shape, dtype=np.uint8)
+        out[0] = sim.team_map.merged
+        out[1] = sim.team_map.visited_any
+        out[2, sim.world.rows, sim.world.cols] = 1
+        return out
 
     def render(self) -> np.ndarray | None:
         """The merged map as ``uint8 [H * 8, W * 8, 3]`` (``render_mode="rgb_array"``)."""
