@@ -158,6 +158,11 @@ _N, _SU, _SV, _SZ = 0, 1, 2, 3
 # Second moments (rows 4..9 of the sums) as products of the means (rows 1..3): uu uv vv uz vz zz.
 _MOM_I = np.array([0, 0, 1, 0, 1, 2])
 _MOM_J = np.array([0, 1, 1, 2, 2, 2])
+# Rows of the centred moments (uu uv vv uz vz zz) for adj(C) (Cuz, Cvz):
+# a = vv uz - uv vz, b = uu vz - uv uz.
+_ADJ_I = np.array([2, 0])
+_ADJ_J = np.array([3, 4])
+_ADJ_K = np.array([4, 3])
 
 
 def _group_sums(
@@ -180,41 +185,41 @@ def _fit_stats(
     The 3x3 normal equations in ``(a, b, c)`` reduce exactly to the 2x2 system of the centred
     second moments, ``[[Cuu, Cuv], [Cuv, Cvv]] (a, b) = (Cuz, Cvz)``, solved in closed form
     for all groups at once; groups with fewer than ``min_points`` points or a (nearly)
-    collinear footprint (minor-axis spread below ``fit.min_spread_m``) get ``ok = False``.
+    collinear footprint (smaller eigenvalue of the footprint covariance below
+    ``fit.min_spread_m ** 2``) get ``ok = False``. Empty groups (``n = 0``) are allowed.
 
     Args:
-        st: ``float64 [10, G]`` sums (see :func:`_group_sums`), every ``n >= 1``; ``u, v`` in
-            units of ``unit_m`` metres, ``z`` in metres.
+        st: ``float64 [10, G]`` sums (see :func:`_group_sums`); ``u, v`` in units of
+            ``unit_m`` metres, ``z`` in metres.
         unit_m: Metres per unit of ``u`` and ``v``.
         min_points: Fewest points for a fit.
         fit: Plane-fit settings.
 
     Returns:
-        ``(ok, slope_deg, rms_step_m, mean_z, coef)`` with ``coef`` ``[3, G]`` the plane
-        ``(a, b, c)`` in the units of ``u, v``; ``rms_step_m`` is ``None`` unless
+        ``(ok, slope_deg, rms_step_m, mean_z, ab)`` with ``ab`` ``[2, G]`` the slopes
+        ``(a, b)`` in the units of ``u, v``; ``rms_step_m`` is ``None`` unless
         ``fit.step_method == "rms"`` (the range step needs a pass over the points).
     """
     n = st[_N]
-    m = st[1:] / n  # means of u, v, z and of the products
-    mu, mv, mz = m[0], m[1], m[2]
+    m = st[1:] / np.maximum(n, 1.0)  # means of u, v, z and of the products
     c = m[3:] - m[_MOM_I] * m[_MOM_J]  # centred moments uu uv vv uz vz zz
-    cuu, cuv, cvv, cuz, cvz, czz = c
+    cuu, cuv, cvv = c[0], c[1], c[2]
     det = cuu * cvv - cuv * cuv
-    half_tr = 0.5 * (cuu + cvv)
-    lam_min = half_tr - np.sqrt(np.maximum(half_tr * half_tr - det, 0.0))
-    spread = fit.min_spread_m / unit_m
-    ok = (n >= min_points) & (lam_min >= spread * spread)
-    inv_det = 1.0 / np.where(ok, det, 1.0)
-    a = (cvv * cuz - cuv * cvz) * inv_det
-    b = (cuu * cvz - cuv * cuz) * inv_det
+    tr = cuu + cvv
+    # Smaller eigenvalue >= s2  <=>  s2 <= tr / 2 and s2^2 - tr s2 + det >= 0.
+    s2 = (fit.min_spread_m / unit_m) ** 2
+    ok = (n >= min_points) & (tr >= 2.0 * s2) & (det >= s2 * (tr - s2))
+    # (a, b) = adj(C) (Cuz, Cvz) / det, both rows at once.
+    ab = c[_ADJ_I] * c[_ADJ_J] - cuv * c[_ADJ_K]
+    ab *= 1.0 / np.where(ok, det, 1.0)
     rms_step = None
     if fit.step_method == "rms":
         # Residual variance per point from the same moments; unbiased with n - 3 dof.
-        resid_var = np.maximum(czz - (a * cuz + b * cvz), 0.0) * (n / np.maximum(n - 3.0, 1.0))
+        resid_var = c[5] - (ab[0] * c[3] + ab[1] * c[4])
+        resid_var = np.maximum(resid_var, 0.0) * (n / np.maximum(n - 3.0, 1.0))
         rms_step = fit.step_rms_scale * np.sqrt(np.maximum(resid_var - fit.noise_sigma_m**2, 0.0))
-    slope_deg = np.degrees(np.arctan(np.sqrt(a * a + b * b) * (1.0 / unit_m)))
-    coef = np.stack([a, b, mz - a * mu - b * mv])
-    return ok, slope_deg, rms_step, mz, coef
+    slope_deg = np.arctan(np.sqrt((ab * ab).sum(axis=0)) * (1.0 / unit_m)) * (180.0 / math.pi)
+    return ok, slope_deg, rms_step, m[2], ab
 
 
 def _group_range(
@@ -222,13 +227,17 @@ def _group_range(
     u: np.ndarray,
     v: np.ndarray,
     z: np.ndarray,
-    coef: np.ndarray,
+    ab: np.ndarray,
     n_groups: int,
     fit: PlaneFitConfig,
 ) -> np.ndarray:
-    """Max minus min residual of the plane per group, less the noise allowance."""
-    cg = coef[:, g]
-    resid = z - (cg[0] * u + cg[1] * v + cg[2])
+    """Max minus min residual of the plane per group, less the noise allowance.
+
+    The intercept is constant per group, so the range of ``z - a u - b v`` is the range of the
+    residuals.
+    """
+    abg = ab[:, g]
+    resid = z - abg[0] * u - abg[1] * v
     rmax = np.full(n_groups, -np.inf)
     rmin = np.full(n_groups, np.inf)
     np.maximum.at(rmax, g, resid)
@@ -241,6 +250,8 @@ def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
         raise ValueError(f"min_points must be >= 3 to fit a plane, got {min_points}")
     if fit.step_method not in ("rms", "range"):
         raise ValueError(f"step_method must be 'rms' or 'range', got {fit.step_method!r}")
+    if fit.min_points_tall < 1:
+        raise ValueError(f"min_points_tall must be >= 1, got {fit.min_points_tall}")
 
 
 def fit_cell_planes(
@@ -281,21 +292,20 @@ def fit_cell_planes(
     x = np.asarray(dx_m, dtype=np.float64)
     y = np.asarray(dy_m, dtype=np.float64)
     z = np.asarray(z_m, dtype=np.float64)
-    st_all = _group_sums(g, x, y, z, n_groups)
-    keep = np.flatnonzero(st_all[_N] >= 1)
-    st = st_all[:, keep]
-    ok, slope, step, mz, coef = _fit_stats(st, 1.0, min_points, fit)
+    st = _group_sums(g, x, y, z, n_groups)
+    ok, slope, step, mz, ab = _fit_stats(st, 1.0, min_points, fit)
     if fit.step_method == "range":
-        lut = np.empty(n_groups, dtype=np.intp)
-        lut[keep] = np.arange(keep.size)
-        step = _group_range(lut[g], x, y, z, coef, keep.size, fit)
+        step = _group_range(g, x, y, z, ab, n_groups, fit)
+    keep = np.flatnonzero(ok)
+    st = st[:, keep]
+    a, b, mz = ab[0, keep], ab[1, keep], mz[keep]
     return CellPlanes(
-        group=keep[ok].astype(np.int64),
-        n_points=st[_N, ok].astype(np.int32),
-        slope_deg=slope[ok],
-        step_m=step[ok],
-        height_m=mz[ok],
-        coef=coef[:, ok].T.copy(),
+        group=keep.astype(np.int64),
+        n_points=st[_N].astype(np.int32),
+        slope_deg=slope[keep],
+        step_m=step[keep],
+        height_m=mz,
+        coef=np.stack([a, b, mz - (a * st[_SU] + b * st[_SV]) / st[_N]], axis=1),
     )
 
 
@@ -389,31 +399,24 @@ class TerrainClassifier:
         base = offs - lo_ij[:, 1] * wh[:, 0] - lo_ij[:, 0]
         rep = np.repeat(np.stack([wh[:, 0], base], axis=1), seg_len, axis=0)
         key = ij[:, 1] * rep[:, 0] + ij[:, 0] + rep[:, 1]
-        st_all = _group_sums(key, u, v, z, n_keys)
-        present = np.flatnonzero(st_all[_N])
-        st = st_all[:, present]
-        ok, slope, step, mz, coef = _fit_stats(st, self.cell_size_m, self.min_points, self.fit)
+        st = _group_sums(key, u, v, z, n_keys)
+        ok, slope, step, mz, ab = _fit_stats(st, self.cell_size_m, self.min_points, self.fit)
         if self.fit.step_method == "range":
-            lut = np.empty(n_keys, dtype=np.intp)
-            lut[present] = np.arange(present.size)
-            step = _group_range(lut[key], u, v, z, coef, present.size, self.fit)
+            step = _group_range(key, u, v, z, ab, n_keys, self.fit)
         # Too few points for a plane, but higher than any robot can climb: the front edge of a
         # wall or tall furniture (the top is above the sensors, so only its edge is seen).
         n_pts = st[_N]
         tall = ~ok & (n_pts >= self.fit.min_points_tall) & (mz > self.thresholds.climb_height_m)
-        keep = ok | tall
-        if not keep.all():
-            sel = np.flatnonzero(keep)
-            present, n_pts, slope, step, mz, tall = (
-                present[sel],
-                n_pts[sel],
-                slope[sel],
-                step[sel],
-                mz[sel],
-                tall[sel],
-            )
-            if present.size == 0:
-                return TerrainObservation.empty()
+        present = np.flatnonzero(ok | tall)
+        if present.size == 0:
+            return TerrainObservation.empty()
+        n_pts, slope, step, mz, tall = (
+            n_pts[present],
+            slope[present],
+            step[present],
+            mz[present],
+            tall[present],
+        )
         cls = classify_surface(slope, step, mz, self.thresholds)
         if tall.any():
             slope[tall] = np.nan
