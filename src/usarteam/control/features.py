@@ -1,0 +1,447 @@
+"""Features of the USAR hierarchy: what the learned tables decide *from*.
+
+Heuristics compute features here (frontiers, their clusters, shortest paths, the cells around
+a robot); the decisions (which sub-scene, which exploration target, which primitive) are made
+by the MAXQ tables in :mod:`usarteam.control.hierarchy`.
+
+Cost. One :class:`TeamFeatures` serves the whole team and recomputes its grids at most once
+per clock instant, lazily (only what some robot asks for). The expensive part, shortest paths,
+is one graph per instant (built from pre-sorted edge arrays, no sorting) and one Dijkstra from
+a robot only when that robot picks a new target or sub-scene; in between, NG follows the
+stored path and only checks that it is still free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_array
+from scipy.sparse.csgraph import dijkstra
+
+from usarteam.mapping import TeamMap
+from usarteam.mapping.grid import frontiers as frontier_mask
+from usarteam.scene.cells import HEADING_DELTAS, CellClass
+
+__all__ = [
+    "BLOCKED",
+    "CLIMB",
+    "FREE",
+    "ROBOT",
+    "UNKNOWN",
+    "CameraCoverage",
+    "FeatureConfig",
+    "TeamFeatures",
+    "dist_class",
+    "local_cells",
+]
+
+FREE, CLIMB, BLOCKED, UNKNOWN, ROBOT = 0, 1, 2, 3, 4
+"""Local cell classes of NG's state (``C_l`` of the paper): open floor, climbable rubble,
+blocked (non-climbable, victim, off the grid), not yet observed, another robot there."""
+
+_CLASS_TO_LOCAL = np.array([UNKNOWN, FREE, CLIMB, BLOCKED, BLOCKED], dtype=np.int8)
+_SQRT2 = float(np.sqrt(2.0))
+_DIR_OF_DELTA = {(int(dr), int(dc)): h for h, (dr, dc) in enumerate(HEADING_DELTAS)}
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Feature extraction settings."""
+
+    climb_cost: float = 2.0
+    """Path cost of entering a climbable cell (the world drives it at half speed)."""
+    robot_cost: float = 8.0
+    """Path cost of entering a cell another robot stands on: paths go round robots where
+    they can, and through (waiting) where they must."""
+    root_candidates: int = 3
+    """Sub-scenes Root chooses among (the nearest ones, preferring ones nobody searches)."""
+    nur_candidates: int = 3
+    """Frontier clusters NUR chooses among (the nearest reachable ones)."""
+    min_cluster_cells: int = 1
+    """Frontier clusters smaller than this are ignored."""
+
+
+def dist_class(d: float, bounds: tuple[float, ...]) -> int:
+    """Index of the first bound ``d`` does not exceed (``len(bounds)`` if beyond all)."""
+    for k, b in enumerate(bounds):
+        if d <= b:
+            return k
+    return len(bounds)
+
+
+def local_cells(
+    merged: np.ndarray, occupied: np.ndarray, row: int, col: int, heading: int
+) -> tuple[int, ...]:
+    """Local classes of the 8 cells around ``(row, col)``, relative to ``heading``.
+
+    Returns:
+        8 classes (FREE, CLIMB, BLOCKED, UNKNOWN): front, front-left, left, back-left, back,
+        back-right, right, front-right (counter-clockwise from the front).
+    """
+    h, w = merged.shape
+    out = []
+    for k in range(8):
+        dr, dc = HEADING_DELTAS[(heading + k) % 8]
+        r, c = row + int(dr), col + int(dc)
+        if not (0 <= r < h and 0 <= c < w):
+            out.append(BLOCKED)
+        elif occupied[r, c]:
+            out.append(ROBOT)
+        else:
+            out.append(int(_CLASS_TO_LOCAL[merged[r, c]]))
+    return tuple(out)
+
+
+class _Graph:
+    """Static 8-neighbour edge arrays of a grid, sorted by (source, destination)."""
+
+    def __init__(self, h: int, w: int) -> None:
+        idx = np.arange(h * w, dtype=np.int64).reshape(h, w)
+        src, dst, length, side_a, side_b = [], [], [], [], []
+        for dr, dc in HEADING_DELTAS:
+            dr, dc = int(dr), int(dc)
+            r0, r1 = max(0, -dr), min(h, h - dr)
+            c0, c1 = max(0, -dc), min(w, w - dc)
+            s = idx[r0:r1, c0:c1].ravel()
+            d = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc].ravel()
+            src.append(s)
+            dst.append(d)
+            length.append(np.full(s.size, _SQRT2 if dr and dc else 1.0))
+            if dr and dc:
+                # The diagonal passes (r, c + dc) and (r + dr, c): no corner cutting.
+                side_a.append(idx[r0:r1, c0 + dc : c1 + dc].ravel())
+                side_b.append(idx[r0 + dr : r1 + dr, c0:c1].ravel())
+            else:
+                side_a.append(s)
+                side_b.append(d)
+        s_all = np.concatenate(src)
+        d_all = np.concatenate(dst)
+        order = np.lexsort((d_all, s_all))
+        self.n = h * w
+        self.src = s_all[order]
+        self.dst = d_all[order]
+        self.half_length = 0.5 * np.concatenate(length)[order]
+        self.side_a = np.concatenate(side_a)[order]
+        self.side_b = np.concatenate(side_b)[order]
+
+    def build(self, passable: np.ndarray, cost: np.ndarray) -> csr_array:
+        """CSR graph over passable cells: weight = length x mean entry cost of both ends."""
+        p = passable.ravel()
+        ok = p[self.src] & p[self.dst] & p[self.side_a] & p[self.side_b]
+        s = self.src[ok]
+        c = cost.ravel()
+        wt = self.half_length[ok] * (c[s] + c[self.dst[ok]])
+        indptr = np.zeros(self.n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(s, minlength=self.n), out=indptr[1:])
+        return csr_array((wt, self.dst[ok], indptr), shape=(self.n, self.n))
+
+
+class TeamFeatures:
+    """Per-instant grids and shortest paths shared by the whole team.
+
+    Call :meth:`refresh` with the team view before use; everything is recomputed lazily at
+    most once per clock instant (or after :meth:`invalidate`).
+
+    Args:
+        team_map: The team's map (merged grid, visited cells, regions).
+        config: Feature settings.
+    """
+
+    def __init__(self, team_map: TeamMap, config: FeatureConfig = FeatureConfig()) -> None:
+        self.tm = team_map
+        self.config = config
+        self.shape = team_map.shape
+        h, w = self.shape
+        self.region = np.asarray(team_map.region, dtype=np.int64)
+        self.n_regions = int(team_map.n_regions)
+        self._region_flat = self.region.ravel()
+        self._graph = _Graph(h, w)
+        self.dead = np.zeros((h, w), dtype=bool)
+        """Frontier cells given up on (a robot failed to reach or observe them)."""
+        self._stamp: float | None = None
+        self.rows = np.zeros(0, dtype=np.int64)
+        self.cols = np.zeros(0, dtype=np.int64)
+        self._clear()
+        # Region of the unknown cells next to each cell, via a "which region is around" map:
+        # a hall frontier next to a sub-scene's unknown doorway belongs to that sub-scene.
+        self._region_pad = np.pad(self.region, 1, constant_values=-1)
+
+    # -- instant bookkeeping ----------------------------------------------------------------
+
+    def _clear(self) -> None:
+        self._passable: np.ndarray | None = None
+        self._occupied: np.ndarray | None = None
+        self._cost: np.ndarray | None = None
+        self._frontier: np.ndarray | None = None
+        self._ftarget: np.ndarray | None = None
+        self._comp: np.ndarray | None = None
+        self._reach: np.ndarray | None = None
+        self._region_frontiers: np.ndarray | None = None
+        self._csr: csr_array | None = None
+        self._dist_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def refresh(self, rows: np.ndarray, cols: np.ndarray, time_s: float) -> None:
+        """Start a new instant if the clock moved (robot poses from the INS)."""
+        if self._stamp != time_s:
+            self._stamp = time_s
+            self.rows = np.asarray(rows, dtype=np.int64)
+            self.cols = np.asarray(cols, dtype=np.int64)
+            self._clear()
+
+    def invalidate(self) -> None:
+        """Drop this instant's caches (the map or the dead mask changed within the instant)."""
+        self._clear()
+
+    # -- grids ------------------------------------------------------------------------------
+
+    @property
+    def merged(self) -> np.ndarray:
+        return self.tm.merged
+
+    @property
+    def occupied(self) -> np.ndarray:
+        """``bool [H, W]`` cells a robot stands on."""
+        if self._occupied is None:
+            occ = np.zeros(self.shape, dtype=bool)
+            occ[self.rows, self.cols] = True
+            self._occupied = occ
+        return self._occupied
+
+    @property
+    def passable(self) -> np.ndarray:
+        """Known traversable cells plus the robots' own cells (the planner's free space)."""
+        if self._passable is None:
+            m = self.tm.merged
+            p = (m == CellClass.OPEN) | (m == CellClass.CLIMBABLE)
+            p[self.rows, self.cols] = True
+            self._passable = p
+        return self._passable
+
+    @property
+    def cost(self) -> np.ndarray:
+        if self._cost is None:
+            c = np.ones(self.shape)
+            c[self.tm.merged == CellClass.CLIMBABLE] = self.config.climb_cost
+            c[self.rows, self.cols] += self.config.robot_cost
+            self._cost = c
+        return self._cost
+
+    @property
+    def frontier(self) -> np.ndarray:
+        """Live frontier cells: traversable, next to unknown, never stood on, not given up."""
+        if self._frontier is None:
+            f = frontier_mask(self.tm.merged)
+            f &= ~self.tm.visited_any
+            f &= ~self.dead
+            self._frontier = f
+        return self._frontier
+
+    @property
+    def frontier_region(self) -> np.ndarray:
+        """``int64 [H, W]`` region a frontier cell explores (``-1`` off the frontier).
+
+        A frontier cell inside a sub-scene belongs to it; one in another region (the hall, a
+        neighbouring sub-scene) belongs to the region of the unknown cells it borders, if that
+        differs (e.g. a hall cell in front of an unseen doorway).
+        """
+        if self._ftarget is None:
+            f = self.frontier
+            out = np.full(self.shape, -1, dtype=np.int64)
+            out[f] = self.region[f]
+            rr, cc = np.nonzero(f)
+            if rr.size:
+                unknown = np.pad(self.tm.merged == CellClass.UNKNOWN, 1, constant_values=False)
+                own = self.region[rr, cc]
+                for dr, dc in HEADING_DELTAS:
+                    nr, nc = rr + 1 + int(dr), cc + 1 + int(dc)
+                    reg = self._region_pad[nr, nc]
+                    take = unknown[nr, nc] & (reg >= 0) & (reg != own)
+                    out[rr[take], cc[take]] = reg[take]
+            self._ftarget = out
+        return self._ftarget
+
+    @property
+    def components(self) -> np.ndarray:
+        """``int32 [H, W]`` 4-connected components of the free space (0 = not free).
+
+        4-connectivity equals the planner's 8-connectivity without corner cutting.
+        """
+        if self._comp is None:
+            self._comp = ndimage.label(self.passable)[0]
+        return self._comp
+
+    @property
+    def reachable_frontier(self) -> np.ndarray:
+        """Live frontier cells in a free-space component holding a robot."""
+        if self._reach is None:
+            comp = self.components
+            robot_comps = np.unique(comp[self.rows, self.cols])
+            robot_comps = robot_comps[robot_comps > 0]
+            self._reach = self.frontier & np.isin(comp, robot_comps)
+        return self._reach
+
+    @property
+    def region_frontier_counts(self) -> np.ndarray:
+        """``int64 [n_regions]`` reachable live frontier cells exploring each region."""
+        if self._region_frontiers is None:
+            fr = self.frontier_region[self.reachable_frontier]
+            self._region_frontiers = np.bincount(fr[fr >= 0], minlength=self.n_regions)
+        return self._region_frontiers
+
+    def reachable_for(self, robot: int) -> np.ndarray:
+        """Live frontier cells in the robot's own free-space component."""
+        comp = self.components
+        k = comp[self.rows[robot], self.cols[robot]]
+        if k <= 0:
+            return np.zeros(self.shape, dtype=bool)
+        return self.frontier & (comp == k)
+
+    # -- clusters ---------------------------------------------------------------------------
+
+    @property
+    def clusters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(labels, sizes, region)`` of 8-connected clusters of reachable live frontier
+        cells, split by the region they explore; ``labels`` is ``int64 [H, W]`` (0 = none),
+        ``sizes[k - 1]`` and ``region[k - 1]`` describe cluster ``k``."""
+        if self._clusters is None:
+            fr = self.reachable_frontier
+            freg = self.frontier_region
+            labels = np.zeros(self.shape, dtype=np.int64)
+            sizes: list[np.ndarray] = []
+            regs: list[np.ndarray] = []
+            offset = 0
+            present = np.unique(freg[fr])
+            for reg in present:
+                lab, k = ndimage.label(fr & (freg == reg), structure=np.ones((3, 3), bool))
+                if k == 0:
+                    continue
+                mask = lab > 0
+                labels[mask] = lab[mask] + offset
+                sizes.append(np.bincount(lab[mask], minlength=k + 1)[1:])
+                regs.append(np.full(k, reg, dtype=np.int64))
+                offset += k
+            if sizes:
+                self._clusters = (labels, np.concatenate(sizes), np.concatenate(regs))
+            else:
+                self._clusters = (labels, np.zeros(0, np.int64), np.zeros(0, np.int64))
+        return self._clusters
+
+    # -- shortest paths ---------------------------------------------------------------------
+
+    def graph(self) -> csr_array:
+        if self._csr is None:
+            self._csr = self._graph.build(self.passable, self.cost)
+        return self._csr
+
+    def dist_from(self, row: int, col: int) -> tuple[np.ndarray, np.ndarray]:
+        """Path cost from ``(row, col)`` to every cell (flat, ``inf`` if unreachable) and the
+        Dijkstra predecessors (flat); cached for the instant."""
+        src = int(row) * self.shape[1] + int(col)
+        hit = self._dist_cache.get(src)
+        if hit is None:
+            d, pred = dijkstra(self.graph(), directed=True, indices=src, return_predecessors=True)
+            hit = (d, pred)
+            self._dist_cache[src] = hit
+        return hit
+
+    def path_to(self, pred: np.ndarray, target: int) -> np.ndarray:
+        """Flat cells from the Dijkstra source to ``target`` (both included)."""
+        out = [int(target)]
+        p = int(pred[target])
+        while p >= 0:
+            out.append(p)
+            p = int(pred[p])
+        return np.asarray(out[::-1], dtype=np.int64)
+
+    def step_direction(self, a: int, b: int) -> int:
+        """Heading of the step between two 8-adjacent flat cells."""
+        w = self.shape[1]
+        return _DIR_OF_DELTA[(b // w - a // w, b % w - a % w)]
+
+
+class CameraCoverage:
+    """Which cells the cameras have looked at, to render frames only when they can show
+    something new (rendering is costly).
+
+    *Interesting* cells are known non-climbable cells next to free space: a victim's body is an
+    obstacle cell on the floor, visible only from the free space around it. A frame is worth
+    rendering when the camera cone holds an interesting cell not yet covered.
+
+    Args:
+        shape: Grid shape.
+        cell_size_m: Cell side.
+        hfov_deg: Camera horizontal field of view.
+        range_m: Distance up to which a look counts.
+        attempts: Cone looks after which an interesting cell counts as covered even if no
+            pixel hit it (it is hidden from where the robots drive).
+    """
+
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        cell_size_m: float,
+        hfov_deg: float = 65.0,
+        range_m: float = 4.0,
+        attempts: int = 3,
+    ) -> None:
+        self.shape = shape
+        self.cell_size_m = cell_size_m
+        self.range_m = range_m
+        self.attempts = attempts
+        self.covered = np.zeros(shape, dtype=bool)
+        self._tries = np.zeros(shape, dtype=np.int16)
+        rad = int(np.ceil(range_m / cell_size_m))
+        dr, dc = np.mgrid[-rad : rad + 1, -rad : rad + 1]
+        dist = np.hypot(dr, dc)
+        half = np.deg2rad(hfov_deg) / 2.0
+        self._cones: list[tuple[np.ndarray, np.ndarray]] = []
+        for h in range(8):
+            ang = h * np.pi / 4.0
+            # Heading h points to (d_row, d_col) = (-sin, cos) (north is row - 1).
+            fx, fy = np.cos(ang), -np.sin(ang)
+            cosang = (dc * fx + dr * fy) / np.maximum(dist, 1e-9)
+            keep = (dist >= 1.0) & (dist <= rad) & (cosang >= np.cos(half))
+            self._cones.append((dr[keep].astype(np.int64), dc[keep].astype(np.int64)))
+
+    def cone(self, row: int, col: int, heading: int) -> tuple[np.ndarray, np.ndarray]:
+        """Cells in the camera cone (inside the grid), as ``(rows, cols)``."""
+        dr, dc = self._cones[int(heading) % 8]
+        r = dr + int(row)
+        c = dc + int(col)
+        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+        return r[ok], c[ok]
+
+    def worth_rendering(self, interesting: np.ndarray, row: int, col: int, heading: int) -> bool:
+        """Whether the cone holds an interesting cell the cameras have not covered."""
+        r, c = self.cone(row, col, heading)
+        return bool((interesting[r, c] & ~self.covered[r, c]).any())
+
+    def record(
+        self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
+    ) -> None:
+        """Mark what a rendered frame covered.
+
+        Args:
+            interesting: The interesting-cell mask used for the decision.
+            row: Robot row when the frame was rendered.
+            col: Robot col.
+            heading: Robot heading.
+            points_m: ``float [..., 3]`` world points of the frame's pixels (``nan`` = none).
+        """
+        pts = points_m.reshape(-1, 3)
+        ok = np.isfinite(pts[:, 0])
+        if ok.any():
+            pts = pts[ok]
+            pc = (pts[:, 0] / self.cell_size_m).astype(np.int64)
+            pr = (pts[:, 1] / self.cell_size_m).astype(np.int64)
+            near = np.hypot(pr - row, pc - col) * self.cell_size_m <= self.range_m
+            inside = (pr >= 0) & (pr < self.shape[0]) & (pc >= 0) & (pc < self.shape[1]) & near
+            self.covered[pr[inside], pc[inside]] = True
+        r, c = self.cone(row, col, heading)
+        look = interesting[r, c] & ~self.covered[r, c]
+        self._tries[r[look], c[look]] += 1
+        gave_up = self._tries >= self.attempts
+        self.covered |= gave_up

@@ -1,0 +1,469 @@
+"""The paper's MAXQ task hierarchy for a USAR robot team (Fig. 1), on :mod:`usarteam.maxq`.
+
+::
+
+    Root ── Select_k (k < K_root) ─ bind SSS_i to candidate sub-scene k  (zero time)
+         └─ SSS ── NUR ── Aim_k (k < K_nur) ─ bind an exploration target  (zero time)
+                │      ├─ NG ── RotL, RotR, Fwd, Bwd, Wait
+                │      ├─ Standby                                           (zero time)
+                │      └─ LowHC ── RotL, RotR, Fwd, Bwd, Wait   (the operator drives NG)
+                ├─ VI ─── NG, Tag, LowHC
+                ├─ ESS                                                       (zero time)
+                └─ HighHC ── RotL, RotR, Fwd, Bwd, Tag, Wait    (the operator does NUR/VI)
+
+``SSS`` is the paper's ``SSS_i``: its parameter ``i`` (the sub-scene) is bound by Root's choice
+of a ``Select_k`` action among the ``K_root`` candidate sub-scenes the features rank (nearest
+first, preferring ones nobody searches). Binding by a zero-time action rather than one node
+per sub-scene keeps the tables independent of the number of sub-scenes and lets what is learned
+in one scene carry over to any other; the same holds for ``NUR``'s choice of target (the
+desired exploration direction ``D_E`` handed to NG is then part of NG's state, as in the paper's
+``S_NG(C_l, D_E, D_xy, L_V)``).
+
+State functions (the keys of the completion tables; :class:`RobotState` computes them):
+
+- ``S_Root``: per candidate sub-scene: status (never searched / being searched / searched
+  before), robots already there (0 / 1 / 2+), distance class, frontier-size class, victim
+  evidence. ``A_o,Root`` enters through the robots-there count.
+- ``S_SSS_i``: frontier class of the sub-scene's merged map ``M_G,i``, whether the robot is
+  inside it, victim candidates waiting, and ``A_o,SSS_i``: how many others in the sub-scene run
+  NUR (0 / 1 / 2+) and VI (0 / 1+), through :class:`usarteam.maxq.Team` groups.
+- ``S_NUR``: per candidate target: distance class, cluster-size class, claimed by another
+  robot, inside the sub-scene; ``A_o,NUR``: others in the sub-scene running NG (0 / 1 / 2+).
+- ``S_VI``: the candidate's confidence band, distance class, whether the robot faces it.
+- ``S_NG``: the desired direction relative to the heading (8), the front cell's class (open,
+  climbable, blocked, unknown, another robot), whether the front-left / front-right / back
+  cells are blocked, whether the front cell is unvisited and whether the turning bonus is
+  still to be had on this cell; the path-length class for the completion tables. Besides the
+  paper's rotate / forward / backward, NG may ``Wait`` (one STANDBY) for a robot in its way.
+
+HC subtasks are *available only when a trigger holds* (stuck for LowHC, a victim candidate in
+the uncertain band for HighHC) and then they are the only choice: the robot raises a help
+request and waits (``Wait`` = STANDBY) until the operator takes over or the request times out.
+While the operator drives, the agent is suspended and the operator's primitives train the
+tables through ``observe_external``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from usarteam.control.features import BLOCKED, CLIMB, FREE, ROBOT, dist_class, local_cells
+from usarteam.maxq import Hierarchy, Primitive, Subtask, constant_key
+from usarteam.world.types import Primitive as WorldPrimitive
+
+if TYPE_CHECKING:
+    from usarteam.control.semi import SemiAutonomousController
+
+__all__ = [
+    "LOGICAL",
+    "WORLD_ACTION",
+    "HierarchyConfig",
+    "RobotState",
+    "build_hierarchy",
+]
+
+
+@dataclass(frozen=True)
+class HierarchyConfig:
+    """Shape of the hierarchy (part of a model's identity)."""
+
+    root_candidates: int = 3
+    """Number of ``Select_k`` children of Root."""
+    nur_candidates: int = 3
+    """Number of ``Aim_k`` children of NUR."""
+
+
+WORLD_ACTION: dict[str, WorldPrimitive] = {
+    "RotL": WorldPrimitive.ROTATE_LEFT,
+    "RotR": WorldPrimitive.ROTATE_RIGHT,
+    "Fwd": WorldPrimitive.FORWARD,
+    "Bwd": WorldPrimitive.BACKWARD,
+    "Tag": WorldPrimitive.TAG,
+    "Wait": WorldPrimitive.STANDBY,
+}
+"""Hierarchy primitives the world executes, and the world primitive each one is."""
+
+NAME_OF_WORLD: dict[int, str] = {int(v): k for k, v in WORLD_ACTION.items()}
+"""World primitive -> hierarchy primitive name (for the operator's primitives)."""
+
+LOGICAL = frozenset({"ESS", "Standby"})
+"""Zero-time primitives executed by the controller itself (besides ``Select_k``/``Aim_k``)."""
+
+_DIST_BOUNDS_ROOT = (10.0, 25.0)
+_DIST_BOUNDS_NUR = (3.0, 8.0, 16.0)
+_DIST_BOUNDS_PATH = (1.0, 3.0, 7.0)
+
+
+class RobotState:
+    """The MAXQ state of one robot at one decision: lazily computed, memoised features.
+
+    Built by the controller for every decision; the hierarchy's callables read it. Nothing in
+    it is ground truth: it is made of the team map, the INS poses and the controller's memory.
+    """
+
+    __slots__ = (
+        "_aim",
+        "_local",
+        "_root",
+        "_sss",
+        "ctrl",
+        "mem",
+        "robot",
+    )
+
+    def __init__(self, ctrl: SemiAutonomousController, robot: int) -> None:
+        self.ctrl = ctrl
+        self.robot = robot
+        self.mem = ctrl.memory[robot]
+        self._root: list[tuple[int, tuple[int, ...]]] | None = None
+        self._aim: list[tuple[int, tuple[int, ...]]] | None = None
+        self._sss: tuple[int, int, int] | None = None
+        self._local: tuple[int, ...] | None = None
+
+    # -- Root -------------------------------------------------------------------------------
+
+    def all_searched(self) -> bool:
+        """Root's termination: nothing left this robot can search (no reachable frontier,
+        no victim candidate waiting)."""
+        return not self.ctrl.has_work(self.robot)
+
+    def root_candidates(self) -> list[tuple[int, tuple[int, ...]]]:
+        """``[(region, key)]`` of the sub-scenes Root may bind (empty while one is bound)."""
+        if self._root is None:
+            if self.mem.assigned is not None:
+                self._root = []
+            else:
+                self._root = self.ctrl.region_candidates(self.robot)
+        return self._root
+
+    def select_key(self, k: int) -> tuple[int, ...]:
+        cands = self.root_candidates()
+        return cands[k][1] if k < len(cands) else ()
+
+    def root_progress_key(self) -> int:
+        """Class of how many sub-scenes still have reachable frontiers (0, 1-2, 3+)."""
+        n = int((self.ctrl.features.region_frontier_counts > 0).sum())
+        return 0 if n == 0 else (1 if n <= 2 else 2)
+
+    # -- SSS --------------------------------------------------------------------------------
+
+    def sss(self) -> tuple[int, int, int]:
+        """``(frontier class, inside, victims waiting)`` of the bound sub-scene."""
+        if self._sss is None:
+            reg = self.mem.assigned
+            if reg is None:
+                self._sss = (0, 0, 0)
+            else:
+                n = int(self.ctrl.region_frontiers_for(self.robot, reg))
+                fcls = 0 if n == 0 else (1 if n <= 5 else (2 if n <= 20 else 3))
+                inside = int(self.ctrl.robot_region(self.robot) == reg)
+                vic = int(self.ctrl.has_claimed(self.robot))
+                self._sss = (fcls, inside, vic)
+        return self._sss
+
+    # -- NUR --------------------------------------------------------------------------------
+
+    def aim_candidates(self) -> list[tuple[int, tuple[int, ...]]]:
+        """``[(flat target cell, key)]`` of the exploration targets NUR may bind (empty while
+        NG has a valid target)."""
+        if self._aim is None:
+            if self.mem.target >= 0:
+                self._aim = []
+            else:
+                self._aim = self.ctrl.target_candidates(self.robot)
+        return self._aim
+
+    def aim_key(self, k: int) -> tuple[int, ...]:
+        cands = self.aim_candidates()
+        return cands[k][1] if k < len(cands) else ()
+
+    # -- NG ---------------------------------------------------------------------------------
+
+    def local(self) -> tuple[int, ...]:
+        """The 8 surrounding cells' local classes, relative to the heading."""
+        if self._local is None:
+            f = self.ctrl.features
+            self._local = local_cells(
+                f.merged,
+                f.occupied,
+                int(f.rows[self.robot]),
+                int(f.cols[self.robot]),
+                int(self.ctrl.heading(self.robot)),
+            )
+        return self._local
+
+    def desired_rel(self) -> int:
+        """Desired direction relative to the heading (0..7; 0 = straight ahead), 0 if none."""
+        d = self.mem.desired
+        if d < 0:
+            return 0
+        return (d - int(self.ctrl.heading(self.robot))) % 8
+
+    def ng_key(self) -> tuple[int, ...]:
+        loc = self.local()
+        front = loc[0]
+        fvis = int(front in (FREE, CLIMB) and not self.ctrl.front_visited(self.robot))
+        return (
+            self.desired_rel(),
+            front,
+            int(loc[1] in (BLOCKED, ROBOT)),
+            int(loc[7] in (BLOCKED, ROBOT)),
+            int(loc[4] in (BLOCKED, ROBOT)),
+            fvis,
+            int(not self.ctrl.bonus_used(self.robot)),
+        )
+
+    def path_class(self) -> int:
+        return dist_class(float(self.mem.path_left()), _DIST_BOUNDS_PATH)
+
+    # -- VI ---------------------------------------------------------------------------------
+
+    def vi_key(self) -> tuple[int, ...]:
+        c = self.ctrl.claimed_candidate(self.robot)
+        if c is None:
+            return ()
+        d = self.ctrl.distance_to_cell(self.robot, c.row, c.col)
+        return (c.band, dist_class(d, (2.0, 5.0)), int(self.ctrl.faces(self.robot, c.row, c.col)))
+
+
+# ---------------------------------------------------------------------------- callables
+# Every callable takes the state (and the node's bound parameters, unused: the hierarchy binds
+# its parameters through Select_k / Aim_k instead).
+
+
+def _root_terminal(s: RobotState, p: Any) -> bool:
+    return s.all_searched()
+
+
+def _root_pseudo(s: RobotState, p: Any) -> float:
+    return s.ctrl.rewards.all_searched_pseudo if s.all_searched() else 0.0
+
+
+def _root_available(s: RobotState, p: Any) -> Sequence[bool]:
+    k_root = s.ctrl.hconfig.root_candidates
+    if s.mem.assigned is not None:
+        return [False] * k_root + [True]
+    n = len(s.root_candidates())
+    return [k < n for k in range(k_root)] + [False]
+
+
+def _sss_terminal(s: RobotState, p: Any) -> bool:
+    return s.mem.assigned is None or s.mem.exited
+
+
+def _sss_key(s: RobotState, p: Any) -> tuple[int, int, int]:
+    return s.sss()
+
+
+def _sss_available(s: RobotState, p: Any) -> Sequence[bool]:
+    # Children: NUR, VI, ESS, HighHC. HighHC is the only choice while its trigger holds.
+    if s.ctrl.victim_uncertain(s.robot):
+        return [False, False, False, True]
+    vi = s.ctrl.has_claimed(s.robot)
+    # ESS before the sub-scene is done needs one world primitive in it (no zero-time cycles).
+    ess = s.mem.moves_in_sss > 0 or (s.sss()[0] == 0 and not vi)
+    return [not s.mem.standby, vi, ess, False]
+
+
+def _sss_coordination(others: tuple[str, ...]) -> tuple[int, int]:
+    nur = sum(1 for o in others if o == "NUR")
+    vi = sum(1 for o in others if o == "VI")
+    return (min(nur, 2), min(vi, 1))
+
+
+def _nur_terminal(s: RobotState, p: Any) -> bool:
+    # A victim candidate interrupts exploration: SSS then chooses VI (or HighHC).
+    return (
+        s.mem.standby
+        or s.mem.assigned is None
+        or s.ctrl.has_claimed(s.robot)
+        or s.ctrl.victim_uncertain(s.robot)
+    )
+
+
+def _nur_available(s: RobotState, p: Any) -> Sequence[bool]:
+    # Children: Aim_0..Aim_{K-1}, NG, Standby, LowHC.
+    k_nur = s.ctrl.hconfig.nur_candidates
+    if s.ctrl.stuck(s.robot):
+        return [False] * (k_nur + 2) + [True]
+    n = len(s.aim_candidates())
+    has_target = s.mem.target >= 0
+    standby = s.mem.moves_in_sss > 0 or (n == 0 and not has_target)
+    return [(not has_target) and k < n for k in range(k_nur)] + [has_target, standby, False]
+
+
+def _nur_coordination(others: tuple[str, ...]) -> int:
+    return min(sum(1 for o in others if o == "NG"), 2)
+
+
+def _vi_terminal(s: RobotState, p: Any) -> bool:
+    return not s.ctrl.has_claimed(s.robot)
+
+
+def _vi_available(s: RobotState, p: Any) -> Sequence[bool]:
+    # Children: NG, Tag, LowHC.
+    if s.ctrl.stuck(s.robot):
+        return [False, False, True]
+    c = s.ctrl.claimed_candidate(s.robot)
+    can_tag = c is not None and s.ctrl.can_tag(s.robot, c)
+    return [s.mem.target >= 0, can_tag, False]
+
+
+def _ng_terminal(s: RobotState, p: Any) -> bool:
+    return s.mem.target < 0
+
+
+def _hc_low_terminal(s: RobotState, p: Any) -> bool:
+    return not s.ctrl.stuck(s.robot)
+
+
+def _hc_high_terminal(s: RobotState, p: Any) -> bool:
+    return not s.ctrl.victim_uncertain(s.robot)
+
+
+def _only_wait(n: int) -> Any:
+    mask = [False] * (n - 1) + [True]
+
+    def available(s: RobotState, p: Any) -> Sequence[bool]:
+        return mask
+
+    return available
+
+
+def _ng_key(s: RobotState, p: Any) -> tuple[int, ...]:
+    return s.ng_key()
+
+
+def _ng_c_key(s: RobotState, p: Any) -> tuple[int, ...]:
+    k = s.ng_key()
+    return (k[0], k[1], k[5], k[6], s.path_class())
+
+
+def _prim_ng_key(s: RobotState) -> tuple[int, ...]:
+    k = s.ng_key()
+    # V(a, s) of a navigation primitive: desired direction, front class, back blocked, front
+    # unvisited (what its reward depends on); the side cells only matter for what follows.
+    return (k[0], k[1], k[4], k[5], k[6])
+
+
+def _ess_key(s: RobotState) -> tuple[int, int]:
+    fcls, _, vic = s.sss()
+    k = s.ctrl.robots_in_group(s.robot)
+    return (int(fcls == 0 and not vic), min(k, 3))
+
+
+def _standby_key(s: RobotState) -> int:
+    return int(s.sss()[0] == 0)
+
+
+def _tag_key(s: RobotState) -> tuple[int, ...]:
+    return s.vi_key()
+
+
+def _const(s: Any, p: Any = None) -> tuple[()]:
+    return ()
+
+
+def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
+    """The USAR task hierarchy (see the module docstring for its shape and state functions).
+
+    Args:
+        config: Numbers of candidate sub-scenes and targets.
+
+    Returns:
+        A validated :class:`usarteam.maxq.Hierarchy` whose callables expect
+        :class:`RobotState` states.
+    """
+    k_root, k_nur = int(config.root_candidates), int(config.nur_candidates)
+    if k_root < 1 or k_nur < 1:
+        raise ValueError(
+            f"root_candidates and nur_candidates must be >= 1, got {k_root} and {k_nur}"
+        )
+    prims = [
+        Primitive("RotL", WORLD_ACTION["RotL"], abstraction=_prim_ng_key),
+        Primitive("RotR", WORLD_ACTION["RotR"], abstraction=_prim_ng_key),
+        Primitive("Fwd", WORLD_ACTION["Fwd"], abstraction=_prim_ng_key),
+        Primitive("Bwd", WORLD_ACTION["Bwd"], abstraction=_prim_ng_key),
+        Primitive("Tag", WORLD_ACTION["Tag"], abstraction=_tag_key),
+        Primitive("Wait", WORLD_ACTION["Wait"], abstraction=constant_key),
+        Primitive("ESS", "ESS", abstraction=_ess_key),
+        Primitive("Standby", "Standby", abstraction=_standby_key),
+    ]
+    prims += [
+        Primitive(f"Select{k}", ("Select", k), abstraction=constant_key) for k in range(k_root)
+    ]
+    prims += [Primitive(f"Aim{k}", ("Aim", k), abstraction=constant_key) for k in range(k_nur)]
+
+    def select_key_fn(k: int) -> Any:
+        def key(s: RobotState, p: Any) -> tuple[int, ...]:
+            return s.select_key(k)
+
+        return key
+
+    def aim_key_fn(k: int) -> Any:
+        def key(s: RobotState, p: Any) -> tuple[int, ...]:
+            return s.aim_key(k)
+
+        return key
+
+    root = Subtask(
+        "Root",
+        children=[f"Select{k}" for k in range(k_root)] + ["SSS"],
+        terminal=_root_terminal,
+        abstraction=lambda s, p: s.root_progress_key(),
+        child_abstractions={f"Select{k}": select_key_fn(k) for k in range(k_root)},
+        pseudo_reward=_root_pseudo,
+        available=_root_available,
+    )
+    sss = Subtask(
+        "SSS",
+        children=["NUR", "VI", "ESS", "HighHC"],
+        terminal=_sss_terminal,
+        abstraction=_sss_key,
+        available=_sss_available,
+        coordination=_sss_coordination,
+    )
+    nur = Subtask(
+        "NUR",
+        children=[f"Aim{k}" for k in range(k_nur)] + ["NG", "Standby", "LowHC"],
+        terminal=_nur_terminal,
+        abstraction=lambda s, p: s.path_class(),
+        child_abstractions={
+            **{f"Aim{k}": aim_key_fn(k) for k in range(k_nur)},
+            "Standby": lambda s, p: s.sss()[0],
+            "LowHC": _const,
+        },
+        available=_nur_available,
+        coordination=_nur_coordination,
+    )
+    vi = Subtask(
+        "VI",
+        children=["NG", "Tag", "LowHC"],
+        terminal=_vi_terminal,
+        abstraction=lambda s, p: s.vi_key(),
+        child_abstractions={"LowHC": _const},
+        available=_vi_available,
+    )
+    ng = Subtask(
+        "NG",
+        children=["RotL", "RotR", "Fwd", "Bwd", "Wait"],
+        terminal=_ng_terminal,
+        abstraction=_ng_c_key,
+    )
+    low = Subtask(
+        "LowHC",
+        children=["RotL", "RotR", "Fwd", "Bwd", "Wait"],
+        terminal=_hc_low_terminal,
+        abstraction=_const,
+        available=_only_wait(5),
+    )
+    high = Subtask(
+        "HighHC",
+        children=["RotL", "RotR", "Fwd", "Bwd", "Tag", "Wait"],
+        terminal=_hc_high_terminal,
+        abstraction=_const,
+        available=_only_wait(6),
+    )
+    return Hierarchy("Root", [*prims, root, sss, nur, vi, ng, low, high])

@@ -1,0 +1,1058 @@
+"""The MAXQ semi-autonomous team controller (paper sections 3 and 4.3-4.5).
+
+Every robot runs its own copy of the task hierarchy of :mod:`usarteam.control.hierarchy` as a
+:class:`usarteam.maxq.MaxQAgent` (a resumable stack), and the robots cooperate through a
+:class:`usarteam.maxq.Team` grouped by the sub-scene each one searches: the others' current
+subtasks are part of the state (``A_o``), the reward for leaving an explored sub-scene is
+shared ``r / k`` (eq. 8), and the decision to leave is the sub-team's (eq. 12: the sum of the
+members' Q values for NUR versus ESS).
+
+Help requests (see ``docs/control.md``):
+
+- **STUCK** (Low-level HC, the operator drives NG): the robot failed to reach two exploration
+  targets in a row (no progress along the path for ``stall_primitives`` primitives, or more
+  than ``3 x path + 6`` primitives), or collided ``collisions_for_stuck`` times within its last
+  ``collision_window`` primitives, or it cannot reach any frontier while its sub-scene (or the
+  scene) still has some (trapped).
+- **VICTIM_UNCERTAIN** (High-level HC, the operator decides NUR/VI): a victim candidate's
+  confidence is in the detector's uncertain band.
+
+A request is queued first come, first served (:meth:`pending_requests`); the robot waits
+(STANDBY) until the operator takes over or ``help_timeout_s`` passes. On timeout a STUCK robot
+gives its target up (and the cells around it) and carries on; an uncertain candidate is tagged
+if its confidence is in the upper half of the band, else discarded.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from usarteam.control.base import (
+    Command,
+    HelpLevel,
+    HelpReason,
+    HelpRequest,
+    Mode,
+    SupervisedController,
+    TeamView,
+)
+from usarteam.control.features import (
+    CameraCoverage,
+    FeatureConfig,
+    TeamFeatures,
+)
+from usarteam.control.hierarchy import (
+    NAME_OF_WORLD,
+    WORLD_ACTION,
+    HierarchyConfig,
+    RobotState,
+    build_hierarchy,
+)
+from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
+from usarteam.maxq import (
+    AgentConfig,
+    Constant,
+    EpsilonGreedy,
+    Greedy,
+    Hierarchy,
+    MaxQAgent,
+    MaxQTables,
+    Team,
+)
+from usarteam.perception.terrain import TerrainObservation
+from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.world.types import Primitive, StepResult
+
+__all__ = [
+    "SemiAutonomousController",
+    "SemiConfig",
+    "VictimCandidateRecord",
+]
+
+# Victim candidate bands.
+BAND_HIGH, BAND_UNCERTAIN = 1, 0
+
+
+@dataclass(frozen=True)
+class SemiConfig:
+    """Settings of the semi-autonomous controller."""
+
+    hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
+    """Shape of the hierarchy (must match the model's)."""
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    """Feature extraction."""
+    rewards: RewardTable = DEFAULT_REWARDS
+    """The reward table."""
+    learning_rate: float = 0.2
+    """alpha of the online MAXQ-Q updates."""
+    epsilon: float = 0.0
+    """Exploration probability of every choice (0: greedy, as in missions)."""
+    learn_online: bool = True
+    """Keep learning during missions (and from the operator's primitives)."""
+    shared_tables: bool = True
+    """One table set for the whole team (each robot still has its own stack and A_o); else
+    every robot starts from a copy of the model and learns on its own."""
+    joint_exit: bool = True
+    """The sub-team decides ESS versus NUR by the sum of its members' Q values (eq. 12)."""
+    help_timeout_s: float = 15.0
+    """A request nobody serves within this time is withdrawn and the robot carries on."""
+    stall_primitives: int = 10
+    """Primitives without progress along the path after which NG gives its target up."""
+    collisions_for_stuck: int = 3
+    """Collisions within ``collision_window`` primitives that make a robot ask for help."""
+    collision_window: int = 8
+    """Window of the collision rule, in primitives."""
+    failures_for_stuck: int = 2
+    """Consecutive failed targets that make a robot ask for help."""
+    camera: bool = True
+    """Look for victims with the camera (rendered only when it can show something new)."""
+    tag_range_cells: float = 8.0
+    """Farthest candidate (in cells) a robot tags from where it stands."""
+    high_confidence: float | None = None
+    """Confidence from which a candidate is tagged without asking; ``None``: the detector's."""
+    low_confidence: float | None = None
+    """Confidence below which a candidate is ignored; ``None``: the detector's."""
+
+
+@dataclass
+class VictimCandidateRecord:
+    """A victim candidate the team knows of."""
+
+    row: int
+    col: int
+    confidence: float
+    band: int
+    """BAND_HIGH (tag) or BAND_UNCERTAIN (ask the operator)."""
+    robot: int
+    """The robot that saw it (and handles it)."""
+    region: int
+    resolved: bool = False
+    asked: bool = False
+
+
+class _Memory:
+    """What the controller remembers about one robot between decisions."""
+
+    def __init__(self, robot: int) -> None:
+        self.robot = robot
+        self.assigned: int | None = None
+        self.exited = False
+        self.standby = False
+        self.target = -1
+        self.path = np.zeros(0, dtype=np.int64)
+        self.path_pos: dict[int, int] = {}
+        self.path_idx = 0
+        self.desired = -1
+        self.ng_steps = 0
+        self.stall = 0
+        self.fail_streak = 0
+        self.collisions: deque[bool] = deque(maxlen=8)
+        self.help: HelpRequest | None = None
+        self.help_kind: HelpReason | None = None
+        self.served = False
+        self.trapped_flagged = False
+        self.man = False
+        self.agent_busy = False
+        self.suspend_pending = False
+        self.pending: tuple[float, float] | None = None
+        self.ctx: dict[str, Any] | None = None
+        self.ever_assigned: set[int] = set()
+        self.moves_in_sss = 0
+        """World primitives since the sub-scene was bound (premature ESS / Standby need one:
+        no zero-time cycles)."""
+        self.done = False
+
+    def path_left(self) -> int:
+        return max(0, len(self.path) - 1 - self.path_idx) if self.target >= 0 else 0
+
+    def clear_target(self) -> None:
+        self.target = -1
+        self.path = np.zeros(0, dtype=np.int64)
+        self.path_pos = {}
+        self.path_idx = 0
+        self.desired = -1
+        self.ng_steps = 0
+        self.stall = 0
+
+
+def _default_model_path() -> Path:
+    from usarteam.control.model import shipped_model_path
+
+    return shipped_model_path()
+
+
+class SemiAutonomousController(SupervisedController):
+    """MAXQ semi-autonomous control of a robot team, supervised by one operator.
+
+    Args:
+        config: Controller settings.
+        tables: Learned tables to start from: a :class:`MaxQTables` of :attr:`hierarchy`, a
+            path to a model file, ``"shipped"`` (the pretrained model in the package) or
+            ``None`` (zero tables: the untrained ablation).
+        oracle: Training only: ``cell -> is a victim there`` from the scene's ground truth,
+            rewarding tags as the operator would; ``None`` in missions.
+        hierarchy: A prebuilt hierarchy (must match ``config.hierarchy``); built if ``None``.
+    """
+
+    name = "maxq"
+
+    def __init__(
+        self,
+        config: SemiConfig = SemiConfig(),
+        tables: MaxQTables | str | Path | None = "shipped",
+        *,
+        oracle: Any = None,
+        hierarchy: Hierarchy | None = None,
+    ) -> None:
+        self.config = config
+        self.hconfig = config.hierarchy
+        self.rewards = config.rewards
+        self.hierarchy = hierarchy if hierarchy is not None else build_hierarchy(config.hierarchy)
+        if isinstance(tables, MaxQTables):
+            self.tables = tables
+        elif tables is None:
+            self.tables = MaxQTables(self.hierarchy)
+        else:
+            from usarteam.control.model import load_model
+
+            path = _default_model_path() if tables == "shipped" else Path(tables)
+            self.tables = load_model(path, self.hierarchy).tables
+        self.oracle = oracle
+        self.training = config.learn_online
+        self.agents: list[MaxQAgent] = []
+        self.memory: list[_Memory] = []
+        self.candidates: list[VictimCandidateRecord] = []
+        self._requests: list[HelpRequest] = []
+        self._next_request_id = 0
+        self.help_counts: dict[str, int] = {r.name: 0 for r in HelpReason}
+        self._view: TeamView | None = None
+        self.features: TeamFeatures | None = None  # type: ignore[assignment]
+        self.camera_frames = 0
+        self.decisions = 0
+        self.reward_log: list[tuple[int, float]] = []
+        """``(robot, reward)`` of every primitive observed (own and operator's)."""
+        self._bands = self._band_thresholds()
+
+    # ------------------------------------------------------------------ setup
+
+    def _band_thresholds(self) -> tuple[float, float]:
+        high, low = self.config.high_confidence, self.config.low_confidence
+        if high is None or low is None:
+            try:
+                from usarteam.perception import victims as pv  # type: ignore[attr-defined]
+
+                cfg = pv.VictimDetectorConfig()
+                high = cfg.high_confidence if high is None else high
+                low = cfg.low_confidence if low is None else low
+            except (ImportError, AttributeError):
+                high = 0.7 if high is None else high
+                low = 0.4 if low is None else low
+        return float(high), float(low)
+
+    def reset(self, view: TeamView, rng: np.random.Generator) -> None:
+        cfg = self.config
+        self._view = view
+        tm = view.team_map
+        self.features = TeamFeatures(tm, cfg.features)
+        self.features.refresh(view.rows, view.cols, view.time_s)
+        n = view.n_robots
+        self.n_robots = n
+        self.team = Team()
+        explore = EpsilonGreedy(Constant(cfg.epsilon)) if cfg.epsilon > 0 else Greedy()
+        acfg = AgentConfig(
+            gamma=1.0,
+            learning_rate=Constant(cfg.learning_rate),
+            exploration=explore,
+            max_update_states=64,
+        )
+        rngs = rng.spawn(n)
+        self.agents = []
+        for i in range(n):
+            tables = self.tables if cfg.shared_tables else self.tables.copy()
+            agent = MaxQAgent(
+                self.hierarchy, acfg, rngs[i], tables=tables, team=self.team, agent_id=i
+            )
+            agent.training = self.training
+            self.agents.append(agent)
+        self.memory = [_Memory(i) for i in range(n)]
+        for m in self.memory:
+            m.collisions = deque(maxlen=cfg.collision_window)
+        self.candidates = []
+        self._requests = []
+        self._next_request_id = 0
+        self.help_counts = {r.name: 0 for r in HelpReason}
+        h, w = tm.shape
+        self._bonus = np.zeros((n, h, w), dtype=bool)
+        self.avoid = np.zeros((n, h, w), dtype=bool)
+        """Frontier cells each robot gave up on (it failed to reach them)."""
+        self._work: dict[int, np.ndarray] = {}
+        self._work_stamp: float | None = None
+        cell_m = 0.5
+        self.coverage = CameraCoverage((h, w), cell_m)
+        self._interesting: np.ndarray | None = None
+        self._interesting_stamp: float | None = None
+        self.camera_frames = 0
+        self.decisions = 0
+        self.reward_log = []
+        self._hall = tm.n_regions - 1
+
+    # ------------------------------------------------------------------ queries for the state
+
+    def heading(self, robot: int) -> int:
+        assert self._view is not None
+        return int(self._view.headings[robot])
+
+    def robot_region(self, robot: int) -> int:
+        f = self.features
+        return int(f.region[f.rows[robot], f.cols[robot]])
+
+    def _front_cell(self, robot: int, back: bool = False) -> tuple[int, int]:
+        f = self.features
+        h = self.heading(robot)
+        dr, dc = HEADING_DELTAS[(h + 4) % 8 if back else h]
+        return int(f.rows[robot]) + int(dr), int(f.cols[robot]) + int(dc)
+
+    def _inside(self, r: int, c: int) -> bool:
+        h, w = self.features.shape
+        return 0 <= r < h and 0 <= c < w
+
+    def bonus_used(self, robot: int) -> bool:
+        """Whether the robot already earned a turning / avoidance bonus on its cell."""
+        f = self.features
+        return bool(self._bonus[robot, f.rows[robot], f.cols[robot]])
+
+    def front_visited(self, robot: int) -> bool:
+        r, c = self._front_cell(robot)
+        return (not self._inside(r, c)) or bool(self.features.tm.visited_any[r, c])
+
+    def _blocked(self, r: int, c: int) -> bool:
+        f = self.features
+        if not self._inside(r, c):
+            return True
+        m = int(f.merged[r, c])
+        return m in (CellClass.NON_CLIMBABLE, CellClass.VICTIM) or bool(f.occupied[r, c])
+
+    def robot_frontier(self, robot: int) -> np.ndarray:
+        """Live frontier cells the robot can reach and has not given up on."""
+        assert self._view is not None
+        if self._work_stamp != self._view.time_s:
+            self._work = {}
+            self._work_stamp = self._view.time_s
+        hit = self._work.get(robot)
+        if hit is None:
+            hit = self.features.reachable_for(robot) & ~self.avoid[robot]
+            self._work[robot] = hit
+        return hit
+
+    def has_work(self, robot: int) -> bool:
+        """Whether the robot can still search something: a reachable frontier, or a victim
+        candidate of its own waiting."""
+        if self._own_candidates(robot):
+            return True
+        return bool(self.robot_frontier(robot).any())
+
+    def region_frontiers_for(self, robot: int, region: int) -> int:
+        f = self.features
+        mask = self.robot_frontier(robot)
+        return int((f.frontier_region[mask] == region).sum())
+
+    def robots_in_group(self, robot: int) -> int:
+        reg = self.memory[robot].assigned
+        return sum(1 for m in self.memory if m.assigned == reg) if reg is not None else 1
+
+    def _own_candidates(self, robot: int) -> list[VictimCandidateRecord]:
+        return [c for c in self.candidates if c.robot == robot and not c.resolved]
+
+    def claimed_candidate(self, robot: int) -> VictimCandidateRecord | None:
+        """The robot's oldest unresolved high-band candidate (the one VI handles)."""
+        for c in self.candidates:
+            if c.robot == robot and not c.resolved and c.band == BAND_HIGH:
+                return c
+        return None
+
+    def has_claimed(self, robot: int) -> bool:
+        return self.claimed_candidate(robot) is not None
+
+    def _uncertain_candidate(self, robot: int) -> VictimCandidateRecord | None:
+        for c in self.candidates:
+            if c.robot == robot and not c.resolved and c.band == BAND_UNCERTAIN:
+                return c
+        return None
+
+    def victim_uncertain(self, robot: int) -> bool:
+        """HighHC's trigger: an unresolved candidate of the robot in the uncertain band."""
+        return self._uncertain_candidate(robot) is not None
+
+    def stuck(self, robot: int) -> bool:
+        """LowHC's trigger (see the module docstring for the rule)."""
+        m = self.memory[robot]
+        return m.help_kind == HelpReason.STUCK
+
+    def distance_to_cell(self, robot: int, row: int, col: int) -> float:
+        f = self.features
+        return float(np.hypot(row - f.rows[robot], col - f.cols[robot]))
+
+    def faces(self, robot: int, row: int, col: int) -> bool:
+        f = self.features
+        dr, dc = row - int(f.rows[robot]), col - int(f.cols[robot])
+        if dr == 0 and dc == 0:
+            return True
+        ang = np.arctan2(-dr, dc)
+        h = self.heading(robot) * np.pi / 4.0
+        return bool(np.cos(ang - h) >= np.cos(np.deg2rad(35.0)))
+
+    def can_tag(self, robot: int, cand: VictimCandidateRecord) -> bool:
+        """Tag from here: the candidate is within range, or NG has no approach target (a
+        candidate is only ever seen from where the robot's camera could see it)."""
+        if self.memory[robot].target < 0:
+            return True
+        return self.distance_to_cell(robot, cand.row, cand.col) <= self.config.tag_range_cells
+
+    # ------------------------------------------------------------------ candidates (features)
+
+    def region_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]:
+        """Root's candidate sub-scenes with their keys, nearest first."""
+        f = self.features
+        r, c = int(f.rows[robot]), int(f.cols[robot])
+        dist, _ = f.dist_from(r, c)
+        fr = self.robot_frontier(robot)
+        cells = np.flatnonzero(fr)
+        regs = f.frontier_region.ravel()[cells]
+        dd = dist[cells]
+        ok = np.isfinite(dd) & (regs >= 0)
+        cells, regs, dd = cells[ok], regs[ok], dd[ok]
+        n_reg = f.n_regions
+        best = np.full(n_reg, np.inf)
+        np.minimum.at(best, regs, dd)
+        size = np.bincount(regs, minlength=n_reg)
+        victims = np.zeros(n_reg, dtype=bool)
+        for cand in self.candidates:
+            if not cand.resolved and cand.robot == robot:
+                victims[cand.region] = True
+                best[cand.region] = min(best[cand.region], 0.0)
+        present = np.flatnonzero(np.isfinite(best))
+        if present.size == 0:
+            return []
+        others = np.zeros(n_reg, dtype=np.int64)
+        ever = np.zeros(n_reg, dtype=bool)
+        for m in self.memory:
+            if m.robot != robot and m.assigned is not None:
+                others[m.assigned] += 1
+            for e in m.ever_assigned:
+                ever[e] = True
+        order = present[np.argsort(best[present], kind="stable")]
+        k = self.hconfig.root_candidates
+        free = [int(g) for g in order if others[g] == 0][: max(1, k - 1)]
+        chosen = list(free)
+        for g in order:
+            if len(chosen) >= k:
+                break
+            if int(g) not in chosen:
+                chosen.append(int(g))
+        chosen.sort(key=lambda g: (best[g], g))
+        out = []
+        for g in chosen:
+            status = 1 if others[g] > 0 else (2 if ever[g] else 0)
+            d = best[g]
+            dcls = 0 if d <= 10 else (1 if d <= 25 else 2)
+            s = size[g]
+            scls = 0 if s <= 5 else (1 if s <= 20 else 2)
+            key = (status, int(min(others[g], 2)), dcls, scls, int(victims[g]))
+            out.append((g, key))
+        return out
+
+    def target_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]:
+        """NUR's candidate exploration targets (nearest cell of the nearest frontier clusters
+        of the bound sub-scene) with their keys."""
+        f = self.features
+        reg = self.memory[robot].assigned
+        if reg is None:
+            return []
+        labels, sizes, cregs = f.clusters
+        if sizes.size == 0:
+            return []
+        r, c = int(f.rows[robot]), int(f.cols[robot])
+        dist, _ = f.dist_from(r, c)
+        lab_flat = labels.ravel()
+        cells = np.flatnonzero(lab_flat)
+        lab = lab_flat[cells]
+        keep = (cregs[lab - 1] == reg) & ~self.avoid[robot].ravel()[cells]
+        cells, lab = cells[keep], lab[keep]
+        dd = dist[cells]
+        ok = np.isfinite(dd)
+        cells, lab, dd = cells[ok], lab[ok], dd[ok]
+        if cells.size == 0:
+            return []
+        order = np.lexsort((cells, dd, lab))
+        lab_o = lab[order]
+        first = np.ones(lab_o.size, dtype=bool)
+        first[1:] = lab_o[1:] != lab_o[:-1]
+        heads = order[first]
+        heads = heads[np.lexsort((cells[heads], dd[heads]))][: self.hconfig.nur_candidates]
+        claimed_labels = set()
+        for m in self.memory:
+            if m.robot != robot and m.target >= 0:
+                claimed_labels.add(int(lab_flat[m.target]))
+        out = []
+        region_flat = f.region.ravel()
+        for hidx in heads:
+            cell = int(cells[hidx])
+            lb = int(lab[hidx])
+            d = float(dd[hidx])
+            dcls = 0 if d <= 3 else (1 if d <= 8 else (2 if d <= 16 else 3))
+            s = int(sizes[lb - 1])
+            scls = 0 if s <= 2 else (1 if s <= 6 else 2)
+            key = (dcls, scls, int(lb in claimed_labels), int(region_flat[cell] == reg))
+            out.append((cell, key))
+        return out
+
+    # ------------------------------------------------------------------ memory upkeep
+
+    def _set_target(self, robot: int, cell: int) -> None:
+        f = self.features
+        m = self.memory[robot]
+        r, c = int(f.rows[robot]), int(f.cols[robot])
+        _, pred = f.dist_from(r, c)
+        path = f.path_to(pred, cell)
+        m.clear_target()
+        if path.size < 2:
+            return
+        m.target = int(cell)
+        m.path = path
+        m.path_pos = {int(p): i for i, p in enumerate(path)}
+        m.path_idx = 0
+        m.desired = f.step_direction(int(path[0]), int(path[1]))
+
+    def _update_target(self, robot: int) -> None:
+        """Keep the NG target valid: reached, consumed, off the path, blocked, or given up."""
+        f = self.features
+        m = self.memory[robot]
+        if m.target < 0:
+            return
+        w = f.shape[1]
+        here = int(f.rows[robot]) * w + int(f.cols[robot])
+        if here == m.target or not f.frontier.ravel()[m.target]:
+            m.fail_streak = 0
+            m.clear_target()
+            return
+        idx = m.path_pos.get(here)
+        if idx is None:
+            m.clear_target()
+            return
+        if idx > m.path_idx:
+            m.path_idx = idx
+            m.stall = 0
+        nxt = int(m.path[idx + 1]) if idx + 1 < len(m.path) else -1
+        budget = 3 * len(m.path) + 6
+        if nxt < 0 or not f.passable.ravel()[nxt]:
+            m.clear_target()
+            return
+        if m.stall >= self.config.stall_primitives or m.ng_steps > budget:
+            self._give_up(robot, m.target, team=False)
+            m.fail_streak += 1
+            m.clear_target()
+            return
+        m.desired = f.step_direction(here, nxt)
+
+    def _give_up(self, robot: int, cell: int, *, team: bool) -> None:
+        """Stop targeting ``cell`` (and its neighbours): this robot only, or the whole team
+        (after a help request nobody served)."""
+        f = self.features
+        r, c = divmod(int(cell), f.shape[1])
+        box = (slice(max(0, r - 1), r + 2), slice(max(0, c - 1), c + 2))
+        if team:
+            f.dead[box] = True
+            f.invalidate()
+        else:
+            self.avoid[robot][box] = True
+        self._work = {}
+
+    def _update_help(self, robot: int) -> None:
+        """Raise, time out and clear help requests (the HC triggers)."""
+        m = self.memory[robot]
+        view = self._view
+        assert view is not None
+        now = view.time_s
+        if (
+            m.help is not None
+            and not m.served
+            and now - m.help.time_s >= self.config.help_timeout_s
+        ):
+            self._timeout(robot)
+        if m.help is not None or m.man:
+            return
+        f = self.features
+        cell = (int(f.rows[robot]), int(f.cols[robot]))
+        unc = self._uncertain_candidate(robot)
+        if unc is not None and not unc.asked:
+            unc.asked = True
+            self._raise(
+                robot,
+                HelpLevel.HIGH,
+                HelpReason.VICTIM_UNCERTAIN,
+                (unc.row, unc.col),
+                unc.confidence,
+            )
+            return
+        recent = sum(m.collisions)
+        if (
+            m.fail_streak >= self.config.failures_for_stuck
+            or recent >= self.config.collisions_for_stuck
+        ):
+            self._raise(robot, HelpLevel.LOW, HelpReason.STUCK, cell, None)
+            return
+        if (
+            not m.trapped_flagged
+            and not self.has_work(robot)
+            and self._team_has_frontiers_elsewhere(robot)
+        ):
+            m.trapped_flagged = True
+            self._raise(robot, HelpLevel.LOW, HelpReason.STUCK, cell, None)
+
+    def _team_has_frontiers_elsewhere(self, robot: int) -> bool:
+        """Trapped: nothing reachable from the robot's free space, while other robots still
+        reach frontiers."""
+        f = self.features
+        return bool(f.reachable_frontier.any()) and not bool(f.reachable_for(robot).any())
+
+    def _raise(
+        self,
+        robot: int,
+        level: HelpLevel,
+        reason: HelpReason,
+        cell: tuple[int, int],
+        confidence: float | None,
+    ) -> None:
+        assert self._view is not None
+        req = HelpRequest(
+            id=self._next_request_id,
+            robot=robot,
+            level=level,
+            reason=reason,
+            time_s=self._view.time_s,
+            cell=cell,
+            confidence=confidence,
+        )
+        self._next_request_id += 1
+        m = self.memory[robot]
+        m.help = req
+        m.help_kind = reason
+        m.served = False
+        self._requests.append(req)
+        self.help_counts[reason.name] += 1
+
+    def _close_request(self, robot: int) -> None:
+        m = self.memory[robot]
+        if m.help is not None:
+            self._requests = [r for r in self._requests if r.id != m.help.id]
+        m.help = None
+        m.help_kind = None
+        m.served = False
+
+    def _timeout(self, robot: int) -> None:
+        m = self.memory[robot]
+        if m.help_kind == HelpReason.VICTIM_UNCERTAIN:
+            unc = self._uncertain_candidate(robot)
+            if unc is not None:
+                high, low = self._bands
+                if unc.confidence >= 0.5 * (high + low):
+                    unc.band = BAND_HIGH
+                else:
+                    unc.resolved = True
+        else:
+            if m.target >= 0:
+                self._give_up(robot, m.target, team=True)
+            m.clear_target()
+            m.fail_streak = 0
+            m.collisions.clear()
+        self._close_request(robot)
+
+    # ------------------------------------------------------------------ camera
+
+    def _interesting_cells(self) -> np.ndarray:
+        assert self._view is not None
+        if self._interesting is None or self._interesting_stamp != self._view.time_s:
+            f = self.features
+            obst = f.merged == CellClass.NON_CLIMBABLE
+            free = np.pad(f.passable, 1, constant_values=False)
+            h, w = f.shape
+            near = np.zeros((h, w), dtype=bool)
+            for dr, dc in HEADING_DELTAS:
+                near |= free[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+            self._interesting = obst & near
+            self._interesting_stamp = self._view.time_s
+        return self._interesting
+
+    def _look(self, robot: int) -> None:
+        """Render the camera if it can show an uncovered cell; turn detections into
+        candidates."""
+        view = self._view
+        assert view is not None
+        f = self.features
+        r, c, h = int(f.rows[robot]), int(f.cols[robot]), self.heading(robot)
+        interesting = self._interesting_cells()
+        if not self.coverage.worth_rendering(interesting, r, c, h):
+            return
+        frame = view.camera(robot)
+        self.camera_frames += 1
+        self.coverage.record(interesting, r, c, h, frame.points_m)
+        for cand in _detect(frame):
+            self._add_candidate(robot, cand)
+
+    def _add_candidate(self, robot: int, cand: Any) -> None:
+        high, low = self._bands
+        conf = float(cand.confidence)
+        if conf < low:
+            return
+        row, col = _cell_of(cand)
+        tm = self.features.tm
+        if not self._inside(row, col):
+            return
+        if tm.tagged[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2].any():
+            return
+        for k in self.candidates:
+            if abs(k.row - row) <= 1 and abs(k.col - col) <= 1:
+                if not k.resolved and conf > k.confidence:
+                    k.confidence = conf
+                    if conf >= high and k.band == BAND_UNCERTAIN and not k.asked:
+                        k.band = BAND_HIGH
+                return
+        tm.mark_candidate(row, col, conf)
+        band = BAND_HIGH if conf >= high else BAND_UNCERTAIN
+        region = int(self.features.region[row, col])
+        if region < 0:
+            region = self.robot_region(robot)
+        self.candidates.append(
+            VictimCandidateRecord(row, col, conf, band, robot, region if region >= 0 else 0)
+        )
+
+    # ------------------------------------------------------------------ acting
+
+    def _state(self, robot: int) -> RobotState:
+        return RobotState(self, robot)
+
+    def act(self, robot: int, view: TeamView) -> Command:
+        self._view = view
+        f = self.features
+        f.refresh(view.rows, view.cols, view.time_s)
+        m = self.memory[robot]
+        self.decisions += 1
+        if self.config.camera:
+            self._look(robot)
+        self._update_target(robot)
+        self._update_help(robot)
+        agent = self.agents[robot]
+        state = self._state(robot)
+        if m.pending is not None:
+            reward, duration = m.pending
+            m.pending = None
+            agent.observe(reward, state, duration)
+        if state.all_searched():
+            m.done = True
+            return self._issue(robot, "Wait", state, agent_step=False)
+        m.done = False
+        for _ in range(64):
+            prim = agent.act(state)
+            name = prim.name
+            if name in WORLD_ACTION:
+                return self._issue(robot, name, state, agent_step=True)
+            reward = self._logical(robot, name)
+            state = self._state(robot)
+            agent.observe(reward, state, 0.0)
+            if state.all_searched():
+                m.done = True
+                return self._issue(robot, "Wait", state, agent_step=False)
+        # Unreachable with the availability masks (a premature ESS / Standby needs a world
+        # primitive first); kept as a guard that never lets a mission hang.
+        return self._issue(robot, "Wait", state, agent_step=False)
+
+    def _logical(self, robot: int, name: str) -> float:
+        """Execute a zero-time primitive; return its reward."""
+        m = self.memory[robot]
+        rw = self.rewards
+        st = RobotState(self, robot)
+        if name.startswith("Select"):
+            k = int(name[6:])
+            cands = st.root_candidates()
+            reg = cands[k][0]
+            m.assigned = reg
+            m.ever_assigned.add(reg)
+            m.exited = False
+            m.standby = False
+            m.moves_in_sss = 0
+            m.clear_target()
+            self.team.set_group(robot, reg)
+            return rw.select
+        if name.startswith("Aim"):
+            k = int(name[3:])
+            cell = st.aim_candidates()[k][0]
+            self._set_target(robot, cell)
+            return rw.aim
+        if name == "Standby":
+            done = st.sss()[0] == 0
+            m.standby = True
+            m.clear_target()
+            return rw.standby_done if done else rw.standby_premature
+        if name == "ESS":
+            fcls, _, vic = st.sss()
+            explored = fcls == 0 and not vic
+            k = self.robots_in_group(robot)
+            r = rw.exit_explored / max(1, k) if explored else rw.exit_premature
+            m.exited = True
+            m.assigned = None
+            m.standby = False
+            m.clear_target()
+            self.team.set_group(robot, None)
+            return r
+        raise RuntimeError(f"unknown zero-time primitive {name!r}")
+
+    def _issue(self, robot: int, name: str, state: RobotState, *, agent_step: bool) -> Command:
+        m = self.memory[robot]
+        f = self.features
+        prim = WORLD_ACTION[name]
+        ctx: dict[str, Any] = {
+            "name": name,
+            "agent": agent_step,
+            "heading": self.heading(robot),
+            "desired": m.desired,
+            "row": int(f.rows[robot]),
+            "col": int(f.cols[robot]),
+        }
+        target = None
+        if prim == Primitive.STANDBY and m.target >= 0 and agent_step:
+            # Waiting for a robot in the way is not a lack of progress.
+            fr, fc = self._front_cell(robot)
+            if not (self._inside(fr, fc) and self.features.occupied[fr, fc]):
+                m.stall += 1
+            m.ng_steps += 1
+        if prim in (
+            Primitive.FORWARD,
+            Primitive.BACKWARD,
+            Primitive.ROTATE_LEFT,
+            Primitive.ROTATE_RIGHT,
+        ):
+            fr, fc = self._front_cell(robot)
+            ctx["front_blocked"] = self._blocked(fr, fc)
+            ctx["bonus_used"] = bool(self._bonus[robot, ctx["row"], ctx["col"]])
+            if prim != Primitive.ROTATE_LEFT and prim != Primitive.ROTATE_RIGHT:
+                tr, tc = self._front_cell(robot, back=prim == Primitive.BACKWARD)
+                ctx["dest_visited"] = (not self._inside(tr, tc)) or bool(f.tm.visited_any[tr, tc])
+            m.ng_steps += 1
+            m.stall += 1
+        elif prim == Primitive.TAG:
+            cand = self.claimed_candidate(robot)
+            if cand is not None:
+                target = (cand.row, cand.col)
+                ctx["cand"] = cand
+        m.moves_in_sss += 1
+        m.ctx = ctx
+        m.agent_busy = agent_step
+        return Command(prim, target)
+
+    # ------------------------------------------------------------------ observing
+
+    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
+        self._view = view
+        f = self.features
+        f.refresh(view.rows, view.cols, view.time_s)
+        for k in range(result.robots.size):
+            robot = int(result.robots[k])
+            prim = int(result.primitives[k])
+            collided = bool(result.collided[k])
+            m = self.memory[robot]
+            ctx = m.ctx
+            own = ctx is not None and m.agent_busy and NAME_OF_WORLD.get(prim) == ctx["name"]
+            if not own:
+                ctx = self._operator_ctx(robot, prim)
+            reward = self._reward(robot, prim, collided, ctx)
+            m.ctx = None
+            if prim in (Primitive.FORWARD, Primitive.BACKWARD):
+                m.collisions.append(collided)
+                if not collided:
+                    m.trapped_flagged = False
+            self.reward_log.append((robot, reward))
+            agent = self.agents[robot]
+            duration = 1.0
+            if own:
+                m.agent_busy = False
+                if ctx["agent"]:
+                    if m.man:
+                        agent.observe(reward, self._state(robot), duration)
+                        agent.suspend()
+                    else:
+                        m.pending = (reward, duration)
+            elif m.man and agent.suspended:
+                name = NAME_OF_WORLD.get(prim)
+                if name is not None:
+                    agent.observe_external(name, reward, self._state(robot), duration)
+
+    def _operator_ctx(self, robot: int, prim: int) -> dict[str, Any]:
+        """Context of an operator primitive, reconstructed after the fact."""
+        f = self.features
+        m = self.memory[robot]
+        h = self.heading(robot)
+        if prim == Primitive.ROTATE_LEFT:
+            h = (h - 1) % 8
+        elif prim == Primitive.ROTATE_RIGHT:
+            h = (h + 1) % 8
+        return {
+            "name": NAME_OF_WORLD.get(prim, "Wait"),
+            "agent": False,
+            "heading": h,
+            "desired": m.desired,
+            "row": int(f.rows[robot]),
+            "col": int(f.cols[robot]),
+            "front_blocked": False,
+            "bonus_used": True,
+            "dest_visited": True,
+        }
+
+    def _reward(self, robot: int, prim: int, collided: bool, ctx: dict[str, Any]) -> float:
+        rw = self.rewards
+        f = self.features
+        if prim in (
+            Primitive.FORWARD,
+            Primitive.BACKWARD,
+            Primitive.ROTATE_LEFT,
+            Primitive.ROTATE_RIGHT,
+        ):
+            h_after = self.heading(robot)
+            faced_unvisited = False
+            if prim in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
+                fr, fc = self._front_cell(robot)
+                faced_unvisited = (
+                    self._inside(fr, fc)
+                    and bool(f.passable[fr, fc])
+                    and not bool(f.tm.visited_any[fr, fc])
+                )
+            desired = ctx["desired"] if ctx["desired"] >= 0 else None
+            r = ng_reward(
+                prim,
+                heading_before=ctx["heading"],
+                heading_after=h_after,
+                desired_direction=desired,
+                collided=collided,
+                front_blocked_before=bool(ctx.get("front_blocked", False)),
+                entered_unvisited=not bool(ctx.get("dest_visited", True)),
+                faced_unvisited=faced_unvisited,
+                bonus_used=bool(ctx.get("bonus_used", True)),
+                table=rw,
+            )
+            if r > rw.visited and prim in (
+                Primitive.ROTATE_LEFT,
+                Primitive.ROTATE_RIGHT,
+                Primitive.BACKWARD,
+            ):
+                self._bonus[robot, ctx["row"], ctx["col"]] = True
+            return r
+        if prim == Primitive.TAG:
+            cand = ctx.get("cand")
+            if cand is None:
+                return rw.tag_victim if ctx["agent"] is False else rw.tag_false
+            cand.resolved = True
+            f.tm.tag(cand.row, cand.col, robot)
+            f.invalidate()
+            truth = True if self.oracle is None else bool(self.oracle((cand.row, cand.col)))
+            return rw.tag_victim if truth else rw.tag_false
+        return rw.wait
+
+    # ------------------------------------------------------------------ mission end
+
+    def finished(self, view: TeamView) -> bool:
+        f = self.features
+        f.refresh(view.rows, view.cols, view.time_s)
+        if any(not c.resolved for c in self.candidates):
+            return False
+        if self._requests:
+            return False
+        self._view = view
+        return not any(self.has_work(i) for i in range(self.n_robots))
+
+    # ------------------------------------------------------------------ supervision
+
+    def pending_requests(self) -> list[HelpRequest]:
+        served = {m.help.id for m in self.memory if m.help is not None and m.served}
+        return [r for r in self._requests if r.id not in served]
+
+    def mode(self, robot: int) -> Mode:
+        return Mode.MAN if self.memory[robot].man else Mode.AUTO
+
+    def take_control(self, robot: int, view: TeamView) -> None:
+        m = self.memory[robot]
+        if m.man:
+            return
+        m.man = True
+        if m.help is not None:
+            m.served = True
+        agent = self.agents[robot]
+        if m.pending is not None:
+            reward, duration = m.pending
+            m.pending = None
+            self.features.refresh(view.rows, view.cols, view.time_s)
+            agent.observe(reward, self._state(robot), duration)
+        if m.agent_busy:
+            # The agent's primitive is still running: suspend once its outcome is observed.
+            return
+        if not agent.suspended:
+            agent.suspend()
+
+    def resolve_victim(self, robot: int, cell: tuple[int, int], is_victim: bool) -> None:
+        row, col = int(cell[0]), int(cell[1])
+        match = None
+        for c in self.candidates:
+            if not c.resolved and abs(c.row - row) <= 1 and abs(c.col - col) <= 1:
+                match = c
+                break
+        if is_victim:
+            if match is not None:
+                match.band = BAND_HIGH
+                match.robot = robot
+                match.row, match.col = row, col
+            else:
+                self.candidates.append(
+                    VictimCandidateRecord(
+                        row, col, 1.0, BAND_HIGH, robot, max(0, int(self.features.region[row, col]))
+                    )
+                )
+        elif match is not None:
+            match.resolved = True
+        m = self.memory[robot]
+        if m.help_kind == HelpReason.VICTIM_UNCERTAIN:
+            self._close_request(robot)
+
+    def hand_back(self, robot: int, view: TeamView) -> None:
+        m = self.memory[robot]
+        m.man = False
+        if m.help_kind == HelpReason.STUCK or (
+            m.help_kind == HelpReason.VICTIM_UNCERTAIN and not self.victim_uncertain(robot)
+        ):
+            self._close_request(robot)
+        m.fail_streak = 0
+        m.collisions.clear()
+        m.clear_target()
+        agent = self.agents[robot]
+        self.features.refresh(view.rows, view.cols, view.time_s)
+        self._view = view
+        if agent.suspended:
+            agent.resume(self._state(robot))
+
+
+def _detect(frame: Any) -> list[Any]:
+    """Victim candidates of a camera frame (empty if the detector is not available)."""
+    try:
+        from usarteam.perception import detect_victims  # type: ignore[attr-defined]
+    except ImportError:
+        return []
+    return list(detect_victims(frame))
+
+
+def _cell_of(cand: Any) -> tuple[int, int]:
+    cell = getattr(cand, "cell", None)
+    if cell is not None:
+        return int(cell[0]), int(cell[1])
+    return int(cand.row), int(cand.col)
