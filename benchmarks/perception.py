@@ -185,6 +185,33 @@ def terrain_report(runs: list[TerrainRun]) -> dict[str, float]:
     }
 
 
+def scan_timing(scene: Scene, repeats: int = 200) -> None:
+    """Time classify_terrain + TeamMap.update on one scan of 1, 3, 5 and 20 robots."""
+    world = World(scene, 20, WorldConfig(), seed=0)
+    clf = TerrainClassifier(scene.shape, scene.cell_size_m)
+    team = TeamMap(scene.shape, 20, scene.region)
+    print(f"\none scan on {scene.name}, best of 5 x {repeats}:")
+    for k in (1, 3, 5, 20):
+        scan = world.scan(np.arange(k))
+        obs = clf.classify(scan)
+        best_c = best_u = float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                clf.classify(scan)
+            t1 = time.perf_counter()
+            for _ in range(repeats):
+                team.update(obs)
+            t2 = time.perf_counter()
+            best_c = min(best_c, (t1 - t0) / repeats)
+            best_u = min(best_u, (t2 - t1) / repeats)
+        print(
+            f"  {k:2d} robots, {scan.points_m.shape[0]:5d} points: classify "
+            f"{best_c * 1e6:6.0f} us, update {best_u * 1e6:5.0f} us "
+            f"({(best_c + best_u) * 1e6 / k:5.0f} us per robot)"
+        )
+
+
 def distance_map_timing(scene: Scene, repeats: int = 20) -> None:
     """Time one multi-source distance map over the ground-truth traversable cells."""
     passable = (scene.terrain == CellClass.OPEN) | (scene.terrain == CellClass.CLIMBABLE)
@@ -427,6 +454,7 @@ def main() -> None:
     terrain_report(runs)
     if args.no_victims:
         return
+    scan_timing(builtin_scene("study-20", seed=0))
     distance_map_timing(builtin_scene("study-20", seed=0))
     config = VictimDetectorConfig()
     rng = np.random.default_rng(0)
