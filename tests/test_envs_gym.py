@@ -16,6 +16,7 @@ from usarteam.envs import rewards as rw
 from usarteam.envs.core import NO_DIRECTION
 from usarteam.envs.rewards import Transition, earns_bonus, table_reward
 from usarteam.scene import BUILTIN_SCENES
+from usarteam.scene.cells import HEADING_DELTAS
 from usarteam.testing import (
     ConformanceError,
     check_env_determinism,
@@ -79,8 +80,6 @@ def test_observation_contents() -> None:
     assert obs["local_map"][0, 3, 3] == merged[r, c]
     assert obs["local_map"][1, 3, 3] == 1 and obs["local_map"][2, 3, 3] == 1
     # neighbours[0] is the cell ahead.
-    from usarteam.scene.cells import HEADING_DELTAS
-
     dr, dc = HEADING_DELTAS[h]
     assert obs["neighbours"][0] == merged[r + dr, c + dc]
     assert obs["heading"] == h
@@ -114,7 +113,8 @@ def _transition(**kw: object) -> Transition:
         front_blocked_before=False,
         faced_unvisited=False,
         bonus_used=False,
-        tag_on_victim=False,
+        tag_new_victim=False,
+        tag_found_before=False,
     )
     return Transition(**{**base, **kw})
 
@@ -125,7 +125,8 @@ def test_table_reward_values() -> None:
     assert table_reward(fresh) == rw.UNVISITED_DESIRED
     assert _transition(desired_direction=2, heading_before=7).desired_heading == 1
     assert _transition(desired_direction=8).desired_heading is None
-    assert table_reward(_transition(primitive=4, tag_on_victim=True)) == rw.TAG_VICTIM
+    assert table_reward(_transition(primitive=4, tag_new_victim=True)) == rw.TAG_VICTIM
+    assert table_reward(_transition(primitive=4, tag_found_before=True)) == rw.WAIT
     assert table_reward(_transition(primitive=4)) == rw.TAG_FALSE
     assert table_reward(_transition(primitive=5)) == rw.WAIT
     # Turning away from a blocked front cell earns the avoidance bonus once per cell.
@@ -255,3 +256,41 @@ def test_state_roundtrip_with_victim_checks() -> None:
         steps_before=15,
         steps_after=30,
     )
+
+
+def test_tag_targets_the_best_candidate_and_finds_each_victim_once() -> None:
+    env = RescueEnv(SMALL)
+    env.reset(seed=0)
+    sim = env.sim
+    r, c = int(sim.world.rows[0]), int(sim.world.cols[0])
+    # Without candidates, TAG marks the cell in front.
+    dr, dc = (int(x) for x in HEADING_DELTAS[int(sim.world.headings[0])])
+    _, rew, *_ = env.step(int(Primitive.TAG))
+    assert (sim.world.tags[-1].row, sim.world.tags[-1].col) == (r + dr, c + dc)
+    assert rew == rw.TAG_FALSE
+    # A candidate in the crop is what TAG marks (the most confident untagged one).
+    sim.team_map.mark_candidate(r - 2, c + 1, 0.4)
+    sim.team_map.mark_candidate(r - 3, c - 2, 0.9)
+    env.step(int(Primitive.TAG))
+    assert (sim.world.tags[-1].row, sim.world.tags[-1].col) == (r - 3, c - 2)
+    assert sim.team_map.tagged[r - 3, c - 2]
+    env.step(int(Primitive.TAG))
+    assert (sim.world.tags[-1].row, sim.world.tags[-1].col) == (r - 2, c + 1)
+
+
+def test_a_victim_is_found_once() -> None:
+    env = RescueEnv(SMALL)
+    env.reset(seed=0)
+    sim = env.sim
+    victim = sim.scene.victims[0]
+    # Put the robot's candidate on the victim's head: it lies outside the crop of the start
+    # pose, so move the robot there through the state (a plain-data edit).
+    state = env.get_state()
+    world = state["sim"]["world"]
+    world["rows"][0], world["cols"][0] = victim.row + 2, victim.col
+    env.set_state(state)
+    sim.team_map.mark_candidate(victim.row, victim.col, 0.9)
+    _, first, *_ = env.step(int(Primitive.TAG))
+    sim.team_map.mark_candidate(victim.row + 1, victim.col, 0.9)  # the feet: same victim
+    _, second, *_ = env.step(int(Primitive.TAG))
+    assert (first, second) == (rw.TAG_VICTIM, rw.WAIT)

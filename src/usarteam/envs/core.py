@@ -25,6 +25,7 @@ from usarteam.mapping.grid import next_steps_towards
 from usarteam.perception.terrain import TerrainObservation, classify_terrain
 from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.scene.render import victim_cells
 from usarteam.scene.types import Scene
 from usarteam.world import CameraFrame, StepResult, World, WorldConfig
 from usarteam.world.types import Primitive
@@ -59,6 +60,27 @@ _OBS_KEYS = (
     "local_map",
     "victim_confidence",
 )
+
+
+TAG_RADIUS_CELLS = 1
+"""A tag finds a victim whose body lies within this Chebyshev distance (cells) of the tagged
+cell: the rule of ``usarteam.experiments.metrics.match_tags``."""
+
+
+def _victim_lookup(scene: Scene) -> np.ndarray:
+    """``int64 [rows, cols]``: the victim a tag of each cell finds (nearest body), or -1."""
+    h, w = scene.shape
+    best = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
+    out = np.full((h, w), -1, dtype=np.int64)
+    rr, cc = np.mgrid[0:h, 0:w]
+    for i, v in enumerate(scene.victims):
+        d = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
+        for br, bc in victim_cells(v):
+            d = np.minimum(d, np.maximum(np.abs(rr - br), np.abs(cc - bc)))
+        closer = (d <= TAG_RADIUS_CELLS) & (d < best)
+        out[closer] = i
+        best[closer] = d[closer]
+    return out
 
 
 def observation_space(crop_size: int) -> spaces.Dict:
@@ -149,9 +171,9 @@ class RescueSim:
         """The terrain classification of :attr:`last_result`'s scans."""
         self._explorer = NearestFrontierExplorer(FrontierConfig())
         self._pad = self.crop_size // 2
-        self._victim_cells = np.zeros(scene.shape, dtype=bool)
-        for v in scene.victims:
-            self._victim_cells[v.row, v.col] = True
+        # Which victim (index) a tag of each cell finds: the nearest victim whose body (head or
+        # feet cell) lies within TAG_RADIUS_CELLS (the mission metrics' rule), else -1.
+        self._victim_at = _victim_lookup(scene)
         n, c = self.n_robots, self.crop_size
         self._obs: dict[str, np.ndarray] = {
             "neighbours": np.zeros((n, N_DIRECTIONS), dtype=np.int64),
@@ -172,6 +194,8 @@ class RescueSim:
         }
         # Cells on which each robot has earned its avoidance / turning bonus (paid once).
         self._bonus_used = np.zeros((n, *scene.shape), dtype=bool)
+        # Victims found by a tag so far (a second tag of one victim earns no find).
+        self._found = np.zeros(len(scene.victims), dtype=bool)
         # Primitives each robot has completed (paces the camera-based victim checks).
         self._n_done = np.zeros(n, dtype=np.int64)
         self._reachable = True
@@ -208,6 +232,7 @@ class RescueSim:
         self._cmd["direction"][...] = NO_DIRECTION
         self._bonus_used[...] = False
         self._n_done[...] = 0
+        self._found[...] = False
         self._had_candidates = True
         self._ingest(first, first.robots)
         self._check_victims(first.robots)
@@ -303,7 +328,24 @@ class RescueSim:
             or obs["robots_adjacent"][robot, 0]
         )
         cmd["start_s"][robot] = w.time_s
-        w.command(robot, primitive)
+        w.command(robot, primitive, self._tag_target(robot) if primitive == _TAG else None)
+
+    def _tag_target(self, robot: int) -> tuple[int, int] | None:
+        """TAG's cell: the most confident untagged victim candidate in the robot's crop, or
+        (none there) the cell in front (``None``: the world's default)."""
+        tm = self.team_map
+        if not tm.candidate_conf.any():
+            return None
+        p = self._pad
+        h, wd = self.scene.shape
+        r, c = int(self.world.rows[robot]), int(self.world.cols[robot])
+        r0, r1, c0, c1 = max(r - p, 0), min(r + p + 1, h), max(c - p, 0), min(c + p + 1, wd)
+        conf = np.where(tm.tagged[r0:r1, c0:c1], 0.0, tm.candidate_conf[r0:r1, c0:c1])
+        k = int(np.argmax(conf))
+        if conf.flat[k] <= 0:
+            return None
+        dr, dc = divmod(k, c1 - c0)
+        return r0 + dr, c0 + dc
 
     def advance(self) -> StepOutcome:
         """Advance the clock to the next completion(s); update map, observations, rewards."""
@@ -318,10 +360,14 @@ class RescueSim:
         fresh = ~self.team_map.visited_any[w.rows[robots], w.cols[robots]] & moved_mask
         # The world appended this batch's tags in ascending robot order: the map records them.
         n_tags = int(np.count_nonzero(prims == _TAG))
-        tag_on_victim: dict[int, bool] = {}
+        tag_outcome: dict[int, tuple[bool, bool]] = {}
         for tag in w.tags[len(w.tags) - n_tags :] if n_tags else []:
             self.team_map.tag(tag.row, tag.col, tag.robot)
-            tag_on_victim[tag.robot] = bool(self._victim_cells[tag.row, tag.col])
+            victim = int(self._victim_at[tag.row, tag.col])
+            new = victim >= 0 and not self._found[victim]
+            tag_outcome[tag.robot] = (new, victim >= 0 and not new)
+            if victim >= 0:
+                self._found[victim] = True
         self._ingest(result, moved, env_before)
         self._n_done[robots] += 1
         self._check_victims(robots)
@@ -346,7 +392,8 @@ class RescueSim:
                 front_blocked_before=bool(cmd["front_blocked"][r]),
                 faced_unvisited=bool(faced[i]),
                 bonus_used=bool(self._bonus_used[r, r0, c0]),
-                tag_on_victim=tag_on_victim.get(r, False),
+                tag_new_victim=tag_outcome.get(r, (False, False))[0],
+                tag_found_before=tag_outcome.get(r, (False, False))[1],
             )
             rewards[i] = self.reward_fn(t)
             if earns_bonus(t):
@@ -424,6 +471,7 @@ class RescueSim:
             "cmd": {k: v.copy() for k, v in self._cmd.items()},
             "bonus_used": self._bonus_used.copy(),
             "n_done": self._n_done.copy(),
+            "found": self._found.copy(),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -439,6 +487,7 @@ class RescueSim:
             v[...] = np.asarray(state["cmd"][k])
         self._bonus_used[...] = np.asarray(state["bonus_used"])
         self._n_done[...] = np.asarray(state["n_done"])
+        self._found[...] = np.asarray(state["found"])
         self._had_candidates = True  # rewrite the candidate layers on the next observation
         self._refresh_plan()
 

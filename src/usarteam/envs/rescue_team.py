@@ -57,8 +57,10 @@ class RescueTeamEnv(ParallelEnv):
     ``Discrete(6)``, the world's primitives: 0 ROTATE_LEFT (45 deg, 0.5 s), 1 ROTATE_RIGHT,
     2 FORWARD (one cell, 1 s; diagonal x sqrt 2; climbable rubble x 2), 3 BACKWARD, 4 TAG (the
     cell in front, 1 s), 5 STANDBY (1 s). Durations are rounded to the world's clock quantum.
-    A TAG confirms a victim on the team map: the cell reads VICTIM (not traversable for the
-    planner) from then on, so a false tag also blocks that cell for the desired direction.
+    TAG marks the most confident untagged victim candidate inside the ``local_map`` crop, or,
+    with none there, the cell in front. A tag confirms a victim on the team map: the cell reads
+    VICTIM (not traversable for the planner) from then on, so a false tag also blocks that cell
+    for the desired direction.
 
     ## Observation Space
 
@@ -89,7 +91,8 @@ class RescueTeamEnv(ParallelEnv):
     ``usarteam.envs.rewards.table_reward``, the paper's NG rewards: +10 avoiding an obstacle
     (turning away from a blocked front cell), +10 into an unvisited cell in the desired
     direction, -1 a rotation or a move within visited cells, -25 a collision (bonuses paid
-    once per robot and cell); TAG +20 on a victim (ground truth), -20 otherwise; STANDBY -1.
+    once per robot and cell); TAG +20 when it finds a new victim (ground truth: a victim's body
+    within one cell of the tagged cell), -1 on a victim found before, -20 otherwise; STANDBY -1.
     Busy agents get 0.
 
     ## Starting State

@@ -6,8 +6,8 @@ reward function ``Callable[[Transition], float]``. The default, :func:`table_rew
 the paper's NG rewards (section 3): +10 avoiding an obstacle (a rotation away from a blocked
 front cell), +10 into an unvisited cell in the desired direction (within 45 deg), -1 a
 rotation or a move within visited cells, -25 a collision (bonuses paid once per robot and
-cell); TAG +20 on a victim (ground truth: the env judges, the agent never sees it), -20
-otherwise; STANDBY -1.
+cell); TAG +20 when it finds a new victim (ground truth: the env judges, the agent never sees
+it), -1 (time lost) on a victim already found, -20 otherwise; STANDBY -1.
 
 Stand-in: these values mirror the controller's reward table, which the envs will import
 (``usarteam.control.rewards``) once it is committed, so that an RL agent in these envs and the
@@ -60,8 +60,11 @@ class Transition:
     """After the primitive, the cell in front is known traversable and unvisited."""
     bonus_used: bool
     """The robot already earned an avoidance or turning bonus on the cell it started from."""
-    tag_on_victim: bool
-    """TAG only: the tagged cell holds a victim (ground truth)."""
+    tag_new_victim: bool
+    """TAG only: the tag finds a victim no tag had found before (ground truth: a victim's body
+    within one cell of the tagged cell)."""
+    tag_found_before: bool
+    """TAG only: the tag lies on a victim that an earlier tag already found."""
 
     @property
     def desired_heading(self) -> int | None:
@@ -125,7 +128,9 @@ def table_reward(t: Transition) -> float:
     if t.primitive in NG_PRIMITIVES:
         return _ng(t, t.bonus_used)
     if t.primitive == Primitive.TAG:
-        return TAG_VICTIM if t.tag_on_victim else TAG_FALSE
+        if t.tag_new_victim:
+            return TAG_VICTIM
+        return WAIT if t.tag_found_before else TAG_FALSE
     return WAIT
 
 
