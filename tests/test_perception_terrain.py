@@ -263,3 +263,20 @@ def test_agreement_with_ground_truth_on_a_generated_scene() -> None:
     assert team.coverage(scene.accessible) >= 0.5
     agreement = float((team.merged[known] == scene.terrain[known]).mean())
     assert agreement >= 0.95
+
+
+def test_documented_thresholds_match_the_shared_rule() -> None:
+    """The threshold tables in the module docstring and docs/perception.md are the real ones."""
+    import re
+    from dataclasses import fields
+    from pathlib import Path
+
+    import usarteam.perception.terrain as terrain
+    from usarteam.scene.traversability import DEFAULT_THRESHOLDS
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "perception.md"
+    for text in (terrain.__doc__ or "", doc.read_text(encoding="utf-8")):
+        for f in fields(DEFAULT_THRESHOLDS):
+            match = re.search(rf"``?{f.name}``?\s*\|?\s*([0-9.]+)", text)
+            assert match, f"{f.name} missing from a threshold table"
+            assert float(match.group(1)) == getattr(DEFAULT_THRESHOLDS, f.name), f.name

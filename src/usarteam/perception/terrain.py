@@ -16,7 +16,7 @@ shared with the ground truth, with the same :class:`TerrainThresholds`:
 threshold              default  meaning
 =====================  =======  =========================================================
 ``open_slope_deg``     8.0      steepest plane still counted as open floor
-``open_step_m``        0.04     largest step / height above the floor on open floor
+``open_step_m``        0.05     largest step / height above the floor on open floor
 ``climb_slope_deg``    30.0     steepest climbable plane; steeper is non-climbable
 ``climb_step_m``       0.16     largest climbable step; higher is non-climbable
 ``climb_height_m``     0.40     highest surface a robot can be on; higher is non-climbable
