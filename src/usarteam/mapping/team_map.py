@@ -182,7 +182,9 @@ class TeamMap:
         self._n_updates += 1
         if self._n_updates % _CAP_CHECK_EVERY == 0:
             np.minimum(self.votes, self.config.vote_cap, out=self.votes)
-        self._merged.reshape(-1)[cell] = self._winner(self.votes.reshape(_N_TERRAIN, hw)[:, cell])
+        self._merged.reshape(-1)[cell] = self._winner(
+            self.votes.reshape(_N_TERRAIN, hw).take(cell, axis=1)
+        )
         if self._n_victims:
             self._overlay_victims(cell)
 

@@ -236,7 +236,7 @@ def _group_range(
     The intercept is constant per group, so the range of ``z - a u - b v`` is the range of the
     residuals.
     """
-    abg = ab[:, g]
+    abg = ab.take(g, axis=1)  # (take: much cheaper than ab[:, g] on small arrays)
     resid = z - abg[0] * u - abg[1] * v
     rmax = np.full(n_groups, -np.inf)
     rmin = np.full(n_groups, np.inf)
@@ -397,8 +397,7 @@ class TerrainClassifier:
         offs = np.cumsum(area) - area
         n_keys = int(offs[-1] + area[-1])
         base = offs - lo_ij[:, 1] * wh[:, 0] - lo_ij[:, 0]
-        rep = np.repeat(np.stack([wh[:, 0], base], axis=1), seg_len, axis=0)
-        key = ij[:, 1] * rep[:, 0] + ij[:, 0] + rep[:, 1]
+        key = ij[:, 1] * np.repeat(wh[:, 0], seg_len) + ij[:, 0] + np.repeat(base, seg_len)
         st = _group_sums(key, u, v, z, n_keys)
         ok, slope, step, mz, ab = _fit_stats(st, self.cell_size_m, self.min_points, self.fit)
         if self.fit.step_method == "range":
@@ -424,11 +423,11 @@ class TerrainClassifier:
             cls[tall] = CellClass.NON_CLIMBABLE
         # Back from window keys to (robot, row, col).
         seg = np.searchsorted(offs, present, side="right") - 1
-        w_row, w_col = np.divmod(present - offs[seg], wh[seg, 0])
+        w_row, w_col = np.divmod(present - offs[seg], wh[:, 0].take(seg))
         return TerrainObservation(
             robot=seg_robot[seg].astype(np.int32),
-            row=(w_row + lo_ij[seg, 1]).astype(np.int32),
-            col=(w_col + lo_ij[seg, 0]).astype(np.int32),
+            row=(w_row + lo_ij[:, 1].take(seg)).astype(np.int32),
+            col=(w_col + lo_ij[:, 0].take(seg)).astype(np.int32),
             cls=cls,
             n_points=n_pts.astype(np.int32),
             slope_deg=slope.astype(np.float32),
