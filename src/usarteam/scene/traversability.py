@@ -53,16 +53,23 @@ def classify_surface(
         broadcast shape of the inputs.
     """
     t = thresholds
-    slope_deg, step_m, height_m = np.broadcast_arrays(slope_deg, step_m, height_m)
-    out = np.full(slope_deg.shape, CellClass.CLIMBABLE, dtype=np.uint8)
+    if not (
+        isinstance(slope_deg, np.ndarray)
+        and isinstance(step_m, np.ndarray)
+        and isinstance(height_m, np.ndarray)
+        and slope_deg.shape == step_m.shape == height_m.shape
+    ):
+        slope_deg, step_m, height_m = np.broadcast_arrays(slope_deg, step_m, height_m)
+    # Plain ints: numpy converts IntEnum members slowly (perception calls this per scan).
+    out = np.full(slope_deg.shape, int(CellClass.CLIMBABLE), dtype=np.uint8)
     is_open = (
         (slope_deg <= t.open_slope_deg) & (step_m <= t.open_step_m) & (height_m <= t.open_step_m)
     )
     non_climb = (
         (slope_deg > t.climb_slope_deg) | (step_m > t.climb_step_m) | (height_m > t.climb_height_m)
     )
-    out[is_open] = CellClass.OPEN
-    out[non_climb] = CellClass.NON_CLIMBABLE
+    out[is_open] = int(CellClass.OPEN)
+    out[non_climb] = int(CellClass.NON_CLIMBABLE)
     return out
 
 
