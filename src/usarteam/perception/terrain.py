@@ -26,10 +26,11 @@ threshold              default  meaning
 them and ``docs/perception.md`` documents the same numbers.)
 
 Speed. Everything is vectorised over the whole scan (many robots at once): one combined
-``(robot, cell)`` key per point, the sufficient statistics of the fit are accumulated with
-a sparse product over that key, and the normal equations are solved in closed form for all
-groups at once; the step (max minus min residual, the ground truth's definition) takes one more
-vectorised pass (``np.maximum.at`` / ``np.minimum.at``).
+``(robot, cell)`` key per point, the ten sufficient statistics of the fit accumulated with
+``np.bincount`` over that key, the normal equations solved in closed form for all groups at
+once; the step (max minus min residual, the ground truth's definition) takes one more
+vectorised pass (``np.maximum.at`` / ``np.minimum.at``). No Python loop runs over points or
+cells.
 """
 
 from __future__ import annotations
