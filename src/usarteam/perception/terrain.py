@@ -35,8 +35,8 @@ cells.
 
 from __future__ import annotations
 
+import functools
 import math
-import threading
 from dataclasses import dataclass
 from typing import Literal
 
@@ -462,8 +462,19 @@ def _robot_segments(
     return start, robot[start], length, order
 
 
-_CACHE = threading.local()
-_CACHE_SIZE = 8
+@functools.lru_cache(maxsize=8)
+def _classifier(
+    rows: int,
+    cols: int,
+    cell_size_m: float,
+    min_points: int,
+    thresholds: TerrainThresholds,
+    fit: PlaneFitConfig,
+) -> TerrainClassifier:
+    """A shared classifier per argument set (classifiers hold no mutable state)."""
+    return TerrainClassifier(
+        (rows, cols), cell_size_m, min_points=min_points, thresholds=thresholds, fit=fit
+    )
 
 
 def classify_terrain(
@@ -482,8 +493,8 @@ def classify_terrain(
     cell_size_m)``); points outside the grid or not finite are ignored. Each robot's points of a
     cell are fitted separately (robots keep their own maps; merging is the map's job), so the
     result has one entry per ``(robot, cell)`` with at least ``min_points`` points and a
-    determined plane. Uses a per-thread cached :class:`TerrainClassifier` (its buffers are
-    reused between calls with the same arguments).
+    determined plane. Calls a cached :class:`TerrainClassifier` (immutable, so calls from
+    several threads are safe).
 
     Args:
         scan: Depth points of one or more robots, in the world frame.
@@ -501,15 +512,7 @@ def classify_terrain(
         ValueError: On a bad shape, cell size, ``min_points`` or robot index, or a malformed
             scan.
     """
-    cache: dict = getattr(_CACHE, "classifiers", None) or {}
-    _CACHE.classifiers = cache
-    key = (int(shape[0]), int(shape[1]), float(cell_size_m), int(min_points), thresholds, fit)
-    clf = cache.get(key)
-    if clf is None:
-        clf = TerrainClassifier(
-            shape, cell_size_m, min_points=min_points, thresholds=thresholds, fit=fit
-        )
-        if len(cache) >= _CACHE_SIZE:
-            cache.pop(next(iter(cache)))
-        cache[key] = clf
+    clf = _classifier(
+        int(shape[0]), int(shape[1]), float(cell_size_m), int(min_points), thresholds, fit
+    )
     return clf.classify(scan, n_robots=n_robots)
