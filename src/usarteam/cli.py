@@ -234,9 +234,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from usarteam.maxq.errors import CheckpointError
+
     try:
         return int(args.func(args) or 0)
-    except UserError as exc:
+    except (UserError, CheckpointError) as exc:
         print(f"usarteam: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
