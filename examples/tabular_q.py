@@ -1,9 +1,10 @@
 """A flat tabular Q-learner on one rescue robot (Gymnasium ``usarteam/Rescue-v0``).
 
-The state is the observation's desired direction and the three cells in front (no hierarchy,
-no map crop): a plain lookup table over at most 2,250 states. It learns, from the
+The state is the observation's desired direction and four of the surrounding cells (no
+hierarchy, no map crop): a plain lookup table over at most 11,250 states. It learns, from the
 controller's reward table, to follow the desired direction without colliding; the greedy
-policy is then compared with a random one on an unseen seed.
+policy is then compared with a random one on unseen layouts (every episode, training or test,
+runs on a fresh layout of the scenario: ``reset(options={"scene_seed": ...})``).
 
     python examples/tabular_q.py --episodes 20 --steps 300 --seed 0
 """
@@ -21,10 +22,12 @@ import usarteam.envs  # noqa: F401  (registers usarteam/Rescue-v0)
 
 
 def state_key(obs: dict) -> tuple[int, ...]:
-    """Desired direction (0..8), the classes of the cells ahead, ahead-left and ahead-right,
-    and whether a robot stands ahead: 9 x 5^3 x 2 = 2,250 states at most."""
+    """Desired direction (0..8), the classes of the cells ahead, ahead-left, ahead-right and
+    behind (BACKWARD drives there), and whether a robot stands ahead: at most
+    9 x 5^4 x 2 = 11,250 states."""
     n = obs["neighbours"]
-    return (int(obs["direction"]), int(n[0]), int(n[1]), int(n[7]), int(obs["robots_adjacent"][0]))
+    ahead_robot = int(obs["robots_adjacent"][0])
+    return (int(obs["direction"]), int(n[0]), int(n[1]), int(n[7]), int(n[4]), ahead_robot)
 
 
 def run_episode(
@@ -40,7 +43,8 @@ def run_episode(
 ) -> tuple[float, float, int]:
     """One episode; returns (return, coverage, collisions)."""
     n_actions = int(env.action_space.n)
-    obs, info = env.reset(seed=seed)
+    # A fresh layout of the scenario every episode: the table must generalise.
+    obs, info = env.reset(seed=seed, options={"scene_seed": seed})
     s = state_key(obs)
     total, collisions = 0.0, 0
     done = False
@@ -65,11 +69,12 @@ def run_episode(
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="cluttered-96", help="built-in name or YAML path")
-    parser.add_argument("--episodes", type=int, default=20, help="training episodes")
+    parser.add_argument("--episodes", type=int, default=40, help="training episodes")
     parser.add_argument("--steps", type=int, default=300, help="primitives per episode")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything")
-    parser.add_argument("--alpha", type=float, default=0.3, help="learning rate")
-    parser.add_argument("--gamma", type=float, default=0.9, help="discount per primitive")
+    parser.add_argument("--alpha", type=float, default=0.1, help="learning rate")
+    parser.add_argument("--gamma", type=float, default=0.95, help="discount per primitive")
+    parser.add_argument("--tests", type=int, default=3, help="unseen evaluation seeds")
     args = parser.parse_args(argv)
 
     env = gymnasium.make("usarteam/Rescue-v0", scenario=args.scenario, max_steps=args.steps)
@@ -96,18 +101,17 @@ def main(argv: list[str] | None = None) -> None:
                 f"coverage {100 * cover:5.1f} %  collisions {coll}"
             )
     train_s = time.perf_counter() - start
-    test_seed = args.seed * 1000 + 999
-    greedy = run_episode(
-        env, q, rng, seed=test_seed, epsilon=0.0, alpha=0.0, gamma=args.gamma, learn=False
-    )
-    random_ = run_episode(
-        env, q, rng, seed=test_seed, epsilon=1.0, alpha=0.0, gamma=args.gamma, learn=False
-    )
     print(f"trained in {train_s:.1f} s, {len(q)} states in the table")
-    for name, (ret, cover, coll) in (("greedy Q", greedy), ("random", random_)):
+    test_seeds = [args.seed * 1000 + 900 + k for k in range(args.tests)]
+    for name, eps in (("greedy Q", 0.0), ("Q eps .05", 0.05), ("random", 1.0)):
+        runs = [
+            run_episode(env, q, rng, seed=s, epsilon=eps, alpha=0.0, gamma=args.gamma, learn=False)
+            for s in test_seeds
+        ]
+        ret, cover, coll = (float(np.mean([r[i] for r in runs])) for i in range(3))
         print(
-            f"  {name:8s} on seed {test_seed}: return {ret:8.1f}  coverage {100 * cover:5.1f} %"
-            f"  collisions {coll}"
+            f"  {name:8s} on {len(test_seeds)} unseen layouts: mean return {ret:8.1f}  "
+            f"coverage {100 * cover:5.1f} %  collisions {coll:.1f}"
         )
 
 

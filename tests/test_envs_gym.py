@@ -11,8 +11,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from usarteam.control.frontier import primitive_towards
+from usarteam.control.rewards import DEFAULT_REWARDS as TABLE
 from usarteam.envs import GYM_ID, RescueEnv, RescueTeamEnv
-from usarteam.envs import rewards as rw
 from usarteam.envs.core import NO_DIRECTION
 from usarteam.envs.rewards import Transition, earns_bonus, table_reward
 from usarteam.scene import BUILTIN_SCENES
@@ -119,19 +119,19 @@ def _transition(**kw: object) -> Transition:
     return Transition(**{**base, **kw})
 
 
-def test_table_reward_values() -> None:
-    assert table_reward(_transition(collided=True)) == rw.COLLISION
+def test_table_reward_uses_the_controllers_table() -> None:
+    assert table_reward(_transition(collided=True)) == TABLE.collision
     fresh = _transition(moved=True, entered_unvisited=True)
-    assert table_reward(fresh) == rw.UNVISITED_DESIRED
+    assert table_reward(fresh) == TABLE.unvisited_desired
     assert _transition(desired_direction=2, heading_before=7).desired_heading == 1
     assert _transition(desired_direction=8).desired_heading is None
-    assert table_reward(_transition(primitive=4, tag_new_victim=True)) == rw.TAG_VICTIM
-    assert table_reward(_transition(primitive=4, tag_found_before=True)) == rw.WAIT
-    assert table_reward(_transition(primitive=4)) == rw.TAG_FALSE
-    assert table_reward(_transition(primitive=5)) == rw.WAIT
+    assert table_reward(_transition(primitive=4, tag_new_victim=True)) == TABLE.tag_victim
+    assert table_reward(_transition(primitive=4, tag_found_before=True)) == TABLE.wait
+    assert table_reward(_transition(primitive=4)) == TABLE.tag_false
+    assert table_reward(_transition(primitive=5)) == TABLE.wait
     # Turning away from a blocked front cell earns the avoidance bonus once per cell.
     turn = _transition(primitive=0, heading_after=1, desired_direction=1, front_blocked_before=True)
-    assert table_reward(turn) == rw.VISITED + rw.AVOID_OBSTACLE
+    assert table_reward(turn) == TABLE.visited + TABLE.avoid_obstacle
     assert earns_bonus(turn)
     used = _transition(
         primitive=0,
@@ -140,7 +140,7 @@ def test_table_reward_values() -> None:
         front_blocked_before=True,
         bonus_used=True,
     )
-    assert table_reward(used) == rw.VISITED and not earns_bonus(used)
+    assert table_reward(used) == TABLE.visited and not earns_bonus(used)
 
 
 def test_custom_reward_fn_and_camera_in_info() -> None:
@@ -267,7 +267,7 @@ def test_tag_targets_the_best_candidate_and_finds_each_victim_once() -> None:
     dr, dc = (int(x) for x in HEADING_DELTAS[int(sim.world.headings[0])])
     _, rew, *_ = env.step(int(Primitive.TAG))
     assert (sim.world.tags[-1].row, sim.world.tags[-1].col) == (r + dr, c + dc)
-    assert rew == rw.TAG_FALSE
+    assert rew == TABLE.tag_false
     # A candidate in the crop is what TAG marks (the most confident untagged one).
     sim.team_map.mark_candidate(r - 2, c + 1, 0.4)
     sim.team_map.mark_candidate(r - 3, c - 2, 0.9)
@@ -293,4 +293,4 @@ def test_a_victim_is_found_once() -> None:
     _, first, *_ = env.step(int(Primitive.TAG))
     sim.team_map.mark_candidate(victim.row + 1, victim.col, 0.9)  # the feet: same victim
     _, second, *_ = env.step(int(Primitive.TAG))
-    assert (first, second) == (rw.TAG_VICTIM, rw.WAIT)
+    assert (first, second) == (TABLE.tag_victim, TABLE.wait)

@@ -88,11 +88,14 @@ class RescueTeamEnv(ParallelEnv):
     ## Rewards
 
     Each completed primitive is scored by ``reward_fn``, by default
-    ``usarteam.envs.rewards.table_reward``, the paper's NG rewards: +10 avoiding an obstacle
-    (turning away from a blocked front cell), +10 into an unvisited cell in the desired
-    direction, -1 a rotation or a move within visited cells, -25 a collision (bonuses paid
-    once per robot and cell); TAG +20 when it finds a new victim (ground truth: a victim's body
-    within one cell of the tagged cell), -1 on a victim found before, -20 otherwise; STANDBY -1.
+    ``usarteam.envs.rewards.table_reward``: the controller's reward table
+    (``usarteam.control.rewards``, ``docs/rewards.md``), the same one the MAXQ controller
+    trains on. Rotations and moves get the paper's NG rewards (+10 avoiding an obstacle, +10
+    into an unvisited cell in the desired direction, -1 a rotation or a move within visited
+    cells, -25 a collision; bonuses paid once per robot and cell) plus the table's +2 / -2 for
+    moves towards / away from the desired direction; TAG +20 when it finds a new victim
+    (ground truth: a victim's body within one cell of the tagged cell), -1 on a victim found
+    before, -20 otherwise; STANDBY -1.
     Busy agents get 0.
 
     ## Starting State

@@ -1,17 +1,19 @@
-"""What the envs reward: one primitive's outcome, scored by a reward table.
+"""What the envs reward: one primitive's outcome, scored by the controller's reward table.
 
 The envs describe each completed primitive as a :class:`Transition` (plain facts, taken from
 the robot's observation when it was commanded and from the world's outcome) and pass it to a
-reward function ``Callable[[Transition], float]``. The default, :func:`table_reward`, applies
-the paper's NG rewards (section 3): +10 avoiding an obstacle (a rotation away from a blocked
-front cell), +10 into an unvisited cell in the desired direction (within 45 deg), -1 a
-rotation or a move within visited cells, -25 a collision (bonuses paid once per robot and
-cell); TAG +20 when it finds a new victim (ground truth: the env judges, the agent never sees
-it), -1 (time lost) on a victim already found, -20 otherwise; STANDBY -1.
+reward function ``Callable[[Transition], float]``. The default, :func:`table_reward`, scores
+it with :mod:`usarteam.control.rewards`, the table the MAXQ controller trains on, so an RL
+agent in these envs and the shipped controller are judged alike:
 
-Stand-in: these values mirror the controller's reward table, which the envs will import
-(``usarteam.control.rewards``) once it is committed, so that an RL agent in these envs and the
-MAXQ controller are judged alike.
+- ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_reward`
+  (the paper's NG rewards: +10 avoiding an obstacle, +10 into an unvisited cell in the desired
+  direction, -1 a rotation or a move within visited cells, -25 a collision, and the table's
+  +2 progress / -2 wrong-way terms for moves through known space);
+- TAG: ``tag_victim`` (+20) when the tag finds a new victim (ground truth: the env judges, the
+  agent never sees it), ``wait`` (-1, time lost) on a victim found before, else ``tag_false``
+  (-20);
+- STANDBY: ``wait`` (-1): time passes, nothing is gained.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
 from usarteam.world.types import Primitive
 
 __all__ = ["NG_PRIMITIVES", "RewardFn", "Transition", "earns_bonus", "table_reward"]
@@ -26,7 +29,7 @@ __all__ = ["NG_PRIMITIVES", "RewardFn", "Transition", "earns_bonus", "table_rewa
 NG_PRIMITIVES = frozenset(
     (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.FORWARD, Primitive.BACKWARD)
 )
-"""The navigation primitives NG chooses among."""
+"""The navigation primitives NG chooses among (scored by ``control.rewards.ng_reward``)."""
 
 
 @dataclass(frozen=True)
@@ -78,68 +81,38 @@ RewardFn = Callable[[Transition], float]
 """Scores one :class:`Transition`."""
 
 
-COLLISION = -25.0
-"""A move into a non-traversable cell or another robot."""
-UNVISITED_DESIRED = 10.0
-"""A move (or a rotation to face) into an unvisited cell in the desired direction."""
-AVOID_OBSTACLE = 10.0
-"""A rotation (or a backward move) away from a blocked cell in front, once per robot and cell."""
-VISITED = -1.0
-"""A rotation, or a move within already visited cells."""
-TAG_VICTIM = 20.0
-"""A tag on a victim."""
-TAG_FALSE = -20.0
-"""A tag on anything else."""
-WAIT = -1.0
-"""A STANDBY: time passes, nothing is gained."""
+def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
+    return ng_reward(
+        t.primitive,
+        heading_before=t.heading_before,
+        heading_after=t.heading_after,
+        desired_direction=t.desired_heading,
+        collided=t.collided,
+        front_blocked_before=t.front_blocked_before,
+        entered_unvisited=t.entered_unvisited,
+        faced_unvisited=t.faced_unvisited,
+        bonus_used=bonus_used,
+        table=table,
+    )
 
 
-def _error(heading: int, direction: int) -> int:
-    d = (int(direction) - int(heading)) % 8
-    return d if d <= 4 else 8 - d
-
-
-def _ng(t: Transition, bonus_used: bool) -> float:
-    desired = t.desired_heading
-    if t.primitive in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
-        r = VISITED
-        if not bonus_used:
-            if t.front_blocked_before:
-                r += AVOID_OBSTACLE
-            if desired is not None and t.faced_unvisited and t.heading_after == desired:
-                r += UNVISITED_DESIRED
-        return r
-    if t.collided:
-        return COLLISION
-    r = 0.0
-    if t.primitive == Primitive.BACKWARD and t.front_blocked_before and not bonus_used:
-        r += AVOID_OBSTACLE
-    move_dir = t.heading_before if t.primitive == Primitive.FORWARD else (t.heading_before + 4) % 8
-    if t.entered_unvisited:
-        if desired is not None and _error(move_dir, desired) <= 1:
-            r += UNVISITED_DESIRED
-    else:
-        r += VISITED
-    return r
-
-
-def table_reward(t: Transition) -> float:
-    """The envs' default reward (see the module docstring)."""
+def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
+    """The envs' default reward: the controller's reward table (see the module docstring)."""
     if t.primitive in NG_PRIMITIVES:
-        return _ng(t, t.bonus_used)
+        return _ng(t, table, t.bonus_used)
     if t.primitive == Primitive.TAG:
         if t.tag_new_victim:
-            return TAG_VICTIM
-        return WAIT if t.tag_found_before else TAG_FALSE
-    return WAIT
+            return table.tag_victim
+        return table.wait if t.tag_found_before else table.tag_false
+    return table.wait
 
 
-def earns_bonus(t: Transition) -> bool:
+def earns_bonus(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> bool:
     """Whether ``t`` (with its bonus still unused) is paid an avoidance / turning bonus.
 
-    The bonuses are paid once per robot and cell; the env asks this to mark the cell as used
-    for the robot.
+    The table pays those bonuses once per robot and cell; the env asks this to mark the cell
+    as used for the robot.
     """
     if t.bonus_used or t.primitive not in NG_PRIMITIVES:
         return False
-    return _ng(t, False) != _ng(t, True)
+    return _ng(t, table, False) != _ng(t, table, True)
