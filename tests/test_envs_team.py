@@ -10,7 +10,15 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, state_test
 
 from usarteam.control.frontier import primitive_towards
-from usarteam.envs import RescueTeamEnv, env, parallel_env, rescue_team_v0
+from usarteam.envs import (
+    RescueTeamEnv,
+    StateFileError,
+    env,
+    load_state,
+    parallel_env,
+    rescue_team_v0,
+    save_state,
+)
 from usarteam.envs.core import NO_DIRECTION
 from usarteam.scene import BUILTIN_SCENES
 from usarteam.testing import (
@@ -202,3 +210,25 @@ def test_state_restores_into_another_scenario_env() -> None:
     assert oa[1] == ob[1]
     with pytest.raises(ValueError, match="version"):
         b.set_state({**state, "version": 99})
+
+
+def test_state_file_roundtrip_and_bad_files(tmp_path: Path) -> None:
+    a = parallel_env(scenario="cluttered-96", n_robots=2)
+    a.reset(seed=4)
+    for _ in range(8):
+        a.step({x: 2 for x in a.agents})
+    path = save_state(tmp_path / "episode.npz", a.get_state())
+    b = parallel_env(n_robots=3)
+    b.set_state(load_state(path))
+    for _ in range(10):
+        acts = {"robot_0": 1, "robot_1": 2}
+        oa, ra, *_ = a.step(acts)
+        ob, rb, *_ = b.step(acts)
+        assert ra == rb
+        np.testing.assert_array_equal(oa["robot_0"]["local_map"], ob["robot_0"]["local_map"])
+    data = path.read_bytes()
+    (tmp_path / "cut.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(StateFileError, match=r"cut\.npz"):
+        load_state(tmp_path / "cut.npz")
+    with pytest.raises(StateFileError, match="no such state file"):
+        load_state(tmp_path / "missing.npz")

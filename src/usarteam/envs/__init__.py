@@ -14,17 +14,21 @@ from usarteam.envs.rescue import RescueEnv
 from usarteam.envs.rescue_team import RescueTeamEnv
 from usarteam.envs.rescue_team_v0 import env, parallel_env, raw_env
 from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
+from usarteam.envs.state_io import StateFileError, load_state, save_state
 
 __all__ = [
     "GYM_ID",
     "RescueEnv",
     "RescueTeamEnv",
     "RewardFn",
+    "StateFileError",
     "Transition",
     "earns_bonus",
     "env",
+    "load_state",
     "parallel_env",
     "raw_env",
+    "save_state",
     "table_reward",
 ]
 
