@@ -7,7 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, state_test
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    state_test,
+)
 
 from usarteam.control.frontier import primitive_towards
 from usarteam.envs import (
@@ -59,8 +65,9 @@ def test_parallel_api_and_conformance_on_every_builtin(scenario: str) -> None:
     check_state_roundtrip(make, seed=5, steps_before=20, steps_after=40)
 
 
-def test_aec_api() -> None:
+def test_aec_api_and_max_cycles() -> None:
     api_test(env(n_robots=2), num_cycles=30)
+    max_cycles_test(rescue_team_v0)
     assert rescue_team_v0.env is env
     assert rescue_team_v0.parallel_env is parallel_env
 
