@@ -167,6 +167,16 @@ class TeamFeatures:
         # Region of the unknown cells next to each cell, via a "which region is around" map:
         # a hall frontier next to a sub-scene's unknown doorway belongs to that sub-scene.
         self._region_pad = np.pad(self.region, 1, constant_values=-1)
+        # The start hall (the last region) is no sub-scene of its own: each hall cell is
+        # searched with the nearest sub-scene (the stretch of hall in front of its doorways).
+        self.hall = self.n_regions - 1
+        sub = (self.region >= 0) & (self.region != self.hall)
+        self.search_region = self.region.copy()
+        if sub.any() and (self.region == self.hall).any():
+            _, (ir, ic) = ndimage.distance_transform_edt(~sub, return_indices=True)
+            hall = self.region == self.hall
+            self.search_region[hall] = self.region[ir[hall], ic[hall]]
+        self._search_pad = np.pad(self.search_region, 1, constant_values=-1)
 
     # -- instant bookkeeping ----------------------------------------------------------------
 
@@ -174,6 +184,7 @@ class TeamFeatures:
         self._passable: np.ndarray | None = None
         self._occupied: np.ndarray | None = None
         self._cost: np.ndarray | None = None
+        self._cost_terrain: np.ndarray | None = None
         self._frontier: np.ndarray | None = None
         self._ftarget: np.ndarray | None = None
         self._comp: np.ndarray | None = None
@@ -230,6 +241,15 @@ class TeamFeatures:
         return self._cost
 
     @property
+    def cost_terrain(self) -> np.ndarray:
+        """Entry cost per cell from the terrain alone (1 open, ``climb_cost`` climbable)."""
+        if self._cost_terrain is None:
+            c = np.ones(self.shape)
+            c[self.tm.merged == CellClass.CLIMBABLE] = self.config.climb_cost
+            self._cost_terrain = c
+        return self._cost_terrain
+
+    @property
     def frontier(self) -> np.ndarray:
         """Live frontier cells: traversable, next to unknown, never stood on, not given up."""
         if self._frontier is None:
@@ -241,23 +261,23 @@ class TeamFeatures:
 
     @property
     def frontier_region(self) -> np.ndarray:
-        """``int64 [H, W]`` region a frontier cell explores (``-1`` off the frontier).
+        """``int64 [H, W]`` sub-scene a frontier cell explores (``-1`` off the frontier).
 
-        A frontier cell inside a sub-scene belongs to it; one in another region (the hall, a
-        neighbouring sub-scene) belongs to the region of the unknown cells it borders, if that
-        differs (e.g. a hall cell in front of an unseen doorway).
+        A frontier cell inside a sub-scene belongs to it, a hall cell to the nearest
+        sub-scene; a cell bordering unknown cells of another sub-scene belongs to that one
+        (e.g. a hall cell in front of an unseen doorway).
         """
         if self._ftarget is None:
             f = self.frontier
             out = np.full(self.shape, -1, dtype=np.int64)
-            out[f] = self.region[f]
+            out[f] = self.search_region[f]
             rr, cc = np.nonzero(f)
             if rr.size:
                 unknown = np.pad(self.tm.merged == CellClass.UNKNOWN, 1, constant_values=False)
-                own = self.region[rr, cc]
+                own = self.search_region[rr, cc]
                 for dr, dc in HEADING_DELTAS:
                     nr, nc = rr + 1 + int(dr), cc + 1 + int(dc)
-                    reg = self._region_pad[nr, nc]
+                    reg = self._search_pad[nr, nc]
                     take = unknown[nr, nc] & (reg >= 0) & (reg != own)
                     out[rr[take], cc[take]] = reg[take]
             self._ftarget = out

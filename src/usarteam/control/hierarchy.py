@@ -4,10 +4,10 @@
 
     Root ── Select_k (k < K_root) ─ bind SSS_i to candidate sub-scene k  (zero time)
          └─ SSS ── NUR ── Aim_k (k < K_nur) ─ bind an exploration target  (zero time)
-                │      ├─ NG ── RotL, RotR, Fwd, Bwd, Wait
+                │      ├─ NG(step) ── RotL, RotR, Fwd, Bwd, Wait   (one cell along D_E)
                 │      ├─ Standby                                           (zero time)
                 │      └─ LowHC ── RotL, RotR, Fwd, Bwd, Wait   (the operator drives NG)
-                ├─ VI ─── NG, Tag, LowHC
+                ├─ VI ─── NG(step), Tag, LowHC
                 ├─ ESS                                                       (zero time)
                 └─ HighHC ── RotL, RotR, Fwd, Bwd, Tag, Wait    (the operator does NUR/VI)
 
@@ -36,6 +36,12 @@ State functions (the keys of the completion tables; :class:`RobotState` computes
   still to be had on this cell; the path-length class for the completion tables. Besides the
   paper's rotate / forward / backward, NG may ``Wait`` (one STANDBY) for a robot in its way.
 
+NG navigates one cell along ``D_E`` (rotating as needed, then moving), so its completion
+values span a few primitives and stay accurate; NUR calls it again for the next cell. Its
+parameter ``step`` is the parity of the robot's move count: a subtask that has just ended is
+terminal in that very state and MAXQ could not choose it again, so NUR alternates between
+``NG(step=0)`` and ``NG(step=1)`` (the two share the primitives' values).
+
 HC subtasks are *available only when a trigger holds* (stuck for LowHC, a victim candidate in
 the uncertain band for HighHC) and then they are the only choice: the robot raises a help
 request and waits (``Wait`` = STANDBY) until the operator takes over or the request times out.
@@ -50,7 +56,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from usarteam.control.features import BLOCKED, CLIMB, FREE, ROBOT, dist_class, local_cells
-from usarteam.maxq import Hierarchy, Primitive, Subtask, constant_key
+from usarteam.maxq import Call, Hierarchy, Primitive, Subtask, constant_key
 from usarteam.world.types import Primitive as WorldPrimitive
 
 if TYPE_CHECKING:
@@ -187,7 +193,7 @@ class RobotState:
             f = self.ctrl.features
             self._local = local_cells(
                 f.merged,
-                f.occupied,
+                self.ctrl.others_at(self.robot),
                 int(f.rows[self.robot]),
                 int(f.cols[self.robot]),
                 int(self.ctrl.heading(self.robot)),
@@ -284,14 +290,20 @@ def _nur_terminal(s: RobotState, p: Any) -> bool:
 
 
 def _nur_available(s: RobotState, p: Any) -> Sequence[bool]:
-    # Children: Aim_0..Aim_{K-1}, NG, Standby, LowHC.
+    # Children: Aim_0..Aim_{K-1}, NG(step=0), NG(step=1), Standby, LowHC.
     k_nur = s.ctrl.hconfig.nur_candidates
     if s.ctrl.stuck(s.robot):
-        return [False] * (k_nur + 2) + [True]
+        return [False] * (k_nur + 3) + [True]
     n = len(s.aim_candidates())
     has_target = s.mem.target >= 0
+    par = s.mem.moves % 2
     standby = s.mem.moves_in_sss > 0 or (n == 0 and not has_target)
-    return [(not has_target) and k < n for k in range(k_nur)] + [has_target, standby, False]
+    return [(not has_target) and k < n for k in range(k_nur)] + [
+        has_target and par == 0,
+        has_target and par == 1,
+        standby,
+        False,
+    ]
 
 
 def _nur_coordination(others: tuple[str, ...]) -> int:
@@ -303,16 +315,20 @@ def _vi_terminal(s: RobotState, p: Any) -> bool:
 
 
 def _vi_available(s: RobotState, p: Any) -> Sequence[bool]:
-    # Children: NG, Tag, LowHC.
+    # Children: NG(step=0), NG(step=1), Tag, LowHC.
     if s.ctrl.stuck(s.robot):
-        return [False, False, True]
+        return [False, False, False, True]
     c = s.ctrl.claimed_candidate(s.robot)
     can_tag = c is not None and s.ctrl.can_tag(s.robot, c)
-    return [s.mem.target >= 0, can_tag, False]
+    has_target = s.mem.target >= 0
+    par = s.mem.moves % 2
+    return [has_target and par == 0, has_target and par == 1, can_tag, False]
 
 
 def _ng_terminal(s: RobotState, p: Any) -> bool:
-    return s.mem.target < 0
+    # NG(step) navigates one cell: it ends when the robot has moved (the parity of its move
+    # count changed) or when the target is gone.
+    return s.mem.target < 0 or s.mem.moves % 2 != p["step"]
 
 
 def _hc_low_terminal(s: RobotState, p: Any) -> bool:
@@ -338,7 +354,7 @@ def _ng_key(s: RobotState, p: Any) -> tuple[int, ...]:
 
 def _ng_c_key(s: RobotState, p: Any) -> tuple[int, ...]:
     k = s.ng_key()
-    return (k[0], k[1], k[5], k[6], s.path_class())
+    return (k[0], k[1], k[4], k[5], k[6])
 
 
 def _prim_ng_key(s: RobotState) -> tuple[int, ...]:
@@ -360,6 +376,13 @@ def _standby_key(s: RobotState) -> int:
 
 def _tag_key(s: RobotState) -> tuple[int, ...]:
     return s.vi_key()
+
+
+def _aim_v_key(k: int) -> Any:
+    def key(s: RobotState) -> tuple[int, ...]:
+        return s.aim_key(k)
+
+    return key
 
 
 def _const(s: Any, p: Any = None) -> tuple[()]:
@@ -394,7 +417,9 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
     prims += [
         Primitive(f"Select{k}", ("Select", k), abstraction=constant_key) for k in range(k_root)
     ]
-    prims += [Primitive(f"Aim{k}", ("Aim", k), abstraction=constant_key) for k in range(k_nur)]
+    # Binding a target is charged its path's progress potential, so V(Aim_k) depends on the
+    # candidate (its distance class is in the key).
+    prims += [Primitive(f"Aim{k}", ("Aim", k), abstraction=_aim_v_key(k)) for k in range(k_nur)]
 
     def select_key_fn(k: int) -> Any:
         def key(s: RobotState, p: Any) -> tuple[int, ...]:
@@ -425,9 +450,10 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         available=_sss_available,
         coordination=_sss_coordination,
     )
+    ng_calls = [Call("NG", {"step": 0}), Call("NG", {"step": 1})]
     nur = Subtask(
         "NUR",
-        children=[f"Aim{k}" for k in range(k_nur)] + ["NG", "Standby", "LowHC"],
+        children=[f"Aim{k}" for k in range(k_nur)] + [*ng_calls, "Standby", "LowHC"],
         terminal=_nur_terminal,
         abstraction=lambda s, p: s.path_class(),
         child_abstractions={
@@ -440,7 +466,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
     )
     vi = Subtask(
         "VI",
-        children=["NG", "Tag", "LowHC"],
+        children=[*ng_calls, "Tag", "LowHC"],
         terminal=_vi_terminal,
         abstraction=lambda s, p: s.vi_key(),
         child_abstractions={"LowHC": _const},
@@ -451,6 +477,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         children=["RotL", "RotR", "Fwd", "Bwd", "Wait"],
         terminal=_ng_terminal,
         abstraction=_ng_c_key,
+        params=("step",),
     )
     low = Subtask(
         "LowHC",

@@ -38,7 +38,8 @@ class RewardTable:
     standby_premature: float = -10.0
     """Standby while reachable frontiers remain: mirrors ``exit_premature`` (criterion 1)."""
     aim: float = 0.0
-    """NUR binding an exploration target (zero-time bookkeeping)."""
+    """NUR binding an exploration target (zero-time bookkeeping; the progress potential of
+    its path is charged on top, see ``progress``)."""
     # -- VI -------------------------------------------------------------------------------
     tag_victim: float = 20.0
     """Tag of a victim (a candidate confirmed by confidence, by the operator or, in
@@ -54,17 +55,22 @@ class RewardTable:
     """*paper*: moving (or turning to face) into an unvisited cell in the desired
     exploration direction. Rotations earn it once per robot and cell."""
     visited: float = -1.0
-    """*paper*: a rotation, or a move into an already visited cell."""
+    """*paper*: a rotation, or a move into an already visited cell (also charged for a move
+    that earns no bonus: every primitive costs time)."""
     collision: float = -25.0
     """*paper*: a move into a non-traversable cell or another robot."""
     progress: float = 2.0
-    """A move in the desired direction into a visited cell: reaching the target through known
-    space is desirable, but worth far less than new ground (criterion 2). Without it, every
-    move through known space would look alike (-1)."""
-    wrong_way: float = -2.0
-    """A move more than 90 deg away from the desired direction, or a rotation that turns
-    away from it: the mirror of ``progress`` (turning away and back is then a net loss, so
-    no rotation cycle can pay)."""
+    """Per cell of path cost to the target gained (lost) by a move: shaping in the sense of
+    Ng et al. (1999), a potential difference, so detours and back-and-forth cost and no cycle
+    can pay (criterion 2: it makes the values converge fast). Binding a target (``Aim``)
+    costs the potential of its whole path, so far targets are not made attractive."""
+    off_course: float = -2.0
+    """A move that does not go along the desired direction: NG is to follow D_E (the first
+    step of the shortest known path); moving off it earns no progress credit and this
+    penalty, so that no back-and-forth can pay (criterion 1)."""
+    turn: float = 1.0
+    """Per 45 deg a rotation turns towards (away from) the desired direction: the same
+    shaping for the heading."""
     # -- HC / waiting ---------------------------------------------------------------------
     wait: float = -1.0
     """One STANDBY while waiting for the operator (time passes, nothing is gained)."""
@@ -87,36 +93,44 @@ def heading_error(heading: int, direction: int) -> int:
 def ng_reward(
     primitive: Primitive | int,
     *,
-    heading_before: int,
     heading_after: int,
     desired_direction: int | None,
     collided: bool,
     front_blocked_before: bool,
     entered_unvisited: bool,
+    moved_in_desired_direction: bool,
     faced_unvisited: bool,
     bonus_used: bool,
+    path_progress_cells: float = 0.0,
+    turn_progress_steps: int = 0,
     table: RewardTable = DEFAULT_REWARDS,
 ) -> float:
     """Reward of one NG primitive (rotate, forward, backward) from plain facts about it.
 
     Args:
         primitive: ROTATE_LEFT, ROTATE_RIGHT, FORWARD or BACKWARD.
-        heading_before: Heading (0..7) when the primitive started.
-        heading_after: Heading when it ended.
+        heading_after: Heading (0..7) when it ended.
         desired_direction: Desired exploration direction (0..7, heading convention) that NUR
             or VI handed to NG, or ``None`` if there is none (operator driving freely).
         collided: The move ended in a collision (the robot stayed in place).
         front_blocked_before: The cell in front was known non-traversable (or held a robot)
             when the primitive started.
         entered_unvisited: The move ended on a cell no robot had stood on.
+        moved_in_desired_direction: The move went along the desired direction.
         faced_unvisited: After a rotation, the cell now in front is traversable and unvisited.
         bonus_used: The robot already earned an avoidance or turning bonus on the cell it
             started from (bonuses are paid once per robot and cell, so that turning or backing
             and forth cannot farm them).
+        path_progress_cells: Path cost to the target before minus after the primitive.
+        turn_progress_steps: Heading error to the desired direction before minus after, in
+            45 deg steps.
         table: Reward values.
 
     Returns:
-        The reward (see :class:`RewardTable` for each term).
+        The reward (see :class:`RewardTable` for each term). The paper's example (a
+        non-climbable cell in front, unvisited cells to the sides): rotating towards the
+        desired side earns +19 (+10 avoid, +10 unvisited region, -1 rotation), forward -25,
+        backward +9 (+10 avoid, -1 visited cell), before the shaping terms.
 
     Raises:
         ValueError: If ``primitive`` is not a navigation primitive.
@@ -124,11 +138,7 @@ def ng_reward(
     p = int(primitive)
     t = table
     if p in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
-        r = t.visited
-        if desired_direction is not None and heading_error(
-            heading_after, desired_direction
-        ) > heading_error(heading_before, desired_direction):
-            r += t.wrong_way
+        r = t.visited + t.turn * turn_progress_steps
         if not bonus_used:
             if front_blocked_before:
                 r += t.avoid_obstacle
@@ -142,19 +152,17 @@ def ng_reward(
     if p in (Primitive.FORWARD, Primitive.BACKWARD):
         if collided:
             return t.collision
-        move_dir = heading_before if p == Primitive.FORWARD else (heading_before + 4) % 8
-        err = heading_error(move_dir, desired_direction) if desired_direction is not None else 2
         r = 0.0
         if p == Primitive.BACKWARD and front_blocked_before and not bonus_used:
             r += t.avoid_obstacle
-        if entered_unvisited:
-            r += t.unvisited_desired if err == 0 else 0.0
+        if desired_direction is not None and not moved_in_desired_direction:
+            # Off the planned direction: a step cost and the off-course penalty, no credit.
+            return r + t.visited + t.off_course
+        r += t.progress * path_progress_cells
+        if entered_unvisited and moved_in_desired_direction:
+            r += t.unvisited_desired
         else:
             r += t.visited
-            if err == 0:
-                r += t.progress
-        if err >= 3:
-            r += t.wrong_way
         return r
     raise ValueError(
         f"ng_reward needs ROTATE_LEFT, ROTATE_RIGHT, FORWARD or BACKWARD, got {primitive!r}"

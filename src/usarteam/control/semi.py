@@ -45,6 +45,7 @@ from usarteam.control.features import (
     CameraCoverage,
     FeatureConfig,
     TeamFeatures,
+    dist_class,
 )
 from usarteam.control.hierarchy import (
     NAME_OF_WORLD,
@@ -53,7 +54,7 @@ from usarteam.control.hierarchy import (
     RobotState,
     build_hierarchy,
 )
-from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
+from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, heading_error, ng_reward
 from usarteam.maxq import (
     AgentConfig,
     Constant,
@@ -90,6 +91,8 @@ class SemiConfig:
     """The reward table."""
     learning_rate: float = 0.2
     """alpha of the online MAXQ-Q updates."""
+    gamma_per_s: float = 0.98
+    """Discount per simulated second (rewards sooner are worth more: exploration time)."""
     epsilon: float = 0.0
     """Exploration probability of every choice (0: greedy, as in missions)."""
     learn_online: bool = True
@@ -99,7 +102,7 @@ class SemiConfig:
     every robot starts from a copy of the model and learns on its own."""
     joint_exit: bool = True
     """The sub-team decides ESS versus NUR by the sum of its members' Q values (eq. 12)."""
-    help_timeout_s: float = 15.0
+    help_timeout_s: float = 10.0
     """A request nobody serves within this time is withdrawn and the robot carries on."""
     stall_primitives: int = 10
     """Primitives without progress along the path after which NG gives its target up."""
@@ -144,9 +147,9 @@ class _Memory:
         self.exited = False
         self.standby = False
         self.target = -1
-        self.path = np.zeros(0, dtype=np.int64)
-        self.path_pos: dict[int, int] = {}
-        self.path_idx = 0
+        self.path_len = 0
+        self.path_cost = float("inf")
+        self.budget = 0
         self.desired = -1
         self.ng_steps = 0
         self.stall = 0
@@ -162,19 +165,21 @@ class _Memory:
         self.pending: tuple[float, float] | None = None
         self.ctx: dict[str, Any] | None = None
         self.ever_assigned: set[int] = set()
+        self.moves = 0
+        """Successful moves (FORWARD / BACKWARD without collision), own or the operator's."""
         self.moves_in_sss = 0
         """World primitives since the sub-scene was bound (premature ESS / Standby need one:
         no zero-time cycles)."""
         self.done = False
 
     def path_left(self) -> int:
-        return max(0, len(self.path) - 1 - self.path_idx) if self.target >= 0 else 0
+        return self.path_len if self.target >= 0 else 0
 
     def clear_target(self) -> None:
         self.target = -1
-        self.path = np.zeros(0, dtype=np.int64)
-        self.path_pos = {}
-        self.path_idx = 0
+        self.path_len = 0
+        self.path_cost = float("inf")
+        self.budget = 0
         self.desired = -1
         self.ng_steps = 0
         self.stall = 0
@@ -265,7 +270,7 @@ class SemiAutonomousController(SupervisedController):
         self.team = Team()
         explore = EpsilonGreedy(Constant(cfg.epsilon)) if cfg.epsilon > 0 else Greedy()
         acfg = AgentConfig(
-            gamma=1.0,
+            gamma=cfg.gamma_per_s,
             learning_rate=Constant(cfg.learning_rate),
             exploration=explore,
             max_update_states=64,
@@ -288,6 +293,9 @@ class SemiAutonomousController(SupervisedController):
         self.help_counts = {r.name: 0 for r in HelpReason}
         h, w = tm.shape
         self._bonus = np.zeros((n, h, w), dtype=bool)
+        self.reserved = np.full((h, w), -1, dtype=np.int64)
+        """Cell each moving robot is driving into (robot id; -1: none), so that others do not
+        drive into it at the same time."""
         self.avoid = np.zeros((n, h, w), dtype=bool)
         """Frontier cells each robot gave up on (it failed to reach them)."""
         self._work: dict[int, np.ndarray] = {}
@@ -335,7 +343,22 @@ class SemiAutonomousController(SupervisedController):
         if not self._inside(r, c):
             return True
         m = int(f.merged[r, c])
-        return m in (CellClass.NON_CLIMBABLE, CellClass.VICTIM) or bool(f.occupied[r, c])
+        return (
+            m in (CellClass.NON_CLIMBABLE, CellClass.VICTIM)
+            or bool(f.occupied[r, c])
+            or self.reserved[r, c] >= 0
+        )
+
+    def others_at(self, robot: int) -> np.ndarray:
+        """Cells other robots stand on or are driving into."""
+        f = self.features
+        occ = f.occupied | (self.reserved >= 0)
+        occ = occ.copy()
+        occ[f.rows[robot], f.cols[robot]] = False
+        mine = self.reserved == robot
+        if mine.any():
+            occ[mine] = False
+        return occ
 
     def robot_frontier(self, robot: int) -> np.ndarray:
         """Live frontier cells the robot can reach and has not given up on."""
@@ -504,7 +527,7 @@ class SemiAutonomousController(SupervisedController):
             cell = int(cells[hidx])
             lb = int(lab[hidx])
             d = float(dd[hidx])
-            dcls = 0 if d <= 3 else (1 if d <= 8 else (2 if d <= 16 else 3))
+            dcls = dist_class(d, (3.0, 8.0, 16.0, 32.0))
             s = int(sizes[lb - 1])
             scls = 0 if s <= 2 else (1 if s <= 6 else 2)
             key = (dcls, scls, int(lb in claimed_labels), int(region_flat[cell] == reg))
@@ -514,50 +537,53 @@ class SemiAutonomousController(SupervisedController):
     # ------------------------------------------------------------------ memory upkeep
 
     def _set_target(self, robot: int, cell: int) -> None:
-        f = self.features
         m = self.memory[robot]
-        r, c = int(f.rows[robot]), int(f.cols[robot])
-        _, pred = f.dist_from(r, c)
-        path = f.path_to(pred, cell)
         m.clear_target()
-        if path.size < 2:
-            return
         m.target = int(cell)
-        m.path = path
-        m.path_pos = {int(p): i for i, p in enumerate(path)}
-        m.path_idx = 0
-        m.desired = f.step_direction(int(path[0]), int(path[1]))
+        self._update_target(robot)
+        if m.target >= 0:
+            m.budget = 3 * m.path_len + 6
 
     def _update_target(self, robot: int) -> None:
-        """Keep the NG target valid: reached, consumed, off the path, blocked, or given up."""
+        """Keep the NG target valid and hand NG the desired direction D_E: the first step of
+        the shortest path to it (replanned at every decision, so NG never loses the path).
+
+        The target ends when reached or observed (no longer a frontier); it is given up when
+        it becomes unreachable, when the path cost has not improved for ``stall_primitives``
+        primitives, or after ``3 x path + 6`` primitives.
+        """
         f = self.features
         m = self.memory[robot]
         if m.target < 0:
             return
         w = f.shape[1]
-        here = int(f.rows[robot]) * w + int(f.cols[robot])
+        r, c = int(f.rows[robot]), int(f.cols[robot])
+        here = r * w + c
         if here == m.target or not f.frontier.ravel()[m.target]:
             m.fail_streak = 0
             m.clear_target()
             return
-        idx = m.path_pos.get(here)
-        if idx is None:
+        dist, pred = f.dist_from(r, c)
+        cost = float(dist[m.target])
+        if not np.isfinite(cost):
             m.clear_target()
             return
-        if idx > m.path_idx:
-            m.path_idx = idx
+        path = f.path_to(pred, m.target)
+        if path.size < 2:
+            m.clear_target()
+            return
+        # Progress: the path cost fell since the previous decision (robots stepping onto the
+        # path raise it, so an all-time best would call a waiting robot stalled).
+        if cost < m.path_cost - 0.25:
             m.stall = 0
-        nxt = int(m.path[idx + 1]) if idx + 1 < len(m.path) else -1
-        budget = 3 * len(m.path) + 6
-        if nxt < 0 or not f.passable.ravel()[nxt]:
-            m.clear_target()
-            return
-        if m.stall >= self.config.stall_primitives or m.ng_steps > budget:
+        m.path_cost = cost
+        m.path_len = int(path.size - 1)
+        if m.stall >= self.config.stall_primitives or m.ng_steps > m.budget:
             self._give_up(robot, m.target, team=False)
             m.fail_streak += 1
             m.clear_target()
             return
-        m.desired = f.step_direction(here, nxt)
+        m.desired = f.step_direction(here, int(path[1]))
 
     def _give_up(self, robot: int, cell: int, *, team: bool) -> None:
         """Stop targeting ``cell`` (and its neighbours): this robot only, or the whole team
@@ -660,7 +686,12 @@ class SemiAutonomousController(SupervisedController):
             unc = self._uncertain_candidate(robot)
             if unc is not None:
                 high, low = self._bands
-                if unc.confidence >= 0.5 * (high + low):
+                if self.oracle is not None:
+                    # Training: the trainer gives the verdict an operator would have given.
+                    sure = bool(self.oracle((unc.row, unc.col)))
+                else:
+                    sure = unc.confidence >= 0.5 * (high + low)
+                if sure:
                     unc.band = BAND_HIGH
                 else:
                     unc.resolved = True
@@ -792,7 +823,10 @@ class SemiAutonomousController(SupervisedController):
             k = int(name[3:])
             cell = st.aim_candidates()[k][0]
             self._set_target(robot, cell)
-            return rw.aim
+            # Charge the progress potential of the whole path (see RewardTable.progress); the
+            # path's steps stand for its cost (other robots' cells are priced higher).
+            cost = float(m.path_len) if m.target >= 0 else 0.0
+            return rw.aim - rw.progress * cost
         if name == "Standby":
             done = st.sss()[0] == 0
             m.standby = True
@@ -822,12 +856,15 @@ class SemiAutonomousController(SupervisedController):
             "desired": m.desired,
             "row": int(f.rows[robot]),
             "col": int(f.cols[robot]),
+            "t0": self._view.time_s if self._view is not None else 0.0,
+            "target": m.target,
+            "cost": m.path_cost if m.target >= 0 else None,
         }
         target = None
         if prim == Primitive.STANDBY and m.target >= 0 and agent_step:
             # Waiting for a robot in the way is not a lack of progress.
             fr, fc = self._front_cell(robot)
-            if not (self._inside(fr, fc) and self.features.occupied[fr, fc]):
+            if not (self._inside(fr, fc) and self._blocked(fr, fc)):
                 m.stall += 1
             m.ng_steps += 1
         if prim in (
@@ -842,6 +879,9 @@ class SemiAutonomousController(SupervisedController):
             if prim != Primitive.ROTATE_LEFT and prim != Primitive.ROTATE_RIGHT:
                 tr, tc = self._front_cell(robot, back=prim == Primitive.BACKWARD)
                 ctx["dest_visited"] = (not self._inside(tr, tc)) or bool(f.tm.visited_any[tr, tc])
+                if self._inside(tr, tc):
+                    self.reserved[tr, tc] = robot
+                    ctx["reserved"] = (tr, tc)
             m.ng_steps += 1
             m.stall += 1
         elif prim == Primitive.TAG:
@@ -870,14 +910,18 @@ class SemiAutonomousController(SupervisedController):
             if not own:
                 ctx = self._operator_ctx(robot, prim)
             reward = self._reward(robot, prim, collided, ctx)
+            res = ctx.get("reserved")
+            if res is not None and self.reserved[res] == robot:
+                self.reserved[res] = -1
             m.ctx = None
             if prim in (Primitive.FORWARD, Primitive.BACKWARD):
                 m.collisions.append(collided)
                 if not collided:
                     m.trapped_flagged = False
+                    m.moves += 1
             self.reward_log.append((robot, reward))
             agent = self.agents[robot]
-            duration = 1.0
+            duration = max(0.0, float(result.time_s) - float(ctx.get("t0", result.time_s)))
             if own:
                 m.agent_busy = False
                 if ctx["agent"]:
@@ -910,20 +954,20 @@ class SemiAutonomousController(SupervisedController):
             "front_blocked": False,
             "bonus_used": True,
             "dest_visited": True,
+            "t0": max(0.0, self._view.time_s - 1.0) if self._view is not None else 0.0,
+            "target": m.target,
+            "cost": m.path_cost if m.target >= 0 else None,
         }
 
     def _reward(self, robot: int, prim: int, collided: bool, ctx: dict[str, Any]) -> float:
         rw = self.rewards
         f = self.features
-        if prim in (
-            Primitive.FORWARD,
-            Primitive.BACKWARD,
-            Primitive.ROTATE_LEFT,
-            Primitive.ROTATE_RIGHT,
-        ):
+        nav = (Primitive.FORWARD, Primitive.BACKWARD, Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT)
+        if prim in nav:
             h_after = self.heading(robot)
+            rotation = prim in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT)
             faced_unvisited = False
-            if prim in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
+            if rotation:
                 fr, fc = self._front_cell(robot)
                 faced_unvisited = (
                     self._inside(fr, fc)
@@ -931,23 +975,39 @@ class SemiAutonomousController(SupervisedController):
                     and not bool(f.tm.visited_any[fr, fc])
                 )
             desired = ctx["desired"] if ctx["desired"] >= 0 else None
+            move_dir = ctx["heading"] if prim != Primitive.BACKWARD else (ctx["heading"] + 4) % 8
+            progress = 0.0
+            turn = 0
+            if desired is not None:
+                if rotation:
+                    turn = heading_error(ctx["heading"], desired) - heading_error(h_after, desired)
+                elif not collided and move_dir == desired:
+                    # Along a shortest path the path cost falls by exactly the edge's cost:
+                    # the potential difference without the noise of other robots moving.
+                    fr0, fc0 = ctx["row"], ctx["col"]
+                    r1, c1 = int(f.rows[robot]), int(f.cols[robot])
+                    length = 1.4142135623730951 if (r1 != fr0 and c1 != fc0) else 1.0
+                    cost = f.cost_terrain
+                    progress = length * 0.5 * (cost[fr0, fc0] + cost[r1, c1])
             r = ng_reward(
                 prim,
-                heading_before=ctx["heading"],
                 heading_after=h_after,
                 desired_direction=desired,
                 collided=collided,
                 front_blocked_before=bool(ctx.get("front_blocked", False)),
                 entered_unvisited=not bool(ctx.get("dest_visited", True)),
+                moved_in_desired_direction=desired is not None and move_dir == desired,
                 faced_unvisited=faced_unvisited,
                 bonus_used=bool(ctx.get("bonus_used", True)),
+                path_progress_cells=progress,
+                turn_progress_steps=turn,
                 table=rw,
             )
-            if r > rw.visited and prim in (
-                Primitive.ROTATE_LEFT,
-                Primitive.ROTATE_RIGHT,
-                Primitive.BACKWARD,
-            ):
+            paid_bonus = (not ctx.get("bonus_used", True)) and (
+                (rotation and (ctx.get("front_blocked") or faced_unvisited))
+                or (prim == Primitive.BACKWARD and ctx.get("front_blocked"))
+            )
+            if paid_bonus:
                 self._bonus[robot, ctx["row"], ctx["col"]] = True
             return r
         if prim == Primitive.TAG:

@@ -1,0 +1,423 @@
+"""Training the team controller (paper section 3, Fig. 2): trials on generated scenes.
+
+A *trial* is one mission of the team on a freshly generated scene (a new layout per trial,
+drawn from the seed); an *episode* is one primitive action of one robot, as in the paper.
+During training the robots explore (epsilon-greedy, decaying over the trials), learn online
+with MAXQ-Q into shared tables, and a victim candidate's verdict comes from the scene's ground
+truth after a short delay (the trainer plays the operator's role).
+
+Outputs: a model file (:mod:`usarteam.control.model`), a CSV of the reward per trial and per
+window of primitives, a PNG like the paper's Fig. 2 (cumulative reward over the episodes of
+each trial, and the windowed mean reward with the detected convergence point), and the number
+of primitive actions to converge (printed).
+
+Convergence: the stream of per-primitive rewards of all trials is cut into windows of
+``window_primitives``; the windowed mean, smoothed over 3 windows, has *converged* at the first
+window after which it never leaves the band ``plateau +- tolerance x (max - min)``, where the
+plateau is the mean of the last quarter of the windows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from usarteam.control.hierarchy import build_hierarchy
+from usarteam.control.mission import MissionConfig, run_mission
+from usarteam.control.model import save_model
+from usarteam.control.semi import SemiAutonomousController, SemiConfig
+from usarteam.experiments.metrics import TAG_RADIUS_CELLS, coverage_pct
+from usarteam.maxq import MaxQTables
+from usarteam.scene import generate_scene
+from usarteam.scene.types import Scene
+
+__all__ = [
+    "TrainConfig",
+    "TrainResult",
+    "TrialRecord",
+    "add_train_arguments",
+    "detect_convergence",
+    "train",
+    "train_main",
+]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What to train on and how."""
+
+    robots: int = 10
+    """Team size."""
+    trials: int = 20
+    """Missions, each on a new generated scene."""
+    seed: int = 0
+    """Seed of everything (scene layouts, sensor noise, exploration)."""
+    area_m2: float = 544.0
+    """Scene area (the paper's 10-robot scene: 544 m2)."""
+    subscenes: int = 10
+    """Sub-scenes per scene."""
+    epsilon_start: float = 0.2
+    """Exploration probability in the first trial."""
+    epsilon_end: float = 0.02
+    """Exploration probability in the last trial (linear in between)."""
+    learning_rate: float = 0.2
+    """alpha of MAXQ-Q."""
+    shared_tables: bool = True
+    """One table set for the team (else each robot learns its own copy; the saved model is
+    then robot 0's tables)."""
+    help_timeout_s: float = 3.0
+    """Delay after which an unserved request times out (the trainer's verdict then)."""
+    max_time_s: float = 1500.0
+    """Simulated time limit per trial."""
+    window_primitives: int = 2000
+    """Primitives per window of the reward curve."""
+    tolerance: float = 0.1
+    """Convergence band, as a fraction of the windowed curve's range."""
+    out: Path = Path("maxq_team.maxq.json")
+    """Model file to write."""
+    csv_path: Path | None = None
+    """Reward CSV (default: next to ``out`` with ``.csv``)."""
+    png_path: Path | None = None
+    """Fig. 2-like plot (default: next to ``out`` with ``.png``)."""
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One training trial."""
+
+    trial: int
+    scene_seed: int
+    primitives: int
+    reward: float
+    coverage_pct: float
+    time_s: float
+    epsilon: float
+    help_requests: int
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` produced."""
+
+    config: TrainConfig
+    trials: list[TrialRecord]
+    window_rewards: list[float]
+    """Mean reward per primitive in each window."""
+    converged_primitives: int | None
+    """Primitive actions (episodes) to converge; ``None`` if the curve never settled."""
+    total_primitives: int
+    wall_s: float
+    model_path: Path
+    csv_path: Path
+    png_path: Path
+    table_entries: int
+    rewards: list[np.ndarray] = field(default_factory=list)
+    """Per trial, the reward of every primitive in order."""
+
+
+def _oracle(scene: Scene) -> Any:
+    """``cell -> victim within the tag radius`` from the scene's ground truth."""
+    victims = np.array([(v.row, v.col) for v in scene.victims], dtype=np.int64).reshape(-1, 2)
+
+    def is_victim(cell: tuple[int, int]) -> bool:
+        if victims.size == 0:
+            return False
+        d = np.max(np.abs(victims - np.asarray(cell, dtype=np.int64)), axis=1)
+        return bool((d <= TAG_RADIUS_CELLS).any())
+
+    return is_victim
+
+
+def detect_convergence(
+    window_means: list[float] | np.ndarray, window_primitives: int, tolerance: float = 0.1
+) -> int | None:
+    """Primitives until the windowed reward curve settles (see the module docstring).
+
+    Returns:
+        Primitives up to the end of the first settled window, or ``None`` with fewer than 4
+        windows or if the curve never settles.
+    """
+    m = np.asarray(window_means, dtype=np.float64)
+    if m.size < 4:
+        return None
+    smooth = np.convolve(m, np.ones(3) / 3.0, mode="valid") if m.size >= 3 else m
+    tail = smooth[-max(1, smooth.size // 4) :]
+    plateau = float(tail.mean())
+    band = tolerance * float(smooth.max() - smooth.min())
+    outside = np.abs(smooth - plateau) > band
+    if outside[-1]:
+        return None
+    last_out = int(np.flatnonzero(outside)[-1]) if outside.any() else -1
+    first_settled = last_out + 1
+    # smooth[k] averages windows k..k+2: the curve is settled from the end of window k + 2.
+    return int((first_settled + 3) * window_primitives)
+
+
+def _plot(result: TrainResult) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax = axes[0]
+    for k, r in enumerate(result.rewards):
+        ax.plot(np.arange(1, r.size + 1), np.cumsum(r), lw=0.8, label=f"trial {k + 1}")
+    ax.set_xlabel("episode (one primitive action of one robot)")
+    ax.set_ylabel("cumulative reward")
+    ax.set_title(f"Cumulative reward per episode, {result.config.robots} robots")
+    if len(result.rewards) <= 10:
+        ax.legend(fontsize=7)
+    ax = axes[1]
+    w = result.config.window_primitives
+    x = (np.arange(len(result.window_rewards)) + 1) * w
+    ax.plot(x, result.window_rewards, marker=".", lw=1)
+    if result.converged_primitives is not None:
+        ax.axvline(result.converged_primitives, color="r", ls="--", lw=1)
+        ax.text(
+            result.converged_primitives,
+            ax.get_ylim()[0],
+            f" converged: {result.converged_primitives:,}",
+            color="r",
+            va="bottom",
+            fontsize=8,
+        )
+    ax.set_xlabel("primitive actions (all trials)")
+    ax.set_ylabel(f"mean reward per primitive ({w} per window)")
+    ax.set_title("Learning curve")
+    fig.tight_layout()
+    result.png_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(result.png_path, dpi=110)
+    plt.close(fig)
+
+
+def _write_csv(result: TrainResult) -> None:
+    result.csv_path.parent.mkdir(parents=True, exist_ok=True)
+    with result.csv_path.open("w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(
+            [
+                "kind",
+                "index",
+                "first_primitive",
+                "last_primitive",
+                "reward_sum",
+                "reward_per_primitive",
+                "coverage_pct",
+                "time_s",
+                "epsilon",
+                "help_requests",
+            ]
+        )
+        first = 0
+        for t in result.trials:
+            last = first + t.primitives
+            wr.writerow(
+                [
+                    "trial",
+                    t.trial,
+                    first,
+                    last,
+                    f"{t.reward:.3f}",
+                    f"{t.reward / max(1, t.primitives):.4f}",
+                    f"{t.coverage_pct:.2f}",
+                    f"{t.time_s:.2f}",
+                    f"{t.epsilon:.4f}",
+                    t.help_requests,
+                ]
+            )
+            first = last
+        w = result.config.window_primitives
+        for k, m in enumerate(result.window_rewards):
+            wr.writerow(
+                ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", ""]
+            )
+
+
+def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
+    """Train the team controller (see the module docstring).
+
+    Args:
+        config: What to train on and how.
+        progress: Show a rich progress bar and print the convergence line.
+
+    Returns:
+        The :class:`TrainResult`; the model, CSV and PNG are written.
+    """
+    if config.trials < 1 or config.robots < 1:
+        raise ValueError(
+            f"trials and robots must be >= 1, got trials={config.trials} robots={config.robots}"
+        )
+    t0 = time.perf_counter()
+    hierarchy = build_hierarchy()
+    tables = MaxQTables(hierarchy)
+    root = np.random.default_rng(config.seed)
+    records: list[TrialRecord] = []
+    rewards: list[np.ndarray] = []
+    bar: Any = None
+    task = None
+    if progress:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        bar = Progress(
+            TextColumn("[bold]train[/] {task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total} trials"),
+            TimeElapsedColumn(),
+        )
+        bar.start()
+        task = bar.add_task("", total=config.trials)
+    try:
+        for k in range(config.trials):
+            scene_seed = int(root.integers(2**31 - 1))
+            mission_seed = int(root.integers(2**31 - 1))
+            frac = k / max(1, config.trials - 1)
+            eps = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * frac
+            scene = generate_scene(
+                config.area_m2, config.subscenes, seed=scene_seed, name=f"train-{k}"
+            )
+            ctrl = SemiAutonomousController(
+                SemiConfig(
+                    epsilon=eps,
+                    learning_rate=config.learning_rate,
+                    learn_online=True,
+                    shared_tables=config.shared_tables,
+                    help_timeout_s=config.help_timeout_s,
+                ),
+                tables=tables,
+                oracle=_oracle(scene),
+                hierarchy=hierarchy,
+            )
+            out = run_mission(
+                scene,
+                config.robots,
+                ctrl,
+                seed=mission_seed,
+                config=MissionConfig(max_time_s=config.max_time_s, record_trails=False),
+            )
+            if not config.shared_tables:
+                tables = ctrl.agents[0].tables
+            r = np.array([x for _, x in ctrl.reward_log], dtype=np.float64)
+            rewards.append(r)
+            records.append(
+                TrialRecord(
+                    trial=k,
+                    scene_seed=scene_seed,
+                    primitives=int(r.size),
+                    reward=float(r.sum()),
+                    coverage_pct=coverage_pct(scene, out.team_map.merged),
+                    time_s=float(out.time_s),
+                    epsilon=float(eps),
+                    help_requests=int(sum(ctrl.help_counts.values())),
+                )
+            )
+            if bar is not None:
+                rec = records[-1]
+                bar.update(
+                    task,
+                    advance=1,
+                    description=(
+                        f"trial {k + 1}: {rec.primitives} primitives, reward/prim "
+                        f"{rec.reward / max(1, rec.primitives):.2f}, coverage "
+                        f"{rec.coverage_pct:.1f}%"
+                    ),
+                )
+    finally:
+        if bar is not None:
+            bar.stop()
+    stream = np.concatenate(rewards) if rewards else np.zeros(0)
+    w = config.window_primitives
+    n_win = stream.size // w
+    window_means = [float(stream[i * w : (i + 1) * w].mean()) for i in range(n_win)]
+    converged = detect_convergence(window_means, w, config.tolerance)
+    out_path = Path(config.out)
+    csv_path = (
+        Path(config.csv_path) if config.csv_path else out_path.with_suffix("").with_suffix(".csv")
+    )
+    png_path = (
+        Path(config.png_path) if config.png_path else out_path.with_suffix("").with_suffix(".png")
+    )
+    wall = time.perf_counter() - t0
+    metadata = {
+        "trained_by": "usarteam train",
+        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
+        "total_primitives": int(stream.size),
+        "converged_primitives": converged,
+        "wall_s": round(wall, 1),
+        "trials": [asdict(t) for t in records],
+    }
+    save_model(out_path, tables, metadata)
+    result = TrainResult(
+        config=config,
+        trials=records,
+        window_rewards=window_means,
+        converged_primitives=converged,
+        total_primitives=int(stream.size),
+        wall_s=wall,
+        model_path=out_path,
+        csv_path=csv_path,
+        png_path=png_path,
+        table_entries=tables.size(),
+        rewards=rewards,
+    )
+    _write_csv(result)
+    _plot(result)
+    if progress:
+        conv = f"{converged:,}" if converged is not None else "not reached"
+        print(
+            f"trained {config.trials} trials x {config.robots} robots: {stream.size:,} primitive "
+            f"actions in {wall:.1f} s; converged after {conv} primitive actions "
+            f"(paper: ~407,697); {result.table_entries} table entries -> {out_path}"
+        )
+    return result
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``usarteam train`` options."""
+    d = TrainConfig()
+    parser.add_argument("--robots", type=int, default=d.robots, help="team size")
+    parser.add_argument("--trials", type=int, default=d.trials, help="missions (new scene each)")
+    parser.add_argument("--seed", type=int, default=d.seed, help="seed of everything")
+    parser.add_argument("--out", type=Path, default=d.out, help="model file to write")
+    parser.add_argument("--area", type=float, default=d.area_m2, help="scene area in m2")
+    parser.add_argument("--subscenes", type=int, default=d.subscenes, help="sub-scenes per scene")
+    parser.add_argument("--csv", type=Path, default=None, help="reward CSV (default: OUT.csv)")
+    parser.add_argument("--png", type=Path, default=None, help="Fig. 2 plot (default: OUT.png)")
+    parser.add_argument(
+        "--per-robot-tables", action="store_true", help="each robot learns its own tables"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def train_main(args: argparse.Namespace) -> int:
+    """Run ``usarteam train`` from parsed arguments; returns the exit code."""
+    cfg = TrainConfig(
+        robots=args.robots,
+        trials=args.trials,
+        seed=args.seed,
+        area_m2=args.area,
+        subscenes=args.subscenes,
+        shared_tables=not args.per_robot_tables,
+        out=args.out,
+        csv_path=args.csv,
+        png_path=args.png,
+    )
+    train(cfg, progress=not args.quiet)
+    return 0
+
+
+def main() -> int:
+    """``python -m usarteam.control.training`` (the same options as ``usarteam train``)."""
+    parser = argparse.ArgumentParser(prog="usarteam train", description=__doc__.splitlines()[0])
+    add_train_arguments(parser)
+    return train_main(parser.parse_args())
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
