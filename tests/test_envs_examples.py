@@ -14,6 +14,10 @@ CASES = {
     "random_policy.py": (["--robots", "2", "--steps", "40"], ["coverage", "env steps/s"]),
     "tabular_q.py": (["--episodes", "2", "--steps", "40"], ["greedy Q", "states in the table"]),
     "env_speed.py": (["--advances", "20"], ["raw+plan", "env (PettingZoo)", "env (Gymnasium)"]),
+    "maxq_controller.py": (
+        ["--scenario", "cluttered-96", "--robots", "2", "--steps", "60", "--model", "none"],
+        ["MAXQ (none)", "nearest frontier"],
+    ),
 }
 
 

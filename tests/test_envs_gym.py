@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 from usarteam.control.frontier import primitive_towards
 from usarteam.control.rewards import DEFAULT_REWARDS as TABLE
+from usarteam.control.rewards import ng_reward
 from usarteam.envs import GYM_ID, RescueEnv, RescueTeamEnv
 from usarteam.envs.core import NO_DIRECTION
 from usarteam.envs.rewards import Transition, earns_bonus, table_reward
@@ -115,24 +116,41 @@ def _transition(**kw: object) -> Transition:
         bonus_used=False,
         tag_new_victim=False,
         tag_found_before=False,
+        moved_in_desired_direction=False,
+        path_progress_cells=0.0,
+        turn_progress_steps=0,
     )
     return Transition(**{**base, **kw})
 
 
 def test_table_reward_uses_the_controllers_table() -> None:
+    # NG primitives are the controller's ng_reward, fed with the transition's facts.
+    fresh = _transition(moved=True, entered_unvisited=True, moved_in_desired_direction=True)
+    assert table_reward(fresh) == ng_reward(
+        2,
+        heading_after=0,
+        desired_direction=0,
+        collided=False,
+        front_blocked_before=False,
+        entered_unvisited=True,
+        moved_in_desired_direction=True,
+        faced_unvisited=False,
+        bonus_used=False,
+    )
     assert table_reward(_transition(collided=True)) == TABLE.collision
-    fresh = _transition(moved=True, entered_unvisited=True)
-    assert table_reward(fresh) == TABLE.unvisited_desired
+    along = _transition(moved=True, moved_in_desired_direction=True)
+    assert table_reward(fresh) > table_reward(along)  # new ground pays
+    closer = _transition(moved=True, moved_in_desired_direction=True, path_progress_cells=1.0)
+    assert table_reward(closer) > table_reward(along)  # shaping towards the frontier
     assert _transition(desired_direction=2, heading_before=7).desired_heading == 1
     assert _transition(desired_direction=8).desired_heading is None
+    # TAG and STANDBY: the table's tag and wait values.
     assert table_reward(_transition(primitive=4, tag_new_victim=True)) == TABLE.tag_victim
     assert table_reward(_transition(primitive=4, tag_found_before=True)) == TABLE.wait
     assert table_reward(_transition(primitive=4)) == TABLE.tag_false
     assert table_reward(_transition(primitive=5)) == TABLE.wait
     # Turning away from a blocked front cell earns the avoidance bonus once per cell.
     turn = _transition(primitive=0, heading_after=1, desired_direction=1, front_blocked_before=True)
-    assert table_reward(turn) == TABLE.visited + TABLE.avoid_obstacle
-    assert earns_bonus(turn)
     used = _transition(
         primitive=0,
         heading_after=1,
@@ -140,7 +158,8 @@ def test_table_reward_uses_the_controllers_table() -> None:
         front_blocked_before=True,
         bonus_used=True,
     )
-    assert table_reward(used) == TABLE.visited and not earns_bonus(used)
+    assert table_reward(turn) == table_reward(used) + TABLE.avoid_obstacle
+    assert earns_bonus(turn) and not earns_bonus(used)
 
 
 def test_custom_reward_fn_and_camera_in_info() -> None:

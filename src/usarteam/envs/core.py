@@ -18,6 +18,7 @@ from gymnasium import spaces
 from usarteam.control.base import TeamView
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
 from usarteam.control.mission import new_team_map
+from usarteam.control.rewards import heading_error
 from usarteam.envs.render import map_picture
 from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
 from usarteam.mapping import TeamMap
@@ -48,6 +49,8 @@ LOCAL_CHANNELS = 4
 _FWD = int(Primitive.FORWARD)
 _BWD = int(Primitive.BACKWARD)
 _TAG = int(Primitive.TAG)
+_ROT_L = int(Primitive.ROTATE_LEFT)
+_ROT_R = int(Primitive.ROTATE_RIGHT)
 # Heading index of a (d_row, d_col) step, looked up as _DELTA_DIR[d_row + 1, d_col + 1].
 _DELTA_DIR = np.full((3, 3), -1, dtype=np.int64)
 for _h, (_dr, _dc) in enumerate(HEADING_DELTAS):
@@ -190,6 +193,8 @@ class RescueSim:
             "row": np.zeros(n, dtype=np.int64),
             "col": np.zeros(n, dtype=np.int64),
             "front_blocked": np.zeros(n, dtype=bool),
+            "cost": np.zeros(n, dtype=np.float64),
+            "cost_to": np.zeros(n, dtype=np.float64),
             "start_s": np.zeros(n, dtype=np.float64),
         }
         # Cells on which each robot has earned its avoidance / turning bonus (paid once).
@@ -327,6 +332,18 @@ class RescueSim:
             obs["neighbours"][robot, 0] >= CellClass.NON_CLIMBABLE
             or obs["robots_adjacent"][robot, 0]
         )
+        # Shaping potential: the frontier distance at command time, here and at the cell a
+        # move drives to (one potential for both ends, so moves along the plan gain exactly
+        # their path cost and no cycle pays).
+        r0, c0 = int(w.rows[robot]), int(w.cols[robot])
+        cmd["cost"][robot] = self._dist[r0, c0]
+        cmd["cost_to"][robot] = np.inf
+        if primitive in (_FWD, _BWD):
+            h = int(w.headings[robot]) if primitive == _FWD else (int(w.headings[robot]) + 4) % 8
+            tr, tc = r0 + int(HEADING_DELTAS[h, 0]), c0 + int(HEADING_DELTAS[h, 1])
+            rows, cols = self.scene.shape
+            if 0 <= tr < rows and 0 <= tc < cols:
+                cmd["cost_to"][robot] = self._dist[tr, tc]
         cmd["start_s"][robot] = w.time_s
         w.command(robot, primitive, self._tag_target(robot) if primitive == _TAG else None)
 
@@ -378,16 +395,33 @@ class RescueSim:
         rewards = np.empty(robots.size, dtype=np.float64)
         for i, r in enumerate(robots):
             r = int(r)
+            p = int(prims[i])
             r0, c0 = int(cmd["row"][r]), int(cmd["col"][r])
+            h0, h1 = int(cmd["heading"][r]), int(w.headings[r])
+            rel = int(cmd["direction"][r])
+            desired = None if rel == NO_DIRECTION else (h0 + rel) % N_DIRECTIONS
+            along = (
+                is_move[i] and desired is not None and (h0 + (4 if p == _BWD else 0)) % 8 == desired
+            )
+            before, after = float(cmd["cost"][r]), float(cmd["cost_to"][r])
+            progress = 0.0
+            if moved_mask[i] and np.isfinite(before) and np.isfinite(after):
+                progress = before - after
+            turn = 0
+            if desired is not None and p in (_ROT_L, _ROT_R):
+                turn = heading_error(h0, desired) - heading_error(h1, desired)
             t = Transition(
                 robot=r,
-                primitive=int(prims[i]),
+                primitive=p,
                 duration_s=float(durations[i]),
-                heading_before=int(cmd["heading"][r]),
-                heading_after=int(w.headings[r]),
-                desired_direction=int(cmd["direction"][r]),
+                heading_before=h0,
+                heading_after=h1,
+                desired_direction=rel,
                 collided=bool(collided[i]),
                 moved=bool(moved_mask[i]),
+                moved_in_desired_direction=bool(along),
+                path_progress_cells=float(progress),
+                turn_progress_steps=int(turn),
                 entered_unvisited=bool(fresh[i]),
                 front_blocked_before=bool(cmd["front_blocked"][r]),
                 faced_unvisited=bool(faced[i]),
@@ -438,6 +472,11 @@ class RescueSim:
             "local_map": obs["local_map"][robot].copy(),
             "victim_confidence": obs["victim_confidence"][robot].copy(),
         }
+
+    @property
+    def victims_found(self) -> int:
+        """Victims found by a tag so far (ground truth, for logging)."""
+        return int(self._found.sum())
 
     def coverage(self) -> float:
         """Fraction of the scene's accessible cells the team has observed (ground truth)."""

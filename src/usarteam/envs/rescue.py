@@ -66,8 +66,9 @@ class RescueEnv(gymnasium.Env):
     (``usarteam.control.rewards``, ``docs/rewards.md``), the same one the MAXQ controller
     trains on. Rotations and moves get the paper's NG rewards (+10 avoiding an obstacle, +10
     into an unvisited cell in the desired direction, -1 a rotation or a move within visited
-    cells, -25 a collision; bonuses paid once per robot and cell) plus the table's +2 / -2 for
-    moves towards / away from the desired direction; TAG +20 when it finds a new victim
+    cells, -25 a collision; bonuses paid once per robot and cell) plus the table's shaping
+    terms (path cost gained towards the nearest frontier, turning towards the desired
+    direction, moves off it; see ``docs/rewards.md``); TAG +20 when it finds a new victim
     (ground truth: a victim's body within one cell of the tagged cell), -1 on a victim found
     before, -20 otherwise; STANDBY -1.
 
@@ -161,6 +162,7 @@ class RescueEnv(gymnasium.Env):
             "duration_s": 0.0,
             "time_s": 0.0,
             "coverage": sim.coverage(),
+            "victims_found": sim.victims_found,
         }
         if core.settings.camera_in_info:
             info["camera"] = sim.camera(0)
@@ -185,6 +187,7 @@ class RescueEnv(gymnasium.Env):
             "duration_s": float(out.durations_s[0]),
             "time_s": out.time_s,
             "coverage": sim.coverage(),
+            "victims_found": sim.victims_found,
         }
         if core.settings.camera_in_info:
             info["camera"] = sim.camera(0)

@@ -92,8 +92,9 @@ class RescueTeamEnv(ParallelEnv):
     (``usarteam.control.rewards``, ``docs/rewards.md``), the same one the MAXQ controller
     trains on. Rotations and moves get the paper's NG rewards (+10 avoiding an obstacle, +10
     into an unvisited cell in the desired direction, -1 a rotation or a move within visited
-    cells, -25 a collision; bonuses paid once per robot and cell) plus the table's +2 / -2 for
-    moves towards / away from the desired direction; TAG +20 when it finds a new victim
+    cells, -25 a collision; bonuses paid once per robot and cell) plus the table's shaping
+    terms (path cost gained towards the nearest frontier, turning towards the desired
+    direction, moves off it; see ``docs/rewards.md``); TAG +20 when it finds a new victim
     (ground truth: a victim's body within one cell of the tagged cell), -1 on a victim found
     before, -20 otherwise; STANDBY -1.
     Busy agents get 0.
@@ -237,6 +238,7 @@ class RescueTeamEnv(ParallelEnv):
                 "duration_s": 0.0,
                 "time_s": 0.0,
                 "coverage": cover,
+                "victims_found": sim.victims_found,
             }
             for a in self.agents
         }
@@ -288,6 +290,7 @@ class RescueTeamEnv(ParallelEnv):
                 "duration_s": float(out.durations_s[i]) if done else 0.0,
                 "time_s": out.time_s,
                 "coverage": cover,
+                "victims_found": sim.victims_found,
             }
             if camera and done:
                 info["camera"] = sim.camera(r)

@@ -8,8 +8,9 @@ agent in these envs and the shipped controller are judged alike:
 
 - ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_reward`
   (the paper's NG rewards: +10 avoiding an obstacle, +10 into an unvisited cell in the desired
-  direction, -1 a rotation or a move within visited cells, -25 a collision, and the table's
-  +2 progress / -2 wrong-way terms for moves through known space);
+  direction, -1 a rotation or a move within visited cells, -25 a collision; plus the table's
+  shaping terms: path cost gained towards the nearest frontier by a move, turning towards the
+  desired direction, moves off it);
 - TAG: ``tag_victim`` (+20) when the tag finds a new victim (ground truth: the env judges, the
   agent never sees it), ``wait`` (-1, time lost) on a victim found before, else ``tag_false``
   (-20);
@@ -54,6 +55,15 @@ class Transition:
     """The move ended in a collision (the robot stayed in place)."""
     moved: bool
     """FORWARD or BACKWARD succeeded: the robot is on a new cell."""
+    moved_in_desired_direction: bool
+    """A FORWARD / BACKWARD (collided or not) drove along the desired direction."""
+    path_progress_cells: float
+    """A successful move: path cost to the nearest frontier from the start cell minus from the
+    new cell, both on the frontier distance map of command time (one potential, so a move
+    along the plan gains its cost and no cycle pays); 0 otherwise or when unreachable."""
+    turn_progress_steps: int
+    """Rotations: the heading error to the desired direction (of command time) before minus
+    after, in 45 deg steps; 0 otherwise."""
     entered_unvisited: bool
     """It moved onto a cell no robot had stood on before."""
     front_blocked_before: bool
@@ -84,14 +94,16 @@ RewardFn = Callable[[Transition], float]
 def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
     return ng_reward(
         t.primitive,
-        heading_before=t.heading_before,
         heading_after=t.heading_after,
         desired_direction=t.desired_heading,
         collided=t.collided,
         front_blocked_before=t.front_blocked_before,
         entered_unvisited=t.entered_unvisited,
+        moved_in_desired_direction=t.moved_in_desired_direction,
         faced_unvisited=t.faced_unvisited,
         bonus_used=bonus_used,
+        path_progress_cells=t.path_progress_cells,
+        turn_progress_steps=t.turn_progress_steps,
         table=table,
     )
 
