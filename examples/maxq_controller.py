@@ -22,6 +22,7 @@ from usarteam.control.base import TeamController
 from usarteam.control.frontier import NearestFrontierExplorer
 from usarteam.control.semi import SemiAutonomousController
 from usarteam.envs import parallel_env
+from usarteam.maxq.errors import CheckpointError
 
 
 def drive(controller: TeamController, args: argparse.Namespace) -> dict:
@@ -66,13 +67,18 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     tables = None if args.model == "none" else args.model
+    try:
+        maxq = SemiAutonomousController(tables=tables)
+    except CheckpointError as exc:
+        # A missing or bad model file is one line, not a traceback.
+        raise SystemExit(f"error: {exc}; or run with --model none (untrained tables)") from None
     print(f"{args.robots} robots on {args.scenario!r}, seed {args.seed}, through rescue_team_v0")
     print(
         f"  {'controller':18s} {'end':12s} {'time_s':>7s} {'coverage':>9s} {'victims':>8s} "
         f"{'collisions':>10s} {'primitives':>10s} {'return':>8s} {'cpu_s':>6s}"
     )
     for name, ctrl in (
-        (f"MAXQ ({args.model})", SemiAutonomousController(tables=tables)),
+        (f"MAXQ ({args.model})", maxq),
         ("nearest frontier", NearestFrontierExplorer()),
     ):
         r = drive(ctrl, args)
