@@ -313,3 +313,13 @@ def test_a_victim_is_found_once() -> None:
     sim.team_map.mark_candidate(victim.row + 1, victim.col, 0.9)  # the feet: same victim
     _, second, *_ = env.step(int(Primitive.TAG))
     assert (first, second) == (TABLE.tag_victim, TABLE.wait)
+
+
+def test_reset_options_and_team_states() -> None:
+    env = RescueEnv()
+    env.reset(seed=0, options={"scenario": "cluttered-96", "scene_seed": 3})
+    assert env.sim.scene.name == "cluttered-96" and env.sim.scene.seed == 3
+    team = RescueTeamEnv(scenario="cluttered-96", n_robots=2)
+    team.reset(seed=0)
+    with pytest.raises(ValueError, match="drives one"):
+        env.set_state(team.get_state())

@@ -204,7 +204,16 @@ class RescueEnv(gymnasium.Env):
         return self._core.get_state()
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`'s result; stepping on reproduces the original episode."""
+        """Restore :meth:`get_state`'s result; stepping on reproduces the original episode.
+
+        Raises:
+            ValueError: The state is a team's (more than one robot) or of another version.
+        """
+        if int(state.get("n_robots", 1)) != 1:
+            raise ValueError(
+                f"state holds {state['n_robots']} robots; RescueEnv drives one (restore team "
+                "states into usarteam.envs.parallel_env)"
+            )
         self._core.set_state(state)
         self._np_random = self._core.np_random
 
