@@ -32,9 +32,9 @@ from usarteam.control.hierarchy import build_hierarchy
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.model import save_model
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
-from usarteam.experiments.metrics import TAG_RADIUS_CELLS, coverage_pct
 from usarteam.maxq import MaxQTables
 from usarteam.scene import generate_scene
+from usarteam.scene.truth import TAG_RADIUS_CELLS, coverage_pct
 from usarteam.scene.types import Scene
 
 __all__ = [
