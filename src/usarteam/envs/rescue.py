@@ -30,8 +30,8 @@ class RescueEnv(gymnasium.Env):
     ## Action Space
 
     ``Discrete(6)``, the world's primitives: 0 ROTATE_LEFT (45 deg, 0.5 s), 1 ROTATE_RIGHT,
-    2 FORWARD (one cell, 1 s; diagonal x sqrt 2; climbable rubble x 2), 3 BACKWARD, 4 TAG (the
-    cell in front, 1 s), 5 STANDBY (1 s). Durations are rounded to the world's clock quantum.
+    2 FORWARD (one cell, 1 s; diagonal x sqrt 2; climbable rubble x 2), 3 BACKWARD, 4 TAG (1 s),
+    5 STANDBY (1 s). Durations are rounded to the world's clock quantum.
     TAG marks the most confident untagged victim candidate inside the ``local_map`` crop, or,
     with none there, the cell in front. A tag confirms a victim on the team map: the cell reads
     VICTIM (not traversable for the planner) from then on, so a false tag also blocks that cell
