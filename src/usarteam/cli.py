@@ -221,6 +221,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--timeline", default=None, help="timeline PNG to write")
     run.set_defaults(func=cmd_run)
 
+    from usarteam.control.training import add_train_arguments, train_main
+
+    train = sub.add_parser("train", help="train the MAXQ team controller on generated scenes")
+    add_train_arguments(train)
+    train.set_defaults(func=train_main)
+
     demo = sub.add_parser("demo", help="the demo mission: map PNG, timeline PNG, metrics JSON")
     demo.add_argument("--out", default="out/demo", help="output folder")
     demo.add_argument("--scenario", default="default", help="built-in name or YAML file")
