@@ -189,6 +189,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- train
+
+
+def _train(args: argparse.Namespace) -> int:
+    from usarteam.control.training import train_main
+
+    for flag in ("robots", "trials", "subscenes"):
+        value = getattr(args, flag)
+        if value < 1:
+            raise UserError(f"--{flag} {value}: expected a positive integer")
+    if args.area <= 0:
+        raise UserError(f"--area {args.area}: expected a positive area in m2")
+    return train_main(args)
+
+
 # ---------------------------------------------------------------------------- parser
 
 
@@ -221,11 +236,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--timeline", default=None, help="timeline PNG to write")
     run.set_defaults(func=cmd_run)
 
-    from usarteam.control.training import add_train_arguments, train_main
+    from usarteam.control.training import add_train_arguments
 
     train = sub.add_parser("train", help="train the MAXQ team controller on generated scenes")
     add_train_arguments(train)
-    train.set_defaults(func=train_main)
+    train.set_defaults(func=_train)
 
     demo = sub.add_parser("demo", help="the demo mission: map PNG, timeline PNG, metrics JSON")
     demo.add_argument("--out", default="out/demo", help="output folder")
