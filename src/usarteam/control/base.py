@@ -39,6 +39,8 @@ class TeamView:
     team_map: TeamMap
     camera: Callable[[int], CameraFrame]
     """Renders robot ``i``'s camera frame on request (costly: ask only when useful)."""
+    cell_size_m: float = 0.5
+    """Side of a map cell (to turn camera points into cells)."""
 
     @property
     def n_robots(self) -> int:

@@ -4,18 +4,27 @@ Every robot drives, independently of the others, along the shortest known path t
 frontier: a known traversable cell next to unknown space that no robot has stood on yet. The
 team shares one merged map, so one multi-source distance map from all frontier cells serves
 every robot: each descends it. The mission ends when no robot can reach a frontier.
+
+So that it is a fair peer in victim search too, the explorer can look for victims the way an
+autonomous robot without a human would: it renders a robot's camera only when the view holds
+obstacle cells (where a body would lie) that no camera has covered, runs the skin detector, and
+tags every candidate whose confidence reaches the detector's high band. It never asks for help:
+uncertain candidates are ignored.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from usarteam.control.base import Command, TeamController, TeamView
+from usarteam.control.features import CameraCoverage
 from usarteam.mapping.grid import next_steps_towards
-from usarteam.scene.cells import HEADING_DELTAS
-from usarteam.world.types import Primitive
+from usarteam.perception.terrain import TerrainObservation
+from usarteam.perception.victims import VictimDetectorConfig, detect_victims
+from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.world.types import Primitive, StepResult
 
 _DELTA_TO_DIR = {(int(dr), int(dc)): h for h, (dr, dc) in enumerate(HEADING_DELTAS)}
 
@@ -48,6 +57,10 @@ class FrontierConfig:
     unknown next to it cannot be observed from there (otherwise robots would wait forever)."""
     yield_to_robots: bool = True
     """Wait (STANDBY) rather than drive into a cell another robot stands on."""
+    identify_victims: bool = True
+    """Look for victims with the camera and tag confident candidates (see the module doc)."""
+    detector: VictimDetectorConfig = field(default_factory=VictimDetectorConfig)
+    """Skin detector; candidates at or above ``detector.high_confidence`` are tagged."""
 
 
 class NearestFrontierExplorer(TeamController):
@@ -69,6 +82,36 @@ class NearestFrontierExplorer(TeamController):
     def reset(self, view: TeamView, rng: np.random.Generator) -> None:
         self._dist = None
         self._planned_at = -1.0
+        tm = view.team_map
+        self._cell_m = view.cell_size_m
+        self._coverage = CameraCoverage(tm.shape, view.cell_size_m)
+        self._pending_tags: list[list[tuple[int, int]]] = [[] for _ in range(view.n_robots)]
+        self._claimed = np.zeros(tm.shape, dtype=bool)
+        self.camera_frames = 0
+
+    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
+        if not self.config.identify_victims:
+            return
+        tm = view.team_map
+        merged = tm.merged
+        obstacle = merged == CellClass.NON_CLIMBABLE
+        interesting = obstacle & _next_to(tm.traversable())
+        high = self.config.detector.high_confidence
+        for robot in result.robots:
+            r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
+            if not self._coverage.worth_rendering(interesting, r, c, h):
+                continue
+            frame = view.camera(int(robot))
+            self.camera_frames += 1
+            self._coverage.record(interesting, r, c, h, frame.points_m)
+            for cand in detect_victims(
+                frame, config=self.config.detector, cell_size_m=self._cell_m, shape=tm.shape
+            ):
+                row, col = int(cand.row), int(cand.col)
+                near = self._claimed[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2]
+                if cand.confidence >= high and not near.any():
+                    self._claimed[row, col] = True
+                    self._pending_tags[int(robot)].append((row, col))
 
     def frontier_mask(self, view: TeamView) -> np.ndarray:
         """The frontier cells the explorer drives to."""
@@ -93,6 +136,8 @@ class NearestFrontierExplorer(TeamController):
         return self._dist
 
     def act(self, robot: int, view: TeamView) -> Command:
+        if self._pending_tags[robot]:
+            return Command(Primitive.TAG, self._pending_tags[robot].pop(0))
         self._plan(view)
         r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
         nr, nc = int(self._next[0][robot]), int(self._next[1][robot])
@@ -114,4 +159,16 @@ class NearestFrontierExplorer(TeamController):
         return bool(np.isfinite(dist[view.rows, view.cols]).any())
 
     def finished(self, view: TeamView) -> bool:
+        if any(self._pending_tags):
+            return False
         return not self.reachable_frontier(view)
+
+
+def _next_to(mask: np.ndarray) -> np.ndarray:
+    """Cells 8-adjacent to a cell of ``mask``."""
+    h, w = mask.shape
+    p = np.pad(mask, 1, constant_values=False)
+    out = np.zeros((h, w), dtype=bool)
+    for dr, dc in HEADING_DELTAS:
+        out |= p[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+    return out

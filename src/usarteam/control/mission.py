@@ -128,6 +128,7 @@ def run_mission(
         headings=world.headings,
         team_map=team_map,
         camera=world.render_camera,
+        cell_size_m=cell,
     )
     terrain = classify_terrain(first.scan, shape, cell, n_robots=n_robots)
     team_map.update(terrain)
