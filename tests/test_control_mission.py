@@ -7,7 +7,7 @@ import pytest
 
 from usarteam.control.base import Command, Mode, TeamController, TeamView
 from usarteam.control.console import Console, ConsoleError
-from usarteam.control.frontier import NearestFrontierExplorer, primitive_towards
+from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer, primitive_towards
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.experiments.metrics import coverage_pct
 from usarteam.scene import builtin_scene
@@ -153,3 +153,21 @@ def test_a_bump_makes_the_cell_an_obstacle_in_the_map() -> None:
     assert tm.robot_map(1)[1, 1] == CellClass.NON_CLIMBABLE
     assert tm.merged[2, 2] == CellClass.OPEN
     tm.mark_blocked(np.array([0]), np.array([-1]), np.array([9]))  # off the grid: ignored
+
+
+def test_frontier_baseline_tags_confident_victims_only() -> None:
+    from usarteam.experiments.trial import run_trial
+
+    scene = builtin_scene("cluttered-96", seed=1)
+    trial = run_trial(scene, 2, "frontier", 3)
+    assert trial.metrics.false_tags == 0
+    assert trial.metrics.victims_found_pct > 0
+    assert trial.outcome.controller.camera_frames > 0
+    off = run_trial(
+        scene,
+        2,
+        "frontier",
+        3,
+        controller=NearestFrontierExplorer(FrontierConfig(identify_victims=False)),
+    )
+    assert off.metrics.victims_found_pct == 0 and not off.outcome.world.tags
