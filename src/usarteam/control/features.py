@@ -395,8 +395,10 @@ class CameraCoverage:
         cell_size_m: Cell side.
         hfov_deg: Camera horizontal field of view.
         range_m: Distance up to which a look counts.
-        attempts: Cone looks after which an interesting cell counts as covered even if no
-            pixel hit it (it is hidden from where the robots drive).
+        attempts: Cone looks after which an interesting cell counts as covered even if too
+            few pixels saw it (it is hidden from where the robots drive).
+        min_pixels: Pixels that must see a cell (within ``range_m``) for it to count as
+            covered.
     """
 
     def __init__(
@@ -404,13 +406,15 @@ class CameraCoverage:
         shape: tuple[int, int],
         cell_size_m: float,
         hfov_deg: float = 65.0,
-        range_m: float = 4.0,
-        attempts: int = 3,
+        range_m: float = 3.0,
+        attempts: int = 4,
+        min_pixels: int = 40,
     ) -> None:
         self.shape = shape
         self.cell_size_m = cell_size_m
         self.range_m = range_m
         self.attempts = attempts
+        self.min_pixels = min_pixels
         self.covered = np.zeros(shape, dtype=bool)
         self._tries = np.zeros(shape, dtype=np.int16)
         rad = int(np.ceil(range_m / cell_size_m))
@@ -459,7 +463,11 @@ class CameraCoverage:
             pr = (pts[:, 1] / self.cell_size_m).astype(np.int64)
             near = np.hypot(pr - row, pc - col) * self.cell_size_m <= self.range_m
             inside = (pr >= 0) & (pr < self.shape[0]) & (pc >= 0) & (pc < self.shape[1]) & near
-            self.covered[pr[inside], pc[inside]] = True
+            # A cell counts as looked at once enough pixels saw it from close enough (a glimpse
+            # of a corner is not a look at a partly covered victim).
+            flat = pr[inside] * self.shape[1] + pc[inside]
+            hits = np.bincount(flat, minlength=self.shape[0] * self.shape[1])
+            self.covered |= (hits >= self.min_pixels).reshape(self.shape)
         r, c = self.cone(row, col, heading)
         look = interesting[r, c] & ~self.covered[r, c]
         self._tries[r[look], c[look]] += 1

@@ -112,6 +112,7 @@ class RobotState:
     __slots__ = (
         "_aim",
         "_local",
+        "_ngkey",
         "_root",
         "_sss",
         "ctrl",
@@ -127,6 +128,7 @@ class RobotState:
         self._aim: list[tuple[int, tuple[int, ...]]] | None = None
         self._sss: tuple[int, int, int] | None = None
         self._local: tuple[int, ...] | None = None
+        self._ngkey: tuple[int, ...] | None = None
 
     # -- Root -------------------------------------------------------------------------------
 
@@ -208,6 +210,11 @@ class RobotState:
         return (d - int(self.ctrl.heading(self.robot))) % 8
 
     def ng_key(self) -> tuple[int, ...]:
+        if self._ngkey is None:
+            self._ngkey = self._compute_ng_key()
+        return self._ngkey
+
+    def _compute_ng_key(self) -> tuple[int, ...]:
         loc = self.local()
         front = loc[0]
         fvis = int(front in (FREE, CLIMB) and not self.ctrl.front_visited(self.robot))

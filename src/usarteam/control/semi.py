@@ -104,6 +104,8 @@ class SemiConfig:
     """The sub-team decides ESS versus NUR by the sum of its members' Q values (eq. 12)."""
     help_timeout_s: float = 10.0
     """A request nobody serves within this time is withdrawn and the robot carries on."""
+    avoid_s: float = 60.0
+    """How long a robot leaves a target it gave up on (and the cells around it) alone."""
     stall_primitives: int = 10
     """Primitives without progress along the path after which NG gives its target up."""
     collisions_for_stuck: int = 3
@@ -163,6 +165,7 @@ class _Memory:
         self.agent_busy = False
         self.suspend_pending = False
         self.pending: tuple[float, float] | None = None
+        self.man_snap: tuple[Any, dict[str, Any]] | None = None
         self.ctx: dict[str, Any] | None = None
         self.ever_assigned: set[int] = set()
         self.moves = 0
@@ -296,8 +299,8 @@ class SemiAutonomousController(SupervisedController):
         self.reserved = np.full((h, w), -1, dtype=np.int64)
         """Cell each moving robot is driving into (robot id; -1: none), so that others do not
         drive into it at the same time."""
-        self.avoid = np.zeros((n, h, w), dtype=bool)
-        """Frontier cells each robot gave up on (it failed to reach them)."""
+        self.avoid_until = np.zeros((n, h, w), dtype=np.float64)
+        """Until when each robot leaves frontier cells alone that it failed to reach."""
         self._work: dict[int, np.ndarray] = {}
         self._work_stamp: float | None = None
         cell_m = 0.5
@@ -368,9 +371,13 @@ class SemiAutonomousController(SupervisedController):
             self._work_stamp = self._view.time_s
         hit = self._work.get(robot)
         if hit is None:
-            hit = self.features.reachable_for(robot) & ~self.avoid[robot]
+            hit = self.features.reachable_for(robot) & ~self._avoided(robot)
             self._work[robot] = hit
         return hit
+
+    def _avoided(self, robot: int) -> np.ndarray:
+        assert self._view is not None
+        return self.avoid_until[robot] > self._view.time_s
 
     def has_work(self, robot: int) -> bool:
         """Whether the robot can still search something: a reachable frontier, or a victim
@@ -504,7 +511,7 @@ class SemiAutonomousController(SupervisedController):
         lab_flat = labels.ravel()
         cells = np.flatnonzero(lab_flat)
         lab = lab_flat[cells]
-        keep = (cregs[lab - 1] == reg) & ~self.avoid[robot].ravel()[cells]
+        keep = (cregs[lab - 1] == reg) & ~self._avoided(robot).ravel()[cells]
         cells, lab = cells[keep], lab[keep]
         dd = dist[cells]
         ok = np.isfinite(dd)
@@ -595,7 +602,8 @@ class SemiAutonomousController(SupervisedController):
             f.dead[box] = True
             f.invalidate()
         else:
-            self.avoid[robot][box] = True
+            assert self._view is not None
+            self.avoid_until[robot][box] = self._view.time_s + self.config.avoid_s
         self._work = {}
 
     def _update_help(self, robot: int) -> None:
@@ -907,8 +915,9 @@ class SemiAutonomousController(SupervisedController):
             m = self.memory[robot]
             ctx = m.ctx
             own = ctx is not None and m.agent_busy and NAME_OF_WORLD.get(prim) == ctx["name"]
+            before: RobotState | None = None
             if not own:
-                ctx = self._operator_ctx(robot, prim)
+                before, ctx = self._operator_ctx(robot, prim)
             reward = self._reward(robot, prim, collided, ctx)
             res = ctx.get("reserved")
             if res is not None and self.reserved[res] == robot:
@@ -933,31 +942,51 @@ class SemiAutonomousController(SupervisedController):
             elif m.man and agent.suspended:
                 name = NAME_OF_WORLD.get(prim)
                 if name is not None:
-                    agent.observe_external(name, reward, self._state(robot), duration)
+                    agent.observe_external(name, reward, self._state(robot), duration, state=before)
+            if m.man:
+                self._man_snapshot(robot)
 
-    def _operator_ctx(self, robot: int, prim: int) -> dict[str, Any]:
-        """Context of an operator primitive, reconstructed after the fact."""
+    def _man_snapshot(self, robot: int) -> None:
+        """Remember a MAN robot's state before the operator's next primitive (its keys are
+        evaluated now, while the pose is still the one the primitive starts from)."""
         f = self.features
         m = self.memory[robot]
-        h = self.heading(robot)
-        if prim == Primitive.ROTATE_LEFT:
-            h = (h - 1) % 8
-        elif prim == Primitive.ROTATE_RIGHT:
-            h = (h + 1) % 8
-        return {
-            "name": NAME_OF_WORLD.get(prim, "Wait"),
+        self._update_target(robot)  # a fresh D_E, as NG would have had it
+        st = self._state(robot)
+        st.ng_key()
+        fr, fc = self._front_cell(robot)
+        br, bc = self._front_cell(robot, back=True)
+        ctx: dict[str, Any] = {
+            "name": None,
             "agent": False,
-            "heading": h,
+            "heading": self.heading(robot),
             "desired": m.desired,
             "row": int(f.rows[robot]),
             "col": int(f.cols[robot]),
-            "front_blocked": False,
-            "bonus_used": True,
-            "dest_visited": True,
-            "t0": max(0.0, self._view.time_s - 1.0) if self._view is not None else 0.0,
+            "front_blocked": self._blocked(fr, fc),
+            "bonus_used": bool(self._bonus[robot, f.rows[robot], f.cols[robot]]),
+            "front_visited": (not self._inside(fr, fc)) or bool(f.tm.visited_any[fr, fc]),
+            "back_visited": (not self._inside(br, bc)) or bool(f.tm.visited_any[br, bc]),
+            "t0": self._view.time_s if self._view is not None else 0.0,
             "target": m.target,
             "cost": m.path_cost if m.target >= 0 else None,
         }
+        m.man_snap = (st, ctx)
+
+    def _operator_ctx(self, robot: int, prim: int) -> tuple[RobotState | None, dict[str, Any]]:
+        """State and context before an operator primitive (from the last snapshot)."""
+        m = self.memory[robot]
+        snap = m.man_snap
+        if snap is None:
+            self._man_snapshot(robot)
+            snap = m.man_snap
+        st, ctx = snap
+        ctx = dict(ctx)
+        ctx["name"] = NAME_OF_WORLD.get(prim, "Wait")
+        ctx["dest_visited"] = (
+            ctx["back_visited"] if prim == Primitive.BACKWARD else ctx["front_visited"]
+        )
+        return st, ctx
 
     def _reward(self, robot: int, prim: int, collided: bool, ctx: dict[str, Any]) -> float:
         rw = self.rewards
@@ -1031,7 +1060,11 @@ class SemiAutonomousController(SupervisedController):
         if self._requests:
             return False
         self._view = view
-        return not any(self.has_work(i) for i in range(self.n_robots))
+        # Frontiers a robot gave up on for a while still count: the mission is over only when
+        # no robot can reach any frontier at all.
+        return not any(
+            self._own_candidates(i) or f.reachable_for(i).any() for i in range(self.n_robots)
+        )
 
     # ------------------------------------------------------------------ supervision
 
@@ -1055,6 +1088,9 @@ class SemiAutonomousController(SupervisedController):
             m.pending = None
             self.features.refresh(view.rows, view.cols, view.time_s)
             agent.observe(reward, self._state(robot), duration)
+        self.features.refresh(view.rows, view.cols, view.time_s)
+        self._view = view
+        self._man_snapshot(robot)
         if m.agent_busy:
             # The agent's primitive is still running: suspend once its outcome is observed.
             return
@@ -1088,6 +1124,7 @@ class SemiAutonomousController(SupervisedController):
     def hand_back(self, robot: int, view: TeamView) -> None:
         m = self.memory[robot]
         m.man = False
+        m.man_snap = None
         if m.help_kind == HelpReason.STUCK or (
             m.help_kind == HelpReason.VICTIM_UNCERTAIN and not self.victim_uncertain(robot)
         ):

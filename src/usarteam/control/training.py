@@ -12,9 +12,10 @@ each trial, and the windowed mean reward with the detected convergence point), a
 of primitive actions to converge (printed).
 
 Convergence: the stream of per-primitive rewards of all trials is cut into windows of
-``window_primitives``; the windowed mean, smoothed over 3 windows, has *converged* at the first
-window after which it never leaves the band ``plateau +- tolerance x (max - min)``, where the
-plateau is the mean of the last quarter of the windows.
+``window_primitives``; the windowed mean, smoothed over ``smoothing`` windows, has
+*converged* at the first window after which it never leaves the band
+``plateau +- tolerance x (max - min)``, where the plateau is the mean of the last quarter of
+the windows.
 """
 
 from __future__ import annotations
@@ -65,7 +66,9 @@ class TrainConfig:
     epsilon_start: float = 0.2
     """Exploration probability in the first trial."""
     epsilon_end: float = 0.02
-    """Exploration probability in the last trial (linear in between)."""
+    """Exploration probability from trial ``epsilon_trials`` on (linear before)."""
+    epsilon_trials: int | None = None
+    """Trials over which the exploration probability falls; ``None``: half the trials."""
     learning_rate: float = 0.2
     """alpha of MAXQ-Q."""
     shared_tables: bool = True
@@ -77,8 +80,10 @@ class TrainConfig:
     """Simulated time limit per trial."""
     window_primitives: int = 2000
     """Primitives per window of the reward curve."""
-    tolerance: float = 0.1
+    tolerance: float = 0.15
     """Convergence band, as a fraction of the windowed curve's range."""
+    smoothing: int = 5
+    """Windows averaged before the convergence test."""
     out: Path = Path("maxq_team.maxq.json")
     """Model file to write."""
     csv_path: Path | None = None
@@ -135,7 +140,10 @@ def _oracle(scene: Scene) -> Any:
 
 
 def detect_convergence(
-    window_means: list[float] | np.ndarray, window_primitives: int, tolerance: float = 0.1
+    window_means: list[float] | np.ndarray,
+    window_primitives: int,
+    tolerance: float = 0.15,
+    smoothing: int = 5,
 ) -> int | None:
     """Primitives until the windowed reward curve settles (see the module docstring).
 
@@ -144,9 +152,10 @@ def detect_convergence(
         windows or if the curve never settles.
     """
     m = np.asarray(window_means, dtype=np.float64)
-    if m.size < 4:
+    k = max(1, int(smoothing))
+    if m.size < k + 3:
         return None
-    smooth = np.convolve(m, np.ones(3) / 3.0, mode="valid") if m.size >= 3 else m
+    smooth = np.convolve(m, np.ones(k) / k, mode="valid")
     tail = smooth[-max(1, smooth.size // 4) :]
     plateau = float(tail.mean())
     band = tolerance * float(smooth.max() - smooth.min())
@@ -155,8 +164,8 @@ def detect_convergence(
         return None
     last_out = int(np.flatnonzero(outside)[-1]) if outside.any() else -1
     first_settled = last_out + 1
-    # smooth[k] averages windows k..k+2: the curve is settled from the end of window k + 2.
-    return int((first_settled + 3) * window_primitives)
+    # smooth[j] averages windows j..j+k-1: settled from the end of window j + k - 1.
+    return int((first_settled + k) * window_primitives)
 
 
 def _plot(result: TrainResult) -> None:
@@ -277,7 +286,10 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
         for k in range(config.trials):
             scene_seed = int(root.integers(2**31 - 1))
             mission_seed = int(root.integers(2**31 - 1))
-            frac = k / max(1, config.trials - 1)
+            n_eps = (
+                config.epsilon_trials if config.epsilon_trials is not None else config.trials // 2
+            )
+            frac = min(1.0, k / max(1, n_eps))
             eps = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * frac
             scene = generate_scene(
                 config.area_m2, config.subscenes, seed=scene_seed, name=f"train-{k}"
@@ -335,7 +347,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
     w = config.window_primitives
     n_win = stream.size // w
     window_means = [float(stream[i * w : (i + 1) * w].mean()) for i in range(n_win)]
-    converged = detect_convergence(window_means, w, config.tolerance)
+    converged = detect_convergence(window_means, w, config.tolerance, config.smoothing)
     out_path = Path(config.out)
     csv_path = (
         Path(config.csv_path) if config.csv_path else out_path.with_suffix("").with_suffix(".csv")
