@@ -225,6 +225,7 @@ class RescueSim:
             headings=w.headings,
             team_map=self.team_map,
             camera=w.render_camera,
+            cell_size_m=float(self.scene.cell_size_m),
         )
 
     def reset(self, seed: int | np.random.Generator) -> None:
