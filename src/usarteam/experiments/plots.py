@@ -161,13 +161,13 @@ def save_timeline_png(
                 ms=6,
                 label=f"help: {reason.replace('_', ' ')}",
             )
-    ax.barh([], [], color=colours[0], label="AUTO")
-    ax.barh([], [], color=colours[1], label="MAN")
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(color=colours[0], label="AUTO"), Patch(color=colours[1], label="MAN")]
     ax.set_xlim(0, max(end_s, 1.0))
     ax.set_ylim(-0.6, n_robots - 0.4)
     ax.invert_yaxis()
     ax.set_xlabel("mission time (s)")
     ax.set_ylabel("robot")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     ax.set_title(title, fontsize=9)
     return _atomic_save(fig, Path(path), dpi)
