@@ -61,6 +61,9 @@ class FeatureConfig:
     """Frontier clusters NUR chooses among (the nearest reachable ones)."""
     min_cluster_cells: int = 1
     """Frontier clusters smaller than this are ignored."""
+    step_slack: float = 0.3
+    """D_E may be any first step whose path is at most this much (cells) longer than the
+    shortest: ties and near-ties go to straight ahead, then to the previous D_E."""
 
 
 def dist_class(d: float, bounds: tuple[float, ...]) -> int:
@@ -192,6 +195,7 @@ class TeamFeatures:
         self._region_frontiers: np.ndarray | None = None
         self._csr: csr_array | None = None
         self._dist_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._to_cache: dict[int, np.ndarray] = {}
         self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def refresh(self, rows: np.ndarray, cols: np.ndarray, time_s: float) -> None:
@@ -366,6 +370,48 @@ class TeamFeatures:
             hit = (d, pred)
             self._dist_cache[src] = hit
         return hit
+
+    def dist_to(self, target: int) -> np.ndarray:
+        """Path cost from every cell to flat cell ``target`` (the graph is symmetric);
+        cached for the instant."""
+        hit = self._to_cache.get(int(target))
+        if hit is None:
+            hit = dijkstra(self.graph(), directed=True, indices=int(target))
+            self._to_cache[int(target)] = hit
+        return hit
+
+    def best_step(self, here: int, to_target: np.ndarray, heading: int, previous: int) -> int:
+        """Direction (0..7) of the first step from flat cell ``here`` towards the target of
+        ``to_target`` (see :meth:`dist_to`), or -1 if no neighbour leads there.
+
+        Steps within ``step_slack`` of the best are equally good; among them straight ahead
+        wins, then ``previous``, then the best.
+        """
+        h, w = self.shape
+        r, c = divmod(int(here), w)
+        p = self.passable
+        cost = self.cost
+        best_v, best_d = np.inf, -1
+        vals = [np.inf] * 8
+        for d in range(8):
+            dr, dc = int(HEADING_DELTAS[d, 0]), int(HEADING_DELTAS[d, 1])
+            nr, nc = r + dr, c + dc
+            if not (0 <= nr < h and 0 <= nc < w) or not p[nr, nc]:
+                continue
+            if dr and dc and not (p[r, nc] and p[nr, c]):
+                continue
+            length = _SQRT2 if (dr and dc) else 1.0
+            v = length * 0.5 * (cost[r, c] + cost[nr, nc]) + float(to_target[nr * w + nc])
+            vals[d] = v
+            if v < best_v:
+                best_v, best_d = v, d
+        if best_d < 0 or not np.isfinite(best_v):
+            return -1
+        slack = self.config.step_slack
+        for d in (int(heading) % 8, int(previous)):
+            if 0 <= d < 8 and vals[d] <= best_v + slack:
+                return d
+        return best_d
 
     def path_to(self, pred: np.ndarray, target: int) -> np.ndarray:
         """Flat cells from the Dijkstra source to ``target`` (both included)."""

@@ -166,6 +166,8 @@ class _Memory:
         self.suspend_pending = False
         self.pending: tuple[float, float] | None = None
         self.man_snap: tuple[Any, dict[str, Any]] | None = None
+        self.entry_blocked = True
+        """The front was blocked when the robot arrived on its cell (bonuses need it)."""
         self.ctx: dict[str, Any] | None = None
         self.ever_assigned: set[int] = set()
         self.moves = 0
@@ -333,8 +335,12 @@ class SemiAutonomousController(SupervisedController):
         return 0 <= r < h and 0 <= c < w
 
     def bonus_used(self, robot: int) -> bool:
-        """Whether the robot already earned a turning / avoidance bonus on its cell."""
+        """Whether no turning / avoidance bonus is to be had on the robot's cell: it earned
+        it already, or it did not meet an obstacle here (the front was free when it arrived;
+        turning into an obstacle and away again earns nothing)."""
         f = self.features
+        if not self.memory[robot].entry_blocked:
+            return True
         return bool(self._bonus[robot, f.rows[robot], f.cols[robot]])
 
     def front_visited(self, robot: int) -> bool:
@@ -553,7 +559,9 @@ class SemiAutonomousController(SupervisedController):
 
     def _update_target(self, robot: int) -> None:
         """Keep the NG target valid and hand NG the desired direction D_E: the first step of
-        the shortest path to it (replanned at every decision, so NG never loses the path).
+        a shortest path to it (replanned at every decision, so NG never loses the path; among
+        steps within ``FeatureConfig.step_slack`` of the best, straight ahead, then the
+        previous direction, so that equal paths do not make D_E flip).
 
         The target ends when reached or observed (no longer a frontier); it is given up when
         it becomes unreachable, when the path cost has not improved for ``stall_primitives``
@@ -570,13 +578,13 @@ class SemiAutonomousController(SupervisedController):
             m.fail_streak = 0
             m.clear_target()
             return
-        dist, pred = f.dist_from(r, c)
-        cost = float(dist[m.target])
+        to_target = f.dist_to(m.target)
+        cost = float(to_target[here])
         if not np.isfinite(cost):
             m.clear_target()
             return
-        path = f.path_to(pred, m.target)
-        if path.size < 2:
+        step = f.best_step(here, to_target, self.heading(robot), m.desired)
+        if step < 0:
             m.clear_target()
             return
         # Progress: the path cost fell since the previous decision (robots stepping onto the
@@ -584,13 +592,13 @@ class SemiAutonomousController(SupervisedController):
         if cost < m.path_cost - 0.25:
             m.stall = 0
         m.path_cost = cost
-        m.path_len = int(path.size - 1)
+        m.path_len = max(1, round(cost))
         if m.stall >= self.config.stall_primitives or m.ng_steps > m.budget:
             self._give_up(robot, m.target, team=False)
             m.fail_streak += 1
             m.clear_target()
             return
-        m.desired = f.step_direction(here, int(path[1]))
+        m.desired = step
 
     def _give_up(self, robot: int, cell: int, *, team: bool) -> None:
         """Stop targeting ``cell`` (and its neighbours): this robot only, or the whole team
@@ -883,7 +891,7 @@ class SemiAutonomousController(SupervisedController):
         ):
             fr, fc = self._front_cell(robot)
             ctx["front_blocked"] = self._blocked(fr, fc)
-            ctx["bonus_used"] = bool(self._bonus[robot, ctx["row"], ctx["col"]])
+            ctx["bonus_used"] = self.bonus_used(robot)
             if prim != Primitive.ROTATE_LEFT and prim != Primitive.ROTATE_RIGHT:
                 tr, tc = self._front_cell(robot, back=prim == Primitive.BACKWARD)
                 ctx["dest_visited"] = (not self._inside(tr, tc)) or bool(f.tm.visited_any[tr, tc])
@@ -924,6 +932,10 @@ class SemiAutonomousController(SupervisedController):
                 self.reserved[res] = -1
             m.ctx = None
             if prim in (Primitive.FORWARD, Primitive.BACKWARD):
+                # An obstacle met on arrival (or by bumping into it) is what the avoidance
+                # bonuses reward avoiding.
+                fr, fc = self._front_cell(robot)
+                m.entry_blocked = collided or self._blocked(fr, fc)
                 m.collisions.append(collided)
                 if not collided:
                     m.trapped_flagged = False
@@ -964,7 +976,7 @@ class SemiAutonomousController(SupervisedController):
             "row": int(f.rows[robot]),
             "col": int(f.cols[robot]),
             "front_blocked": self._blocked(fr, fc),
-            "bonus_used": bool(self._bonus[robot, f.rows[robot], f.cols[robot]]),
+            "bonus_used": self.bonus_used(robot),
             "front_visited": (not self._inside(fr, fc)) or bool(f.tm.visited_any[fr, fc]),
             "back_visited": (not self._inside(br, bc)) or bool(f.tm.visited_any[br, bc]),
             "t0": self._view.time_s if self._view is not None else 0.0,
