@@ -39,5 +39,11 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/world.py
 	$(BIN)/python benchmarks/perception.py
 
+# The shipped MAXQ model (src/usarteam/data/maxq_team.maxq.json), made by the training command.
+model: $(STAMP)
+	$(BIN)/python -m usarteam.control.training --robots 10 --trials 30 --seed 0 \
+		--out src/usarteam/data/maxq_team.maxq.json \
+		--csv $(OUT)/train/maxq_team.csv --png $(OUT)/train/maxq_team.png
+
 clean:
 	rm -rf $(OUT) .pytest_cache
