@@ -15,8 +15,8 @@ CASES = {
     "tabular_q.py": (["--episodes", "2", "--steps", "40"], ["greedy Q", "states in the table"]),
     "env_speed.py": (["--advances", "20"], ["raw+plan", "env (PettingZoo)", "env (Gymnasium)"]),
     "maxq_controller.py": (
-        ["--scenario", "cluttered-96", "--robots", "2", "--steps", "60", "--model", "none"],
-        ["MAXQ (none)", "nearest frontier"],
+        ["--scenario", "cluttered-96", "--robots", "2", "--steps", "60"],
+        ["MAXQ (shipped)", "nearest frontier"],
     ),
 }
 
