@@ -100,3 +100,15 @@ def test_bad_flag_value_is_reported_by_argparse(capsys) -> None:
         main(["run", "--robots", "-3"])
     assert exc.value.code == 2
     assert "--robots" in capsys.readouterr().err
+
+
+def test_demo_runs_the_maxq_mission(tmp_path: Path, capsys) -> None:
+    assert (
+        main(["demo", "--out", str(tmp_path), "--scenario", "cluttered-96", "--robots", "3"]) == 0
+    )
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert data["mode"] == "semi" and data["robots"] == 3
+    for name in ("map.png", "timeline.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
+    out = capsys.readouterr().out
+    assert "semi" in out and str(tmp_path / "timeline.png") in out

@@ -242,11 +242,17 @@ def build_parser() -> argparse.ArgumentParser:
     add_train_arguments(train)
     train.set_defaults(func=_train)
 
-    demo = sub.add_parser("demo", help="the demo mission: map PNG, timeline PNG, metrics JSON")
+    demo = sub.add_parser(
+        "demo",
+        help="the demo mission (10 robots, MAXQ semi-autonomous, scripted operator): map PNG, "
+        "timeline PNG, metrics JSON",
+    )
     demo.add_argument("--out", default="out/demo", help="output folder")
     demo.add_argument("--scenario", default="default", help="built-in name or YAML file")
-    demo.add_argument("--robots", type=_positive_int, default=5, help="team size")
-    demo.add_argument("--mode", choices=MODES, default="frontier", help="controller")
+    demo.add_argument("--robots", type=_positive_int, default=10, help="team size")
+    demo.add_argument(
+        "--mode", choices=MODES, default="semi", help="controller (default: MAXQ, shipped model)"
+    )
     demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
     return parser
