@@ -12,7 +12,8 @@ layouts from ``generate_scene(544, 10, seed=...)`` of the training seed) is expl
 
 It prints one row per (size, controller): coverage, victims found, false tags, collisions,
 exploration time, help requests, operator control time, primitives, and the controller's own
-cost per decision (wall time inside ``act`` / ``observe`` divided by decisions). Finally MAXQ
+cost per decision (wall time inside ``act`` / ``observe`` divided by decisions; ``no-cam``
+without the camera frames it renders and the victim detection it runs on them). Finally MAXQ
 versus a flat Q-learner on the NG level: primitive steps until the navigation reward converges.
 
 Run: ``.venv/bin/python benchmarks/controller.py`` (``--quick`` for 1 seed, sizes 5 and 10).
@@ -123,6 +124,9 @@ def run_one(name: str, scene: Any, n: int, seed: int, max_time_s: float) -> dict
         "op_time_s": float(out.console.log.control_time_s(out.time_s)),
         "primitives": int(out.primitives),
         "us_per_decision": 1e6 * stats["s"] / max(1, stats["n"]),
+        "us_no_camera": 1e6
+        * (stats["s"] - float(getattr(ctrl, "camera_s", 0.0)))
+        / max(1, stats["n"]),
         "ended_by": out.ended_by,
     }
 
@@ -379,12 +383,24 @@ def ng_convergence(seed: int, primitives: int) -> dict[str, Any]:
             lengths.append(len(rewards) - steps0)
         w = 500
         stream = np.asarray(rewards[:primitives])
-        means = [float(stream[i * w : (i + 1) * w].mean()) for i in range(stream.size // w)]
+        means = np.array([stream[i * w : (i + 1) * w].mean() for i in range(stream.size // w)])
+        ends = np.cumsum(lengths)
+        roll = np.convolve(np.asarray(lengths, dtype=float), np.ones(50) / 50.0, mode="valid")
         results[kind] = {
-            "converged_primitives": detect_convergence(means, w, 0.1),
-            "final_reward_per_primitive": round(float(np.mean(means[-5:])), 2),
-            "final_episode_length": round(float(np.mean(lengths[-50:])), 1),
+            "roll": roll,
+            "ends": ends[49:],
+            "final_reward_per_primitive": round(float(means[-10:].mean()), 2),
+            "final_episode_length": round(float(np.mean(lengths[-100:])), 1),
+            "converged_primitives (engine test)": detect_convergence(list(means), w, 0.15),
         }
+    # Steps to threshold: primitives until the rolling mean episode length (50 episodes) first
+    # falls to 110 % of the better learner's final length (the same bar for both).
+    bar = 1.1 * min(r["final_episode_length"] for r in results.values())
+    for r in results.values():
+        roll, ends = r.pop("roll"), r.pop("ends")
+        hit = np.flatnonzero(roll <= bar)
+        r["primitives_to_episode_length_bar"] = int(ends[hit[0]]) if hit.size else None
+        r["bar_episode_length"] = round(bar, 1)
     return results
 
 
@@ -407,7 +423,8 @@ def main() -> int:
     rows: list[tuple[str, int, dict[str, float]]] = []
     header = (
         f"{'controller':<11} {'robots':>6} {'cover%':>7} {'victims%':>8} {'false':>5} "
-        f"{'coll':>5} {'time_s':>7} {'help':>5} {'op_s':>6} {'prims':>6} {'us/dec':>7}"
+        f"{'coll':>5} {'time_s':>7} {'help':>5} {'op_s':>6} {'prims':>6} {'us/dec':>7} "
+        f"{'no-cam':>7}"
     )
     print(header)
     print("-" * len(header))
@@ -430,7 +447,8 @@ def main() -> int:
                 f"{name:<11} {n:>6} {mean['coverage']:>7.1f} {mean['victims']:>8.1f} "
                 f"{mean['false_tags']:>5.1f} {mean['collisions']:>5.1f} {mean['time_s']:>7.1f} "
                 f"{mean['help']:>5.1f} {mean['op_time_s']:>6.1f} {mean['primitives']:>6.0f} "
-                f"{mean['us_per_decision']:>7.0f}   (min cover {low['coverage']:.1f}%, "
+                f"{mean['us_per_decision']:>7.0f} {mean['us_no_camera']:>7.0f}   "
+                f"(min cover {low['coverage']:.1f}%, "
                 f"min victims {low['victims']:.0f}%)",
                 flush=True,
             )

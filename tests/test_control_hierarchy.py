@@ -219,3 +219,23 @@ def test_ng_reward_pays_no_cycle():
             faced_unvisited=False,
             bonus_used=False,
         )
+
+
+def test_leaving_a_sub_scene_is_the_sub_teams_decision():
+    ctrl, _ = _controller(n_robots=2)
+    h = ctrl.hierarchy
+    sss = h.node("SSS").subtask
+    for m in ctrl.memory:
+        m.assigned = 0
+        m.moves_in_sss = 1  # a premature ESS is allowed
+    ctrl.team.set_group(0, 0)
+    ctrl.team.set_group(1, 0)
+    assert ctrl.joint_exit_choice(0) in ("NUR", "ESS")
+    # Make ESS worth more than exploring for the sub-team (eq. 12: sum of the members' Q).
+    ess = h.index("ESS")
+    for key in [(e, k) for e in (0, 1) for k in (1, 2, 3)]:
+        ctrl.tables.V[ess][key] = 100.0
+    assert ctrl.joint_exit_choice(0) == "ESS"
+    assert sss.available(RobotState(ctrl, 0), {})[:3] == [False, False, True]
+    ctrl.memory[1].assigned = 1  # alone in sub-scene 0: the robot decides by itself
+    assert ctrl.joint_exit_choice(0) is None

@@ -454,7 +454,7 @@ class CameraCoverage:
         hfov_deg: float = 65.0,
         range_m: float = 3.0,
         attempts: int = 4,
-        min_pixels: int = 40,
+        min_pixels: int = 150,
     ) -> None:
         self.shape = shape
         self.cell_size_m = cell_size_m
@@ -488,6 +488,13 @@ class CameraCoverage:
         """Whether the cone holds an interesting cell the cameras have not covered."""
         r, c = self.cone(row, col, heading)
         return bool((interesting[r, c] & ~self.covered[r, c]).any())
+
+    def revisit(self, row: int, col: int) -> None:
+        """A faint skin-coloured blob was seen at ``(row, col)``: look again from elsewhere
+        (up to ``attempts`` times) before calling the cells around it covered."""
+        self._tries[row, col] += 1
+        if self._tries[row, col] < self.attempts:
+            self.covered[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2] = False
 
     def record(
         self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray

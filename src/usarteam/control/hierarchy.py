@@ -277,7 +277,15 @@ def _sss_available(s: RobotState, p: Any) -> Sequence[bool]:
     vi = s.ctrl.has_claimed(s.robot)
     # ESS before the sub-scene is done needs one world primitive in it (no zero-time cycles).
     ess = s.mem.moves_in_sss > 0 or (s.sss()[0] == 0 and not vi)
-    return [not s.mem.standby, vi, ess, False]
+    nur = not s.mem.standby
+    if ess and nur:
+        # Eq. 12: whether to leave or keep exploring is the sub-team's decision.
+        joint = s.ctrl.joint_exit_choice(s.robot)
+        if joint == "NUR":
+            ess = False
+        elif joint == "ESS":
+            nur = False
+    return [nur, vi, ess, False]
 
 
 def _sss_coordination(others: tuple[str, ...]) -> tuple[int, int]:

@@ -25,6 +25,7 @@ if its confidence is in the upper half of the band, else discarded.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,6 +63,7 @@ from usarteam.maxq import (
     Greedy,
     Hierarchy,
     MaxQAgent,
+    MaxQError,
     MaxQTables,
     Team,
 )
@@ -243,10 +245,12 @@ class SemiAutonomousController(SupervisedController):
         self._view: TeamView | None = None
         self.features: TeamFeatures | None = None  # type: ignore[assignment]
         self.camera_frames = 0
+        self.camera_s = 0.0
         self.decisions = 0
         self.reward_log: list[tuple[int, float]] = []
         """``(robot, reward)`` of every primitive observed (own and operator's)."""
         self._bands = self._band_thresholds()
+        self._in_joint = False
 
     # ------------------------------------------------------------------ setup
 
@@ -310,6 +314,8 @@ class SemiAutonomousController(SupervisedController):
         self._interesting: np.ndarray | None = None
         self._interesting_stamp: float | None = None
         self.camera_frames = 0
+        self.camera_s = 0.0
+        """Wall time spent rendering, detecting and recording camera frames (perception)."""
         self.decisions = 0
         self.reward_log = []
         self._hall = tm.n_regions - 1
@@ -396,6 +402,30 @@ class SemiAutonomousController(SupervisedController):
         f = self.features
         mask = self.robot_frontier(robot)
         return int((f.frontier_region[mask] == region).sum())
+
+    def joint_exit_choice(self, robot: int) -> str | None:
+        """Eq. 12: the child of SSS, NUR or ESS, with the larger sub-team Q (the sum of the
+        Q values of the robots searching the robot's sub-scene); ``None`` if the robot is
+        alone there, the option is off, or this is a nested evaluation."""
+        m = self.memory[robot]
+        if not self.config.joint_exit or m.assigned is None or self._in_joint:
+            return None
+        members = [
+            k.robot
+            for k in self.memory
+            if k.assigned == m.assigned and not k.man and not self.agents[k.robot].suspended
+        ]
+        if len(members) < 2:
+            return None
+        self._in_joint = True
+        try:
+            obs = {i: RobotState(self, i) for i in members}
+            name, _ = self.team.joint_choice("SSS", obs, candidates=["NUR", "ESS"])
+        except MaxQError:
+            name = None
+        finally:
+            self._in_joint = False
+        return name
 
     def robots_in_group(self, robot: int) -> int:
         reg = self.memory[robot].assigned
@@ -745,11 +775,20 @@ class SemiAutonomousController(SupervisedController):
         interesting = self._interesting_cells()
         if not self.coverage.worth_rendering(interesting, r, c, h):
             return
+        t0 = time.perf_counter()
         frame = view.camera(robot)
         self.camera_frames += 1
         self.coverage.record(interesting, r, c, h, frame.points_m)
+        _, low = self._bands
         for cand in _detect(frame):
+            if float(cand.confidence) < low:
+                # Seen at a bad angle or partly: worth another look from elsewhere.
+                cr, cc = _cell_of(cand)
+                if self._inside(cr, cc):
+                    self.coverage.revisit(cr, cc)
+                continue
             self._add_candidate(robot, cand)
+        self.camera_s += time.perf_counter() - t0
 
     def _add_candidate(self, robot: int, cand: Any) -> None:
         high, low = self._bands
