@@ -21,7 +21,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from usarteam.control.frontier import NearestFrontierExplorer
+from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
 from usarteam.control.mission import MissionConfig, new_team_map, run_mission
 from usarteam.perception.terrain import classify_terrain
 from usarteam.scene import builtin_scene, generate_scene
@@ -75,7 +75,7 @@ def explorer_rate(scene, n_robots: int, quantum_s: float) -> dict:
     out = run_mission(
         scene,
         n_robots,
-        NearestFrontierExplorer(),
+        NearestFrontierExplorer(FrontierConfig(identify_victims=False)),  # camera off
         seed=0,
         world_config=WorldConfig(time_quantum_s=quantum_s),
         config=MissionConfig(record_trails=False, max_primitives=60_000),
@@ -108,7 +108,7 @@ def main() -> None:
             f"{r['points']:.0f}",
         )
     con.print(table)
-    table2 = Table(title="Whole mission with the nearest-frontier explorer")
+    table2 = Table(title="Whole mission with the nearest-frontier explorer (camera off)")
     for col in ("robots", "scene", "robot-steps/s", "primitives", "wall s"):
         table2.add_column(col, justify="right")
     for n in args.teams:

@@ -87,6 +87,48 @@ def new_team_map(scene: Scene, n_robots: int) -> TeamMap:
     return TeamMap(scene.shape, n_robots, region=scene.region, n_regions=len(scene.subscenes) + 1)
 
 
+def fold_step(
+    world: World, team_map: TeamMap, result: StepResult, env_before: np.ndarray
+) -> tuple[TerrainObservation, np.ndarray]:
+    """Fold one clock advance into the team map: what every mission loop does after
+    :meth:`World.advance` (the mission, the Gymnasium and PettingZoo envs).
+
+    Classifies the depth scans and merges them, marks the cells robots moved onto as visited,
+    marks the cells robots bumped into (collisions with the environment) as obstacles and
+    records the tags placed.
+
+    Args:
+        world: The world, just advanced.
+        team_map: The team's map.
+        result: What :meth:`World.advance` returned.
+        env_before: ``world.env_collisions`` copied before the advance.
+
+    Returns:
+        ``(terrain, moved)``: the terrain observation and the robots that changed cell.
+    """
+    scene = world.scene
+    terrain = classify_terrain(result.scan, scene.shape, scene.cell_size_m, n_robots=world.n_robots)
+    team_map.update(terrain)
+    prims, robots = result.primitives, result.robots
+    moved = robots[
+        ((prims == Primitive.FORWARD) | (prims == Primitive.BACKWARD)) & ~result.collided
+    ]
+    if moved.size:
+        team_map.mark_visited(moved, world.rows[moved], world.cols[moved])
+    bumped_mask = world.env_collisions[robots] > env_before[robots]
+    if bumped_mask.any():
+        bumped = robots[bumped_mask]
+        sign = np.where(prims[bumped_mask] == Primitive.FORWARD, 1, -1)
+        delta = HEADING_DELTAS[world.headings[bumped]] * sign[:, None]
+        team_map.mark_blocked(
+            bumped, world.rows[bumped] + delta[:, 0], world.cols[bumped] + delta[:, 1]
+        )
+    n_tags = int(np.count_nonzero(prims == Primitive.TAG))
+    for tag in world.tags[len(world.tags) - n_tags :] if n_tags else ():
+        team_map.tag(tag.row, tag.col, tag.robot)
+    return terrain, moved
+
+
 def run_mission(
     scene: Scene,
     n_robots: int,
@@ -144,7 +186,6 @@ def run_mission(
     last_mode = [Mode.MAN if console.is_manual(i) else Mode.AUTO for i in range(n_robots)]
     mode_changes: list[tuple[float, int, Mode]] = [(0.0, i, m) for i, m in enumerate(last_mode)]
     primitives = 0
-    env_seen = np.zeros(n_robots, dtype=np.int64)  # env collisions already fed to the map
     ended_by = ""
     supervised = operator is not None
 
@@ -188,30 +229,14 @@ def run_mission(
             # Nobody moves and the operator plans nothing: the mission cannot go on.
             ended_by = "stalled"
             break
+        env_before = world.env_collisions.copy()
         result = world.advance()
         view.time_s = result.time_s
         primitives += int(result.robots.size)
-        terrain: TerrainObservation = classify_terrain(result.scan, shape, cell, n_robots=n_robots)
-        team_map.update(terrain)
-        moved = result.robots[
-            ((result.primitives == Primitive.FORWARD) | (result.primitives == Primitive.BACKWARD))
-            & ~result.collided
-        ]
-        if moved.size:
-            team_map.mark_visited(moved, world.rows[moved], world.cols[moved])
-            if config.record_trails:
-                for r in moved:
-                    trails[int(r)].append((int(world.rows[r]), int(world.cols[r])))
-        env_now = world.env_collisions
-        bumped = result.robots[env_now[result.robots] > env_seen[result.robots]]
-        if bumped.size:
-            env_seen[bumped] = env_now[bumped]
-            moves = result.primitives[np.searchsorted(result.robots, bumped)]
-            sign = np.where(moves == Primitive.FORWARD, 1, -1)
-            delta = HEADING_DELTAS[world.headings[bumped]] * sign[:, None]
-            team_map.mark_blocked(
-                bumped, world.rows[bumped] + delta[:, 0], world.cols[bumped] + delta[:, 1]
-            )
+        terrain, moved = fold_step(world, team_map, result, env_before)
+        if config.record_trails:
+            for r in moved:
+                trails[int(r)].append((int(world.rows[r]), int(world.cols[r])))
         for r in result.robots:
             console.set_idle(int(r), True)
         controller.observe(result, terrain, view)

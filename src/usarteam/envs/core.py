@@ -17,13 +17,13 @@ from gymnasium import spaces
 
 from usarteam.control.base import TeamView
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
-from usarteam.control.mission import new_team_map
+from usarteam.control.mission import fold_step, new_team_map
 from usarteam.control.rewards import heading_error
 from usarteam.envs.render import map_picture
 from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
 from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import next_steps_towards
-from usarteam.perception.terrain import TerrainObservation, classify_terrain
+from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
 from usarteam.scene.render import victim_cells
@@ -240,34 +240,17 @@ class RescueSim:
         self._n_done[...] = 0
         self._found[...] = False
         self._had_candidates = True
-        self._ingest(first, first.robots)
+        w = self.world
+        self._ingest(first, w.env_collisions.copy())
+        self.team_map.mark_visited(first.robots, w.rows[first.robots], w.cols[first.robots])
         self._check_victims(first.robots)
         self._observe(first.robots)
 
-    def _ingest(
-        self, result: StepResult, moved: np.ndarray, env_before: np.ndarray | None = None
-    ) -> None:
-        """The mission loop's map update (``usarteam.control.mission.run_mission``): classify
-        the scans, fold them in, mark the visits, and mark the cells robots bumped into."""
-        w = self.world
-        terrain = classify_terrain(
-            result.scan, self.scene.shape, self.scene.cell_size_m, n_robots=self.n_robots
-        )
+    def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
+        """The mission loop's map update (:func:`usarteam.control.mission.fold_step`)."""
+        terrain, _ = fold_step(self.world, self.team_map, result, env_before)
         self.last_result, self.last_terrain = result, terrain
         self.view.time_s = result.time_s
-        self.team_map.update(terrain)
-        if moved.size:
-            self.team_map.mark_visited(moved, w.rows[moved], w.cols[moved])
-        if env_before is not None:
-            robots = result.robots
-            bumped_mask = w.env_collisions[robots] > env_before[robots]
-            if bumped_mask.any():
-                bumped = robots[bumped_mask]
-                sign = np.where(result.primitives[bumped_mask] == _FWD, 1, -1)
-                delta = HEADING_DELTAS[w.headings[bumped]] * sign[:, None]
-                self.team_map.mark_blocked(
-                    bumped, w.rows[bumped] + delta[:, 0], w.cols[bumped] + delta[:, 1]
-                )
         self._refresh_plan()
 
     def _check_victims(self, robots: np.ndarray) -> None:
@@ -373,20 +356,18 @@ class RescueSim:
         robots, prims, collided = result.robots, result.primitives, result.collided
         is_move = (prims == _FWD) | (prims == _BWD)
         moved_mask = is_move & ~collided
-        moved = robots[moved_mask]
         # Unvisited is judged on the map before this batch's visits are marked.
         fresh = ~self.team_map.visited_any[w.rows[robots], w.cols[robots]] & moved_mask
         # The world appended this batch's tags in ascending robot order: the map records them.
         n_tags = int(np.count_nonzero(prims == _TAG))
         tag_outcome: dict[int, tuple[bool, bool]] = {}
         for tag in w.tags[len(w.tags) - n_tags :] if n_tags else []:
-            self.team_map.tag(tag.row, tag.col, tag.robot)
             victim = int(self._victim_at[tag.row, tag.col])
             new = victim >= 0 and not self._found[victim]
             tag_outcome[tag.robot] = (new, victim >= 0 and not new)
             if victim >= 0:
                 self._found[victim] = True
-        self._ingest(result, moved, env_before)
+        self._ingest(result, env_before)
         self._n_done[robots] += 1
         self._check_victims(robots)
         self._observe(robots)
