@@ -309,8 +309,7 @@ class SemiAutonomousController(SupervisedController):
         """Until when each robot leaves frontier cells alone that it failed to reach."""
         self._work: dict[int, np.ndarray] = {}
         self._work_stamp: float | None = None
-        cell_m = 0.5
-        self.coverage = CameraCoverage((h, w), cell_m)
+        self.coverage = CameraCoverage((h, w), float(getattr(view, "cell_size_m", 0.5)))
         self._interesting: np.ndarray | None = None
         self._interesting_stamp: float | None = None
         self.camera_frames = 0
