@@ -428,6 +428,20 @@ class TeamFeatures:
         return _DIR_OF_DELTA[(b // w - a // w, b % w - a % w)]
 
 
+def camera_targets(merged: np.ndarray, passable: np.ndarray) -> np.ndarray:
+    """Cells worth a camera look: known NON_CLIMBABLE cells 8-adjacent to a passable cell.
+
+    A victim's body is an obstacle cell on the floor, visible only from the free space around
+    it; see :class:`CameraCoverage`.
+    """
+    h, w = merged.shape
+    free = np.pad(passable, 1, constant_values=False)
+    near = np.zeros((h, w), dtype=bool)
+    for dr, dc in HEADING_DELTAS:
+        near |= free[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+    return (merged == CellClass.NON_CLIMBABLE) & near
+
+
 class CameraCoverage:
     """Which cells the cameras have looked at, to render frames only when they can show
     something new (rendering is costly).

@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usarteam.control.base import Command, TeamController, TeamView
-from usarteam.control.features import CameraCoverage
+from usarteam.control.features import CameraCoverage, camera_targets
 from usarteam.mapping.grid import next_steps_towards
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import VictimDetectorConfig, detect_victims
-from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.scene.cells import HEADING_DELTAS
 from usarteam.world.types import Primitive, StepResult
 
 _DELTA_TO_DIR = {(int(dr), int(dc)): h for h, (dr, dc) in enumerate(HEADING_DELTAS)}
@@ -93,9 +93,7 @@ class NearestFrontierExplorer(TeamController):
         if not self.config.identify_victims:
             return
         tm = view.team_map
-        merged = tm.merged
-        obstacle = merged == CellClass.NON_CLIMBABLE
-        interesting = obstacle & _next_to(tm.traversable())
+        interesting = camera_targets(tm.merged, tm.traversable())
         high = self.config.detector.high_confidence
         for robot in result.robots:
             r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
@@ -162,13 +160,3 @@ class NearestFrontierExplorer(TeamController):
         if any(self._pending_tags):
             return False
         return not self.reachable_frontier(view)
-
-
-def _next_to(mask: np.ndarray) -> np.ndarray:
-    """Cells 8-adjacent to a cell of ``mask``."""
-    h, w = mask.shape
-    p = np.pad(mask, 1, constant_values=False)
-    out = np.zeros((h, w), dtype=bool)
-    for dr, dc in HEADING_DELTAS:
-        out |= p[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-    return out

@@ -46,6 +46,7 @@ from usarteam.control.features import (
     CameraCoverage,
     FeatureConfig,
     TeamFeatures,
+    camera_targets,
     dist_class,
 )
 from usarteam.control.hierarchy import (
@@ -754,13 +755,7 @@ class SemiAutonomousController(SupervisedController):
         assert self._view is not None
         if self._interesting is None or self._interesting_stamp != self._view.time_s:
             f = self.features
-            obst = f.merged == CellClass.NON_CLIMBABLE
-            free = np.pad(f.passable, 1, constant_values=False)
-            h, w = f.shape
-            near = np.zeros((h, w), dtype=bool)
-            for dr, dc in HEADING_DELTAS:
-                near |= free[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-            self._interesting = obst & near
+            self._interesting = camera_targets(f.merged, f.passable)
             self._interesting_stamp = self._view.time_s
         return self._interesting
 
