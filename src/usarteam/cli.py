@@ -271,6 +271,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("usarteam: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `usarteam run ... | head -1`: the reader left, not an error
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the flush at exit
+        return 0
 
 
 if __name__ == "__main__":
