@@ -434,21 +434,22 @@ class SemiAutonomousController(SupervisedController):
     def _own_candidates(self, robot: int) -> list[VictimCandidateRecord]:
         return [c for c in self.candidates if c.robot == robot and not c.resolved]
 
-    def claimed_candidate(self, robot: int) -> VictimCandidateRecord | None:
-        """The robot's oldest unresolved high-band candidate (the one VI handles)."""
+    def _oldest_candidate(self, robot: int, band: int) -> VictimCandidateRecord | None:
+        """The robot's oldest unresolved candidate in ``band``."""
         for c in self.candidates:
-            if c.robot == robot and not c.resolved and c.band == BAND_HIGH:
+            if c.robot == robot and not c.resolved and c.band == band:
                 return c
         return None
+
+    def claimed_candidate(self, robot: int) -> VictimCandidateRecord | None:
+        """The robot's oldest unresolved high-band candidate (the one VI handles)."""
+        return self._oldest_candidate(robot, BAND_HIGH)
 
     def has_claimed(self, robot: int) -> bool:
         return self.claimed_candidate(robot) is not None
 
     def _uncertain_candidate(self, robot: int) -> VictimCandidateRecord | None:
-        for c in self.candidates:
-            if c.robot == robot and not c.resolved and c.band == BAND_UNCERTAIN:
-                return c
-        return None
+        return self._oldest_candidate(robot, BAND_UNCERTAIN)
 
     def victim_uncertain(self, robot: int) -> bool:
         """HighHC's trigger: an unresolved candidate of the robot in the uncertain band."""
