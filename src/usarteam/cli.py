@@ -121,6 +121,8 @@ def cmd_scene_show(args: argparse.Namespace) -> int:
 def _write_mission_files(
     trial, out_json: Path | None, map_png: Path | None, timeline_png: Path | None
 ) -> list[Path]:
+    import numpy as np
+
     from usarteam.experiments.plots import save_map_png, save_timeline_png
 
     written: list[Path] = []
@@ -134,7 +136,7 @@ def _write_mission_files(
                 map_png,
                 outcome.scene,
                 outcome.team_map.merged,
-                trails=[__import__("numpy").asarray(t) for t in outcome.trails],
+                trails=[np.asarray(t) for t in outcome.trails],
                 tags=[(t.row, t.col) for t in world.tags],
                 robots=list(zip(world.rows.tolist(), world.cols.tolist(), strict=True)),
                 title=metrics.summary(),
