@@ -3,13 +3,20 @@
 Each of the 320 screen columns casts a ray over the heightmap; its samples, from near to far,
 are projected to screen rows and drawn bottom-up with a running minimum of the projected row
 (the y-buffer of Comanche-style voxel renderers): a sample paints the rows between its own top
-and the top of everything nearer. All columns are processed at once with numpy; the spans are
-painted with one ``np.repeat``. Pitch is modelled as a horizon shift (exact for vertical
+and the top of everything nearer. Pitch is modelled as a horizon shift (exact for vertical
 edges, a good approximation for the small pitch of a robot camera).
 
 Per pixel the frame also gives ``depth_m`` (range from the camera) and ``points_m`` (world
 ``x, y, z``): the heightmap sample the column's ray hit, at the height of the pixel's line of
 sight where the pixel sees the vertical face below that sample.
+
+Implementation (all columns at once with numpy, ~1/4 of the cost of painting pixel by pixel):
+the samples are laid out column-major, ``[column, sample]``, with one extra *sky* slot per
+column that paints the rows no sample reaches. After the y-buffer pass only the samples that
+paint at least one row are kept (typically a few thousand of the 37,000); every per-sample
+quantity (colour, world ``x, y``, range, face bounds) is computed on those, and a pixel
+becomes an index into them (a cumulative sum over the span starts), so each output is one
+gather from a small table.
 """
 
 from __future__ import annotations
@@ -48,13 +55,22 @@ class CameraRenderer:
         self.focal_px = focal
         self.horizon_px = h / 2.0 - focal * math.tan(math.radians(config.pitch_deg))
         n_s = math.floor((config.max_range_m - config.min_range_m) / config.sample_step_m) + 1
+        self.n_samples = n_s
         fwd = (config.min_range_m + config.sample_step_m * np.arange(n_s)).astype(np.float64)
         self.forward_m = fwd.astype(np.float32)
         lateral = (np.arange(w) + 0.5 - w / 2.0) / focal  # metres right per metre forward
-        self._off = np.empty((8, n_s, w), dtype=np.intp)
-        self._dr = np.empty((8, n_s, w), dtype=np.int64)
-        self._dc = np.empty((8, n_s, w), dtype=np.int64)
-        self._dist2 = np.empty((8, n_s, w), dtype=np.float32)
+        # Ray tables per heading, [sample, column]: pixel offsets from the robot's pixel.
+        self._dr = np.empty((8, n_s, w), dtype=np.int32)
+        self._dc = np.empty((8, n_s, w), dtype=np.int32)
+        off = np.empty((8, n_s, w), dtype=np.int64)
+        # Per-slot tables over the column-major [column, sample + sky] layout (flattened).
+        s1 = n_s + 1
+        self._dr_f = np.full((8, w, s1), np.nan)  # sky slot: nan -> x, y = nan
+        self._dc_f = np.full((8, w, s1), np.nan)
+        self._dist2 = np.full((8, w, s1), np.inf, dtype=np.float32)  # sky: inf range
+        # Range of |(d_row, d_col)| (pixels) per sample distance, to bound other robots' boxes.
+        self._rad_lo_px = np.empty((8, n_s))
+        self._rad_hi_px = np.empty((8, n_s))
         for hd in range(8):
             a = hd * np.pi / 4.0
             # (d_row, d_col) per metre forward and per metre to the right (rows grow south).
@@ -63,10 +79,43 @@ class CameraRenderer:
             dr = np.rint((fwd[:, None] * (f_r + lateral[None, :] * r_r)) / px).astype(np.int64)
             dc = np.rint((fwd[:, None] * (f_c + lateral[None, :] * r_c)) / px).astype(np.int64)
             self._dr[hd], self._dc[hd] = dr, dc
-            self._off[hd] = dr * heights.width_px + dc
-            self._dist2[hd] = ((dr * px) ** 2 + (dc * px) ** 2).astype(np.float32)
-        self._shade = (1.0 - config.shading * fwd / config.max_range_m).astype(np.float32)
-        self._sample_ids_t = np.arange(n_s * w, dtype=np.int64).reshape(n_s, w).T.ravel()
+            off[hd] = dr * heights.width_px + dc
+            self._dr_f[hd, :, :n_s] = dr.T
+            self._dc_f[hd, :, :n_s] = dc.T
+            self._dist2[hd, :, :n_s] = (((dr * px) ** 2 + (dc * px) ** 2).astype(np.float32)).T
+            rad = np.hypot(dr, dc)
+            self._rad_lo_px[hd], self._rad_hi_px[hd] = rad.min(axis=1), rad.max(axis=1)
+        # Offsets made non-negative, so a frame gathers from a view of the heightmap that
+        # starts ``_off_min`` pixels before the robot's pixel (no per-frame index addition).
+        self._off_min = int(off.min())
+        self._off = (off - self._off_min).astype(np.intp)
+        self._dr_f = self._dr_f.reshape(8, -1)
+        self._dc_f = self._dc_f.reshape(8, -1)
+        self._dist2 = self._dist2.reshape(8, -1)
+        slot = np.arange(w * s1, dtype=np.intp)
+        col_of, j_of = np.divmod(slot, s1)
+        self._is_sky = j_of == n_s
+        # Sample index (into [sample, column]) of each slot; the sky slot maps to sample 0 of
+        # its column (a dummy: its values are overwritten).
+        j_s = np.where(self._is_sky, 0, j_of)
+        self._sample_of_slot = j_s * w + col_of
+        # The sample nearer on the same ray (itself for the first sample).
+        self._prev_sample_of_slot = np.maximum(j_s - 1, 0) * w + col_of
+        self._j_of_slot = j_s
+        shade = (1.0 - config.shading * fwd / config.max_range_m).astype(np.float32)
+        self._shade = shade[j_s]
+        # Line-of-sight drop below the camera per screen row and sample distance (metres):
+        # (row + 0.5 - horizon) * forward / focal, the same float64 arithmetic per pixel.
+        row_term = np.arange(h, dtype=np.int64)[:, None] + 0.5 - self.horizon_px
+        self._los_drop = (row_term * self.forward_m[None, :].astype(np.float64)) / focal
+        self._row_base = (np.arange(h, dtype=np.intp) * n_s)[:, None]
+        self._slot_ids = np.arange(w * s1, dtype=np.intp)
+        # Reused work buffers (never returned); screen rows fit int16 for any usual frame.
+        row_t = np.int16 if h < 2**15 else np.int32
+        self._top_a = np.empty((n_s, w), dtype=row_t)
+        self._top_b = np.empty((n_s, w), dtype=row_t)
+        self._span = np.empty((s1, w), dtype=row_t)
+        self._pix = np.empty((h, w), dtype=np.intp)
 
     def render(
         self,
@@ -94,79 +143,145 @@ class CameraRenderer:
             The :class:`CameraFrame`.
         """
         cfg = self.config
-        hp = self.heights.flat
-        w, h = self.width_px, self.height_px
-        ppc = self.heights.px_per_cell
-        base = int(self.heights.robot_pixel(np.int64(row), np.int64(col)))
-        ground = float(hp[base])
+        hgt = self.heights
+        w, h, n_s = self.width_px, self.height_px, self.n_samples
+        base = int(hgt.robot_pixel(np.int64(row), np.int64(col)))
+        ground = float(hgt.flat[base])
         cam_z = ground + cfg.height_m
-        idx = self._off[heading] + base
-        hs = hp.take(idx)
+        view = hgt.flat[base + self._off_min :]  # offsets are relative to this view
+        off = self._off[heading]
+        hs = view.take(off)  # [sample, column]
         outside = hs < -100.0
-        robot_px = np.zeros(hs.shape, dtype=bool)
+        robot_px: np.ndarray | None = None
         if other_rows is not None and other_cols is not None and len(other_rows) > 0:
-            reach = math.ceil(cfg.max_range_m / (ppc * self.heights.px_m)) + 1
-            near = (np.abs(other_rows - row) <= reach) & (np.abs(other_cols - col) <= reach)
-            near &= (other_rows != row) | (other_cols != col)  # not a robot at the camera
-            dr, dc = self._dr[heading], self._dc[heading]
-            half = ppc // 2
-            for orow, ocol in zip(other_rows[near], other_cols[near], strict=True):
-                # Pixel offset of the other robot's centre from this robot's centre pixel.
-                odr, odc = int(orow - row) * ppc, int(ocol - col) * ppc
-                box = (np.abs(dr - odr) <= half) & (np.abs(dc - odc) <= half)
-                if box.any():
-                    top = float(hp[self.heights.robot_pixel(np.int64(orow), np.int64(ocol))])
-                    top += cfg.robot_height_m
-                    hs = np.where(box, np.maximum(hs, np.float32(top)), hs)
-                    robot_px |= box
-        fwd = self.forward_m[:, None]
-        y_top = self.horizon_px + self.focal_px * (np.float32(cam_z) - hs) / fwd
-        top = np.clip(np.ceil(y_top), 0, h).astype(np.int64)
+            robot_px = self._draw_robots(hs, row, col, heading, other_rows, other_cols)
+        y_top = self.horizon_px + self.focal_px * (np.float32(cam_z) - hs) / self.forward_m[:, None]
+        np.ceil(y_top, out=y_top)
+        np.clip(y_top, 0, h, out=y_top)
+        top = self._top_a
+        top[...] = y_top
         top[outside] = h  # nothing outside the scene: it neither paints nor occludes
-        run = np.minimum.accumulate(top, axis=0)
-        prev = np.empty_like(run)
-        prev[0] = h
-        prev[1:] = run[:-1]
-        span = prev - run  # rows painted by each sample: [run, prev)
-        ids = np.repeat(self._sample_ids_t, span.T.ravel())
-        cover = h - run[-1]
-        col_of = np.repeat(np.arange(w, dtype=np.int64), cover)
-        start = np.cumsum(cover) - cover
-        rows_px = (h - 1) - (np.arange(ids.shape[0], dtype=np.int64) - start[col_of])
-        flat_px = rows_px * w + col_of
+        # Running minimum of the top rows along each ray: a log-step (Hillis-Steele) scan,
+        # several times faster than np.minimum.accumulate along the short axis.
+        run, nxt = top, self._top_b
+        shift = 1
+        while shift < n_s:
+            nxt[:shift] = run[:shift]
+            np.minimum(run[shift:], run[:-shift], out=nxt[shift:])
+            run, nxt = nxt, run
+            shift *= 2
+        # Rows painted by each sample: [run, previous run); the sky slot paints [0, last run).
+        span = self._span
+        np.subtract(h, run[0], out=span[0])
+        np.subtract(run[:-1], run[1:], out=span[1:n_s])
+        span[n_s] = run[-1]
+        span_t = span.T.ravel()  # column-major slots: [column, sample + sky]
+        slots = np.flatnonzero(span_t)  # the slots that paint, column by column
+        # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
+        # the index of the painting slot of every pixel, then turned to [row, column].
+        pix_t = np.repeat(self._slot_ids[: slots.shape[0]], span_t.take(slots))
+        pix = self._pix
+        np.copyto(pix, pix_t.reshape(w, h)[:, ::-1].T)
 
-        sample_px = idx.ravel().take(ids)
-        j = ids // w
-        rgb = np.empty((h * w, 3), dtype=np.uint8)
-        rgb[:] = cfg.sky_rgb
-        colour = self.heights.albedo_flat.take(sample_px, axis=0).astype(np.float32)
-        is_robot = robot_px.ravel().take(ids)
-        colour[is_robot] = cfg.robot_rgb
-        colour *= self._shade.take(j)[:, None]
-        rgb[flat_px] = np.clip(colour, 0, 255).astype(np.uint8)
+        # Per-slot quantities, on the painting slots only.
+        sky = self._is_sky.take(slots)
+        sample = self._sample_of_slot.take(slots)
+        colour = hgt.albedo_flat.take(off.take(sample) + (base + self._off_min), axis=0)
+        colour = colour.astype(np.float32)
+        if robot_px is not None:
+            colour[robot_px.take(sample)] = cfg.robot_rgb  # (sky slots are recoloured below)
+        colour *= self._shade.take(slots)[:, None]
+        colour_u8 = np.clip(colour, 0, 255).astype(np.uint8)
+        colour_u8[sky] = cfg.sky_rgb
+        # Per slot: world x, y and the lowest height the pixel can see (the top of the
+        # nearer sample: the face below this sample spans [low, z_top]); one gather of these
+        # three gives the frame's points, whose z is then raised to the line of sight.
+        n_paint = slots.shape[0]
+        xyz = np.empty((n_paint, 3), dtype=np.float32)
+        c0 = hgt.pad_px - 0.5
+        prow, pcol = divmod(base, hgt.width_px)
+        xyz[:, 0] = (self._dc_f[heading].take(slots) + (pcol - c0)) * hgt.px_m
+        xyz[:, 1] = (self._dr_f[heading].take(slots) + (prow - c0)) * hgt.px_m
+        z_top = hs.take(sample)
+        np.minimum(hs.take(self._prev_sample_of_slot.take(slots)), z_top, out=xyz[:, 2])
+        xyz[sky, 2] = np.nan  # sky pixels get z = nan
+        z_top[sky] = np.nan
+        dist2 = self._dist2[heading].take(slots)
+        j_slot = self._j_of_slot.take(slots)
 
+        # Per pixel: gathers from the slot tables.
+        rgb = colour_u8.take(pix, axis=0)
+        points = xyz.take(pix, axis=0)
         # Height of each pixel's line of sight at the sample's distance: on the vertical face
         # between the previous sample's surface and this sample's (z of the sample on floor).
-        f_j = self.forward_m.take(j)
-        z_los = (cam_z - (rows_px + 0.5 - self.horizon_px) * f_j / self.focal_px).astype(np.float32)
-        h_prev = np.empty_like(hs)
-        h_prev[0] = hs[0]
-        h_prev[1:] = hs[:-1]
-        z_top = hs.ravel().take(ids)
-        z = np.minimum(z_top, np.maximum(z_los, np.minimum(h_prev.ravel().take(ids), z_top)))
-        x, y = self.heights.pixel_xy_m(sample_px)
-        dz = z - np.float32(cam_z)
-        depth = np.full(h * w, np.inf, dtype=np.float32)
-        depth[flat_px] = np.sqrt(self._dist2[heading].ravel().take(ids) + dz * dz)
-        points = np.full((h * w, 3), np.nan, dtype=np.float32)
-        points[flat_px, 0] = x
-        points[flat_px, 1] = y
-        points[flat_px, 2] = z
+        z_los = (cam_z - self._los_drop).astype(np.float32)  # [row, sample]
+        rj = j_slot.take(pix)
+        rj += self._row_base
+        z = z_los.take(rj)
+        np.maximum(z, points[..., 2], out=z)
+        np.minimum(z, z_top.take(pix), out=z)
+        points[..., 2] = z
+        dz = z
+        dz -= np.float32(cam_z)
+        d2 = dist2.take(pix)
+        dz *= dz
+        dz += d2
+        np.fmax(dz, d2, out=dz)  # sky: nan + inf -> inf (elsewhere dz^2 + d2 >= d2)
+        depth = np.sqrt(dz, out=dz)
         return CameraFrame(
-            rgb=rgb.reshape(h, w, 3),
-            depth_m=depth.reshape(h, w),
-            points_m=points.reshape(h, w, 3),
+            rgb=rgb,
+            depth_m=depth,
+            points_m=points,
             robot=int(robot),
             pose=Pose(int(row), int(col), int(heading)),
             time_s=float(time_s),
         )
+
+    def _draw_robots(
+        self,
+        hs: np.ndarray,
+        row: int,
+        col: int,
+        heading: int,
+        other_rows: np.ndarray,
+        other_cols: np.ndarray,
+    ) -> np.ndarray | None:
+        """Raise the samples in other robots' boxes to the box tops (in place in ``hs``).
+
+        Returns:
+            ``bool [sample, column]``, the samples inside a box, or ``None`` if none is.
+        """
+        cfg = self.config
+        hgt = self.heights
+        ppc = hgt.px_per_cell
+        reach = math.ceil(cfg.max_range_m / (ppc * hgt.px_m)) + 1
+        near = (np.abs(other_rows - row) <= reach) & (np.abs(other_cols - col) <= reach)
+        near &= (other_rows != row) | (other_cols != col)  # not a robot at the camera
+        half = ppc // 2
+        slack = half * math.sqrt(2.0) + 1e-6
+        robot_px: np.ndarray | None = None
+        for orow, ocol in zip(other_rows[near], other_cols[near], strict=True):
+            # Pixel offset of the other robot's centre from this robot's centre pixel.
+            odr, odc = int(orow - row) * ppc, int(ocol - col) * ppc
+            # A box pixel lies within half * sqrt(2) of the centre: only the samples whose
+            # distance from the robot can fall in that band need the box test.
+            dist_px = math.hypot(odr, odc)
+            can = (self._rad_hi_px[heading] >= dist_px - slack) & (
+                self._rad_lo_px[heading] <= dist_px + slack
+            )
+            js = np.flatnonzero(can)
+            if js.size == 0:
+                continue
+            j0, j1 = int(js[0]), int(js[-1]) + 1
+            dr = self._dr[heading, j0:j1]
+            dc = self._dc[heading, j0:j1]
+            box = (np.abs(dr - odr) <= half) & (np.abs(dc - odc) <= half)
+            if box.any():
+                top = float(hgt.flat[hgt.robot_pixel(np.int64(orow), np.int64(ocol))])
+                top += cfg.robot_height_m
+                part = hs[j0:j1]
+                hs[j0:j1] = np.where(box, np.maximum(part, np.float32(top)), part)
+                if robot_px is None:
+                    robot_px = np.zeros(hs.shape, dtype=bool)
+                robot_px[j0:j1] |= box
+        return robot_px
