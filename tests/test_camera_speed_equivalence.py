@@ -20,6 +20,8 @@ from helpers_world import SKIN_RGB, walled_scene
 from usarteam.perception.victims import (
     DEFAULT_VICTIM_DETECTOR,
     VictimDetectorConfig,
+    _may_hold_skin,
+    _min_red_excess,
     blob_features,
     skin_mask,
     to_ycrcb,
@@ -297,3 +299,27 @@ def test_blob_features_match_reference_on_synthetic_frames() -> None:
         frame = _synthetic(patches)
         for config in (DEFAULT_VICTIM_DETECTOR, VictimDetectorConfig(min_area_px=1, ring_px=3)):
             _assert_same_features(frame, config)
+
+
+def test_cheap_skin_test_never_misses_a_skin_colour() -> None:
+    # Every one of the 2^24 RGB colours: the integer red-excess test must pass all colours
+    # inside the skin box (it may pass others too).
+    least = _min_red_excess(DEFAULT_VICTIM_DETECTOR)
+    assert least is not None and least > 0
+    codes = np.arange(2**24, dtype=np.uint32)
+    in_box = 0
+    for chunk in np.array_split(codes, 16):
+        rgb = np.stack([chunk >> 16, (chunk >> 8) & 255, chunk & 255], axis=-1).astype(np.uint8)
+        skin = skin_mask(to_ycrcb(rgb[None]))[0]
+        excess = rgb[:, 0].astype(np.int16) - np.minimum(rgb[:, 1], rgb[:, 2])
+        if not skin.any():
+            continue
+        assert excess[skin].min() >= least
+        assert _may_hold_skin(rgb[skin][None], DEFAULT_VICTIM_DETECTOR)
+        in_box += int(skin.sum())
+    assert in_box > 100_000
+    # A frame of greys and blues holds no skin colour and is ruled out without labelling.
+    grey = np.full((1, 4, 3), (110, 110, 115), dtype=np.uint8)
+    assert not _may_hold_skin(grey, DEFAULT_VICTIM_DETECTOR)
+    # A skin box reaching down to neutral red gives no bound.
+    assert _min_red_excess(VictimDetectorConfig(cr_range=(128.0, 180.0))) is None

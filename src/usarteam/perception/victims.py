@@ -159,7 +159,13 @@ def skin_mask(
     ycc: np.ndarray, config: VictimDetectorConfig = DEFAULT_VICTIM_DETECTOR
 ) -> np.ndarray:
     """``bool [...]``: pixels inside the skin box of ``config`` (``ycc`` from :func:`to_ycrcb`)."""
-    y, cr, cb = ycc[..., 0], ycc[..., 1], ycc[..., 2]
+    return _skin_box(ycc[..., 0], ycc[..., 1], ycc[..., 2], config)
+
+
+def _skin_box(
+    y: np.ndarray, cr: np.ndarray, cb: np.ndarray, config: VictimDetectorConfig
+) -> np.ndarray:
+    """:func:`skin_mask` on separate ``Y``, ``Cr``, ``Cb`` planes."""
     return (
         (cr >= config.cr_range[0])
         & (cr <= config.cr_range[1])
@@ -168,6 +174,59 @@ def skin_mask(
         & (y >= config.y_range[0])
         & (y <= config.y_range[1])
     )
+
+
+def _ycrcb_planes(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Y, Cr, Cb)`` of :func:`to_ycrcb` as contiguous planes (the same float32 values)."""
+    x = rgb.astype(np.float32)
+    y = x @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    cr = (x[..., 0] - y) * np.float32(0.713) + np.float32(128.0)
+    cb = (x[..., 2] - y) * np.float32(0.564) + np.float32(128.0)
+    return y, cr, cb
+
+
+# Weights of R - Y = 0.587 (R - G) + 0.114 (R - B) <= 0.701 max(R - min(G, B), 0), and of Cr.
+_RED_EXCESS_GAIN = 0.713 * (0.587 + 0.114)
+
+
+def _min_red_excess(config: VictimDetectorConfig) -> int | None:
+    """Least ``R - min(G, B)`` (integer levels) of any pixel in the skin box, or ``None``.
+
+    ``Cr - 128 = 0.713 (R - Y) <= 0.5 max(R - min(G, B), 0)``, so a pixel with
+    ``Cr >= cr_range[0]`` has at least this red excess; one level of margin covers float32
+    rounding. ``None`` when the bound says nothing (``cr_range[0]`` at or below neutral).
+    """
+    bound = (config.cr_range[0] - 128.0) / _RED_EXCESS_GAIN
+    if bound < 2.0:
+        return None
+    return math.floor(bound) - 1
+
+
+def _may_hold_skin(rgb: np.ndarray, config: VictimDetectorConfig) -> bool:
+    """Cheap necessary test: ``False`` only if no pixel of ``rgb`` can be in the skin box."""
+    least = _min_red_excess(config)
+    if least is None:
+        return True
+    excess = np.subtract(rgb[..., 0], np.minimum(rgb[..., 1], rgb[..., 2]), dtype=np.int16)
+    return bool(excess.max(initial=-256) >= least)
+
+
+def _label_medians(
+    values: np.ndarray, label: np.ndarray, first: np.ndarray, count: np.ndarray
+) -> np.ndarray:
+    """Per-label medians, as ``scipy.ndimage.median`` computes them (float64).
+
+    Args:
+        values: ``float32 [m]`` values of the labelled pixels.
+        label: ``int [m]`` their labels ``0..k-1``.
+        first: ``int [k]`` where each label's run starts once sorted by label.
+        count: ``int [k]`` pixels per label (>= 1).
+    """
+    v = values.take(np.lexsort((values, label)))
+    # The middle value, or the mean of the two middle values (in the values' dtype).
+    lo = v.take(first + (count - 1) // 2)
+    hi = v.take(first + count // 2)
+    return np.asarray((lo + hi) / 2.0, dtype=np.float64)
 
 
 @dataclass(frozen=True)
@@ -196,6 +255,11 @@ def blob_features(
 ) -> BlobFeatures:
     """Skin blobs of ``frame`` and their evidence (steps 1-3 of the module docstring).
 
+    Most frames hold no skin-coloured pixel: a cheap integer test on the RGB values rules
+    them out first. Medians and means are then taken over the pixels of the blobs only
+    (blobs below ``min_area_px`` skipped), and the clothing ring over a window around the
+    kept blobs, with the same per-pixel arithmetic as over the whole frame.
+
     Args:
         frame: The camera frame.
         config: Detector settings.
@@ -203,46 +267,73 @@ def blob_features(
     Returns:
         The kept blobs' features.
     """
-    ycc = to_ycrcb(frame.rgb)
-    skin = skin_mask(ycc, config) & np.isfinite(frame.depth_m)
-    labels, n = ndimage.label(skin, structure=np.ones((3, 3), dtype=bool))
+    h, w = frame.rgb.shape[:2]
     empty = np.zeros(0)
+    if not _may_hold_skin(frame.rgb, config):
+        return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
+    y, cr, cb = _ycrcb_planes(frame.rgb)
+    finite = np.isfinite(frame.depth_m)
+    skin = _skin_box(y, cr, cb, config) & finite
+    labels, n = ndimage.label(skin, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
         return BlobFeatures(labels.astype(np.int32), *([empty] * 7))
-    flat = labels.ravel()
-    area = np.bincount(flat, minlength=n + 1)[1:]
-    ids = np.arange(1, n + 1)
-    # Medians of range and position per blob.
-    rng_m = np.asarray(ndimage.median(frame.depth_m, labels, ids), dtype=np.float64)
-    px = np.asarray(ndimage.median(frame.points_m[..., 0], labels, ids), dtype=np.float64)
-    py = np.asarray(ndimage.median(frame.points_m[..., 1], labels, ids), dtype=np.float64)
-    keep = (area >= config.min_area_px) & (rng_m <= config.max_range_m)
-    keep &= np.isfinite(px) & np.isfinite(py)
+    # Blob pixels (in frame order) and their labels.
+    px_all = np.flatnonzero(skin)
+    lab_all = labels.ravel().take(px_all)
+    area_all = np.bincount(lab_all, minlength=n + 1)[1:]
+    big = area_all >= config.min_area_px
+    if not big.any():
+        return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
+    # Medians of range and position per big-enough blob, over its pixels.
+    big_ids = np.flatnonzero(big) + 1
+    compact = np.cumsum(big) - 1  # label - 1 -> index among the big blobs
+    on_big = big.take(lab_all - 1)
+    px_big = px_all[on_big]
+    lab_big = compact.take(lab_all[on_big] - 1)
+    count = area_all[big]
+    first = np.cumsum(count) - count
+    rng_m = _label_medians(frame.depth_m.ravel().take(px_big), lab_big, first, count)
+    px = _label_medians(frame.points_m[..., 0].ravel().take(px_big), lab_big, first, count)
+    py = _label_medians(frame.points_m[..., 1].ravel().take(px_big), lab_big, first, count)
+    keep = (rng_m <= config.max_range_m) & np.isfinite(px) & np.isfinite(py)
     if not keep.any():
-        return BlobFeatures(np.zeros_like(labels, dtype=np.int32), *([empty] * 7))
-    remap = np.zeros(n + 1, dtype=np.int32)
-    remap[1:][keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.int32)
-    labels = remap[labels]
+        return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
     k = int(keep.sum())
-    area, rng_m, px, py = area[keep], rng_m[keep], px[keep], py[keep]
-    flat = labels.ravel()
-    # Hue of the mean chroma of each blob.
-    cr = np.bincount(flat, weights=ycc[..., 1].ravel(), minlength=k + 1)[1:] / area
-    cb = np.bincount(flat, weights=ycc[..., 2].ravel(), minlength=k + 1)[1:] / area
-    hue = np.degrees(np.arctan2(cr - 128.0, 128.0 - cb))
+    remap = np.zeros(n + 1, dtype=np.int32)
+    remap[big_ids[keep]] = np.arange(1, k + 1, dtype=np.int32)
+    labels = remap.take(labels)
+    area, rng_m, px, py = count[keep], rng_m[keep], px[keep], py[keep]
+    on_kept = keep.take(lab_big)
+    px_kept = px_big[on_kept]
+    lab_kept = remap.take(lab_all[on_big][on_kept])
+    # Hue of the mean chroma of each blob (sums in frame order, as over the whole frame).
+    cr_sum = np.bincount(lab_kept, weights=cr.ravel().take(px_kept), minlength=k + 1)[1:]
+    cb_sum = np.bincount(lab_kept, weights=cb.ravel().take(px_kept), minlength=k + 1)[1:]
+    hue = np.degrees(np.arctan2(cr_sum / area - 128.0, 128.0 - cb_sum / area))
     # Context: clothing pixels in a ring around each blob (grey dilation spreads the labels).
-    grown = ndimage.grey_dilation(labels, size=(2 * config.ring_px + 1, 2 * config.ring_px + 1))
-    ring = (grown > 0) & (labels == 0)
-    chroma = np.hypot(ycc[..., 1] - 128.0, ycc[..., 2] - 128.0)
-    skin_all = skin_mask(ycc, config)
-    cloth = ((chroma > config.cloth_chroma) | (ycc[..., 0] < config.cloth_dark_y)) & ~skin_all
-    cloth &= np.isfinite(frame.depth_m)
+    # The ring lies within ring_px of the blobs: dilate a window around them only. Where the
+    # window stops short of the frame's edge its margin is a full ring_px of background, so
+    # the dilation's edge reflection sees zeros there, as it would in the whole frame.
+    rp = int(config.ring_px)
+    rows, cols = np.divmod(px_kept, w)
+    r0, r1 = max(int(rows.min()) - rp, 0), min(int(rows.max()) + rp + 1, h)
+    c0, c1 = max(int(cols.min()) - rp, 0), min(int(cols.max()) + rp + 1, w)
+    win = (slice(r0, r1), slice(c0, c1))
+    lab_w = labels[win]
+    grown = ndimage.grey_dilation(lab_w, size=(2 * rp + 1, 2 * rp + 1))
+    ring = (grown > 0) & (lab_w == 0)
+    y_w, cr_w, cb_w = y[win], cr[win], cb[win]
+    chroma = np.hypot(cr_w - 128.0, cb_w - 128.0)
+    cloth = ((chroma > config.cloth_chroma) | (y_w < config.cloth_dark_y)) & ~_skin_box(
+        y_w, cr_w, cb_w, config
+    )
+    cloth &= finite[win]
     ring_lab = grown[ring]
     ring_n = np.bincount(ring_lab, minlength=k + 1)[1:]
     ring_cloth = np.bincount(ring_lab, weights=cloth[ring], minlength=k + 1)[1:]
     context = ring_cloth / np.maximum(ring_n, 1)
     # Size: apparent area of expected_area_m2 at range r is focal^2 * A / r^2 (frontal).
-    focal = _focal_px(frame.rgb.shape[1], config.camera_hfov_deg)
+    focal = _focal_px(w, config.camera_hfov_deg)
     expected = focal * focal * config.expected_area_m2 / np.maximum(rng_m, 0.3) ** 2
     size = np.minimum(area / expected, 2.0) / 2.0
     return BlobFeatures(labels, area, rng_m, px, py, hue, context, size)
