@@ -1,0 +1,239 @@
+"""Milliseconds per frame of the controller's camera path on a fixed set of poses.
+
+Per frame: ``CameraRenderer.render`` (the world's camera), ``detect_victims`` (skin blobs),
+and ``CameraCoverage.record`` (which cells the frame covered), plus what
+``PaddedHeights.pixel_xy_m`` costs on the frame's painted pixels (the per-pixel world
+``x, y`` the renderer used to compute; it now takes them from per-sample tables).
+
+The poses are fixed: on the built-in scenes study-5 (5 robots at their starts), study-10
+(10) and cluttered-96 (2), every victim and distractor seen from up to 3 accessible cells
+within 3 m facing it, plus 40 random accessible poses per scene (seed 0); about 45 % of the
+frames hold skin-coloured blobs. Every robot of the scene is drawn.
+
+``record`` is timed twice on the same frames and the same coverage state: the version in
+``usarteam.control.features`` (a copy of it is kept here as ``record_whole_grid``, so later
+edits there do not change the figure) and a proposed replacement, ``record_window``, that
+bins only the pixels in the window of cells within range; the script checks that both give
+the same ``covered`` grid and prints the ratio measured in this run.
+
+To compare render and detection with another revision, run this script on both back to
+back (the machine is shared: only figures from one session are comparable).
+
+    .venv/bin/python benchmarks/camera.py [--repeats 3] [--random-poses 40]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from usarteam.control.features import CameraCoverage, camera_targets
+from usarteam.perception import detect_victims
+from usarteam.scene import CellClass, Scene, builtin_scene
+from usarteam.world import World, WorldConfig
+from usarteam.world.types import CameraFrame
+
+SCENES: tuple[tuple[str, int], ...] = (("study-5", 5), ("study-10", 10), ("cluttered-96", 2))
+"""Built-in scene and team size (robots at the scene's starts, all drawn in the frames)."""
+
+
+def facing_poses(
+    scene: Scene, row: int, col: int, rng: np.random.Generator, k: int = 3, max_cells: int = 6
+) -> list[tuple[int, int, int]]:
+    """Up to ``k`` accessible poses within ``max_cells`` of a cell whose heading faces it."""
+    rr, cc = np.nonzero(scene.accessible)
+    d = np.maximum(np.abs(rr - row), np.abs(cc - col))
+    sel = (d >= 1) & (d <= max_cells)
+    rr, cc = rr[sel], cc[sel]
+    bearing = np.arctan2(rr - row, col - cc)  # map frame: y north = -row
+    h = np.round(bearing / (np.pi / 4)).astype(np.int64) % 8
+    off = np.abs((bearing - h * np.pi / 4 + np.pi) % (2 * np.pi) - np.pi)
+    ok = off < np.radians(25.0)
+    rr, cc, h = rr[ok], cc[ok], h[ok]
+    if rr.size == 0:
+        return []
+    idx = rng.choice(rr.size, size=min(k, rr.size), replace=False)
+    return [(int(rr[i]), int(cc[i]), int(h[i])) for i in idx]
+
+
+def pose_set(scene: Scene, n_random: int, seed: int = 0) -> list[tuple[int, int, int]]:
+    """The fixed poses of one scene: facing each victim and distractor, then random."""
+    rng = np.random.default_rng(seed)
+    poses: list[tuple[int, int, int]] = []
+    for obj in (*scene.victims, *scene.distractors):
+        poses += facing_poses(scene, obj.row, obj.col, rng)
+    rr, cc = np.nonzero(scene.accessible)
+    for i in rng.choice(rr.size, size=min(n_random, rr.size), replace=False):
+        poses.append((int(rr[i]), int(cc[i]), int(rng.integers(8))))
+    return poses
+
+
+# ------------------------------------------------------------------ CameraCoverage.record
+
+
+class WholeGridCoverage(CameraCoverage):
+    """``CameraCoverage`` with the ``record`` of ``usarteam.control.features`` at the time of
+    writing: every finite pixel is binned onto the whole grid."""
+
+    def record(
+        self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
+    ) -> None:
+        """The original ``record`` (copied verbatim)."""
+        pts = points_m.reshape(-1, 3)
+        ok = np.isfinite(pts[:, 0])
+        if ok.any():
+            pts = pts[ok]
+            pc = (pts[:, 0] / self.cell_size_m).astype(np.int64)
+            pr = (pts[:, 1] / self.cell_size_m).astype(np.int64)
+            near = np.hypot(pr - row, pc - col) * self.cell_size_m <= self.range_m
+            inside = (pr >= 0) & (pr < self.shape[0]) & (pc >= 0) & (pc < self.shape[1]) & near
+            flat = pr[inside] * self.shape[1] + pc[inside]
+            hits = np.bincount(flat, minlength=self.shape[0] * self.shape[1])
+            self.covered |= (hits >= self.min_pixels).reshape(self.shape)
+        r, c = self.cone(row, col, heading)
+        look = interesting[r, c] & ~self.covered[r, c]
+        self._tries[r[look], c[look]] += 1
+        gave_up = self._tries >= self.attempts
+        self.covered |= gave_up
+
+
+class WindowCoverage(CameraCoverage):
+    """``CameraCoverage`` with the proposed ``record``: only pixels in the window of cells
+    within ``range_m`` of the robot are binned, onto that window."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        rad = math.ceil(self.range_m / self.cell_size_m)
+        self._win_rad = rad
+        d = np.arange(-rad, rad + 1, dtype=np.int64)
+        # The same float test as over the whole grid, per cell offset of the window.
+        self._win_near = np.hypot(d[:, None], d[None, :]) * self.cell_size_m <= self.range_m
+
+    def record(
+        self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
+    ) -> None:
+        """Mark what a rendered frame covered (same result as binning onto the whole grid).
+
+        Args:
+            interesting: The interesting-cell mask used for the decision.
+            row: Robot row when the frame was rendered.
+            col: Robot col.
+            heading: Robot heading.
+            points_m: ``float [..., 3]`` world points of the frame's pixels (``nan`` = none).
+        """
+        rad = self._win_rad
+        side = 2 * rad + 1
+        # Cell of each pixel relative to the window's corner, in float32 (the cast of the
+        # whole-grid version truncates towards zero: np.trunc; small integers stay exact);
+        # nan compares false, so pixels without a surface drop out with the range test.
+        wc = points_m[..., 0] / self.cell_size_m
+        wr = points_m[..., 1] / self.cell_size_m
+        np.trunc(wc, out=wc)
+        np.trunc(wr, out=wr)
+        wc -= col - rad
+        wr -= row - rad
+        ok = (wc >= 0) & (wc < side) & (wr >= 0) & (wr < side)
+        wr *= side
+        wr += wc
+        hits = np.bincount(wr[ok].astype(np.intp), minlength=side * side)
+        seen = (hits.reshape(side, side) >= self.min_pixels) & self._win_near
+        if seen.any():
+            rr, cc = np.nonzero(seen)
+            rr += row - rad
+            cc += col - rad
+            inside = (rr >= 0) & (rr < self.shape[0]) & (cc >= 0) & (cc < self.shape[1])
+            self.covered[rr[inside], cc[inside]] = True
+        r, c = self.cone(row, col, heading)
+        look = interesting[r, c] & ~self.covered[r, c]
+        self._tries[r[look], c[look]] += 1
+        gave_up = self._tries >= self.attempts
+        self.covered |= gave_up
+
+
+# ---------------------------------------------------------------------------- timing
+
+
+def time_scene(
+    name: str, n_robots: int, n_random: int, repeats: int
+) -> tuple[dict[str, float], int, int]:
+    """Seconds spent per stage over all frames and repeats of one scene.
+
+    Returns:
+        ``(seconds per stage, frames timed, frames with skin blobs)``.
+    """
+    scene = builtin_scene(name)
+    world = World(scene, n_robots, WorldConfig(), seed=0)
+    cam = world._renderer()
+    poses = pose_set(scene, n_random)
+    rows, cols = world._rows, world._cols
+    interesting = camera_targets(scene.terrain, scene.terrain != CellClass.NON_CLIMBABLE)
+    cam_cfg = world.config.camera
+    t = dict.fromkeys(("render", "pixel_xy_m", "detect", "record_old", "record_new"), 0.0)
+    with_blobs = 0
+    for rep in range(repeats):
+        old = WholeGridCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
+        new = WindowCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
+        for r, c, h in poses:
+            t0 = time.perf_counter()
+            frame: CameraFrame = cam.render(r, c, h, other_rows=rows, other_cols=cols)
+            t1 = time.perf_counter()
+            cands = detect_victims(frame, cell_size_m=scene.cell_size_m, shape=scene.shape)
+            t2 = time.perf_counter()
+            old.record(interesting, r, c, h, frame.points_m)
+            t3 = time.perf_counter()
+            new.record(interesting, r, c, h, frame.points_m)
+            t4 = time.perf_counter()
+            painted = np.flatnonzero(np.isfinite(frame.depth_m))
+            idx = cam.heights.robot_pixel(np.int64(r), np.int64(c)) + painted
+            t5 = time.perf_counter()
+            cam.heights.pixel_xy_m(idx)
+            t6 = time.perf_counter()
+            t["render"] += t1 - t0
+            t["detect"] += t2 - t1
+            t["record_old"] += t3 - t2
+            t["record_new"] += t4 - t3
+            t["pixel_xy_m"] += t6 - t5
+            with_blobs += int(rep == 0 and len(cands) > 0)
+            if not np.array_equal(old.covered, new.covered):
+                raise RuntimeError(f"record_window differs from record_whole_grid at {r, c, h}")
+        if not np.array_equal(old._tries, new._tries):
+            raise RuntimeError(f"record_window counts other tries than record_whole_grid on {name}")
+    return t, len(poses) * repeats, with_blobs
+
+
+def main() -> None:
+    """Print ms/frame per stage and scene, and the record() ratio of this run."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3, help="passes over the pose set")
+    parser.add_argument("--random-poses", type=int, default=40, help="random poses per scene")
+    args = parser.parse_args()
+    total: dict[str, float] = {}
+    n_total = 0
+    header = f"{'scene':<14}{'frames':>7}{'blobs':>7}"
+    stages = ("render", "pixel_xy_m", "detect", "record_old", "record_new")
+    print(header + "".join(f"{s:>12}" for s in stages) + "   (ms/frame)")
+    for name, n_robots in SCENES:
+        t, n, blobs = time_scene(name, n_robots, args.random_poses, args.repeats)
+        per = n // args.repeats
+        print(f"{name:<14}{per:>7}{blobs:>7}" + "".join(f"{1e3 * t[s] / n:>12.3f}" for s in stages))
+        for s in stages:
+            total[s] = total.get(s, 0.0) + t[s]
+        n_total += n
+    print(
+        f"{'all':<14}{n_total // args.repeats:>7}{'':>7}"
+        + "".join(f"{1e3 * total[s] / n_total:>12.3f}" for s in stages)
+    )
+    rd = 1e3 * (total["render"] + total["detect"]) / n_total
+    print(f"render + detect: {rd:.3f} ms/frame")
+    print(
+        f"record: whole grid {1e3 * total['record_old'] / n_total:.3f} ms/frame, window "
+        f"{1e3 * total['record_new'] / n_total:.3f} ms/frame "
+        f"({total['record_old'] / total['record_new']:.1f}x, identical coverage)"
+    )
+
+
+if __name__ == "__main__":
+    main()
