@@ -16,17 +16,24 @@ edits there do not change the figure) and a proposed replacement, ``record_windo
 bins only the pixels in the window of cells within range; the script checks that both give
 the same ``covered`` grid and prints the ratio measured in this run.
 
-To compare render and detection with another revision, run this script on both back to
-back (the machine is shared: only figures from one session are comparable).
+``--baseline DIR`` (the ``src/`` directory of another revision, e.g. from
+``git archive <rev> src | tar -x -C /tmp/base``) loads that revision's ``world/camera.py``
+and ``perception/victims.py`` beside the installed ones and times them on the same poses,
+interleaved frame by frame, checking identical frames and detections: the ratios it prints
+come from one run (the machine is shared; figures from separate runs are noisy).
 
-    .venv/bin/python benchmarks/camera.py [--repeats 3] [--random-poses 40]
+    .venv/bin/python benchmarks/camera.py [--repeats 3] [--random-poses 40] [--baseline DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
+import sys
 import time
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -156,41 +163,80 @@ class WindowCoverage(CameraCoverage):
 # ---------------------------------------------------------------------------- timing
 
 
+def load_baseline(src_dir: Path) -> tuple[ModuleType, ModuleType]:
+    """The ``world/camera.py`` and ``perception/victims.py`` of another source tree, loaded
+    beside the installed package (their own imports resolve to the installed package)."""
+    mods = []
+    for name, rel in (
+        ("camera", "usarteam/world/camera.py"),
+        ("victims", "usarteam/perception/victims.py"),
+    ):
+        path = src_dir / rel
+        if not path.is_file():
+            raise ValueError(f"--baseline {src_dir}: no {rel} there (give a src/ directory)")
+        spec = importlib.util.spec_from_file_location(f"baseline_{name}", path)
+        if spec is None or spec.loader is None:
+            raise ValueError(f"cannot load {path}")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod  # dataclasses look their module up there
+        spec.loader.exec_module(mod)
+        mods.append(mod)
+    return mods[0], mods[1]
+
+
+def _same_frame(a: CameraFrame, b: CameraFrame) -> bool:
+    return (
+        np.array_equal(a.rgb, b.rgb)
+        and np.array_equal(a.depth_m, b.depth_m)
+        and np.array_equal(a.points_m, b.points_m, equal_nan=True)
+    )
+
+
 def time_scene(
-    name: str, n_robots: int, n_random: int, repeats: int
+    name: str,
+    n_robots: int,
+    n_random: int,
+    repeats: int,
+    baseline: tuple[ModuleType, ModuleType] | None,
 ) -> tuple[dict[str, float], int, int]:
     """Seconds spent per stage over all frames and repeats of one scene.
 
+    With a ``baseline``, its renderer and detector run on the same poses and frames right
+    after the installed ones (interleaved, so load on the machine hits both alike), and
+    their outputs must be identical.
+
     Returns:
-        ``(seconds per stage, frames timed, frames with skin blobs)``.
+        ``(seconds per stage, frames timed, frames with victim candidates)``.
     """
     scene = builtin_scene(name)
     world = World(scene, n_robots, WorldConfig(), seed=0)
     cam = world._renderer()
+    base_cam = None if baseline is None else baseline[0].CameraRenderer(cam.heights, cam.config)
     poses = pose_set(scene, n_random)
     rows, cols = world._rows, world._cols
     interesting = camera_targets(scene.terrain, scene.terrain != CellClass.NON_CLIMBABLE)
     cam_cfg = world.config.camera
-    t = dict.fromkeys(("render", "pixel_xy_m", "detect", "record_old", "record_new"), 0.0)
+    t = dict.fromkeys(STAGES, 0.0)
     with_blobs = 0
+    clock = time.perf_counter
     for rep in range(repeats):
         old = WholeGridCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
         new = WindowCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
         for r, c, h in poses:
-            t0 = time.perf_counter()
+            t0 = clock()
             frame: CameraFrame = cam.render(r, c, h, other_rows=rows, other_cols=cols)
-            t1 = time.perf_counter()
+            t1 = clock()
             cands = detect_victims(frame, cell_size_m=scene.cell_size_m, shape=scene.shape)
-            t2 = time.perf_counter()
+            t2 = clock()
             old.record(interesting, r, c, h, frame.points_m)
-            t3 = time.perf_counter()
+            t3 = clock()
             new.record(interesting, r, c, h, frame.points_m)
-            t4 = time.perf_counter()
+            t4 = clock()
             painted = np.flatnonzero(np.isfinite(frame.depth_m))
             idx = cam.heights.robot_pixel(np.int64(r), np.int64(c)) + painted
-            t5 = time.perf_counter()
+            t5 = clock()
             cam.heights.pixel_xy_m(idx)
-            t6 = time.perf_counter()
+            t6 = clock()
             t["render"] += t1 - t0
             t["detect"] += t2 - t1
             t["record_old"] += t3 - t2
@@ -199,40 +245,77 @@ def time_scene(
             with_blobs += int(rep == 0 and len(cands) > 0)
             if not np.array_equal(old.covered, new.covered):
                 raise RuntimeError(f"record_window differs from record_whole_grid at {r, c, h}")
+            if baseline is not None and base_cam is not None:
+                t7 = clock()
+                base_frame = base_cam.render(r, c, h, other_rows=rows, other_cols=cols)
+                t8 = clock()
+                base_cands = baseline[1].detect_victims(
+                    frame, cell_size_m=scene.cell_size_m, shape=scene.shape
+                )
+                t9 = clock()
+                t["render_base"] += t8 - t7
+                t["detect_base"] += t9 - t8
+                if not _same_frame(frame, base_frame):
+                    raise RuntimeError(f"frame differs from the baseline's at {name} {r, c, h}")
+                if [vars(x) for x in cands] != [vars(x) for x in base_cands]:
+                    raise RuntimeError(f"detections differ from the baseline's at {r, c, h}")
         if not np.array_equal(old._tries, new._tries):
             raise RuntimeError(f"record_window counts other tries than record_whole_grid on {name}")
     return t, len(poses) * repeats, with_blobs
 
 
+STAGES: tuple[str, ...] = (
+    "render",
+    "pixel_xy_m",
+    "detect",
+    "record_old",
+    "record_new",
+    "render_base",
+    "detect_base",
+)
+
+
 def main() -> None:
-    """Print ms/frame per stage and scene, and the record() ratio of this run."""
+    """Print ms/frame per stage and scene, and the ratios measured in this run."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="passes over the pose set")
     parser.add_argument("--random-poses", type=int, default=40, help="random poses per scene")
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="src/ directory of another revision: time its camera and detector too",
+    )
     args = parser.parse_args()
-    total: dict[str, float] = {}
+    baseline = None if args.baseline is None else load_baseline(args.baseline)
+    stages = STAGES if baseline is not None else STAGES[:5]
+    total = dict.fromkeys(stages, 0.0)
     n_total = 0
-    header = f"{'scene':<14}{'frames':>7}{'blobs':>7}"
-    stages = ("render", "pixel_xy_m", "detect", "record_old", "record_new")
-    print(header + "".join(f"{s:>12}" for s in stages) + "   (ms/frame)")
+    print(f"{'scene':<14}{'frames':>7}{'cands':>7}" + "".join(f"{s:>12}" for s in stages))
     for name, n_robots in SCENES:
-        t, n, blobs = time_scene(name, n_robots, args.random_poses, args.repeats)
+        t, n, blobs = time_scene(name, n_robots, args.random_poses, args.repeats, baseline)
         per = n // args.repeats
         print(f"{name:<14}{per:>7}{blobs:>7}" + "".join(f"{1e3 * t[s] / n:>12.3f}" for s in stages))
         for s in stages:
-            total[s] = total.get(s, 0.0) + t[s]
+            total[s] += t[s]
         n_total += n
+    ms = {s: 1e3 * total[s] / n_total for s in stages}
     print(
-        f"{'all':<14}{n_total // args.repeats:>7}{'':>7}"
-        + "".join(f"{1e3 * total[s] / n_total:>12.3f}" for s in stages)
+        f"{'all (ms/frame)':<14}{n_total // args.repeats:>7}{'':>7}"
+        + "".join(f"{ms[s]:>12.3f}" for s in stages)
     )
-    rd = 1e3 * (total["render"] + total["detect"]) / n_total
-    print(f"render + detect: {rd:.3f} ms/frame")
+    print(f"render + detect: {ms['render'] + ms['detect']:.3f} ms/frame")
     print(
-        f"record: whole grid {1e3 * total['record_old'] / n_total:.3f} ms/frame, window "
-        f"{1e3 * total['record_new'] / n_total:.3f} ms/frame "
-        f"({total['record_old'] / total['record_new']:.1f}x, identical coverage)"
+        f"record: whole grid {ms['record_old']:.3f} ms/frame, window {ms['record_new']:.3f} "
+        f"ms/frame ({ms['record_old'] / ms['record_new']:.1f}x, identical coverage)"
     )
+    if baseline is not None:
+        base = ms["render_base"] + ms["detect_base"]
+        print(
+            f"baseline {args.baseline}: render {ms['render_base'] / ms['render']:.2f}x, detect "
+            f"{ms['detect_base'] / ms['detect']:.2f}x, render + detect "
+            f"{base / (ms['render'] + ms['detect']):.2f}x slower (identical frames, detections)"
+        )
 
 
 if __name__ == "__main__":
