@@ -32,7 +32,11 @@ from usarteam.world.types import CameraFrame
 
 
 class CameraRenderer:
-    """Precomputed column rays of the camera for one scene; renders frames on request."""
+    """Precomputed column rays of the camera for one scene; renders frames on request.
+
+    Work buffers are reused between frames (never the returned arrays), so one renderer must
+    not render from two threads at once.
+    """
 
     def __init__(self, heights: PaddedHeights, config: CameraConfig) -> None:
         """Build the per-heading sample tables.
@@ -68,14 +72,18 @@ class CameraRenderer:
         self._dr_f = np.full((8, w, s1), np.nan)  # sky slot: nan -> x, y = nan
         self._dc_f = np.full((8, w, s1), np.nan)
         self._dist2 = np.full((8, w, s1), np.inf, dtype=np.float32)  # sky: inf range
-        # Range of |(d_row, d_col)| (pixels) per sample distance, to bound other robots' boxes.
+        # Range of |(d_row, d_col)| (pixels) per sample distance, the columns' lateral slopes
+        # and the heading's axes: they bound where other robots' boxes can show.
         self._rad_lo_px = np.empty((8, n_s))
         self._rad_hi_px = np.empty((8, n_s))
+        self._lateral = lateral
+        self._axes: list[tuple[float, float, float, float]] = []
         for hd in range(8):
             a = hd * np.pi / 4.0
             # (d_row, d_col) per metre forward and per metre to the right (rows grow south).
             f_r, f_c = -math.sin(a), math.cos(a)
             r_r, r_c = math.cos(a), math.sin(a)
+            self._axes.append((f_r, f_c, r_r, r_c))
             dr = np.rint((fwd[:, None] * (f_r + lateral[None, :] * r_r)) / px).astype(np.int64)
             dc = np.rint((fwd[:, None] * (f_c + lateral[None, :] * r_c)) / px).astype(np.int64)
             self._dr[hd], self._dc[hd] = dr, dc
@@ -85,6 +93,13 @@ class CameraRenderer:
             self._dist2[hd, :, :n_s] = (((dr * px) ** 2 + (dc * px) ** 2).astype(np.float32)).T
             rad = np.hypot(dr, dc)
             self._rad_lo_px[hd], self._rad_hi_px[hd] = rad.min(axis=1), rad.max(axis=1)
+        reach_px = int(max(np.abs(self._dr).max(), np.abs(self._dc).max()))
+        if reach_px > heights.pad_px:
+            raise ValueError(
+                f"camera rays reach {reach_px} px from the robot (hfov_deg={config.hfov_deg}, "
+                f"max_range_m={config.max_range_m}) beyond the padded border of "
+                f"{heights.pad_px} px: a narrower field of view or a wider border is needed"
+            )
         # Offsets made non-negative, so a frame gathers from a view of the heightmap that
         # starts ``_off_min`` pixels before the robot's pixel (no per-frame index addition).
         self._off_min = int(off.min())
@@ -176,7 +191,7 @@ class CameraRenderer:
         np.subtract(run[:-1], run[1:], out=span[1:n_s])
         span[n_s] = run[-1]
         span_t = span.T.ravel()  # column-major slots: [column, sample + sky]
-        slots = np.flatnonzero(span_t)  # the slots that paint, column by column
+        slots = np.flatnonzero(span_t != 0)  # the slots that paint, column by column
         # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
         # the index of the painting slot of every pixel, then turned to [row, column].
         pix_t = np.repeat(self._slot_ids[: slots.shape[0]], span_t.take(slots))
@@ -259,6 +274,7 @@ class CameraRenderer:
         near &= (other_rows != row) | (other_cols != col)  # not a robot at the camera
         half = ppc // 2
         slack = half * math.sqrt(2.0) + 1e-6
+        f_r, f_c, r_r, r_c = self._axes[heading]
         robot_px: np.ndarray | None = None
         for orow, ocol in zip(other_rows[near], other_cols[near], strict=True):
             # Pixel offset of the other robot's centre from this robot's centre pixel.
@@ -273,15 +289,41 @@ class CameraRenderer:
             if js.size == 0:
                 continue
             j0, j1 = int(js[0]), int(js[-1]) + 1
-            dr = self._dr[heading, j0:j1]
-            dc = self._dc[heading, j0:j1]
+            c0, c1 = self._box_columns(odr, odc, half + 0.5, f_r, f_c, r_r, r_c)
+            if c0 >= c1:
+                continue
+            dr = self._dr[heading, j0:j1, c0:c1]
+            dc = self._dc[heading, j0:j1, c0:c1]
             box = (np.abs(dr - odr) <= half) & (np.abs(dc - odc) <= half)
             if box.any():
                 top = float(hgt.flat[hgt.robot_pixel(np.int64(orow), np.int64(ocol))])
                 top += cfg.robot_height_m
-                part = hs[j0:j1]
-                hs[j0:j1] = np.where(box, np.maximum(part, np.float32(top)), part)
+                part = hs[j0:j1, c0:c1]
+                hs[j0:j1, c0:c1] = np.where(box, np.maximum(part, np.float32(top)), part)
                 if robot_px is None:
                     robot_px = np.zeros(hs.shape, dtype=bool)
-                robot_px[j0:j1] |= box
+                robot_px[j0:j1, c0:c1] |= box
         return robot_px
+
+    def _box_columns(
+        self, odr: int, odc: int, reach_px: float, f_r: float, f_c: float, r_r: float, r_c: float
+    ) -> tuple[int, int]:
+        """Columns ``[c0, c1)`` whose rays can hit a pixel within ``reach_px - 0.5`` (inf-norm)
+        of the pixel offset ``(odr, odc)``.
+
+        A sample rounds to a box pixel only if its unrounded position lies in the square of
+        half-side ``reach_px`` around the centre, so the column's ray passes through that
+        square: its lateral slope lies between the slopes of the square's corners. All
+        columns when a corner is not in front (the slopes would not bound the rays).
+        """
+        slopes = []
+        for sr in (-reach_px, reach_px):
+            for sc in (-reach_px, reach_px):
+                fwd = f_r * (odr + sr) + f_c * (odc + sc)
+                if fwd <= 0.0:
+                    return 0, self.width_px
+                slopes.append((r_r * (odr + sr) + r_c * (odc + sc)) / fwd)
+        eps = 1e-6
+        c0 = int(np.searchsorted(self._lateral, min(slopes) - eps, side="left"))
+        c1 = int(np.searchsorted(self._lateral, max(slopes) + eps, side="right"))
+        return c0, c1
