@@ -292,9 +292,10 @@ def blob_features(
     lab_big = compact.take(lab_all[on_big] - 1)
     count = area_all[big]
     first = np.cumsum(count) - count
+    points = frame.points_m.reshape(-1, 3)  # gathers from the strided x, y columns
     rng_m = _label_medians(frame.depth_m.ravel().take(px_big), lab_big, first, count)
-    px = _label_medians(frame.points_m[..., 0].ravel().take(px_big), lab_big, first, count)
-    py = _label_medians(frame.points_m[..., 1].ravel().take(px_big), lab_big, first, count)
+    px = _label_medians(points[px_big, 0], lab_big, first, count)
+    py = _label_medians(points[px_big, 1], lab_big, first, count)
     keep = (rng_m <= config.max_range_m) & np.isfinite(px) & np.isfinite(py)
     if not keep.any():
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
