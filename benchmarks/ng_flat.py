@@ -136,18 +136,16 @@ class LearnConfig:
 
     gamma: float = 0.9
     """Discount per primitive."""
-    learning_rate: Schedule = field(default_factory=lambda: ExponentialDecay(0.5, 0.99998, 0.02))
+    learning_rate: Schedule = field(default_factory=lambda: ExponentialDecay(0.5, 0.99998, 0.005))
     """alpha at the learner's number of updates so far (= primitives trained)."""
     epsilon: float = 0.1
     """Constant epsilon of epsilon-greedy exploration (MAXQ: in every subtask)."""
-    primitives: int = 150_000
+    primitives: int = 300_000
     """Training budget in primitives per learner and seed."""
-    eval_every: int = 2_500
+    eval_every: int = 5_000
     """Primitives between greedy evaluations."""
     eval_episodes: int = 20
     """Held-out evaluation episodes."""
-    tolerance: float = 0.05
-    """Converged when the mean greedy return >= reference - tolerance x |reference|."""
 
 
 @dataclass(frozen=True)
@@ -778,6 +776,16 @@ class Curve:
                 return n
         return None
 
+    def held_from(self, bar: float) -> int | None:
+        """Primitives at the first evaluation from which every later one is at or above
+        ``bar`` (``None``: the last one is below)."""
+        out = None
+        for n, v in reversed(self.evals):
+            if v < bar:
+                break
+            out = n
+        return out
+
     @property
     def final(self) -> float:
         """Mean greedy return at the last evaluation."""
@@ -961,52 +969,54 @@ def run_seed(
     return SeedResult(seed, reference, maxq, flat)
 
 
-def _fmt_steps(n: int | None) -> str:
-    return "miss" if n is None else f"{n:,}"
+def _fmt_steps(n: float | None) -> str:
+    return "miss" if n is None or n == float("inf") else f"{n:,.0f}"
 
 
-def report(results: list[SeedResult], learn: LearnConfig) -> str:
-    """The table: per seed and the median."""
-    tol = learn.tolerance
-    lines = [
-        f"{'seed':>5} {'reference':>9} {'untrained M/F':>14} {'MAXQ steps':>11} "
-        f"{'flat steps':>11} {'ratio':>6} {'MAXQ final':>10} {'flat final':>10} "
-        f"{'NG keys':>7} {'flat keys':>9}"
-    ]
-    lines.append("-" * len(lines[0]))
+def _median_steps(values: list[int | None]) -> float | None:
+    """Median over seeds, a miss counting as infinitely many steps."""
     inf = float("inf")
-    ms, fs, ratios = [], [], []
+    m = float(statistics.median(inf if v is None else v for v in values))
+    return None if m == inf else m
+
+
+def _ratio(m: float | None, f: float | None) -> str:
+    if m is None or f is None or f == 0:
+        return "n/a"
+    return f"{m / f:.2f}"
+
+
+def report(results: list[SeedResult], tolerance: float) -> str:
+    """The table for one tolerance: per seed and the median over seeds."""
+    head = (
+        f"{'seed':>5} {'reference':>9} {'untrained':>9} {'MAXQ reach':>10} {'flat reach':>10} "
+        f"{'ratio':>5} {'MAXQ held':>9} {'flat held':>9} {'MAXQ final':>10} "
+        f"{'flat final':>10} {'NG keys':>7} {'flat keys':>9}"
+    )
+    lines = [head, "-" * len(head)]
+    cols: dict[str, list[int | None]] = {"mr": [], "fr": [], "mh": [], "fh": []}
     for res in results:
-        bar = res.bar(tol)
-        m, f = res.maxq.steps_to(bar), res.flat.steps_to(bar)
-        ms.append(inf if m is None else m)
-        fs.append(inf if f is None else f)
-        ratio = m / f if m is not None and f else None
-        if m is not None and f is not None:
-            ratios.append(ratio if f else 0.0)
+        bar = res.bar(tolerance)
+        mr, fr = res.maxq.steps_to(bar), res.flat.steps_to(bar)
+        mh, fh = res.maxq.held_from(bar), res.flat.held_from(bar)
+        for k, v in zip(cols, (mr, fr, mh, fh), strict=True):
+            cols[k].append(v)
         lines.append(
-            f"{res.seed:>5} {res.reference:>9.1f} "
-            f"{res.maxq.evals[0][1]:>6.1f}/{res.flat.evals[0][1]:<7.1f} "
-            f"{_fmt_steps(m):>11} {_fmt_steps(f):>11} "
-            f"{'n/a' if ratio is None else f'{ratio:.2f}':>6} {res.maxq.final:>10.1f} "
-            f"{res.flat.final:>10.1f} {res.maxq.keys:>7} {res.flat.keys:>9}"
+            f"{res.seed:>5} {res.reference:>9.1f} {res.maxq.evals[0][1]:>9.1f} "
+            f"{_fmt_steps(mr):>10} {_fmt_steps(fr):>10} "
+            f"{_ratio(mr, fr):>5} {_fmt_steps(mh):>9} {_fmt_steps(fh):>9} "
+            f"{res.maxq.final:>10.1f} {res.flat.final:>10.1f} {res.maxq.keys:>7} "
+            f"{res.flat.keys:>9}"
         )
-    med_m, med_f = statistics.median(ms), statistics.median(fs)
-    med_ratio = med_m / med_f if med_f not in (0, inf) and med_m != inf else None
-    lines.append("-" * len(lines[0]))
+    med = {k: _median_steps(v) for k, v in cols.items()}
+    lines.append("-" * len(head))
     lines.append(
-        f"{'med':>5} {statistics.median(r.reference for r in results):>9.1f} {'':>14} "
-        f"{'miss' if med_m == inf else f'{med_m:,.0f}':>11} "
-        f"{'miss' if med_f == inf else f'{med_f:,.0f}':>11} "
-        f"{'n/a' if med_ratio is None else f'{med_ratio:.2f}':>6} "
+        f"{'med':>5} {statistics.median(r.reference for r in results):>9.1f} {'':>9} "
+        f"{_fmt_steps(med['mr']):>10} {_fmt_steps(med['fr']):>10} "
+        f"{_ratio(med['mr'], med['fr']):>5} {_fmt_steps(med['mh']):>9} "
+        f"{_fmt_steps(med['fh']):>9} "
         f"{statistics.median(r.maxq.final for r in results):>10.1f} "
         f"{statistics.median(r.flat.final for r in results):>10.1f}"
-    )
-    us_m = statistics.median(r.maxq.us_per_update for r in results)
-    us_f = statistics.median(r.flat.us_per_update for r in results)
-    lines.append(
-        f"time per update (learner's own calls, median over seeds): MAXQ-Q {us_m:.1f} us, "
-        f"flat Q {us_f:.1f} us"
     )
     return "\n".join(lines)
 
@@ -1020,17 +1030,22 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--eval-every", type=int, default=LearnConfig.eval_every)
     ap.add_argument("--eval-episodes", type=int, default=LearnConfig.eval_episodes)
-    ap.add_argument("--tolerance", type=float, default=LearnConfig.tolerance)
-    ap.add_argument("--quick", action="store_true", help="2 seeds, 40,000 primitives")
+    ap.add_argument(
+        "--tolerance",
+        type=float,
+        nargs="+",
+        default=[0.05, 0.10],
+        help="fractions of |reference| (one table each)",
+    )
+    ap.add_argument("--quick", action="store_true", help="2 seeds, 60,000 primitives")
     args = ap.parse_args(argv)
     if args.quick:
-        args.seeds, args.primitives = 2, 40_000
+        args.seeds, args.primitives = 2, 60_000
     learn = replace(
         LearnConfig(),
         primitives=args.primitives,
         eval_every=args.eval_every,
         eval_episodes=args.eval_episodes,
-        tolerance=args.tolerance,
     )
     task = TaskConfig()
     from rich.progress import Progress
@@ -1045,14 +1060,27 @@ def main(argv: list[str] | None = None) -> int:
             results.append(run_seed(seed, task, learn, lambda n: bar.advance(job, 1)))
     wall = time.perf_counter() - t0
     print(
-        f"identify-and-leave, {args.seeds} seeds from {args.first_seed}, budget "
-        f"{learn.primitives:,} primitives per learner, greedy evaluation every "
-        f"{learn.eval_every:,} on {learn.eval_episodes} held-out episodes; converged = mean "
-        f"greedy return >= reference - {learn.tolerance:g} x |reference| (reference: the "
-        f"D_E-following planner); gamma {learn.gamma}, alpha {learn.learning_rate}, "
-        f"epsilon {learn.epsilon}, cap {task.episode_cap}"
+        f"identify-and-leave: seeds {args.first_seed}..{args.first_seed + args.seeds - 1}, "
+        f"{learn.primitives:,} primitives per learner; greedy evaluation every "
+        f"{learn.eval_every:,} primitives on {learn.eval_episodes} held-out episodes "
+        f"(cap {task.episode_cap}); gamma {learn.gamma}, alpha {learn.learning_rate}, "
+        f"epsilon {learn.epsilon} (both learners)"
     )
-    print(report(results, learn))
+    print(
+        "reference: mean return of the D_E-following planner; reach: primitives at the first "
+        "evaluation within the tolerance of it; held: from which evaluation on every later "
+        "one stays within it; final: mean greedy return at the end; untrained: the greedy "
+        "return of zero tables (the same for both)"
+    )
+    for tol in args.tolerance:
+        print(f"\ntolerance {tol:g} x |reference|")
+        print(report(results, tol))
+    us_m = statistics.median(r.maxq.us_per_update for r in results)
+    us_f = statistics.median(r.flat.us_per_update for r in results)
+    print(
+        f"\ntime per update (the learner's own act + observe, median over seeds): "
+        f"MAXQ-Q {us_m:.1f} us, flat Q {us_f:.1f} us"
+    )
     print(f"wall time {wall:.0f} s")
     return 0
 
