@@ -1,11 +1,11 @@
 """MAXQ versus flat Q-learning on the NG level: primitive steps until the greedy policy converges.
 
 The task, "identify and leave", is Dietterich's Taxi built from the real NG pieces of the
-controller: one robot on a known map (a generated scene's ground truth) starts at a random free
-cell with a random heading; a victim cell V (a blocked VICTIM cell for the episode) must be
-approached, faced and tagged; then the robot must reach an exit cell E (a sub-scene doorway
-cell) and take ESS. V is 6-24 path-cost units from the start (to its nearest free neighbour),
-E is 6-24 from V's free neighbours.
+controller: one robot on a known map (a generated scene's ground truth; cells nobody can reach
+read as obstacles) starts at a random free cell with a random heading; a victim cell V (a
+blocked VICTIM cell for the episode) must be approached, faced and tagged; then the robot must
+reach an exit cell E (a sub-scene doorway cell) and take ESS. V is 6-24 path-cost units from
+the start (to its nearest free neighbour), E is 6-24 from V's free neighbours.
 
 Actions (both learners): RotL, RotR, Fwd, Bwd, Wait (STANDBY), Tag, ESS. Rewards
 (``usarteam.control.rewards``, ``DEFAULT_REWARDS``):
@@ -13,42 +13,57 @@ Actions (both learners): RotL, RotR, Fwd, Bwd, Wait (STANDBY), Tag, ESS. Rewards
 - NG primitives: :func:`~usarteam.control.rewards.ng_reward` with the desired direction D_E
   towards the *current* target (V until tagged, then E): D_E is the first step of the shortest
   path (climbable cells cost 2, no corner cutting, ties within 0.3 go straight ahead, as the
-  controller's ``best_step``), the path progress is the fall of the path cost to the target,
-  the turn shaping the fall of the heading error to D_E; avoidance / turning bonuses once per
-  cell and only on a cell whose front was blocked on arrival, as the controller pays them.
-  Wait costs ``wait`` (-1).
+  controller's ``best_step``); next to V it is the direction to face V. The path progress is
+  the fall of the path cost to the target, the turn shaping the fall of the heading error to
+  D_E; avoidance / turning bonuses are paid once per cell and only on a cell whose front was
+  blocked on arrival, as the controller pays them. Wait costs ``wait`` (-1).
 - Tag: ``tag_victim`` (+20) if V is not tagged yet and the robot stands next to V facing it,
-  else ``tag_false`` (-20).
+  else ``tag_false`` (-20); nothing else happens.
 - ESS at E ends the episode: ``exit_explored`` (+50) if V is tagged, ``exit_premature`` (-10)
-  before. ESS anywhere else fails (the robot is not at a doorway) and costs ``exit_premature``.
+  before. ESS anywhere else fails (no doorway there) and costs ``exit_premature``.
 - An episode is cut at ``episode_cap`` primitives.
 
-MAXQ (``usarteam.maxq``, MAXQ-Q)::
+NG's state (the controller's NG features, relative to a target t): D_E relative to the heading
+(0-7; next to V, 8 + the direction to turn to), the front cell's local class, back blocked,
+front unvisited, whether the cell one step along D_E is unvisited (what a move along D_E earns
+depends on it, and with backward moves that is not the front cell), bonus available.
 
-    Root (key: tagged)            Exit only once V is tagged (as Taxi's Put once the
-     ├─ VI (key: facing V)        passenger is in the taxi)
-     │   ├─ NG(t=V)               NG: key (rel D_E to t, front class, back blocked,
-     │   └─ Tag (V key: facing V, tagged)       front unvisited, bonus available)
-     └─ Exit (key: at E)
-         ├─ NG(t=E)               NG(t=V) and NG(t=E) share one set of C tables (the key is
-         └─ ESS (V key: at E, tagged)           relative to the target, so t adds nothing)
+MAXQ (``usarteam.maxq``, MAXQ-Q, all-states updating)::
 
-NG(t=V) ends next to V facing it, NG(t=E) at E. The engine gives every bound parameter value
-its own node and tables; the two NG nodes' completion tables are aliased here
-(:func:`maxq_tables`). Flat Q (``FlatQLearner``) sees the same information without the
-decomposition: (tagged, rel D_E to V, rel D_E to E, front class, back blocked, front unvisited,
-bonus available, facing V, at E).
+    Root   key: tagged                      Exit is terminal until V is tagged (as
+     ├─ VI    key: facing V, path class     Taxi's Put while the passenger is out)
+     │   ├─ NG(t=V, step=0|1)
+     │   └─ Tag   C key: facing V + NG(V) state; V key: facing V, tagged
+     └─ Exit  key: at E, path class
+         ├─ NG(t=E, step=0|1)
+         └─ ESS   C key: at E + NG(E) state; V key: at E, tagged
+    NG(t, step)  key: NG's state towards t; children RotL RotR Fwd Bwd Wait
+                 (V of each keyed by NG's state towards the current target)
+
+NG navigates one cell towards t per call, as the controller's NG does: it ends when the move
+count's parity differs from ``step`` (so that the parent can call it again at once) or at t
+(next to V facing it; at E). The engine gives every bound parameter value its own node and
+tables; :func:`maxq_tables` makes the four NG nodes share one set of completion tables (NG's
+key is relative to its target, so t adds nothing to it) and a parent's two NG children share
+one completion table. Path classes use the controller's bounds (1, 3, 7).
+
+Flat Q (``FlatQLearner``) sees the same information without the decomposition: (tagged, D_E to
+V, D_E to E, front class, back blocked, front unvisited, step-along-D_E unvisited towards V and
+towards E, bonus available, facing V, at E).
 
 Measurement. Per seed: one scene, one training episode stream (the k-th training episode is
 the same for both learners) and a fixed set of held-out evaluation episodes. Every
 ``eval_every`` primitives the greedy policy (MAXQ: a second agent on the same tables with
-``training = False``, its own stack; flat: argmax of Q) runs every evaluation episode, with no
-learning. The reference is the mean return of a planner on those episodes: follow D_E exactly
-(rotate the short way, forward, or backward when D_E is behind), Tag next to V, ESS at E.
-Converged = the first evaluation whose mean return is within ``tolerance`` x |reference| of
-the reference (or above it).
+``training = False``, running its own stack; flat: argmax of Q) runs every evaluation episode
+with no learning. The reference is the mean return of a planner on those episodes: follow D_E
+exactly (forward if it is ahead, backward if behind, else rotate the short way towards the
+nearer of the two; next to V turn the short way to face it), Tag when facing V, ESS at E.
+*Reach*: primitives at the first evaluation whose mean return is within ``tolerance`` x
+|reference| of the reference (or above it); *held*: from which evaluation on every later one
+is. Both learners: gamma 0.9, alpha 0.5 x 0.99998^t (floor 0.005), epsilon 0.1.
 
-Run: ``.venv/bin/python benchmarks/ng_flat.py`` (``--quick``: 2 seeds, a smaller budget).
+Run: ``.venv/bin/python benchmarks/ng_flat.py`` (5 seeds, 300,000 primitives per learner;
+``--quick``: 2 seeds, 60,000).
 """
 
 from __future__ import annotations
@@ -288,8 +303,10 @@ class SceneMap:
             if doors.size == 0:
                 continue
             to_doors = dijkstra(g, indices=doors)
-            d_ring = to_doors[:, ring].min(axis=1)
-            ok = np.flatnonzero((d_ring >= lo) & (d_ring <= hi))
+            # Every free neighbour of V must reach E: V must not cut a corridor in two.
+            d_ring = to_doors[:, ring]
+            near_e = d_ring.min(axis=1)
+            ok = np.flatnonzero(np.isfinite(d_ring).all(axis=1) & (near_e >= lo) & (near_e <= hi))
             if ok.size == 0:
                 continue
             k = int(rng.choice(ok))
