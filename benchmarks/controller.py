@@ -13,8 +13,11 @@ layouts from ``generate_scene(544, 10, seed=...)`` of the training seed) is expl
 It prints one row per (size, controller): coverage, victims found, false tags, collisions,
 exploration time, help requests, operator control time, primitives, and the controller's own
 cost per decision (wall time inside ``act`` / ``observe`` divided by decisions; ``no-cam``
-without the camera frames it renders and the victim detection it runs on them). Finally MAXQ
-versus a flat Q-learner on the NG level: primitive steps until the navigation reward converges.
+without the camera frames it renders and the victim detection it runs on them).
+
+MAXQ versus a flat Q-learner on the NG level (primitive steps to converge) is
+``benchmarks/ng_flat.py``; ``--ng-primitives N`` (N > 0) runs it from here with N primitives
+per learner.
 
 Run: ``.venv/bin/python benchmarks/controller.py`` (``--quick`` for 1 seed, sizes 5 and 10).
 """
@@ -131,279 +134,6 @@ def run_one(name: str, scene: Any, n: int, seed: int, max_time_s: float) -> dict
     }
 
 
-class _NavTask:
-    """NG's problem on its own: drive one robot to a target cell along D_E on a known map.
-
-    The map is a generated scene's ground truth; each episode starts at a random free cell,
-    the target is a random free cell 8-20 cells of path away, D_E is the first step of the
-    shortest path (recomputed every step), the reward is :func:`ng_reward` (with the progress
-    shaping) and an episode ends at the target or after 80 primitives.
-    """
-
-    def __init__(self, seed: int) -> None:
-        from usarteam.control.features import _Graph
-        from usarteam.scene import generate_scene
-        from usarteam.scene.cells import CellClass
-
-        scene = generate_scene(288.0, 5, seed=seed)
-        self.terrain = np.asarray(scene.terrain)
-        self.free = (self.terrain == CellClass.OPEN) | (self.terrain == CellClass.CLIMBABLE)
-        self.free &= np.asarray(scene.accessible)
-        cost = np.where(self.terrain == CellClass.CLIMBABLE, 2.0, 1.0)
-        self.cost = cost
-        self.graph = _Graph(*self.terrain.shape).build(self.free, cost)
-        self.cells = np.flatnonzero(self.free)
-        self.rng = np.random.default_rng(seed)
-        self.w = self.terrain.shape[1]
-        self.visited = np.zeros_like(self.free)
-
-    def new_episode(self) -> None:
-        from scipy.sparse.csgraph import dijkstra
-
-        while True:
-            start = int(self.rng.choice(self.cells))
-            d = dijkstra(self.graph, indices=int(start))
-            ok = self.cells[(d[self.cells] >= 8) & (d[self.cells] <= 20)]
-            if ok.size:
-                break
-        self.target = int(self.rng.choice(ok))
-        self.to_target = dijkstra(self.graph, indices=self.target)
-        self.r, self.c = divmod(start, self.w)
-        self.h = int(self.rng.integers(8))
-        self.steps = 0
-        self.visited[:] = False
-        self.visited[self.r, self.c] = True
-        self.bonus = np.zeros_like(self.free)
-
-    def desired(self) -> int:
-        from usarteam.scene.cells import HEADING_DELTAS
-
-        best, best_h = self.to_target[self.r * self.w + self.c], -1
-        for h, (dr, dc) in enumerate(HEADING_DELTAS):
-            r, c = self.r + int(dr), self.c + int(dc)
-            if not (0 <= r < self.free.shape[0] and 0 <= c < self.w) or not self.free[r, c]:
-                continue
-            if dr and dc and not (self.free[self.r, c] and self.free[r, self.c]):
-                continue
-            v = self.to_target[r * self.w + c]
-            if v < best - 1e-9:
-                best, best_h = v, h
-        return best_h
-
-    def key(self) -> tuple[int, ...]:
-        from usarteam.control.features import local_cells
-
-        loc = local_cells(self.terrain, np.zeros_like(self.free), self.r, self.c, self.h)
-        d = self.desired()
-        rel = (d - self.h) % 8 if d >= 0 else 0
-        fr, fc = self._ahead(1)
-        fvis = int(self._inside(fr, fc) and not self.visited[fr, fc])
-        return (rel, loc[0], int(loc[4] == 2), fvis, int(not self.bonus[self.r, self.c]))
-
-    def _inside(self, r: int, c: int) -> bool:
-        return 0 <= r < self.free.shape[0] and 0 <= c < self.w
-
-    def _ahead(self, sign: int) -> tuple[int, int]:
-        from usarteam.scene.cells import HEADING_DELTAS
-
-        dr, dc = HEADING_DELTAS[self.h if sign > 0 else (self.h + 4) % 8]
-        return self.r + int(dr), self.c + int(dc)
-
-    def step(self, action: int) -> tuple[float, bool]:
-        from usarteam.control.rewards import heading_error, ng_reward
-        from usarteam.world.types import Primitive
-
-        prims = [
-            Primitive.ROTATE_LEFT,
-            Primitive.ROTATE_RIGHT,
-            Primitive.FORWARD,
-            Primitive.BACKWARD,
-            Primitive.STANDBY,
-        ]
-        p = prims[action]
-        d = self.desired()
-        h0 = self.h
-        fr, fc = self._ahead(1)
-        blocked = not (self._inside(fr, fc) and self.free[fr, fc])
-        bonus_used = bool(self.bonus[self.r, self.c])
-        self.steps += 1
-        if p == Primitive.STANDBY:
-            return -1.0, self.steps >= 80
-        if p in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
-            self.h = (self.h + (1 if p == Primitive.ROTATE_LEFT else -1)) % 8
-            nr, nc = self._ahead(1)
-            faced = self._inside(nr, nc) and self.free[nr, nc] and not self.visited[nr, nc]
-            turn = heading_error(h0, d) - heading_error(self.h, d) if d >= 0 else 0
-            r = ng_reward(
-                p,
-                heading_after=self.h,
-                desired_direction=d if d >= 0 else None,
-                collided=False,
-                front_blocked_before=blocked,
-                entered_unvisited=False,
-                moved_in_desired_direction=False,
-                faced_unvisited=bool(faced),
-                bonus_used=bonus_used,
-                turn_progress_steps=turn,
-            )
-            if r > -1 + turn and not bonus_used:
-                self.bonus[self.r, self.c] = True
-            return r, self.steps >= 80
-        tr, tc = self._ahead(1 if p == Primitive.FORWARD else -1)
-        move_dir = h0 if p == Primitive.FORWARD else (h0 + 4) % 8
-        ok = self._inside(tr, tc) and self.free[tr, tc]
-        if ok and tr != self.r and tc != self.c:
-            ok = bool(self.free[self.r, tc] and self.free[tr, self.c])
-        if not ok:
-            r = ng_reward(
-                p,
-                heading_after=self.h,
-                desired_direction=d if d >= 0 else None,
-                collided=True,
-                front_blocked_before=blocked,
-                entered_unvisited=False,
-                moved_in_desired_direction=move_dir == d,
-                faced_unvisited=False,
-                bonus_used=bonus_used,
-            )
-            return r, self.steps >= 80
-        prog = 0.0
-        if move_dir == d:
-            length = 1.4142135623730951 if (tr != self.r and tc != self.c) else 1.0
-            prog = length * 0.5 * (self.cost[self.r, self.c] + self.cost[tr, tc])
-        unvisited = not self.visited[tr, tc]
-        r = ng_reward(
-            p,
-            heading_after=self.h,
-            desired_direction=d if d >= 0 else None,
-            collided=False,
-            front_blocked_before=blocked,
-            entered_unvisited=unvisited,
-            moved_in_desired_direction=move_dir == d,
-            faced_unvisited=False,
-            bonus_used=bonus_used,
-            path_progress_cells=prog,
-        )
-        self.r, self.c = tr, tc
-        self.visited[tr, tc] = True
-        done = self.r * self.w + self.c == self.target or self.steps >= 80
-        return r, done
-
-
-def ng_convergence(seed: int, primitives: int) -> dict[str, Any]:
-    """MAXQ (Root -> NG(step) -> primitives, one cell per NG) versus flat Q-learning on the
-    same NG state, on :class:`_NavTask`: primitive steps until the reward per primitive
-    converges (windows of 500), and the greedy episode length afterwards."""
-    from usarteam.control.training import detect_convergence
-    from usarteam.maxq import (
-        AgentConfig,
-        Call,
-        Constant,
-        EpsilonGreedy,
-        FlatQConfig,
-        FlatQLearner,
-        Hierarchy,
-        MaxQAgent,
-        Primitive,
-        Subtask,
-    )
-
-    names = ["RotL", "RotR", "Fwd", "Bwd", "Wait"]
-    results: dict[str, Any] = {}
-    for kind in ("MAXQ", "flat Q"):
-        task = _NavTask(seed)
-        rewards: list[float] = []
-        lengths: list[int] = []
-        if kind == "MAXQ":
-            state = {"moves": 0, "done": False}
-
-            def k(s: Any, task: _NavTask = task) -> Any:
-                return task.key()
-
-            prims = [Primitive(n, i, abstraction=k) for i, n in enumerate(names)]
-            ng = Subtask(
-                "NG",
-                children=names,
-                params=("step",),
-                terminal=lambda s, p: s["done"] or s["moves"] % 2 != p["step"],
-                abstraction=lambda s, p, task=task: task.key(),
-            )
-            root = Subtask(
-                "Root",
-                children=[Call("NG", {"step": 0}), Call("NG", {"step": 1})],
-                terminal=lambda s, p: s["done"],
-                abstraction=lambda s, p: (),
-                available=lambda s, p: [s["moves"] % 2 == 0, s["moves"] % 2 == 1],
-            )
-            h = Hierarchy("Root", [*prims, ng, root])
-            agent = MaxQAgent(
-                h,
-                AgentConfig(
-                    gamma=0.98,
-                    learning_rate=Constant(0.2),
-                    exploration=EpsilonGreedy(Constant(0.1)),
-                ),
-                np.random.default_rng(seed),
-            )
-        else:
-            flat = FlatQLearner(
-                5,
-                FlatQConfig(
-                    gamma=0.98,
-                    learning_rate=Constant(0.2),
-                    exploration=EpsilonGreedy(Constant(0.1)),
-                ),
-                np.random.default_rng(seed),
-            )
-        while len(rewards) < primitives:
-            task.new_episode()
-            steps0 = len(rewards)
-            done = False
-            if kind == "MAXQ":
-                state = {"moves": 0, "done": False}
-                agent.reset()
-                s = dict(state)
-                while not done:
-                    a = agent.act(s).action
-                    r0, c0 = task.r, task.c
-                    rw, done = task.step(int(a))
-                    moved = (task.r, task.c) != (r0, c0)
-                    s = {"moves": s["moves"] + int(moved), "done": done}
-                    agent.observe(rw, s, 1.0, terminated=done)
-                    rewards.append(rw)
-            else:
-                key = task.key()
-                while not done:
-                    a = flat.act(key)
-                    rw, done = task.step(a)
-                    nkey = task.key()
-                    flat.observe(key, a, rw, nkey, done)
-                    key = nkey
-                    rewards.append(rw)
-            lengths.append(len(rewards) - steps0)
-        w = 500
-        stream = np.asarray(rewards[:primitives])
-        means = np.array([stream[i * w : (i + 1) * w].mean() for i in range(stream.size // w)])
-        ends = np.cumsum(lengths)
-        roll = np.convolve(np.asarray(lengths, dtype=float), np.ones(50) / 50.0, mode="valid")
-        results[kind] = {
-            "roll": roll,
-            "ends": ends[49:],
-            "final_reward_per_primitive": round(float(means[-10:].mean()), 2),
-            "final_episode_length": round(float(np.mean(lengths[-100:])), 1),
-            "converged_primitives (engine test)": detect_convergence(list(means), w, 0.15),
-        }
-    # Steps to threshold: primitives until the rolling mean episode length (50 episodes) first
-    # falls to 110 % of the better learner's final length (the same bar for both).
-    bar = 1.1 * min(r["final_episode_length"] for r in results.values())
-    for r in results.values():
-        roll, ends = r.pop("roll"), r.pop("ends")
-        hit = np.flatnonzero(roll <= bar)
-        r["primitives_to_episode_length_bar"] = int(ends[hit[0]]) if hit.size else None
-        r["bar_episode_length"] = round(bar, 1)
-    return results
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 15, 20])
@@ -415,7 +145,10 @@ def main() -> int:
     ap.add_argument("--max-time", type=float, default=3600.0)
     ap.add_argument("--quick", action="store_true", help="1 seed, sizes 5 and 10")
     ap.add_argument(
-        "--ng-primitives", type=int, default=40000, help="NG comparison length (0: skip)"
+        "--ng-primitives",
+        type=int,
+        default=0,
+        help="also run benchmarks/ng_flat.py with this budget per learner (0: skip)",
     )
     args = ap.parse_args()
     if args.quick:
@@ -453,8 +186,11 @@ def main() -> int:
                 flush=True,
             )
     if args.ng_primitives > 0:
-        for kind, res in ng_convergence(0, args.ng_primitives).items():
-            print(f"NG level, {kind}: {res}")
+        # A sibling script: importable because the script's directory is on sys.path.
+        from ng_flat import main as ng_flat_main
+
+        print()
+        ng_flat_main(["--primitives", str(args.ng_primitives)])
     return 0
 
 
