@@ -958,8 +958,12 @@ def run_seed(
     task: TaskConfig,
     learn: LearnConfig,
     progress: Callable[[int], None] | None = None,
+    one_cell: bool = True,
 ) -> SeedResult:
-    """One scene, one training stream, one evaluation set, both learners (see module doc)."""
+    """One scene, one training stream, one evaluation set, both learners (see module doc).
+
+    ``one_cell``: MAXQ's NG navigates one cell per call (``False``: to the target).
+    """
     scene_seed, train_seed, eval_seed, maxq_seed, flat_seed = np.random.SeedSequence(
         seed
     ).generate_state(5)
@@ -968,7 +972,7 @@ def run_seed(
     eval_eps = [scene.draw(eval_rng) for _ in range(learn.eval_episodes)]
     reference = float(np.mean(run_greedy(IdentifyAndLeave(scene), eval_eps, GreedyPolicy())))
     maxq = train(
-        MaxQLearner(learn, np.random.default_rng(int(maxq_seed))),
+        MaxQLearner(learn, np.random.default_rng(int(maxq_seed)), one_cell),
         scene,
         learn,
         int(train_seed),
@@ -1054,6 +1058,11 @@ def main(argv: list[str] | None = None) -> int:
         default=[0.05, 0.10],
         help="fractions of |reference| (one table each)",
     )
+    ap.add_argument(
+        "--ng-to-target",
+        action="store_true",
+        help="ablation: MAXQ's NG runs to its target (Taxi's Navigate) instead of one cell",
+    )
     ap.add_argument("--quick", action="store_true", help="2 seeds, 60,000 primitives")
     args = ap.parse_args(argv)
     if args.quick:
@@ -1074,14 +1083,17 @@ def main(argv: list[str] | None = None) -> int:
             "training", total=2 * args.seeds * (learn.primitives // learn.eval_every)
         )
         for seed in range(args.first_seed, args.first_seed + args.seeds):
-            results.append(run_seed(seed, task, learn, lambda n: bar.advance(job, 1)))
+            results.append(
+                run_seed(seed, task, learn, lambda n: bar.advance(job, 1), not args.ng_to_target)
+            )
     wall = time.perf_counter() - t0
     print(
         f"identify-and-leave: seeds {args.first_seed}..{args.first_seed + args.seeds - 1}, "
         f"{learn.primitives:,} primitives per learner; greedy evaluation every "
         f"{learn.eval_every:,} primitives on {learn.eval_episodes} held-out episodes "
         f"(cap {task.episode_cap}); gamma {learn.gamma}, alpha {learn.learning_rate}, "
-        f"epsilon {learn.epsilon} (both learners)"
+        f"epsilon {learn.epsilon} (both learners); MAXQ's NG "
+        f"{'runs to its target' if args.ng_to_target else 'navigates one cell per call'}"
     )
     print(
         "reference: mean return of the D_E-following planner; reach: primitives at the first "
