@@ -7,14 +7,16 @@ and ``CameraCoverage.record`` (which cells the frame covered), plus what
 
 The poses are fixed: on the built-in scenes study-5 (5 robots at their starts), study-10
 (10) and cluttered-96 (2), every victim and distractor seen from up to 3 accessible cells
-within 3 m facing it, plus 40 random accessible poses per scene (seed 0); about 45 % of the
-frames hold skin-coloured blobs. Every robot of the scene is drawn.
+within 3 m facing it, plus 40 random accessible poses per scene (seed 0): 237 frames, 75 of
+them with victim candidates (column ``cands``). Every robot of the scene is drawn.
 
-``record`` is timed twice on the same frames and the same coverage state: the version in
-``usarteam.control.features`` (a copy of it is kept here as ``record_whole_grid``, so later
-edits there do not change the figure) and a proposed replacement, ``record_window``, that
-bins only the pixels in the window of cells within range; the script checks that both give
-the same ``covered`` grid and prints the ratio measured in this run.
+``record`` is timed three times on the same frames: ``record_old``, a verbatim copy of the
+version in ``usarteam.control.features`` at commit ef56fcc (every finite pixel binned onto
+the whole grid), ``record_new``, its proposed replacement (only the pixels in the window of
+cells within range, binned onto that window), checked to give the same coverage frame by
+frame, and ``record_live``, whatever ``CameraCoverage.record`` the installed package has now
+(timed only: its rules may have changed since). The copies run on a copy of the class's
+setup (``_Coverage``), so edits to ``features.py`` do not change their figures.
 
 ``--baseline DIR`` (the ``src/`` directory of another revision, e.g. from
 ``git archive <rev> src | tar -x -C /tmp/base``) loads that revision's ``world/camera.py``
@@ -81,9 +83,50 @@ def pose_set(scene: Scene, n_random: int, seed: int = 0) -> list[tuple[int, int,
 # ------------------------------------------------------------------ CameraCoverage.record
 
 
-class WholeGridCoverage(CameraCoverage):
-    """``CameraCoverage`` with the ``record`` of ``usarteam.control.features`` at the time of
-    writing: every finite pixel is binned onto the whole grid."""
+class _Coverage:
+    """The state and cone of ``CameraCoverage`` (copied from ``usarteam.control.features`` at
+    commit ef56fcc), for the two ``record`` versions timed here."""
+
+    def __init__(
+        self,
+        shape: tuple[int, int],
+        cell_size_m: float,
+        hfov_deg: float = 65.0,
+        range_m: float = 3.0,
+        attempts: int = 4,
+        min_pixels: int = 150,
+    ) -> None:
+        self.shape = shape
+        self.cell_size_m = cell_size_m
+        self.range_m = range_m
+        self.attempts = attempts
+        self.min_pixels = min_pixels
+        self.covered = np.zeros(shape, dtype=bool)
+        self._tries = np.zeros(shape, dtype=np.int16)
+        rad = int(np.ceil(range_m / cell_size_m))
+        dr, dc = np.mgrid[-rad : rad + 1, -rad : rad + 1]
+        dist = np.hypot(dr, dc)
+        half = np.deg2rad(hfov_deg) / 2.0
+        self._cones: list[tuple[np.ndarray, np.ndarray]] = []
+        for h in range(8):
+            ang = h * np.pi / 4.0
+            fx, fy = np.cos(ang), -np.sin(ang)
+            cosang = (dc * fx + dr * fy) / np.maximum(dist, 1e-9)
+            keep = (dist >= 1.0) & (dist <= rad) & (cosang >= np.cos(half))
+            self._cones.append((dr[keep].astype(np.int64), dc[keep].astype(np.int64)))
+
+    def cone(self, row: int, col: int, heading: int) -> tuple[np.ndarray, np.ndarray]:
+        """Cells in the camera cone (inside the grid), as ``(rows, cols)``."""
+        dr, dc = self._cones[int(heading) % 8]
+        r = dr + int(row)
+        c = dc + int(col)
+        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
+        return r[ok], c[ok]
+
+
+class WholeGridCoverage(_Coverage):
+    """``record`` of ``usarteam.control.features`` at commit ef56fcc: every finite pixel is
+    binned onto the whole grid."""
 
     def record(
         self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
@@ -107,9 +150,9 @@ class WholeGridCoverage(CameraCoverage):
         self.covered |= gave_up
 
 
-class WindowCoverage(CameraCoverage):
-    """``CameraCoverage`` with the proposed ``record``: only pixels in the window of cells
-    within ``range_m`` of the robot are binned, onto that window."""
+class WindowCoverage(_Coverage):
+    """The proposed ``record``: only pixels in the window of cells within ``range_m`` of the
+    robot are binned, onto that window."""
 
     def __init__(self, *args: object, **kwargs: object) -> None:
         super().__init__(*args, **kwargs)  # type: ignore[arg-type]
@@ -222,6 +265,7 @@ def time_scene(
     for rep in range(repeats):
         old = WholeGridCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
         new = WindowCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
+        live = CameraCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
         for r, c, h in poses:
             t0 = clock()
             frame: CameraFrame = cam.render(r, c, h, other_rows=rows, other_cols=cols)
@@ -232,6 +276,8 @@ def time_scene(
             t3 = clock()
             new.record(interesting, r, c, h, frame.points_m)
             t4 = clock()
+            live.record(interesting, r, c, h, frame.points_m)
+            t4b = clock()
             painted = np.flatnonzero(np.isfinite(frame.depth_m))
             idx = cam.heights.robot_pixel(np.int64(r), np.int64(c)) + painted
             t5 = clock()
@@ -241,6 +287,7 @@ def time_scene(
             t["detect"] += t2 - t1
             t["record_old"] += t3 - t2
             t["record_new"] += t4 - t3
+            t["record_live"] += t4b - t4
             t["pixel_xy_m"] += t6 - t5
             with_blobs += int(rep == 0 and len(cands) > 0)
             if not np.array_equal(old.covered, new.covered):
@@ -270,6 +317,7 @@ STAGES: tuple[str, ...] = (
     "detect",
     "record_old",
     "record_new",
+    "record_live",
     "render_base",
     "detect_base",
 )
@@ -288,7 +336,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     baseline = None if args.baseline is None else load_baseline(args.baseline)
-    stages = STAGES if baseline is not None else STAGES[:5]
+    stages = STAGES if baseline is not None else STAGES[:6]
     total = dict.fromkeys(stages, 0.0)
     n_total = 0
     print(f"{'scene':<14}{'frames':>7}{'cands':>7}" + "".join(f"{s:>12}" for s in stages))
@@ -307,7 +355,8 @@ def main() -> None:
     print(f"render + detect: {ms['render'] + ms['detect']:.3f} ms/frame")
     print(
         f"record: whole grid {ms['record_old']:.3f} ms/frame, window {ms['record_new']:.3f} "
-        f"ms/frame ({ms['record_old'] / ms['record_new']:.1f}x, identical coverage)"
+        f"ms/frame ({ms['record_old'] / ms['record_new']:.1f}x, identical coverage); installed "
+        f"CameraCoverage.record {ms['record_live']:.3f} ms/frame"
     )
     if baseline is not None:
         base = ms["render_base"] + ms["detect_base"]
