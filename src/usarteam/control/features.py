@@ -64,6 +64,9 @@ class FeatureConfig:
     step_slack: float = 0.3
     """D_E may be any first step whose path is at most this much (cells) longer than the
     shortest: ties and near-ties go to straight ahead, then to the previous D_E."""
+    hall_region: bool = True
+    """The start hall is searched as a sub-scene of its own (its corridor frontiers lead to
+    the far sub-scenes); else each hall cell is searched with the nearest sub-scene."""
 
 
 def dist_class(d: float, bounds: tuple[float, ...]) -> int:
@@ -175,7 +178,7 @@ class TeamFeatures:
         self.hall = self.n_regions - 1
         sub = (self.region >= 0) & (self.region != self.hall)
         self.search_region = self.region.copy()
-        if sub.any() and (self.region == self.hall).any():
+        if not config.hall_region and sub.any() and (self.region == self.hall).any():
             _, (ir, ic) = ndimage.distance_transform_edt(~sub, return_indices=True)
             hall = self.region == self.hall
             self.search_region[hall] = self.region[ir[hall], ic[hall]]
@@ -195,7 +198,7 @@ class TeamFeatures:
         self._region_frontiers: np.ndarray | None = None
         self._csr: csr_array | None = None
         self._dist_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._to_cache: dict[int, np.ndarray] = {}
+        self._to_cache: dict[int, tuple[float, np.ndarray]] = {}
         self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def refresh(self, rows: np.ndarray, cols: np.ndarray, time_s: float) -> None:
@@ -371,14 +374,23 @@ class TeamFeatures:
             self._dist_cache[src] = hit
         return hit
 
-    def dist_to(self, target: int) -> np.ndarray:
+    def dist_to(self, target: int, within: float | None = None) -> np.ndarray:
         """Path cost from every cell to flat cell ``target`` (the graph is symmetric);
-        cached for the instant."""
+        cached for the instant.
+
+        Args:
+            target: Flat target cell.
+            within: Only costs up to this are needed: beyond it the result may hold ``inf``
+                (Dijkstra stops early, which is most of its cost for near targets). ``None``:
+                all of them.
+        """
+        limit = np.inf if within is None else float(within)
         hit = self._to_cache.get(int(target))
-        if hit is None:
-            hit = dijkstra(self.graph(), directed=True, indices=int(target))
+        if hit is None or hit[0] < limit:
+            d = dijkstra(self.graph(), directed=True, indices=int(target), limit=limit)
+            hit = (limit, d)
             self._to_cache[int(target)] = hit
-        return hit
+        return hit[1]
 
     def best_step(self, here: int, to_target: np.ndarray, heading: int, previous: int) -> int:
         """Direction (0..7) of the first step from flat cell ``here`` towards the target of
@@ -457,8 +469,10 @@ class CameraCoverage:
         range_m: Distance up to which a look counts.
         attempts: Cone looks after which an interesting cell counts as covered even if too
             few pixels saw it (it is hidden from where the robots drive).
-        min_pixels: Pixels that must see a cell (within ``range_m``) for it to count as
-            covered.
+        min_pixels: Pixels that must see a cell (within ``range_m``) in one frame for that
+            frame to count as a look at it.
+        looks: Looks (frames, each with ``min_pixels``) after which a cell counts as covered:
+            a partly buried victim may show its skin from one side only.
     """
 
     def __init__(
@@ -469,15 +483,21 @@ class CameraCoverage:
         range_m: float = 3.0,
         attempts: int = 4,
         min_pixels: int = 150,
+        looks: int = 1,
     ) -> None:
         self.shape = shape
         self.cell_size_m = cell_size_m
         self.range_m = range_m
         self.attempts = attempts
         self.min_pixels = min_pixels
+        self.looks = looks
         self.covered = np.zeros(shape, dtype=bool)
+        self._looks = np.zeros(shape, dtype=np.int16)
         self._tries = np.zeros(shape, dtype=np.int16)
         rad = int(np.ceil(range_m / cell_size_m))
+        self._win_rad = rad
+        d = np.arange(-rad, rad + 1, dtype=np.int64)
+        self._win_near = np.hypot(d[:, None], d[None, :]) * cell_size_m <= range_m
         dr, dc = np.mgrid[-rad : rad + 1, -rad : rad + 1]
         dist = np.hypot(dr, dc)
         half = np.deg2rad(hfov_deg) / 2.0
@@ -508,12 +528,17 @@ class CameraCoverage:
         (up to ``attempts`` times) before calling the cells around it covered."""
         self._tries[row, col] += 1
         if self._tries[row, col] < self.attempts:
-            self.covered[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2] = False
+            box = (slice(max(0, row - 1), row + 2), slice(max(0, col - 1), col + 2))
+            self.covered[box] = False
+            self._looks[box] = 0
 
     def record(
         self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
     ) -> None:
         """Mark what a rendered frame covered.
+
+        Only the pixels on the window of cells within ``range_m`` of the robot are binned
+        (onto that window): the rest cannot count.
 
         Args:
             interesting: The interesting-cell mask used for the decision.
@@ -522,21 +547,30 @@ class CameraCoverage:
             heading: Robot heading.
             points_m: ``float [..., 3]`` world points of the frame's pixels (``nan`` = none).
         """
-        pts = points_m.reshape(-1, 3)
-        ok = np.isfinite(pts[:, 0])
-        if ok.any():
-            pts = pts[ok]
-            pc = (pts[:, 0] / self.cell_size_m).astype(np.int64)
-            pr = (pts[:, 1] / self.cell_size_m).astype(np.int64)
-            near = np.hypot(pr - row, pc - col) * self.cell_size_m <= self.range_m
-            inside = (pr >= 0) & (pr < self.shape[0]) & (pc >= 0) & (pc < self.shape[1]) & near
-            # A cell counts as looked at once enough pixels saw it from close enough (a glimpse
-            # of a corner is not a look at a partly covered victim).
-            flat = pr[inside] * self.shape[1] + pc[inside]
-            hits = np.bincount(flat, minlength=self.shape[0] * self.shape[1])
-            self.covered |= (hits >= self.min_pixels).reshape(self.shape)
+        rad = self._win_rad
+        side = 2 * rad + 1
+        # Cell of each pixel relative to the window's corner (truncation, as the cast of a
+        # world coordinate to a cell); nan compares false and drops out with the bounds test.
+        wc = np.trunc(points_m[..., 0] / self.cell_size_m)
+        wr = np.trunc(points_m[..., 1] / self.cell_size_m)
+        wc -= col - rad
+        wr -= row - rad
+        ok = (wc >= 0) & (wc < side) & (wr >= 0) & (wr < side)
+        wr *= side
+        wr += wc
+        hits = np.bincount(wr[ok].astype(np.intp), minlength=side * side)
+        # A cell counts as looked at once enough pixels saw it from close enough (a glimpse
+        # of a corner is not a look at a partly covered victim).
+        seen = (hits.reshape(side, side) >= self.min_pixels) & self._win_near
+        if seen.any():
+            rr, cc = np.nonzero(seen)
+            rr += row - rad
+            cc += col - rad
+            inside = (rr >= 0) & (rr < self.shape[0]) & (cc >= 0) & (cc < self.shape[1])
+            rr, cc = rr[inside], cc[inside]
+            self._looks[rr, cc] += 1
+            self.covered[rr, cc] |= self._looks[rr, cc] >= self.looks
         r, c = self.cone(row, col, heading)
         look = interesting[r, c] & ~self.covered[r, c]
         self._tries[r[look], c[look]] += 1
-        gave_up = self._tries >= self.attempts
-        self.covered |= gave_up
+        self.covered[r, c] |= self._tries[r, c] >= self.attempts

@@ -78,6 +78,9 @@ __all__ = [
     "VictimCandidateRecord",
 ]
 
+# How far past the last path cost the next one is looked for first (see _update_target).
+_DIST_MARGIN = 24.0
+
 # Victim candidate bands.
 BAND_HIGH, BAND_UNCERTAIN = 1, 0
 
@@ -92,8 +95,11 @@ class SemiConfig:
     """Feature extraction."""
     rewards: RewardTable = DEFAULT_REWARDS
     """The reward table."""
-    learning_rate: float = 0.2
-    """alpha of the online MAXQ-Q updates."""
+    learning_rate: float = 0.02
+    """alpha of the online MAXQ-Q updates. Missions fine-tune the shipped tables gently: with
+    the training rate (0.2) one unlucky outcome (a bump where the map showed free floor) can
+    flip a greedy choice that no greedy robot then tries again, for the rest of the mission;
+    training passes its own rate."""
     gamma_per_s: float = 0.98
     """Discount per simulated second (rewards sooner are worth more: exploration time)."""
     epsilon: float = 0.0
@@ -119,6 +125,8 @@ class SemiConfig:
     """Consecutive failed targets that make a robot ask for help."""
     camera: bool = True
     """Look for victims with the camera (rendered only when it can show something new)."""
+    camera_looks: int = 2
+    """Close looks (frames) after which a cell counts as seen (see ``CameraCoverage``)."""
     tag_range_cells: float = 8.0
     """Farthest candidate (in cells) a robot tags from where it stands."""
     high_confidence: float | None = None
@@ -310,7 +318,9 @@ class SemiAutonomousController(SupervisedController):
         """Until when each robot leaves frontier cells alone that it failed to reach."""
         self._work: dict[int, np.ndarray] = {}
         self._work_stamp: float | None = None
-        self.coverage = CameraCoverage((h, w), float(getattr(view, "cell_size_m", 0.5)))
+        self.coverage = CameraCoverage(
+            (h, w), float(getattr(view, "cell_size_m", 0.5)), looks=cfg.camera_looks
+        )
         self._interesting: np.ndarray | None = None
         self._interesting_stamp: float | None = None
         self.camera_frames = 0
@@ -609,8 +619,15 @@ class SemiAutonomousController(SupervisedController):
             m.fail_streak = 0
             m.clear_target()
             return
-        to_target = f.dist_to(m.target)
+        # The robot moved at most a cell since the last decision: its cost is rarely far
+        # above the last one, so Dijkstra may stop past it; exact again if it was not enough
+        # (best_step needs every neighbour within the slack of the robot's own cost).
+        within = m.path_cost + _DIST_MARGIN if np.isfinite(m.path_cost) else None
+        to_target = f.dist_to(m.target, within)
         cost = float(to_target[here])
+        if within is not None and not cost <= within - 1.0:
+            to_target = f.dist_to(m.target)
+            cost = float(to_target[here])
         if not np.isfinite(cost):
             m.clear_target()
             return
