@@ -10,13 +10,13 @@ Per pixel the frame also gives ``depth_m`` (range from the camera) and ``points_
 ``x, y, z``): the heightmap sample the column's ray hit, at the height of the pixel's line of
 sight where the pixel sees the vertical face below that sample.
 
-Implementation (all columns at once with numpy, ~1/4 of the cost of painting pixel by pixel):
-the samples are laid out column-major, ``[column, sample]``, with one extra *sky* slot per
-column that paints the rows no sample reaches. After the y-buffer pass only the samples that
-paint at least one row are kept (typically a few thousand of the 37,000); every per-sample
-quantity (colour, world ``x, y``, range, face bounds) is computed on those, and a pixel
-becomes an index into them (a cumulative sum over the span starts), so each output is one
-gather from a small table.
+Implementation (all columns at once with numpy, ~3x faster than computing every quantity
+per pixel): the samples are laid out column-major, ``[column, sample]``, with one extra *sky*
+slot per column that paints the rows no sample reaches. After the y-buffer pass only the
+slots that paint at least one row are kept (about 4,000 of the 37,000 on average over the
+poses of ``benchmarks/camera.py``); every per-sample quantity (colour, world ``x, y``,
+range, face bounds) is computed on those, one ``np.repeat`` of their numbers over their spans
+gives each pixel its slot, and each output is then one gather from a small table.
 """
 
 from __future__ import annotations
