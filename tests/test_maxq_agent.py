@@ -283,3 +283,41 @@ def test_max_update_states_caps_updates_and_memory() -> None:
         agent.observe(-1.0, s + 1)
     # Walk ended in 50: only the last 5 states (45..49) got C(Root, s, Walk) updates.
     assert sorted(agent.tables.C[h.index("Root")][0]) == [45, 46, 47, 48, 49]
+
+
+def test_update_counts_and_sample_average_step_sizes() -> None:
+    h = chain()
+    step, finish = h.index("Step"), h.index("Finish")
+    go, root = h.index("Go"), h.index("Root")
+    # Counts are kept whatever the step size: one per update of each entry.
+    agent = MaxQAgent(h, exact_config(), np.random.default_rng(0))
+    for _ in range(3):
+        agent.reset()
+        run_chain_episode(agent)
+    assert agent.tables.NV[finish] == {2: 3}
+    assert agent.tables.NV[step] == {0: 3, 1: 3}
+    assert agent.tables.NC[go][0] == {0: 3, 1: 3}
+    assert agent.tables.NC[root][1] == {2: 3}
+
+    # A constant rate forgets a long history on one outlier; sample averages do not.
+    def v_around_outlier(sample_average: bool) -> tuple[float, float]:
+        cfg = AgentConfig(
+            learning_rate=Constant(0.2),
+            exploration=EpsilonGreedy(Constant(0.0)),
+            sample_average=sample_average,
+        )
+        a = MaxQAgent(h, cfg, np.random.default_rng(0))
+        before = 0.0
+        for k in range(1000):
+            before = a.tables.V[finish].get(2, 0.0)
+            a.act(2)  # Root at s=2 can only run Finish
+            a.observe(-25.0 if k == 999 else 1.0, 3, 1.0, True)
+            a.reset()
+        return before, a.tables.V[finish][2]
+
+    before, after = v_around_outlier(False)
+    assert before == pytest.approx(1.0) and after == pytest.approx(before + 0.2 * (-25.0 - before))
+    before, after = v_around_outlier(True)
+    # The first 1 / alpha updates run at alpha, then 1 / n: the 1000th moves 1 / 1000 of the way.
+    assert before == pytest.approx(1.0, abs=0.01)
+    assert after == pytest.approx(before + (-25.0 - before) / 1000)

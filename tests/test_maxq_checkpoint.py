@@ -143,3 +143,41 @@ def test_keys_must_be_data(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
     key = (1, ("a", None, True), np.int64(4))
     assert decode_key(json.loads(json.dumps(encode_key(key)))) == (1, ("a", None, True), 4)
+
+
+def _rewrite_payload(path: Path, edit) -> None:
+    """Re-save ``path`` with its payload edited (a valid header and checksum)."""
+    import hashlib
+
+    payload = json.loads(path.read_bytes().split(b"\n", 1)[1])
+    edit(payload)
+    body = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
+    header = {
+        "format": "usarteam.maxq.tables",
+        "version": 1,
+        "payload_bytes": len(body),
+        "sha256": hashlib.sha256(body).hexdigest(),
+    }
+    path.write_bytes(json.dumps(header).encode() + b"\n" + body)
+
+
+def test_update_counts_round_trip_and_older_files_load_with_zero_counts(
+    saved: Path, trained: MaxQAgent
+) -> None:
+    h = trained.hierarchy
+    loaded = load_tables(saved, h)
+    assert loaded.NV == trained.tables.NV and loaded.NC == trained.tables.NC
+    assert sum(sum(d.values()) for d in trained.tables.NV if d) == trained.updates > 0
+    # A file from before counts were kept: same values, zero counts.
+    _rewrite_payload(saved, lambda p: p["tables"]["default"].pop("N"))
+    old = load_tables(saved, h)
+    assert old.V == trained.tables.V and old.C == trained.tables.C
+    assert all(not d for d in old.NV if d is not None)
+
+    # A bad count is one clear error naming the entry.
+    def bad(p: dict) -> None:
+        p["tables"]["default"]["N"] = {"V": {"North": [[[0, 1], -3]]}, "C": {}}
+
+    _rewrite_payload(saved, bad)
+    with pytest.raises(CheckpointError, match=r"N V\(North\) has a malformed entry"):
+        load_tables(saved, h)

@@ -80,6 +80,13 @@ class AgentConfig:
     max_update_states: int | None = None
     """Cap on the states updated per child termination (the most recent ones); bounds the
     cost and the memory of very long children. ``None``: no cap."""
+    sample_average: bool = False
+    """The step size of an entry is ``min(learning_rate, 1 / n)``, ``n`` its number of updates
+    so far, this one included (the tables count them, checkpoints keep them): an entry that
+    saw many updates moves little on one outlier, a new one learns at the full rate. For
+    learning on from trained tables (a single unlucky outcome must not flip a well-known
+    greedy choice, which no greedy agent would then try again); ``False``: ``learning_rate``
+    everywhere (counts are kept all the same)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.gamma <= 1.0:
@@ -544,9 +551,17 @@ class MaxQAgent:
             assert d is not None
             k = self._pending_key
             old = d.get(k, 0.0)
-            d[k] = old + alpha * (reward - old)
+            d[k] = old + self._step(self.tables.NV[p], k, alpha) * (reward - old)  # type: ignore[arg-type]
         self._time += duration
         self._after_step(obs, terminated, alpha)
+
+    def _step(self, counts: dict[StateKey, int], key: StateKey, alpha: float) -> float:
+        """Count one update of an entry; its step size (see ``AgentConfig.sample_average``)."""
+        n = counts.get(key, 0) + 1
+        counts[key] = n
+        if self.config.sample_average and n * alpha > 1.0:
+            return 1.0 / n
+        return alpha
 
     def _after_step(self, obs: Any, terminated: bool, alpha: float) -> None:
         cp = self._cp
@@ -569,6 +584,7 @@ class MaxQAgent:
                 i = f[_NODE]
                 c_d = tab.C[i][pos]  # type: ignore[index]
                 ct_d = tab.C_tilde[i][pos]  # type: ignore[index]
+                n_d = tab.NC[i][pos]  # type: ignore[index]
 
                 separate = ct_d is not c_d
                 if j >= k:
@@ -595,11 +611,12 @@ class MaxQAgent:
                     entry = traj[qi]
                     key = entry[2][j][g]
                     disc = 1.0 if gamma == 1.0 else gamma ** (t_now - entry[1])
+                    a = self._step(n_d, key, alpha)
                     old = c_d.get(key, 0.0)
-                    c_d[key] = old + alpha * (disc * target_c - old)
+                    c_d[key] = old + a * (disc * target_c - old)
                     if separate:
                         old = ct_d.get(key, 0.0)
-                        ct_d[key] = old + alpha * (disc * target_ct - old)
+                        ct_d[key] = old + a * (disc * target_ct - old)
         while len(stack) > k:
             self._pop()
         if stack:
@@ -681,7 +698,7 @@ class MaxQAgent:
             assert d is not None
             key = () if pk is None else pk(state)
             old = d.get(key, 0.0)
-            d[key] = old + alpha * (reward - old)
+            d[key] = old + self._step(self.tables.NV[p], key, alpha) * (reward - old)  # type: ignore[arg-type]
         stack = self._stack
         if not stack:
             root = self.hierarchy.root

@@ -13,7 +13,11 @@ table sets::
     {"hierarchy": {...}, "hierarchy_sha256": "...", "metadata": {...},
      "tables": {"<name>": {"V": {"<primitive>": [[key, value], ...]},
                            "C": {"<subtask>": {"<child>": [[key, value], ...]}},
-                           "C_tilde": {"<subtask with pseudo-reward>": {...}}}}}
+                           "C_tilde": {"<subtask with pseudo-reward>": {...}},
+                           "N": {"V": {...}, "C": {...}}}}}
+
+``N`` holds the update counts of the V and C entries (``[[key, count], ...]``, C~ shares C's);
+a file without it (written before counts were kept) loads with zero counts.
 
 Keys are encoded as JSON: tuples become arrays (so a decoded array is always a tuple again),
 ints, strs, bools and None stay as they are; numpy integers and bools are stored as Python
@@ -78,13 +82,18 @@ def decode_key(data: Any) -> StateKey:
     return data
 
 
-def _entries(table: Mapping[StateKey, float], where: str) -> list[list[Any]]:
-    out = []
+def _entries(
+    table: Mapping[StateKey, float] | Mapping[StateKey, int], where: str, count: bool = False
+) -> list[list[Any]]:
+    out: list[list[Any]] = []
     for key, value in table.items():
         try:
             enc = encode_key(key)
         except CheckpointError as exc:
             raise CheckpointError(f"{where}: {exc}") from None
+        if count:
+            out.append([enc, int(value)])
+            continue
         v = float(value)
         if not np.isfinite(v):
             raise CheckpointError(f"{where}: value {v} at key {key!r} is not finite")
@@ -99,15 +108,23 @@ def _tables_to_data(tables: MaxQTables) -> dict[str, Any]:
     v_data: dict[str, Any] = {}
     c_data: dict[str, Any] = {}
     ct_data: dict[str, Any] = {}
+    nv_data: dict[str, Any] = {}
+    nc_data: dict[str, Any] = {}
     for node in h.nodes:
         i = node.index
         if node.is_primitive:
             v_data[node.name] = _entries(tables.V[i] or {}, f"V({node.name})")
+            nv_data[node.name] = _entries(tables.NV[i] or {}, f"N V({node.name})", count=True)
             continue
         kids = [h.nodes[c].name for c in node.children]
         c_tab = tables.C[i] or []
         c_data[node.name] = {
             kids[k]: _entries(c_tab[k], f"C({node.name}, {kids[k]})") for k in range(len(kids))
+        }
+        n_tab = tables.NC[i] or []
+        nc_data[node.name] = {
+            kids[k]: _entries(n_tab[k], f"N C({node.name}, {kids[k]})", count=True)
+            for k in range(len(kids))
         }
         if tables.has_pseudo(i):
             ct_tab = tables.C_tilde[i] or []
@@ -115,7 +132,7 @@ def _tables_to_data(tables: MaxQTables) -> dict[str, Any]:
                 kids[k]: _entries(ct_tab[k], f"C~({node.name}, {kids[k]})")
                 for k in range(len(kids))
             }
-    return {"V": v_data, "C": c_data, "C_tilde": ct_data}
+    return {"V": v_data, "C": c_data, "C_tilde": ct_data, "N": {"V": nv_data, "C": nc_data}}
 
 
 def save_tables(
@@ -272,6 +289,33 @@ def _fill(path: Path, tables: MaxQTables, data: Any, name: str) -> None:
             if not (isinstance(e, list) and len(e) == 2 and isinstance(e[1], int | float)):
                 raise CheckpointError(f"{path}: {where} has a malformed entry {e!r}")
             target[decode_key(e[0])] = float(e[1])
+
+    def load_counts(target: dict[StateKey, int], entries: Any, where: str) -> None:
+        if not isinstance(entries, list):
+            raise CheckpointError(f"{path}: {where} is not a list of [key, count]")
+        for e in entries:
+            ok = isinstance(e, list) and len(e) == 2 and isinstance(e[1], int)
+            if not ok or isinstance(e[1], bool) or e[1] < 0:
+                raise CheckpointError(f"{path}: {where} has a malformed entry {e!r}")
+            target[decode_key(e[0])] = int(e[1])
+
+    counts = data.get("N", {})
+    if not isinstance(counts, dict):
+        raise CheckpointError(f"{path}: update counts (N) of table set {name!r} are not an object")
+    nv_data, nc_data = counts.get("V", {}), counts.get("C", {})
+    if not isinstance(nv_data, dict) or not isinstance(nc_data, dict):
+        raise CheckpointError(f"{path}: update counts (N) of table set {name!r} are malformed")
+    for node in h.nodes:
+        i = node.index
+        if node.is_primitive:
+            load_counts(tables.NV[i], nv_data.get(node.name, []), f"N V({node.name})")  # type: ignore[arg-type]
+            continue
+        per_child = nc_data.get(node.name, {})
+        if not isinstance(per_child, dict):
+            raise CheckpointError(f"{path}: N C({node.name}) is not an object")
+        for k, c in enumerate(node.children):
+            kid = h.nodes[c].name
+            load_counts(tables.NC[i][k], per_child.get(kid, []), f"N C({node.name}, {kid})")  # type: ignore[index]
 
     v_data, c_data, ct_data = data.get("V", {}), data.get("C", {}), data.get("C_tilde", {})
     for node in h.nodes:

@@ -23,6 +23,11 @@ class MaxQTables:
             child's position), ``None`` for primitives.
         C_tilde: Like ``C`` with the pseudo-reward included (C~); for subtasks without a
             pseudo-reward it is the very same list of dicts as ``C``.
+        NV: ``NV[node]`` is the dict ``key -> number of updates`` of ``V[node]`` (primitives).
+        NC: ``NC[node][k]``: the same for ``C[node][k]`` (C~ is updated with C, it shares
+            the counts). Counts serve sample-average learning rates
+            (:attr:`usarteam.maxq.agent.AgentConfig.sample_average`) and are saved with the
+            values.
     """
 
     def __init__(self, hierarchy: Hierarchy) -> None:
@@ -30,15 +35,21 @@ class MaxQTables:
         self.V: list[dict[StateKey, float] | None] = []
         self.C: list[list[dict[StateKey, float]] | None] = []
         self.C_tilde: list[list[dict[StateKey, float]] | None] = []
+        self.NV: list[dict[StateKey, int] | None] = []
+        self.NC: list[list[dict[StateKey, int]] | None] = []
         for node in hierarchy.nodes:
             if node.is_primitive:
                 self.V.append({})
                 self.C.append(None)
                 self.C_tilde.append(None)
+                self.NV.append({})
+                self.NC.append(None)
             else:
                 c = [{} for _ in node.children]
                 self.V.append(None)
                 self.C.append(c)
+                self.NV.append(None)
+                self.NC.append([{} for _ in node.children])
                 has_pseudo = node.subtask is not None and node.subtask.pseudo_reward is not None
                 self.C_tilde.append([{} for _ in node.children] if has_pseudo else c)
 
@@ -61,9 +72,14 @@ class MaxQTables:
         return n
 
     def copy(self) -> MaxQTables:
-        """A deep copy of the values (same hierarchy)."""
+        """A deep copy of the values and counts (same hierarchy)."""
         out = MaxQTables(self.hierarchy)
         for i in range(len(self.V)):
+            nv, nc = self.NV[i], self.NC[i]
+            if nv is not None:
+                out.NV[i] = dict(nv)
+            if nc is not None:
+                out.NC[i] = [dict(d) for d in nc]
             v = self.V[i]
             if v is not None:
                 out.V[i] = dict(v)
