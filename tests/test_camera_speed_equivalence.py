@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from helpers_world import SKIN_RGB, walled_scene
+from helpers_world import SKIN_RGB, make_scene, walled_scene
 from usarteam.perception.victims import (
     DEFAULT_VICTIM_DETECTOR,
     VictimDetectorConfig,
@@ -323,3 +323,19 @@ def test_cheap_skin_test_never_misses_a_skin_colour() -> None:
     assert not _may_hold_skin(grey, DEFAULT_VICTIM_DETECTOR)
     # A skin box reaching down to neutral red gives no bound.
     assert _min_red_excess(VictimDetectorConfig(cr_range=(128.0, 180.0))) is None
+
+
+def test_render_matches_reference_with_even_pixels_per_cell() -> None:
+    # 4 px per cell: a robot's box (centre +- 2 px) overlaps its neighbours' cells by a pixel.
+    scene = make_scene(
+        12, 12, boxes=[(3, 3, 4, 9, 0.6), (8, 2, 9, 3, 1.2)], cell_size_m=0.4, px_per_cell=4
+    )
+    heights = PaddedHeights.from_scene(scene, 100)
+    cam = CameraRenderer(heights, CameraConfig())
+    others_r = np.array([6, 6, 5, 7, 4, 9, 2])  # the first one stands on the camera's cell
+    others_c = np.array([6, 7, 7, 5, 9, 6, 2])
+    for h in range(8):
+        frame = cam.render(6, 6, h, other_rows=others_r, other_cols=others_c)
+        _assert_same_frame(
+            frame, reference_render(heights, cam.config, 6, 6, h, others_r, others_c)
+        )
