@@ -30,22 +30,25 @@ depends on it, and with backward moves that is not the front cell), bonus availa
 
 MAXQ (``usarteam.maxq``, MAXQ-Q, all-states updating)::
 
-    Root   key: tagged                      Exit is terminal until V is tagged (as
-     ├─ VI    key: facing V, path class     Taxi's Put while the passenger is out)
+    Root   key: tagged
+     ├─ VI    key: facing V, path class to V, NG's state towards V
      │   ├─ NG(t=V, step=0|1)
-     │   └─ Tag   C key: facing V + NG(V) state; V key: facing V, tagged
-     └─ Exit  key: at E, path class
+     │   └─ Tag   V key: facing V, tagged
+     └─ Exit  key: at E, path class to E, NG's state towards E
          ├─ NG(t=E, step=0|1)
-         └─ ESS   C key: at E + NG(E) state; V key: at E, tagged
+         └─ ESS   V key: at E, tagged
     NG(t, step)  key: NG's state towards t; children RotL RotR Fwd Bwd Wait
                  (V of each keyed by NG's state towards the current target)
 
-NG navigates one cell towards t per call, as the controller's NG does: it ends when the move
-count's parity differs from ``step`` (so that the parent can call it again at once) or at t
-(next to V facing it; at E). The engine gives every bound parameter value its own node and
-tables; :func:`maxq_tables` makes the four NG nodes share one set of completion tables (NG's
-key is relative to its target, so t adds nothing to it) and a parent's two NG children share
-one completion table. Path classes use the controller's bounds (1, 3, 7).
+Exit is terminal until V is tagged, as Taxi's Put is while the passenger is not in the taxi:
+the order is part of the structure. NG navigates one cell towards t per call, as the
+controller's NG does: it ends when the move count's parity differs from ``step`` (so that the
+parent can call it again at once) or at t (next to V facing it; at E). The engine gives every
+bound parameter value its own node and tables; :func:`maxq_tables` makes the four NG nodes
+share one set of completion tables (NG's key is relative to its target, so t adds nothing to
+it) and a parent's two NG children share one completion table. Path classes use the
+controller's bounds (1, 3, 7). VI's and Exit's key is the same for all their children: a failed
+Tag or ESS leaves the robot where it was, and its completion must be comparable with NG's.
 
 Flat Q (``FlatQLearner``) sees the same information without the decomposition: (tagged, D_E to
 V, D_E to E, front class, back blocked, front unvisited, step-along-D_E unvisited towards V and
@@ -704,11 +707,12 @@ def build_maxq(one_cell: bool = True) -> Hierarchy:
         "VI",
         children=[*(Call("NG", {"t": _V, **k}) for k in steps), "Tag"],
         terminal=lambda s, p: s.tagged or s.done,
-        abstraction=lambda s, p: (int(s.facing_v), s.v_class),
-        # A Tag that finds nothing leaves the robot where it was: what follows it depends on
-        # NG's state there, so C(VI, s, Tag) keeps it (keyed by facing V alone, a failed Tag
-        # looks as good as the average NG step and wins wherever NG's next step earns little).
-        child_abstractions={"Tag": lambda s, p: (int(s.facing_v), *s.ng_key(_V))},
+        # One key for every child: a Tag that finds nothing leaves the robot where it was, so
+        # what follows it is what follows NG's next step from here. Keyed by facing V and the
+        # path class alone, a failed Tag's completion is a stale copy of an average that
+        # drifts, and the greedy policy then tags the air forever where NG's next step earns
+        # little (seen on 1 seed in 5 in a first version).
+        abstraction=lambda s, p: (int(s.facing_v), s.v_class, *s.ng_key(_V)),
     )
     exit_ = Subtask(
         "Exit",
@@ -716,8 +720,7 @@ def build_maxq(one_cell: bool = True) -> Hierarchy:
         # Leaving needs the victim tagged first: the order is part of the structure, as
         # Taxi's Put is terminal while the passenger is not in the taxi.
         terminal=lambda s, p: (not s.tagged) or s.done,
-        abstraction=lambda s, p: (int(s.at_e), s.e_class),
-        child_abstractions={"ESS": lambda s, p: (int(s.at_e), *s.ng_key(_E))},
+        abstraction=lambda s, p: (int(s.at_e), s.e_class, *s.ng_key(_E)),
     )
     root = Subtask(
         "Root",
