@@ -139,3 +139,68 @@ def test_short_mission_is_deterministic():
     assert a.team_map.digest() == b.team_map.digest()
     assert ca.reward_log == cb.reward_log
     assert ca.tables.size() == cb.tables.size() > 0
+
+
+def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
+    ctrl = SemiAutonomousController(
+        SemiConfig(camera=False, help_timeout_s=2.0, defer_uncertain_s=30.0), tables=None
+    )
+    run_mission(_scene(), 2, ctrl, seed=2, config=MissionConfig(max_time_s=2.0))
+    high, low = ctrl._bands
+
+    class Cand:
+        def __init__(self, row, col, conf):
+            self.row, self.col, self.confidence = row, col, conf
+
+    r0, c0 = int(ctrl.features.rows[0]), int(ctrl.features.cols[0])
+    ctrl._add_candidate(0, Cand(r0, c0 + 2, low + 0.01))  # lower half of the band
+    ctrl._update_help(0)
+    assert ctrl.memory[0].help is not None
+    # Nobody serves it in time: the robot carries on, the request stays queued.
+    view = ctrl._view
+    t0 = view.time_s
+    view.time_s = t0 + 2.5  # type: ignore[misc]
+    ctrl._update_help(0)
+    cand = ctrl.candidates[0]
+    assert ctrl.memory[0].help is None and not ctrl.victim_uncertain(0)
+    assert cand.deferred_until_s == t0 + 2.5 + 30.0 and not cand.resolved
+    assert [r.cell for r in ctrl.pending_requests()] == [(r0, c0 + 2)]
+    # An operator taking the robot over serves it (no longer pending); handing back
+    # without a verdict puts it back in the queue.
+    ctrl.take_control(0, view)
+    assert ctrl.pending_requests() == []
+    ctrl.hand_back(0, view)
+    assert len(ctrl.pending_requests()) == 1
+    # The operator's verdict settles it and removes the request.
+    ctrl.take_control(0, view)
+    ctrl.resolve_victim(0, (r0, c0 + 2), True)
+    assert cand.band == BAND_HIGH and cand.deferred_until_s is None
+    assert ctrl.pending_requests() == [] and ctrl._requests == []
+    ctrl.hand_back(0, view)
+    # A second one nobody ever judges: settled by its confidence once its time is up.
+    ctrl._add_candidate(1, Cand(r0 + 3, c0, low + 0.01))
+    ctrl._update_help(1)
+    view.time_s = t0 + 5.0  # type: ignore[misc]
+    ctrl._update_help(1)
+    other = ctrl.candidates[-1]
+    assert other.deferred_until_s is not None and len(ctrl.pending_requests()) == 1
+    view.time_s = other.deferred_until_s  # type: ignore[misc]
+    ctrl._expire_deferred()
+    assert other.resolved and ctrl.pending_requests() == []  # lower half: discarded
+
+
+def test_a_tag_next_to_a_candidate_settles_it():
+    ctrl = SemiAutonomousController(SemiConfig(camera=False), tables=None)
+    run_mission(_scene(), 2, ctrl, seed=2, config=MissionConfig(max_time_s=2.0))
+    high, _ = ctrl._bands
+
+    class Cand:
+        def __init__(self, row, col, conf):
+            self.row, self.col, self.confidence = row, col, conf
+
+    r0, c0 = int(ctrl.features.rows[0]), int(ctrl.features.cols[0])
+    ctrl._add_candidate(0, Cand(r0, c0 + 2, high + 0.05))
+    assert ctrl.claimed_candidate(0) is not None
+    ctrl.features.tm.tag(r0, c0 + 3, 1)  # e.g. the operator tagged it through robot 1
+    ctrl._settle_tagged()
+    assert ctrl.claimed_candidate(0) is None and ctrl.candidates[0].resolved

@@ -19,8 +19,12 @@ Help requests (see ``docs/control.md``):
 
 A request is queued first come, first served (:meth:`pending_requests`); the robot waits
 (STANDBY) until the operator takes over or ``help_timeout_s`` passes. On timeout a STUCK robot
-gives its target up (and the cells around it) and carries on; an uncertain candidate is tagged
-if its confidence is in the upper half of the band, else discarded.
+gives its target up (and the cells around it) and carries on. An uncertain candidate's request
+stays in the queue (*deferred*) while its robot carries on: the operator judges it from the
+camera frame when free, taking the robot over wherever it is, and tags it from there; if
+nobody has within ``defer_uncertain_s``, the candidate is tagged if its confidence is in the
+upper half of the band, else discarded. A tag near a candidate (the operator's or a robot's)
+settles it.
 """
 
 from __future__ import annotations
@@ -95,11 +99,14 @@ class SemiConfig:
     """Feature extraction."""
     rewards: RewardTable = DEFAULT_REWARDS
     """The reward table."""
-    learning_rate: float = 0.02
-    """alpha of the online MAXQ-Q updates. Missions fine-tune the shipped tables gently: with
-    the training rate (0.2) one unlucky outcome (a bump where the map showed free floor) can
-    flip a greedy choice that no greedy robot then tries again, for the rest of the mission;
-    training passes its own rate."""
+    learning_rate: float = 0.2
+    """alpha of the online MAXQ-Q updates (with ``sample_average``, its upper bound)."""
+    sample_average: bool = True
+    """Online updates are sample averages (step ``min(alpha, 1 / n)`` over an entry's ``n``
+    updates, training's included; see ``AgentConfig.sample_average``): missions fine-tune the
+    shipped tables without one unlucky outcome (a bump where the map showed free floor)
+    flipping a well-known greedy choice, which no greedy robot would then try again for the
+    rest of the mission. Training runs with ``False`` (a constant alpha)."""
     gamma_per_s: float = 0.98
     """Discount per simulated second (rewards sooner are worth more: exploration time)."""
     epsilon: float = 0.0
@@ -113,6 +120,10 @@ class SemiConfig:
     """The sub-team decides ESS versus NUR by the sum of its members' Q values (eq. 12)."""
     help_timeout_s: float = 10.0
     """A request nobody serves within this time is withdrawn and the robot carries on."""
+    defer_uncertain_s: float = 300.0
+    """How long an unserved uncertain candidate's request stays in the queue after its robot
+    carried on (the operator works through it when free); then the confidence decides. ``0``:
+    decide at once."""
     avoid_s: float = 60.0
     """How long a robot leaves a target it gave up on (and the cells around it) alone."""
     stall_primitives: int = 10
@@ -149,6 +160,8 @@ class VictimCandidateRecord:
     region: int
     resolved: bool = False
     asked: bool = False
+    deferred_until_s: float | None = None
+    """Set when its request timed out and waits in the queue for the operator."""
 
 
 class _Memory:
@@ -249,6 +262,8 @@ class SemiAutonomousController(SupervisedController):
         self.memory: list[_Memory] = []
         self.candidates: list[VictimCandidateRecord] = []
         self._requests: list[HelpRequest] = []
+        self._taken: set[int] = set()
+        """Deferred requests an operator has taken the robot over for."""
         self._next_request_id = 0
         self.help_counts: dict[str, int] = {r.name: 0 for r in HelpReason}
         self._view: TeamView | None = None
@@ -291,6 +306,7 @@ class SemiAutonomousController(SupervisedController):
             gamma=cfg.gamma_per_s,
             learning_rate=Constant(cfg.learning_rate),
             exploration=explore,
+            sample_average=cfg.sample_average,
             max_update_states=64,
         )
         rngs = rng.spawn(n)
@@ -307,6 +323,7 @@ class SemiAutonomousController(SupervisedController):
             m.collisions = deque(maxlen=cfg.collision_window)
         self.candidates = []
         self._requests = []
+        self._taken: set[int] = set()
         self._next_request_id = 0
         self.help_counts = {r.name: 0 for r in HelpReason}
         h, w = tm.shape
@@ -442,12 +459,22 @@ class SemiAutonomousController(SupervisedController):
         return sum(1 for m in self.memory if m.assigned == reg) if reg is not None else 1
 
     def _own_candidates(self, robot: int) -> list[VictimCandidateRecord]:
-        return [c for c in self.candidates if c.robot == robot and not c.resolved]
+        return [
+            c
+            for c in self.candidates
+            if c.robot == robot and not c.resolved and c.deferred_until_s is None
+        ]
 
     def _oldest_candidate(self, robot: int, band: int) -> VictimCandidateRecord | None:
-        """The robot's oldest unresolved candidate in ``band``."""
+        """The robot's oldest unresolved candidate in ``band`` (deferred ones wait for the
+        operator, not for the robot)."""
         for c in self.candidates:
-            if c.robot == robot and not c.resolved and c.band == band:
+            if (
+                c.robot == robot
+                and not c.resolved
+                and c.band == band
+                and c.deferred_until_s is None
+            ):
                 return c
         return None
 
@@ -736,6 +763,10 @@ class SemiAutonomousController(SupervisedController):
         self._requests.append(req)
         self.help_counts[reason.name] += 1
 
+    def _waiting(self) -> set[int]:
+        """Ids of the requests a robot is waiting on."""
+        return {m.help.id for m in self.memory if m.help is not None}
+
     def _close_request(self, robot: int) -> None:
         m = self.memory[robot]
         if m.help is not None:
@@ -749,16 +780,15 @@ class SemiAutonomousController(SupervisedController):
         if m.help_kind == HelpReason.VICTIM_UNCERTAIN:
             unc = self._uncertain_candidate(robot)
             if unc is not None:
-                high, low = self._bands
-                if self.oracle is not None:
-                    # Training: the trainer gives the verdict an operator would have given.
-                    sure = bool(self.oracle((unc.row, unc.col)))
-                else:
-                    sure = unc.confidence >= 0.5 * (high + low)
-                if sure:
-                    unc.band = BAND_HIGH
-                else:
-                    unc.resolved = True
+                if self.oracle is None and self.config.defer_uncertain_s > 0 and m.help:
+                    # The request stays queued for the operator; the robot carries on.
+                    assert self._view is not None
+                    unc.deferred_until_s = self._view.time_s + self.config.defer_uncertain_s
+                    m.help = None
+                    m.help_kind = None
+                    m.served = False
+                    return
+                self._settle_unserved(unc)
         else:
             if m.target >= 0:
                 self._give_up(robot, m.target, team=True)
@@ -766,6 +796,55 @@ class SemiAutonomousController(SupervisedController):
             m.fail_streak = 0
             m.collisions.clear()
         self._close_request(robot)
+
+    def _settle_unserved(self, cand: VictimCandidateRecord) -> None:
+        """Decide an uncertain candidate nobody judged: tag it if its confidence is in the
+        upper half of the band (training: the trainer's verdict, as an operator's)."""
+        high, low = self._bands
+        if self.oracle is not None:
+            sure = bool(self.oracle((cand.row, cand.col)))
+        else:
+            sure = cand.confidence >= 0.5 * (high + low)
+        cand.deferred_until_s = None
+        if sure:
+            cand.band = BAND_HIGH
+        else:
+            cand.resolved = True
+
+    def _expire_deferred(self) -> None:
+        """Settle deferred candidates whose time in the queue is up; drop their requests."""
+        assert self._view is not None
+        now = self._view.time_s
+        for c in self.candidates:
+            if c.deferred_until_s is not None and not c.resolved and now >= c.deferred_until_s:
+                self._drop_requests_at(c.row, c.col)
+                self._settle_unserved(c)
+
+    def _drop_requests_at(self, row: int, col: int) -> None:
+        """Remove the uncertain-candidate requests for a cell no robot waits on."""
+        waiting = self._waiting()
+        self._requests = [
+            r
+            for r in self._requests
+            if r.id in waiting
+            or r.reason != HelpReason.VICTIM_UNCERTAIN
+            or r.cell is None
+            or abs(r.cell[0] - row) > 1
+            or abs(r.cell[1] - col) > 1
+        ]
+        self._taken = {i for i in self._taken if any(r.id == i for r in self._requests)}
+
+    def _settle_tagged(self) -> None:
+        """A tag placed next to a candidate (by the operator or a robot) settles it."""
+        tagged = self.features.tm.tagged
+        for c in self.candidates:
+            if c.resolved:
+                continue
+            if tagged[max(0, c.row - 1) : c.row + 2, max(0, c.col - 1) : c.col + 2].any():
+                c.resolved = True
+                if c.deferred_until_s is not None:
+                    c.deferred_until_s = None
+                    self._drop_requests_at(c.row, c.col)
 
     # ------------------------------------------------------------------ camera
 
@@ -840,6 +919,7 @@ class SemiAutonomousController(SupervisedController):
         f.refresh(view.rows, view.cols, view.time_s)
         m = self.memory[robot]
         self.decisions += 1
+        self._expire_deferred()
         if self.config.camera:
             self._look(robot)
         self._update_target(robot)
@@ -1008,6 +1088,8 @@ class SemiAutonomousController(SupervisedController):
                     agent.observe_external(name, reward, self._state(robot), duration, state=before)
             if m.man:
                 self._man_snapshot(robot)
+        if np.any(result.primitives == Primitive.TAG):
+            self._settle_tagged()
 
     def _man_snapshot(self, robot: int) -> None:
         """Remember a MAN robot's state before the operator's next primitive (its keys are
@@ -1118,11 +1200,12 @@ class SemiAutonomousController(SupervisedController):
     def finished(self, view: TeamView) -> bool:
         f = self.features
         f.refresh(view.rows, view.cols, view.time_s)
+        self._view = view
+        self._expire_deferred()
         if any(not c.resolved for c in self.candidates):
             return False
         if self._requests:
             return False
-        self._view = view
         # Frontiers a robot gave up on for a while still count: the mission is over only when
         # no robot can reach any frontier at all.
         return not any(
@@ -1133,6 +1216,7 @@ class SemiAutonomousController(SupervisedController):
 
     def pending_requests(self) -> list[HelpRequest]:
         served = {m.help.id for m in self.memory if m.help is not None and m.served}
+        served |= self._taken
         return [r for r in self._requests if r.id not in served]
 
     def mode(self, robot: int) -> Mode:
@@ -1143,8 +1227,12 @@ class SemiAutonomousController(SupervisedController):
         if m.man:
             return
         m.man = True
+        # Every open request of the robot is being served: the one it waits on and its
+        # deferred ones (the operator sees its camera and alerts).
         if m.help is not None:
             m.served = True
+        waiting = self._waiting()
+        self._taken |= {r.id for r in self._requests if r.robot == robot and r.id not in waiting}
         agent = self.agents[robot]
         if m.pending is not None:
             reward, duration = m.pending
@@ -1180,18 +1268,36 @@ class SemiAutonomousController(SupervisedController):
                 )
         elif match is not None:
             match.resolved = True
+        if match is not None and match.deferred_until_s is not None:
+            match.deferred_until_s = None
+            self._drop_requests_at(row, col)
         m = self.memory[robot]
-        if m.help_kind == HelpReason.VICTIM_UNCERTAIN:
+        # Only the request about this cell: the robot may wait on another one meanwhile.
+        if (
+            m.help_kind == HelpReason.VICTIM_UNCERTAIN
+            and m.help is not None
+            and (
+                m.help.cell is None
+                or (abs(m.help.cell[0] - row) <= 1 and abs(m.help.cell[1] - col) <= 1)
+            )
+        ):
             self._close_request(robot)
 
     def hand_back(self, robot: int, view: TeamView) -> None:
         m = self.memory[robot]
         m.man = False
         m.man_snap = None
+        # Deferred requests the operator did not settle go back to the queue.
+        self._taken = {
+            i for i in self._taken if all(r.id != i or r.robot != robot for r in self._requests)
+        }
         if m.help_kind == HelpReason.STUCK or (
             m.help_kind == HelpReason.VICTIM_UNCERTAIN and not self.victim_uncertain(robot)
         ):
             self._close_request(robot)
+        elif m.help is not None:
+            # Not settled (the operator dealt with something else): back to the queue.
+            m.served = False
         m.fail_streak = 0
         m.collisions.clear()
         m.clear_target()

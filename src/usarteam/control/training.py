@@ -298,6 +298,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
                 SemiConfig(
                     epsilon=eps,
                     learning_rate=config.learning_rate,
+                    sample_average=False,
                     learn_online=True,
                     shared_tables=config.shared_tables,
                     help_timeout_s=config.help_timeout_s,
