@@ -146,7 +146,7 @@ def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
         SemiConfig(camera=False, help_timeout_s=2.0, defer_uncertain_s=30.0), tables=None
     )
     run_mission(_scene(), 2, ctrl, seed=2, config=MissionConfig(max_time_s=2.0))
-    high, low = ctrl._bands
+    _, low = ctrl._bands
 
     class Cand:
         def __init__(self, row, col, conf):
