@@ -369,6 +369,11 @@ class IdentifyAndLeave:
         self.state = self._observe()
         return self.state
 
+    def _episode(self) -> Episode:
+        if self.ep is None:
+            raise ValueError("no episode running: call reset(episode) first")
+        return self.ep
+
     # -- features ---------------------------------------------------------------------------
 
     def _ok(self, r: int, c: int) -> bool:
@@ -383,21 +388,21 @@ class IdentifyAndLeave:
 
     def desired(self, target: str) -> int:
         """D_E towards ``target`` from the current pose (0..7), -1 if at the target."""
-        assert self.ep is not None
+        ep = self._episode()
         sc = self.scene
         w = sc.w
         r, c, h = self.r, self.c, self.heading
         here = r * w + c
         if target == _V:
-            vr, vc = divmod(self.ep.victim, w)
+            vr, vc = divmod(ep.victim, w)
             if max(abs(vr - r), abs(vc - c)) == 1:
                 d = _DIR_OF[(vr - r, vc - c)]
                 return -1 if d == h else d
-            dist = self.ep.to_v
+            dist = ep.to_v
         else:
-            if here == self.ep.exit:
+            if here == ep.exit:
                 return -1
-            dist = self.ep.to_e
+            dist = ep.to_e
         cost = sc.cost_flat
         vals = [np.inf] * 8
         best_v, best_d = np.inf, -1
@@ -436,8 +441,8 @@ class IdentifyAndLeave:
         if dv < 0:
             return 0
         rel = (dv - self.heading) % 8
-        assert self.ep is not None
-        vr, vc = divmod(self.ep.victim, self.scene.w)
+        ep = self._episode()
+        vr, vc = divmod(ep.victim, self.scene.w)
         return rel + 8 if max(abs(vr - self.r), abs(vc - self.c)) == 1 else rel
 
     def _step_unvisited(self, d: int) -> bool:
@@ -446,14 +451,14 @@ class IdentifyAndLeave:
         return not bool(self.visited[(self.r + _DR[d]) * self.scene.w + self.c + _DC[d]])
 
     def _observe(self) -> NGState:
-        assert self.ep is not None
+        ep = self._episode()
         w = self.scene.w
         loc = self._locals()
         fr, fc = self._front()
         front_free = loc[0] in (FREE, CLIMB)
         here = self.r * w + self.c
         dv, de = self.desired(_V), self.desired(_E)
-        vr, vc = divmod(self.ep.victim, w)
+        vr, vc = divmod(ep.victim, w)
         return NGState(
             tagged=self.tagged,
             done=self.done,
@@ -467,9 +472,9 @@ class IdentifyAndLeave:
             e_step_unvisited=de >= 0 and self._step_unvisited(de),
             bonus=self.entry_blocked and not bool(self.bonus_paid[here]),
             facing_v=(fr, fc) == (vr, vc),
-            at_e=here == self.ep.exit,
-            v_class=dist_class(self.ep.to_v[here], _PATH_BOUNDS),
-            e_class=dist_class(self.ep.to_e[here], _PATH_BOUNDS),
+            at_e=here == ep.exit,
+            v_class=dist_class(ep.to_v[here], _PATH_BOUNDS),
+            e_class=dist_class(ep.to_e[here], _PATH_BOUNDS),
         )
 
     # -- dynamics ---------------------------------------------------------------------------
@@ -505,7 +510,7 @@ class IdentifyAndLeave:
 
     def _navigate(self, action: int) -> float:
         """One NG primitive, rewarded by ``ng_reward`` as the controller rewards it."""
-        assert self.ep is not None
+        ep = self._episode()
         w = self.scene.w
         target = _E if self.tagged else _V
         d = self.desired(target)
@@ -539,7 +544,7 @@ class IdentifyAndLeave:
             return r
         move_dir = h0 if action == FWD else (h0 + 4) % 8
         collided = not self._step_ok(self.r, self.c, move_dir)
-        dist = self.ep.to_e if self.tagged else self.ep.to_v
+        dist = ep.to_e if self.tagged else ep.to_v
         progress = 0.0
         entered_unvisited = False
         if not collided:
@@ -764,10 +769,8 @@ def maxq_tables(h: Hierarchy) -> MaxQTables:
 def ng_keys(agent: MaxQAgent) -> int:
     """Distinct NG completion keys learned (the shared table)."""
     h = agent.hierarchy
-    c = agent.tables.C[ng_nodes(h)[0]]
-    assert c is not None
     keys: set[Any] = set()
-    for d in c:
+    for d in agent.tables.C[ng_nodes(h)[0]] or []:
         keys.update(d)
     return len(keys)
 
@@ -953,6 +956,7 @@ class SeedResult:
     flat: Curve
 
     def bar(self, tolerance: float) -> float:
+        """The return an evaluation must reach: ``tolerance`` x |reference| below it."""
         return self.reference - tolerance * abs(self.reference)
 
 
