@@ -146,6 +146,8 @@ def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
         SemiConfig(camera=False, help_timeout_s=2.0, defer_uncertain_s=30.0), tables=None
     )
     run_mission(_scene(), 2, ctrl, seed=2, config=MissionConfig(max_time_s=2.0))
+    assert not ctrl.operator_present  # no operator in that mission: nothing would be deferred
+    ctrl.operator_present = True
     _, low = ctrl._bands
 
     class Cand:

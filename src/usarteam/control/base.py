@@ -121,6 +121,10 @@ class SupervisedController(TeamController):
     come from the operator; :meth:`observe` still sees their outcomes (and learns from them).
     """
 
+    operator_present: bool = False
+    """Whether anybody serves the requests (the mission loop sets it before ``reset``): only
+    then may a controller keep an unserved request queued for later."""
+
     @abstractmethod
     def pending_requests(self) -> list[HelpRequest]:
         """Open help requests, oldest first."""

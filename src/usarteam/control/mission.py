@@ -12,7 +12,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from usarteam.control.base import Mode, TeamController, TeamView
+from usarteam.control.base import Mode, SupervisedController, TeamController, TeamView
 from usarteam.control.console import Console, ConsoleLog
 from usarteam.mapping import TeamMap
 from usarteam.perception.terrain import TerrainObservation, classify_terrain
@@ -175,6 +175,8 @@ def run_mission(
     terrain = classify_terrain(first.scan, shape, cell, n_robots=n_robots)
     team_map.update(terrain)
     team_map.mark_visited(first.robots, world.rows[first.robots], world.cols[first.robots])
+    if isinstance(controller, SupervisedController):
+        controller.operator_present = operator is not None
     controller.reset(view, ctrl_rng)
     console = Console(controller, view, teleoperation=config.teleoperation, truth=scene)
     if operator is not None:

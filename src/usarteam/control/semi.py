@@ -122,8 +122,8 @@ class SemiConfig:
     """A request nobody serves within this time is withdrawn and the robot carries on."""
     defer_uncertain_s: float = 300.0
     """How long an unserved uncertain candidate's request stays in the queue after its robot
-    carried on (the operator works through it when free); then the confidence decides. ``0``:
-    decide at once."""
+    carried on (the operator works through it when free); then the confidence decides. ``0``,
+    or nobody at the console (``operator_present`` false): decide at once."""
     avoid_s: float = 60.0
     """How long a robot leaves a target it gave up on (and the cells around it) alone."""
     stall_primitives: int = 10
@@ -780,7 +780,12 @@ class SemiAutonomousController(SupervisedController):
         if m.help_kind == HelpReason.VICTIM_UNCERTAIN:
             unc = self._uncertain_candidate(robot)
             if unc is not None:
-                if self.oracle is None and self.config.defer_uncertain_s > 0 and m.help:
+                if (
+                    self.oracle is None
+                    and self.operator_present
+                    and self.config.defer_uncertain_s > 0
+                    and m.help
+                ):
                     # The request stays queued for the operator; the robot carries on.
                     assert self._view is not None
                     unc.deferred_until_s = self._view.time_s + self.config.defer_uncertain_s
