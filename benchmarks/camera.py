@@ -12,11 +12,10 @@ them with victim candidates (column ``cands``). Every robot of the scene is draw
 
 ``record`` is timed three times on the same frames: ``record_old``, a verbatim copy of the
 version in ``usarteam.control.features`` at commit ef56fcc (every finite pixel binned onto
-the whole grid), ``record_new``, its proposed replacement (only the pixels in the window of
+the whole grid, run on a copy of that class's setup, ``_Coverage``), ``record_new``, the
+installed ``CameraCoverage.record`` with one look per cell (only the pixels in the window of
 cells within range, binned onto that window), checked to give the same coverage frame by
-frame, and ``record_live``, whatever ``CameraCoverage.record`` the installed package has now
-(timed only: its rules may have changed since). The copies run on a copy of the class's
-setup (``_Coverage``), so edits to ``features.py`` do not change their figures.
+frame, and ``record_live``, the installed one with the controller's two looks per cell.
 
 ``--baseline DIR`` (the ``src/`` directory of another revision, e.g. from
 ``git archive <rev> src | tar -x -C /tmp/base``) loads that revision's ``world/camera.py``
@@ -31,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import math
 import sys
 import time
 from pathlib import Path
@@ -150,59 +148,6 @@ class WholeGridCoverage(_Coverage):
         self.covered |= gave_up
 
 
-class WindowCoverage(_Coverage):
-    """The proposed ``record``: only pixels in the window of cells within ``range_m`` of the
-    robot are binned, onto that window."""
-
-    def __init__(self, *args: object, **kwargs: object) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        rad = math.ceil(self.range_m / self.cell_size_m)
-        self._win_rad = rad
-        d = np.arange(-rad, rad + 1, dtype=np.int64)
-        # The same float test as over the whole grid, per cell offset of the window.
-        self._win_near = np.hypot(d[:, None], d[None, :]) * self.cell_size_m <= self.range_m
-
-    def record(
-        self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
-    ) -> None:
-        """Mark what a rendered frame covered (same result as binning onto the whole grid).
-
-        Args:
-            interesting: The interesting-cell mask used for the decision.
-            row: Robot row when the frame was rendered.
-            col: Robot col.
-            heading: Robot heading.
-            points_m: ``float [..., 3]`` world points of the frame's pixels (``nan`` = none).
-        """
-        rad = self._win_rad
-        side = 2 * rad + 1
-        # Cell of each pixel relative to the window's corner, in float32 (the cast of the
-        # whole-grid version truncates towards zero: np.trunc; small integers stay exact);
-        # nan compares false, so pixels without a surface drop out with the range test.
-        wc = points_m[..., 0] / self.cell_size_m
-        wr = points_m[..., 1] / self.cell_size_m
-        np.trunc(wc, out=wc)
-        np.trunc(wr, out=wr)
-        wc -= col - rad
-        wr -= row - rad
-        ok = (wc >= 0) & (wc < side) & (wr >= 0) & (wr < side)
-        wr *= side
-        wr += wc
-        hits = np.bincount(wr[ok].astype(np.intp), minlength=side * side)
-        seen = (hits.reshape(side, side) >= self.min_pixels) & self._win_near
-        if seen.any():
-            rr, cc = np.nonzero(seen)
-            rr += row - rad
-            cc += col - rad
-            inside = (rr >= 0) & (rr < self.shape[0]) & (cc >= 0) & (cc < self.shape[1])
-            self.covered[rr[inside], cc[inside]] = True
-        r, c = self.cone(row, col, heading)
-        look = interesting[r, c] & ~self.covered[r, c]
-        self._tries[r[look], c[look]] += 1
-        gave_up = self._tries >= self.attempts
-        self.covered |= gave_up
-
-
 # ---------------------------------------------------------------------------- timing
 
 
@@ -264,8 +209,8 @@ def time_scene(
     clock = time.perf_counter
     for rep in range(repeats):
         old = WholeGridCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
-        new = WindowCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
-        live = CameraCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg)
+        new = CameraCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg, looks=1)
+        live = CameraCoverage(scene.shape, scene.cell_size_m, cam_cfg.hfov_deg, looks=2)
         for r, c, h in poses:
             t0 = clock()
             frame: CameraFrame = cam.render(r, c, h, other_rows=rows, other_cols=cols)
@@ -291,7 +236,9 @@ def time_scene(
             t["pixel_xy_m"] += t6 - t5
             with_blobs += int(rep == 0 and len(cands) > 0)
             if not np.array_equal(old.covered, new.covered):
-                raise RuntimeError(f"record_window differs from record_whole_grid at {r, c, h}")
+                raise RuntimeError(
+                    f"CameraCoverage.record differs from the whole grid at {r, c, h}"
+                )
             if baseline is not None and base_cam is not None:
                 t7 = clock()
                 base_frame = base_cam.render(r, c, h, other_rows=rows, other_cols=cols)
@@ -354,9 +301,9 @@ def main() -> None:
     )
     print(f"render + detect: {ms['render'] + ms['detect']:.3f} ms/frame")
     print(
-        f"record: whole grid {ms['record_old']:.3f} ms/frame, window {ms['record_new']:.3f} "
-        f"ms/frame ({ms['record_old'] / ms['record_new']:.1f}x, identical coverage); installed "
-        f"CameraCoverage.record {ms['record_live']:.3f} ms/frame"
+        f"record: whole grid {ms['record_old']:.3f} ms/frame, installed window "
+        f"{ms['record_new']:.3f} ms/frame ({ms['record_old'] / ms['record_new']:.1f}x, identical "
+        f"coverage); with two looks {ms['record_live']:.3f} ms/frame"
     )
     if baseline is not None:
         base = ms["render_base"] + ms["detect_base"]
