@@ -172,13 +172,7 @@ class _Memory:
         self.assigned: int | None = None
         self.exited = False
         self.standby = False
-        self.target = -1
-        self.path_len = 0
-        self.path_cost = float("inf")
-        self.budget = 0
-        self.desired = -1
-        self.ng_steps = 0
-        self.stall = 0
+        self.clear_target()
         self.fail_streak = 0
         self.collisions: deque[bool] = deque(maxlen=8)
         self.help: HelpRequest | None = None
@@ -205,13 +199,13 @@ class _Memory:
         return self.path_len if self.target >= 0 else 0
 
     def clear_target(self) -> None:
-        self.target = -1
-        self.path_len = 0
-        self.path_cost = float("inf")
-        self.budget = 0
-        self.desired = -1
-        self.ng_steps = 0
-        self.stall = 0
+        self.target: int = -1
+        self.path_len: int = 0
+        self.path_cost: float = float("inf")
+        self.budget: int = 0
+        self.desired: int = -1
+        self.ng_steps: int = 0
+        self.stall: int = 0
 
 
 def _default_model_path() -> Path:
