@@ -54,7 +54,10 @@ class TrainConfig:
     """What to train on and how."""
 
     robots: int = 10
-    """Team size."""
+    """Team size (and the size ``area_m2`` and ``subscenes`` are for)."""
+    team_sizes: tuple[int, ...] = ()
+    """Train on several team sizes: trial ``k`` runs ``team_sizes[k % len]`` robots on a scene
+    scaled to them (``area_m2`` and ``subscenes`` times ``n / robots``). Empty: ``robots``."""
     trials: int = 20
     """Missions, each on a new generated scene."""
     seed: int = 0
@@ -104,6 +107,7 @@ class TrialRecord:
     time_s: float
     epsilon: float
     help_requests: int
+    robots: int
 
 
 @dataclass
@@ -180,7 +184,9 @@ def _plot(result: TrainResult) -> None:
         ax.plot(np.arange(1, r.size + 1), np.cumsum(r), lw=0.8, label=f"trial {k + 1}")
     ax.set_xlabel("episode (one primitive action of one robot)")
     ax.set_ylabel("cumulative reward")
-    ax.set_title(f"Cumulative reward per episode, {result.config.robots} robots")
+    sizes = result.config.team_sizes or (result.config.robots,)
+    team = "/".join(str(n) for n in sizes)
+    ax.set_title(f"Cumulative reward per episode, {team} robots")
     if len(result.rewards) <= 10:
         ax.legend(fontsize=7)
     ax = axes[1]
@@ -222,6 +228,7 @@ def _write_csv(result: TrainResult) -> None:
                 "time_s",
                 "epsilon",
                 "help_requests",
+                "robots",
             ]
         )
         first = 0
@@ -239,13 +246,14 @@ def _write_csv(result: TrainResult) -> None:
                     f"{t.time_s:.2f}",
                     f"{t.epsilon:.4f}",
                     t.help_requests,
+                    t.robots,
                 ]
             )
             first = last
         w = result.config.window_primitives
         for k, m in enumerate(result.window_rewards):
             wr.writerow(
-                ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", ""]
+                ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", "", ""]
             )
 
 
@@ -259,10 +267,13 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
     Returns:
         The :class:`TrainResult`; the model, CSV and PNG are written.
     """
+    if any(n < 1 for n in config.team_sizes):
+        raise ValueError(f"team sizes must be >= 1, got {config.team_sizes}")
     if config.trials < 1 or config.robots < 1:
         raise ValueError(
             f"trials and robots must be >= 1, got trials={config.trials} robots={config.robots}"
         )
+    sizes = config.team_sizes or (config.robots,)
     t0 = time.perf_counter()
     hierarchy = build_hierarchy()
     tables = MaxQTables(hierarchy)
@@ -291,8 +302,13 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
             )
             frac = min(1.0, k / max(1, n_eps))
             eps = config.epsilon_start + (config.epsilon_end - config.epsilon_start) * frac
+            n_robots = sizes[k % len(sizes)]
+            scale = n_robots / config.robots
             scene = generate_scene(
-                config.area_m2, config.subscenes, seed=scene_seed, name=f"train-{k}"
+                config.area_m2 * scale,
+                max(1, round(config.subscenes * scale)),
+                seed=scene_seed,
+                name=f"train-{k}",
             )
             ctrl = SemiAutonomousController(
                 SemiConfig(
@@ -309,7 +325,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
             )
             out = run_mission(
                 scene,
-                config.robots,
+                n_robots,
                 ctrl,
                 seed=mission_seed,
                 config=MissionConfig(max_time_s=config.max_time_s, record_trails=False),
@@ -328,6 +344,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
                     time_s=float(out.time_s),
                     epsilon=float(eps),
                     help_requests=int(sum(ctrl.help_counts.values())),
+                    robots=n_robots,
                 )
             )
             if bar is not None:
@@ -384,7 +401,8 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
     if progress:
         conv = f"{converged:,}" if converged is not None else "not reached"
         print(
-            f"trained {config.trials} trials x {config.robots} robots: {stream.size:,} primitive "
+            f"trained {config.trials} trials x {'/'.join(str(n) for n in sizes)} robots: "
+            f"{stream.size:,} primitive "
             f"actions in {wall:.1f} s; converged after {conv} primitive actions "
             f"(paper: ~407,697); {result.table_entries} table entries -> {out_path}"
         )
@@ -395,6 +413,14 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``usarteam train`` options."""
     d = TrainConfig()
     parser.add_argument("--robots", type=int, default=d.robots, help="team size")
+    parser.add_argument(
+        "--team-sizes",
+        type=int,
+        nargs="+",
+        default=[],
+        metavar="N",
+        help="train on these team sizes in turn (scenes scaled from --area/--subscenes)",
+    )
     parser.add_argument("--trials", type=int, default=d.trials, help="missions (new scene each)")
     parser.add_argument("--seed", type=int, default=d.seed, help="seed of everything")
     parser.add_argument("--out", type=Path, default=d.out, help="model file to write")
@@ -412,6 +438,7 @@ def train_main(args: argparse.Namespace) -> int:
     """Run ``usarteam train`` from parsed arguments; returns the exit code."""
     cfg = TrainConfig(
         robots=args.robots,
+        team_sizes=tuple(args.team_sizes),
         trials=args.trials,
         seed=args.seed,
         area_m2=args.area,
