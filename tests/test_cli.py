@@ -87,6 +87,8 @@ def test_bad_scenario_is_one_line(tmp_path: Path) -> None:
             ["run", "--scenario", "cluttered-96", "--robots", "500", "--mode", "frontier"],
             "--robots 500",
         ),
+        (["train", "--trials", "0"], "--trials 0"),
+        (["train", "--team-sizes", "5", "0"], "--team-sizes 0"),
     ],
 )
 def test_user_errors_exit_2_with_one_line(argv, needle, capsys) -> None:

@@ -203,6 +203,9 @@ def _train(args: argparse.Namespace) -> int:
             raise UserError(f"--{flag} {value}: expected a positive integer")
     if args.area <= 0:
         raise UserError(f"--area {args.area}: expected a positive area in m2")
+    bad = [n for n in args.team_sizes if n < 1]
+    if bad:
+        raise UserError(f"--team-sizes {bad[0]}: expected positive team sizes")
     return train_main(args)
 
 
