@@ -652,8 +652,11 @@ class MaxQGreedy(GreedyPolicy):
         self.agent.observe(0.0, s, 1.0, terminated=terminated)
 
 
-def run_greedy(env: IdentifyAndLeave, episodes: list[Episode], policy: GreedyPolicy) -> list[float]:
-    """Undiscounted return of ``policy`` on each episode (nothing learns)."""
+def greedy_outcomes(
+    env: IdentifyAndLeave, episodes: list[Episode], policy: GreedyPolicy
+) -> list[tuple[float, bool]]:
+    """Per episode, the undiscounted return of ``policy`` and whether it tagged V and left by
+    E (nothing learns)."""
     out = []
     for ep in episodes:
         s = env.reset(ep)
@@ -665,8 +668,13 @@ def run_greedy(env: IdentifyAndLeave, episodes: list[Episode], policy: GreedyPol
             total += r
             if term or trunc:
                 break
-        out.append(total)
+        out.append((total, bool(term and s.tagged)))
     return out
+
+
+def run_greedy(env: IdentifyAndLeave, episodes: list[Episode], policy: GreedyPolicy) -> list[float]:
+    """Undiscounted return of ``policy`` on each episode (nothing learns)."""
+    return [r for r, _ in greedy_outcomes(env, episodes, policy)]
 
 
 # ---------------------------------------------------------------------------- MAXQ

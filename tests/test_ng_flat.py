@@ -116,21 +116,8 @@ def test_ng_completion_tables_are_shared_by_both_targets() -> None:
 
 def _outcomes(scene: Any, eps: list[Any], policy: Any) -> tuple[list[float], int]:
     """Per-episode greedy returns and how many episodes tagged V and left by E."""
-    env = N.IdentifyAndLeave(scene)
-    returns, done = [], 0
-    for ep in eps:
-        s = env.reset(ep)
-        policy.begin()
-        total = 0.0
-        while True:
-            r, s, term, trunc = env.step(policy.act(s))
-            policy.after(s, term)
-            total += r
-            if term or trunc:
-                break
-        returns.append(total)
-        done += int(term and s.tagged)
-    return returns, done
+    out = N.greedy_outcomes(N.IdentifyAndLeave(scene), eps, policy)
+    return [r for r, _ in out], sum(done for _, done in out)
 
 
 @pytest.fixture(scope="module")
