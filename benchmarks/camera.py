@@ -43,27 +43,12 @@ from usarteam.scene import CellClass, Scene, builtin_scene
 from usarteam.world import World, WorldConfig
 from usarteam.world.types import CameraFrame
 
+# The sibling benchmark's poses facing a cell (this script's folder is on sys.path when run).
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from perception import viewpoints
+
 SCENES: tuple[tuple[str, int], ...] = (("study-5", 5), ("study-10", 10), ("cluttered-96", 2))
 """Built-in scene and team size (robots at the scene's starts, all drawn in the frames)."""
-
-
-def facing_poses(
-    scene: Scene, row: int, col: int, rng: np.random.Generator, k: int = 3, max_cells: int = 6
-) -> list[tuple[int, int, int]]:
-    """Up to ``k`` accessible poses within ``max_cells`` of a cell whose heading faces it."""
-    rr, cc = np.nonzero(scene.accessible)
-    d = np.maximum(np.abs(rr - row), np.abs(cc - col))
-    sel = (d >= 1) & (d <= max_cells)
-    rr, cc = rr[sel], cc[sel]
-    bearing = np.arctan2(rr - row, col - cc)  # map frame: y north = -row
-    h = np.round(bearing / (np.pi / 4)).astype(np.int64) % 8
-    off = np.abs((bearing - h * np.pi / 4 + np.pi) % (2 * np.pi) - np.pi)
-    ok = off < np.radians(25.0)
-    rr, cc, h = rr[ok], cc[ok], h[ok]
-    if rr.size == 0:
-        return []
-    idx = rng.choice(rr.size, size=min(k, rr.size), replace=False)
-    return [(int(rr[i]), int(cc[i]), int(h[i])) for i in idx]
 
 
 def pose_set(scene: Scene, n_random: int, seed: int = 0) -> list[tuple[int, int, int]]:
@@ -71,7 +56,7 @@ def pose_set(scene: Scene, n_random: int, seed: int = 0) -> list[tuple[int, int,
     rng = np.random.default_rng(seed)
     poses: list[tuple[int, int, int]] = []
     for obj in (*scene.victims, *scene.distractors):
-        poses += facing_poses(scene, obj.row, obj.col, rng)
+        poses += viewpoints(scene, obj.row, obj.col, rng)
     rr, cc = np.nonzero(scene.accessible)
     for i in rng.choice(rr.size, size=min(n_random, rr.size), replace=False):
         poses.append((int(rr[i]), int(cc[i]), int(rng.integers(8))))
