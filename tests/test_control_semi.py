@@ -146,8 +146,7 @@ def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
         SemiConfig(camera=False, help_timeout_s=2.0, defer_uncertain_s=30.0), tables=None
     )
     run_mission(_scene(), 2, ctrl, seed=2, config=MissionConfig(max_time_s=2.0))
-    assert not ctrl.operator_present  # no operator in that mission: nothing would be deferred
-    ctrl.operator_present = True
+    assert not ctrl.operator_present  # the mission had no operator
     _, low = ctrl._bands
 
     class Cand:
@@ -155,6 +154,15 @@ def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
             self.row, self.col, self.confidence = row, col, conf
 
     r0, c0 = int(ctrl.features.rows[0]), int(ctrl.features.cols[0])
+    # Nobody at the console: an unserved request is decided at once, never deferred.
+    ctrl._add_candidate(1, Cand(r0 - 3, c0, low + 0.01))
+    ctrl._update_help(1)
+    alone = ctrl.candidates[-1]
+    ctrl._view.time_s += 2.5  # type: ignore[misc]
+    ctrl._update_help(1)
+    assert alone.resolved and alone.deferred_until_s is None and ctrl.pending_requests() == []
+    ctrl._view.time_s -= 2.5  # type: ignore[misc]
+    ctrl.operator_present = True
     ctrl._add_candidate(0, Cand(r0, c0 + 2, low + 0.01))  # lower half of the band
     ctrl._update_help(0)
     assert ctrl.memory[0].help is not None
@@ -163,7 +171,7 @@ def test_unserved_uncertain_request_is_deferred_for_the_operator_then_settled():
     t0 = view.time_s
     view.time_s = t0 + 2.5  # type: ignore[misc]
     ctrl._update_help(0)
-    cand = ctrl.candidates[0]
+    cand = ctrl.candidates[-1]
     assert ctrl.memory[0].help is None and not ctrl.victim_uncertain(0)
     assert cand.deferred_until_s == t0 + 2.5 + 30.0 and not cand.resolved
     assert [r.cell for r in ctrl.pending_requests()] == [(r0, c0 + 2)]
