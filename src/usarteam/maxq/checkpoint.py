@@ -265,12 +265,15 @@ def _hierarchy_difference(saved: Any, here: dict[str, Any]) -> str | None:
     for k in range(min(len(a), len(b))):
         if a[k] != b[k]:
             name = b[k]["name"]
-            for field_name in ("name", "kind", "template", "params", "children", "pseudo_reward"):
-                if not isinstance(a[k], dict) or a[k].get(field_name) != b[k][field_name]:
-                    got = a[k].get(field_name) if isinstance(a[k], dict) else a[k]
+            if not isinstance(a[k], dict):
+                return f"node {k} ({name!r}) is {a[k]!r} in the file"
+            base = ("name", "kind", "template", "params", "children", "pseudo_reward")
+            extra = sorted((set(a[k]) | set(b[k])) - set(base))
+            for field_name in (*base, *extra):
+                if a[k].get(field_name) != b[k].get(field_name):
                     return (
-                        f"node {k} ({name!r}) has {field_name} {got!r} in the file, "
-                        f"{b[k][field_name]!r} here"
+                        f"node {k} ({name!r}) has {field_name} {a[k].get(field_name)!r} in "
+                        f"the file, {b[k].get(field_name)!r} here"
                     )
     if len(a) != len(b):
         return f"the file has {len(a)} nodes, this hierarchy {len(b)}"

@@ -69,6 +69,10 @@ class Primitive:
     abstraction: Callable[[Any], StateKey] = identity_key
     """``state -> key`` for V(a, s). :func:`constant_key` if the reward never depends on the
     state; the default keeps the whole state."""
+    value_table: str | None = None
+    """Primitives naming the same table share one V(a, s) (and its update counts): for
+    interchangeable actions such as "take option k" whose abstraction already says everything
+    that matters, so that what is learned for one is learned for all."""
 
     def __post_init__(self) -> None:
         if self.action is None:
@@ -120,6 +124,11 @@ class Subtask:
     :func:`identity_key` to keep them as they are."""
     exploration: Exploration | None = None
     """Exploration policy for choices in this subtask; ``None``: the agent's default."""
+    shared_completions: Sequence[Sequence[str]] = ()
+    """Groups of children (template or node names) that share one C(i, s, a) table (and C~,
+    and update counts): for interchangeable children such as "take option k" whose
+    abstractions already describe the option, where the position ``k`` carries no meaning.
+    Each group names at least two children; a child is in one group at most."""
 
 
 @dataclass(frozen=True)
@@ -250,6 +259,25 @@ class Hierarchy:
             seen.add(ident)
             child_names.add(call.task)
             child_names.add(_instance_name(call.task, call.params))
+        grouped: set[str] = set()
+        for group in task.shared_completions:
+            names = [group] if isinstance(group, str) else list(group)
+            if len(names) < 2:
+                raise HierarchyError(
+                    f"{where}: shared_completions group {names!r} must name at least two "
+                    "children (a string is one name: use a list or tuple of names)"
+                )
+            for name in names:
+                if name not in child_names:
+                    raise HierarchyError(
+                        f"{where}: shared_completions names {name!r}, which is not a child "
+                        f"(children: {sorted(child_names)})"
+                    )
+                if name in grouped:
+                    raise HierarchyError(
+                        f"{where}: child {name!r} is in more than one shared_completions group"
+                    )
+                grouped.add(name)
         for name, fn in task.child_abstractions.items():
             if name not in child_names:
                 raise HierarchyError(
@@ -367,6 +395,23 @@ class Hierarchy:
         """The node called ``name`` (see :meth:`index`)."""
         return self.nodes[self.index(name)]
 
+    def shared_completions(self, node: int) -> list[list[int]]:
+        """Child positions of subtask ``node`` that share one completion table, per group."""
+        n = self.nodes[node]
+        if n.subtask is None:
+            return []
+        out = []
+        for group in n.subtask.shared_completions:
+            names = set(group)
+            out.append(
+                [
+                    k
+                    for k, c in enumerate(n.children)
+                    if self.nodes[c].name in names or self.nodes[c].template in names
+                ]
+            )
+        return out
+
     @property
     def names(self) -> list[str]:
         """Node names in node order."""
@@ -381,16 +426,22 @@ class Hierarchy:
         out = []
         for n in self.nodes:
             params = list(n.subtask.params) if n.subtask is not None else []
-            out.append(
-                {
-                    "name": n.name,
-                    "kind": "primitive" if n.is_primitive else "subtask",
-                    "template": n.template,
-                    "params": params,
-                    "children": [self.nodes[c].name for c in n.children],
-                    "pseudo_reward": bool(n.subtask is not None and n.subtask.pseudo_reward),
-                }
-            )
+            entry: dict[str, Any] = {
+                "name": n.name,
+                "kind": "primitive" if n.is_primitive else "subtask",
+                "template": n.template,
+                "params": params,
+                "children": [self.nodes[c].name for c in n.children],
+                "pseudo_reward": bool(n.subtask is not None and n.subtask.pseudo_reward),
+            }
+            # Table sharing changes what the tables mean; listed only where used, so that
+            # hierarchies without it keep their fingerprints.
+            if n.primitive is not None and n.primitive.value_table is not None:
+                entry["value_table"] = n.primitive.value_table
+            shared = self.shared_completions(n.index)
+            if shared:
+                entry["shared_completions"] = shared
+            out.append(entry)
         return {"root": self.nodes[0].name, "nodes": out}
 
     def fingerprint_sha256(self) -> str:

@@ -37,57 +37,74 @@ class MaxQTables:
         self.C_tilde: list[list[dict[StateKey, float]] | None] = []
         self.NV: list[dict[StateKey, int] | None] = []
         self.NC: list[list[dict[StateKey, int]] | None] = []
+        # Shared tables (Primitive.value_table, Subtask.shared_completions) are one dict
+        # object listed under every member.
+        value_tables: dict[str, tuple[dict[StateKey, float], dict[StateKey, int]]] = {}
         for node in hierarchy.nodes:
             if node.is_primitive:
-                self.V.append({})
+                name = node.primitive.value_table if node.primitive is not None else None
+                if name is None:
+                    v, nv = {}, {}
+                else:
+                    v, nv = value_tables.setdefault(name, ({}, {}))
+                self.V.append(v)
                 self.C.append(None)
                 self.C_tilde.append(None)
-                self.NV.append({})
+                self.NV.append(nv)
                 self.NC.append(None)
             else:
-                c = [{} for _ in node.children]
+                n_kids = len(node.children)
+                c: list[dict[StateKey, float]] = [{} for _ in range(n_kids)]
+                nc: list[dict[StateKey, int]] = [{} for _ in range(n_kids)]
+                has_pseudo = node.subtask is not None and node.subtask.pseudo_reward is not None
+                ct = [{} for _ in range(n_kids)] if has_pseudo else c
+                for group in hierarchy.shared_completions(node.index):
+                    for k in group[1:]:
+                        c[k], nc[k] = c[group[0]], nc[group[0]]
+                        if has_pseudo:
+                            ct[k] = ct[group[0]]
                 self.V.append(None)
                 self.C.append(c)
                 self.NV.append(None)
-                self.NC.append([{} for _ in node.children])
-                has_pseudo = node.subtask is not None and node.subtask.pseudo_reward is not None
-                self.C_tilde.append([{} for _ in node.children] if has_pseudo else c)
+                self.NC.append(nc)
+                self.C_tilde.append(ct)
 
     def has_pseudo(self, node: int) -> bool:
         """Whether the subtask node keeps a separate C~ table."""
         return self.C_tilde[node] is not self.C[node]
 
-    def size(self) -> int:
-        """Number of stored entries over all tables (C~ counted when separate)."""
-        n = 0
+    def _value_dicts(self) -> list[dict[StateKey, float]]:
+        out: list[dict[StateKey, float]] = []
         for i in range(len(self.V)):
             v = self.V[i]
             if v is not None:
-                n += len(v)
+                out.append(v)
             c = self.C[i]
             if c is not None:
-                n += sum(len(d) for d in c)
+                out.extend(c)
                 if self.has_pseudo(i):
-                    n += sum(len(d) for d in self.C_tilde[i] or [])
-        return n
+                    out.extend(self.C_tilde[i] or [])
+        return out
+
+    def size(self) -> int:
+        """Number of stored entries over all tables (C~ counted when separate, a shared
+        table once)."""
+        unique = {id(d): len(d) for d in self._value_dicts()}
+        return sum(unique.values())
 
     def copy(self) -> MaxQTables:
-        """A deep copy of the values and counts (same hierarchy)."""
+        """A deep copy of the values and counts (same hierarchy, same sharing)."""
         out = MaxQTables(self.hierarchy)
         for i in range(len(self.V)):
-            nv, nc = self.NV[i], self.NC[i]
-            if nv is not None:
-                out.NV[i] = dict(nv)
-            if nc is not None:
-                out.NC[i] = [dict(d) for d in nc]
-            v = self.V[i]
-            if v is not None:
-                out.V[i] = dict(v)
-            c = self.C[i]
-            if c is not None:
-                out.C[i] = [dict(d) for d in c]
-                if self.has_pseudo(i):
-                    out.C_tilde[i] = [dict(d) for d in self.C_tilde[i] or []]
-                else:
-                    out.C_tilde[i] = out.C[i]
+            for src, dst in ((self.V[i], out.V[i]), (self.NV[i], out.NV[i])):
+                if src is not None and dst is not None:
+                    dst.update(src)
+            for srcs, dsts in (
+                (self.C[i], out.C[i]),
+                (self.NC[i], out.NC[i]),
+                (self.C_tilde[i] if self.has_pseudo(i) else None, out.C_tilde[i]),
+            ):
+                if srcs is not None and dsts is not None:
+                    for a, b in zip(srcs, dsts, strict=True):
+                        b.update(a)
         return out
