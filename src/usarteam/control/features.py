@@ -64,6 +64,10 @@ class FeatureConfig:
     step_slack: float = 0.3
     """D_E may be any first step whose path is at most this much (cells) longer than the
     shortest: ties and near-ties go to straight ahead, then to the previous D_E."""
+    strict_corners: bool = False
+    """Diagonal steps need both cells beside them traversable. ``False``: one is enough,
+    which is the world's own rule (no cutting the corner between two obstacles); the stricter
+    rule made paths in cluttered rooms zigzag along the axes."""
     hall_region: bool = True
     """The start hall is searched as a sub-scene of its own (its corridor frontiers lead to
     the far sub-scenes); else each hall cell is searched with the nearest sub-scene."""
@@ -132,10 +136,18 @@ class _Graph:
         self.side_a = np.concatenate(side_a)[order]
         self.side_b = np.concatenate(side_b)[order]
 
-    def build(self, passable: np.ndarray, cost: np.ndarray) -> csr_array:
-        """CSR graph over passable cells: weight = length x mean entry cost of both ends."""
+    def build(
+        self, passable: np.ndarray, cost: np.ndarray, strict_corners: bool = False
+    ) -> csr_array:
+        """CSR graph over passable cells: weight = length x mean entry cost of both ends; a
+        diagonal needs one of the two cells beside it passable (both if ``strict_corners``)."""
         p = passable.ravel()
-        ok = p[self.src] & p[self.dst] & p[self.side_a] & p[self.side_b]
+        side = (
+            (p[self.side_a] & p[self.side_b])
+            if strict_corners
+            else (p[self.side_a] | p[self.side_b])
+        )
+        ok = p[self.src] & p[self.dst] & side
         s = self.src[ok]
         c = cost.ravel()
         wt = self.half_length[ok] * (c[s] + c[self.dst[ok]])
@@ -294,7 +306,8 @@ class TeamFeatures:
     def components(self) -> np.ndarray:
         """``int32 [H, W]`` 4-connected components of the free space (0 = not free).
 
-        4-connectivity equals the planner's 8-connectivity without corner cutting.
+        4-connectivity equals the planner's 8-connectivity without corner cutting (a
+        diagonal allowed past one free side cell joins cells already 4-connected through it).
         """
         if self._comp is None:
             self._comp = ndimage.label(self.passable)[0]
@@ -360,7 +373,7 @@ class TeamFeatures:
 
     def graph(self) -> csr_array:
         if self._csr is None:
-            self._csr = self._graph.build(self.passable, self.cost)
+            self._csr = self._graph.build(self.passable, self.cost, self.config.strict_corners)
         return self._csr
 
     def dist_from(self, row: int, col: int) -> tuple[np.ndarray, np.ndarray]:
@@ -410,8 +423,10 @@ class TeamFeatures:
             nr, nc = r + dr, c + dc
             if not (0 <= nr < h and 0 <= nc < w) or not p[nr, nc]:
                 continue
-            if dr and dc and not (p[r, nc] and p[nr, c]):
-                continue
+            if dr and dc:
+                sides = (p[r, nc], p[nr, c])
+                if not (all(sides) if self.config.strict_corners else any(sides)):
+                    continue
             length = _SQRT2 if (dr and dc) else 1.0
             v = length * 0.5 * (cost[r, c] + cost[nr, nc]) + float(to_target[nr * w + nc])
             vals[d] = v
