@@ -64,6 +64,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "LOGICAL",
+    "TURN_LEFT",
+    "TURN_RIGHT",
     "WORLD_ACTION",
     "HierarchyConfig",
     "RobotState",
@@ -96,6 +98,9 @@ NAME_OF_WORLD: dict[int, str] = {int(v): k for k, v in WORLD_ACTION.items()}
 
 LOGICAL = frozenset({"ESS", "Standby"})
 """Zero-time primitives executed by the controller itself (besides ``Select_k``/``Aim_k``)."""
+
+TURN_LEFT, TURN_RIGHT = 1, 2
+"""Values of the controller's per-robot ``last_turn`` (0: none since the last move)."""
 
 _DIST_BOUNDS_ROOT = (10.0, 25.0)
 _DIST_BOUNDS_NUR = (3.0, 8.0, 16.0)
@@ -340,6 +345,27 @@ def _vi_available(s: RobotState, p: Any) -> Sequence[bool]:
     return [has_target and par == 0, has_target and par == 1, can_tag, False]
 
 
+def _ng_available(s: RobotState, p: Any) -> Sequence[bool]:
+    # Children: RotL, RotR, Fwd, Bwd, Wait. No turning away from a free cell in the desired
+    # direction, and no undoing the last turn (for the same D_E) before the robot has moved:
+    # every NG call then ends in a move, even where the values have not settled (one trained
+    # model turned left and right on the team's most common state for minutes). Wait is for a
+    # robot in the way.
+    key = s.ng_key()
+    front = key[1]
+    m = s.mem
+    if m.desired >= 0 and key[0] == 0 and front in (FREE, CLIMB):
+        return [False, False, True, True, False]
+    undo = m.turn_desired == m.desired
+    return [
+        not (undo and m.last_turn == TURN_RIGHT),
+        not (undo and m.last_turn == TURN_LEFT),
+        True,
+        True,
+        front == ROBOT,
+    ]
+
+
 def _ng_terminal(s: RobotState, p: Any) -> bool:
     # NG(step) navigates one cell: it ends when the robot has moved (the parity of its move
     # count changed) or when the target is gone.
@@ -429,12 +455,22 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         Primitive("ESS", "ESS", abstraction=_ess_key),
         Primitive("Standby", "Standby", abstraction=_standby_key),
     ]
+    # Select_k / Aim_k are slots for "the k-th candidate": the keys describe the candidate,
+    # the slot means nothing, so all slots learn one table (V here, C in Root / NUR below).
     prims += [
-        Primitive(f"Select{k}", ("Select", k), abstraction=constant_key) for k in range(k_root)
+        Primitive(f"Select{k}", ("Select", k), abstraction=constant_key, value_table="Select")
+        for k in range(k_root)
     ]
     # Binding a target is charged its path's progress potential, so V(Aim_k) depends on the
     # candidate (its distance class is in the key).
-    prims += [Primitive(f"Aim{k}", ("Aim", k), abstraction=_aim_v_key(k)) for k in range(k_nur)]
+    prims += [
+        Primitive(f"Aim{k}", ("Aim", k), abstraction=_aim_v_key(k), value_table="Aim")
+        for k in range(k_nur)
+    ]
+    selects = [tuple(f"Select{k}" for k in range(k_root))] if k_root > 1 else []
+    aims = [tuple(f"Aim{k}" for k in range(k_nur))] if k_nur > 1 else []
+    # NG(step=0) and NG(step=1) differ only by the parity that lets NUR call NG again.
+    ng_pair = ("NG(step=0)", "NG(step=1)")
 
     def select_key_fn(k: int) -> Any:
         def key(s: RobotState, p: Any) -> tuple[int, ...]:
@@ -456,6 +492,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         child_abstractions={f"Select{k}": select_key_fn(k) for k in range(k_root)},
         pseudo_reward=_root_pseudo,
         available=_root_available,
+        shared_completions=selects,
     )
     sss = Subtask(
         "SSS",
@@ -478,6 +515,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         },
         available=_nur_available,
         coordination=_nur_coordination,
+        shared_completions=[*aims, ng_pair],
     )
     vi = Subtask(
         "VI",
@@ -486,6 +524,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         abstraction=lambda s, p: s.vi_key(),
         child_abstractions={"LowHC": _const},
         available=_vi_available,
+        shared_completions=[ng_pair],
     )
     ng = Subtask(
         "NG",
@@ -493,6 +532,7 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         terminal=_ng_terminal,
         abstraction=_ng_c_key,
         params=("step",),
+        available=_ng_available,
     )
     low = Subtask(
         "LowHC",

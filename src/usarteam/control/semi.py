@@ -55,6 +55,8 @@ from usarteam.control.features import (
 )
 from usarteam.control.hierarchy import (
     NAME_OF_WORLD,
+    TURN_LEFT,
+    TURN_RIGHT,
     WORLD_ACTION,
     HierarchyConfig,
     RobotState,
@@ -126,6 +128,11 @@ class SemiConfig:
     or nobody at the console (``operator_present`` false): decide at once."""
     avoid_s: float = 60.0
     """How long a robot leaves a target it gave up on (and the cells around it) alone."""
+    free_first: bool = True
+    """While a sub-scene no other robot is bound to has a reachable frontier, Root is offered
+    only such free sub-scenes (nearest first); occupied ones once none is free. Otherwise
+    robots join a near, occupied room rather than start a far, free one, and the largest
+    rooms wait for everyone (5 robots: a 249-cell room nobody entered until 140 s)."""
     stall_primitives: int = 10
     """Primitives without progress along the path after which NG gives its target up."""
     collisions_for_stuck: int = 3
@@ -190,6 +197,10 @@ class _Memory:
         self.ever_assigned: set[int] = set()
         self.moves = 0
         """Successful moves (FORWARD / BACKWARD without collision), own or the operator's."""
+        self.last_turn = 0
+        """Last rotation since the robot last moved (``TURN_LEFT`` / ``TURN_RIGHT``, 0: none),
+        and the D_E it was made for: NG does not undo it (see the hierarchy's NG)."""
+        self.turn_desired = -1
         self.moves_in_sss = 0
         """World primitives since the sub-scene was bound (premature ESS / Standby need one:
         no zero-time cycles)."""
@@ -420,9 +431,11 @@ class SemiAutonomousController(SupervisedController):
         return bool(self.robot_frontier(robot).any())
 
     def region_frontiers_for(self, robot: int, region: int) -> int:
+        """Reachable frontier cells a robot bound to ``region`` works on (see
+        :meth:`target_candidates`)."""
         f = self.features
         mask = self.robot_frontier(robot)
-        return int((f.frontier_region[mask] == region).sum())
+        return int(((f.frontier_region[mask] == region) | (f.search_region[mask] == region)).sum())
 
     def joint_exit_choice(self, robot: int) -> str | None:
         """Eq. 12: the child of SSS, NUR or ESS, with the larger sub-team Q (the sum of the
@@ -545,13 +558,13 @@ class SemiAutonomousController(SupervisedController):
                 ever[e] = True
         order = present[np.argsort(best[present], kind="stable")]
         k = self.hconfig.root_candidates
-        free = [int(g) for g in order if others[g] == 0][: max(1, k - 1)]
-        chosen = list(free)
-        for g in order:
-            if len(chosen) >= k:
-                break
-            if int(g) not in chosen:
-                chosen.append(int(g))
+        free = [int(g) for g in order if others[g] == 0]
+        if self.config.free_first:
+            chosen = free[:k] if free else [int(g) for g in order[:k]]
+        else:
+            # At least one occupied sub-scene among the nearest, when there is one.
+            chosen = free[: max(1, k - 1)]
+            chosen += [int(g) for g in order if int(g) not in chosen][: k - len(chosen)]
         chosen.sort(key=lambda g: (best[g], g))
         out = []
         for g in chosen:
@@ -566,7 +579,13 @@ class SemiAutonomousController(SupervisedController):
 
     def target_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]:
         """NUR's candidate exploration targets (nearest cell of the nearest frontier clusters
-        of the bound sub-scene) with their keys."""
+        of the bound sub-scene) with their keys.
+
+        A robot works on the frontier that explores its sub-scene and on the frontier that
+        lies in it: a cell in front of a side doorway into a neighbour's unknown belongs to
+        the neighbour, but the robot next to it is the one to look through (else a part of
+        the neighbour that only this doorway reaches waited for a robot to come round).
+        """
         f = self.features
         reg = self.memory[robot].assigned
         if reg is None:
@@ -579,7 +598,8 @@ class SemiAutonomousController(SupervisedController):
         lab_flat = labels.ravel()
         cells = np.flatnonzero(lab_flat)
         lab = lab_flat[cells]
-        keep = (cregs[lab - 1] == reg) & ~self._avoided(robot).ravel()[cells]
+        located = f.search_region.ravel()[cells] == reg
+        keep = ((cregs[lab - 1] == reg) | located) & ~self._avoided(robot).ravel()[cells]
         cells, lab = cells[keep], lab[keep]
         dd = dist[cells]
         ok = np.isfinite(dd)
@@ -1007,8 +1027,10 @@ class SemiAutonomousController(SupervisedController):
             "cost": m.path_cost if m.target >= 0 else None,
         }
         target = None
-        if prim == Primitive.STANDBY and m.target >= 0 and agent_step:
-            # Waiting for a robot in the way is not a lack of progress.
+        if prim == Primitive.STANDBY and m.target >= 0 and agent_step and m.help is None:
+            # Waiting for a robot in the way is not a lack of progress, nor is waiting for
+            # the operator (HC): that gave up the target the robot asked about, and its room
+            # with it.
             fr, fc = self._front_cell(robot)
             if not (self._inside(fr, fc) and self._blocked(fr, fc)):
                 m.stall += 1
@@ -1070,6 +1092,10 @@ class SemiAutonomousController(SupervisedController):
                 if not collided:
                     m.trapped_flagged = False
                     m.moves += 1
+                    m.last_turn = 0
+            elif prim in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
+                m.last_turn = TURN_LEFT if prim == Primitive.ROTATE_LEFT else TURN_RIGHT
+                m.turn_desired = m.desired
             self.reward_log.append((robot, reward))
             agent = self.agents[robot]
             duration = max(0.0, float(result.time_s) - float(ctx.get("t0", result.time_s)))

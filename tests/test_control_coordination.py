@@ -1,0 +1,108 @@
+"""Team coordination and navigation safeguards of the semi-autonomous controller: free
+sub-scenes first, NG's masks, and the planner's corner rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usarteam.control.features import BLOCKED, FREE, ROBOT, FeatureConfig, _Graph
+from usarteam.control.hierarchy import TURN_LEFT, TURN_RIGHT, RobotState
+from usarteam.control.mission import MissionConfig, run_mission
+from usarteam.control.semi import SemiAutonomousController, SemiConfig
+from usarteam.scene import generate_scene
+from usarteam.world.types import Primitive
+
+
+def _started(config: SemiConfig, n_robots: int = 3) -> SemiAutonomousController:
+    """A controller three seconds into a mission on a 4-sub-scene scene."""
+    scene = generate_scene(240, 4, seed=3)
+    ctrl = SemiAutonomousController(config)
+    run_mission(scene, n_robots, ctrl, seed=0, config=MissionConfig(max_time_s=3.0))
+    for m in ctrl.memory:
+        m.assigned = None
+    return ctrl
+
+
+@pytest.mark.parametrize("free_first", [True, False])
+def test_root_offers_occupied_sub_scenes_only_when_none_is_free(free_first):
+    ctrl = _started(SemiConfig(camera=False, free_first=free_first), n_robots=6)
+    offered = ctrl.region_candidates(0)
+    assert len(offered) == ctrl.hconfig.root_candidates
+    assert all(key[0] != 1 for _, key in offered)  # nobody bound anywhere: all free
+    nearest = offered[0][0]
+    ctrl.memory[1].assigned = nearest
+    now = {g: key for g, key in ctrl.region_candidates(0)}
+    if free_first:
+        assert nearest not in now and all(key[0] != 1 for key in now.values())
+    else:
+        assert now[nearest][:2] == (1, 1)  # still offered, as occupied by one robot
+    # Every sub-scene taken: the occupied ones are offered again.
+    for g, m in enumerate(ctrl.memory[1:]):
+        m.assigned = g % ctrl.features.n_regions
+    left = ctrl.region_candidates(0)
+    assert left and all(key[0] == 1 for _, key in left)
+
+
+def test_diagonals_follow_the_worlds_corner_rule():
+    passable = np.ones((2, 2), dtype=bool)
+    cost = np.ones((2, 2))
+    graph = _Graph(2, 2)
+
+    def diagonal(p: np.ndarray, strict: bool) -> bool:
+        return bool(graph.build(p, cost, strict).toarray()[0, 3] > 0)
+
+    assert diagonal(passable, False) and diagonal(passable, True)
+    passable[0, 1] = False  # one side blocked: the world lets the robot pass
+    assert diagonal(passable, False) and not diagonal(passable, True)
+    passable[1, 0] = False  # both: that would cut the corner between two obstacles
+    assert not diagonal(passable, False) and not diagonal(passable, True)
+    assert FeatureConfig().strict_corners is False
+
+
+def test_ng_always_ends_in_a_move():
+    """NG's masks: no turning away from a free desired cell, no undoing the last turn for
+    the same D_E, and Wait only for a robot in the way."""
+    ctrl = _started(SemiConfig(camera=False))
+    ng = ctrl.hierarchy.node("NG(step=0)").subtask
+    m = ctrl.memory[0]
+
+    def mask(rel: int, front: int) -> list[bool]:
+        s = RobotState(ctrl, 0)
+        s._ngkey = (rel, front, 0, 0, 0, 0, 0)
+        return list(ng.available(s, {"step": 0}))
+
+    m.desired, m.last_turn = 3, 0
+    assert mask(0, FREE) == [False, False, True, True, False]
+    assert mask(0, ROBOT) == [True, True, True, True, True]
+    assert mask(2, FREE) == [True, True, True, True, False]
+    m.last_turn, m.turn_desired = TURN_LEFT, 3
+    assert mask(1, BLOCKED)[:2] == [True, False]  # RotR would undo the left turn
+    m.last_turn = TURN_RIGHT
+    assert mask(1, BLOCKED)[:2] == [False, True]
+    m.turn_desired = 5  # D_E has changed since: turning back is a new decision
+    assert mask(1, BLOCKED)[:2] == [True, True]
+
+
+def test_turns_are_remembered_until_the_robot_moves():
+    scene = generate_scene(240, 4, seed=3)
+    ctrl = SemiAutonomousController(SemiConfig(camera=False))
+    seen: list[tuple[int, bool, int]] = []
+    observe = ctrl.observe
+
+    def spy(result, terrain, view):
+        observe(result, terrain, view)
+        for k, robot in enumerate(result.robots):
+            prim, hit = int(result.primitives[k]), bool(result.collided[k])
+            seen.append((prim, hit, ctrl.memory[int(robot)].last_turn))
+
+    ctrl.observe = spy  # type: ignore[method-assign]
+    run_mission(scene, 2, ctrl, seed=0, config=MissionConfig(max_time_s=20.0))
+    assert any(p == Primitive.ROTATE_LEFT for p, _, _ in seen)
+    for prim, _, last in seen:
+        if prim == Primitive.ROTATE_LEFT:
+            assert last == TURN_LEFT
+        elif prim == Primitive.ROTATE_RIGHT:
+            assert last == TURN_RIGHT
+    moves = [last for prim, hit, last in seen if prim == Primitive.FORWARD and not hit]
+    assert moves and all(last == 0 for last in moves)
