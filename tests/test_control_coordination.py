@@ -106,3 +106,39 @@ def test_turns_are_remembered_until_the_robot_moves():
             assert last == TURN_RIGHT
     moves = [last for prim, hit, last in seen if prim == Primitive.FORWARD and not hit]
     assert moves and all(last == 0 for last in moves)
+
+
+def test_a_robot_works_on_the_frontier_lying_in_its_sub_scene():
+    """Frontier cells that explore another sub-scene but lie in the robot's (here: hall cells
+    in front of unseen doorways) are the robot's work too."""
+    ctrl = _started(SemiConfig(camera=False))
+    f = ctrl.features
+    mine = ctrl.robot_frontier(0)
+    cross = mine & (f.frontier_region >= 0) & (f.frontier_region != f.search_region)
+    assert cross.any()
+    hall = int(f.search_region[tuple(np.argwhere(cross)[0])])
+    ctrl.memory[0].assigned = hall
+    lying = int((cross & (f.search_region == hall)).sum())
+    exploring = int((mine & (f.frontier_region == hall)).sum())
+    assert ctrl.region_frontiers_for(0, hall) == lying + exploring
+    labels = f.clusters[0]
+    targets = {int(labels.ravel()[cell]) for cell, _ in ctrl.target_candidates(0)}
+    crossing = {int(v) for v in labels[cross & (f.search_region == hall)]}
+    assert targets & crossing  # at least one target leads into a neighbour's unknown
+
+
+def test_waiting_for_the_operator_is_not_a_stall():
+    ctrl = _started(SemiConfig(camera=False))
+    m = ctrl.memory[0]
+    ctrl._set_target(0, int(np.flatnonzero(ctrl.robot_frontier(0))[-1]))
+    assert m.target >= 0
+    state = RobotState(ctrl, 0)
+    m.stall = 0
+    m.help = object()  # type: ignore[assignment]  # a request is open
+    ctrl._issue(0, "Wait", state, agent_step=True)
+    assert m.stall == 0
+    m.help = None
+    fr, fc = ctrl._front_cell(0)
+    assert not (ctrl._inside(fr, fc) and ctrl._blocked(fr, fc))  # no robot in the way either
+    ctrl._issue(0, "Wait", state, agent_step=True)
+    assert m.stall == 1  # waiting with nothing in the way is
