@@ -55,10 +55,6 @@ class FeatureConfig:
     robot_cost: float = 8.0
     """Path cost of entering a cell another robot stands on: paths go round robots where
     they can, and through (waiting) where they must."""
-    root_candidates: int = 3
-    """Sub-scenes Root chooses among (the nearest ones, preferring ones nobody searches)."""
-    nur_candidates: int = 3
-    """Frontier clusters NUR chooses among (the nearest reachable ones)."""
     min_cluster_cells: int = 1
     """Frontier clusters smaller than this are ignored."""
     step_slack: float = 0.3
