@@ -142,3 +142,24 @@ def test_waiting_for_the_operator_is_not_a_stall():
     assert not (ctrl._inside(fr, fc) and ctrl._blocked(fr, fc))  # no robot in the way either
     ctrl._issue(0, "Wait", state, agent_step=True)
     assert m.stall == 1  # waiting with nothing in the way is
+
+
+@pytest.mark.parametrize("unvisited", [0, 1])
+def test_the_shipped_model_drives_along_d_e(unvisited):
+    """The shipped model's greedy NG, on the team's commonest states: facing a free D_E cell
+    it drives forward; with D_E 90 deg to one side it turns that way."""
+    ctrl = _started(SemiConfig(camera=False))
+    agent = ctrl.agents[0]
+    m = ctrl.memory[0]
+    m.desired, m.last_turn = 2, 0
+
+    def q(rel: int) -> dict[str, float]:
+        s = RobotState(ctrl, 0)
+        s._ngkey = (rel, FREE, 0, 0, 0, unvisited, 0)
+        return agent.q_values("NG(step=0)", s)
+
+    ahead = q(0)
+    assert set(ahead) == {"Fwd", "Bwd"} and ahead["Fwd"] > ahead["Bwd"]
+    left, right = q(2), q(6)
+    assert max(left, key=left.get) == "RotL"
+    assert max(right, key=right.get) == "RotR"
