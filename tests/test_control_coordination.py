@@ -1,5 +1,6 @@
 """Team coordination and navigation safeguards of the semi-autonomous controller: free
-sub-scenes first, NG's masks, and the planner's corner rule."""
+sub-scenes first, NG's masks, the planner's corner rule, the frontier a robot works on, what
+counts as a stall, and the shipped model's NG on the commonest states."""
 
 from __future__ import annotations
 
