@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
@@ -48,6 +48,25 @@ class DepthScan:
 
 
 @dataclass(frozen=True)
+class PaintedSamples:
+    """What a rendered frame's pixels show: the heightmap samples (and the sky) that paint at
+    least one pixel. Every pixel shows exactly one of them with that sample's colour and
+    world ``x, y``, so a count of pixels per map cell, or a maximum of a colour test over the
+    frame, is one over these few thousand rows (weighted by ``pixels``) instead of one over
+    the 76,800 pixels."""
+
+    rgb: np.ndarray
+    """``uint8 [k, 3]``: colour of each sample (``CameraFrame.rgb`` of the pixels it paints)."""
+    xy_m: np.ndarray
+    """``float32 [k, 2]``: world ``(x_m, y_m)`` of each sample (``CameraFrame.points_m[...,
+    :2]`` of its pixels); ``nan`` for the sky."""
+    pixels: np.ndarray
+    """``int [k]``: pixels each sample paints (>= 1; they add up to the frame's pixels)."""
+    shape_px: tuple[int, int]
+    """``(height, width)`` of the frame in pixels."""
+
+
+@dataclass(frozen=True)
 class CameraFrame:
     """One forward RGB camera frame (320x240), rendered only when asked."""
 
@@ -60,6 +79,10 @@ class CameraFrame:
     robot: int
     pose: Pose
     time_s: float
+    painted: PaintedSamples | None = field(default=None, repr=False, compare=False)
+    """The samples the pixels were gathered from, if the renderer provides them (the world's
+    camera does): consumers that need only per-sample facts read these and leave the
+    per-pixel arrays alone (the world's frames gather those on first access)."""
 
 
 @dataclass(frozen=True)
