@@ -23,6 +23,7 @@ from scipy.sparse.csgraph import dijkstra
 from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import frontiers as frontier_mask
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
+from usarteam.world.types import CameraFrame
 
 __all__ = [
     "BLOCKED",
@@ -558,18 +559,54 @@ class CameraCoverage:
             heading: Robot heading.
             points_m: ``float [..., 3]`` world points of the frame's pixels (``nan`` = none).
         """
+        hits = self._window_hits(points_m[..., 0], points_m[..., 1], row, col, None)
+        self._mark(interesting, row, col, heading, hits)
+
+    def record_frame(
+        self, interesting: np.ndarray, row: int, col: int, heading: int, frame: CameraFrame
+    ) -> None:
+        """:meth:`record` of a frame, counted on its painted samples when it has them.
+
+        Every pixel shows one painted sample at that sample's world ``x, y``, so the pixels
+        per cell are the samples' pixel counts summed per cell: the same counts (exact
+        integers) from a few thousand samples, and the frame's per-pixel arrays are not
+        needed.
+        """
+        painted = frame.painted
+        if painted is None:
+            self.record(interesting, row, col, heading, frame.points_m)
+            return
+        xy = painted.xy_m
+        hits = self._window_hits(xy[:, 0], xy[:, 1], row, col, painted.pixels)
+        self._mark(interesting, row, col, heading, hits)
+
+    def _window_hits(
+        self, x_m: np.ndarray, y_m: np.ndarray, row: int, col: int, weights: np.ndarray | None
+    ) -> np.ndarray:
+        """Pixels per cell of the window around ``(row, col)`` (flat, ``side * side``), from
+        world ``x, y`` per pixel (or per sample, with its pixel count as ``weights``)."""
         rad = self._win_rad
         side = 2 * rad + 1
         # Cell of each pixel relative to the window's corner (truncation, as the cast of a
         # world coordinate to a cell); nan compares false and drops out with the bounds test.
-        wc = np.trunc(points_m[..., 0] / self.cell_size_m)
-        wr = np.trunc(points_m[..., 1] / self.cell_size_m)
+        wc = np.trunc(x_m / self.cell_size_m)
+        wr = np.trunc(y_m / self.cell_size_m)
         wc -= col - rad
         wr -= row - rad
         ok = (wc >= 0) & (wc < side) & (wr >= 0) & (wr < side)
         wr *= side
         wr += wc
-        hits = np.bincount(wr[ok].astype(np.intp), minlength=side * side)
+        idx = wr[ok].astype(np.intp)
+        if weights is None:
+            return np.bincount(idx, minlength=side * side)
+        return np.bincount(idx, weights=weights[ok], minlength=side * side)
+
+    def _mark(
+        self, interesting: np.ndarray, row: int, col: int, heading: int, hits: np.ndarray
+    ) -> None:
+        """Count the looks of the window's cells seen by enough pixels, then the tries."""
+        rad = self._win_rad
+        side = 2 * rad + 1
         # A cell counts as looked at once enough pixels saw it from close enough (a glimpse
         # of a corner is not a look at a partly covered victim).
         seen = (hits.reshape(side, side) >= self.min_pixels) & self._win_near

@@ -101,7 +101,7 @@ class NearestFrontierExplorer(TeamController):
                 continue
             frame = view.camera(int(robot))
             self.camera_frames += 1
-            self._coverage.record(interesting, r, c, h, frame.points_m)
+            self._coverage.record_frame(interesting, r, c, h, frame)
             for cand in detect_victims(
                 frame, config=self.config.detector, cell_size_m=self._cell_m, shape=tm.shape
             ):

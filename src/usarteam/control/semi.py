@@ -888,7 +888,7 @@ class SemiAutonomousController(SupervisedController):
         t0 = time.perf_counter()
         frame = view.camera(robot)
         self.camera_frames += 1
-        self.coverage.record(interesting, r, c, h, frame.points_m)
+        self.coverage.record_frame(interesting, r, c, h, frame)
         _, low = self._bands
         for cand in _detect(frame):
             if float(cand.confidence) < low:

@@ -256,9 +256,10 @@ def blob_features(
     """Skin blobs of ``frame`` and their evidence (steps 1-3 of the module docstring).
 
     Most frames hold no skin-coloured pixel: a cheap integer test on the RGB values rules
-    them out first. Medians and means are then taken over the pixels of the blobs only
-    (blobs below ``min_area_px`` skipped), and the clothing ring over a window around the
-    kept blobs, with the same per-pixel arithmetic as over the whole frame.
+    them out first (on the frame's painted samples when it has them: see
+    :class:`usarteam.world.types.PaintedSamples`). Medians and means are then taken over the
+    pixels of the blobs only (blobs below ``min_area_px`` skipped), and the clothing ring over
+    a window around the kept blobs, with the same per-pixel arithmetic as over the whole frame.
 
     Args:
         frame: The camera frame.
@@ -267,10 +268,14 @@ def blob_features(
     Returns:
         The kept blobs' features.
     """
-    h, w = frame.rgb.shape[:2]
     empty = np.zeros(0)
-    if not _may_hold_skin(frame.rgb, config):
+    # Every pixel has the colour of one painted sample: the test on the samples is the test
+    # on the pixels, and leaves the frame's per-pixel arrays ungathered.
+    painted = frame.painted
+    if not _may_hold_skin(frame.rgb if painted is None else painted.rgb, config):
+        h, w = frame.rgb.shape[:2] if painted is None else painted.shape_px
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
+    h, w = frame.rgb.shape[:2]
     y, cr, cb = _ycrcb_planes(frame.rgb)
     finite = np.isfinite(frame.depth_m)
     skin = _skin_box(y, cr, cb, config) & finite

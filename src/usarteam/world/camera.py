@@ -17,18 +17,25 @@ slots that paint at least one row are kept (about 4,000 of the 37,000 on average
 poses of ``benchmarks/camera.py``); every per-sample quantity (colour, world ``x, y``,
 range, face bounds) is computed on those, one ``np.repeat`` of their numbers over their spans
 gives each pixel its slot, and each output is then one gather from a small table.
+
+The per-pixel gathers are most of a frame's cost and are deferred: a frame carries its
+painting slots (:class:`usarteam.world.types.PaintedSamples`: colour, world ``x, y``, pixel
+count) and gathers ``rgb``, ``depth_m`` and ``points_m`` when one of them is first read. The
+controller's camera reads them only for frames where some pixel can be skin (about a third in
+training); what a frame covers is counted on the slots.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from usarteam.scene.types import Pose
 from usarteam.world.config import CameraConfig
 from usarteam.world.sensors import PaddedHeights
-from usarteam.world.types import CameraFrame
+from usarteam.world.types import CameraFrame, PaintedSamples
 
 
 class CameraRenderer:
@@ -192,11 +199,7 @@ class CameraRenderer:
         span[n_s] = run[-1]
         span_t = span.T.ravel()  # column-major slots: [column, sample + sky]
         slots = np.flatnonzero(span_t != 0)  # the slots that paint, column by column
-        # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
-        # the index of the painting slot of every pixel, then turned to [row, column].
-        pix_t = np.repeat(self._slot_ids[: slots.shape[0]], span_t.take(slots))
-        pix = self._pix
-        np.copyto(pix, pix_t.reshape(w, h)[:, ::-1].T)
+        counts = span_t.take(slots)  # pixels each painting slot paints
 
         # Per-slot quantities, on the painting slots only.
         sky = self._is_sky.take(slots)
@@ -224,7 +227,33 @@ class CameraRenderer:
         dist2 = self._dist2[heading].take(slots)
         j_slot = self._j_of_slot.take(slots)
 
-        # Per pixel: gathers from the slot tables.
+        painted = PaintedSamples(rgb=colour_u8, xy_m=xyz[:, :2], pixels=counts, shape_px=(h, w))
+        return _GatheredFrame(
+            self,
+            (counts, colour_u8, xyz, z_top, dist2, j_slot, cam_z),
+            painted=painted,
+            robot=int(robot),
+            pose=Pose(int(row), int(col), int(heading)),
+            time_s=float(time_s),
+        )
+
+    def _pixels(
+        self,
+        counts: np.ndarray,
+        colour_u8: np.ndarray,
+        xyz: np.ndarray,
+        z_top: np.ndarray,
+        dist2: np.ndarray,
+        j_slot: np.ndarray,
+        cam_z: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rgb, depth_m, points_m)`` of a frame: per pixel, gathers from its slot tables."""
+        w, h = self.width_px, self.height_px
+        # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
+        # the index of the painting slot of every pixel, then turned to [row, column].
+        pix_t = np.repeat(self._slot_ids[: counts.shape[0]], counts)
+        pix = self._pix
+        np.copyto(pix, pix_t.reshape(w, h)[:, ::-1].T)
         rgb = colour_u8.take(pix, axis=0)
         points = xyz.take(pix, axis=0)
         # Height of each pixel's line of sight at the sample's distance: on the vertical face
@@ -243,14 +272,7 @@ class CameraRenderer:
         dz += d2
         np.fmax(dz, d2, out=dz)  # sky: nan + inf -> inf (elsewhere dz^2 + d2 >= d2)
         depth = np.sqrt(dz, out=dz)
-        return CameraFrame(
-            rgb=rgb,
-            depth_m=depth,
-            points_m=points,
-            robot=int(robot),
-            pose=Pose(int(row), int(col), int(heading)),
-            time_s=float(time_s),
-        )
+        return rgb, depth, points
 
     def _draw_robots(
         self,
@@ -327,3 +349,62 @@ class CameraRenderer:
         c0 = int(np.searchsorted(self._lateral, min(slopes) - eps, side="left"))
         c1 = int(np.searchsorted(self._lateral, max(slopes) + eps, side="right"))
         return c0, c1
+
+
+class _Gathered:
+    """A per-pixel array of a :class:`_GatheredFrame`, gathered on first access.
+
+    A non-data descriptor: once the arrays are gathered they sit in the instance's
+    ``__dict__``, which then shadows this descriptor (plain attribute reads from there on).
+    """
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: _GatheredFrame | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        obj._gather()
+        return obj.__dict__[self.name]
+
+
+class _GatheredFrame(CameraFrame):
+    """A :class:`CameraFrame` whose ``rgb``, ``depth_m`` and ``points_m`` are gathered from
+    the slot tables when first read.
+
+    The controller's camera needs only the painted samples of most frames (what the frame
+    covers, and whether any pixel can be skin: :attr:`CameraFrame.painted`); the per-pixel
+    gathers are most of a frame's cost. Reading any of the three arrays gathers all three,
+    with exactly the arithmetic of an eager render.
+    """
+
+    rgb = _Gathered()
+    depth_m = _Gathered()
+    points_m = _Gathered()
+
+    def __init__(
+        self,
+        renderer: CameraRenderer,
+        tables: tuple[Any, ...],
+        *,
+        painted: PaintedSamples,
+        robot: int,
+        pose: Pose,
+        time_s: float,
+    ) -> None:
+        # Frozen dataclass fields: set through object.__setattr__ (as its own __init__ does).
+        object.__setattr__(self, "robot", robot)
+        object.__setattr__(self, "pose", pose)
+        object.__setattr__(self, "time_s", time_s)
+        object.__setattr__(self, "painted", painted)
+        object.__setattr__(self, "_renderer", renderer)
+        object.__setattr__(self, "_tables", tables)
+
+    def _gather(self) -> None:
+        tables = self.__dict__.pop("_tables", None)
+        if tables is None:
+            return
+        rgb, depth, points = self._renderer._pixels(*tables)
+        d = self.__dict__
+        d["rgb"], d["depth_m"], d["points_m"] = rgb, depth, points
+        del d["_renderer"]
