@@ -102,55 +102,63 @@ def local_cells(
 
 
 class _Graph:
-    """Static 8-neighbour edge arrays of a grid, sorted by (source, destination)."""
+    """CSR graphs of a grid's 8-neighbour moves, built on preallocated direction planes.
+
+    Edges are laid out per direction (``[direction, cell]`` planes computed with padded
+    slicing, no per-edge gathers); the directions are ordered by their flat offset
+    ``dr * w + dc``, so that within each source row the destinations come out sorted, as
+    CSR wants them. Indices are ``int32``, what ``scipy.sparse.csgraph`` converts them to.
+    """
 
     def __init__(self, h: int, w: int) -> None:
-        idx = np.arange(h * w, dtype=np.int64).reshape(h, w)
-        src, dst, length, side_a, side_b = [], [], [], [], []
-        for dr, dc in HEADING_DELTAS:
-            dr, dc = int(dr), int(dc)
-            r0, r1 = max(0, -dr), min(h, h - dr)
-            c0, c1 = max(0, -dc), min(w, w - dc)
-            s = idx[r0:r1, c0:c1].ravel()
-            d = idx[r0 + dr : r1 + dr, c0 + dc : c1 + dc].ravel()
-            src.append(s)
-            dst.append(d)
-            length.append(np.full(s.size, _SQRT2 if dr and dc else 1.0))
-            if dr and dc:
-                # The diagonal passes (r, c + dc) and (r + dr, c): no corner cutting.
-                side_a.append(idx[r0:r1, c0 + dc : c1 + dc].ravel())
-                side_b.append(idx[r0 + dr : r1 + dr, c0:c1].ravel())
-            else:
-                side_a.append(s)
-                side_b.append(d)
-        s_all = np.concatenate(src)
-        d_all = np.concatenate(dst)
-        order = np.lexsort((d_all, s_all))
         self.n = h * w
-        self.src = s_all[order]
-        self.dst = d_all[order]
-        self.half_length = 0.5 * np.concatenate(length)[order]
-        self.side_a = np.concatenate(side_a)[order]
-        self.side_b = np.concatenate(side_b)[order]
+        self.shape = (h, w)
+        dirs = sorted((int(dr), int(dc)) for dr, dc in HEADING_DELTAS)
+        self._dirs = [(dr, dc, 0.5 * (_SQRT2 if dr and dc else 1.0)) for dr, dc in dirs]
+        idx = np.arange(self.n, dtype=np.int64).reshape(h, w)
+        # Destination of each (direction, cell) slot (garbage where the move leaves the grid:
+        # those slots are never passable, the padding is False).
+        self._dst = np.stack([idx + dr * w + dc for dr, dc, _ in self._dirs]).astype(np.int32)
+        self._dst_flat = self._dst.reshape(-1)
+        pos = np.arange(8 * self.n, dtype=np.intp)
+        # Row-major (cell, direction) position -> direction-major slot.
+        self._slot_of_pos = (pos % 8) * self.n + pos // 8
+        self._pass = np.zeros((h + 2, w + 2), dtype=bool)
+        self._cost = np.zeros((h + 2, w + 2))
+        self._ok = np.empty((8, h, w), dtype=bool)
+        self._ok_by_cell = self._ok.reshape(8, -1).T
+        self._wt = np.empty((8, h, w))
+        self._wt_flat = self._wt.reshape(-1)
+        self._side = np.empty((h, w), dtype=bool)
 
     def build(
         self, passable: np.ndarray, cost: np.ndarray, strict_corners: bool = False
     ) -> csr_array:
         """CSR graph over passable cells: weight = length x mean entry cost of both ends; a
         diagonal needs one of the two cells beside it passable (both if ``strict_corners``)."""
-        p = passable.ravel()
-        side = (
-            (p[self.side_a] & p[self.side_b])
-            if strict_corners
-            else (p[self.side_a] | p[self.side_b])
+        h, w = self.shape
+        pp, pc, ok, wt, side = self._pass, self._cost, self._ok, self._wt, self._side
+        pp[1:-1, 1:-1] = passable
+        pc[1:-1, 1:-1] = cost
+        either = np.logical_and if strict_corners else np.logical_or
+        for k, (dr, dc, half) in enumerate(self._dirs):
+            nb = (slice(1 + dr, 1 + dr + h), slice(1 + dc, 1 + dc + w))
+            np.logical_and(passable, pp[nb], out=ok[k])
+            if dr and dc:
+                # The diagonal passes (r, c + dc) and (r + dr, c): no corner cutting.
+                either(
+                    pp[1 : 1 + h, 1 + dc : 1 + dc + w], pp[1 + dr : 1 + dr + h, 1 : 1 + w], out=side
+                )
+                ok[k] &= side
+            np.add(cost, pc[nb], out=wt[k])
+            wt[k] *= half
+        ok_by_cell = self._ok_by_cell
+        slot = self._slot_of_pos.take(np.flatnonzero(ok_by_cell))
+        indptr = np.zeros(self.n + 1, dtype=np.int32)
+        np.cumsum(ok_by_cell.sum(axis=1, dtype=np.int32), out=indptr[1:])
+        return csr_array(
+            (self._wt_flat.take(slot), self._dst_flat.take(slot), indptr), shape=(self.n, self.n)
         )
-        ok = p[self.src] & p[self.dst] & side
-        s = self.src[ok]
-        c = cost.ravel()
-        wt = self.half_length[ok] * (c[s] + c[self.dst[ok]])
-        indptr = np.zeros(self.n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(s, minlength=self.n), out=indptr[1:])
-        return csr_array((wt, self.dst[ok], indptr), shape=(self.n, self.n))
 
 
 class TeamFeatures:
