@@ -161,6 +161,33 @@ class _Graph:
         )
 
 
+@dataclass
+class _Seen:
+    """The inputs of an instant's caches: the map (merged grid, visited cells, given-up
+    cells) and the robots' poses."""
+
+    merged: np.ndarray
+    visited: np.ndarray
+    dead: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Reuse:
+    """The previous instant's pose-dependent grids, for a new instant on the same map: they
+    hold again if the free space (and, for the frontier ones, the robots' components) is the
+    same."""
+
+    passable: np.ndarray | None
+    comp: np.ndarray
+    robot_comps: np.ndarray | None
+    reach: np.ndarray | None
+    reach_of: dict[int, np.ndarray]
+    region_frontiers: np.ndarray | None
+    clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
 class TeamFeatures:
     """Per-instant grids and shortest paths shared by the whole team.
 
@@ -204,30 +231,80 @@ class TeamFeatures:
     # -- instant bookkeeping ----------------------------------------------------------------
 
     def _clear(self) -> None:
-        self._passable: np.ndarray | None = None
-        self._occupied: np.ndarray | None = None
-        self._cost: np.ndarray | None = None
+        self._clear_poses()
         self._cost_terrain: np.ndarray | None = None
         self._frontier: np.ndarray | None = None
         self._ftarget: np.ndarray | None = None
+        self._seen: _Seen | None = None
+
+    def _clear_poses(self) -> None:
+        """Drop what depends on the robots' poses (kept: what the map alone gives)."""
+        self._passable: np.ndarray | None = None
+        self._occupied: np.ndarray | None = None
+        self._cost: np.ndarray | None = None
         self._comp: np.ndarray | None = None
+        self._robot_comps: np.ndarray | None = None
         self._reach: np.ndarray | None = None
+        self._reach_of: dict[int, np.ndarray] = {}
         self._region_frontiers: np.ndarray | None = None
         self._csr: csr_array | None = None
         self._dist_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._to_cache: dict[int, tuple[float, np.ndarray]] = {}
         self._clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._reuse: _Reuse | None = None
 
     def refresh(self, rows: np.ndarray, cols: np.ndarray, time_s: float) -> None:
-        """Start a new instant if the clock moved (robot poses from the INS)."""
+        """Start a new instant if the clock moved (robot poses from the INS).
+
+        What the new instant's inputs leave unchanged is kept rather than recomputed: about
+        half the instants of a mission change no cell of the map (the robots that moved saw
+        nothing new), so the frontier grids hold; with the poses unchanged too, everything
+        does (shortest paths included); with the free space unchanged, its components and
+        what follows from them. Everything kept is what a recomputation would give.
+        """
         if self._stamp != time_s:
             self._stamp = time_s
-            self.rows = np.asarray(rows, dtype=np.int64)
-            self.cols = np.asarray(cols, dtype=np.int64)
-            self._clear()
+            rows = np.asarray(rows, dtype=np.int64)
+            cols = np.asarray(cols, dtype=np.int64)
+            self._start_instant(rows, cols)
+            self.rows = rows
+            self.cols = cols
+
+    def _start_instant(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        tm = self.tm
+        seen = self._seen
+        if (
+            seen is not None
+            and np.array_equal(seen.merged, tm.merged)
+            and np.array_equal(seen.visited, tm.visited_any)
+            and np.array_equal(seen.dead, self.dead)
+        ):
+            if np.array_equal(seen.rows, rows) and np.array_equal(seen.cols, cols):
+                return
+            reuse = None
+            if self._comp is not None:
+                reuse = _Reuse(
+                    self._passable,
+                    self._comp,
+                    self._robot_comps,
+                    self._reach,
+                    self._reach_of,
+                    self._region_frontiers,
+                    self._clusters,
+                )
+            self._clear_poses()
+            self._reuse = reuse
+            seen.rows = rows.copy()
+            seen.cols = cols.copy()
+            return
+        self._clear()
+        self._seen = _Seen(
+            tm.merged.copy(), tm.visited_any.copy(), self.dead.copy(), rows.copy(), cols.copy()
+        )
 
     def invalidate(self) -> None:
-        """Drop this instant's caches (the map or the dead mask changed within the instant)."""
+        """Drop this instant's caches (the map or the dead mask changed within the instant:
+        every change of either within an instant must be followed by this)."""
         self._clear()
 
     # -- grids ------------------------------------------------------------------------------
@@ -315,7 +392,12 @@ class TeamFeatures:
         diagonal allowed past one free side cell joins cells already 4-connected through it).
         """
         if self._comp is None:
-            self._comp = ndimage.label(self.passable)[0]
+            reuse = self._reuse
+            if reuse is not None and np.array_equal(reuse.passable, self.passable):
+                self._comp = reuse.comp
+            else:
+                self._reuse = None  # nothing derived from the old components holds
+                self._comp = ndimage.label(self.passable)[0]
         return self._comp
 
     @property
@@ -325,24 +407,46 @@ class TeamFeatures:
             comp = self.components
             robot_comps = np.unique(comp[self.rows, self.cols])
             robot_comps = robot_comps[robot_comps > 0]
-            self._reach = self.frontier & np.isin(comp, robot_comps)
+            self._robot_comps = robot_comps
+            reuse = self._reuse
+            if (
+                reuse is not None
+                and reuse.reach is not None
+                and np.array_equal(reuse.robot_comps, robot_comps)
+            ):
+                self._reach = reuse.reach
+            else:
+                self._reach = self.frontier & np.isin(comp, robot_comps)
         return self._reach
 
     @property
     def region_frontier_counts(self) -> np.ndarray:
         """``int64 [n_regions]`` reachable live frontier cells exploring each region."""
         if self._region_frontiers is None:
-            fr = self.frontier_region[self.reachable_frontier]
-            self._region_frontiers = np.bincount(fr[fr >= 0], minlength=self.n_regions)
+            reach = self.reachable_frontier
+            reuse = self._reuse
+            if reuse is not None and reuse.reach is reach and reuse.region_frontiers is not None:
+                self._region_frontiers = reuse.region_frontiers
+            else:
+                fr = self.frontier_region[reach]
+                self._region_frontiers = np.bincount(fr[fr >= 0], minlength=self.n_regions)
         return self._region_frontiers
 
     def reachable_for(self, robot: int) -> np.ndarray:
-        """Live frontier cells in the robot's own free-space component."""
+        """Live frontier cells in the robot's own free-space component (shared by the robots
+        of a component for the instant: do not modify)."""
         comp = self.components
-        k = comp[self.rows[robot], self.cols[robot]]
+        k = int(comp[self.rows[robot], self.cols[robot]])
         if k <= 0:
             return np.zeros(self.shape, dtype=bool)
-        return self.frontier & (comp == k)
+        hit = self._reach_of.get(k)
+        if hit is None:
+            reuse = self._reuse
+            hit = reuse.reach_of.get(k) if reuse is not None else None
+            if hit is None:
+                hit = self.frontier & (comp == k)
+            self._reach_of[k] = hit
+        return hit
 
     # -- clusters ---------------------------------------------------------------------------
 
@@ -353,6 +457,10 @@ class TeamFeatures:
         ``sizes[k - 1]`` and ``region[k - 1]`` describe cluster ``k``."""
         if self._clusters is None:
             fr = self.reachable_frontier
+            reuse = self._reuse
+            if reuse is not None and reuse.reach is fr and reuse.clusters is not None:
+                self._clusters = reuse.clusters
+                return self._clusters
             freg = self.frontier_region
             labels = np.zeros(self.shape, dtype=np.int64)
             sizes: list[np.ndarray] = []
