@@ -211,6 +211,20 @@ def _may_hold_skin(rgb: np.ndarray, config: VictimDetectorConfig) -> bool:
     return bool(excess.max(initial=-256) >= least)
 
 
+def _skin_rows(rgb: np.ndarray, config: VictimDetectorConfig) -> tuple[int, int]:
+    """Rows ``[r0, r1)`` of ``rgb`` outside which no pixel can be in the skin box (the red
+    excess bound of :func:`_min_red_excess`); all rows when the bound says nothing."""
+    least = _min_red_excess(config)
+    h = int(rgb.shape[0])
+    if least is None:
+        return 0, h
+    excess = np.subtract(rgb[..., 0], np.minimum(rgb[..., 1], rgb[..., 2]), dtype=np.int16)
+    rows = np.flatnonzero((excess >= least).any(axis=1))
+    if rows.size == 0:
+        return 0, 0
+    return int(rows[0]), int(rows[-1]) + 1
+
+
 def _label_medians(
     values: np.ndarray, label: np.ndarray, first: np.ndarray, count: np.ndarray
 ) -> np.ndarray:
@@ -275,16 +289,23 @@ def blob_features(
     if not _may_hold_skin(frame.rgb if painted is None else painted.rgb, config):
         h, w = frame.rgb.shape[:2] if painted is None else painted.shape_px
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
-    h, w = frame.rgb.shape[:2]
-    y, cr, cb = _ycrcb_planes(frame.rgb)
+    rgb = frame.rgb
+    h, w = rgb.shape[:2]
+    rp = int(config.ring_px)
+    # Only the band of rows that can hold skin (plus the clothing ring around it) is looked
+    # at: rows are converted and labelled whole, each with the same arithmetic as in the whole
+    # frame, and blob labels come out numbered as in the whole frame (raster order).
+    b0, b1 = _skin_rows(rgb, config)
+    b0, b1 = max(b0 - rp, 0), min(b1 + rp, h)
+    y, cr, cb = _ycrcb_planes(rgb[b0:b1])
     finite = np.isfinite(frame.depth_m)
-    skin = _skin_box(y, cr, cb, config) & finite
-    labels, n = ndimage.label(skin, structure=np.ones((3, 3), dtype=bool))
+    skin = _skin_box(y, cr, cb, config) & finite[b0:b1]
+    band_labels, n = ndimage.label(skin, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
-        return BlobFeatures(labels.astype(np.int32), *([empty] * 7))
-    # Blob pixels (in frame order) and their labels.
+        return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
+    # Blob pixels (in frame order, counted from the band's first row) and their labels.
     px_all = np.flatnonzero(skin)
-    lab_all = labels.ravel().take(px_all)
+    lab_all = band_labels.ravel().take(px_all)
     area_all = np.bincount(lab_all, minlength=n + 1)[1:]
     big = area_all >= config.min_area_px
     if not big.any():
@@ -294,20 +315,21 @@ def blob_features(
     compact = np.cumsum(big) - 1  # label - 1 -> index among the big blobs
     on_big = big.take(lab_all - 1)
     px_big = px_all[on_big]
+    px_frame = px_big + b0 * w  # the same pixels in the whole frame
     lab_big = compact.take(lab_all[on_big] - 1)
     count = area_all[big]
     first = np.cumsum(count) - count
     points = frame.points_m.reshape(-1, 3)  # gathers from the strided x, y columns
-    rng_m = _label_medians(frame.depth_m.ravel().take(px_big), lab_big, first, count)
-    px = _label_medians(points[px_big, 0], lab_big, first, count)
-    py = _label_medians(points[px_big, 1], lab_big, first, count)
+    rng_m = _label_medians(frame.depth_m.ravel().take(px_frame), lab_big, first, count)
+    px = _label_medians(points[px_frame, 0], lab_big, first, count)
+    py = _label_medians(points[px_frame, 1], lab_big, first, count)
     keep = (rng_m <= config.max_range_m) & np.isfinite(px) & np.isfinite(py)
     if not keep.any():
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
     k = int(keep.sum())
     remap = np.zeros(n + 1, dtype=np.int32)
     remap[big_ids[keep]] = np.arange(1, k + 1, dtype=np.int32)
-    labels = remap.take(labels)
+    labels = remap.take(band_labels)
     area, rng_m, px, py = count[keep], rng_m[keep], px[keep], py[keep]
     on_kept = keep.take(lab_big)
     px_kept = px_big[on_kept]
@@ -320,9 +342,10 @@ def blob_features(
     # The ring lies within ring_px of the blobs: dilate a window around them only. Where the
     # window stops short of the frame's edge its margin is a full ring_px of background, so
     # the dilation's edge reflection sees zeros there, as it would in the whole frame.
-    rp = int(config.ring_px)
     rows, cols = np.divmod(px_kept, w)
-    r0, r1 = max(int(rows.min()) - rp, 0), min(int(rows.max()) + rp + 1, h)
+    rows += b0
+    # The window, in the band's rows (it lies inside the band: the band has the ring's rows).
+    r0, r1 = max(int(rows.min()) - rp, 0) - b0, min(int(rows.max()) + rp + 1, h) - b0
     c0, c1 = max(int(cols.min()) - rp, 0), min(int(cols.max()) + rp + 1, w)
     win = (slice(r0, r1), slice(c0, c1))
     lab_w = labels[win]
@@ -333,7 +356,7 @@ def blob_features(
     cloth = ((chroma > config.cloth_chroma) | (y_w < config.cloth_dark_y)) & ~_skin_box(
         y_w, cr_w, cb_w, config
     )
-    cloth &= finite[win]
+    cloth &= finite[b0:b1][win]
     ring_lab = grown[ring]
     ring_n = np.bincount(ring_lab, minlength=k + 1)[1:]
     ring_cloth = np.bincount(ring_lab, weights=cloth[ring], minlength=k + 1)[1:]
@@ -342,7 +365,9 @@ def blob_features(
     focal = _focal_px(w, config.camera_hfov_deg)
     expected = focal * focal * config.expected_area_m2 / np.maximum(rng_m, 0.3) ** 2
     size = np.minimum(area / expected, 2.0) / 2.0
-    return BlobFeatures(labels, area, rng_m, px, py, hue, context, size)
+    frame_labels = np.zeros((h, w), dtype=np.int32)
+    frame_labels[b0:b1] = labels
+    return BlobFeatures(frame_labels, area, rng_m, px, py, hue, context, size)
 
 
 def blob_confidence(
