@@ -463,17 +463,30 @@ class TeamFeatures:
                 return self._clusters
             freg = self.frontier_region
             labels = np.zeros(self.shape, dtype=np.int64)
+            labels_flat = labels.reshape(-1)
             sizes: list[np.ndarray] = []
             regs: list[np.ndarray] = []
             offset = 0
-            present = np.unique(freg[fr])
-            for reg in present:
-                lab, k = ndimage.label(fr & (freg == reg), structure=np.ones((3, 3), bool))
+            cells = np.flatnonzero(fr)
+            cell_reg = freg.reshape(-1).take(cells)
+            rows, cols = np.divmod(cells, self.shape[1])
+            eight = np.ones((3, 3), bool)
+            for reg in np.unique(cell_reg):
+                # Each region's cells are labelled on their bounding box: raster order there
+                # is the grid's, so the labels are those of the whole grid.
+                on = cell_reg == reg
+                r, c = rows[on], cols[on]
+                r0, c0 = int(r.min()), int(c.min())
+                r = r - r0
+                c = c - c0
+                box = np.zeros((int(r.max()) + 1, int(c.max()) + 1), dtype=bool)
+                box[r, c] = True
+                lab, k = ndimage.label(box, structure=eight)
                 if k == 0:
                     continue
-                mask = lab > 0
-                labels[mask] = lab[mask] + offset
-                sizes.append(np.bincount(lab[mask], minlength=k + 1)[1:])
+                own = lab[r, c]
+                labels_flat[cells[on]] = own + offset
+                sizes.append(np.bincount(own, minlength=k + 1)[1:])
                 regs.append(np.full(k, reg, dtype=np.int64))
                 offset += k
             if sizes:
