@@ -13,6 +13,7 @@ stored path and only checks that it is still free.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,8 @@ blocked (non-climbable, victim, off the grid), not yet observed, another robot t
 _CLASS_TO_LOCAL = np.array([UNKNOWN, FREE, CLIMB, BLOCKED, BLOCKED], dtype=np.int8)
 _SQRT2 = float(np.sqrt(2.0))
 _DIR_OF_DELTA = {(int(dr), int(dc)): h for h, (dr, dc) in enumerate(HEADING_DELTAS)}
+_DELTAS = [(int(dr), int(dc)) for dr, dc in HEADING_DELTAS]
+_LOCAL_OF_CLASS = [int(v) for v in _CLASS_TO_LOCAL]
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,20 @@ def local_cells(
         back-right, right, front-right (counter-clockwise from the front).
     """
     h, w = merged.shape
+    row, col = int(row), int(col)
+    heading = int(heading)
+    if 0 < row < h - 1 and 0 < col < w - 1:
+        # Inside the border: the 3 x 3 window as Python lists (no numpy scalar per cell).
+        cls = merged[row - 1 : row + 2, col - 1 : col + 2].tolist()
+        occ = occupied[row - 1 : row + 2, col - 1 : col + 2].tolist()
+        out = []
+        for k in range(8):
+            dr, dc = _DELTAS[(heading + k) % 8]
+            if occ[1 + dr][1 + dc]:
+                out.append(ROBOT)
+            else:
+                out.append(_LOCAL_OF_CLASS[cls[1 + dr][1 + dc]])
+        return tuple(out)
     out = []
     for k in range(8):
         dr, dc = HEADING_DELTAS[(heading + k) % 8]
@@ -540,6 +557,8 @@ class TeamFeatures:
         """
         h, w = self.shape
         r, c = divmod(int(here), w)
+        if 0 < r < h - 1 and 0 < c < w - 1:
+            return self._best_step_inside(r, c, to_target, heading, previous)
         p = self.passable
         cost = self.cost
         best_v, best_d = np.inf, -1
@@ -559,6 +578,42 @@ class TeamFeatures:
             if v < best_v:
                 best_v, best_d = v, d
         if best_d < 0 or not np.isfinite(best_v):
+            return -1
+        slack = self.config.step_slack
+        for d in (int(heading) % 8, int(previous)):
+            if 0 <= d < 8 and vals[d] <= best_v + slack:
+                return d
+        return best_d
+
+    def _best_step_inside(
+        self, r: int, c: int, to_target: np.ndarray, heading: int, previous: int
+    ) -> int:
+        """:meth:`best_step` for a cell off the grid's border, on its 3 x 3 windows as Python
+        lists (the same float arithmetic)."""
+        win = (slice(r - 1, r + 2), slice(c - 1, c + 2))
+        p = self.passable[win].tolist()
+        cost = self.cost[win].tolist()
+        tt = to_target.reshape(self.shape)[win].tolist()
+        strict = self.config.strict_corners
+        here_cost = cost[1][1]
+        best_v, best_d = math.inf, -1
+        vals = [math.inf] * 8
+        for d in range(8):
+            dr, dc = _DELTAS[d]
+            if not p[1 + dr][1 + dc]:
+                continue
+            if dr and dc:
+                a, b = p[1][1 + dc], p[1 + dr][1]
+                if not ((a and b) if strict else (a or b)):
+                    continue
+                length = _SQRT2
+            else:
+                length = 1.0
+            v = length * 0.5 * (here_cost + cost[1 + dr][1 + dc]) + tt[1 + dr][1 + dc]
+            vals[d] = v
+            if v < best_v:
+                best_v, best_d = v, d
+        if best_d < 0 or not math.isfinite(best_v):
             return -1
         slack = self.config.step_slack
         for d in (int(heading) % 8, int(previous)):
