@@ -336,15 +336,22 @@ class CameraRenderer:
         A sample rounds to a box pixel only if its unrounded position lies in the square of
         half-side ``reach_px`` around the centre, so the column's ray passes through that
         square: its lateral slope lies between the slopes of the square's corners. All
-        columns when a corner is not in front (the slopes would not bound the rays).
+        columns when a corner is not in front (the slopes would not bound the rays), none when
+        no corner is (the square lies behind the camera, every unrounded sample in front).
         """
         slopes = []
+        behind = 0
         for sr in (-reach_px, reach_px):
             for sc in (-reach_px, reach_px):
                 fwd = f_r * (odr + sr) + f_c * (odc + sc)
                 if fwd <= 0.0:
-                    return 0, self.width_px
+                    behind += 1
+                    continue
                 slopes.append((r_r * (odr + sr) + r_c * (odc + sc)) / fwd)
+        if behind == 4:
+            return 0, 0
+        if behind:
+            return 0, self.width_px
         eps = 1e-6
         c0 = int(np.searchsorted(self._lateral, min(slopes) - eps, side="left"))
         c1 = int(np.searchsorted(self._lateral, max(slopes) + eps, side="right"))
