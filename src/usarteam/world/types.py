@@ -84,6 +84,12 @@ class CameraFrame:
     camera does): consumers that need only per-sample facts read these and leave the
     per-pixel arrays alone (the world's frames gather those on first access)."""
 
+    def rows(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(depth_m, points_m)`` of the pixel rows ``[start, stop)``: views of the arrays
+        here; the world's frames, which gather their arrays on first access, compute only
+        these rows if the whole arrays were not asked for yet."""
+        return self.depth_m[start:stop], self.points_m[start:stop]
+
 
 @dataclass(frozen=True)
 class StepResult:
