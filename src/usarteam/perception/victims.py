@@ -294,12 +294,14 @@ def blob_features(
     rp = int(config.ring_px)
     # Only the band of rows that can hold skin (plus the clothing ring around it) is looked
     # at: rows are converted and labelled whole, each with the same arithmetic as in the whole
-    # frame, and blob labels come out numbered as in the whole frame (raster order).
+    # frame, and blob labels come out numbered as in the whole frame (raster order). Range
+    # and world points are read for the band only (a world frame computes just those rows).
     b0, b1 = _skin_rows(rgb, config)
     b0, b1 = max(b0 - rp, 0), min(b1 + rp, h)
     y, cr, cb = _ycrcb_planes(rgb[b0:b1])
-    finite = np.isfinite(frame.depth_m)
-    skin = _skin_box(y, cr, cb, config) & finite[b0:b1]
+    depth_m, points_m = frame.rows(b0, b1)  # the band's rows only
+    finite = np.isfinite(depth_m)
+    skin = _skin_box(y, cr, cb, config) & finite
     band_labels, n = ndimage.label(skin, structure=np.ones((3, 3), dtype=bool))
     if n == 0:
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
@@ -315,14 +317,13 @@ def blob_features(
     compact = np.cumsum(big) - 1  # label - 1 -> index among the big blobs
     on_big = big.take(lab_all - 1)
     px_big = px_all[on_big]
-    px_frame = px_big + b0 * w  # the same pixels in the whole frame
     lab_big = compact.take(lab_all[on_big] - 1)
     count = area_all[big]
     first = np.cumsum(count) - count
-    points = frame.points_m.reshape(-1, 3)  # gathers from the strided x, y columns
-    rng_m = _label_medians(frame.depth_m.ravel().take(px_frame), lab_big, first, count)
-    px = _label_medians(points[px_frame, 0], lab_big, first, count)
-    py = _label_medians(points[px_frame, 1], lab_big, first, count)
+    points = points_m.reshape(-1, 3)  # gathers from the strided x, y columns
+    rng_m = _label_medians(depth_m.ravel().take(px_big), lab_big, first, count)
+    px = _label_medians(points[px_big, 0], lab_big, first, count)
+    py = _label_medians(points[px_big, 1], lab_big, first, count)
     keep = (rng_m <= config.max_range_m) & np.isfinite(px) & np.isfinite(py)
     if not keep.any():
         return BlobFeatures(np.zeros((h, w), dtype=np.int32), *([empty] * 7))
@@ -356,7 +357,7 @@ def blob_features(
     cloth = ((chroma > config.cloth_chroma) | (y_w < config.cloth_dark_y)) & ~_skin_box(
         y_w, cr_w, cb_w, config
     )
-    cloth &= finite[b0:b1][win]
+    cloth &= finite[win]
     ring_lab = grown[ring]
     ring_n = np.bincount(ring_lab, minlength=k + 1)[1:]
     ring_cloth = np.bincount(ring_lab, weights=cloth[ring], minlength=k + 1)[1:]

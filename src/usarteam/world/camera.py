@@ -20,9 +20,10 @@ gives each pixel its slot, and each output is then one gather from a small table
 
 The per-pixel gathers are most of a frame's cost and are deferred: a frame carries its
 painting slots (:class:`usarteam.world.types.PaintedSamples`: colour, world ``x, y``, pixel
-count) and gathers ``rgb``, ``depth_m`` and ``points_m`` when one of them is first read. The
-controller's camera reads them only for frames where some pixel can be skin (about a third in
-training); what a frame covers is counted on the slots.
+count) and gathers ``rgb`` when first read, ``depth_m`` and ``points_m`` when one of them is
+(``CameraFrame.rows`` computes only some rows of those two). The controller's camera reads
+pixels only for frames where some pixel can be skin (about a third in training), and range and
+points only for the rows that can; what a frame covers is counted on the slots.
 """
 
 from __future__ import annotations
@@ -137,7 +138,6 @@ class CameraRenderer:
         self._top_a = np.empty((n_s, w), dtype=row_t)
         self._top_b = np.empty((n_s, w), dtype=row_t)
         self._span = np.empty((s1, w), dtype=row_t)
-        self._pix = np.empty((h, w), dtype=np.intp)
 
     def render(
         self,
@@ -237,30 +237,36 @@ class CameraRenderer:
             time_s=float(time_s),
         )
 
-    def _pixels(
+    def _slot_map(self, counts: np.ndarray) -> np.ndarray:
+        """``intp [H, W]``: the painting slot (index into the frame's slot tables) of every
+        pixel."""
+        w, h = self.width_px, self.height_px
+        # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
+        # the index of the painting slot of every pixel, then turned to [row, column].
+        pix_t = np.repeat(self._slot_ids[: counts.shape[0]], counts)
+        pix = np.empty((h, w), dtype=np.intp)
+        np.copyto(pix, pix_t.reshape(w, h)[:, ::-1].T)
+        return pix
+
+    def _surface(
         self,
-        counts: np.ndarray,
-        colour_u8: np.ndarray,
+        pix: np.ndarray,
+        row0: int,
         xyz: np.ndarray,
         z_top: np.ndarray,
         dist2: np.ndarray,
         j_slot: np.ndarray,
         cam_z: float,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(rgb, depth_m, points_m)`` of a frame: per pixel, gathers from its slot tables."""
-        w, h = self.width_px, self.height_px
-        # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
-        # the index of the painting slot of every pixel, then turned to [row, column].
-        pix_t = np.repeat(self._slot_ids[: counts.shape[0]], counts)
-        pix = self._pix
-        np.copyto(pix, pix_t.reshape(w, h)[:, ::-1].T)
-        rgb = colour_u8.take(pix, axis=0)
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(depth_m, points_m)`` of the pixel rows ``[row0, row0 + len(pix))`` (``pix``: their
+        slots): per pixel, gathers from the slot tables (the same arithmetic for any rows)."""
+        n_rows = pix.shape[0]
         points = xyz.take(pix, axis=0)
         # Height of each pixel's line of sight at the sample's distance: on the vertical face
         # between the previous sample's surface and this sample's (z of the sample on floor).
-        z_los = (cam_z - self._los_drop).astype(np.float32)  # [row, sample]
+        z_los = (cam_z - self._los_drop[row0 : row0 + n_rows]).astype(np.float32)  # [row, sample]
         rj = j_slot.take(pix)
-        rj += self._row_base
+        rj += self._row_base[:n_rows]
         z = z_los.take(rj)
         np.maximum(z, points[..., 2], out=z)
         np.minimum(z, z_top.take(pix), out=z)
@@ -272,7 +278,7 @@ class CameraRenderer:
         dz += d2
         np.fmax(dz, d2, out=dz)  # sky: nan + inf -> inf (elsewhere dz^2 + d2 >= d2)
         depth = np.sqrt(dz, out=dz)
-        return rgb, depth, points
+        return depth, points
 
     def _draw_robots(
         self,
@@ -361,8 +367,8 @@ class CameraRenderer:
 class _Gathered:
     """A per-pixel array of a :class:`_GatheredFrame`, gathered on first access.
 
-    A non-data descriptor: once the arrays are gathered they sit in the instance's
-    ``__dict__``, which then shadows this descriptor (plain attribute reads from there on).
+    A non-data descriptor: once gathered the array sits in the instance's ``__dict__``,
+    which then shadows this descriptor (plain attribute reads from there on).
     """
 
     def __set_name__(self, owner: type, name: str) -> None:
@@ -371,18 +377,19 @@ class _Gathered:
     def __get__(self, obj: _GatheredFrame | None, owner: type | None = None) -> Any:
         if obj is None:
             return self
-        obj._gather()
+        obj._gather(self.name)
         return obj.__dict__[self.name]
 
 
 class _GatheredFrame(CameraFrame):
-    """A :class:`CameraFrame` whose ``rgb``, ``depth_m`` and ``points_m`` are gathered from
-    the slot tables when first read.
+    """A :class:`CameraFrame` whose per-pixel arrays are gathered from the slot tables when
+    first read (``rgb`` on its own, ``depth_m`` and ``points_m`` together), and whose
+    :meth:`rows` gathers only the rows asked for.
 
     The controller's camera needs only the painted samples of most frames (what the frame
-    covers, and whether any pixel can be skin: :attr:`CameraFrame.painted`); the per-pixel
-    gathers are most of a frame's cost. Reading any of the three arrays gathers all three,
-    with exactly the arithmetic of an eager render.
+    covers, and whether any pixel can be skin: :attr:`CameraFrame.painted`), and the victim
+    detector only the rows that can hold skin; the per-pixel gathers are most of a frame's
+    cost. Every value is the one an eager render computes, with the same arithmetic.
     """
 
     rgb = _Gathered()
@@ -406,12 +413,29 @@ class _GatheredFrame(CameraFrame):
         object.__setattr__(self, "painted", painted)
         object.__setattr__(self, "_renderer", renderer)
         object.__setattr__(self, "_tables", tables)
+        object.__setattr__(self, "_pix", None)
 
-    def _gather(self) -> None:
-        tables = self.__dict__.pop("_tables", None)
-        if tables is None:
-            return
-        rgb, depth, points = self._renderer._pixels(*tables)
+    def _slots(self) -> np.ndarray:
+        pix = self.__dict__["_pix"]
+        if pix is None:
+            pix = self._renderer._slot_map(self._tables[0])
+            self.__dict__["_pix"] = pix
+        return pix
+
+    def _gather(self, name: str) -> None:
         d = self.__dict__
-        d["rgb"], d["depth_m"], d["points_m"] = rgb, depth, points
-        del d["_renderer"]
+        if name in d:
+            return
+        _, colour_u8, *surface = self._tables
+        if name == "rgb":
+            d["rgb"] = colour_u8.take(self._slots(), axis=0)
+        else:
+            d["depth_m"], d["points_m"] = self._renderer._surface(self._slots(), 0, *surface)
+
+    def rows(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        d = self.__dict__
+        if "depth_m" in d:
+            return d["depth_m"][start:stop], d["points_m"][start:stop]
+        start, stop, _ = slice(start, stop).indices(self.painted.shape_px[0])
+        _, _, *surface = self._tables
+        return self._renderer._surface(self._slots()[start:stop], start, *surface)
