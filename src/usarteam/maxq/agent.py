@@ -193,6 +193,13 @@ class MaxQAgent:
         self.updates = 0
         """Number of learning steps taken (primitive transitions observed while training)."""
         self._choice_count = [0] * len(hierarchy.nodes)
+        # State keys (without the coordination context) per node of the state that observe()
+        # ended in: the act() after it evaluates the same state again (the subtasks the ended
+        # ones return to, the children it descends into). Keys are functions of the state,
+        # and the same state object is the same state (as act() assumes when it skips the
+        # termination check); values are never memoised (the tables change in between).
+        self._memo_obs: Any = None
+        self._memo_keys: dict[int, list[StateKey]] = {}
         self.team = team
         self.agent_id: Hashable = agent_id
         if team is not None:
@@ -281,14 +288,31 @@ class MaxQAgent:
 
     def _keys(self, i: int, obs: Any) -> list[StateKey]:
         cp = self._cp
-        p = cp.params[i]
-        fns = cp.keyfns[i]
-        keys = [fns[0](obs, p)] if len(fns) == 1 else [fn(obs, p) for fn in fns]
+        keys = None
+        memo = obs is self._memo_obs
+        if memo:
+            keys = self._memo_keys.get(i)
+        if keys is None:
+            p = cp.params[i]
+            fns = cp.keyfns[i]
+            keys = [fns[0](obs, p)] if len(fns) == 1 else [fn(obs, p) for fn in fns]
+            if memo:
+                self._memo_keys[i] = keys
         coord = cp.coord[i]
         if coord is not None:
+            # The others' choices change as they act: the context is never memoised.
             ctx = coord(self.team.others(self.agent_id, i)) if self.team is not None else coord(())
             keys = [(k, ctx) for k in keys]
         return keys
+
+    def _memo_start(self, obs: Any) -> None:
+        """Memoise the state keys of ``obs`` until the end of the next :meth:`act`."""
+        self._memo_obs = obs
+        self._memo_keys = {}
+
+    def _memo_end(self) -> None:
+        self._memo_obs = None
+        self._memo_keys = {}
 
     def _candidates(
         self, i: int, obs: Any, keys: list[StateKey], memo: dict[int, float | None]
@@ -520,6 +544,7 @@ class MaxQAgent:
         self._pending = c
         pk = cp.pkey[c]
         self._pending_key = () if pk is None else pk(obs)
+        self._memo_end()
         prim = cp.primitive[c]
         assert prim is not None
         return prim
@@ -564,6 +589,7 @@ class MaxQAgent:
         return alpha
 
     def _after_step(self, obs: Any, terminated: bool, alpha: float) -> None:
+        self._memo_start(obs)
         cp = self._cp
         stack = self._stack
         top = len(stack) - 1
@@ -641,11 +667,13 @@ class MaxQAgent:
                 "call observe() with its outcome first"
             )
         self._suspended = True
+        self._memo_end()
 
     def resume(self, obs: Any = None) -> None:
         """Take control back. If ``obs`` is given, subtasks terminal in it are ended (no
         learning, since what happened in between is unknown)."""
         self._suspended = False
+        self._memo_end()
         if obs is not None and self._stack:
             self._sync(obs)
 
@@ -731,6 +759,7 @@ class MaxQAgent:
         updates pending at snapshot time are not restored.
         """
         frames, pending, pending_key = snapshot
+        self._memo_end()
         while self._stack:
             self._pop()
         self._traj.clear()
@@ -774,6 +803,7 @@ class MaxQAgent:
         """
         while self._stack:
             self._pop()
+        self._memo_end()
         self._traj.clear()
         self._pending = -1
         self._time = 0.0
