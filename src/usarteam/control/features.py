@@ -118,6 +118,56 @@ def local_cells(
     return tuple(out)
 
 
+def _region_clusters(
+    mask: np.ndarray, region: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """8-connected clusters of ``mask`` cells, split by ``region``: ``(labels, sizes,
+    region)`` as labelling ``mask & (region == g)`` for each ``g`` in ascending order and
+    numbering on (``labels`` ``int64``, 0 = none).
+
+    One ``ndimage.label`` call: the bounding boxes of the regions' cells are stacked in
+    ascending region order on one canvas, a blank row between two, so the raster order of the
+    canvas is the regions' order and, within one, the grid's; the labels come out as the
+    per-region labels plus the clusters of the regions before.
+    """
+    labels = np.zeros(mask.shape, dtype=np.int64)
+    cells = np.flatnonzero(mask)
+    if cells.size == 0:
+        return labels, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    cell_reg = region.reshape(-1).take(cells)
+    rows, cols = np.divmod(cells, mask.shape[1])
+    if int(cell_reg.min()) >= -1:
+        # Regions are small ints (-1: none): rank them by counting instead of sorting.
+        shifted = cell_reg + 1
+        present = np.bincount(shifted) > 0
+        regs = np.flatnonzero(present) - 1
+        g = (np.cumsum(present) - 1).take(shifted)
+    else:
+        regs, g = np.unique(cell_reg, return_inverse=True)
+    n_g = regs.size
+    r0 = np.full(n_g, np.iinfo(np.int64).max)
+    c0 = np.full(n_g, np.iinfo(np.int64).max)
+    r1 = np.full(n_g, -1)
+    c1 = np.full(n_g, -1)
+    np.minimum.at(r0, g, rows)
+    np.minimum.at(c0, g, cols)
+    np.maximum.at(r1, g, rows)
+    np.maximum.at(c1, g, cols)
+    heights = r1 - r0 + 2  # the box and a blank row below it
+    tops = np.cumsum(heights) - heights
+    cr = rows - r0[g] + tops[g]
+    cc = cols - c0[g]
+    canvas = np.zeros((int(heights.sum()), int((c1 - c0).max()) + 1), dtype=bool)
+    canvas[cr, cc] = True
+    lab, n = ndimage.label(canvas, structure=np.ones((3, 3), bool))
+    own = lab[cr, cc].astype(np.int64)
+    labels.reshape(-1)[cells] = own
+    sizes = np.bincount(own, minlength=n + 1)[1:]
+    reg_of = np.empty(n, dtype=np.int64)
+    reg_of[own - 1] = cell_reg
+    return labels, sizes, reg_of
+
+
 class _Graph:
     """CSR graphs of a grid's 8-neighbour moves, built on preallocated direction planes.
 
@@ -478,38 +528,7 @@ class TeamFeatures:
             if reuse is not None and reuse.reach is fr and reuse.clusters is not None:
                 self._clusters = reuse.clusters
                 return self._clusters
-            freg = self.frontier_region
-            labels = np.zeros(self.shape, dtype=np.int64)
-            labels_flat = labels.reshape(-1)
-            sizes: list[np.ndarray] = []
-            regs: list[np.ndarray] = []
-            offset = 0
-            cells = np.flatnonzero(fr)
-            cell_reg = freg.reshape(-1).take(cells)
-            rows, cols = np.divmod(cells, self.shape[1])
-            eight = np.ones((3, 3), bool)
-            for reg in np.unique(cell_reg):
-                # Each region's cells are labelled on their bounding box: raster order there
-                # is the grid's, so the labels are those of the whole grid.
-                on = cell_reg == reg
-                r, c = rows[on], cols[on]
-                r0, c0 = int(r.min()), int(c.min())
-                r = r - r0
-                c = c - c0
-                box = np.zeros((int(r.max()) + 1, int(c.max()) + 1), dtype=bool)
-                box[r, c] = True
-                lab, k = ndimage.label(box, structure=eight)
-                if k == 0:
-                    continue
-                own = lab[r, c]
-                labels_flat[cells[on]] = own + offset
-                sizes.append(np.bincount(own, minlength=k + 1)[1:])
-                regs.append(np.full(k, reg, dtype=np.int64))
-                offset += k
-            if sizes:
-                self._clusters = (labels, np.concatenate(sizes), np.concatenate(regs))
-            else:
-                self._clusters = (labels, np.zeros(0, np.int64), np.zeros(0, np.int64))
+            self._clusters = _region_clusters(fr, self.frontier_region)
         return self._clusters
 
     # -- shortest paths ---------------------------------------------------------------------
