@@ -197,12 +197,30 @@ class _Graph:
         self._wt = np.empty((8, h, w))
         self._wt_flat = self._wt.reshape(-1)
         self._side = np.empty((h, w), dtype=bool)
+        self._half = np.array([half for _, _, half in self._dirs])
+        # The previous build's edges: (strict_corners, passable, indptr, dst, src, half length).
+        self._last: tuple[bool, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+        self._last = None
 
     def build(
         self, passable: np.ndarray, cost: np.ndarray, strict_corners: bool = False
     ) -> csr_array:
         """CSR graph over passable cells: weight = length x mean entry cost of both ends; a
-        diagonal needs one of the two cells beside it passable (both if ``strict_corners``)."""
+        diagonal needs one of the two cells beside it passable (both if ``strict_corners``).
+
+        The edges depend on ``passable`` alone: with the same passable cells as the previous
+        build (most builds: robots stand on known free cells, and most new observations are
+        obstacles or cells no edge reaches yet) only the weights are recomputed, on the
+        previous edges, with the same arithmetic.
+        """
+        last = self._last
+        if last is not None and last[0] == strict_corners and np.array_equal(last[1], passable):
+            _, _, indptr, dst, src, half = last
+            c = np.ascontiguousarray(cost, dtype=np.float64).reshape(-1)
+            wt = c.take(src)
+            wt += c.take(dst)
+            wt *= half
+            return csr_array((wt, dst, indptr), shape=(self.n, self.n))
         h, w = self.shape
         pp, pc, ok, wt, side = self._pass, self._cost, self._ok, self._wt, self._side
         pp[1:-1, 1:-1] = passable
@@ -223,9 +241,17 @@ class _Graph:
         slot = self._slot_of_pos.take(np.flatnonzero(ok_by_cell))
         indptr = np.zeros(self.n + 1, dtype=np.int32)
         np.cumsum(ok_by_cell.sum(axis=1, dtype=np.int32), out=indptr[1:])
-        return csr_array(
-            (self._wt_flat.take(slot), self._dst_flat.take(slot), indptr), shape=(self.n, self.n)
+        dst = self._dst_flat.take(slot)
+        direction, src = np.divmod(slot, self.n)
+        self._last = (
+            strict_corners,
+            np.array(passable, dtype=bool, copy=True),
+            indptr,
+            dst,
+            src,
+            self._half.take(direction),
         )
+        return csr_array((self._wt_flat.take(slot), dst, indptr), shape=(self.n, self.n))
 
 
 @dataclass
