@@ -135,6 +135,9 @@ class TeamMap:
         self._hw = h * w
         self._n_updates = 0
         self._n_victims = 0
+        self.version = 0
+        """Counts the calls that may change ``merged`` or ``visited_any`` (whether they did or
+        not): readers that cache what they derived from the map compare it."""
         self._weights = np.asarray(config.vote_weights, dtype=np.int32)
         if self._weights.shape != (_N_TERRAIN,) or int(self._weights.min()) < 1:
             raise ValueError(
@@ -158,6 +161,7 @@ class TeamMap:
         """
         if len(obs) == 0:
             return
+        self.version += 1
         rob, row, col, cls = obs.robot, obs.row, obs.col, obs.cls
         h, w = self.shape
         # One max per array checks both ends: negatives wrap to huge unsigned values.
@@ -215,6 +219,7 @@ class TeamMap:
                 f"robots, rows and cols must have one entry each per visit, got sizes "
                 f"{robots.size}, {rows.size}, {cols.size}"
             )
+        self.version += 1
         self.visited[robots, rows, cols] = True
         self._visited_any[rows, cols] = True
         merged = self._merged[rows, cols]
@@ -236,6 +241,7 @@ class TeamMap:
         robots, rows, cols = robots[inside], rows[inside], cols[inside]
         if robots.size == 0:
             return
+        self.version += 1
         self.robot_cls[robots, rows, cols] = CellClass.NON_CLIMBABLE
         nc = _N_TERRAIN - 1
         np.add.at(self.votes[nc], (rows, cols), self.config.bump_votes)
@@ -246,6 +252,7 @@ class TeamMap:
 
     def mark_victim(self, row: int, col: int) -> None:
         """Mark a confirmed victim: the cell becomes VICTIM in the merged map."""
+        self.version += 1
         if not self.victim[row, col]:
             self._n_victims += 1
         self.victim[row, col] = True
@@ -417,6 +424,7 @@ class TeamMap:
                 f"map state field 'merged' has shape {merged.shape}, expected "
                 f"{self._merged.shape}: the state is from another scene"
             )
+        self.version += 1
         self._merged[...] = merged
         self._visited_any[...] = self.visited.any(axis=0)
         self.tags = [Tag(int(r), int(c), int(rb)) for r, c, rb in np.asarray(state["tags"])]
