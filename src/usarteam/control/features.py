@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -254,16 +255,17 @@ class _Graph:
         return csr_array((self._wt_flat.take(slot), dst, indptr), shape=(self.n, self.n))
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Seen:
-    """The inputs of an instant's caches: the map (merged grid, visited cells, given-up
-    cells) and the robots' poses."""
+    """The inputs of an instant's caches, noted at their first use in the instant: the map
+    (merged grid, visited cells, given-up cells), the robots' poses and the map's version."""
 
     merged: np.ndarray
     visited: np.ndarray
     dead: np.ndarray
-    rows: np.ndarray
-    cols: np.ndarray
+    rows: bytes
+    cols: bytes
+    version: int
 
 
 @dataclass(frozen=True)
@@ -279,6 +281,26 @@ class _Reuse:
     reach_of: dict[int, np.ndarray]
     region_frontiers: np.ndarray | None
     clusters: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+
+
+_MAP_GRIDS = ("_cost_terrain", "_frontier", "_ftarget")
+"""Instant caches that depend on the map alone."""
+_POSE_GRIDS = (
+    "_passable",
+    "_occupied",
+    "_cost",
+    "_comp",
+    "_robot_comps",
+    "_reach",
+    "_reach_of",
+    "_region_frontiers",
+    "_csr",
+    "_dist_cache",
+    "_to_cache",
+    "_clusters",
+)
+"""Instant caches that depend on the robots' poses too."""
+_INSTANT_GRIDS = frozenset(_MAP_GRIDS + _POSE_GRIDS)
 
 
 class TeamFeatures:
@@ -307,6 +329,10 @@ class TeamFeatures:
         self.rows = np.zeros(0, dtype=np.int64)
         self.cols = np.zeros(0, dtype=np.int64)
         self._clear()
+        self._seen: _Seen | None = None
+        self._held: tuple[_Seen, dict[str, object]] | None = None
+        self._mixed = False
+        self._drop_held()
         # Region of the unknown cells next to each cell, via a "which region is around" map:
         # a hall frontier next to a sub-scene's unknown doorway belongs to that sub-scene.
         self._region_pad = np.pad(self.region, 1, constant_values=-1)
@@ -328,7 +354,6 @@ class TeamFeatures:
         self._cost_terrain: np.ndarray | None = None
         self._frontier: np.ndarray | None = None
         self._ftarget: np.ndarray | None = None
-        self._seen: _Seen | None = None
 
     def _clear_poses(self) -> None:
         """Drop what depends on the robots' poses (kept: what the map alone gives)."""
@@ -349,56 +374,111 @@ class TeamFeatures:
     def refresh(self, rows: np.ndarray, cols: np.ndarray, time_s: float) -> None:
         """Start a new instant if the clock moved (robot poses from the INS).
 
-        What the new instant's inputs leave unchanged is kept rather than recomputed: about
-        half the instants of a mission change no cell of the map (the robots that moved saw
-        nothing new), so the frontier grids hold; with the poses unchanged too, everything
-        does (shortest paths included); with the free space unchanged, its components and
-        what follows from them. Everything kept is what a recomputation would give.
+        What the new instant's inputs leave unchanged is taken over rather than recomputed:
+        about half the instants of a mission change no cell of the map (the robots that moved
+        saw nothing new), so the frontier grids hold; with the poses unchanged too,
+        everything does (shortest paths included); with the free space unchanged, its
+        components and what follows from them. The check is made when the instant's grids
+        are first used, against the inputs the previous instant's grids were computed from;
+        an instant whose inputs changed while it lasted (the world advanced to the same
+        time) hands nothing over. Everything taken over is what a recomputation would give.
         """
         if self._stamp != time_s:
+            held = None
+            if self._seen is not None and not self._mixed:
+                held = (self._seen, self._grids())
             self._stamp = time_s
-            rows = np.asarray(rows, dtype=np.int64)
-            cols = np.asarray(cols, dtype=np.int64)
-            self._start_instant(rows, cols)
-            self.rows = rows
-            self.cols = cols
+            self.rows = np.asarray(rows, dtype=np.int64)
+            self.cols = np.asarray(cols, dtype=np.int64)
+            self._clear()
+            self._drop_held()
+            self._held = held
+            self._seen = None
+            self._mixed = False
+        elif self._seen is not None and not self._mixed:
+            seen = self._seen
+            if (
+                self.tm.version != seen.version
+                or self.rows.tobytes() != seen.rows
+                or self.cols.tobytes() != seen.cols
+            ):
+                # The world advanced to this same time: from now on everything is computed
+                # afresh (as it would be), nothing more is taken over.
+                self._mixed = True
+                self._drop_held()
 
-    def _start_instant(self, rows: np.ndarray, cols: np.ndarray) -> None:
+    def _drop_held(self) -> None:
+        self._held_grids: dict[str, object] | None = None
+        self._take_map = False
+        self._take_poses = False
+        self._reuse = None
+
+    def _take(self, name: str) -> bool:
+        """Take over the previous instant's ``name`` grid if its inputs are this instant's."""
+        grids = self._held_grids
+        if grids is None or not (self._take_poses or (self._take_map and name in _MAP_GRIDS)):
+            return False
+        value = grids[name]
+        if value is None:
+            return False
+        setattr(self, name, value)
+        return True
+
+    def _held_entry(self, name: str, key: int) -> Any:
+        """An entry of the previous instant's ``name`` dict (paths), if the poses are the same."""
+        grids = self._held_grids
+        if grids is None or not self._take_poses:
+            return None
+        return grids[name].get(key)  # type: ignore[attr-defined]
+
+    def _grids(self) -> dict[str, object]:
+        return {k: v for k, v in vars(self).items() if k in _INSTANT_GRIDS}
+
+    def _begin(self) -> None:
+        """First use of the instant's grids: take over the previous instant's where their
+        inputs are the same, and note the inputs."""
         tm = self.tm
-        seen = self._seen
-        if (
-            seen is not None
-            and np.array_equal(seen.merged, tm.merged)
-            and np.array_equal(seen.visited, tm.visited_any)
-            and np.array_equal(seen.dead, self.dead)
-        ):
-            if np.array_equal(seen.rows, rows) and np.array_equal(seen.cols, cols):
+        held, self._held = self._held, None
+        self._drop_held()
+        merged, visited = tm.merged, tm.visited_any
+        rows_b, cols_b = self.rows.tobytes(), self.cols.tobytes()
+        if held is not None:
+            seen, grids = held
+            if (
+                np.array_equal(seen.merged, merged)
+                and np.array_equal(seen.visited, visited)
+                and np.array_equal(seen.dead, self.dead)
+            ):
+                # Taken over one by one when first asked for (see _take): until then the
+                # world may still change within this instant.
+                self._held_grids = grids
+                self._take_map = True
+                if rows_b == seen.rows and cols_b == seen.cols:
+                    self._take_poses = True
+                elif grids["_comp"] is not None:
+                    self._reuse = _Reuse(
+                        grids["_passable"],  # type: ignore[arg-type]
+                        grids["_comp"],  # type: ignore[arg-type]
+                        grids["_robot_comps"],  # type: ignore[arg-type]
+                        grids["_reach"],  # type: ignore[arg-type]
+                        grids["_reach_of"],  # type: ignore[arg-type]
+                        grids["_region_frontiers"],  # type: ignore[arg-type]
+                        grids["_clusters"],  # type: ignore[arg-type]
+                    )
+                self._seen = _Seen(seen.merged, seen.visited, seen.dead, rows_b, cols_b, tm.version)
                 return
-            reuse = None
-            if self._comp is not None:
-                reuse = _Reuse(
-                    self._passable,
-                    self._comp,
-                    self._robot_comps,
-                    self._reach,
-                    self._reach_of,
-                    self._region_frontiers,
-                    self._clusters,
-                )
-            self._clear_poses()
-            self._reuse = reuse
-            seen.rows = rows.copy()
-            seen.cols = cols.copy()
-            return
-        self._clear()
         self._seen = _Seen(
-            tm.merged.copy(), tm.visited_any.copy(), self.dead.copy(), rows.copy(), cols.copy()
+            merged.copy(), visited.copy(), self.dead.copy(), rows_b, cols_b, tm.version
         )
 
     def invalidate(self) -> None:
         """Drop this instant's caches (the map or the dead mask changed within the instant:
         every change of either within an instant must be followed by this)."""
         self._clear()
+        self._drop_held()
+        self._seen = None
+        self._held = None
+        self._mixed = False
 
     # -- grids ------------------------------------------------------------------------------
 
@@ -409,7 +489,9 @@ class TeamFeatures:
     @property
     def occupied(self) -> np.ndarray:
         """``bool [H, W]`` cells a robot stands on."""
-        if self._occupied is None:
+        if self._seen is None:
+            self._begin()
+        if self._occupied is None and not self._take("_occupied"):
             occ = np.zeros(self.shape, dtype=bool)
             occ[self.rows, self.cols] = True
             self._occupied = occ
@@ -418,7 +500,9 @@ class TeamFeatures:
     @property
     def passable(self) -> np.ndarray:
         """Known traversable cells plus the robots' own cells (the planner's free space)."""
-        if self._passable is None:
+        if self._seen is None:
+            self._begin()
+        if self._passable is None and not self._take("_passable"):
             m = self.tm.merged
             p = (m == CellClass.OPEN) | (m == CellClass.CLIMBABLE)
             p[self.rows, self.cols] = True
@@ -427,7 +511,9 @@ class TeamFeatures:
 
     @property
     def cost(self) -> np.ndarray:
-        if self._cost is None:
+        if self._seen is None:
+            self._begin()
+        if self._cost is None and not self._take("_cost"):
             c = np.ones(self.shape)
             c[self.tm.merged == CellClass.CLIMBABLE] = self.config.climb_cost
             c[self.rows, self.cols] += self.config.robot_cost
@@ -437,7 +523,9 @@ class TeamFeatures:
     @property
     def cost_terrain(self) -> np.ndarray:
         """Entry cost per cell from the terrain alone (1 open, ``climb_cost`` climbable)."""
-        if self._cost_terrain is None:
+        if self._seen is None:
+            self._begin()
+        if self._cost_terrain is None and not self._take("_cost_terrain"):
             c = np.ones(self.shape)
             c[self.tm.merged == CellClass.CLIMBABLE] = self.config.climb_cost
             self._cost_terrain = c
@@ -446,7 +534,9 @@ class TeamFeatures:
     @property
     def frontier(self) -> np.ndarray:
         """Live frontier cells: traversable, next to unknown, never stood on, not given up."""
-        if self._frontier is None:
+        if self._seen is None:
+            self._begin()
+        if self._frontier is None and not self._take("_frontier"):
             f = frontier_mask(self.tm.merged)
             f &= ~self.tm.visited_any
             f &= ~self.dead
@@ -461,7 +551,9 @@ class TeamFeatures:
         sub-scene; a cell bordering unknown cells of another sub-scene belongs to that one
         (e.g. a hall cell in front of an unseen doorway).
         """
-        if self._ftarget is None:
+        if self._seen is None:
+            self._begin()
+        if self._ftarget is None and not self._take("_ftarget"):
             f = self.frontier
             out = np.full(self.shape, -1, dtype=np.int64)
             out[f] = self.search_region[f]
@@ -484,7 +576,9 @@ class TeamFeatures:
         4-connectivity equals the planner's 8-connectivity without corner cutting (a
         diagonal allowed past one free side cell joins cells already 4-connected through it).
         """
-        if self._comp is None:
+        if self._seen is None:
+            self._begin()
+        if self._comp is None and not self._take("_comp"):
             reuse = self._reuse
             if reuse is not None and np.array_equal(reuse.passable, self.passable):
                 self._comp = reuse.comp
@@ -496,7 +590,9 @@ class TeamFeatures:
     @property
     def reachable_frontier(self) -> np.ndarray:
         """Live frontier cells in a free-space component holding a robot."""
-        if self._reach is None:
+        if self._seen is None:
+            self._begin()
+        if self._reach is None and not (self._take("_reach") and self._take("_robot_comps")):
             comp = self.components
             robot_comps = np.unique(comp[self.rows, self.cols])
             robot_comps = robot_comps[robot_comps > 0]
@@ -515,7 +611,9 @@ class TeamFeatures:
     @property
     def region_frontier_counts(self) -> np.ndarray:
         """``int64 [n_regions]`` reachable live frontier cells exploring each region."""
-        if self._region_frontiers is None:
+        if self._seen is None:
+            self._begin()
+        if self._region_frontiers is None and not self._take("_region_frontiers"):
             reach = self.reachable_frontier
             reuse = self._reuse
             if reuse is not None and reuse.reach is reach and reuse.region_frontiers is not None:
@@ -528,11 +626,15 @@ class TeamFeatures:
     def reachable_for(self, robot: int) -> np.ndarray:
         """Live frontier cells in the robot's own free-space component (shared by the robots
         of a component for the instant: do not modify)."""
+        if self._seen is None:
+            self._begin()
         comp = self.components
         k = int(comp[self.rows[robot], self.cols[robot]])
         if k <= 0:
             return np.zeros(self.shape, dtype=bool)
         hit = self._reach_of.get(k)
+        if hit is None:
+            hit = self._held_entry("_reach_of", k)
         if hit is None:
             reuse = self._reuse
             hit = reuse.reach_of.get(k) if reuse is not None else None
@@ -548,7 +650,9 @@ class TeamFeatures:
         """``(labels, sizes, region)`` of 8-connected clusters of reachable live frontier
         cells, split by the region they explore; ``labels`` is ``int64 [H, W]`` (0 = none),
         ``sizes[k - 1]`` and ``region[k - 1]`` describe cluster ``k``."""
-        if self._clusters is None:
+        if self._seen is None:
+            self._begin()
+        if self._clusters is None and not self._take("_clusters"):
             fr = self.reachable_frontier
             reuse = self._reuse
             if reuse is not None and reuse.reach is fr and reuse.clusters is not None:
@@ -560,15 +664,21 @@ class TeamFeatures:
     # -- shortest paths ---------------------------------------------------------------------
 
     def graph(self) -> csr_array:
-        if self._csr is None:
+        if self._seen is None:
+            self._begin()
+        if self._csr is None and not self._take("_csr"):
             self._csr = self._graph.build(self.passable, self.cost, self.config.strict_corners)
         return self._csr
 
     def dist_from(self, row: int, col: int) -> tuple[np.ndarray, np.ndarray]:
         """Path cost from ``(row, col)`` to every cell (flat, ``inf`` if unreachable) and the
         Dijkstra predecessors (flat); cached for the instant."""
+        if self._seen is None:
+            self._begin()
         src = int(row) * self.shape[1] + int(col)
         hit = self._dist_cache.get(src)
+        if hit is None:
+            hit = self._held_entry("_dist_cache", src)
         if hit is None:
             d, pred = dijkstra(self.graph(), directed=True, indices=src, return_predecessors=True)
             hit = (d, pred)
@@ -585,8 +695,18 @@ class TeamFeatures:
                 (Dijkstra stops early, which is most of its cost for near targets). ``None``:
                 all of them.
         """
+        if self._seen is None:
+            self._begin()
         limit = np.inf if within is None else float(within)
         hit = self._to_cache.get(int(target))
+        if hit is None:
+            held = self._held_entry("_to_cache", int(target))
+            if held is not None and held[0] >= limit:
+                # The same graph: a search stopped at ``limit`` finds exactly the costs up to
+                # it (each is the least over neighbours of lower cost), the rest stays inf.
+                d = held[1]
+                hit = (limit, np.where(d <= limit, d, np.inf) if held[0] > limit else d)
+                self._to_cache[int(target)] = hit
         if hit is None or hit[0] < limit:
             d = dijkstra(self.graph(), directed=True, indices=int(target), limit=limit)
             hit = (limit, d)
