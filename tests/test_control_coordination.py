@@ -27,7 +27,9 @@ def _started(config: SemiConfig, n_robots: int = 3) -> SemiAutonomousController:
 
 @pytest.mark.parametrize("free_first", [True, False])
 def test_root_offers_occupied_sub_scenes_only_when_none_is_free(free_first):
-    ctrl = _started(SemiConfig(camera=False, free_first=free_first), n_robots=6)
+    # Nearest first, whatever is left there (test_control_join covers the time saved).
+    config = SemiConfig(camera=False, free_first=free_first, join_gain_fraction=None)
+    ctrl = _started(config, n_robots=6)
     offered = ctrl.region_candidates(0)
     assert len(offered) == ctrl.hconfig.root_candidates
     assert all(key[0] != 1 for _, key in offered)  # nobody bound anywhere: all free

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 
 from usarteam.control.base import (
     Command,
@@ -82,10 +83,14 @@ __all__ = [
     "SemiAutonomousController",
     "SemiConfig",
     "VictimCandidateRecord",
+    "open_unknown_cells",
 ]
 
 # How far past the last path cost the next one is looked for first (see _update_target).
 _DIST_MARGIN = 24.0
+# Floor of the search rate estimate (cells per robot-second) of ``join_gains``: the first
+# instants have seen almost nothing yet.
+_MIN_RATE = 0.05
 
 # Victim candidate bands.
 BAND_HIGH, BAND_UNCERTAIN = 1, 0
@@ -133,6 +138,14 @@ class SemiConfig:
     only such free sub-scenes (nearest first); occupied ones once none is free. Otherwise
     robots join a near, occupied room rather than start a far, free one, and the largest
     rooms wait for everyone (5 robots: a 249-cell room nobody entered until 140 s)."""
+    join_gain_fraction: float | None = 0.5
+    """Of the sub-scenes ``free_first`` offers (the free ones, else the occupied ones), Root
+    is offered those where the robot saves at least this fraction of the best saving of the
+    search (see :meth:`SemiAutonomousController.join_gains`), nearest first; ``None``: the
+    nearest ones, whatever is left there. Without it a robot joined the nearest room,
+    however little was left there, while one robot alone searched the largest (5 robots:
+    the last room took 60 s longer than the rest); among free rooms, the larger ones start
+    first (as longest-first scheduling does for the makespan)."""
     stall_primitives: int = 10
     """Primitives without progress along the path after which NG gives its target up."""
     collisions_for_stuck: int = 3
@@ -151,6 +164,13 @@ class SemiConfig:
     """Confidence from which a candidate is tagged without asking; ``None``: the detector's."""
     low_confidence: float | None = None
     """Confidence below which a candidate is ignored; ``None``: the detector's."""
+
+    def __post_init__(self) -> None:
+        frac = self.join_gain_fraction
+        if frac is not None and not 0.0 <= frac <= 1.0:
+            raise ValueError(
+                f"SemiConfig.join_gain_fraction must be in [0, 1] or None, actual value: {frac!r}"
+            )
 
 
 @dataclass
@@ -272,6 +292,8 @@ class SemiAutonomousController(SupervisedController):
         self._next_request_id = 0
         self.help_counts: dict[str, int] = {r.name: 0 for r in HelpReason}
         self._view: TeamView | None = None
+        self._unknown0 = 0.0
+        """Unknown cells of the team map at reset (the search rate's baseline)."""
         self.features: TeamFeatures | None = None  # type: ignore[assignment]
         self.camera_frames = 0
         self.camera_s = 0.0
@@ -303,6 +325,7 @@ class SemiAutonomousController(SupervisedController):
         tm = view.team_map
         self.features = TeamFeatures(tm, cfg.features)
         self.features.refresh(view.rows, view.cols, view.time_s)
+        self._unknown0 = float(np.count_nonzero(tm.merged == CellClass.UNKNOWN))
         n = view.n_robots
         self.n_robots = n
         self.team = Team()
@@ -560,7 +583,14 @@ class SemiAutonomousController(SupervisedController):
         k = self.hconfig.root_candidates
         free = [int(g) for g in order if others[g] == 0]
         if self.config.free_first:
-            chosen = free[:k] if free else [int(g) for g in order[:k]]
+            pool = free if free else [int(g) for g in order]
+            frac = self.config.join_gain_fraction
+            if frac is not None:
+                gain = self.join_gains(np.asarray(pool), best, others)
+                top = max(float(gain[g]) for g in pool)
+                if top > 0:
+                    pool = [g for g in pool if gain[g] >= frac * top or victims[g]]
+            chosen = pool[:k]
         else:
             # At least one occupied sub-scene among the nearest, when there is one.
             chosen = free[: max(1, k - 1)]
@@ -576,6 +606,34 @@ class SemiAutonomousController(SupervisedController):
             key = (status, int(min(others[g], 2)), dcls, scls, int(victims[g]))
             out.append((g, key))
         return out
+
+    def join_gains(
+        self, regions: np.ndarray, dist: np.ndarray, others: np.ndarray
+    ) -> np.ndarray:
+        """Time a robot saves a sub-scene's search by joining it, per region (0 elsewhere).
+
+        The ``o`` robots there finish in ``T = U / (max(o, 1) r)``, with ``U`` the search
+        left (:func:`open_unknown_cells`) and ``r`` the team's rate so far (cells seen per robot
+        and second); one more robot arriving after ``d`` (its path cost, about a second per
+        cell) ends it at ``d + (U - o r d) / ((o + 1) r)``, which saves ``(T - d) / (o + 1)``.
+        Negative: it would arrive after the others are done.
+
+        Args:
+            regions: Region indices to score.
+            dist: Path cost from the robot to each region's nearest frontier cell.
+            others: Robots bound to each region, this one not counted.
+        """
+        f = self.features
+        unknown = f.tm.merged == CellClass.UNKNOWN
+        work = open_unknown_cells(unknown, f.frontier, f.search_region, regions, f.n_regions)
+        t_s = max(self._view.time_s, 1.0) if self._view is not None else 1.0
+        seen = self._unknown0 - float(np.count_nonzero(unknown))
+        rate = max(seen / (t_s * self.n_robots), _MIN_RATE)
+        finish = work / (np.maximum(others, 1) * rate)
+        gain = np.zeros(f.n_regions)
+        idx = np.asarray(regions, dtype=np.int64)
+        gain[idx] = (finish[idx] - dist[idx]) / (others[idx] + 1)
+        return gain
 
     def target_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]:
         """NUR's candidate exploration targets (nearest cell of the nearest frontier clusters
@@ -1331,6 +1389,41 @@ class SemiAutonomousController(SupervisedController):
         self._view = view
         if agent.suspended:
             agent.resume(self._state(robot))
+
+
+def open_unknown_cells(
+    unknown: np.ndarray,
+    frontier: np.ndarray,
+    region: np.ndarray,
+    regions: Any,
+    n_regions: int,
+) -> np.ndarray:
+    """Search left per region: its unknown cells that a frontier cell borders, directly or
+    through unknown cells of the same region (4-neighbours).
+
+    Pockets that known walls enclose, which no sensor will see, do not count, nor does the
+    unknown of a region nobody can see into yet.
+
+    Args:
+        unknown: ``bool [H, W]`` unknown cells of the map.
+        frontier: ``bool [H, W]`` frontier cells.
+        region: ``int [H, W]`` region per cell (``-1``: none).
+        regions: The region indices to count.
+        n_regions: Length of the result.
+
+    Returns:
+        ``float [n_regions]`` cell counts (0 for regions not asked for).
+    """
+    out = np.zeros(n_regions)
+    touch = ndimage.binary_dilation(frontier, structure=np.ones((3, 3), bool))
+    for g in regions:
+        lab, k = ndimage.label(unknown & (region == g))
+        if k == 0:
+            continue
+        hit = np.unique(lab[touch & (lab > 0)])
+        if hit.size:
+            out[int(g)] = np.count_nonzero(np.isin(lab, hit))
+    return out
 
 
 def _detect(frame: Any) -> list[Any]:
