@@ -742,13 +742,7 @@ class TeamFeatures:
             vals[d] = v
             if v < best_v:
                 best_v, best_d = v, d
-        if best_d < 0 or not np.isfinite(best_v):
-            return -1
-        slack = self.config.step_slack
-        for d in (int(heading) % 8, int(previous)):
-            if 0 <= d < 8 and vals[d] <= best_v + slack:
-                return d
-        return best_d
+        return self._choose_step(vals, best_v, best_d, heading, previous)
 
     def _best_step_inside(
         self, r: int, c: int, to_target: np.ndarray, heading: int, previous: int
@@ -778,6 +772,13 @@ class TeamFeatures:
             vals[d] = v
             if v < best_v:
                 best_v, best_d = v, d
+        return self._choose_step(vals, best_v, best_d, heading, previous)
+
+    def _choose_step(
+        self, vals: list[float], best_v: float, best_d: int, heading: int, previous: int
+    ) -> int:
+        """The step among ``vals`` (path cost per direction): -1 if none leads to the target;
+        else straight ahead, then ``previous``, if within ``step_slack`` of the best."""
         if best_d < 0 or not math.isfinite(best_v):
             return -1
         slack = self.config.step_slack
