@@ -112,3 +112,24 @@ def test_join_gain_fraction_is_checked():
     with pytest.raises(ValueError, match=r"join_gain_fraction.*actual value: 1\.5"):
         SemiConfig(join_gain_fraction=1.5)
     assert SemiConfig(join_gain_fraction=0.0).join_gain_fraction == 0.0
+
+
+def test_open_unknown_agrees_with_a_whole_grid_count():
+    """Regions are counted on their bounding boxes; the same as labelling the whole grid."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(7)
+    region = np.repeat(np.repeat(np.arange(6).reshape(2, 3), 9, axis=0), 11, axis=1)
+    region[rng.random(region.shape) < 0.05] = -1  # walls
+    for _ in range(5):
+        unknown = rng.random(region.shape) < 0.55
+        frontier = ~unknown & (rng.random(region.shape) < 0.1)
+        touch = ndimage.binary_dilation(frontier, structure=np.ones((3, 3), bool))
+        expected = np.zeros(7)
+        for g in range(6):
+            lab, _ = ndimage.label(unknown & (region == g))
+            hit = np.unique(lab[touch & (lab > 0)])
+            expected[g] = np.count_nonzero(np.isin(lab, hit[hit > 0]))
+        got = open_unknown_cells(unknown, frontier, region, range(6), 7)
+        assert got.tolist() == expected.tolist()
+        assert got[:6].sum() > 0

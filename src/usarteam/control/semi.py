@@ -1416,13 +1416,20 @@ def open_unknown_cells(
     """
     out = np.zeros(n_regions)
     touch = ndimage.binary_dilation(frontier, structure=np.ones((3, 3), bool))
+    # Each region on its bounding box only: one pass over the grid, not one per region (a
+    # 100-sub-scene scene asks for up to 100).
+    boxes = ndimage.find_objects(np.where(region >= 0, region + 1, 0))
     for g in regions:
-        lab, k = ndimage.label(unknown & (region == g))
+        g = int(g)
+        box = boxes[g] if g < len(boxes) else None
+        if box is None:
+            continue
+        lab, k = ndimage.label(unknown[box] & (region[box] == g))
         if k == 0:
             continue
-        hit = np.unique(lab[touch & (lab > 0)])
+        hit = np.unique(lab[touch[box] & (lab > 0)])
         if hit.size:
-            out[int(g)] = np.count_nonzero(np.isin(lab, hit))
+            out[g] = np.count_nonzero(np.isin(lab, hit))
     return out
 
 
