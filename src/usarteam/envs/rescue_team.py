@@ -80,7 +80,7 @@ class RescueTeamEnv(ParallelEnv):
       robot, robot present (the agent itself at the centre), untagged victim candidate.
     - ``victim_confidence``: ``Box(0, 1, (1,), float32)``, the highest confidence of an
       untagged victim candidate inside the crop (0 when none). Candidates come from camera
-      frames (skin detection, ``usarteam.perception.detect_victims``), which cost about 2-3 ms
+      frames (skin detection, ``usarteam.perception.detect_victims``), which cost about 1 ms
       each: a robot's camera is rendered only with ``victim_check_interval=k > 0``, at the
       start and after every ``k``-th primitive it completes; with the default 0 no camera is
       rendered and the confidence reads 0.
