@@ -143,9 +143,10 @@ class SemiConfig:
     is offered those where the robot saves at least this fraction of the best saving of the
     search (see :meth:`SemiAutonomousController.join_gains`), nearest first; ``None``: the
     nearest ones, whatever is left there. Without it a robot joined the nearest room,
-    however little was left there, while one robot alone searched the largest (5 robots:
-    the last room took 60 s longer than the rest); among free rooms, the larger ones start
-    first (as longest-first scheduling does for the makespan)."""
+    however little was left there, while one robot alone searched the largest (one 5-robot
+    layout: three robots shared a room with 9 frontier cells left for 50 s while the last
+    room, with two, took 20 s more); among free rooms, the larger ones start first (as
+    longest-first scheduling does for the makespan)."""
     stall_primitives: int = 10
     """Primitives without progress along the path after which NG gives its target up."""
     collisions_for_stuck: int = 3
