@@ -8,17 +8,19 @@ import numpy as np
 import pytest
 
 from usarteam.control.features import BLOCKED, FREE, ROBOT, FeatureConfig, _Graph
-from usarteam.control.hierarchy import TURN_LEFT, TURN_RIGHT, RobotState
+from usarteam.control.hierarchy import TURN_LEFT, TURN_RIGHT, HierarchyConfig, RobotState
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
 from usarteam.scene import generate_scene
 from usarteam.world.types import Primitive
 
 
-def _started(config: SemiConfig, n_robots: int = 3) -> SemiAutonomousController:
+def _started(
+    config: SemiConfig, n_robots: int = 3, tables: str | None = "shipped"
+) -> SemiAutonomousController:
     """A controller three seconds into a mission on a 4-sub-scene scene."""
     scene = generate_scene(240, 4, seed=3)
-    ctrl = SemiAutonomousController(config)
+    ctrl = SemiAutonomousController(config, tables=tables)
     run_mission(scene, n_robots, ctrl, seed=0, config=MissionConfig(max_time_s=3.0))
     for m in ctrl.memory:
         m.assigned = None
@@ -64,8 +66,9 @@ def test_diagonals_follow_the_worlds_corner_rule():
 
 
 def test_ng_always_ends_in_a_move():
-    """NG's masks: no turning away from a free desired cell, no undoing the last turn for
-    the same D_E, and Wait only for a robot in the way."""
+    """NG's masks: no turning away from a free desired cell, backing (not turning round) into a
+    free one straight behind, no undoing the last turn for the same D_E, and Wait only for a
+    robot in the way."""
     ctrl = _started(SemiConfig(camera=False))
     ng = ctrl.hierarchy.node("NG(step=0)").subtask
     m = ctrl.memory[0]
@@ -77,6 +80,15 @@ def test_ng_always_ends_in_a_move():
 
     m.desired, m.last_turn = 3, 0
     assert mask(0, FREE) == [False, False, True, True, False]
+    back = RobotState(ctrl, 0)
+    back._ngkey = (4, BLOCKED, 0, 0, 0, 0, 0)
+    back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, FREE, BLOCKED, BLOCKED, BLOCKED)
+    # D_E straight behind a free cell: back into it, do not turn round.
+    assert list(ng.available(back, {"step": 0})) == [False, False, True, True, False]
+    back = RobotState(ctrl, 0)
+    back._ngkey = (4, BLOCKED, 0, 0, 1, 0, 0)
+    back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, ROBOT, BLOCKED, BLOCKED, BLOCKED)
+    assert list(ng.available(back, {"step": 0})) == [True, True, True, True, False]
     assert mask(0, ROBOT) == [True, True, True, True, True]
     assert mask(2, FREE) == [True, True, True, True, False]
     m.last_turn, m.turn_desired = TURN_LEFT, 3
@@ -113,8 +125,10 @@ def test_turns_are_remembered_until_the_robot_moves():
 
 def test_a_robot_works_on_the_frontier_lying_in_its_sub_scene():
     """Frontier cells that explore another sub-scene but lie in the robot's (here: hall cells
-    in front of unseen doorways) are the robot's work too."""
-    ctrl = _started(SemiConfig(camera=False))
+    in front of unseen doorways) are the robot's work too (NUR offered three clusters: the
+    shipped hierarchy offers the nearest only)."""
+    three = SemiConfig(camera=False, hierarchy=HierarchyConfig(nur_candidates=3))
+    ctrl = _started(three, tables=None)
     f = ctrl.features
     mine = ctrl.robot_frontier(0)
     cross = mine & (f.frontier_region >= 0) & (f.frontier_region != f.search_region)
@@ -128,6 +142,24 @@ def test_a_robot_works_on_the_frontier_lying_in_its_sub_scene():
     targets = {int(labels.ravel()[cell]) for cell, _ in ctrl.target_candidates(0)}
     crossing = {int(v) for v in labels[cross & (f.search_region == hall)]}
     assert targets & crossing  # at least one target leads into a neighbour's unknown
+
+
+def test_nur_is_offered_the_nearest_cluster():
+    """The shipped hierarchy's NUR binds the nearest of the clusters a wider one offers."""
+    ctrl = _started(
+        SemiConfig(camera=False, hierarchy=HierarchyConfig(nur_candidates=3)), tables=None
+    )
+    f = ctrl.features
+    r, c = int(f.rows[0]), int(f.cols[0])
+    ctrl.memory[0].assigned = int(f.search_region[r, c])
+    offered = ctrl.target_candidates(0)
+    assert len(offered) > 1
+    dist, _ = f.dist_from(r, c)
+    costs = [float(dist.ravel()[cell]) for cell, _ in offered]
+    assert costs == sorted(costs)
+    ctrl.hconfig = HierarchyConfig()
+    assert HierarchyConfig().nur_candidates == 1
+    assert ctrl.target_candidates(0) == offered[:1]
 
 
 def test_waiting_for_the_operator_is_not_a_stall():

@@ -79,8 +79,11 @@ class HierarchyConfig:
 
     root_candidates: int = 3
     """Number of ``Select_k`` children of Root."""
-    nur_candidates: int = 3
-    """Number of ``Aim_k`` children of NUR."""
+    nur_candidates: int = 1
+    """Number of ``Aim_k`` children of NUR. One: NUR binds the nearest frontier cluster of its
+    sub-scene and learns when to navigate, stand by or hand over. With three, the learned
+    choice among the nearest clusters took a farther one on 10-14 % of its choices and cost
+    4-23 s at 5 robots (18 layouts), nothing gained at 10 or 15 (see docs/control.md)."""
 
 
 WORLD_ACTION: dict[str, WorldPrimitive] = {
@@ -355,6 +358,11 @@ def _ng_available(s: RobotState, p: Any) -> Sequence[bool]:
     front = key[1]
     m = s.mem
     if m.desired >= 0 and key[0] == 0 and front in (FREE, CLIMB):
+        return [False, False, True, True, False]
+    # D_E straight behind a free cell: back into it (one primitive) rather than turn round
+    # (four rotations, then a move). The rewards pay a turn round more (the facing bonus, then
+    # the entering one): the learned NG turned round 73 of the 74 times (three 5-robot missions).
+    if m.desired >= 0 and key[0] == 4 and s.local()[4] in (FREE, CLIMB):
         return [False, False, True, True, False]
     undo = m.turn_desired == m.desired
     return [
