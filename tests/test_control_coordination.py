@@ -84,7 +84,7 @@ def test_ng_always_ends_in_a_move():
     back._ngkey = (4, BLOCKED, 0, 0, 0, 0, 0)
     back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, FREE, BLOCKED, BLOCKED, BLOCKED)
     # D_E straight behind a free cell: back into it, do not turn round.
-    assert list(ng.available(back, {"step": 0})) == [False, False, True, True, False]
+    assert list(ng.available(back, {"step": 0})) == [False, False, False, True, False]
     back = RobotState(ctrl, 0)
     back._ngkey = (4, BLOCKED, 0, 0, 1, 0, 0)
     back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, ROBOT, BLOCKED, BLOCKED, BLOCKED)

@@ -362,8 +362,10 @@ def _ng_available(s: RobotState, p: Any) -> Sequence[bool]:
     # D_E straight behind a free cell: back into it (one primitive) rather than turn round
     # (four rotations, then a move). The rewards pay a turn round more (the facing bonus, then
     # the entering one): the learned NG turned round 73 of the 74 times (three 5-robot missions).
+    # Only BACKWARD: FORWARD would drive away from D_E (the zero-table ablation, which takes
+    # the first child available, drove into walls).
     if m.desired >= 0 and key[0] == 4 and s.local()[4] in (FREE, CLIMB):
-        return [False, False, True, True, False]
+        return [False, False, False, True, False]
     undo = m.turn_desired == m.desired
     return [
         not (undo and m.last_turn == TURN_RIGHT),
