@@ -85,6 +85,13 @@ def test_ng_always_ends_in_a_move():
     back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, FREE, BLOCKED, BLOCKED, BLOCKED)
     # D_E straight behind a free cell: back into it, do not turn round.
     assert list(ng.available(back, {"step": 0})) == [False, False, False, True, False]
+    ctrl.camera_would_see_new = lambda robot, heading: True  # type: ignore[method-assign]
+    back = RobotState(ctrl, 0)
+    back._ngkey = (4, BLOCKED, 0, 0, 0, 0, 0)
+    back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, FREE, BLOCKED, BLOCKED, BLOCKED)
+    # ... unless the camera, turned round, would see something new.
+    assert list(ng.available(back, {"step": 0})) == [True, True, True, True, False]
+    del ctrl.camera_would_see_new
     back = RobotState(ctrl, 0)
     back._ngkey = (4, BLOCKED, 0, 0, 1, 0, 0)
     back._local = (BLOCKED, BLOCKED, BLOCKED, BLOCKED, ROBOT, BLOCKED, BLOCKED, BLOCKED)

@@ -363,8 +363,14 @@ def _ng_available(s: RobotState, p: Any) -> Sequence[bool]:
     # (four rotations, then a move). The rewards pay a turn round more (the facing bonus, then
     # the entering one): the learned NG turned round 73 of the 74 times (three 5-robot missions).
     # Only BACKWARD: FORWARD would drive away from D_E (the zero-table ablation, which takes
-    # the first child available, drove into walls).
-    if m.desired >= 0 and key[0] == 4 and s.local()[4] in (FREE, CLIMB):
+    # the first child available, drove into walls). Not when the camera, turned round, would
+    # see something new: backing, it looks where the robot has been (victims were missed).
+    if (
+        m.desired >= 0
+        and key[0] == 4
+        and s.local()[4] in (FREE, CLIMB)
+        and not s.ctrl.camera_would_see_new(s.robot, (int(s.ctrl.heading(s.robot)) + 4) % 8)
+    ):
         return [False, False, False, True, False]
     undo = m.turn_desired == m.desired
     return [

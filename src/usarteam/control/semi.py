@@ -541,6 +541,15 @@ class SemiAutonomousController(SupervisedController):
         h = self.heading(robot) * np.pi / 4.0
         return bool(np.cos(ang - h) >= np.cos(np.deg2rad(35.0)))
 
+    def camera_would_see_new(self, robot: int, heading: int) -> bool:
+        """Whether the camera, turned to ``heading`` where the robot stands, would show an
+        interesting cell no frame has covered yet (always false with the camera off)."""
+        if not self.config.camera:
+            return False
+        f = self.features
+        r, c = int(f.rows[robot]), int(f.cols[robot])
+        return self.coverage.worth_rendering(self._interesting_cells(), r, c, heading)
+
     def can_tag(self, robot: int, cand: VictimCandidateRecord) -> bool:
         """Tag from here: the candidate is within range, or NG has no approach target (a
         candidate is only ever seen from where the robot's camera could see it)."""
