@@ -106,6 +106,17 @@ def test_ng_always_ends_in_a_move():
     assert mask(1, BLOCKED)[:2] == [True, True]
 
 
+def test_camera_would_see_new_tracks_the_coverage():
+    """What NG's backing mask asks: an uncovered interesting cell in the camera's cone."""
+    ctrl = _started(SemiConfig())
+    seen = [ctrl.camera_would_see_new(0, h) for h in range(8)]
+    assert any(seen)
+    ctrl.coverage.covered[:] = True
+    assert not any(ctrl.camera_would_see_new(0, h) for h in range(8))
+    blind = _started(SemiConfig(camera=False))
+    assert not any(blind.camera_would_see_new(0, h) for h in range(8))
+
+
 def test_turns_are_remembered_until_the_robot_moves():
     scene = generate_scene(240, 4, seed=3)
     ctrl = SemiAutonomousController(SemiConfig(camera=False))
