@@ -617,9 +617,7 @@ class SemiAutonomousController(SupervisedController):
             out.append((g, key))
         return out
 
-    def join_gains(
-        self, regions: np.ndarray, dist: np.ndarray, others: np.ndarray
-    ) -> np.ndarray:
+    def join_gains(self, regions: np.ndarray, dist: np.ndarray, others: np.ndarray) -> np.ndarray:
         """Time a robot saves a sub-scene's search by joining it, per region (0 elsewhere).
 
         The ``o`` robots there finish in ``T = U / (max(o, 1) r)``, with ``U`` the search
