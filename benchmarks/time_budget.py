@@ -17,9 +17,8 @@ import argparse
 from collections import Counter, defaultdict
 from typing import Any
 
-from usarteam.control.base import Mode
 from usarteam.control.frontier import NearestFrontierExplorer
-from usarteam.control.mission import MissionConfig, MissionOutcome, run_mission
+from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
 from usarteam.operators.scripted import ScriptedOperator
 from usarteam.scene import builtin_scene
@@ -31,19 +30,6 @@ KINDS = ("FORWARD", "BACKWARD", "ROTATE", "STANDBY", "TAG", "MAN")
 def _kind(primitive: int) -> str:
     name = Primitive(int(primitive)).name
     return "ROTATE" if name.startswith("ROTATE") else name
-
-
-def _man_intervals(out: MissionOutcome) -> dict[int, list[tuple[float, float]]]:
-    spans: dict[int, list[tuple[float, float]]] = defaultdict(list)
-    since: dict[int, float] = {}
-    for t, robot, mode in out.mode_changes:
-        if mode == Mode.MAN:
-            since.setdefault(robot, t)
-        elif robot in since:
-            spans[robot].append((since.pop(robot), t))
-    for robot, t in since.items():
-        spans[robot].append((t, out.time_s))
-    return spans
 
 
 def budget(
@@ -85,7 +71,10 @@ def budget(
     )
     for robot in range(n_robots):
         spans.append((robot, last_done[robot], out.time_s, "STANDBY"))
-    man = _man_intervals(out)
+    # The console's log of operator control (what the benchmark's "operator s" sums).
+    man: dict[int, list[tuple[float, float]]] = defaultdict(list)
+    for iv in out.console.log.intervals:
+        man[iv.robot].append((iv.start_s, iv.end_s if iv.end_s is not None else out.time_s))
     total: Counter[str] = Counter()
     for robot, t0, t1, kind in spans:
         under = sum(max(0.0, min(t1, b) - max(t0, a)) for a, b in man.get(robot, ()))
