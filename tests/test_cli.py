@@ -84,17 +84,21 @@ def test_bad_scenario_is_one_line(tmp_path: Path) -> None:
     [
         (["run", "--scenario", "no-such-scene"], "no-such-scene"),
         (
-            ["run", "--scenario", "cluttered-96", "--robots", "500", "--mode", "frontier"],
-            "--robots 500",
+            ["run", "--scenario", "cluttered-96", "--robots", "90", "--mode", "frontier"],
+            "--robots 90",
         ),
-        (["train", "--trials", "0"], "--trials 0"),
-        (["train", "--team-sizes", "5", "0"], "--team-sizes 0"),
+        (["train", "--trials", "0"], "argument --trials: expected a number of trials"),
+        (["train", "--team-sizes", "5", "0"], "argument --team-sizes: expected a team size"),
     ],
 )
 def test_user_errors_exit_2_with_one_line(argv, needle, capsys) -> None:
-    assert main(argv) == 2
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # a bad flag value: argparse's exit, one line all the same
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and needle in err[0]
+    assert len(err) == 1 and needle in err[0], err
 
 
 def test_bad_flag_value_is_reported_by_argparse(capsys) -> None:

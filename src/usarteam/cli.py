@@ -1,61 +1,100 @@
 """The ``usarteam`` command.
 
-Every error a user can cause (an unknown scene, a bad scenario file, a bad flag value, a bad
-checkpoint) ends the command with one line on stderr and exit status 2, never a traceback.
+Every error a user can cause (an unknown scene, a bad scenario file, a bad flag value, an
+output path that cannot be written, a bad model file) ends the command with one line on
+stderr and exit status 2, never a traceback. Output paths are checked before any mission or
+training starts (:func:`usarteam.files.check_output_path`) and every output is written
+atomically (:mod:`usarteam.files`); Ctrl-C (exit 130) and SIGTERM (exit 143) print one line
+and leave each output file either as it was or whole.
+
+New subcommands follow the same pattern: parse flags with the checked types below
+(:func:`positive_int`, :func:`seed_int`), check every output path first
+(:func:`check_output`), raise :class:`UserError` for anything else the user got wrong, write
+through :mod:`usarteam.files`.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from usarteam import __version__
+from usarteam.files import (
+    JSON,
+    PNG,
+    OutputPathError,
+    Terminated,
+    check_output_dir,
+    check_output_path,
+    terminate_as_exception,
+    write_json,
+)
+
+MAX_SEED = 2**63 - 1
+"""Largest seed the command accepts (seeds are non-negative)."""
+MAX_ROBOTS = 100
+"""Largest team the command accepts (a scene must also have that many start poses)."""
 
 
 class UserError(Exception):
     """A problem in what the user asked for; printed as one line."""
 
 
-def _positive_int(text: str) -> int:
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (``usarteam run: error: argument --robots: ...``)."""
+
+    def error(self, message: str) -> NoReturn:
+        text = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
+def _int_text(text: str, what: str) -> int:
     try:
-        value = int(text)
+        return int(text.strip(), 10)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer in ``1..MAX_ROBOTS`` (team sizes and counts)."""
+    value = _int_text(text, "a positive integer")
+    if not 1 <= value <= MAX_ROBOTS:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..{MAX_ROBOTS}, got {value}")
     return value
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {value}")
+def seed_int(text: str) -> int:
+    """argparse type: a seed in ``0..MAX_SEED``."""
+    value = _int_text(text, "a non-negative integer seed")
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"expected a seed in 0..2**63-1, got {value}")
     return value
+
+
+def check_output(
+    path: str | os.PathLike[str] | None, suffixes: Sequence[str] | None, flag: str
+) -> Path | None:
+    """``None`` for an option not given, else the checked path (see
+    :func:`usarteam.files.check_output_path`); call it before the work starts.
+
+    Raises:
+        UserError: The path cannot be written or has an unsupported suffix.
+    """
+    if path is None:
+        return None
+    try:
+        return check_output_path(path, suffixes=suffixes, flag=flag)
+    except OutputPathError as exc:
+        raise UserError(str(exc)) from None
 
 
 def write_json_atomic(path: Path, data: dict) -> Path:
-    """Write JSON through a temporary file, fsync and rename: never a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, sort_keys=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write JSON atomically (:func:`usarteam.files.write_json`)."""
+    return write_json(path, data)
 
 
 def _load_scene(name_or_path: str, seed: int | None):
@@ -97,17 +136,20 @@ def cmd_scene_show(args: argparse.Namespace) -> int:
     from usarteam.scene import scene_preview_rgb
     from usarteam.world import World
 
+    out = Path(args.out if args.out is not None else f"{Path(args.scene).stem}.png")
+    check_output(args.out if args.out is not None else out, PNG, "--out")
+    cam = out.with_name(out.stem + "-camera.png")
+    check_output(cam, PNG, "--out (camera image)")
     scene = _load_scene(args.scene, args.seed)
-    out = Path(args.out) if args.out else Path(f"{Path(args.scene).stem}.png")
     save_rgb_png(out, scene_preview_rgb(scene), title=f"{scene.name} (seed {scene.seed})")
     world = World(scene, 1, seed=0)
     row, col, heading = _pose_facing_victim(scene)
     frame = world.render_view(row, col, heading)
-    cam = out.with_name(out.stem + "-camera.png")
     save_rgb_png(cam, frame.rgb, title=f"camera at cell ({row}, {col}), heading {heading}")
     acc = int(scene.accessible.sum())
     print(
-        f"{scene.name}: {scene.shape[0]}x{scene.shape[1]} cells, {scene.area_m2:.0f} m2, "
+        f"{_printable(scene.name)}: {scene.shape[0]}x{scene.shape[1]} cells, "
+        f"{scene.area_m2:.0f} m2, "
         f"{len(scene.subscenes)} sub-scenes, {len(scene.victims)} victims, "
         f"{len(scene.distractors)} distractors, {acc} accessible cells"
     )
@@ -156,33 +198,60 @@ def _write_mission_files(
     return written
 
 
-def _run(scenario: str, robots: int, mode: str, seed: int, scene_seed: int | None):
+def _run(
+    scenario: str,
+    robots: int,
+    mode: str,
+    seed: int,
+    scene_seed: int | None,
+    model: str | None = None,
+):
     from usarteam.experiments.trial import run_trial
 
+    controller = operator = None
+    if model is not None:
+        if mode != "semi":
+            raise UserError(f"--model {_printable(model)}: only --mode semi uses a model")
+        from usarteam.control.semi import SemiAutonomousController
+        from usarteam.operators.scripted import ScriptedOperator
+
+        path = Path(model)
+        if not path.is_file():
+            raise UserError(f"--model {_printable(model)}: no such model file")
+        # Loaded (and validated) before the scene and the mission.
+        controller, operator = SemiAutonomousController(tables=path), ScriptedOperator()
     scene = _load_scene(scenario, scene_seed)
     if robots > len(scene.starts):
         raise UserError(
-            f"--robots {robots}: scene {scene.name!r} has only {len(scene.starts)} start poses"
+            f"--robots {robots}: scene {_printable(scene.name)!r} has only "
+            f"{len(scene.starts)} start poses"
         )
-    return run_trial(scene, robots, mode, seed)
+    return run_trial(scene, robots, mode, seed, controller=controller, operator=operator)
+
+
+def _printable(text: str) -> str:
+    return text if text.isprintable() else repr(text)[1:-1]
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    trial = _run(args.scenario, args.robots, args.mode, args.seed, args.scene_seed)
+    out_json = check_output(args.json, JSON, "--json")
+    map_png = check_output(args.map, PNG, "--map")
+    timeline_png = check_output(args.timeline, PNG, "--timeline")
+    trial = _run(args.scenario, args.robots, args.mode, args.seed, args.scene_seed, args.model)
     print(trial.metrics.summary())
-    written = _write_mission_files(
-        trial,
-        Path(args.json) if args.json else None,
-        Path(args.map) if args.map else None,
-        Path(args.timeline) if args.timeline else None,
-    )
-    for p in written:
+    for p in _write_mission_files(trial, out_json, map_png, timeline_png):
         print(f"wrote {p}")
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    try:
+        out = check_output_dir(args.out, flag="--out")
+    except OutputPathError as exc:
+        raise UserError(str(exc)) from None
+    names = ["metrics.json", "map.png"] + (["timeline.png"] if args.mode == "semi" else [])
+    for name in names:
+        check_output(out / name, None, "--out")
     trial = _run(args.scenario, args.robots, args.mode, args.seed, None)
     print(trial.metrics.summary())
     timeline = out / "timeline.png" if args.mode == "semi" else None
@@ -195,18 +264,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from usarteam.control.training import train_main
+    from usarteam.control.training import TrainConfigError, train_main
 
-    for flag in ("robots", "trials", "subscenes"):
-        value = getattr(args, flag)
-        if value < 1:
-            raise UserError(f"--{flag} {value}: expected a positive integer")
-    if args.area <= 0:
-        raise UserError(f"--area {args.area}: expected a positive area in m2")
-    bad = [n for n in args.team_sizes if n < 1]
-    if bad:
-        raise UserError(f"--team-sizes {bad[0]}: expected positive team sizes")
-    return train_main(args)
+    try:
+        return train_main(args)  # flags were checked by their argparse types
+    except (TrainConfigError, OutputPathError) as exc:
+        raise UserError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------------- parser
@@ -215,7 +278,7 @@ def _train(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from usarteam.experiments.trial import MODES
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="usarteam",
         description="Semi-autonomous USAR robot teams: scenes, missions, training, experiments.",
     )
@@ -226,19 +289,25 @@ def build_parser() -> argparse.ArgumentParser:
     scene_sub = scene.add_subparsers(dest="scene_command", required=True, metavar="ACTION")
     show = scene_sub.add_parser("show", help="write a PNG of a scene and of a robot's camera")
     show.add_argument("scene", help="built-in scene name or scenario YAML file")
-    show.add_argument("--seed", type=_seed, default=None, help="layout seed (built-ins)")
+    show.add_argument("--seed", type=seed_int, default=None, help="layout seed (built-ins)")
     show.add_argument("--out", default=None, help="PNG to write (default: NAME.png)")
     show.set_defaults(func=cmd_scene_show)
 
     run = sub.add_parser("run", help="run one mission and write its metrics")
     run.add_argument("--scenario", default="default", help="built-in name or YAML file")
-    run.add_argument("--robots", type=_positive_int, default=5, help="team size")
+    run.add_argument("--robots", type=positive_int, default=5, help="team size")
     run.add_argument("--mode", choices=MODES, default="semi", help="controller")
-    run.add_argument("--seed", type=_seed, default=0, help="mission seed")
-    run.add_argument("--scene-seed", type=_seed, default=None, help="layout seed (built-ins)")
+    run.add_argument("--seed", type=seed_int, default=0, help="mission seed")
+    run.add_argument("--scene-seed", type=seed_int, default=None, help="layout seed (built-ins)")
     run.add_argument("--json", default=None, help="metrics JSON to write")
     run.add_argument("--map", default=None, help="map PNG to write")
     run.add_argument("--timeline", default=None, help="timeline PNG to write")
+    run.add_argument(
+        "--model",
+        default=None,
+        metavar="FILE",
+        help="MAXQ model file for --mode semi (default: the shipped model; see usarteam train)",
+    )
     run.set_defaults(func=cmd_run)
 
     from usarteam.control.training import add_train_arguments
@@ -254,27 +323,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", default="out/demo", help="output folder")
     demo.add_argument("--scenario", default="default", help="built-in name or YAML file")
-    demo.add_argument("--robots", type=_positive_int, default=10, help="team size")
+    demo.add_argument("--robots", type=positive_int, default=10, help="team size")
     demo.add_argument(
         "--mode", choices=MODES, default="semi", help="controller (default: MAXQ, shipped model)"
     )
-    demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
+    demo.add_argument("--seed", type=seed_int, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run the command; returns the exit status (argparse exits 2 on a bad flag)."""
+    from usarteam.envs.state_io import StateFileError
     from usarteam.maxq.errors import CheckpointError
+    from usarteam.scene import ScenarioError
 
     try:
-        return int(args.func(args) or 0)
-    except (UserError, CheckpointError) as exc:
-        print(f"usarteam: error: {exc}", file=sys.stderr)
+        with terminate_as_exception():
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return int(args.func(args) or 0)
+    except (UserError, CheckpointError, ScenarioError, StateFileError, OutputPathError) as exc:
+        print(f"usarteam: error: {_printable(' '.join(str(exc).split()))}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("usarteam: terminated (SIGTERM); no output was left half-written", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
-        print("usarteam: interrupted", file=sys.stderr)
+        print("usarteam: interrupted; no output was left half-written", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `usarteam run ... | head -1`: the reader left, not an error
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the flush at exit

@@ -14,7 +14,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from usarteam.maxq import Hierarchy, MaxQTables, load_checkpoint, save_tables
+from usarteam.files import write_bytes
+from usarteam.maxq import Hierarchy, MaxQTables, load_checkpoint
+from usarteam.maxq.checkpoint import checkpoint_bytes
 from usarteam.maxq.errors import CheckpointError
 
 __all__ = ["SHIPPED_MODEL_NAME", "Model", "load_model", "save_model", "shipped_model_path"]
@@ -59,7 +61,7 @@ def load_model(path: str | Path, hierarchy: Hierarchy) -> Model:
 def save_model(
     path: str | Path, tables: MaxQTables, metadata: Mapping[str, Any] | None = None
 ) -> Path:
-    """Write a model atomically (see :func:`usarteam.maxq.save_tables`)."""
+    """Write a model (a :func:`usarteam.maxq.save_tables` file) through
+    :func:`usarteam.files.write_bytes`: the old file or the whole new one, nothing else."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return save_tables(path, tables, metadata=dict(metadata or {}))
+    return write_bytes(path, checkpoint_bytes(tables, dict(metadata or {}), where=str(path)))

@@ -21,7 +21,8 @@ the windows.
 from __future__ import annotations
 
 import argparse
-import csv
+import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ from usarteam.control.hierarchy import build_hierarchy
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.model import save_model
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
+from usarteam.files import CSV, JSON, PNG, check_output_path, save_figure, write_csv
 from usarteam.maxq import MaxQTables
 from usarteam.scene import generate_scene
 from usarteam.scene.truth import TAG_RADIUS_CELLS, coverage_pct
@@ -40,6 +42,7 @@ from usarteam.scene.types import Scene
 
 __all__ = [
     "TrainConfig",
+    "TrainConfigError",
     "TrainResult",
     "TrialRecord",
     "add_train_arguments",
@@ -207,54 +210,59 @@ def _plot(result: TrainResult) -> None:
     ax.set_ylabel(f"mean reward per primitive ({w} per window)")
     ax.set_title("Learning curve")
     fig.tight_layout()
-    result.png_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(result.png_path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, result.png_path, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def _write_csv(result: TrainResult) -> None:
-    result.csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with result.csv_path.open("w", newline="") as fh:
-        wr = csv.writer(fh)
-        wr.writerow(
+    write_csv(result.csv_path, _csv_rows(result))
+
+
+def _csv_rows(result: TrainResult) -> list[list[Any]]:
+    """The CSV: a header, one row per trial, one per window of primitives."""
+    rows: list[list[Any]] = []
+    rows.append(
+        [
+            "kind",
+            "index",
+            "first_primitive",
+            "last_primitive",
+            "reward_sum",
+            "reward_per_primitive",
+            "coverage_pct",
+            "time_s",
+            "epsilon",
+            "help_requests",
+            "robots",
+        ]
+    )
+    first = 0
+    for t in result.trials:
+        last = first + t.primitives
+        rows.append(
             [
-                "kind",
-                "index",
-                "first_primitive",
-                "last_primitive",
-                "reward_sum",
-                "reward_per_primitive",
-                "coverage_pct",
-                "time_s",
-                "epsilon",
-                "help_requests",
-                "robots",
+                "trial",
+                t.trial,
+                first,
+                last,
+                f"{t.reward:.3f}",
+                f"{t.reward / max(1, t.primitives):.4f}",
+                f"{t.coverage_pct:.2f}",
+                f"{t.time_s:.2f}",
+                f"{t.epsilon:.4f}",
+                t.help_requests,
+                t.robots,
             ]
         )
-        first = 0
-        for t in result.trials:
-            last = first + t.primitives
-            wr.writerow(
-                [
-                    "trial",
-                    t.trial,
-                    first,
-                    last,
-                    f"{t.reward:.3f}",
-                    f"{t.reward / max(1, t.primitives):.4f}",
-                    f"{t.coverage_pct:.2f}",
-                    f"{t.time_s:.2f}",
-                    f"{t.epsilon:.4f}",
-                    t.help_requests,
-                    t.robots,
-                ]
-            )
-            first = last
-        w = result.config.window_primitives
-        for k, m in enumerate(result.window_rewards):
-            wr.writerow(
-                ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", "", ""]
-            )
+        first = last
+    w = result.config.window_primitives
+    for k, m in enumerate(result.window_rewards):
+        rows.append(
+            ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", "", ""]
+        )
+    return rows
 
 
 def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
@@ -409,23 +417,80 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
     return result
 
 
+MAX_ROBOTS = 100
+"""Largest team ``usarteam train`` accepts (``--robots``, ``--team-sizes``)."""
+MAX_TRIALS = 100_000
+"""Most trials ``usarteam train`` accepts."""
+MAX_AREA_M2 = 20_000.0
+"""Largest scene area ``usarteam train`` accepts (as scenario files' generator)."""
+MAX_SUBSCENES = 200
+"""Most sub-scenes per scene ``usarteam train`` accepts."""
+MAX_SEED = 2**63 - 1
+"""Largest seed (seeds are non-negative)."""
+
+
+class TrainConfigError(ValueError):
+    """``usarteam train`` options that cannot work (one line naming the option and value)."""
+
+
+def _int_in(lo: int, hi: int, what: str) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text.strip(), 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"expected {what} ({lo}..{hi}), got {value}")
+        return value
+
+    return parse
+
+
+def _area(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an area in m2, got {text!r}") from None
+    if not (math.isfinite(value) and 0.0 < value <= MAX_AREA_M2):
+        raise argparse.ArgumentTypeError(
+            f"expected a finite area in m2 in (0, {MAX_AREA_M2:g}], got {text!r}"
+        )
+    return value
+
+
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``usarteam train`` options."""
+    """The ``usarteam train`` options (each value checked as it is parsed)."""
     d = TrainConfig()
-    parser.add_argument("--robots", type=int, default=d.robots, help="team size")
+    robots = _int_in(1, MAX_ROBOTS, "a team size")
+    parser.add_argument("--robots", type=robots, default=d.robots, help="team size")
     parser.add_argument(
         "--team-sizes",
-        type=int,
+        type=robots,
         nargs="+",
         default=[],
         metavar="N",
         help="train on these team sizes in turn (scenes scaled from --area/--subscenes)",
     )
-    parser.add_argument("--trials", type=int, default=d.trials, help="missions (new scene each)")
-    parser.add_argument("--seed", type=int, default=d.seed, help="seed of everything")
-    parser.add_argument("--out", type=Path, default=d.out, help="model file to write")
-    parser.add_argument("--area", type=float, default=d.area_m2, help="scene area in m2")
-    parser.add_argument("--subscenes", type=int, default=d.subscenes, help="sub-scenes per scene")
+    parser.add_argument(
+        "--trials",
+        type=_int_in(1, MAX_TRIALS, "a number of trials"),
+        default=d.trials,
+        help="missions (new scene each)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=_int_in(0, MAX_SEED, "a non-negative seed"),
+        default=d.seed,
+        help="seed of everything",
+    )
+    parser.add_argument("--out", type=Path, default=d.out, help="model file to write (*.json)")
+    parser.add_argument("--area", type=_area, default=d.area_m2, help="scene area in m2")
+    parser.add_argument(
+        "--subscenes",
+        type=_int_in(1, MAX_SUBSCENES, "a number of sub-scenes"),
+        default=d.subscenes,
+        help="sub-scenes per scene",
+    )
     parser.add_argument("--csv", type=Path, default=None, help="reward CSV (default: OUT.csv)")
     parser.add_argument("--png", type=Path, default=None, help="Fig. 2 plot (default: OUT.png)")
     parser.add_argument(
@@ -434,8 +499,51 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def check_train_config(config: TrainConfig) -> None:
+    """Everything about ``config`` that can be checked before the first trial.
+
+    Output paths (model ``*.json``, CSV, PNG) must be writable, and a scene of every team
+    size's scaled area and sub-scene count must be laid out with a start pose per robot
+    (one scene is generated per team size, from ``config.seed``).
+
+    Raises:
+        TrainConfigError: One line naming the option and the value.
+        usarteam.files.OutputPathError: An output path that cannot be written.
+    """
+    out = check_output_path(config.out, suffixes=JSON, flag="--out")
+    check_output_path(config.csv_path or _default_path(out, ".csv"), suffixes=CSV, flag="--csv")
+    check_output_path(config.png_path or _default_path(out, ".png"), suffixes=PNG, flag="--png")
+    for n in config.team_sizes or (config.robots,):
+        scale = n / config.robots
+        area, subs = config.area_m2 * scale, max(1, round(config.subscenes * scale))
+        what = f"--area {config.area_m2:g} --subscenes {config.subscenes}"
+        if config.team_sizes:
+            what += f" scaled to {n} robots ({area:g} m2, {subs} sub-scenes)"
+        try:
+            scene = generate_scene(area, subs, seed=config.seed, name="check")
+        except (ValueError, MemoryError) as exc:
+            raise TrainConfigError(f"{what}: no scene can be generated: {exc}") from None
+        if len(scene.starts) < n:
+            raise TrainConfigError(
+                f"--robots {n}: a scene of {what} has only {len(scene.starts)} start poses; "
+                "use a larger --area or fewer robots"
+            )
+
+
+def _default_path(out: Path, suffix: str) -> Path:
+    return out.with_suffix("").with_suffix(suffix)
+
+
 def train_main(args: argparse.Namespace) -> int:
-    """Run ``usarteam train`` from parsed arguments; returns the exit code."""
+    """Run ``usarteam train`` from parsed arguments; returns the exit code.
+
+    The options and output paths are checked (:func:`check_train_config`) before the first
+    trial, so a bad path never costs a finished training.
+
+    Raises:
+        TrainConfigError: Options that cannot work.
+        usarteam.files.OutputPathError: An output path that cannot be written.
+    """
     cfg = TrainConfig(
         robots=args.robots,
         team_sizes=tuple(args.team_sizes),
@@ -448,6 +556,7 @@ def train_main(args: argparse.Namespace) -> int:
         csv_path=args.csv,
         png_path=args.png,
     )
+    check_train_config(cfg)
     train(cfg, progress=not args.quiet)
     return 0
 
@@ -456,7 +565,20 @@ def main() -> int:
     """``python -m usarteam.control.training`` (the same options as ``usarteam train``)."""
     parser = argparse.ArgumentParser(prog="usarteam train", description=__doc__.splitlines()[0])
     add_train_arguments(parser)
-    return train_main(parser.parse_args())
+    from usarteam.files import OutputPathError, Terminated, terminate_as_exception
+
+    try:
+        with terminate_as_exception():
+            return train_main(parser.parse_args())
+    except (TrainConfigError, OutputPathError) as exc:
+        print(f"usarteam train: error: {exc}", file=sys.stderr)
+        return 2
+    except Terminated:
+        print("usarteam train: terminated; files keep their old contents", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("usarteam train: interrupted; files keep their old contents", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

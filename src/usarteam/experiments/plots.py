@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.patches import Patch
 
+from usarteam.files import save_figure
 from usarteam.scene.cells import CellClass
 from usarteam.scene.types import Scene
 
@@ -27,12 +28,11 @@ _CMAP = ListedColormap([CLASS_COLOURS[c] for c in CellClass])
 
 
 def _atomic_save(fig: plt.Figure, path: Path, dpi: int) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    """PNG through :func:`usarteam.files.save_figure`: the old file or the whole new one."""
+    try:
+        return save_figure(fig, path, dpi=dpi, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def save_map_png(

@@ -34,7 +34,10 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
+import reprlib
+import stat
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -155,6 +158,24 @@ def save_tables(
         CheckpointError: If a key or value cannot be stored, or tables mix hierarchies.
     """
     path = Path(path)
+    blob = checkpoint_bytes(tables, metadata, where=str(path))
+    _write_atomic(path, blob)
+    return path
+
+
+def checkpoint_bytes(
+    tables: MaxQTables | Mapping[str, MaxQTables],
+    metadata: Mapping[str, Any] | None = None,
+    *,
+    where: str = "checkpoint",
+) -> bytes:
+    """The bytes :func:`save_tables` writes (header line and payload), for callers that
+    write files through their own atomic writer.
+
+    Raises:
+        CheckpointError: If a key or value cannot be stored, or tables mix hierarchies.
+    """
+    path = where
     named = {DEFAULT_NAME: tables} if isinstance(tables, MaxQTables) else dict(tables)
     if not named:
         raise CheckpointError(f"{path}: nothing to save (no tables given)")
@@ -179,14 +200,27 @@ def save_tables(
         "payload_bytes": len(data),
         "sha256": hashlib.sha256(data).hexdigest(),
     }
-    blob = json.dumps(header, sort_keys=True).encode("utf-8") + b"\n" + data
+    return json.dumps(header, sort_keys=True).encode("utf-8") + b"\n" + data
+
+
+def _write_atomic(path: Path, blob: bytes) -> None:
+    """Temp file in the same folder, fsync, usual permissions, rename, fsync the folder;
+    the temp file is removed on any failure (the engine's own copy of the protocol, since
+    it imports nothing outside :mod:`usarteam.maxq`)."""
     directory = path.parent if str(path.parent) else Path(".")
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        mask = os.umask(0o022)
+        os.umask(mask)
+        mode = 0o666 & ~mask
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(blob)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -199,7 +233,6 @@ def save_tables(
             os.fsync(dir_fd)
         finally:
             os.close(dir_fd)
-    return path
 
 
 @dataclass(frozen=True)
@@ -210,6 +243,52 @@ class Checkpoint:
     """Table sets by name (a single set is under ``"default"``)."""
     metadata: dict[str, Any] = field(default_factory=dict)
     """The caller's metadata as saved."""
+
+
+MAX_KEY_DEPTH = 32
+"""Deepest nesting of a state key (tuples in tuples) a checkpoint may hold."""
+MAX_COUNT = 2**53
+"""Largest update count a checkpoint may hold."""
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 4, 6, 4
+_REPR.maxstring = _REPR.maxlong = _REPR.maxother = 40
+_PAYLOAD_FIELDS = ("hierarchy", "hierarchy_sha256", "metadata", "tables")
+_SET_FIELDS = ("V", "C", "C_tilde", "N")
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr`` of a (possibly huge or deeply nested) value, cut to one short line."""
+    text = _REPR.repr(value)
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text if text.isprintable() else repr(text)[1:-1]
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise CheckpointError(f"duplicate key {_short(key)} in a JSON object")
+        out[key] = value
+    return out
+
+
+def _no_constant(name: str) -> Any:
+    raise CheckpointError(f"{name} is not a finite number")
+
+
+def _strict_json(path: Path, data: bytes) -> Any:
+    """Parse strict JSON: no NaN/Infinity, no duplicate object keys, bounded nesting."""
+    try:
+        text = data.decode("utf-8")
+        return json.loads(text, object_pairs_hook=_no_duplicates, parse_constant=_no_constant)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{path}: corrupted payload: {exc}") from None
+    except RecursionError:
+        raise CheckpointError(f"{path}: corrupted payload: JSON nested too deeply") from None
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError, int digit limit
+        msg = " ".join(str(exc).split())[:120]
+        raise CheckpointError(f"{path}: corrupted payload JSON: {msg}") from None
 
 
 def _read_payload(path: Path) -> dict[str, Any]:
@@ -224,20 +303,20 @@ def _read_payload(path: Path) -> dict[str, Any]:
         )
     try:
         header = json.loads(raw[:newline].decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
+    except (UnicodeDecodeError, ValueError, RecursionError):
         raise CheckpointError(f"{path}: header line is not JSON: not a MAXQ checkpoint") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         fmt = header.get("format") if isinstance(header, dict) else None
-        raise CheckpointError(f"{path}: format {fmt!r} is not {FORMAT!r}")
+        raise CheckpointError(f"{path}: format {_short(fmt)} is not {FORMAT!r}")
     version = header.get("version")
-    if version != VERSION:
+    if version != VERSION or isinstance(version, bool):
         raise CheckpointError(
-            f"{path}: checkpoint version {version!r}, this code reads version {VERSION}"
+            f"{path}: checkpoint version {_short(version)}, this code reads version {VERSION}"
         )
     size = header.get("payload_bytes")
     digest = header.get("sha256")
-    if not isinstance(size, int) or not isinstance(digest, str):
-        raise CheckpointError(f"{path}: header lacks payload_bytes/sha256: {header}")
+    if not isinstance(size, int) or isinstance(size, bool) or not isinstance(digest, str):
+        raise CheckpointError(f"{path}: header lacks payload_bytes/sha256: {_short(header, 120)}")
     data = raw[newline + 1 :]
     if len(data) < size:
         raise CheckpointError(f"{path}: truncated: {len(data)} of {size} payload bytes present")
@@ -247,12 +326,15 @@ def _read_payload(path: Path) -> dict[str, Any]:
         )
     if hashlib.sha256(data).hexdigest() != digest:
         raise CheckpointError(f"{path}: corrupted: payload sha256 does not match the header")
-    try:
-        payload = json.loads(data.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(f"{path}: corrupted payload JSON: {exc}") from None
+    payload = _strict_json(path, data)
     if not isinstance(payload, dict):
         raise CheckpointError(f"{path}: corrupted: payload is not an object")
+    missing = [f for f in _PAYLOAD_FIELDS if f not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: corrupted: payload has no {missing[0]!r}")
+    extra = sorted(set(payload) - set(_PAYLOAD_FIELDS))
+    if extra:
+        raise CheckpointError(f"{path}: corrupted: unknown payload field {_short(extra[0])}")
     return payload
 
 
@@ -260,105 +342,216 @@ def _hierarchy_difference(saved: Any, here: dict[str, Any]) -> str | None:
     if not isinstance(saved, dict) or not isinstance(saved.get("nodes"), list):
         return "the file holds no hierarchy fingerprint"
     if saved.get("root") != here["root"]:
-        return f"root is {saved.get('root')!r} in the file, {here['root']!r} here"
+        return f"root is {_short(saved.get('root'))} in the file, {here['root']!r} here"
     a, b = saved["nodes"], here["nodes"]
     for k in range(min(len(a), len(b))):
         if a[k] != b[k]:
             name = b[k]["name"]
             if not isinstance(a[k], dict):
-                return f"node {k} ({name!r}) is {a[k]!r} in the file"
+                return f"node {k} ({name!r}) is {_short(a[k])} in the file"
             base = ("name", "kind", "template", "params", "children", "pseudo_reward")
             extra = sorted((set(a[k]) | set(b[k])) - set(base))
             for field_name in (*base, *extra):
                 if a[k].get(field_name) != b[k].get(field_name):
                     return (
-                        f"node {k} ({name!r}) has {field_name} {a[k].get(field_name)!r} in "
-                        f"the file, {b[k].get(field_name)!r} here"
+                        f"node {k} ({name!r}) has {field_name} {_short(a[k].get(field_name))} "
+                        f"in the file, {_short(b[k].get(field_name))} here"
                     )
     if len(a) != len(b):
         return f"the file has {len(a)} nodes, this hierarchy {len(b)}"
+    if saved != here:
+        return "the fingerprints differ"
     return None
 
 
-def _fill(path: Path, tables: MaxQTables, data: Any, name: str) -> None:
-    h = tables.hierarchy
+def _check_key(data: Any, where: str) -> StateKey:
+    """An encoded state key: ints, strs, bools, None and lists of them, nested at most
+    :data:`MAX_KEY_DEPTH` deep (checked without recursion); returns the decoded key."""
+    todo: list[tuple[Any, int]] = [(data, 0)]
+    while todo:
+        value, depth = todo.pop()
+        if isinstance(value, list):
+            if depth >= MAX_KEY_DEPTH:
+                raise CheckpointError(f"{where}: a key is nested deeper than {MAX_KEY_DEPTH}")
+            todo.extend((v, depth + 1) for v in value)
+        elif not (value is None or isinstance(value, bool | int | str)):
+            raise CheckpointError(
+                f"{where}: key part {_short(value)} is a {_json_type(value)}; keys hold only "
+                "ints, strings, booleans, null and arrays of them"
+            )
+    return decode_key(data)
+
+
+def _json_type(value: Any) -> str:
+    return {dict: "object", list: "array", float: "number with a fraction", str: "string"}.get(
+        type(value), type(value).__name__
+    )
+
+
+def _table(entries: Any, where: str, count: bool) -> dict[StateKey, Any]:
+    if not isinstance(entries, list):
+        raise CheckpointError(
+            f"{where} is a {_json_type(entries)}, not a list of "
+            f"[key, {'count' if count else 'value'}]"
+        )
+    out: dict[StateKey, Any] = {}
+    for e in entries:
+        if not (isinstance(e, list) and len(e) == 2):
+            raise CheckpointError(f"{where} has a malformed entry {_short(e)}")
+        value = e[1]
+        if count:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+            if not ok or not 0 <= value <= MAX_COUNT:
+                raise CheckpointError(f"{where} has a malformed entry {_short(e)}")
+        else:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise CheckpointError(
+                    f"{where} has a malformed entry {_short(e)} (values are numbers)"
+                )
+            try:
+                value = float(value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise CheckpointError(f"{where} has a value that is not finite: {_short(e)}")
+        key = _check_key(e[0], where)
+        if key in out:
+            raise CheckpointError(f"{where} lists key {_short(e[0])} twice")
+        out[key] = value
+    return out
+
+
+def _section(data: Any, where: str, names: list[str]) -> dict[str, Any]:
+    """An object whose fields are exactly ``names`` (in any order)."""
     if not isinstance(data, dict):
-        raise CheckpointError(f"{path}: table set {name!r} is not an object")
+        raise CheckpointError(f"{where} is a {_json_type(data)}, not an object")
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise CheckpointError(f"{where} names {_short(unknown[0])}, which is not in the hierarchy")
+    return data
 
-    def load_entries(target: dict[StateKey, float], entries: Any, where: str) -> None:
-        if not isinstance(entries, list):
-            raise CheckpointError(f"{path}: {where} is not a list of [key, value]")
-        for e in entries:
-            if not (isinstance(e, list) and len(e) == 2 and isinstance(e[1], int | float)):
-                raise CheckpointError(f"{path}: {where} has a malformed entry {e!r}")
-            target[decode_key(e[0])] = float(e[1])
 
-    def load_counts(target: dict[StateKey, int], entries: Any, where: str) -> None:
-        if not isinstance(entries, list):
-            raise CheckpointError(f"{path}: {where} is not a list of [key, count]")
-        for e in entries:
-            ok = isinstance(e, list) and len(e) == 2 and isinstance(e[1], int)
-            if not ok or isinstance(e[1], bool) or e[1] < 0:
-                raise CheckpointError(f"{path}: {where} has a malformed entry {e!r}")
-            target[decode_key(e[0])] = int(e[1])
+def _require(data: dict[str, Any], where: str, names: list[str]) -> None:
+    for name in names:
+        if name not in data:
+            raise CheckpointError(f"{where} has no entry for {name!r}")
 
-    counts = data.get("N", {})
-    if not isinstance(counts, dict):
-        raise CheckpointError(f"{path}: update counts (N) of table set {name!r} are not an object")
-    nv_data, nc_data = counts.get("V", {}), counts.get("C", {})
-    if not isinstance(nv_data, dict) or not isinstance(nc_data, dict):
-        raise CheckpointError(f"{path}: update counts (N) of table set {name!r} are malformed")
-    for node in h.nodes:
-        i = node.index
-        if node.is_primitive:
-            load_counts(tables.NV[i], nv_data.get(node.name, []), f"N V({node.name})")  # type: ignore[arg-type]
-            continue
-        per_child = nc_data.get(node.name, {})
-        if not isinstance(per_child, dict):
-            raise CheckpointError(f"{path}: N C({node.name}) is not an object")
-        for k, c in enumerate(node.children):
-            kid = h.nodes[c].name
-            load_counts(tables.NC[i][k], per_child.get(kid, []), f"N C({node.name}, {kid})")  # type: ignore[index]
 
-    v_data, c_data, ct_data = data.get("V", {}), data.get("C", {}), data.get("C_tilde", {})
-    for node in h.nodes:
-        i = node.index
-        if node.is_primitive:
-            load_entries(tables.V[i], v_data.get(node.name, []), f"V({node.name})")  # type: ignore[arg-type]
-            continue
-        kids = [h.nodes[c].name for c in node.children]
-        for src, dst, label in ((c_data, tables.C[i], "C"), (ct_data, tables.C_tilde[i], "C~")):
-            if label == "C~" and not tables.has_pseudo(i):
+def _fill(path: Path, tables: MaxQTables, data: Any, name: str) -> None:
+    """Validate one table set against the hierarchy and load it into ``tables``."""
+    h = tables.hierarchy
+    label = f"{path}: table set {_short(name)}"
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{label} is a {_json_type(data)}, not an object")
+    unknown = sorted(set(data) - set(_SET_FIELDS))
+    if unknown:
+        raise CheckpointError(f"{label}: unknown field {_short(unknown[0])}")
+    for f in ("V", "C", "C_tilde"):
+        if f not in data:
+            raise CheckpointError(f"{label}: no {f} tables")
+    prims = [n for n in h.nodes if n.is_primitive]
+    subs = [n for n in h.nodes if not n.is_primitive]
+    pseudo = [n for n in subs if tables.has_pseudo(n.index)]
+
+    def kids(node: Any) -> list[str]:
+        return [h.nodes[c].name for c in node.children]
+
+    # Every table as read from the file: (where, target dict, loaded dict).
+    loaded: list[tuple[str, dict[StateKey, Any], dict[StateKey, Any]]] = []
+
+    def section_of(src: Any, where: str, nodes: list[Any], count: bool, targets: Any) -> None:
+        sec = _section(src, where, [n.name for n in nodes])
+        for node in nodes:  # malformed entries first, then completeness
+            if node.name not in sec:
                 continue
-            per_child = src.get(node.name, {})
-            if not isinstance(per_child, dict):
-                raise CheckpointError(f"{path}: {label}({node.name}) is not an object")
-            for k, kid in enumerate(kids):
-                load_entries(dst[k], per_child.get(kid, []), f"{label}({node.name}, {kid})")  # type: ignore[index]
+            if node.is_primitive:
+                w = f"{where}({node.name})"
+                loaded.append((w, targets(node)[0], _table(sec[node.name], f"{label}: {w}", count)))
+                continue
+            per = _section(sec[node.name], f"{label}: {where}({node.name})", kids(node))
+            for k, kid in enumerate(kids(node)):
+                if kid in per:
+                    w = f"{where}({node.name}, {kid})"
+                    loaded.append((w, targets(node)[k], _table(per[kid], f"{label}: {w}", count)))
+        _require(sec, f"{label}: {where}", [n.name for n in nodes])
+        for node in nodes:
+            if not node.is_primitive:
+                _require(sec[node.name], f"{label}: {where}({node.name})", kids(node))
+
+    section_of(data["V"], "V", prims, False, lambda n: [tables.V[n.index]])
+    section_of(data["C"], "C", subs, False, lambda n: tables.C[n.index])
+    section_of(data["C_tilde"], "C~", pseudo, False, lambda n: tables.C_tilde[n.index])
+    n_values = len(loaded)
+    if "N" in data:
+        counts = data["N"]
+        if not isinstance(counts, dict) or set(counts) != {"V", "C"}:
+            raise CheckpointError(f"{label}: update counts N must be an object with V and C")
+        section_of(counts["V"], "N V", prims, True, lambda n: [tables.NV[n.index]])
+        section_of(counts["C"], "N C", subs, True, lambda n: tables.NC[n.index])
+    # Shared tables (one dict listed under several names) must agree; counted keys must
+    # have values.
+    first: dict[int, tuple[str, dict[StateKey, Any]]] = {}
+    for w, target, table in loaded:
+        seen = first.get(id(target))
+        if seen is not None and seen[1] != table:
+            raise CheckpointError(
+                f"{label}: {w} and {seen[0]} are one shared table but hold different entries"
+            )
+        first.setdefault(id(target), (w, table))
+    values_of = {}
+    for w, _, table in loaded[:n_values]:
+        values_of[w] = table
+    for w, _, table in loaded[n_values:]:
+        vw = w.removeprefix("N ")
+        missing = [k for k in table if k not in values_of.get(vw, {})]
+        if missing:
+            raise CheckpointError(
+                f"{label}: {w} counts updates of key {_short(encode_key(missing[0]))}, which "
+                f"{vw} has no value for"
+            )
+    for _, target, table in loaded:
+        target.update(table)
 
 
 def load_checkpoint(path: str | os.PathLike[str], hierarchy: Hierarchy) -> Checkpoint:
     """Load every table set of a checkpoint into fresh tables of ``hierarchy``.
 
+    After the checksum, the payload is validated as a whole before anything is returned:
+    strict JSON (no NaN or Infinity, no duplicate object keys), exactly the payload fields,
+    the hierarchy fingerprint equal to ``hierarchy``'s and to its stored sha256, one V table
+    per primitive, one C table per (subtask, child) and one C~ per subtask with a
+    pseudo-reward (no more, no fewer), finite numeric values (not booleans), keys of data
+    nested at most :data:`MAX_KEY_DEPTH` deep and each listed once, counts that are integers
+    in ``[0, MAX_COUNT]`` for keys that have values, and shared tables that agree.
+
     Raises:
         CheckpointError: If the file is missing, truncated, corrupted, of another format or
-            version, or was written for a differently shaped hierarchy.
+            version, malformed in any of the ways above, or was written for a differently
+            shaped hierarchy. The message is one line naming the file and the entry.
     """
     path = Path(path)
     payload = _read_payload(path)
-    diff = _hierarchy_difference(payload.get("hierarchy"), hierarchy.fingerprint())
+    here = hierarchy.fingerprint()
+    diff = _hierarchy_difference(payload["hierarchy"], here)
     if diff is not None:
         raise CheckpointError(f"{path}: written for a different hierarchy: {diff}")
-    sets = payload.get("tables")
+    sha = payload["hierarchy_sha256"]
+    if sha != hierarchy.fingerprint_sha256():
+        raise CheckpointError(
+            f"{path}: corrupted: hierarchy_sha256 {_short(sha)} does not match the stored hierarchy"
+        )
+    sets = payload["tables"]
     if not isinstance(sets, dict) or not sets:
         raise CheckpointError(f"{path}: corrupted: no table sets in the payload")
+    metadata = payload["metadata"]
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{path}: corrupted: metadata is a {_json_type(metadata)}")
     out: dict[str, MaxQTables] = {}
     for name, data in sets.items():
         tables = MaxQTables(hierarchy)
         _fill(path, tables, data, name)
         out[name] = tables
-    metadata = payload.get("metadata", {})
-    return Checkpoint(tables=out, metadata=metadata if isinstance(metadata, dict) else {})
+    return Checkpoint(tables=out, metadata=metadata)
 
 
 def load_tables(
@@ -378,8 +571,11 @@ def load_tables(
 __all__ = [
     "DEFAULT_NAME",
     "FORMAT",
+    "MAX_COUNT",
+    "MAX_KEY_DEPTH",
     "VERSION",
     "Checkpoint",
+    "checkpoint_bytes",
     "decode_key",
     "encode_key",
     "load_checkpoint",
