@@ -173,3 +173,101 @@ def test_file_level_problems(tmp_path: Path) -> None:
     assert msg.startswith(str(tmp_path / "bad.yaml") + ":") and "YAML syntax error" in msg
     with pytest.raises(ScenarioError, match="is a directory"):
         load_scene(tmp_path)
+
+
+# --- the reproducers of issue 15: limits before work, strict types, no duplicates -----------
+
+
+def _bomb(levels: int = 9) -> str:
+    lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for k in range(1, levels + 1):
+        refs = ", ".join([f"*a{k - 1}"] * 9)
+        lines.append(f"a{k}: &a{k} [{refs}]")
+    return "\n".join(lines) + "\n"
+
+
+def test_alias_bomb_is_refused_quickly(tmp_path: Path) -> None:
+    text = _bomb()
+    assert len(text) < 3000
+    msg = _error(_write(tmp_path, text))
+    assert "aliases" in msg or "YAML nodes" in msg
+    assert len(msg) < 300
+
+
+def test_many_small_aliases_are_fine_but_expanded_size_is_capped(tmp_path: Path) -> None:
+    data = _handmade()
+    text = yaml.safe_dump(data, sort_keys=False)
+    text = text.replace("starts:\n", "x_anchor: &h {row: 13, col: 11, heading: N}\nstarts:\n", 1)
+    assert ": x_anchor: unknown field" in _error(_write(tmp_path, text))
+    # Few aliases, each standing for a big subtree: refused by the expanded-size limit.
+    big = "a0: &a0 [" + ", ".join(["1"] * 400) + "]\n"
+    for k in range(1, 5):
+        big += f"a{k}: &a{k} [" + ", ".join([f"*a{k - 1}"] * 20) + "]\n"
+    assert "YAML nodes" in _error(_write(tmp_path, big))
+
+
+def test_deep_nesting_is_one_line(tmp_path: Path) -> None:
+    msg = _error(_write(tmp_path, "rows: " + "[" * 500 + "]" * 500 + "\n"))
+    assert "nested deeper than" in msg
+    msg = _error(_write(tmp_path, "rows: " + "{a: " * 300 + "1" + "}" * 300 + "\n"))
+    assert "nested deeper than" in msg
+
+
+@pytest.mark.parametrize(
+    ("edit", "where", "what"),
+    [
+        (lambda d: d.update(seed=-1), "seed", "-1"),
+        (lambda d: d.update(seed=True), "seed", "True"),
+        (lambda d: d.update(seed=2**64), "seed", ""),
+        (lambda d: d.update(rows=True), "rows", "True"),
+        (lambda d: d.update(rows=16.0), "rows", "16.0"),
+        (lambda d: d["victims"][0].update(row="5"), "victims[0].row", "'5'"),
+        (lambda d: d["victims"][0].update(heading=True), "victims[0].heading", "True"),
+        (lambda d: d["objects"][0].update(height_m=float("nan")), "objects[0].height_m", "nan"),
+        (lambda d: d.update(name="evil\nname"), "name", "printable"),
+        (lambda d: d.update(name="\x1b[31mred"), "name", "printable"),
+        (lambda d: d.update(rows=1000, cols=1000), "rows", "less than or equal to 200"),
+        (lambda d: d.update(rows=200, cols=200), "rows x cols", "40,000 cells"),
+    ],
+)
+def test_strict_types_and_limits(tmp_path: Path, edit, where: str, what: str) -> None:
+    msg = _error(_write(tmp_path, _edit(edit)))
+    assert f": {where}: " in msg, msg
+    assert what in msg, msg
+    assert msg.isprintable(), msg
+
+
+def test_duplicate_victims_and_distractors_are_refused(tmp_path: Path) -> None:
+    msg = _error(_write(tmp_path, _edit(lambda d: d["victims"].append(dict(d["victims"][0])))))
+    assert ": victims[2]: cell (5, 8) is already taken by victims[0]'s body" in msg
+    five_hundred = _edit(lambda d: d.update(victims=[dict(d["victims"][0]) for _ in range(500)]))
+    assert "victims[1]: cell (5, 8) is already taken" in _error(_write(tmp_path, five_hundred))
+    on_victim = _edit(lambda d: d["distractors"].append({"row": 6, "col": 8, "kind": "wood"}))
+    assert "distractors[2]: cell (6, 8) is already taken by victims[0]" in _error(
+        _write(tmp_path, on_victim)
+    )
+    twice = _edit(lambda d: d["distractors"].append(dict(d["distractors"][0])))
+    assert "distractors[2]: cell (1, 2) is already taken by distractors[0]" in _error(
+        _write(tmp_path, twice)
+    )
+
+
+def test_duplicate_yaml_keys_are_refused(tmp_path: Path) -> None:
+    text = HANDMADE.read_text().replace("seed: 3 ", "seed: 3\nseed: 4 ", 1)
+    assert "duplicate key 'seed'" in _error(_write(tmp_path, text))
+
+
+def test_size_limits_before_reading_everything(tmp_path: Path) -> None:
+    msg = _error(Path("/dev/zero"))
+    assert "larger than 1,000,000 bytes" in msg
+    huge = tmp_path / "bad.yaml"
+    huge.write_bytes(b"# " + b"x" * 1_000_000 + b"\n")
+    assert "larger than" in _error(huge)
+    huge.write_bytes(b"name: \xff\xfe\n")
+    assert "not UTF-8" in _error(huge)
+
+
+def test_seed_argument_is_checked(tmp_path: Path) -> None:
+    for bad in (-1, True, 2**63):
+        with pytest.raises(ScenarioError, match="seed"):
+            load_scene(HANDMADE, seed=bad)

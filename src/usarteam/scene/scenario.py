@@ -22,17 +22,34 @@ wall)::
     starts: [{row: 13, col: 11, heading: N}, ...]
 
 Any problem raises one :class:`ScenarioError` whose message is one line naming the file, the
-field path and the value.
+field path and the value (cut short, control characters escaped; never the whole input).
+
+Limits, checked before any work (a careful reader of untrusted files refuses early):
+
+- the file: at most :data:`MAX_FILE_BYTES` bytes of UTF-8 YAML, read with a safe loader that
+  refuses nesting deeper than :data:`MAX_YAML_DEPTH`, more than :data:`MAX_YAML_ALIASES`
+  aliases, more than :data:`MAX_YAML_NODES` nodes with aliases expanded (a "billion laughs"
+  file is refused in milliseconds) and duplicate keys in a mapping;
+- every field strictly typed: no booleans for numbers, no strings for numbers, no NaN or
+  infinity, seeds in ``0 .. 2**63 - 1``; ``name`` printable and at most 80 characters;
+- sizes: ``rows`` and ``cols`` at most :data:`MAX_SIDE_CELLS`, ``rows * cols`` at most
+  :data:`MAX_SCENE_CELLS`; a generator's ``area_m2`` at most :data:`MAX_AREA_M2`; at most
+  :data:`MAX_SUBSCENES` sub-scenes, :data:`MAX_OBJECTS` objects, :data:`MAX_VICTIMS`
+  victims, :data:`MAX_DISTRACTORS` distractors, :data:`MAX_STARTS` starts,
+  :data:`MAX_DOORWAYS` doorways;
+- no duplicates: two victims may not share a cell of their bodies, a distractor may not lie
+  on a victim or on another distractor, two starts may not share a cell.
 """
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from usarteam.scene.build import Canvas, Rect
 from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
@@ -48,11 +65,40 @@ from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene
 from usarteam.scene.visibility import skin_visible
 
 HeadingName = Literal["E", "NE", "N", "NW", "W", "SW", "S", "SE"]
-_MAX_CELLS = 1000
+
+MAX_FILE_BYTES = 1_000_000
+"""Largest scenario file read (bytes)."""
+MAX_YAML_DEPTH = 16
+"""Deepest nesting of YAML collections (a scenario file needs 3)."""
+MAX_YAML_ALIASES = 100
+"""Most YAML aliases (``*name``) in one file."""
+MAX_YAML_NODES = 100_000
+"""Most YAML nodes in one file, counting every alias as the nodes it stands for."""
+MAX_SIDE_CELLS = 200
+"""Largest ``rows`` or ``cols`` of an explicit scene (100 m at 0.5 m cells)."""
+MAX_SCENE_CELLS = 20_000
+"""Largest ``rows * cols`` (5,000 m2; the largest built-in, study-20, has 4,730 cells)."""
+MAX_AREA_M2 = 5_000.0
+"""Largest ``generator.area_m2``."""
+MAX_SUBSCENES = 100
+"""Most sub-scenes (explicit ``subscenes`` or ``generator.n_subscenes``)."""
+MAX_DOORWAYS = 400
+"""Most doorways."""
+MAX_OBJECTS = 2_000
+"""Most rubble objects."""
+MAX_VICTIMS = 500
+"""Most victims."""
+MAX_DISTRACTORS = 500
+"""Most distractors."""
+MAX_STARTS = 500
+"""Most start poses."""
+MAX_SEED = 2**63 - 1
+"""Largest seed (seeds are non-negative)."""
+_MAX_CELLS = 1_000_000  # coordinates: beyond the scene is reported against rows/cols
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
 
 class RectSpec(_Model):
@@ -99,30 +145,48 @@ class StartSpec(_Model):
 class GeneratorSpec(_Model):
     """Arguments of :func:`usarteam.scene.generate_scene`."""
 
-    area_m2: float = Field(gt=0.0, le=20000.0)
-    n_subscenes: int = Field(ge=1, le=200)
-    clutter: list[float] = Field(default=[0.60, 0.75], min_length=2, max_length=2)
+    area_m2: float = Field(gt=0.0, le=MAX_AREA_M2)
+    n_subscenes: int = Field(ge=1, le=MAX_SUBSCENES)
+    clutter: list[Annotated[float, Field(ge=0.0, lt=0.9)]] = Field(
+        default=[0.60, 0.75], min_length=2, max_length=2
+    )
     """``[lo, hi]`` fraction of each sub-scene covered by rubble."""
-    victims_per_subscene: list[int] = Field(default=[1, 4], min_length=2, max_length=2)
+    victims_per_subscene: list[Annotated[int, Field(ge=0, le=6)]] = Field(
+        default=[1, 4], min_length=2, max_length=2
+    )
     """``[lo, hi]`` victims per sub-scene."""
 
 
 class ScenarioFile(_Model):
     """The whole file: ``generator`` or the explicit fields (``rows`` ... ``starts``)."""
 
-    name: str | None = None
-    description: str | None = None
-    seed: int | None = None
+    name: str | None = Field(default=None, min_length=1, max_length=80)
+    description: str | None = Field(default=None, max_length=4000)
+    seed: int | None = Field(default=None, ge=0, le=MAX_SEED)
     generator: GeneratorSpec | None = None
-    rows: int | None = Field(default=None, ge=3, le=_MAX_CELLS)
-    cols: int | None = Field(default=None, ge=3, le=_MAX_CELLS)
+    rows: int | None = Field(default=None, ge=3, le=MAX_SIDE_CELLS)
+    cols: int | None = Field(default=None, ge=3, le=MAX_SIDE_CELLS)
     hall: RectSpec | None = None
-    subscenes: list[RectSpec] | None = None
-    doorways: list[RectSpec] | None = None
-    objects: list[ObjectSpec] = []
-    victims: list[VictimSpec] = []
-    distractors: list[DistractorSpec] = []
-    starts: list[StartSpec] | None = None
+    subscenes: list[RectSpec] | None = Field(default=None, max_length=MAX_SUBSCENES)
+    doorways: list[RectSpec] | None = Field(default=None, max_length=MAX_DOORWAYS)
+    objects: list[ObjectSpec] = Field(default=[], max_length=MAX_OBJECTS)
+    victims: list[VictimSpec] = Field(default=[], max_length=MAX_VICTIMS)
+    distractors: list[DistractorSpec] = Field(default=[], max_length=MAX_DISTRACTORS)
+    starts: list[StartSpec] | None = Field(default=None, max_length=MAX_STARTS)
+
+    @field_validator("name")
+    @classmethod
+    def _printable_name(cls, value: str | None) -> str | None:
+        if value is not None and not value.isprintable():
+            raise ValueError("must be printable text (no newlines or control characters)")
+        return value
+
+    @field_validator("description")
+    @classmethod
+    def _printable_description(cls, value: str | None) -> str | None:
+        if value is not None and not value.replace("\n", " ").replace("\t", " ").isprintable():
+            raise ValueError("must be printable text (control characters other than newline)")
+        return value
 
 
 _EXPLICIT_REQUIRED = ("rows", "cols", "hall", "subscenes", "doorways", "starts")
@@ -141,9 +205,15 @@ def load_scene(path: str | Path, seed: int | None = None) -> Scene:
         ScenarioError: One line naming the file, the field and the value.
     """
     path = Path(path)
+    if seed is not None and (
+        isinstance(seed, bool)
+        or not isinstance(seed, int | np.integer)
+        or not 0 <= seed <= MAX_SEED
+    ):
+        raise ScenarioError(f"{path}: seed {seed!r}: expected an integer in 0..2**63-1")
     spec = parse_scenario(path)
-    s = seed if seed is not None else (spec.seed if spec.seed is not None else 0)
-    name = spec.name or path.stem
+    s = int(seed) if seed is not None else (spec.seed if spec.seed is not None else 0)
+    name = spec.name or (path.stem if path.stem.isprintable() else repr(path.stem)[1:-1])
     if spec.generator is not None:
         g = spec.generator
         try:
@@ -167,15 +237,30 @@ def parse_scenario(path: str | Path) -> ScenarioFile:
     """Read and validate a scenario file's structure (no semantic checks)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ScenarioError(f"{path}: no such scenario file") from None
     except IsADirectoryError:
         raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read: {_one_line(str(exc))}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {_one_line(exc.strerror or str(exc))}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(
+            f"{path}: larger than {MAX_FILE_BYTES:,} bytes; not a scenario file (limit "
+            "MAX_FILE_BYTES)"
+        )
     try:
-        data = yaml.safe_load(text)
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte {exc.start}: {raw[exc.start : exc.start + 1]!r})"
+        ) from None
+    try:
+        data = yaml.load(text, Loader=_LimitedLoader)
+    except _LimitError as exc:
+        where = f":{exc.mark.line + 1}:{exc.mark.column + 1}" if exc.mark is not None else ""
+        raise ScenarioError(f"{path}{where}: {exc.problem}") from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
@@ -207,7 +292,100 @@ def parse_scenario(path: str | Path) -> ScenarioFile:
                 f"{path}: {missing[0]}: missing (give 'generator', or all of "
                 f"{', '.join(_EXPLICIT_REQUIRED)})"
             )
+        cells = int(spec.rows) * int(spec.cols)  # type: ignore[arg-type]
+        if cells > MAX_SCENE_CELLS:
+            raise ScenarioError(
+                f"{path}: rows x cols: {spec.rows} x {spec.cols} = {cells:,} cells, more than "
+                f"{MAX_SCENE_CELLS:,} (limit MAX_SCENE_CELLS)"
+            )
+    else:
+        lo, hi = spec.generator.clutter
+        if lo > hi:
+            raise ScenarioError(f"{path}: generator.clutter: [{lo}, {hi}]: lo must not exceed hi")
+        vlo, vhi = spec.generator.victims_per_subscene
+        if vlo > vhi:
+            raise ScenarioError(
+                f"{path}: generator.victims_per_subscene: [{vlo}, {vhi}]: lo must not exceed hi"
+            )
     return spec
+
+
+# --- the YAML loader ------------------------------------------------------------------------
+
+
+class _LimitError(yaml.YAMLError):
+    def __init__(self, problem: str, mark: Any) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.mark = mark
+
+
+class _LimitedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with limits on depth, aliases and expanded size, and no
+    duplicate mapping keys."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+        self._expanded = 0
+        self._weight: dict[int, int] = {}
+
+    def _grow(self, n: int, mark: Any) -> None:
+        self._expanded += n
+        if self._expanded > MAX_YAML_NODES:
+            raise _LimitError(
+                f"more than {MAX_YAML_NODES:,} YAML nodes with aliases expanded (limit "
+                "MAX_YAML_NODES); is this an alias bomb?",
+                mark,
+            )
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            self._aliases += 1
+            if self._aliases > MAX_YAML_ALIASES:
+                raise _LimitError(
+                    f"more than {MAX_YAML_ALIASES} YAML aliases (limit MAX_YAML_ALIASES)",
+                    event.start_mark,
+                )
+            target = self.anchors.get(event.anchor)
+            if target is not None:
+                self._grow(self._weight.get(id(target), 1), event.start_mark)
+            return super().compose_node(parent, index)
+        event = self.peek_event()
+        self._depth += 1
+        if self._depth > MAX_YAML_DEPTH:
+            raise _LimitError(
+                f"YAML nested deeper than {MAX_YAML_DEPTH} levels (limit MAX_YAML_DEPTH)",
+                event.start_mark,
+            )
+        before = self._expanded
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        self._grow(1, event.start_mark)
+        self._weight[id(node)] = self._expanded - before
+        return node
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: set[Any] = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    duplicate = key in seen
+                except TypeError:
+                    continue  # unhashable: the base class reports it
+                if duplicate:
+                    raise _LimitError(
+                        f"duplicate key {_short(key)} in a mapping", key_node.start_mark
+                    )
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 # --- error formatting -----------------------------------------------------------------------
@@ -215,7 +393,19 @@ def parse_scenario(path: str | Path) -> ScenarioFile:
 
 def _one_line(text: str, limit: int = 160) -> str:
     text = " ".join(text.split())
+    if not text.isprintable():
+        text = repr(text)[1:-1]
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 3, 4, 4
+_REPR.maxstring = _REPR.maxother = 40
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """A value for a message: bounded work and length whatever its size."""
+    return _one_line(_REPR.repr(value), limit)
 
 
 def _loc(loc: tuple[Any, ...]) -> str:
@@ -241,7 +431,7 @@ def _format_validation(path: Path, exc: ValidationError) -> str:
         return f"{path}: {where}: missing (required field){more}"
     if e["type"] == "extra_forbidden":
         return f"{path}: {where}: unknown field{more}"
-    value = _one_line(repr(e.get("input")), 60)
+    value = _short(e.get("input"))
     return f"{path}: {where}: {value}: {_one_line(e['msg'])}{more}"
 
 
@@ -361,6 +551,7 @@ def _build_explicit(path: Path, spec: ScenarioFile, name: str, seed: int) -> Sce
         render_object(canvas.heightmap_m, canvas.albedo, obj, canvas.px_per_cell, rng)
 
     skins: list[np.ndarray] = []
+    body_of: dict[tuple[int, int], str] = {}
     for k, v in enumerate(spec.victims):
         where = f"victims[{k}]"
         _check_cell(path, where, v.row, v.col, rows, cols)
@@ -377,6 +568,14 @@ def _build_explicit(path: Path, spec: ScenarioFile, name: str, seed: int) -> Sce
                 f"{path}: {where}.heading: {v.heading}: the body's feet cell ({fr}, {fc}) is "
                 f"outside sub-scene {sub} (the body lies against the heading)"
             )
+        for cell in victim_cells(victim):
+            if cell in body_of:
+                raise ScenarioError(
+                    f"{path}: {where}: cell {cell} is already taken by {body_of[cell]}'s body "
+                    "(victims may not overlap)"
+                )
+        for cell in victim_cells(victim):
+            body_of[cell] = where
         canvas.victims.append(victim)
         skins.append(
             render_victim(canvas.heightmap_m, canvas.albedo, victim, canvas.px_per_cell, rng)
@@ -390,6 +589,12 @@ def _build_explicit(path: Path, spec: ScenarioFile, name: str, seed: int) -> Sce
             raise ScenarioError(
                 f"{path}: {where}: cell ({d.row}, {d.col}) is not inside a sub-scene"
             )
+        if (d.row, d.col) in body_of:
+            raise ScenarioError(
+                f"{path}: {where}: cell ({d.row}, {d.col}) is already taken by "
+                f"{body_of[(d.row, d.col)]} (one thing per cell)"
+            )
+        body_of[(d.row, d.col)] = where
         dist = Distractor(d.row, d.col, DistractorKind[d.kind.upper()], sub)
         canvas.distractors.append(dist)
         render_distractor(canvas.heightmap_m, canvas.albedo, dist, canvas.px_per_cell, rng)
