@@ -69,6 +69,7 @@ CSV: tuple[str, ...] = (".csv",)
 NPZ: tuple[str, ...] = (".npz",)
 """Suffixes of env state files."""
 
+_FORMATS = {".png": "PNG", ".json": "JSON", ".csv": "CSV", ".npz": "NumPy .npz"}
 _UMASK_LOCK = threading.Lock()
 
 
@@ -142,10 +143,10 @@ def check_output_path(
     if suffixes is not None:
         name = p.name.lower()
         if not any(name.endswith(s) and len(name) > len(s) for s in suffixes):
-            want = " or ".join(suffixes)
+            kind = _FORMATS.get(suffixes[0], suffixes[0])
             raise OutputPathError(
-                f"{label}: unsupported file type; this output is written as {want} "
-                f"(name it *{suffixes[0]})"
+                f"{label}: unsupported file type; this output is written as {kind}: name it "
+                f"*{suffixes[0]}"
             )
     if os.path.lexists(p):
         mode = os.lstat(p).st_mode
