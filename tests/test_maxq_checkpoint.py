@@ -181,3 +181,112 @@ def test_update_counts_round_trip_and_older_files_load_with_zero_counts(
     _rewrite_payload(saved, bad)
     with pytest.raises(CheckpointError, match=r"N V\(North\) has a malformed entry"):
         load_tables(saved, h)
+
+
+# --- issue 15: a valid checksum over a malformed payload is one CheckpointError -------------
+
+
+def _with_body(path: Path, body: bytes) -> Path:
+    import hashlib
+
+    header = {
+        "format": "usarteam.maxq.tables",
+        "version": 1,
+        "payload_bytes": len(body),
+        "sha256": hashlib.sha256(body).hexdigest(),
+    }
+    path.write_bytes(json.dumps(header).encode() + b"\n" + body)
+    return path
+
+
+def _payload(path: Path) -> dict:
+    return json.loads(path.read_bytes().split(b"\n", 1)[1])
+
+
+def _first_entries(p: dict) -> list:
+    return p["tables"]["default"]["C"]["Root"]["Get"]
+
+
+MALFORMED = [
+    (lambda p: p["tables"].update(default=[]), "table set 'default' is a array"),
+    (lambda p: p["tables"].update(default=None), "table set 'default' is a NoneType"),
+    (lambda p: p.update(tables=[]), "no table sets"),
+    (lambda p: p["tables"]["default"].update(V=[]), "V is a array, not an object"),
+    (lambda p: p["tables"]["default"].update(V=None), "V is a NoneType"),
+    (lambda p: p["tables"]["default"].pop("V"), "no V tables"),
+    (lambda p: p["tables"]["default"].update(V={}), "V has no entry for"),
+    (lambda p: p["tables"]["default"].update(C={}), "C has no entry for"),
+    (lambda p: p["tables"]["default"]["C"]["Root"].pop("Get"), "C(Root) has no entry for 'Get'"),
+    (lambda p: p["tables"]["default"]["C"]["Root"].update(Fly=[]), "names 'Fly'"),
+    (lambda p: p["tables"]["default"]["V"].update(Teleport=[]), "names 'Teleport'"),
+    (lambda p: _first_entries(p).append([{"a": 1}, 0.5]), "key part"),
+    (lambda p: _first_entries(p).append([[0.5], 0.5]), "key part 0.5"),
+    (lambda p: _first_entries(p).append([_nest(900), 0.5]), "nested deeper than 32"),
+    (lambda p: _first_entries(p).append([[99, 99], 10**400]), "not finite"),
+    (lambda p: _first_entries(p).append([[99, 99], True]), "values are numbers"),
+    (lambda p: _first_entries(p).append([[99, 99], "1.0"]), "values are numbers"),
+    (lambda p: _first_entries(p).append([[99, 99]]), "malformed entry"),
+    (lambda p: _first_entries(p).append(list(_first_entries(p)[0])), "twice"),
+    (lambda p: p.update(hierarchy_sha256="0" * 64), "hierarchy_sha256"),
+    (lambda p: p.pop("hierarchy_sha256"), "no 'hierarchy_sha256'"),
+    (lambda p: p.update(extra=1), "unknown payload field 'extra'"),
+    (lambda p: p.update(metadata=[1]), "metadata is a array"),
+    (lambda p: p["tables"]["default"]["N"]["V"].update(North=[[[0], 1]]), "has no value for"),
+    (lambda p: p["tables"]["default"].update(N={"V": {}}), "N must be an object with V and C"),
+]
+
+
+def _nest(depth: int) -> list:
+    out: list = [1]
+    for _ in range(depth):
+        out = [out]
+    return out
+
+
+@pytest.mark.parametrize(("edit", "needle"), MALFORMED)
+def test_malformed_payload_is_one_checkpoint_error(saved: Path, trained, edit, needle) -> None:
+    p = _payload(saved)
+    edit(p)
+    _with_body(saved, json.dumps(p, sort_keys=True, separators=(",", ":")).encode())
+    with pytest.raises(CheckpointError) as info:
+        load_tables(saved, trained.hierarchy)
+    msg = str(info.value)
+    assert needle in msg and "\n" not in msg and len(msg) < 400, msg
+    assert msg.startswith(str(saved))
+
+
+@pytest.mark.parametrize(
+    ("new", "needle"),
+    [
+        (b"NaN", "NaN is not a finite number"),
+        (b"Infinity", "Infinity is not a finite number"),
+        (b"-Infinity", "-Infinity is not a finite number"),
+        (b"1" * 5000, "corrupted payload JSON"),
+        (b"[" * 5000 + b"]" * 5000, "deeply"),
+        (b'{"a":1,"a":2}', "duplicate key 'a'"),
+    ],
+)
+def test_non_json_numbers_and_duplicates_are_refused(saved: Path, trained, new, needle):
+    p = _payload(saved)
+    _first_entries(p).append([[98, 98], 12345.678])
+    body = json.dumps(p, sort_keys=True, separators=(",", ":")).encode()
+    _with_body(saved, body.replace(b"12345.678", new, 1))
+    with pytest.raises(CheckpointError, match=needle):
+        load_tables(saved, trained.hierarchy)
+
+
+def test_all_nan_model_never_loads(saved: Path, trained) -> None:
+    body = saved.read_bytes().split(b"\n", 1)[1]
+    import re
+
+    nan = re.sub(rb"(?<=,)-?\d+\.\d+(e-?\d+)?(?=\])", b"NaN", body)
+    assert nan != body
+    _with_body(saved, nan)
+    with pytest.raises(CheckpointError, match="not a finite number"):
+        load_tables(saved, trained.hierarchy)
+
+
+def test_a_file_that_loads_saves_back_to_the_same_payload(saved: Path, trained, tmp_path) -> None:
+    loaded = load_checkpoint(saved, trained.hierarchy)
+    again = save_tables(tmp_path / "again.json", loaded.tables["default"], loaded.metadata)
+    assert _payload(again) == _payload(saved)

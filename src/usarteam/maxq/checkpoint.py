@@ -23,10 +23,15 @@ Keys are encoded as JSON: tuples become arrays (so a decoded array is always a t
 ints, strs, bools and None stay as they are; numpy integers and bools are stored as Python
 ones. Any other key type (floats, lists, objects) is refused when saving. Values must be finite.
 
-Writing goes to a temporary file in the same directory, is fsynced and then renamed over the
-target with :func:`os.replace`, so a crash leaves either the old or the new file. Every way a
-file can be bad on loading (missing, truncated, corrupted, wrong format or version, written for
-another hierarchy) raises :class:`usarteam.maxq.errors.CheckpointError` naming the file.
+Writing goes to a temporary file in the same directory, is fsynced, given the usual
+permissions and then renamed over the target with :func:`os.replace`, so a crash leaves either
+the old or the new file (:func:`checkpoint_bytes` gives the bytes to callers with their own
+atomic writer). Loading checks the checksum and then validates the whole payload against the
+hierarchy before returning anything (see :func:`load_checkpoint`): a file either loads
+exactly as written (saving it again gives the same payload) or is refused. Every way a file
+can be bad (missing, truncated, corrupted, wrong format or version, malformed payload, written
+for another hierarchy) raises :class:`usarteam.maxq.errors.CheckpointError`, one line naming
+the file and the entry.
 """
 
 from __future__ import annotations
@@ -460,7 +465,7 @@ def _fill(path: Path, tables: MaxQTables, data: Any, name: str) -> None:
     loaded: list[tuple[str, dict[StateKey, Any], dict[StateKey, Any]]] = []
 
     def section_of(src: Any, where: str, nodes: list[Any], count: bool, targets: Any) -> None:
-        sec = _section(src, where, [n.name for n in nodes])
+        sec = _section(src, f"{label}: {where}", [n.name for n in nodes])
         for node in nodes:  # malformed entries first, then completeness
             if node.name not in sec:
                 continue
