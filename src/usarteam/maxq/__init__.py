@@ -16,12 +16,19 @@ See ``docs/maxq.md``. The package depends on no other part of the project.
 
 from usarteam.maxq.agent import AgentConfig, MaxQAgent
 from usarteam.maxq.checkpoint import Checkpoint, load_checkpoint, load_tables, save_tables
-from usarteam.maxq.errors import CheckpointError, HierarchyError, MaxQError, StackError
+from usarteam.maxq.errors import (
+    CheckpointError,
+    ConfigError,
+    HierarchyError,
+    MaxQError,
+    StackError,
+)
 from usarteam.maxq.flat import FlatQConfig, FlatQLearner
 from usarteam.maxq.hierarchy import (
     Call,
     Hierarchy,
     Node,
+    Param,
     Primitive,
     StateKey,
     Subtask,
@@ -48,6 +55,7 @@ __all__ = [
     "Call",
     "Checkpoint",
     "CheckpointError",
+    "ConfigError",
     "Constant",
     "EpsilonGreedy",
     "Exploration",
@@ -62,6 +70,7 @@ __all__ = [
     "MaxQError",
     "MaxQTables",
     "Node",
+    "Param",
     "Primitive",
     "Schedule",
     "StackError",

@@ -44,8 +44,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from usarteam.maxq.errors import StackError
-from usarteam.maxq.hierarchy import Hierarchy, Primitive, StateKey, constant_key
+from usarteam.maxq.errors import ConfigError, HierarchyError, StackError
+from usarteam.maxq.hierarchy import Hierarchy, Primitive, StateKey, constant_key, key_problem
 from usarteam.maxq.schedules import (
     Constant,
     EpsilonGreedy,
@@ -89,12 +89,34 @@ class AgentConfig:
     everywhere (counts are kept all the same)."""
 
     def __post_init__(self) -> None:
+        _check_schedules(self, "AgentConfig")
+        if isinstance(self.gamma, bool) or not isinstance(self.gamma, int | float):
+            raise ConfigError(f"AgentConfig.gamma must be a number in [0, 1], got {self.gamma!r}")
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f"AgentConfig.gamma must be in [0, 1], got {self.gamma}")
         if self.max_update_states is not None and self.max_update_states < 1:
             raise ValueError(
                 f"AgentConfig.max_update_states must be >= 1 or None, got {self.max_update_states}"
             )
+
+
+def _check_schedules(config: Any, name: str) -> None:
+    """``learning_rate`` is a schedule (a callable of the update count), ``exploration`` an
+    exploration policy: a plain number there fails here, not at the first update."""
+    lr = config.learning_rate
+    if isinstance(lr, int | float) or not callable(lr):
+        hint = f" (write Constant({lr!r}))" if isinstance(lr, int | float) else ""
+        raise ConfigError(
+            f"{name}.learning_rate must be a Schedule (Constant, ExponentialDecay, "
+            f"LinearDecay or a callable of the update count), got {lr!r}{hint}"
+        )
+    ex = config.exploration
+    if not callable(getattr(ex, "choose", None)):
+        hint = f" (write EpsilonGreedy(Constant({ex!r})))" if isinstance(ex, int | float) else ""
+        raise ConfigError(
+            f"{name}.exploration must be an Exploration policy (EpsilonGreedy, Boltzmann, "
+            f"Greedy), got {ex!r}{hint}"
+        )
 
 
 class _Compiled:
@@ -176,8 +198,17 @@ class MaxQAgent:
     ) -> None:
         self.hierarchy = hierarchy
         self.config = config if config is not None else AgentConfig()
+        if not isinstance(hierarchy, Hierarchy):
+            raise HierarchyError(f"hierarchy must be a Hierarchy, got {type(hierarchy).__name__}")
+        if not isinstance(self.config, AgentConfig):
+            raise ConfigError(f"config must be an AgentConfig, got {type(self.config).__name__}")
         if rng is None:
             rng = np.random.default_rng(0)
+        elif not isinstance(rng, np.random.Generator):
+            raise ConfigError(
+                f"rng must be a numpy.random.Generator, got {type(rng).__name__} (use "
+                "numpy.random.default_rng(seed))"
+            )
         self._u = UniformStream(rng)
         self._cp = _Compiled(hierarchy, self.config)
         self.tables = tables if tables is not None else MaxQTables(hierarchy)
@@ -278,10 +309,14 @@ class MaxQAgent:
 
     @tables.setter
     def tables(self, tables: MaxQTables) -> None:
+        if not isinstance(tables, MaxQTables):
+            raise HierarchyError(f"tables must be MaxQTables, got {type(tables).__name__}")
         if tables.hierarchy is not self.hierarchy:
-            raise ValueError(
-                "tables belong to a different Hierarchy object; build tables with "
-                "MaxQTables(hierarchy) or load them for this hierarchy"
+            same = tables.hierarchy.fingerprint_sha256() == self.hierarchy.fingerprint_sha256()
+            raise HierarchyError(
+                f"tables belong to another Hierarchy object ({tables.hierarchy!r}"
+                f"{', of the same shape' if same else ''}), the agent's is {self.hierarchy!r}; "
+                "build tables with MaxQTables(hierarchy) or load them for this hierarchy"
             )
         self._tables = tables
         self._build_specs()
@@ -483,6 +518,13 @@ class MaxQAgent:
         self._has_obs = True
 
     def act(self, obs: Any) -> Primitive:
+        try:
+            return self._act(obs)
+        except TypeError as exc:
+            self._unhashable_key(obs, exc)
+            raise
+
+    def _act(self, obs: Any) -> Primitive:
         """Choose the next primitive for state ``obs``, descending the stack as needed.
 
         Explores with each subtask's exploration policy while ``training``, else greedy.
@@ -552,6 +594,15 @@ class MaxQAgent:
     def observe(
         self, reward: float, obs: Any, duration: float = 1.0, terminated: bool = False
     ) -> None:
+        try:
+            self._observe(reward, obs, duration, terminated)
+        except TypeError as exc:
+            self._unhashable_key(obs, exc)
+            raise
+
+    def _observe(
+        self, reward: float, obs: Any, duration: float = 1.0, terminated: bool = False
+    ) -> None:
         """Report the outcome of the pending primitive and learn from it.
 
         Args:
@@ -575,10 +626,50 @@ class MaxQAgent:
             d = self.tables.V[p]
             assert d is not None
             k = self._pending_key
-            old = d.get(k, 0.0)
+            old = d.get(k)
+            if old is None:
+                self._new_key(k, p, -1)
+                old = 0.0
             d[k] = old + self._step(self.tables.NV[p], k, alpha) * (reward - old)  # type: ignore[arg-type]
         self._time += duration
         self._after_step(obs, terminated, alpha)
+
+    def _unhashable_key(self, obs: Any, exc: TypeError) -> None:
+        """After a ``TypeError`` from a table lookup: raise a :class:`HierarchyError` naming
+        the node whose abstraction returned an unhashable key (if one did)."""
+        if "unhashable" not in str(exc):
+            return
+        cp = self._cp
+        for i in range(len(cp.is_prim)):
+            try:
+                if cp.is_prim[i]:
+                    fn = cp.pkey[i]
+                    keys = [] if fn is None else [fn(obs)]
+                else:
+                    keys = [fn(obs, cp.params[i]) for fn in cp.keyfns[i]]
+            except Exception:
+                continue
+            for key in keys:
+                problem = key_problem(key)
+                if problem is not None:
+                    kind = "primitive" if cp.is_prim[i] else "subtask"
+                    raise HierarchyError(
+                        f"{kind} {cp.names[i]!r}: abstraction returned the key {key!r}: {problem}"
+                    ) from exc
+
+    def _new_key(self, key: StateKey, node: int, pos: int) -> None:
+        """Check a key the first time it enters a table (keys must be data, see
+        :func:`usarteam.maxq.hierarchy.key_problem`)."""
+        problem = key_problem(key)
+        if problem is None:
+            return
+        cp = self._cp
+        if pos < 0:
+            where = f"primitive {cp.names[node]!r}: abstraction"
+        else:
+            child = cp.names[cp.children[node][pos]]
+            where = f"subtask {cp.names[node]!r}: the abstraction of child {child!r}"
+        raise HierarchyError(f"{where} returned the key {key!r}: {problem}")
 
     def _step(self, counts: dict[StateKey, int], key: StateKey, alpha: float) -> float:
         """Count one update of an entry; its step size (see ``AgentConfig.sample_average``)."""
@@ -637,8 +728,11 @@ class MaxQAgent:
                     entry = traj[qi]
                     key = entry[2][j][g]
                     disc = 1.0 if gamma == 1.0 else gamma ** (t_now - entry[1])
+                    old = c_d.get(key)
+                    if old is None:
+                        self._new_key(key, i, pos)
+                        old = 0.0
                     a = self._step(n_d, key, alpha)
-                    old = c_d.get(key, 0.0)
                     c_d[key] = old + a * (disc * target_c - old)
                     if separate:
                         old = ct_d.get(key, 0.0)
@@ -725,7 +819,10 @@ class MaxQAgent:
             d = self.tables.V[p]
             assert d is not None
             key = () if pk is None else pk(state)
-            old = d.get(key, 0.0)
+            old = d.get(key)
+            if old is None:
+                self._new_key(key, p, -1)
+                old = 0.0
             d[key] = old + self._step(self.tables.NV[p], key, alpha) * (reward - old)  # type: ignore[arg-type]
         stack = self._stack
         if not stack:

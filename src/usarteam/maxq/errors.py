@@ -24,3 +24,8 @@ class CheckpointError(MaxQError):
 
     The message names the file and what is wrong with it.
     """
+
+
+class ConfigError(MaxQError):
+    """A learner's configuration is malformed (raised when it is made), e.g. a number given
+    where a schedule is expected."""

@@ -34,6 +34,11 @@ class FlatQConfig:
     initial_value: float = 0.0
     """Value of unvisited (state, action) pairs."""
 
+    def __post_init__(self) -> None:
+        from usarteam.maxq.agent import _check_schedules
+
+        _check_schedules(self, "FlatQConfig")
+
 
 class FlatQLearner:
     """Q(s, a) over hashable states and ``n_actions`` integer actions.

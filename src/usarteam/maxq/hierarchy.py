@@ -20,17 +20,31 @@ parameters as a read-only mapping (empty for unparameterised subtasks):
   per declared child in declaration order.
 
 Keys must be *data*: ints, strs, bools, None and (nested) tuples of them, so that tables can be
-saved as JSON (see :mod:`usarteam.maxq.checkpoint`).
+saved as JSON (see :mod:`usarteam.maxq.checkpoint`); an agent checks every key the first time
+it stores it (:func:`key_problem`), so a float key fails at once, naming the node.
+
+A subtask passes its own parameters on to a child with :class:`Param`: ``OpenDoor(d)`` lists
+``Call("Navigate", {"t": Param("d", lambda d: ("door", d))})``, so that ``OpenDoor(d=2)``
+calls ``Navigate(t=("door", 2))`` (see ``docs/maxq.md``).
+
+Building a :class:`Hierarchy` checks the whole declaration before anything runs: names,
+children (a list, not a string), parameters, cycles, reachability, and that every callable
+accepts the arguments it will be called with (``abstraction(state)`` for a primitive,
+``(state, params)`` for a subtask's callables); every error is a :class:`HierarchyError`
+naming the task.
 """
 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from usarteam.maxq.errors import HierarchyError
 
@@ -87,6 +101,22 @@ class Call:
     """Name of the child template."""
     params: Mapping[str, Any] = field(default_factory=dict)
     """Parameter name -> value (data: int, str, bool, None or tuples of them)."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """In a :class:`Call`'s ``params``: the calling subtask's own parameter ``name``, passed
+    on to the child (mapped by ``fn`` if given).
+
+    ``Subtask("OpenDoor", [Call("Navigate", {"t": Param("d", lambda d: ("door", d))}), ...],
+    params=["d"], ...)`` makes ``OpenDoor(d=2)`` call ``Navigate(t=("door", 2))``. The value
+    (after ``fn``) must be data like every parameter value.
+    """
+
+    name: str
+    """A parameter the calling subtask declares."""
+    fn: Callable[[Any], Any] | None = None
+    """``parent value -> child value``; ``None``: passed on unchanged."""
 
 
 ChildSpec = str | Call
@@ -148,6 +178,48 @@ class Node:
     subtask: Subtask | None
 
 
+MAX_KEY_DEPTH = 32
+"""Deepest nesting of tuples in a state key."""
+
+
+def key_problem(key: Any) -> str | None:
+    """Why ``key`` cannot be a state key (``None`` if it can): keys are ints, strs, bools,
+    None (numpy integers and bools too) and tuples of them, nested at most
+    :data:`MAX_KEY_DEPTH` deep."""
+    todo: list[tuple[Any, int]] = [(key, 0)]
+    while todo:
+        value, depth = todo.pop()
+        if isinstance(value, tuple):
+            if depth >= MAX_KEY_DEPTH:
+                return f"tuples nested deeper than {MAX_KEY_DEPTH}"
+            todo.extend((v, depth + 1) for v in value)
+        elif not (value is None or isinstance(value, bool | int | str | np.integer | np.bool_)):
+            return (
+                f"part {value!r} is a {type(value).__name__}; keys hold only ints, strs, bools, "
+                "None and tuples of them (round or bin floats, turn lists into tuples)"
+            )
+    return None
+
+
+def _check_signature(fn: Any, n_args: int, where: str, what: str) -> None:
+    """``fn`` must accept ``n_args`` positional arguments (when its signature is known)."""
+    if not callable(fn):
+        raise HierarchyError(f"{where}: {what} is not callable, got {fn!r}")
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):  # builtins without a signature: taken on trust
+        return
+    try:
+        sig.bind(*([None] * n_args))
+    except TypeError:
+        call = "(state)" if n_args == 1 else "(state, params)"
+        if what == "coordination":
+            call = "(others)"
+        raise HierarchyError(
+            f"{where}: {what} has the signature {sig} but is called as {what}{call}"
+        ) from None
+
+
 def _check_param_value(value: Any, where: str) -> None:
     if isinstance(value, tuple):
         for item in value:
@@ -204,8 +276,13 @@ class Hierarchy:
         for task in templates.values():
             if isinstance(task, Subtask):
                 self._check_subtask(task, templates)
-            elif not callable(task.abstraction):
-                raise HierarchyError(f"primitive {task.name!r}: abstraction is not callable")
+            else:
+                where = f"primitive {task.name!r}"
+                _check_signature(task.abstraction, 1, where, "abstraction")
+                if task.value_table is not None and not isinstance(task.value_table, str):
+                    raise HierarchyError(
+                        f"{where}: value_table must be a str or None, got {task.value_table!r}"
+                    )
         self._check_acyclic(root, templates)
         reachable = self._reachable(root, templates)
         unreachable = sorted(set(templates) - reachable)
@@ -222,17 +299,36 @@ class Hierarchy:
     @staticmethod
     def _check_subtask(task: Subtask, templates: Mapping[str, Primitive | Subtask]) -> None:
         where = f"subtask {task.name!r}"
+        if isinstance(task.children, str | Call) or not isinstance(task.children, Sequence):
+            raise HierarchyError(
+                f"{where}: children must be a list of names or Calls, got {task.children!r} "
+                f"(write [{task.children!r}] for one child)"
+            )
         if len(task.children) == 0:
             raise HierarchyError(f"{where} has no children (a composite task needs at least one)")
         for attr in ("terminal", "abstraction"):
-            if not callable(getattr(task, attr)):
-                raise HierarchyError(f"{where}: {attr} is not callable")
+            _check_signature(getattr(task, attr), 2, where, attr)
         for attr in ("pseudo_reward", "available", "coordination"):
             value = getattr(task, attr)
             if value is not None and not callable(value):
                 raise HierarchyError(f"{where}: {attr} must be callable or None, got {value!r}")
+            if value is not None:
+                _check_signature(value, 1 if attr == "coordination" else 2, where, attr)
+        if task.exploration is not None and not callable(getattr(task.exploration, "choose", None)):
+            raise HierarchyError(
+                f"{where}: exploration must be an Exploration policy (EpsilonGreedy, Boltzmann, "
+                f"Greedy), got {task.exploration!r}"
+            )
+        if isinstance(task.params, str) or not all(isinstance(x, str) for x in task.params):
+            raise HierarchyError(
+                f"{where}: params must be a list of parameter names, got {task.params!r}"
+            )
         if len(set(task.params)) != len(task.params):
             raise HierarchyError(f"{where}: duplicate parameter names {list(task.params)}")
+        if not isinstance(task.child_abstractions, Mapping):
+            raise HierarchyError(
+                f"{where}: child_abstractions must be a mapping of child name to callable"
+            )
         seen: set[tuple[str, tuple[tuple[str, Any], ...]]] = set()
         child_names: set[str] = set()
         for child in task.children:
@@ -251,14 +347,27 @@ class Hierarchy:
                     f"{where}: child {call.task!r} binds parameters {sorted(given)} but "
                     f"{call.task!r} declares {sorted(declared)}"
                 )
+            passed = False
             for key, value in call.params.items():
-                _check_param_value(value, f"{where}: child {call.task!r} parameter {key!r}")
-            ident = (call.task, tuple(sorted(call.params.items())))
+                pw = f"{where}: child {call.task!r} parameter {key!r}"
+                if isinstance(value, Param):
+                    passed = True
+                    if value.name not in task.params:
+                        raise HierarchyError(
+                            f"{pw}: Param({value.name!r}) but {task.name!r} declares parameters "
+                            f"{list(task.params)}"
+                        )
+                    if value.fn is not None:
+                        _check_signature(value.fn, 1, pw, "Param.fn")
+                    continue
+                _check_param_value(value, pw)
+            ident = (call.task, tuple(sorted(call.params.items(), key=lambda kv: kv[0])))
             if ident in seen:
                 raise HierarchyError(f"{where}: child {_instance_name(*_unpack(ident))!r} twice")
             seen.add(ident)
             child_names.add(call.task)
-            child_names.add(_instance_name(call.task, call.params))
+            if not passed:
+                child_names.add(_instance_name(call.task, call.params))
         grouped: set[str] = set()
         for group in task.shared_completions:
             names = [group] if isinstance(group, str) else list(group)
@@ -284,8 +393,7 @@ class Hierarchy:
                     f"{where}: child_abstractions names {name!r}, which is not a child "
                     f"(children: {sorted(child_names)})"
                 )
-            if not callable(fn):
-                raise HierarchyError(f"{where}: child_abstractions[{name!r}] is not callable")
+            _check_signature(fn, 2, where, f"child_abstractions[{name!r}]")
 
     @staticmethod
     def _children_templates(task: Primitive | Subtask) -> list[str]:
@@ -344,13 +452,13 @@ class Hierarchy:
         children: list[tuple[int, ...]] = []
         i = 0
         while i < len(order):
-            template, _ = order[i]
+            template, own = order[i]
             task = self._templates[template]
             if isinstance(task, Subtask):
                 kids = []
                 for child in task.children:
                     call = Call(child) if isinstance(child, str) else child
-                    kids.append(node_of(call.task, call.params))
+                    kids.append(node_of(call.task, self._bind(template, own, call)))
                 children.append(tuple(kids))
             else:
                 children.append(())
@@ -375,6 +483,30 @@ class Hierarchy:
         self.root: int = 0
         """Index of the root node."""
         self._by_name = {n.name: n.index for n in nodes}
+
+    @staticmethod
+    def _bind(parent: str, own: Mapping[str, Any], call: Call) -> dict[str, Any]:
+        """A call's parameter values with every :class:`Param` resolved from ``own``."""
+        out: dict[str, Any] = {}
+        for key, value in call.params.items():
+            if isinstance(value, Param):
+                where = (
+                    f"subtask {_instance_name(parent, own)!r}: child {call.task!r} parameter "
+                    f"{key!r}"
+                )
+                v = own[value.name]
+                if value.fn is not None:
+                    try:
+                        v = value.fn(v)
+                    except Exception as exc:
+                        raise HierarchyError(
+                            f"{where}: Param({value.name!r}).fn({v!r}) raised "
+                            f"{type(exc).__name__}: {exc}"
+                        ) from None
+                _check_param_value(v, where)
+                value = v
+            out[key] = value
+        return out
 
     # -- queries ----------------------------------------------------------------------------
 
@@ -462,10 +594,12 @@ __all__ = [
     "ChildSpec",
     "Hierarchy",
     "Node",
+    "Param",
     "Params",
     "Primitive",
     "StateKey",
     "Subtask",
     "constant_key",
     "identity_key",
+    "key_problem",
 ]
