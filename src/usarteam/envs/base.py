@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from gymnasium.utils import seeding
 
 from usarteam.envs.core import RescueSim
 from usarteam.envs.rewards import RewardFn, table_reward
+from usarteam.envs.state_io import StateFileError, check_like
 from usarteam.scene.builtins import resolve_scene
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
@@ -97,11 +99,11 @@ class SimEnvCore:
             self._scenes = {key: scene}  # keep one: scenes hold big heightmaps
         return scene
 
-    def _build(self) -> RescueSim:
+    def _build(self, scene: Scene | None = None, n_robots: int | None = None) -> RescueSim:
         s = self.settings
         return RescueSim(
-            self._scene(),
-            self.n_robots,
+            scene if scene is not None else self._scene(),
+            n_robots if n_robots is not None else self.n_robots,
             s.world_config,
             crop_size=s.crop_size,
             victim_check_interval=s.victim_check_interval,
@@ -153,23 +155,190 @@ class SimEnvCore:
             "sim": self.sim.get_state(),
         }
 
-    def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`'s result (rebuilding the scene if it differs)."""
+    def set_state(self, state: dict[str, Any], extra: Collection[str] = ()) -> None:
+        """Restore :meth:`get_state`'s result (rebuilding the scene if it differs).
+
+        Every entry is checked before the env is touched (:func:`check_env_state`: keys,
+        dtypes, shapes, no NaN, ranges, the random generators' states); a bad state raises
+        :class:`usarteam.envs.StateFileError` (a ``ValueError``) naming the entry, and the env
+        is left as it was.
+
+        Args:
+            state: A :meth:`get_state` result.
+            extra: Top-level keys the calling env checks itself (e.g. ``agents``).
+        """
+        if not isinstance(state, dict):
+            raise StateFileError(f"state is a {type(state).__name__}, expected a mapping")
         version = state.get("version")
-        if version != STATE_VERSION:
-            raise ValueError(
+        if version != STATE_VERSION or isinstance(version, bool):
+            raise StateFileError(
                 f"env state version {version!r} is not supported (expected {STATE_VERSION})"
             )
-        seed_value = state["scene_seed"]
-        key = (str(state["scenario"]), None if seed_value is None else int(seed_value))
-        if key != (self.scenario, self.scene_seed) or int(state["n_robots"]) != self.n_robots:
-            self.scenario, self.scene_seed = key
-            self.n_robots = _check_n_robots(int(state["n_robots"]), self._scene())
-            self.sim = self._build()
-        self.sim.set_state(state["sim"])
-        self.steps = int(state["steps"])
-        self.np_random = np.random.Generator(np.random.PCG64())
-        self.np_random.bit_generator.state = _plain_copy(state["np_random"])
+        scenario, seed_value, n = (
+            state.get("scenario"),
+            state.get("scene_seed"),
+            state.get("n_robots"),
+        )
+        if not isinstance(scenario, str):
+            raise StateFileError(f"state: scenario is {scenario!r}, expected a scene name or file")
+        if seed_value is not None and (
+            isinstance(seed_value, bool) or not isinstance(seed_value, int) or seed_value < 0
+        ):
+            raise StateFileError(f"state: scene_seed is {seed_value!r}, expected null or a seed")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise StateFileError(f"state: n_robots is {n!r}, expected a positive integer")
+        key = (scenario, seed_value)
+        sim = self.sim
+        scene = sim.scene
+        if key != (self.scenario, self.scene_seed) or n != self.n_robots:
+            scene = resolve_scene(scenario, seed_value)  # ScenarioError: nothing touched
+            _check_n_robots(n, scene)
+            sim = self._build(scene, n)
+        template = {
+            "version": STATE_VERSION,
+            "scenario": scenario,
+            "scene_seed": seed_value,
+            "n_robots": n,
+            "steps": 0,
+            "np_random": _plain_copy(self.np_random.bit_generator.state),
+            "sim": sim.get_state(),
+        }
+        body = {k: v for k, v in state.items() if k not in extra}
+        check_env_state(body, template, scene.shape, n, self.settings.crop_size)
+        old = (self.scenario, self.scene_seed, self.n_robots, self.sim, self.steps)
+        snapshot = self.sim.get_state() if sim is self.sim else None
+        try:
+            if sim is not self.sim:
+                self.scenario, self.scene_seed = key
+                self._scenes = {key: scene}
+                self.n_robots = n
+                self.sim = sim
+            self.sim.set_state(state["sim"])
+            self.steps = int(state["steps"])
+            rng = np.random.Generator(np.random.PCG64())
+            rng.bit_generator.state = _plain_copy(state["np_random"])
+            self.np_random = rng
+        except Exception as exc:  # checked above: a failure here is a gap in the checks
+            self.scenario, self.scene_seed, self.n_robots, self.sim, self.steps = old
+            if snapshot is not None:
+                self.sim.set_state(snapshot)
+            raise StateFileError(
+                f"state cannot be restored (the env is unchanged): {type(exc).__name__}: {exc}"
+            ) from exc
+
+
+_FREE_LENGTH = ("sim/world/events_heap", "sim/world/tags", "sim/world/events", "sim/map/tags")
+_ALLOW_INF = ("sim/cmd/cost", "sim/cmd/cost_to", "sim/cmd/start_s")
+_N_PRIMITIVES = 6
+
+
+def _in_range(state: dict[str, Any], path: str, lo: float, hi: float, column: int | None = None):
+    value: Any = state
+    for part in path.split("/"):
+        value = value[part]
+    arr = np.asarray(value)
+    if column is not None:
+        arr = arr[:, column] if arr.ndim == 2 else arr
+    if arr.size == 0:
+        return
+    bad = (arr < lo) | (arr >= hi)
+    if np.any(bad):
+        what = f"{path}[:, {column}]" if column is not None else path
+        shown = arr[bad].flat[0]
+        raise StateFileError(f"state: {what} holds {shown}, outside [{lo:g}, {hi:g})")
+
+
+def _check_rng(state: dict[str, Any], path: str) -> None:
+    value: Any = state
+    for part in path.split("/"):
+        value = value[part]
+    if not isinstance(value, dict) or value.get("bit_generator") != "PCG64":
+        raise StateFileError(f"state: {path} is not a PCG64 generator state")
+    try:
+        np.random.Generator(np.random.PCG64()).bit_generator.state = _plain_copy(value)
+    except (ValueError, TypeError, OverflowError, KeyError) as exc:
+        raise StateFileError(f"state: {path} is not a valid generator state ({exc})") from None
+
+
+def check_env_state(
+    state: dict[str, Any],
+    template: dict[str, Any],
+    shape: tuple[int, int],
+    n_robots: int,
+    crop_size: int,
+) -> None:
+    """Check an env state against the env's own (``template``) and the scene's ranges.
+
+    Structure, dtypes and shapes as :func:`usarteam.envs.state_io.check_like`; then poses on
+    the grid, headings 0..7, primitives 0..5 (or -1: none), robots 0..n-1, counters and times
+    non-negative, map classes and votes in range, the observations inside the observation
+    space, the generators' states valid.
+
+    Raises:
+        StateFileError: The first problem, naming the entry.
+    """
+    from usarteam.envs.core import observation_space
+
+    check_like(
+        state,
+        template,
+        free_length=_FREE_LENGTH,
+        allow_inf=_ALLOW_INF,
+        optional=("sim/world/ins_err", "sim/world/noise_seed"),
+    )
+    h, w = shape
+    n = n_robots
+    big = float(2**62)
+    for path, lo, hi in (
+        ("steps", 0, big),
+        ("sim/world/n_robots", n, n + 1),
+        ("sim/world/rows", 0, h),
+        ("sim/world/cols", 0, w),
+        ("sim/world/headings", 0, 8),
+        ("sim/world/current", -1, _N_PRIMITIVES),
+        ("sim/world/until", 0, big),
+        ("sim/world/collisions", 0, big),
+        ("sim/world/robot_collisions", 0, big),
+        ("sim/world/env_collisions", 0, big),
+        ("sim/world/tick", 0, big),
+        ("sim/world/n_steps", 0, big),
+        ("sim/map/robot_cls", 0, 5),
+        ("sim/map/merged", 0, 5),
+        ("sim/map/votes", 0, 2**31 - 1),
+        ("sim/map/candidate_conf", 0.0, 1.0 + 1e-9),
+        ("sim/map/n_updates", 0, big),
+        ("sim/cmd/direction", -1, 9),
+        ("sim/cmd/heading", 0, 8),
+        ("sim/cmd/row", -1, h + 1),
+        ("sim/cmd/col", -1, w + 1),
+        ("sim/n_done", 0, big),
+    ):
+        _in_range(state, path, lo, hi)
+    if "noise_seed" in state["sim"]["world"]:
+        _in_range(state, "sim/world/noise_seed", 0, float(2**63))
+    for col, (lo, hi) in enumerate(((0, h), (0, w))):
+        _in_range(state, "sim/world/target", lo, hi, col)
+    for col, (lo, hi) in enumerate(((0, big), (0, n))):
+        _in_range(state, "sim/world/events_heap", lo, hi, col)
+    for col, (lo, hi) in enumerate(((0, n), (0, h), (0, w), (0, big))):
+        _in_range(state, "sim/world/tags", lo, hi, col)
+    for col, (lo, hi) in enumerate(
+        ((0, big), (0, n), (0, _N_PRIMITIVES), (0, 2), (0, h), (0, w), (0, 8))
+    ):
+        _in_range(state, "sim/world/events", lo, hi, col)
+    for col, (lo, hi) in enumerate(((0, h), (0, w), (0, n))):
+        _in_range(state, "sim/map/tags", lo, hi, col)
+    if "ins_err" in state["sim"]["world"]:
+        _in_range(state, "sim/world/ins_err", -big, big)
+    space = observation_space(crop_size)
+    obs = state["sim"]["obs"]
+    for r in range(n):
+        one = {k: obs[k][r] for k in obs}
+        if not space.contains(one):
+            bad = next(k for k in obs if not space[k].contains(obs[k][r]))
+            raise StateFileError(f"state: sim/obs/{bad}[{r}] is outside the observation space")
+    _check_rng(state, "np_random")
+    _check_rng(state, "sim/world/rng_state")
 
 
 def _plain_copy(value: Any) -> Any:

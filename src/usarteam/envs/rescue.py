@@ -14,6 +14,7 @@ from usarteam.envs.base import EnvSettings, SimEnvCore
 from usarteam.envs.core import observation_space
 from usarteam.envs.rescue_team import _check_action
 from usarteam.envs.rewards import RewardFn, table_reward
+from usarteam.envs.state_io import StateFileError
 from usarteam.world import WorldConfig
 from usarteam.world.types import Primitive
 
@@ -209,8 +210,10 @@ class RescueEnv(gymnasium.Env):
         Raises:
             ValueError: The state is a team's (more than one robot) or of another version.
         """
-        if int(state.get("n_robots", 1)) != 1:
-            raise ValueError(
+        if not isinstance(state, dict):
+            raise StateFileError(f"state is a {type(state).__name__}, expected a mapping")
+        if state.get("n_robots", 1) != 1:
+            raise StateFileError(
                 f"state holds {state['n_robots']} robots; RescueEnv drives one (restore team "
                 "states into usarteam.envs.parallel_env)"
             )

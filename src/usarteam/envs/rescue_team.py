@@ -13,6 +13,7 @@ from pettingzoo import ParallelEnv
 from usarteam.envs.base import EnvSettings, SimEnvCore
 from usarteam.envs.core import observation_space
 from usarteam.envs.rewards import RewardFn, table_reward
+from usarteam.envs.state_io import StateFileError
 from usarteam.scene.cells import CellClass
 from usarteam.world import WorldConfig
 from usarteam.world.types import Primitive
@@ -343,11 +344,28 @@ class RescueTeamEnv(ParallelEnv):
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`get_state`'s result; stepping on reproduces the original episode."""
-        self._core.set_state(state)
+        """Restore :meth:`get_state`'s result; stepping on reproduces the original episode.
+
+        Raises:
+            usarteam.envs.StateFileError: A malformed state (checked before the env changes;
+                see :meth:`usarteam.envs.base.SimEnvCore.set_state`).
+        """
+        agents = state.get("agents") if isinstance(state, dict) else None
+        n = state.get("n_robots") if isinstance(state, dict) else None
+        valid_n = isinstance(n, int) and not isinstance(n, bool) and 0 < n <= 10**4
+        names = {f"robot_{i}" for i in range(n)} if valid_n else set()  # type: ignore[arg-type]
+        if valid_n and (
+            not isinstance(agents, list)
+            or not all(isinstance(a, str) and a in names for a in agents)
+            or len(set(agents)) != len(agents)
+        ):
+            raise StateFileError(
+                f"state: agents is {str(agents)[:60]}, expected distinct robot_k names"
+            )
+        self._core.set_state(state, extra=("agents",))
         if len(self.possible_agents) != self._core.n_robots:
             self._name_agents()
-        self.agents = [str(a) for a in state["agents"]]
+        self.agents = list(agents)
 
     @property
     def unwrapped(self) -> RescueTeamEnv:
