@@ -191,8 +191,11 @@ class SimEnvCore:
         sim = self.sim
         scene = sim.scene
         if key != (self.scenario, self.scene_seed) or n != self.n_robots:
-            scene = resolve_scene(scenario, seed_value)  # ScenarioError: nothing touched
-            _check_n_robots(n, scene)
+            try:
+                scene = resolve_scene(scenario, seed_value)
+                _check_n_robots(n, scene)
+            except ValueError as exc:  # ScenarioError or too many robots: nothing touched
+                raise StateFileError(f"state: {exc}") from None
             sim = self._build(scene, n)
         template = {
             "version": STATE_VERSION,
