@@ -7,6 +7,7 @@ A simulated operator, a scripted one and the web console all drive robots only t
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,6 +20,7 @@ from usarteam.control.base import (
     TeamController,
     TeamView,
 )
+from usarteam.scene.cells import CellClass
 from usarteam.scene.render import victim_cells
 from usarteam.scene.types import Scene
 from usarteam.world.types import CameraFrame, Primitive
@@ -49,6 +51,10 @@ class ConsoleLog:
     """``(time_s, robot, cell, is_victim)`` of every victim confirmation / rejection."""
     commands: int = 0
     """Primitives the operator sent."""
+    events: list[tuple[float, str, dict]] = field(default_factory=list)
+    """``(time_s, command, arguments)`` of every command the operator gave, in order: the
+    same names the browser sends (``take_control``, ``drive``, ``tag``, ``resolve_victim``,
+    ``hand_back``, ``end_mission``)."""
 
     def control_time_s(self, now_s: float) -> float:
         """Total operator control time up to ``now_s`` (open intervals count until now)."""
@@ -89,6 +95,13 @@ class Console:
         """The robot the operator is controlling now (one at a time)."""
         self.log = ConsoleLog()
         self._seen_requests: set[int] = set()
+        self.end_requested = False
+        """The operator asked to end the mission (:meth:`end_mission`)."""
+        self._listeners: list[Callable[[float, str, dict], None]] = []
+        self.clock_sync: Callable[[], None] | None = None
+        """Called before every command is applied. A mission paced by the wall clock sets it
+        to move its clock to the time reached, so that a command is stamped with the time it
+        was given (see :meth:`Mission.advance_to`)."""
 
     # ------------------------------------------------------------------ what the operator sees
 
@@ -124,6 +137,29 @@ class Console:
         self._check(robot)
         return self._view.camera(robot)
 
+    def map_view(self) -> np.ndarray:
+        """The map the operator is shown: ``uint8 [rows, cols]`` of :class:`CellClass`.
+
+        Semi-autonomous: the team's merged occupancy grid (terrain classes), with tagged
+        cells as ``VICTIM``. Teleoperation: terrain classification is not available (paper
+        section 4.2), so only the visited cells (``OPEN``) and the tagged victims (``VICTIM``)
+        are shown; everything else is ``UNKNOWN``.
+        """
+        tm = self._view.team_map
+        if self.teleoperation:
+            grid = np.where(tm.visited_any, CellClass.OPEN, CellClass.UNKNOWN).astype(np.uint8)
+        else:
+            grid = np.array(tm.merged, dtype=np.uint8, copy=True)
+        tagged = tm.tagged
+        if tagged.any():
+            grid[tagged] = CellClass.VICTIM
+        return grid
+
+    def add_listener(self, listener: Callable[[float, str, dict], None]) -> None:
+        """Call ``listener(time_s, command, arguments)`` after every command the operator
+        gives (study logs, live views)."""
+        self._listeners.append(listener)
+
     def looks_like_victim(self, cell: tuple[int, int], radius_cells: int = 1) -> bool:
         """What a person recognises on the camera view: is there a victim at ``cell``?
 
@@ -151,6 +187,7 @@ class Console:
         Raises:
             ConsoleError: Another robot is still under control, or bad robot id.
         """
+        self._sync()
         self._check(robot)
         if self.active_robot is not None and self.active_robot != robot:
             if not self.teleoperation:
@@ -168,9 +205,11 @@ class Console:
             self._man[robot] = True
             if isinstance(self._controller, SupervisedController):
                 self._controller.take_control(robot, self._view)
+        self._record("take_control", robot=int(robot))
 
     def drive(self, robot: int, primitive: Primitive | int) -> None:
         """Queue a primitive for the robot under control."""
+        self._sync()
         self._check(robot)
         self._require_control(robot)
         try:
@@ -181,23 +220,35 @@ class Console:
             ) from None
         self._queues[robot].append(Command(prim))
         self.log.commands += 1
+        self._record("drive", robot=int(robot), primitive=prim.name)
 
     def tag(self, robot: int, cell: tuple[int, int] | None = None) -> None:
         """Tag a victim at ``cell`` (default: the cell in front of the robot)."""
+        self._sync()
         self._check(robot)
         self._require_control(robot)
-        self._queues[robot].append(Command(Primitive.TAG, cell))
+        target = None if cell is None else (int(cell[0]), int(cell[1]))
+        self._queues[robot].append(Command(Primitive.TAG, target))
         self.log.commands += 1
+        self._record("tag", robot=int(robot), cell=None if target is None else list(target))
 
     def resolve_victim(self, robot: int, cell: tuple[int, int], is_victim: bool) -> None:
         """Confirm or reject a victim candidate the robot reported."""
+        self._sync()
         self._check(robot)
         self.log.verdicts.append((self.time_s, robot, tuple(cell), bool(is_victim)))
         if isinstance(self._controller, SupervisedController):
             self._controller.resolve_victim(robot, (int(cell[0]), int(cell[1])), bool(is_victim))
+        self._record(
+            "resolve_victim",
+            robot=int(robot),
+            cell=[int(cell[0]), int(cell[1])],
+            is_victim=bool(is_victim),
+        )
 
     def hand_back(self, robot: int) -> None:
         """Give the robot back to the controller (AUTO) with one command."""
+        self._sync()
         self._check(robot)
         if self.teleoperation:
             raise ConsoleError("teleoperation mode: there is no controller to hand robots to")
@@ -209,6 +260,15 @@ class Console:
             self._close_interval()
         if isinstance(self._controller, SupervisedController):
             self._controller.hand_back(robot, self._view)
+        self._record("hand_back", robot=int(robot))
+
+    def end_mission(self) -> None:
+        """End the mission (the operator judges it done): the mission loop stops before its
+        next event, with ``ended_by="operator"``."""
+        self._sync()
+        if not self.end_requested:
+            self.end_requested = True
+            self._record("end_mission")
 
     # ------------------------------------------------------------------ for the mission loop
 
@@ -235,6 +295,15 @@ class Console:
         """Close the open control interval at the end of the mission."""
         if self.active_robot is not None:
             self._close_interval()
+
+    def _sync(self) -> None:
+        if self.clock_sync is not None:
+            self.clock_sync()
+
+    def _record(self, command: str, **arguments: object) -> None:
+        self.log.events.append((self.time_s, command, arguments))
+        for listener in self._listeners:
+            listener(self.time_s, command, arguments)
 
     def _close_interval(self) -> None:
         if self.log.intervals and self.log.intervals[-1].end_s is None:
