@@ -209,6 +209,46 @@ def _train(args: argparse.Namespace) -> int:
     return train_main(args)
 
 
+# ---------------------------------------------------------------------------- report
+
+
+def _weights(text: str) -> tuple[float, float, float]:
+    try:
+        parts = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected three comma-separated numbers (w1,w2,w3), got {text!r}"
+        ) from None
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected three weights (w1,w2,w3), got {len(parts)}")
+    return parts  # type: ignore[return-value]
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    try:
+        import pingouin  # noqa: F401
+        import statsmodels  # noqa: F401
+    except ImportError:
+        raise UserError(
+            "the report needs the statistics packages: pip install 'usarteam[stats]'"
+        ) from None
+    from usarteam.experiments.report import write_report
+    from usarteam.experiments.stats import AnalysisError, TPConfig
+
+    try:
+        tp = TPConfig(weights=args.weights) if args.weights else TPConfig()
+    except ValueError as exc:
+        raise UserError(f"--weights: {exc}") from None
+    try:
+        files = write_report(args.dir, args.out, tp)
+    except AnalysisError as exc:
+        raise UserError(str(exc)) from None
+    for f in files.findings:
+        print(f"- {f.replace('**', '')}")
+    print(f"wrote {files.markdown} and {files.html} ({len(files.figures)} figures)")
+    return 0
+
+
 # ---------------------------------------------------------------------------- parser
 
 
@@ -260,6 +300,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
+
+    report = sub.add_parser(
+        "report",
+        help="tables, figures, ANOVAs and power analysis of a results folder, beside the paper",
+    )
+    report.add_argument("dir", help="results folder (*.jsonl trial records, or results/*.jsonl)")
+    report.add_argument("--out", default=None, help="where report.md/.html go (default: DIR)")
+    report.add_argument(
+        "--weights",
+        type=_weights,
+        default=None,
+        help="TP weights w1,w2,w3 for scene explored, collisions, victims (sum 1; default equal)",
+    )
+    report.set_defaults(func=cmd_report)
     return parser
 
 
