@@ -96,6 +96,13 @@ PAPER_TABLE3 = {
     ("teleop", 4): 93,
 }
 """Table 3: % of the 96 m2 highly cluttered scene explored (learning-based = MAXQ ``semi``)."""
+PAPER_QUESTIONNAIRE = {
+    ("overall_experience", "semi"): 4.1,
+    ("overall_experience", "teleop"): 3.1,
+    ("felt_stressed", "semi"): 1.9,
+    ("felt_stressed", "teleop"): 3.1,
+}
+"""Section 5.4: the two questionnaire means the text gives (5-point Likert)."""
 PAPER_TELEOP_TIME_RATIO_4 = 4.8
 """Section 5.3: with 4 robots, teleoperation took 4.8 times MAXQ's exploration time."""
 
@@ -668,6 +675,49 @@ def _scale_section(df: pd.DataFrame, fig_dir: Path, findings: list[str]) -> Sect
     return sec
 
 
+def _questionnaire_section(path: Path, findings: list[str]) -> Section | None:
+    try:
+        q = pd.read_csv(path)
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise AnalysisError(f"{path}: not a questionnaire CSV ({type(exc).__name__})") from None
+    if not {"participant", "mode", "item", "value"} <= set(q.columns):
+        raise AnalysisError(f"{path}: needs the columns participant, mode, item, value")
+    if q.empty:
+        return None
+    sec = Section("Post-experiment questionnaire (Table 4)")
+    g = q.groupby(["item", "mode"])["value"].agg(["mean", "std", "count"]).reset_index()
+    rows = [
+        [
+            str(r["item"]),
+            str(r["mode"]),
+            str(int(r["count"])),
+            _fmt(r["mean"], 2),
+            _fmt(r["std"], 2),
+            _fmt(PAPER_QUESTIONNAIRE.get((r["item"], r["mode"]), float("nan")), 1),
+        ]
+        for _, r in g.iterrows()
+    ]
+    sec.add(
+        Table(
+            ["statement", "mode", "answers", "mean", "sd", "paper mean"],
+            rows,
+            "5-point Likert (5 strongly agree ... 1 strongly disagree).",
+        )
+    )
+    means = g.set_index(["item", "mode"])["mean"]
+    for item, better in (("overall_experience", "higher"), ("felt_stressed", "lower")):
+        if (item, "semi") in means and (item, "teleop") in means:
+            a, b = means[(item, "semi")], means[(item, "teleop")]
+            ok = a > b if better == "higher" else a < b
+            findings.append(
+                f"**Questionnaire, {item.replace('_', ' ')} {better} in semi**: "
+                f"{'holds' if ok else 'does not hold'} - {a:.1f} vs {b:.1f} "
+                f"(paper {PAPER_QUESTIONNAIRE[(item, 'semi')]} vs "
+                f"{PAPER_QUESTIONNAIRE[(item, 'teleop')]})."
+            )
+    return sec
+
+
 # ---------------------------------------------------------------------------- rendering
 
 
@@ -808,6 +858,11 @@ def write_report(
     df = stats.add_task_performance(stats.records_frame(records), tp)
     fig_dir = out / "figures"
     sections, findings = build_sections(df, fig_dir)
+    qpath = results_dir / "questionnaire.csv"
+    if qpath.is_file():
+        qsec = _questionnaire_section(qpath, findings)
+        if qsec is not None:
+            sections.append(qsec)
     if not sections:
         raise AnalysisError(
             f"{results_dir}: no records of a known experiment (ratio, study, baseline, scale); "
