@@ -299,6 +299,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     from usarteam.experiments.stats import AnalysisError, TPConfig
 
     try:
+        check_output_dir(args.out if args.out is not None else args.dir, flag="--out")
+    except OutputPathError as exc:
+        raise UserError(str(exc)) from None
+
+    try:
         tp = TPConfig(weights=args.weights) if args.weights else TPConfig()
     except ValueError as exc:
         raise UserError(f"--weights: {exc}") from None

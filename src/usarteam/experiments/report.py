@@ -180,15 +180,12 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    from usarteam.files import save_figure
+
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-        tmp.replace(path)
+        return save_figure(fig, path, dpi=110, bbox_inches="tight")
     finally:
-        tmp.unlink(missing_ok=True)
         _plt().close(fig)
-    return path
 
 
 def fig_time_vs_size(df: pd.DataFrame, fits: Sequence[stats.SlopeFit], path: Path) -> Path:
@@ -722,23 +719,10 @@ def _questionnaire_section(path: Path, findings: list[str]) -> Section | None:
 
 
 def write_text_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` whole or not at all: temp file in the same folder, fsync, rename."""
-    import os
-    import tempfile
+    """Write ``text`` whole or not at all (:func:`usarteam.files.write_text`)."""
+    from usarteam.files import write_text
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text(path, text)
 
 
 def _md(block: object, level: int) -> list[str]:
