@@ -450,6 +450,7 @@ def cli_argv(rng: np.random.Generator, fixtures: Fixtures) -> list[str]:
         ["train"],
         ["scene", "show"],
         ["demo"],
+        ["report"],
         ["nope"],
         [],
         ["--version"],
@@ -466,10 +467,13 @@ def cli_argv(rng: np.random.Generator, fixtures: Fixtures) -> list[str]:
         ],
         "show": ["--seed", "--out"],
         "demo": ["--out", "--scenario", "--robots", "--mode", "--seed"],
+        "report": ["--out", "--weights"],
     }
     path_flags = {"--json", "--map", "--timeline", "--model", "--out", "--csv", "--png"}
     argv = list(commands[int(rng.integers(len(commands)))])
     key = argv[-1] if argv else ""
+    if key == "report":
+        argv.append(paths[int(rng.integers(len(paths)))])
     if key == "show":
         argv.append(
             values[int(rng.integers(len(values)))] if rng.random() < 0.3 else "cluttered-96"
