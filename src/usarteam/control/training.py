@@ -21,6 +21,7 @@ the windows.
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import sys
 import time
@@ -34,7 +35,7 @@ from usarteam.control.hierarchy import build_hierarchy
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.model import save_model
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
-from usarteam.files import CSV, JSON, PNG, check_output_path, save_figure, write_csv
+from usarteam.files import CSV, JSON, PNG, atomic_write, check_output_path, save_figure
 from usarteam.maxq import MaxQTables
 from usarteam.scene import generate_scene
 from usarteam.scene.truth import TAG_RADIUS_CELLS, coverage_pct
@@ -217,52 +218,47 @@ def _plot(result: TrainResult) -> None:
 
 
 def _write_csv(result: TrainResult) -> None:
-    write_csv(result.csv_path, _csv_rows(result))
-
-
-def _csv_rows(result: TrainResult) -> list[list[Any]]:
-    """The CSV: a header, one row per trial, one per window of primitives."""
-    rows: list[list[Any]] = []
-    rows.append(
-        [
-            "kind",
-            "index",
-            "first_primitive",
-            "last_primitive",
-            "reward_sum",
-            "reward_per_primitive",
-            "coverage_pct",
-            "time_s",
-            "epsilon",
-            "help_requests",
-            "robots",
-        ]
-    )
-    first = 0
-    for t in result.trials:
-        last = first + t.primitives
-        rows.append(
+    with atomic_write(result.csv_path, "w", newline="") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(
             [
-                "trial",
-                t.trial,
-                first,
-                last,
-                f"{t.reward:.3f}",
-                f"{t.reward / max(1, t.primitives):.4f}",
-                f"{t.coverage_pct:.2f}",
-                f"{t.time_s:.2f}",
-                f"{t.epsilon:.4f}",
-                t.help_requests,
-                t.robots,
+                "kind",
+                "index",
+                "first_primitive",
+                "last_primitive",
+                "reward_sum",
+                "reward_per_primitive",
+                "coverage_pct",
+                "time_s",
+                "epsilon",
+                "help_requests",
+                "robots",
             ]
         )
-        first = last
-    w = result.config.window_primitives
-    for k, m in enumerate(result.window_rewards):
-        rows.append(
-            ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", "", ""]
-        )
-    return rows
+        first = 0
+        for t in result.trials:
+            last = first + t.primitives
+            wr.writerow(
+                [
+                    "trial",
+                    t.trial,
+                    first,
+                    last,
+                    f"{t.reward:.3f}",
+                    f"{t.reward / max(1, t.primitives):.4f}",
+                    f"{t.coverage_pct:.2f}",
+                    f"{t.time_s:.2f}",
+                    f"{t.epsilon:.4f}",
+                    t.help_requests,
+                    t.robots,
+                ]
+            )
+            first = last
+        w = result.config.window_primitives
+        for k, m in enumerate(result.window_rewards):
+            wr.writerow(
+                ["window", k, k * w, (k + 1) * w, f"{m * w:.3f}", f"{m:.4f}", "", "", "", "", ""]
+            )
 
 
 def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
