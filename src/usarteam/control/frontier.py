@@ -48,6 +48,62 @@ def direction_to(row: int, col: int, next_row: int, next_col: int) -> int:
     return _DELTA_TO_DIR[(next_row - row, next_col - col)]
 
 
+class ConfidentVictimTagger:
+    """Victim search of the autonomous baselines: tag confident candidates, ask nobody.
+
+    After every clock advance, each robot that finished a primitive renders its camera only
+    when the view holds obstacle cells (where a body would lie) that no camera has covered
+    (:class:`~usarteam.control.features.CameraCoverage`), runs the skin detector, and queues
+    a TAG for every candidate at or above ``detector.high_confidence`` that is not within one
+    cell of a candidate already claimed. Uncertain candidates are ignored (no operator).
+
+    Args:
+        view: The team at the start of the mission (grid shape, cell size, team size).
+        detector: Skin detector settings.
+    """
+
+    def __init__(self, view: TeamView, detector: VictimDetectorConfig) -> None:
+        shape = view.team_map.shape
+        self.detector = detector
+        self._cell_m = view.cell_size_m
+        self._coverage = CameraCoverage(shape, view.cell_size_m)
+        self._pending: list[list[tuple[int, int]]] = [[] for _ in range(view.n_robots)]
+        self._claimed = np.zeros(shape, dtype=bool)
+        self.camera_frames = 0
+        """Frames rendered so far."""
+
+    def observe(self, result: StepResult, view: TeamView) -> None:
+        """Look with the cameras of the robots that just finished a primitive."""
+        tm = view.team_map
+        interesting = camera_targets(tm.merged, tm.traversable())
+        high = self.detector.high_confidence
+        for robot in result.robots:
+            r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
+            if not self._coverage.worth_rendering(interesting, r, c, h):
+                continue
+            frame = view.camera(int(robot))
+            self.camera_frames += 1
+            self._coverage.record_frame(interesting, r, c, h, frame)
+            for cand in detect_victims(
+                frame, config=self.detector, cell_size_m=self._cell_m, shape=tm.shape
+            ):
+                row, col = int(cand.row), int(cand.col)
+                near = self._claimed[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2]
+                if cand.confidence >= high and not near.any():
+                    self._claimed[row, col] = True
+                    self._pending[int(robot)].append((row, col))
+
+    def next_tag(self, robot: int) -> Command | None:
+        """The robot's next queued TAG, if any."""
+        if self._pending[robot]:
+            return Command(Primitive.TAG, self._pending[robot].pop(0))
+        return None
+
+    def pending(self) -> bool:
+        """Whether some robot still has a TAG queued."""
+        return any(self._pending)
+
+
 @dataclass(frozen=True)
 class FrontierConfig:
     """Settings of the nearest-frontier explorer."""
@@ -82,34 +138,16 @@ class NearestFrontierExplorer(TeamController):
     def reset(self, view: TeamView, rng: np.random.Generator) -> None:
         self._dist = None
         self._planned_at = -1.0
-        tm = view.team_map
-        self._cell_m = view.cell_size_m
-        self._coverage = CameraCoverage(tm.shape, view.cell_size_m)
-        self._pending_tags: list[list[tuple[int, int]]] = [[] for _ in range(view.n_robots)]
-        self._claimed = np.zeros(tm.shape, dtype=bool)
-        self.camera_frames = 0
+        self._tagger = ConfidentVictimTagger(view, self.config.detector)
+
+    @property
+    def camera_frames(self) -> int:
+        """Camera frames rendered so far this mission."""
+        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
 
     def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
-        if not self.config.identify_victims:
-            return
-        tm = view.team_map
-        interesting = camera_targets(tm.merged, tm.traversable())
-        high = self.config.detector.high_confidence
-        for robot in result.robots:
-            r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
-            if not self._coverage.worth_rendering(interesting, r, c, h):
-                continue
-            frame = view.camera(int(robot))
-            self.camera_frames += 1
-            self._coverage.record_frame(interesting, r, c, h, frame)
-            for cand in detect_victims(
-                frame, config=self.config.detector, cell_size_m=self._cell_m, shape=tm.shape
-            ):
-                row, col = int(cand.row), int(cand.col)
-                near = self._claimed[max(0, row - 1) : row + 2, max(0, col - 1) : col + 2]
-                if cand.confidence >= high and not near.any():
-                    self._claimed[row, col] = True
-                    self._pending_tags[int(robot)].append((row, col))
+        if self.config.identify_victims:
+            self._tagger.observe(result, view)
 
     def frontier_mask(self, view: TeamView) -> np.ndarray:
         """The frontier cells the explorer drives to."""
@@ -134,8 +172,9 @@ class NearestFrontierExplorer(TeamController):
         return self._dist
 
     def act(self, robot: int, view: TeamView) -> Command:
-        if self._pending_tags[robot]:
-            return Command(Primitive.TAG, self._pending_tags[robot].pop(0))
+        tag = self._tagger.next_tag(robot)
+        if tag is not None:
+            return tag
         self._plan(view)
         r, c, h = int(view.rows[robot]), int(view.cols[robot]), int(view.headings[robot])
         nr, nc = int(self._next[0][robot]), int(self._next[1][robot])
@@ -157,6 +196,6 @@ class NearestFrontierExplorer(TeamController):
         return bool(np.isfinite(dist[view.rows, view.cols]).any())
 
     def finished(self, view: TeamView) -> bool:
-        if any(self._pending_tags):
+        if self._tagger.pending():
             return False
         return not self.reachable_frontier(view)

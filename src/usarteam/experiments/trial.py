@@ -20,9 +20,10 @@ from usarteam.experiments.metrics import (
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
 
-MODES = ("frontier", "semi")
-"""Modes ``usarteam run`` knows: the nearest-frontier baseline and the MAXQ semi-autonomous
-controller with a scripted operator serving its help requests."""
+MODES = ("frontier", "semi", "direction", "coordinated")
+"""Modes ``usarteam run`` knows: the nearest-frontier baseline, the MAXQ semi-autonomous
+controller with a scripted operator serving its help requests, the direction-based reactive
+explorer and the coordinated (utility-based) frontier assignment (docs/baselines.md)."""
 
 
 def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
@@ -33,6 +34,14 @@ def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
     """
     if mode == "frontier":
         return NearestFrontierExplorer(), None
+    if mode == "direction":
+        from usarteam.control.direction import DirectionExplorer
+
+        return DirectionExplorer(), None
+    if mode == "coordinated":
+        from usarteam.control.coordinated import CoordinatedExplorer
+
+        return CoordinatedExplorer(), None
     if mode == "semi":
         from usarteam.control.semi import SemiAutonomousController
         from usarteam.operators.scripted import ScriptedOperator

@@ -1,0 +1,271 @@
+"""Coordinated frontier assignment (Burgard, Moors, Stachniss, Schneider 2005), a peer baseline.
+
+Burgard et al. ("Coordinated multi-robot exploration", IEEE Trans. Robotics 21(3), 2005) assign
+frontier targets to the robots of a team one at a time, trading the cost of reaching a target
+against its utility, and lower the utility of the targets near each assigned one, so that the
+robots spread out instead of all driving to the same nearest frontier. Here, at every instant
+at which some robot needs a target (it has none, reached it, or it is no longer a frontier or
+no longer reachable), the whole team is re-assigned:
+
+1. **Targets** ``T``: the team map's frontier cells that no robot has stood on (as the
+   nearest-frontier explorer).
+2. **Costs** ``V[i, t]``: the shortest-path cost from robot ``i`` to ``t`` over the known
+   traversable cells (one Dijkstra per robot; entering a climbable cell costs
+   ``TeamMap.config.climb_cost``), divided by the largest finite cost of the round so that
+   costs lie in ``[0, 1]`` like utilities. Unreachable pairs are never chosen.
+3. **Utilities** ``U[t] = 1`` for every target.
+4. **Greedy assignment.** Repeat until every robot with a reachable target has one: choose
+   the pair ``(i, t)``, ``i`` still unassigned, that maximises ``U[t] - beta * V[i, t]``;
+   assign ``t`` to ``i``; lower the utility of every target ``t'`` by
+   ``P(||t - t'||)`` with ``P(d) = 1 - d / r`` for ``d < r`` and 0 beyond (``r`` =
+   ``utility_range_m``, the depth sensors' range: the chance that ``t'`` is seen from ``t``).
+   Ties break on the lower robot index, then the lower flat cell index.
+5. **Driving.** Each robot follows its shortest path to its target, one 8-neighbour step at a
+   time (waits, STANDBY, when another robot stands on the next cell). The path is re-planned
+   when the next cell is no longer traversable on the map.
+
+With one robot every utility is 1 and the rule picks the nearest frontier, as Yamauchi's,
+but keeps it until it is reached or gone (the nearest-frontier explorer re-picks at every
+instant). The
+mission ends when no robot can reach a target. Victim search is the camera rule of the other
+autonomous baselines (:class:`~usarteam.control.frontier.ConfidentVictimTagger`). It sees only
+the :class:`~usarteam.control.base.TeamView`, never the ground truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usarteam.control.base import Command, TeamController, TeamView
+from usarteam.control.frontier import ConfidentVictimTagger, direction_to, primitive_towards
+from usarteam.mapping.grid import distance_map, next_step_towards
+from usarteam.perception.terrain import TerrainObservation
+from usarteam.perception.victims import VictimDetectorConfig
+from usarteam.world.types import Primitive, StepResult
+
+
+@dataclass(frozen=True)
+class CoordinatedConfig:
+    """Settings of the coordinated (utility-based) frontier assignment."""
+
+    beta: float = 1.0
+    """Weight of the normalised travel cost against the utility (Burgard et al.'s beta)."""
+    utility_range_m: float = 3.0
+    """Range ``r`` of the utility reduction ``P(d) = 1 - d / r`` (the depth sensors' ~3 m)."""
+    exclude_visited: bool = True
+    """Drop frontier cells a robot has stood on (as the nearest-frontier explorer)."""
+    yield_to_robots: bool = True
+    """Wait (STANDBY) rather than drive into a cell another robot stands on."""
+    identify_victims: bool = True
+    """Look for victims with the camera and tag confident candidates."""
+    detector: VictimDetectorConfig = field(default_factory=VictimDetectorConfig)
+    """Skin detector; candidates at or above ``detector.high_confidence`` are tagged."""
+
+    def __post_init__(self) -> None:
+        if not self.beta >= 0.0:
+            raise ValueError(f"beta must be >= 0, got {self.beta!r}")
+        if not self.utility_range_m > 0.0:
+            raise ValueError(f"utility_range_m must be > 0, got {self.utility_range_m!r}")
+
+
+def assign_targets(
+    cost: np.ndarray,
+    target_rc: np.ndarray,
+    beta: float,
+    range_cells: float,
+) -> np.ndarray:
+    """Burgard et al.'s greedy assignment (steps 3-4 of the module doc).
+
+    Args:
+        cost: ``float [n, k]`` travel cost of robot ``i`` to target ``t`` (``inf`` =
+            unreachable), already normalised.
+        target_rc: ``float [k, 2]`` target ``(row, col)``.
+        beta: Weight of the cost.
+        range_cells: Range of the utility reduction, in cells.
+
+    Returns:
+        ``int64 [n]``: the target index of each robot, ``-1`` where none is reachable.
+    """
+    n, k = cost.shape
+    out = np.full(n, -1, dtype=np.int64)
+    if k == 0:
+        return out
+    util = np.ones(k)
+    open_robots = np.isfinite(cost).any(axis=1)
+    while open_robots.any():
+        score = util[None, :] - beta * cost
+        score[~open_robots] = -np.inf
+        score[~np.isfinite(cost)] = -np.inf
+        flat = int(np.argmax(score))  # first maximum: lowest robot, then lowest target
+        i, t = divmod(flat, k)
+        out[i] = t
+        open_robots[i] = False
+        d = np.hypot(*(target_rc - target_rc[t]).T)
+        util -= np.where(d < range_cells, 1.0 - d / range_cells, 0.0)
+    return out
+
+
+class CoordinatedExplorer(TeamController):
+    """Utility-based coordinated frontier exploration for a team sharing one map.
+
+    Args:
+        config: Explorer settings.
+    """
+
+    name = "coordinated"
+
+    def __init__(self, config: CoordinatedConfig = CoordinatedConfig()) -> None:
+        self.config = config
+
+    def reset(self, view: TeamView, rng: np.random.Generator) -> None:
+        n = view.n_robots
+        self._tagger = ConfidentVictimTagger(view, self.config.detector)
+        self._target: list[tuple[int, int] | None] = [None] * n
+        self._dist: list[np.ndarray | None] = [None] * n
+        self._path: list[list[tuple[int, int]]] = [[] for _ in range(n)]
+        self._checked_at = -1.0
+        self._assigned_at = -1.0
+        self._reachable = True
+        self.assignments = 0
+        """Assignment rounds run this mission."""
+
+    @property
+    def camera_frames(self) -> int:
+        """Camera frames rendered so far this mission."""
+        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
+
+    @property
+    def targets(self) -> list[tuple[int, int] | None]:
+        """Each robot's current target cell."""
+        return list(self._target)
+
+    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
+        if self.config.identify_victims:
+            self._tagger.observe(result, view)
+
+    # ------------------------------------------------------------ planning
+
+    def frontier_mask(self, view: TeamView) -> np.ndarray:
+        """Step 1: the target cells."""
+        tm = view.team_map
+        mask = tm.frontiers()
+        if self.config.exclude_visited:
+            mask &= ~tm.visited_any
+        return mask
+
+    def _passable(self, view: TeamView) -> np.ndarray:
+        passable = view.team_map.traversable()
+        passable[view.rows, view.cols] = True
+        return passable
+
+    def _needs_target(self, robot: int, view: TeamView, frontier: np.ndarray) -> bool:
+        t = self._target[robot]
+        if t is None or not frontier[t]:
+            return True
+        here = (int(view.rows[robot]), int(view.cols[robot]))
+        return here == t or not self._path[robot]
+
+    def _assign(self, view: TeamView, frontier: np.ndarray) -> None:
+        """Steps 2-4 for the whole team."""
+        tm = view.team_map
+        passable = self._passable(view)
+        cost_grid = tm.path_cost()
+        tr, tc = np.nonzero(frontier & passable)
+        n = view.n_robots
+        dists = [
+            distance_map(np.array([[int(view.rows[i]), int(view.cols[i])]]), passable, cost_grid)
+            for i in range(n)
+        ]
+        cost = np.stack([d[tr, tc] for d in dists]) if tr.size else np.zeros((n, 0))
+        finite = np.isfinite(cost)
+        if finite.any():
+            top = float(cost[finite].max())
+            if top > 0:
+                cost = cost / top
+        range_cells = self.config.utility_range_m / view.cell_size_m
+        rc = np.stack([tr, tc], axis=1).astype(np.float64)
+        chosen = assign_targets(cost, rc, self.config.beta, range_cells)
+        self.assignments += 1
+        for i in range(n):
+            t = int(chosen[i])
+            self._dist[i] = dists[i]
+            if t < 0:
+                self._target[i] = None
+                self._path[i] = []
+            else:
+                self._target[i] = (int(tr[t]), int(tc[t]))
+                self._path[i] = self._trace(dists[i], self._target[i], passable, view, i)
+
+    @staticmethod
+    def _trace(
+        dist: np.ndarray,
+        target: tuple[int, int],
+        passable: np.ndarray,
+        view: TeamView,
+        robot: int,
+    ) -> list[tuple[int, int]]:
+        """The cells from the robot (exclusive) to ``target`` (inclusive), by descending the
+        robot's distance map from the target."""
+        start = (int(view.rows[robot]), int(view.cols[robot]))
+        path = [target]
+        cur = target
+        for _ in range(dist.size):
+            if cur == start:
+                break
+            nxt = tuple(int(v) for v in next_step_towards(dist, cur[0], cur[1], passable))
+            if nxt == cur:
+                return []
+            cur = nxt
+            path.append(cur)
+        if cur != start:
+            return []
+        path.pop()  # the robot's own cell
+        path.reverse()
+        return path
+
+    # ------------------------------------------------------------ decisions
+
+    def act(self, robot: int, view: TeamView) -> Command:
+        tag = self._tagger.next_tag(robot)
+        if tag is not None:
+            return tag
+        frontier = self.frontier_mask(view)
+        here = (int(view.rows[robot]), int(view.cols[robot]))
+        path = self._path[robot]
+        if path and path[0] == here:
+            path.pop(0)
+        if path and (
+            max(abs(path[0][0] - here[0]), abs(path[0][1] - here[1])) != 1
+            or not view.team_map.traversable()[path[0]]
+        ):
+            path.clear()  # off the path, or the map changed under it: re-plan
+        if self._needs_target(robot, view, frontier) and self._assigned_at != view.time_s:
+            self._assign(view, frontier)
+            self._assigned_at = view.time_s
+            path = self._path[robot]
+        if not path:
+            return Command(Primitive.STANDBY)
+        nr, nc = path[0]
+        if self.config.yield_to_robots:
+            others = (view.rows == nr) & (view.cols == nc)
+            others[robot] = False
+            if others.any():
+                return Command(Primitive.STANDBY)
+        prim = primitive_towards(int(view.headings[robot]), direction_to(*here, nr, nc))
+        return Command(prim)
+
+    def reachable_frontier(self, view: TeamView) -> bool:
+        """Whether any robot can still reach a target (one multi-source Dijkstra)."""
+        if self._checked_at != view.time_s:
+            passable = self._passable(view)
+            dist = view.team_map.distance_map(self.frontier_mask(view), passable=passable)
+            self._reachable = bool(np.isfinite(dist[view.rows, view.cols]).any())
+            self._checked_at = view.time_s
+        return self._reachable
+
+    def finished(self, view: TeamView) -> bool:
+        if self._tagger.pending():
+            return False
+        return not self.reachable_frontier(view)
