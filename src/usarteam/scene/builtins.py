@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from usarteam.scene.errors import ScenarioError
-from usarteam.scene.generator import generate_scene
+from usarteam.scene.generator import (
+    DEFAULT_LAYOUT,
+    HIGHLY_CLUTTERED_LAYOUT,
+    LayoutConfig,
+    generate_scene,
+)
 from usarteam.scene.types import Scene
 
 
@@ -26,6 +31,8 @@ class BuiltinSpec:
     """Seed used when none is given."""
     description: str
     """One line for listings."""
+    layout: LayoutConfig = field(default=DEFAULT_LAYOUT)
+    """Layout and furnishing knobs of the generator."""
 
 
 _STUDY_CLUTTER = (0.60, 0.75)
@@ -38,7 +45,13 @@ BUILTIN_SPECS: dict[str, BuiltinSpec] = {
         1184, 20, _STUDY_CLUTTER, (1, 4), 20, "paper's 20-robot scene, 1184 m2"
     ),
     "cluttered-96": BuiltinSpec(
-        96, 2, (0.70, 0.75), (1, 4), 96, "paper's Table 3 highly cluttered scene, 96 m2"
+        96,
+        2,
+        (0.70, 0.75),
+        (1, 4),
+        96,
+        "paper's Table 3 highly cluttered scene, 96 m2 (ridges, dead ends, narrow passages)",
+        HIGHLY_CLUTTERED_LAYOUT,
     ),
 }
 BUILTIN_SPECS["default"] = BuiltinSpec(
@@ -67,7 +80,13 @@ def builtin_scene(name: str, seed: int | None = None) -> Scene:
         )
     s = spec.default_seed if seed is None else int(seed)
     scene = generate_scene(
-        spec.area_m2, spec.n_subscenes, spec.clutter, spec.victims_per_subscene, s, name=name
+        spec.area_m2,
+        spec.n_subscenes,
+        spec.clutter,
+        spec.victims_per_subscene,
+        s,
+        name=name,
+        layout=spec.layout,
     )
     scene.meta["builtin"] = name
     return scene

@@ -7,7 +7,10 @@
 2. cut a doorway from every sub-scene into the hall, and some between neighbours;
 3. furnish every sub-scene: place rubble, victims and distractors, checking the ground truth
    as it goes (no rubble may cut off traversable space; victims must be reachable and
-   visible); a sub-scene that cannot be furnished is cleared and furnished again;
+   visible); a sub-scene that cannot be furnished is cleared and furnished again. Rubble
+   goes in this order: (a) rubble ridges, each crossed by one narrow climbable passage, and
+   (b) dead ends (both only where the layout asks for them, e.g. the highly cluttered
+   built-in), (c) non-climbable piles, walls and furniture, (d) climbable piles and debris;
 4. place the robot starts in the hall;
 5. derive terrain and accessibility from the heightmap.
 """
@@ -67,9 +70,29 @@ class LayoutConfig:
     """Distractors per sub-scene (inclusive)."""
     furnish_attempts: int = 30
     """Attempts per sub-scene before giving up."""
+    ridges_range: tuple[int, int] = (0, 0)
+    """Rubble ridges per sub-scene (inclusive): a non-climbable ridge from wall to wall,
+    crossed only by one narrow (one-cell) climbable passage (step 3a)."""
+    dead_ends_range: tuple[int, int] = (0, 0)
+    """Dead ends per sub-scene (inclusive): a U of fallen wall, 1-2 cells wide inside and
+    2-4 deep, open on one side (step 3b)."""
+    max_pocket_cells: int | None = None
+    """Reject a furnishing attempt whose rubble cut off more traversable cells than this
+    (the verification turns such pockets into obstacles); ``None``: no limit."""
 
 
 DEFAULT_LAYOUT = LayoutConfig()
+"""The study scenes' furnishing."""
+
+HIGHLY_CLUTTERED_LAYOUT = LayoutConfig(
+    nc_share_range=(0.5, 0.65),
+    ridges_range=(1, 1),
+    dead_ends_range=(1, 2),
+    max_pocket_cells=2,
+)
+"""The paper's "highly cluttered" scene (section 5.3; rubble piles, dead ends, narrow
+climbable passages): half or more of the rubble non-climbable, one ridge with a narrow
+climbable passage and one or two dead ends per sub-scene (docs/baselines.md)."""
 
 
 def generate_scene(
@@ -396,6 +419,17 @@ def _place_rubble(
     """Cover exactly ``target`` cells with rubble without cutting off traversable space."""
     n_rows, n_cols = work.covered.shape
     nc_target = round(target * rng.uniform(*layout.nc_share_range))
+    # (a) ridges and (b) dead ends; their insides stay clear of rubble while it is placed.
+    reserved = np.zeros_like(work.covered)
+    if layout.ridges_range[1] > 0:
+        for _ in range(int(rng.integers(layout.ridges_range[0], layout.ridges_range[1] + 1))):
+            _place_ridge(canvas, work, reserved, rng)
+    if layout.dead_ends_range[1] > 0:
+        d_lo, d_hi = layout.dead_ends_range
+        for _ in range(int(rng.integers(d_lo, d_hi + 1))):
+            _place_dead_end(canvas, work, reserved, rng)
+    entries = work.keep_clear.copy()
+    work.keep_clear |= reserved
     # Non-climbable objects first, each checked not to wall off any free cell.
     for _ in range(80):
         if work.covered.sum() >= nc_target:
@@ -428,6 +462,7 @@ def _place_rubble(
         )
     left = target - int(work.covered.sum())
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
+    work.keep_clear = entries
     if left > free.size:
         return False
     if left > 0:  # one batch of single-cell piles (rendering them one by one is slow)
@@ -459,9 +494,140 @@ def _place_rubble(
     terrain = canvas.terrain(work.rect)
     passable = traversable(terrain)
     pockets = passable & ~reachable_from(passable, work.hall_entries)
+    if layout.max_pocket_cells is not None and int(pockets.sum()) > layout.max_pocket_cells:
+        return False
     for r, c in np.argwhere(pockets):
         _add_object(canvas, work, ObjectKind.NON_CLIMBABLE_PILE, int(r), int(c), 1, 1, 0.6, rng)
     return True
+
+
+def _place_ridge(
+    canvas: Canvas, work: _Work, reserved: np.ndarray, rng: np.random.Generator
+) -> bool:
+    """Step 3a: a non-climbable rubble ridge from wall to wall, one climbable cell in it.
+
+    The ridge runs across the sub-scene (a full row or column, at least two cells from the
+    sub-scene's edges), avoids everything already placed, and must leave every free cell
+    connected to the hall (the passage is the only way across it).
+    """
+    n_rows, n_cols = work.covered.shape
+    for _ in range(20):
+        horizontal = bool(rng.random() < 0.5)
+        length = n_cols if horizontal else n_rows
+        across = n_rows if horizontal else n_cols
+        if across < 5 or length < 3:
+            continue
+        at = int(rng.integers(2, across - 2))
+        gap = int(rng.integers(0, length))
+        if horizontal:
+            line = (slice(at, at + 1), slice(0, n_cols))
+        else:
+            line = (slice(0, n_rows), slice(at, at + 1))
+        if (work.covered[line] | work.keep_clear[line] | reserved[line]).any():
+            continue
+        blocked = work.blocked.copy()
+        blocked[line] = True
+        g = (at, gap) if horizontal else (gap, at)
+        blocked[g] = False
+        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
+            continue
+        height_m = float(rng.uniform(0.6, 1.4))
+        pieces = [(0, gap), (gap + 1, length)]
+        for a, b in pieces:
+            if b <= a:
+                continue
+            if horizontal:
+                _add_object(
+                    canvas, work, ObjectKind.NON_CLIMBABLE_PILE, at, a, 1, b - a, height_m, rng
+                )
+            else:
+                _add_object(
+                    canvas, work, ObjectKind.NON_CLIMBABLE_PILE, a, at, b - a, 1, height_m, rng
+                )
+        cap = float(rng.uniform(0.12, 0.30))
+        _add_object(canvas, work, ObjectKind.CLIMBABLE_PILE, g[0], g[1], 1, 1, cap, rng)
+        # Keep the passage's approaches free, so that it stays a passage.
+        if horizontal:
+            reserved[at - 1 : at + 2, gap] = True
+        else:
+            reserved[gap, at - 1 : at + 2] = True
+        return True
+    return False
+
+
+def _place_dead_end(
+    canvas: Canvas, work: _Work, reserved: np.ndarray, rng: np.random.Generator
+) -> bool:
+    """Step 3b: a dead end, a U of fallen wall (1 cell thick) open on one side.
+
+    Its inside (1-2 cells wide, 2-4 deep) and the cell row in front of its mouth are kept
+    free of rubble; every free cell must stay connected to the hall.
+    """
+    n_rows, n_cols = work.covered.shape
+    for _ in range(30):
+        width, depth = int(rng.integers(1, 3)), int(rng.integers(2, 5))
+        opening = int(rng.integers(4))  # 0: mouth down, 1: up, 2: right, 3: left
+        # Footprint in the mouth-down frame: back wall on top, sides left and right.
+        fh, fw = depth + 1, width + 2
+        walls = np.zeros((fh + 1, fw), dtype=bool)  # + the row in front of the mouth
+        walls[0, :] = True
+        walls[:fh, 0] = True
+        walls[:fh, -1] = True
+        inside = np.zeros_like(walls)
+        inside[1:, 1:-1] = True  # the inside and the cells in front of the mouth
+        if opening == 1:
+            walls, inside = walls[::-1], inside[::-1]
+        elif opening == 2:
+            walls, inside = walls.T[:, ::-1], inside.T[:, ::-1]
+        elif opening == 3:
+            walls, inside = walls.T, inside.T
+        h, w = walls.shape
+        if h > n_rows or w > n_cols:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        box = (slice(r, r + h), slice(c, c + w))
+        taken = work.covered[box] | work.keep_clear[box] | reserved[box]
+        if (taken & (walls | inside)).any():
+            continue
+        blocked = work.blocked.copy()
+        blocked[box] |= walls
+        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
+            continue
+        height_m = float(rng.uniform(1.0, 2.0))
+        # Three wall segments: every maximal run of wall cells along rows, then columns.
+        wall_cells = walls.copy()
+        for rr in range(h):
+            run = np.flatnonzero(wall_cells[rr])
+            if run.size >= 2 and run[-1] - run[0] + 1 == run.size:
+                _add_object(
+                    canvas,
+                    work,
+                    ObjectKind.WALL,
+                    r + rr,
+                    c + int(run[0]),
+                    1,
+                    run.size,
+                    height_m,
+                    rng,
+                )
+                wall_cells[rr, run] = False
+        for cc in range(w):
+            run = np.flatnonzero(wall_cells[:, cc])
+            if run.size:
+                _add_object(
+                    canvas,
+                    work,
+                    ObjectKind.WALL,
+                    r + int(run[0]),
+                    c + cc,
+                    run.size,
+                    1,
+                    height_m,
+                    rng,
+                )
+        reserved[box] |= inside
+        return True
+    return False
 
 
 def _neighbours4(cells: list[tuple[int, int]], shape: tuple[int, int]) -> list[tuple[int, int]]:
@@ -575,4 +741,10 @@ def _check_connected(scene: Scene) -> None:
         )
 
 
-__all__ = ["DEFAULT_LAYOUT", "FOUR_CONNECTIVITY", "LayoutConfig", "generate_scene"]
+__all__ = [
+    "DEFAULT_LAYOUT",
+    "FOUR_CONNECTIVITY",
+    "HIGHLY_CLUTTERED_LAYOUT",
+    "LayoutConfig",
+    "generate_scene",
+]
