@@ -16,6 +16,9 @@ coverage (% of accessible cells observed), victims found (%), exploration time (
 direction explorer's trap events and the semi controller's help requests. ``--out DIR``
 writes the per-mission rows (JSON) and a bar chart of coverage (PNG).
 
+``--furnishing study`` runs the same layouts furnished as the study scenes are (what
+``cluttered-96`` was before it was made highly cluttered), for comparison.
+
 Run: ``.venv/bin/python benchmarks/baselines.py`` (default: the built-in layout and seeds
 2000-2007), or ``--seeds 3000 3001 --modes frontier direction --robots 1 4``.
 """
@@ -32,7 +35,9 @@ import numpy as np
 from rich.progress import Progress
 
 from usarteam.experiments.trial import run_trial
-from usarteam.scene import builtin_scene
+from usarteam.scene import builtin_scene, generate_scene
+from usarteam.scene.builtins import BUILTIN_SPECS
+from usarteam.scene.generator import DEFAULT_LAYOUT
 from usarteam.scene.traversability import traversable
 
 MODES = ("frontier", "coordinated", "direction", "semi")
@@ -46,15 +51,36 @@ def solvable(scene) -> bool:
     return bool((trav == scene.accessible).all())
 
 
-def run(seeds: list[int | None], modes: list[str], robots: list[int]) -> list[dict]:
+def make_scene(seed: int | None, furnishing: str):
+    """The built-in ``cluttered-96``, or (``furnishing="study"``) the same area, sub-scenes,
+    clutter range and seeds furnished as the study scenes are (the built-in before it was made
+    highly cluttered)."""
+    if furnishing == "highly-cluttered":
+        return builtin_scene("cluttered-96", seed)
+    spec = BUILTIN_SPECS["cluttered-96"]
+    s = spec.default_seed if seed is None else seed
+    return generate_scene(
+        spec.area_m2,
+        spec.n_subscenes,
+        spec.clutter,
+        spec.victims_per_subscene,
+        s,
+        name="cluttered-96-study-furnishing",
+        layout=DEFAULT_LAYOUT,
+    )
+
+
+def run(
+    seeds: list[int | None], modes: list[str], robots: list[int], furnishing: str
+) -> list[dict]:
     rows: list[dict] = []
     total = len(seeds) * len(modes) * len(robots)
     with Progress() as progress:
         task = progress.add_task("missions", total=total)
         for seed in seeds:
-            scene = builtin_scene("cluttered-96", seed)
+            scene = make_scene(seed, furnishing)
             if not solvable(scene):
-                raise RuntimeError(f"cluttered-96 seed {seed}: not solvable")
+                raise RuntimeError(f"{scene.name} seed {seed}: not solvable")
             for mode in modes:
                 for n in robots:
                     t0 = time.perf_counter()
@@ -146,12 +172,21 @@ def main() -> None:
     )
     parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     parser.add_argument("--robots", type=int, nargs="+", default=[1, 4])
+    parser.add_argument(
+        "--furnishing",
+        choices=("highly-cluttered", "study"),
+        default="highly-cluttered",
+        help="the built-in (default) or the same layouts furnished as the study scenes",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write rows (JSON) and a plot")
     args = parser.parse_args()
     seeds: list[int | None] = ([] if args.no_default_layout else [None]) + list(args.seeds)
     t0 = time.perf_counter()
-    rows = run(seeds, args.modes, args.robots)
-    print(f"cluttered-96, layouts {['default' if s is None else s for s in seeds]}")
+    rows = run(seeds, args.modes, args.robots, args.furnishing)
+    print(
+        f"cluttered-96 ({args.furnishing} furnishing), layouts "
+        f"{['default' if s is None else s for s in seeds]}"
+    )
     print(summarise(rows))
     print(f"{len(rows)} missions in {time.perf_counter() - t0:.0f} s wall")
     if args.out is not None:
