@@ -23,8 +23,8 @@ hand-written rule (nothing here is learned). Per robot, at every decision:
    takes the candidate with, in this order: the fewest earlier visits of its own to that cell,
    the smallest angle to the direction, open before climbable, the fewest 45 deg turns from
    its heading. It turns towards it (or drives FORWARD / BACKWARD if it is ahead / behind).
-   A direction without a candidate is skipped for the next one (obstacle avoidance). When the
-   only candidates are held by other robots, it waits (STANDBY).
+   A direction without a candidate is skipped for the next one (obstacle avoidance); a
+   direction whose only candidates are held by other robots makes it wait (STANDBY) instead.
 6. **Trapped.** A robot that has no direction with a candidate, or that for
    ``trap_patience`` decisions in a row has neither stood on a cell new to it nor added a cell
    to its own map, is *trapped* (in a corner, a dead end, behind rubble: the reactive rule has
