@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import inspect
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,13 +12,20 @@ import pytest
 
 from usarteam.control import coordinated, direction, frontier
 from usarteam.control.base import Command, TeamController, TeamView
-from usarteam.control.coordinated import CoordinatedConfig, CoordinatedExplorer, assign_targets
+from usarteam.control.coordinated import (
+    CoordinatedConfig,
+    CoordinatedExplorer,
+    assign_targets,
+    robot_distances,
+    trace_path,
+)
 from usarteam.control.direction import DirectionConfig, DirectionExplorer, sector_utilities
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
 from usarteam.control.mission import run_mission
 from usarteam.experiments.metrics import coverage_pct
 from usarteam.experiments.trial import MODES, make_controller
 from usarteam.mapping import TeamMap
+from usarteam.mapping.grid import distance_map
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.scene import HEADING_DELTAS, CellClass, generate_scene
 from usarteam.world.types import Primitive
@@ -294,3 +302,25 @@ def test_bad_configs_are_clear_errors() -> None:
         DirectionConfig(max_deviation_deg=60.0)
     with pytest.raises(ValueError, match="trap_patience"):
         DirectionConfig(trap_patience=0)
+
+
+def test_robot_distances_match_the_mapping_distance_map() -> None:
+    rng = np.random.default_rng(7)
+    passable = rng.random((12, 15)) < 0.7
+    cost = np.where(rng.random((12, 15)) < 0.3, 2.0, 1.0)
+    rows, cols = np.nonzero(passable)
+    pick = rng.choice(rows.size, size=3, replace=False)
+    got = robot_distances(passable, cost, rows[pick], cols[pick])
+    for k, i in enumerate(pick):
+        src = np.array([[rows[i], cols[i]]])
+        want = distance_map(src, passable, cost)
+        assert np.allclose(np.nan_to_num(got[k], posinf=-1), np.nan_to_num(want, posinf=-1))
+        # A traced path is a chain of 8-neighbour steps that ends on the target.
+        reach = np.argwhere(np.isfinite(want))
+        target = tuple(int(v) for v in reach[-1])
+        path = trace_path(got[k], passable, (int(rows[i]), int(cols[i])), target)
+        if target != (rows[i], cols[i]):
+            assert path[-1] == target
+            steps = [(int(rows[i]), int(cols[i])), *path]
+            for a, b in itertools.pairwise(steps):
+                assert max(abs(a[0] - b[0]), abs(a[1] - b[1])) == 1 and passable[b]

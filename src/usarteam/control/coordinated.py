@@ -21,8 +21,12 @@ no longer reachable), the whole team is re-assigned:
    ``utility_range_m``, the depth sensors' range: the chance that ``t'`` is seen from ``t``).
    Ties break on the lower robot index, then the lower flat cell index.
 5. **Driving.** Each robot follows its shortest path to its target, one 8-neighbour step at a
-   time (waits, STANDBY, when another robot stands on the next cell). The path is re-planned
-   when the next cell is no longer traversable on the map.
+   time (waits, STANDBY, when another robot stands on the next cell). A robot re-assigned
+   the target it already had keeps its path; a path is re-planned when its next cell is no
+   longer traversable on the map.
+
+Costs come from one Dijkstra call over all robots (:func:`robot_distances`, the moves and
+weights of :func:`usarteam.mapping.grid.distance_map`) per assignment round.
 
 With one robot every utility is 1 and the rule picks the nearest frontier, as Yamauchi's,
 but keeps it until it is reached or gone (the nearest-frontier explorer re-picks at every
@@ -37,10 +41,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import csr_array
+from scipy.sparse.csgraph import dijkstra
 
 from usarteam.control.base import Command, TeamController, TeamView
 from usarteam.control.frontier import ConfidentVictimTagger, direction_to, primitive_towards
-from usarteam.mapping.grid import distance_map, next_step_towards
+from usarteam.mapping.grid import NEIGHBOURS_8
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import VictimDetectorConfig
 from usarteam.world.types import Primitive, StepResult
@@ -107,6 +113,79 @@ def assign_targets(
     return out
 
 
+_STEP_LEN = np.where((NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0), np.sqrt(2.0), 1.0)
+
+
+def robot_distances(
+    passable: np.ndarray, cost: np.ndarray, rows: np.ndarray, cols: np.ndarray
+) -> np.ndarray:
+    """Shortest-path cost from each robot to every cell, in one Dijkstra call.
+
+    The moves and weights of :func:`usarteam.mapping.grid.distance_map`: 8-connected steps of
+    length 1 or sqrt(2) cells weighted by the mean entry cost of the two cells, and no
+    diagonal between two impassable cells (the world's corner rule).
+
+    Args:
+        passable: ``bool [H, W]`` cells a robot may drive through.
+        cost: ``float [H, W]`` entry cost per cell.
+        rows: ``int [n]`` robot rows.
+        cols: ``int [n]`` robot cols.
+
+    Returns:
+        ``float64 [n, H, W]``; ``inf`` where unreachable or impassable.
+    """
+    h, w = passable.shape
+    r, c = np.divmod(np.arange(h * w, dtype=np.int64), w)
+    nr = r[:, None] + NEIGHBOURS_8[None, :, 0]
+    nc = c[:, None] + NEIGHBOURS_8[None, :, 1]
+    inside = (nr >= 0) & (nr < h) & (nc >= 0) & (nc < w)
+    nrc, ncc = np.clip(nr, 0, h - 1), np.clip(nc, 0, w - 1)
+    p = passable
+    ok = inside & p[r, c][:, None] & p[nrc, ncc]
+    diag = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
+    corner = p[r[:, None], ncc] | p[nrc, c[:, None]]
+    ok[:, diag] &= corner[:, diag]
+    wt = _STEP_LEN[None, :] * 0.5 * (cost[r, c][:, None] + cost[nrc, ncc])
+    src, slot = np.nonzero(ok)
+    dst = nrc[src, slot] * w + ncc[src, slot]
+    graph = csr_array((np.maximum(wt[src, slot], 1e-9), (src, dst)), shape=(h * w, h * w))
+    start = np.asarray(rows, dtype=np.int64) * w + np.asarray(cols, dtype=np.int64)
+    dist = np.atleast_2d(dijkstra(graph, directed=True, indices=start))
+    dist[:, ~p.ravel()] = np.inf
+    return dist.reshape(len(start), h, w)
+
+
+def trace_path(
+    dist: np.ndarray, passable: np.ndarray, start: tuple[int, int], target: tuple[int, int]
+) -> list[tuple[int, int]]:
+    """The cells from ``start`` (exclusive) to ``target`` (inclusive) along a shortest path,
+    found by descending ``dist`` (the robot's :func:`robot_distances` map) from the target;
+    ``[]`` if the target is unreachable. Diagonals follow the corner rule on ``passable``."""
+    h, w = dist.shape
+    if not np.isfinite(dist[target]):
+        return []
+    d = dist.tolist()
+    pas = passable.tolist()
+    path = [target]
+    r, c = target
+    while (r, c) != start:
+        best, best_rc = d[r][c], None
+        for dr, dc in NEIGHBOURS_8.tolist():
+            rr, cc = r + dr, c + dc
+            if not (0 <= rr < h and 0 <= cc < w) or d[rr][cc] >= best:
+                continue
+            if dr and dc and not (pas[r][cc] or pas[rr][c]):
+                continue
+            best, best_rc = d[rr][cc], (rr, cc)
+        if best_rc is None:
+            return []
+        r, c = best_rc
+        path.append(best_rc)
+    path.pop()  # the robot's own cell
+    path.reverse()
+    return path
+
+
 class CoordinatedExplorer(TeamController):
     """Utility-based coordinated frontier exploration for a team sharing one map.
 
@@ -123,7 +202,6 @@ class CoordinatedExplorer(TeamController):
         n = view.n_robots
         self._tagger = ConfidentVictimTagger(view, self.config.detector)
         self._target: list[tuple[int, int] | None] = [None] * n
-        self._dist: list[np.ndarray | None] = [None] * n
         self._path: list[list[tuple[int, int]]] = [[] for _ in range(n)]
         self._checked_at = -1.0
         self._assigned_at = -1.0
@@ -171,14 +249,10 @@ class CoordinatedExplorer(TeamController):
         """Steps 2-4 for the whole team."""
         tm = view.team_map
         passable = self._passable(view)
-        cost_grid = tm.path_cost()
         tr, tc = np.nonzero(frontier & passable)
         n = view.n_robots
-        dists = [
-            distance_map(np.array([[int(view.rows[i]), int(view.cols[i])]]), passable, cost_grid)
-            for i in range(n)
-        ]
-        cost = np.stack([d[tr, tc] for d in dists]) if tr.size else np.zeros((n, 0))
+        dists = robot_distances(passable, tm.path_cost(), view.rows, view.cols)
+        cost = dists[:, tr, tc]
         finite = np.isfinite(cost)
         if finite.any():
             top = float(cost[finite].max())
@@ -190,40 +264,16 @@ class CoordinatedExplorer(TeamController):
         self.assignments += 1
         for i in range(n):
             t = int(chosen[i])
-            self._dist[i] = dists[i]
             if t < 0:
                 self._target[i] = None
                 self._path[i] = []
-            else:
-                self._target[i] = (int(tr[t]), int(tc[t]))
-                self._path[i] = self._trace(dists[i], self._target[i], passable, view, i)
-
-    @staticmethod
-    def _trace(
-        dist: np.ndarray,
-        target: tuple[int, int],
-        passable: np.ndarray,
-        view: TeamView,
-        robot: int,
-    ) -> list[tuple[int, int]]:
-        """The cells from the robot (exclusive) to ``target`` (inclusive), by descending the
-        robot's distance map from the target."""
-        start = (int(view.rows[robot]), int(view.cols[robot]))
-        path = [target]
-        cur = target
-        for _ in range(dist.size):
-            if cur == start:
-                break
-            nxt = tuple(int(v) for v in next_step_towards(dist, cur[0], cur[1], passable))
-            if nxt == cur:
-                return []
-            cur = nxt
-            path.append(cur)
-        if cur != start:
-            return []
-        path.pop()  # the robot's own cell
-        path.reverse()
-        return path
+                continue
+            target = (int(tr[t]), int(tc[t]))
+            if target == self._target[i] and self._path[i]:
+                continue  # same target, path still valid
+            self._target[i] = target
+            here = (int(view.rows[i]), int(view.cols[i]))
+            self._path[i] = trace_path(dists[i], passable, here, target)
 
     # ------------------------------------------------------------ decisions
 
