@@ -16,8 +16,10 @@ coverage (% of accessible cells observed), victims found (%), exploration time (
 direction explorer's trap events and the semi controller's help requests. ``--out DIR``
 writes the per-mission rows (JSON) and a bar chart of coverage (PNG).
 
-``--furnishing study`` runs the same layouts furnished as the study scenes are (what
-``cluttered-96`` was before it was made highly cluttered), for comparison.
+``--direction-max-deviation-deg`` / ``--direction-trap-patience`` run the direction explorer
+with other settings (how much its figures depend on them). ``--furnishing study`` runs the
+same layouts furnished as the study scenes are (what ``cluttered-96`` was before it was made
+highly cluttered), for comparison.
 
 Run: ``.venv/bin/python benchmarks/baselines.py`` (default: the built-in layout and seeds
 2000-2007), or ``--seeds 3000 3001 --modes frontier direction --robots 1 4``.
@@ -34,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from rich.progress import Progress
 
+from usarteam.control.direction import DirectionConfig, DirectionExplorer
 from usarteam.experiments.trial import run_trial
 from usarteam.scene import builtin_scene, generate_scene
 from usarteam.scene.builtins import BUILTIN_SPECS
@@ -71,7 +74,11 @@ def make_scene(seed: int | None, furnishing: str):
 
 
 def run(
-    seeds: list[int | None], modes: list[str], robots: list[int], furnishing: str
+    seeds: list[int | None],
+    modes: list[str],
+    robots: list[int],
+    furnishing: str,
+    direction: DirectionConfig | None = None,
 ) -> list[dict]:
     rows: list[dict] = []
     total = len(seeds) * len(modes) * len(robots)
@@ -84,7 +91,12 @@ def run(
             for mode in modes:
                 for n in robots:
                     t0 = time.perf_counter()
-                    trial = run_trial(scene, n, mode, int(scene.seed or 0))
+                    ctrl = (
+                        DirectionExplorer(direction)
+                        if mode == "direction" and direction is not None
+                        else None
+                    )
+                    trial = run_trial(scene, n, mode, int(scene.seed or 0), controller=ctrl)
                     m = trial.metrics
                     ctrl = trial.outcome.controller
                     rows.append(
@@ -178,11 +190,34 @@ def main() -> None:
         default="highly-cluttered",
         help="the built-in (default) or the same layouts furnished as the study scenes",
     )
+    parser.add_argument(
+        "--direction-max-deviation-deg",
+        type=float,
+        default=None,
+        help="the direction explorer's widest step angle (45, 90 or 135; default 90)",
+    )
+    parser.add_argument(
+        "--direction-trap-patience",
+        type=int,
+        default=None,
+        help="the direction explorer's decisions without progress before trapped (default 40)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write rows (JSON) and a plot")
     args = parser.parse_args()
     seeds: list[int | None] = ([] if args.no_default_layout else [None]) + list(args.seeds)
     t0 = time.perf_counter()
-    rows = run(seeds, args.modes, args.robots, args.furnishing)
+    direction = None
+    if args.direction_max_deviation_deg is not None or args.direction_trap_patience is not None:
+        base = DirectionConfig()
+        try:
+            direction = DirectionConfig(
+                max_deviation_deg=args.direction_max_deviation_deg or base.max_deviation_deg,
+                trap_patience=args.direction_trap_patience or base.trap_patience,
+            )
+        except ValueError as exc:
+            parser.error(str(exc))
+        print(f"direction explorer: {direction}")
+    rows = run(seeds, args.modes, args.robots, args.furnishing, direction)
     print(
         f"cluttered-96 ({args.furnishing} furnishing), layouts "
         f"{['default' if s is None else s for s in seeds]}"
