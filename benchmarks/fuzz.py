@@ -65,6 +65,7 @@ def main() -> int:
                     bar.advance(task)
                 walls[kind] = time.perf_counter() - t0
                 table[kind] = counts
+                print(f"{kind}: {dict(counts)} in {walls[kind]:.0f} s", flush=True)
     width = max(len(o) for o in OUTCOMES)
     print(f"fuzz: {args.n} cases per kind, seeds {args.seed}..{args.seed + args.n - 1}")
     print(f"{'outcome':<{width}} " + " ".join(f"{k:>11}" for k in args.kinds))

@@ -512,8 +512,23 @@ def cli_case(
     def reached(*args: Any, **kwargs: Any) -> Any:
         raise _ReachedError
 
+    import usarteam.scene as scene_pkg
+
+    real_resolve = scene_pkg.resolve_scene
+
+    def resolve(name: str, seed: int | None = None) -> Any:
+        # Built-in scenes are the same every time: generate each (name, seed) once. Scenario
+        # files go through the real loader.
+        key = (name, seed)
+        if name in _BUILTIN_NAMES:
+            if key not in _SCENES:
+                _SCENES[key] = real_resolve(name, seed=seed)
+            return _SCENES[key]
+        return real_resolve(name, seed=seed)
+
     saved = (trial.run_trial, training.train, plots.save_rgb_png)
     trial.run_trial, training.train, plots.save_rgb_png = reached, reached, reached
+    scene_pkg.resolve_scene = resolve
     err, out = io.StringIO(), io.StringIO()
     try:
         with cl.redirect_stderr(err), cl.redirect_stdout(out):
@@ -526,12 +541,17 @@ def cli_case(
         return ("ok", "") if why is None else ("silently wrong", f"{why}: {argv!r}"[:200])
     finally:
         trial.run_trial, training.train, plots.save_rgb_png = saved
+        scene_pkg.resolve_scene = real_resolve
     lines = err.getvalue().strip().splitlines()
     if code == 0:
         return ("ok", "")
     if code == 2 and len(lines) == 1 and _one_line(lines[0], 600):
         return ("error", lines[0][:120])
     return ("other exception", f"exit {code}, stderr {err.getvalue()[-200:]!r}, argv {argv!r}")
+
+
+_BUILTIN_NAMES = {"study-5", "study-10", "study-15", "study-20", "cluttered-96", "default"}
+_SCENES: dict[tuple[str, int | None], Any] = {}
 
 
 def _cli_oracle(argv: list[str]) -> str | None:
