@@ -114,6 +114,8 @@ def test_figure_must_be_png(tmp_path: Path) -> None:
 
 _KILL_MID_WRITE = """
 import os, signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal, also when the
+# test runs from a shell's background job (which starts with SIGINT ignored)
 from usarteam.files import atomic_write
 with atomic_write(sys.argv[1], "wb") as fh:
     fh.write(b"new" * 1000)

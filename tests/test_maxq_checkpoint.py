@@ -290,3 +290,30 @@ def test_a_file_that_loads_saves_back_to_the_same_payload(saved: Path, trained, 
     loaded = load_checkpoint(saved, trained.hierarchy)
     again = save_tables(tmp_path / "again.json", loaded.tables["default"], loaded.metadata)
     assert _payload(again) == _payload(saved)
+
+
+def test_shared_tables_must_agree_as_json(tmp_path: Path) -> None:
+    """``false`` and ``0`` are one Python dict key; in a shared table they must not merge."""
+    h = Hierarchy(
+        "Root",
+        [
+            Subtask(
+                "Root",
+                ["A", "B"],
+                lambda s, p: False,
+                lambda s, p: s,
+                shared_completions=[("A", "B")],
+            ),
+            Primitive("A"),
+            Primitive("B"),
+        ],
+    )
+    t = MaxQTables(h)
+    t.C[0][0][(0, 0)] = 1.5
+    path = save_tables(tmp_path / "s.json", t)
+    assert load_tables(path, h).C[0][1] == {(0, 0): 1.5}
+    payload = _payload(path)
+    payload["tables"]["default"]["C"]["Root"]["B"] = [[[0, False], 1.5]]
+    _with_body(path, json.dumps(payload, sort_keys=True, separators=(",", ":")).encode())
+    with pytest.raises(CheckpointError, match=r"C\(Root, B\) and C\(Root, A\) are one shared"):
+        load_tables(path, h)

@@ -495,14 +495,16 @@ def _fill(path: Path, tables: MaxQTables, data: Any, name: str) -> None:
         section_of(counts["C"], "N C", subs, True, lambda n: tables.NC[n.index])
     # Shared tables (one dict listed under several names) must agree; counted keys must
     # have values.
-    first: dict[int, tuple[str, dict[StateKey, Any]]] = {}
+    first: dict[int, tuple[str, list[tuple[str, Any]]]] = {}
     for w, target, table in loaded:
+        # Compared as JSON: a boolean and 0/1 are one Python dict key but not one JSON key.
+        canon = sorted((json.dumps(encode_key(k)), v) for k, v in table.items())
         seen = first.get(id(target))
-        if seen is not None and seen[1] != table:
+        if seen is not None and seen[1] != canon:
             raise CheckpointError(
                 f"{label}: {w} and {seen[0]} are one shared table but hold different entries"
             )
-        first.setdefault(id(target), (w, table))
+        first.setdefault(id(target), (w, canon))
     values_of = {}
     for w, _, table in loaded[:n_values]:
         values_of[w] = table

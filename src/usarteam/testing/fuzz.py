@@ -611,6 +611,15 @@ def _canonical(payload: Any) -> Any:
                     s[name] = (
                         {kid: tab(x) for kid, x in v.items()} if isinstance(v, dict) else tab(v)
                     )
+        if "N" not in ts and isinstance(ts.get("V"), dict) and isinstance(ts.get("C"), dict):
+            # A file without counts loads with zero counts (documented): empty count tables.
+            ts["N"] = {
+                "V": {name: [] for name in ts["V"]},
+                "C": {
+                    name: {kid: [] for kid in kids} if isinstance(kids, dict) else kids
+                    for name, kids in ts["C"].items()
+                },
+            }
         n = ts.get("N")
         if isinstance(n, dict):
             for sec in ("V", "C"):
@@ -733,7 +742,8 @@ def _random_array(rng: np.random.Generator, like: np.ndarray) -> np.ndarray:
         dtype = [np.int64, np.float64, np.uint8, np.bool_, np.int8, np.float32][
             int(rng.integers(6))
         ]
-        return like.astype(dtype)
+        with np.errstate(invalid="ignore", over="ignore"):
+            return like.astype(dtype)
     if op < 0.45:
         out = like.copy()
         if out.size:
