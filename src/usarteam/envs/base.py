@@ -194,7 +194,7 @@ class SimEnvCore:
             try:
                 scene = resolve_scene(scenario, seed_value)
                 _check_n_robots(n, scene)
-            except ValueError as exc:  # ScenarioError or too many robots: nothing touched
+            except (ValueError, OSError) as exc:  # a bad scenario, too many robots: untouched
                 raise StateFileError(f"state: {exc}") from None
             sim = self._build(scene, n)
         template = {
@@ -287,7 +287,6 @@ def check_env_state(
         template,
         free_length=_FREE_LENGTH,
         allow_inf=_ALLOW_INF,
-        optional=("sim/world/ins_err", "sim/world/noise_seed"),
     )
     h, w = shape
     n = n_robots

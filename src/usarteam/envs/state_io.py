@@ -150,7 +150,7 @@ def _cut(value: Any, limit: int = 40) -> str:
 def _members(path: Path, raw: bytes) -> dict[str, bytes]:
     try:
         zf = zipfile.ZipFile(io.BytesIO(raw))
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
         raise StateFileError(f"{path}: not a readable state file ({exc})") from None
     with zf:
         infos = zf.infolist()
@@ -173,7 +173,14 @@ def _members(path: Path, raw: bytes) -> dict[str, bytes]:
             try:
                 with zf.open(info) as fh:
                     data = fh.read(info.file_size + 1)  # never more than declared (+1 to see)
-            except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
+            except (
+                zipfile.BadZipFile,
+                OSError,
+                ValueError,
+                EOFError,
+                NotImplementedError,  # an unknown zip version or compression method
+                RuntimeError,  # an encrypted member
+            ) as exc:
                 raise StateFileError(f"{path}: member {_cut(name)} is corrupted ({exc})") from None
             if len(data) != info.file_size:
                 raise StateFileError(

@@ -102,7 +102,11 @@ def resolve_scene(name_or_path: str | Path, seed: int | None = None) -> Scene:
     if text in BUILTIN_SPECS:
         return builtin_scene(text, seed)
     path = Path(text)
-    if path.suffix.lower() in (".yaml", ".yml") or path.exists():
+    try:
+        exists = path.exists()
+    except OSError:  # e.g. a name longer than the file system allows: not a file
+        exists = False
+    if path.suffix.lower() in (".yaml", ".yml") or exists:
         from usarteam.scene.scenario import load_scene
 
         return load_scene(path, seed=seed)
