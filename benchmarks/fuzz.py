@@ -31,7 +31,9 @@ def main() -> int:
     parser.add_argument("--n", type=int, default=1000, help="cases per kind")
     parser.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS))
     parser.add_argument("--seed", type=int, default=0, help="seed of the first case")
-    parser.add_argument("--limit-s", type=float, default=20.0, help="time limit per case")
+    parser.add_argument(
+        "--limit-s", type=float, default=20.0, help="CPU seconds per case (wall: 15x that)"
+    )
     parser.add_argument("--show", type=int, default=3, help="bad cases to print per outcome")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="usarteam-fuzz-") as tmp:

@@ -12,7 +12,8 @@ feeds it to the code under test and classifies what happened as one :data:`OUTCO
   command's exit status 2) with a one-line printable message;
 - ``other exception``: any other exception, or a documented error whose message is not one
   short printable line (a crash, in the user's eyes);
-- ``hang``: the case ran longer than its time limit (:class:`CaseTimeout`);
+- ``hang``: the case ran past its time limit (:class:`CaseTimeout`: 20 s of CPU time or
+  300 s of wall time by default);
 - ``silently wrong``: the input was accepted but what came out differs from what went in.
 
 The oracles of "silently wrong": a scenario file that loads gives a scene with exactly the
@@ -69,22 +70,33 @@ class CaseTimeout(BaseException):
 
 
 @contextlib.contextmanager
-def time_limit(seconds: float) -> Iterator[None]:
-    """Raise :class:`CaseTimeout` after ``seconds`` (main thread only; else no limit)."""
-    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+def time_limit(cpu_s: float, wall_s: float | None = None) -> Iterator[None]:
+    """Raise :class:`CaseTimeout` after ``cpu_s`` seconds of this process's CPU time, or
+    ``wall_s`` of wall-clock time (default ``15 * cpu_s``), whichever comes first.
+
+    CPU time, because on a machine shared by many jobs a case that needs one CPU second can
+    take tens of wall seconds; the wall-clock limit still catches a case blocked without
+    using the CPU. Main thread only (else no limit).
+    """
+    if cpu_s <= 0 or threading.current_thread() is not threading.main_thread():
         yield
         return
+    wall = 15 * cpu_s if wall_s is None else wall_s
 
     def fire(signum: int, frame: Any) -> None:
-        raise CaseTimeout(f"over {seconds} s")
+        raise CaseTimeout(f"over {cpu_s} s of CPU or {wall} s of wall time")
 
-    old = signal.signal(signal.SIGALRM, fire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    old_prof = signal.signal(signal.SIGPROF, fire)
+    old_alrm = signal.signal(signal.SIGALRM, fire)
+    signal.setitimer(signal.ITIMER_PROF, cpu_s)
+    signal.setitimer(signal.ITIMER_REAL, wall)
     try:
         yield
     finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
         signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.signal(signal.SIGPROF, old_prof)
+        signal.signal(signal.SIGALRM, old_alrm)
 
 
 def _one_line(msg: str, limit: int = 400) -> bool:
@@ -890,7 +902,7 @@ def run_case(
                 return state_case(rng, fixtures)
             raise ValueError(f"unknown kind {kind!r}; expected one of {KINDS}")
     except CaseTimeout:
-        return ("hang", f"over {limit_s} s")
+        return ("hang", f"over {limit_s} s of CPU or {15 * limit_s} s of wall time")
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
