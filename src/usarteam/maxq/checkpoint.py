@@ -413,10 +413,11 @@ def _table(entries: Any, where: str, count: bool) -> dict[StateKey, Any]:
                 raise CheckpointError(
                     f"{where} has a malformed entry {_short(e)} (values are numbers)"
                 )
-            try:
-                value = float(value)
-            except OverflowError:
-                value = math.inf
+            if isinstance(value, int) and abs(value) > 2**53:
+                raise CheckpointError(
+                    f"{where} has an integer value that no float holds exactly: {_short(e)}"
+                )
+            value = float(value)
             if not math.isfinite(value):
                 raise CheckpointError(f"{where} has a value that is not finite: {_short(e)}")
         key = _check_key(e[0], where)
