@@ -827,9 +827,9 @@ def state_case(rng: np.random.Generator, fixtures: Fixtures) -> tuple[str, str]:
     if not _same(env.get_state(), loaded):
         return ("silently wrong", "the env does not read back the state it was given")
     for _ in range(3):
-        env.step({a: int(rng.integers(6)) for a in env.agents})
-        if not env.agents:
+        if not env.agents:  # a state of an ended episode: nothing to step
             break
+        env.step({a: int(rng.integers(6)) for a in env.agents})
     return ("ok", "")
 
 
