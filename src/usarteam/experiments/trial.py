@@ -14,6 +14,7 @@ from usarteam.experiments.metrics import (
     MissionMetrics,
     TagRecord,
     coverage_pct,
+    help_queue,
     match_tags,
     victims_found_pct,
 )
@@ -49,6 +50,7 @@ def compute_metrics(outcome: MissionOutcome, mode: str, seed: int | None) -> Mis
     found, false_tags = match_tags(scene, tags)
     control_s = outcome.log.control_time_s(world.time_s)
     reasons = Counter(r.reason.name.lower() for r in outcome.log.requests)
+    queue = help_queue(outcome.log.requests, outcome.log.intervals, world.time_s)
     return MissionMetrics(
         scene=scene.name,
         robots=world.n_robots,
@@ -67,6 +69,12 @@ def compute_metrics(outcome: MissionOutcome, mode: str, seed: int | None) -> Mis
         primitives=outcome.primitives,
         help_requests=dict(sorted(reasons.items())),
         ended_by=outcome.ended_by,
+        help_served=queue.served,
+        help_unserved=queue.unserved,
+        help_wait_mean_s=queue.wait_mean_s,
+        help_wait_max_s=queue.wait_max_s,
+        help_queue_mean=queue.queue_mean,
+        help_queue_max=queue.queue_max,
     )
 
 
