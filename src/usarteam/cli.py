@@ -209,6 +209,18 @@ def _train(args: argparse.Namespace) -> int:
     return train_main(args)
 
 
+# ---------------------------------------------------------------------------- experiment
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from usarteam.experiments.command import ExperimentError, experiment_main
+
+    try:
+        return experiment_main(args)
+    except ExperimentError as exc:
+        raise UserError(str(exc)) from None
+
+
 # ---------------------------------------------------------------------------- parser
 
 
@@ -260,6 +272,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
+
+    from usarteam.experiments.command import add_experiment_arguments
+
+    experiment = sub.add_parser(
+        "experiment", help="run the paper's experiments with simulated operators (resumable)"
+    )
+    add_experiment_arguments(experiment)
+    experiment.set_defaults(func=cmd_experiment)
     return parser
 
 

@@ -5,8 +5,8 @@ Three experiments, each a frozen config and a function that turns it into a :cla
 
 * **ratio** (paper section 5.1, Table 2, Figs. 7-9): ``N`` simulated participants x
   {semi, teleop} x team sizes. Counterbalanced as in the paper: half of the participants run
-  their teleoperation block first, the other half their semi-autonomous block first (with an
-  odd ``N`` the teleoperation-first group has one more; who is in which group is drawn). Within
+  their semi-autonomous block first, the other half their teleoperation block first (with an
+  odd ``N`` the semi-first group has one more; who is in which group is drawn). Within
   each mode block the order of the team sizes is a fresh random permutation per participant
   and per mode (e.g. 5-20-15-10, then 15-20-5-10). ``order`` is the trial's position in the
   participant's whole sequence (0..7 for four sizes), and the operator's parameters in that
@@ -324,14 +324,17 @@ def _check_modes(modes: Sequence[str], what: str) -> None:
 def _participant_blocks(
     n: int, modes: Sequence[str], sizes: Sequence[int], rng: np.random.Generator
 ) -> list[list[tuple[str, int]]]:
-    """Per participant, the ``(mode, size)`` sequence: counterbalanced mode blocks (half the
-    participants start with each mode, the group drawn) and a random size order per mode."""
-    first_second = rng.permutation(n) < (n + 1) // 2  # True: starts with modes[-1]
+    """Per participant, the ``(mode, size)`` sequence: one block per mode, the block order
+    counterbalanced (participants split as evenly as possible into ``len(modes)`` groups, the
+    group drawn, group ``g`` running the modes rotated by ``g``: with two modes half start
+    with each) and a fresh random size order in every block."""
+    k = len(modes)
+    groups = rng.permutation(n) % k
     seqs = []
     for p in range(n):
-        block_modes = [modes[-1], modes[0]] if first_second[p] else [modes[0], modes[-1]]
+        g = int(groups[p])
         seq: list[tuple[str, int]] = []
-        for mode in block_modes:
+        for mode in [*modes[g:], *modes[:g]]:
             for i in rng.permutation(len(sizes)):
                 seq.append((mode, int(sizes[i])))
         seqs.append(seq)
@@ -485,19 +488,12 @@ def scale_design(
     if person:
         sampler = sampler or _default_sampler()
         profiles = sampler(config.participants, np.random.default_rng(pop_ss))
-        if len(person) == 1:
-            person = [person[0], person[0]]  # one block; _participant_blocks wants two names
         seqs = _participant_blocks(
             config.participants, person, config.sizes, np.random.default_rng(order_ss)
         )
         for p, seq in enumerate(seqs):
             pid = f"P{p + 1:02d}"
-            seen: set[tuple[str, int]] = set()
-            order = 0
-            for mode, n in seq:
-                if (mode, n) in seen:
-                    continue
-                seen.add((mode, n))
+            for order, (mode, n) in enumerate(seq):
                 s = config.sizes.index(n)
                 trials.append(
                     TrialSpec(
@@ -514,7 +510,6 @@ def scale_design(
                         max_time_s=config.max_time_s,
                     )
                 )
-                order += 1
     return Design("scale", _config_dict(config), tuple(trials))
 
 
