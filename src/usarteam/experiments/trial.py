@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,9 +20,14 @@ from usarteam.experiments.metrics import (
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
 
-MODES = ("frontier", "semi")
-"""Modes ``usarteam run`` knows: the nearest-frontier baseline and the MAXQ semi-autonomous
-controller with a scripted operator serving its help requests."""
+MODES = ("frontier", "semi", "teleop", "auto")
+"""Modes ``usarteam run`` knows: the nearest-frontier baseline; the MAXQ semi-autonomous
+controller with a scripted operator serving its help requests (``semi``) or with nobody at
+the console (``auto``); teleoperation (``teleop``: every robot MAN, driven one at a time by
+the simulated teleoperator of :mod:`usarteam.operators.teleop`)."""
+
+TELEOPERATED_MODES = ("teleop",)
+"""Modes run with ``MissionConfig(teleoperation=True)``."""
 
 
 def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
@@ -38,6 +43,14 @@ def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
         from usarteam.operators.scripted import ScriptedOperator
 
         return SemiAutonomousController(), ScriptedOperator()
+    if mode == "auto":
+        from usarteam.control.semi import SemiAutonomousController
+
+        return SemiAutonomousController(), None
+    if mode == "teleop":
+        from usarteam.operators.teleop import NoAutonomy, Teleoperator
+
+        return NoAutonomy(), Teleoperator()
     raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
 
 
@@ -99,11 +112,13 @@ def run_trial(
         controller: Use this controller instead of the mode's default.
         operator: Use this operator instead of the mode's default.
         world_config: World settings.
-        config: Mission limits.
+        config: Mission limits (teleoperated modes always run with ``teleoperation=True``).
     """
     if controller is None:
         controller, default_op = make_controller(mode)
         operator = operator if operator is not None else default_op
+    if mode in TELEOPERATED_MODES:
+        config = replace(config if config is not None else MissionConfig(), teleoperation=True)
     outcome = run_mission(
         scene,
         n_robots,
