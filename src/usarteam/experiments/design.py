@@ -40,6 +40,7 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -171,8 +172,8 @@ class Design:
     """Every trial, participants' trials in their running order."""
     fingerprint: str = field(default="")
     """Digest of the configuration, the trial list (keys, seeds, scenes, profiles), the
-    package version and the shipped model: records with another fingerprint are never mixed
-    with these."""
+    package version and the mission code and model (:func:`code_digest`): records with
+    another fingerprint are never mixed with these."""
 
     def __post_init__(self) -> None:
         keys = [t.key for t in self.trials]
@@ -547,15 +548,45 @@ def _profile_dict(profile: Any) -> dict[str, Any]:
     return dict(profile.to_dict())
 
 
-@lru_cache(maxsize=1)
-def _model_digest() -> str:
-    from usarteam.control.model import shipped_model_path
+MISSION_CODE = (
+    "scene",
+    "world",
+    "perception",
+    "mapping",
+    "maxq",
+    "control",
+    "operators",
+    "data",
+    "experiments/trial.py",
+    "experiments/metrics.py",
+    "experiments/design.py",
+    "experiments/records.py",
+)
+"""Parts of the package whose code or data decide a trial's result: their digest is in the
+fingerprint, so results of changed code are never mixed with older ones (the analysis side,
+the CLI and the UI are not in it)."""
 
-    path = shipped_model_path()
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    except OSError:
-        return "missing"
+
+@lru_cache(maxsize=1)
+def code_digest() -> str:
+    """Digest of :data:`MISSION_CODE` (source files and the shipped model), 16 hex digits."""
+    from importlib import resources
+
+    root = Path(str(resources.files("usarteam")))
+    h = hashlib.sha256()
+    for part in MISSION_CODE:
+        path = root / part
+        files = sorted(path.rglob("*")) if path.is_dir() else [path]
+        for f in files:
+            if (
+                f.is_file()
+                and f.suffix in (".py", ".json", ".yaml")
+                and "__pycache__" not in f.parts
+            ):
+                h.update(f.relative_to(root).as_posix().encode())
+                h.update(b"\0")
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _fingerprint(design: Design) -> str:
@@ -565,7 +596,7 @@ def _fingerprint(design: Design) -> str:
         "experiment": design.experiment,
         "config": design.config,
         "usarteam": __version__,
-        "model": _model_digest(),
+        "code": code_digest(),
         "trials": [
             [
                 t.key,

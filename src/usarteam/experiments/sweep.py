@@ -11,8 +11,9 @@ line, written by the parent process only, flushed and fsynced before the next on
   last whole line) and its trial is run again; a bad line anywhere else is an error naming
   the file and line.
 * **No mixing.** Every record carries the design's fingerprint (configuration, trial list,
-  package version, shipped model). A store holding records of another fingerprint is refused
-  with one line; use another ``--out`` or remove the file.
+  package version, digest of the mission code and the shipped model). A store holding
+  records of another fingerprint is refused with one line; use another ``--out`` or remove
+  the file.
 * **Determinism.** A trial's result depends only on its :class:`TrialSpec` (its own seed),
   so 1 or N workers, local or Ray, give the same records (in completion order in the file;
   sort by key to compare).
@@ -202,7 +203,7 @@ def run_spec(spec: TrialSpec, fingerprint: str) -> str:
     controller, operator = make_controller(spec.mode)
     profile: dict = {}
     if spec.profile is not None:
-        from usarteam.operators.population import make_operator
+        from usarteam.operators import make_operator
 
         at = spec.profile.at_trial(spec.order)
         operator = make_operator(spec.mode, at)
@@ -239,6 +240,14 @@ def run_spec(spec: TrialSpec, fingerprint: str) -> str:
     return rec.to_json_line()
 
 
+def _run_timed(spec: TrialSpec, fingerprint: str) -> tuple[str, float]:
+    # What the workers run: the record and the trial's wall time (kept out of the record,
+    # which depends on the spec only).
+    t0 = time.perf_counter()
+    line = run_spec(spec, fingerprint)
+    return line, time.perf_counter() - t0
+
+
 # ---------------------------------------------------------------------------- sweeping
 
 
@@ -260,6 +269,8 @@ class SweepResult:
     """Every record of the design, in the design's order."""
     dropped_partial: bool = False
     """Whether a cut-short last line was dropped from the store."""
+    trial_wall_s: dict[str, float] = field(default_factory=dict)
+    """Wall time of each trial run now, by key (in its worker; not in the records)."""
 
 
 def _ordered(pending: Iterable[TrialSpec]) -> list[TrialSpec]:
@@ -267,13 +278,16 @@ def _ordered(pending: Iterable[TrialSpec]) -> list[TrialSpec]:
     return sorted(pending, key=lambda t: -t.cost())
 
 
+_Outcome = tuple[str, float] | BaseException
+
+
 def _iter_local(
     pending: list[TrialSpec], fingerprint: str, workers: int
-) -> Iterator[tuple[TrialSpec, str | BaseException]]:
+) -> Iterator[tuple[TrialSpec, _Outcome]]:
     if workers == 1:
         for spec in pending:
             try:
-                yield spec, run_spec(spec, fingerprint)
+                yield spec, _run_timed(spec, fingerprint)
             except Exception as exc:
                 yield spec, exc
         return
@@ -281,7 +295,7 @@ def _iter_local(
     ctx = multiprocessing.get_context(method)
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
     try:
-        futures = {pool.submit(run_spec, spec, fingerprint): spec for spec in pending}
+        futures = {pool.submit(_run_timed, spec, fingerprint): spec for spec in pending}
         for fut in cf.as_completed(futures):
             spec = futures[fut]
             try:
@@ -294,7 +308,7 @@ def _iter_local(
 
 def _iter_ray(
     pending: list[TrialSpec], fingerprint: str, workers: int, address: str | None
-) -> Iterator[tuple[TrialSpec, str | BaseException]]:
+) -> Iterator[tuple[TrialSpec, _Outcome]]:
     try:
         import ray
     except ImportError:
@@ -307,7 +321,7 @@ def _iter_ray(
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         started = True
     try:
-        remote = ray.remote(num_cpus=1, max_retries=0)(run_spec)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_run_timed)
         refs = {remote.remote(spec, fingerprint): spec for spec in pending}
         waiting = list(refs)
         while waiting:
@@ -365,6 +379,7 @@ def run_sweep(
         pending = _ordered(t for t in design.trials if t.key not in store)
         skipped = len(design.trials) - len(pending)
         failures: list[tuple[str, BaseException]] = []
+        walls: dict[str, float] = {}
         ran = 0
         if pending:
             if backend == "ray":
@@ -376,7 +391,8 @@ def run_sweep(
                     if isinstance(result, BaseException):
                         failures.append((spec.key, result))
                     else:
-                        rec = TrialRecord.from_json_line(result, where=spec.key)
+                        line, walls[spec.key] = result
+                        rec = TrialRecord.from_json_line(line, where=spec.key)
                         store.append(rec)
                         ran += 1
                         if on_record is not None:
@@ -397,6 +413,7 @@ def run_sweep(
         wall_s=time.perf_counter() - t0,
         records=records,
         dropped_partial=store.dropped_partial,
+        trial_wall_s=walls,
     )
 
 

@@ -1,0 +1,129 @@
+"""Wall time of the whole ratio study offline (``usarteam experiment ratio``) and where it goes.
+
+Runs the ratio design (default: the paper's 21 participants x {semi, teleop} x {5, 10, 15,
+20}, 168 trials) through the same sweep as the command, into a fresh results store, and
+prints the wall time, the trials per second, the parallel efficiency (the trials' own wall
+times summed, over wall time x workers) and, per mode and team size, the mean wall time of a
+trial, its mission time and its share of all the trial time: where the time goes. The
+machine's load average is printed beside it (the figures are only comparable within one
+run on a shared machine).
+
+Run: ``.venv/bin/python benchmarks/experiments.py --workers 2`` (the full study) or
+``--participants 2`` for a quick look; ``--json FILE`` writes the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from usarteam.experiments.command import parse_sizes
+from usarteam.experiments.design import RatioConfig, ratio_design
+from usarteam.experiments.sweep import run_sweep
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, default=21)
+    parser.add_argument("--sizes", type=parse_sizes, default=(5, 10, 15, 20))
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--backend", choices=("local", "ray"), default="local")
+    parser.add_argument("--out", default=None, help="results folder (default: a fresh temp dir)")
+    parser.add_argument("--json", default=None, help="write the figures here")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args()
+
+    design = ratio_design(
+        RatioConfig(participants=args.participants, sizes=args.sizes, seed=args.seed)
+    )
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="usarteam-bench-"))
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    result = run_sweep(
+        design,
+        out,
+        workers=args.workers,
+        backend=args.backend,
+        progress=not args.no_progress,
+    )
+    wall = time.perf_counter() - t0
+    load_after = os.getloadavg()
+    if result.skipped:
+        print(f"note: {result.skipped} trials were already in {result.path} (not timed)")
+    walls = result.trial_wall_s
+    by_key = {r.key: r for r in result.records}
+    cells: dict[tuple[str, int], list[tuple[float, float, int]]] = defaultdict(list)
+    for key, w in walls.items():
+        rec = by_key[key]
+        cells[(rec.mode, rec.robots)].append(
+            (w, float(rec.metrics["exploration_time_s"]), int(rec.metrics["primitives"]))
+        )
+    busy = sum(walls.values())
+    print(
+        f"ratio study: {result.ran} trials ({args.participants} participants x "
+        f"{len(args.sizes)} sizes x 2 modes), {args.workers} workers, backend {args.backend}"
+    )
+    print(f"wall time {wall:.1f} s = {wall / 60:.2f} min; {result.ran / wall:.3f} trials/s")
+    print(
+        f"trial time summed {busy:.1f} s; parallel efficiency "
+        f"{busy / (wall * args.workers):.2f}; load average {load_before[0]:.1f} before, "
+        f"{load_after[0]:.1f} after (2 cores)"
+    )
+    print(
+        f"{'mode':>8} {'robots':>6} {'n':>3} {'wall/trial s':>12} {'mission s':>10} "
+        f"{'ms/primitive':>12} {'share':>6}"
+    )
+    rows = []
+    for (mode, robots), vals in sorted(cells.items()):
+        n = len(vals)
+        w = sum(v[0] for v in vals)
+        mission = sum(v[1] for v in vals) / n
+        prims = sum(v[2] for v in vals)
+        rows.append(
+            {
+                "mode": mode,
+                "robots": robots,
+                "n": n,
+                "wall_per_trial_s": w / n,
+                "mission_time_s": mission,
+                "ms_per_primitive": 1000 * w / max(prims, 1),
+                "share": w / busy if busy else 0.0,
+            }
+        )
+        r = rows[-1]
+        print(
+            f"{mode:>8} {robots:>6} {n:>3} {r['wall_per_trial_s']:>12.2f} {mission:>10.1f} "
+            f"{r['ms_per_primitive']:>12.2f} {100 * r['share']:>5.1f}%"
+        )
+    for mode in sorted({m for m, _ in cells}):
+        share = sum(r["share"] for r in rows if r["mode"] == mode)
+        print(f"{mode}: {100 * share:.1f}% of the trial time")
+    if args.json:
+        Path(args.json).write_text(
+            json.dumps(
+                {
+                    "trials": result.ran,
+                    "workers": args.workers,
+                    "backend": args.backend,
+                    "wall_s": wall,
+                    "trials_per_s": result.ran / wall,
+                    "trial_time_sum_s": busy,
+                    "load_average": [load_before[0], load_after[0]],
+                    "cells": rows,
+                },
+                indent=2,
+            )
+            + "\n"
+        )
+        print(f"wrote {args.json}")
+    print(f"results: {result.path}")
+
+
+if __name__ == "__main__":
+    main()
