@@ -56,54 +56,67 @@ def main() -> None:
     load_after = os.getloadavg()
     if result.skipped:
         print(f"note: {result.skipped} trials were already in {result.path} (not timed)")
-    walls = result.trial_wall_s
+    walls, cpus = result.trial_wall_s, result.trial_cpu_s
     by_key = {r.key: r for r in result.records}
-    cells: dict[tuple[str, int], list[tuple[float, float, int]]] = defaultdict(list)
+    cells: dict[tuple[str, int], list[tuple[float, float, float, int]]] = defaultdict(list)
     for key, w in walls.items():
         rec = by_key[key]
         cells[(rec.mode, rec.robots)].append(
-            (w, float(rec.metrics["exploration_time_s"]), int(rec.metrics["primitives"]))
+            (
+                w,
+                cpus[key],
+                float(rec.metrics["exploration_time_s"]),
+                int(rec.metrics["primitives"]),
+            )
         )
     busy = sum(walls.values())
+    cpu = sum(cpus.values())
     print(
         f"ratio study: {result.ran} trials ({args.participants} participants x "
         f"{len(args.sizes)} sizes x 2 modes), {args.workers} workers, backend {args.backend}"
     )
     print(f"wall time {wall:.1f} s = {wall / 60:.2f} min; {result.ran / wall:.3f} trials/s")
     print(
-        f"trial time summed {busy:.1f} s; parallel efficiency "
-        f"{busy / (wall * args.workers):.2f}; load average {load_before[0]:.1f} before, "
-        f"{load_after[0]:.1f} after (2 cores)"
+        f"trial wall time summed {busy:.1f} s, CPU time summed {cpu:.1f} s; parallel "
+        f"efficiency {busy / (wall * args.workers):.2f}; load average {load_before[0]:.1f} "
+        f"before, {load_after[0]:.1f} after ({os.cpu_count()} cores)"
     )
     print(
-        f"{'mode':>8} {'robots':>6} {'n':>3} {'wall/trial s':>12} {'mission s':>10} "
-        f"{'ms/primitive':>12} {'share':>6}"
+        f"unloaded estimate (CPU time / {args.workers} workers): {cpu / args.workers:.1f} s = "
+        f"{cpu / args.workers / 60:.2f} min"
+    )
+    print(
+        f"{'mode':>8} {'robots':>6} {'n':>3} {'wall/trial s':>12} {'cpu/trial s':>11} "
+        f"{'mission s':>10} {'cpu ms/prim':>11} {'cpu share':>9}"
     )
     rows = []
     for (mode, robots), vals in sorted(cells.items()):
         n = len(vals)
         w = sum(v[0] for v in vals)
-        mission = sum(v[1] for v in vals) / n
-        prims = sum(v[2] for v in vals)
+        c = sum(v[1] for v in vals)
+        mission = sum(v[2] for v in vals) / n
+        prims = sum(v[3] for v in vals)
         rows.append(
             {
                 "mode": mode,
                 "robots": robots,
                 "n": n,
                 "wall_per_trial_s": w / n,
+                "cpu_per_trial_s": c / n,
                 "mission_time_s": mission,
-                "ms_per_primitive": 1000 * w / max(prims, 1),
-                "share": w / busy if busy else 0.0,
+                "cpu_ms_per_primitive": 1000 * c / max(prims, 1),
+                "cpu_share": c / cpu if cpu else 0.0,
             }
         )
         r = rows[-1]
         print(
-            f"{mode:>8} {robots:>6} {n:>3} {r['wall_per_trial_s']:>12.2f} {mission:>10.1f} "
-            f"{r['ms_per_primitive']:>12.2f} {100 * r['share']:>5.1f}%"
+            f"{mode:>8} {robots:>6} {n:>3} {r['wall_per_trial_s']:>12.2f} "
+            f"{r['cpu_per_trial_s']:>11.2f} {mission:>10.1f} "
+            f"{r['cpu_ms_per_primitive']:>11.2f} {100 * r['cpu_share']:>8.1f}%"
         )
     for mode in sorted({m for m, _ in cells}):
-        share = sum(r["share"] for r in rows if r["mode"] == mode)
-        print(f"{mode}: {100 * share:.1f}% of the trial time")
+        share = sum(r["cpu_share"] for r in rows if r["mode"] == mode)
+        print(f"{mode}: {100 * share:.1f}% of the CPU time")
     if args.json:
         Path(args.json).write_text(
             json.dumps(
@@ -113,7 +126,8 @@ def main() -> None:
                     "backend": args.backend,
                     "wall_s": wall,
                     "trials_per_s": result.ran / wall,
-                    "trial_time_sum_s": busy,
+                    "trial_wall_sum_s": busy,
+                    "trial_cpu_sum_s": cpu,
                     "load_average": [load_before[0], load_after[0]],
                     "cells": rows,
                 },

@@ -240,12 +240,12 @@ def run_spec(spec: TrialSpec, fingerprint: str) -> str:
     return rec.to_json_line()
 
 
-def _run_timed(spec: TrialSpec, fingerprint: str) -> tuple[str, float]:
-    # What the workers run: the record and the trial's wall time (kept out of the record,
-    # which depends on the spec only).
-    t0 = time.perf_counter()
+def _run_timed(spec: TrialSpec, fingerprint: str) -> tuple[str, tuple[float, float]]:
+    # What the workers run: the record and the trial's wall and CPU seconds (kept out of the
+    # record, which depends on the spec only).
+    t0, c0 = time.perf_counter(), time.process_time()
     line = run_spec(spec, fingerprint)
-    return line, time.perf_counter() - t0
+    return line, (time.perf_counter() - t0, time.process_time() - c0)
 
 
 # ---------------------------------------------------------------------------- sweeping
@@ -271,6 +271,9 @@ class SweepResult:
     """Whether a cut-short last line was dropped from the store."""
     trial_wall_s: dict[str, float] = field(default_factory=dict)
     """Wall time of each trial run now, by key (in its worker; not in the records)."""
+    trial_cpu_s: dict[str, float] = field(default_factory=dict)
+    """CPU time of each trial run now, by key (its worker process's; on a shared machine
+    the steadier measure of the work)."""
 
 
 def _ordered(pending: Iterable[TrialSpec]) -> list[TrialSpec]:
@@ -278,7 +281,7 @@ def _ordered(pending: Iterable[TrialSpec]) -> list[TrialSpec]:
     return sorted(pending, key=lambda t: -t.cost())
 
 
-_Outcome = tuple[str, float] | BaseException
+_Outcome = tuple[str, tuple[float, float]] | BaseException
 
 
 def _iter_local(
@@ -380,6 +383,7 @@ def run_sweep(
         skipped = len(design.trials) - len(pending)
         failures: list[tuple[str, BaseException]] = []
         walls: dict[str, float] = {}
+        cpus: dict[str, float] = {}
         ran = 0
         if pending:
             if backend == "ray":
@@ -391,7 +395,7 @@ def run_sweep(
                     if isinstance(result, BaseException):
                         failures.append((spec.key, result))
                     else:
-                        line, walls[spec.key] = result
+                        line, (walls[spec.key], cpus[spec.key]) = result
                         rec = TrialRecord.from_json_line(line, where=spec.key)
                         store.append(rec)
                         ran += 1
@@ -414,6 +418,7 @@ def run_sweep(
         records=records,
         dropped_partial=store.dropped_partial,
         trial_wall_s=walls,
+        trial_cpu_s=cpus,
     )
 
 
