@@ -186,3 +186,32 @@ def test_help_queue_by_hand() -> None:
     assert q.queue_max == 2
     empty = help_queue([], [], end_s=0.0)
     assert (empty.served, empty.wait_mean_s, empty.queue_max) == (0, 0.0, 0)
+
+
+def test_the_papers_ratio_study_with_the_simulated_population() -> None:
+    from usarteam.operators import ParticipantProfile
+
+    d = ratio_design(RatioConfig())
+    assert len(d.trials) == 168
+    assert {t.mode for t in d.trials} == {"semi", "teleop"}
+    firsts = Counter(t.mode for t in d.trials if t.order == 0)
+    assert firsts == {"semi": 11, "teleop": 10}
+    for t in d.trials:
+        assert isinstance(t.profile, ParticipantProfile)
+        assert t.participant == f"P{t.profile.participant + 1:02d}"
+        assert t.profile.at_trial(t.order).trial == t.order
+    assert ratio_design(RatioConfig()).fingerprint == d.fingerprint
+
+
+def test_the_baseline_and_scale_defaults() -> None:
+    b = baseline_design()
+    assert Counter(t.mode for t in b.trials) == {
+        "direction": 10,
+        "frontier": 10,
+        "coordinated": 10,
+        "semi": 26,
+        "teleop": 26,
+    }
+    s = scale_design()
+    assert Counter(t.mode for t in s.trials) == {"semi": 10, "teleop": 10, "auto": 5}
+    assert max(t.robots for t in s.trials) == 100
