@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -161,14 +162,23 @@ import sys
 sys.path.insert(0, {tests!r})
 from test_experiments_sweep import tiny_design
 from usarteam.experiments.sweep import run_sweep
-run_sweep(tiny_design(), {out!r}, workers=1, progress=False)
+if __name__ == "__main__":
+    run_sweep(tiny_design(), {out!r}, workers={workers}, progress=False)
 """
 
 
-def test_a_killed_sweep_resumes_without_redoing_or_duplicating(tmp_path: Path, reference) -> None:
+@pytest.mark.parametrize(("sig", "workers"), [(signal.SIGKILL, 1), (signal.SIGTERM, 2)])
+def test_a_killed_sweep_resumes_without_redoing_or_duplicating(
+    tmp_path: Path, reference, sig, workers
+) -> None:
     path = results_path(tmp_path, "tiny")
-    code = _CHILD.format(tests=str(Path(__file__).parent), out=str(tmp_path))
-    child = subprocess.Popen([sys.executable, "-c", code], env={**os.environ})
+    script = tmp_path / "child.py"
+    script.write_text(
+        _CHILD.format(tests=str(Path(__file__).parent), out=str(tmp_path), workers=workers)
+    )
+    child = subprocess.Popen(
+        [sys.executable, str(script)], env={**os.environ}, stderr=subprocess.DEVNULL
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
@@ -177,8 +187,11 @@ def test_a_killed_sweep_resumes_without_redoing_or_duplicating(tmp_path: Path, r
             if child.poll() is not None:
                 break
             time.sleep(0.05)
-        child.kill()
+        child.send_signal(sig)
+        # SIGTERM: the sweep stops its workers and exits at once, it does not finish the run
+        child.wait(timeout=60)
     finally:
+        child.kill()
         child.wait()
     kept = path.read_text().count("\n")
     assert 1 <= kept <= len(TINY_SPECS)

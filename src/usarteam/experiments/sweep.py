@@ -27,9 +27,11 @@ import concurrent.futures as cf
 import fcntl
 import multiprocessing
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -297,6 +299,7 @@ def _iter_local(
     method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     ctx = multiprocessing.get_context(method)
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    finished = False
     try:
         futures = {pool.submit(_run_timed, spec, fingerprint): spec for spec in pending}
         for fut in cf.as_completed(futures):
@@ -305,8 +308,19 @@ def _iter_local(
                 yield spec, fut.result()
             except Exception as exc:
                 yield spec, exc
+        finished = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if finished:
+            pool.shutdown(wait=True)
+        else:
+            # Interrupted (Ctrl-C, SIGTERM, an error in the caller): stop the running trials
+            # now rather than let them finish for nobody; stored records are already safe.
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+            for proc in procs:
+                proc.join(timeout=5)
 
 
 def _iter_ray(
@@ -390,7 +404,11 @@ def run_sweep(
                 stream = _iter_ray(pending, design.fingerprint, workers, address)
             else:
                 stream = _iter_local(pending, design.fingerprint, min(workers, len(pending)))
-            with _progress(design.experiment, len(design.trials), skipped, progress) as advance:
+            with (
+                _terminate_as_interrupt(),
+                closing(stream),
+                _progress(design.experiment, len(design.trials), skipped, progress) as advance,
+            ):
                 for spec, result in stream:
                     if isinstance(result, BaseException):
                         failures.append((spec.key, result))
@@ -420,6 +438,23 @@ def run_sweep(
         trial_wall_s=walls,
         trial_cpu_s=cpus,
     )
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM ends the sweep like Ctrl-C: workers stopped, the store left whole."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
