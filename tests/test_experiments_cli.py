@@ -44,15 +44,13 @@ def test_address_without_ray_is_one_line(capsys, tmp_path: Path) -> None:
     assert not any(tmp_path.iterdir())
 
 
-def test_a_small_baseline_runs_resumes_and_refuses_another_seed(tmp_path: Path, capsys) -> None:
+def test_a_small_scale_run_resumes_and_refuses_another_seed(tmp_path: Path, capsys) -> None:
     args = [
         "experiment",
-        "baseline",
+        "scale",
         "--participants",
         "1",
         "--sizes",
-        "1",
-        "--scene-seeds",
         "1",
         "--workers",
         "1",
@@ -62,17 +60,17 @@ def test_a_small_baseline_runs_resumes_and_refuses_another_seed(tmp_path: Path, 
     ]
     assert main(args) == 0
     out = capsys.readouterr().out
-    assert "baseline: 5 trials (0 already stored, 5 run)" in out
-    store = tmp_path / "results" / "baseline.jsonl"
+    assert "scale: 3 trials (0 already stored, 3 run)" in out
+    store = tmp_path / "results" / "scale.jsonl"
     recs = [json.loads(line) for line in store.read_text().splitlines()]
-    assert sorted(r["mode"] for r in recs) == sorted(
-        ["direction", "frontier", "coordinated", "semi", "teleop"]
-    )
+    assert sorted(r["mode"] for r in recs) == ["auto", "semi", "teleop"]
+    assert {r["scene"] for r in recs} == {"grown-1"}
     people = [r for r in recs if r["participant"] is not None]
     assert {r["participant"] for r in people} == {"P01"}
     assert all(r["operator"] and r["operator"]["trial"] == r["order"] for r in people)
+    assert sorted(r["order"] for r in people) == [0, 1]
     assert main(args) == 0
-    assert "5 already stored, 0 run" in capsys.readouterr().out
+    assert "3 already stored, 0 run" in capsys.readouterr().out
     before = store.read_bytes()
     assert main([*args, "--seed", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
