@@ -332,10 +332,15 @@ def _iter_ray(
         raise SweepError("--backend ray needs Ray: pip install 'usarteam[ray]'") from None
     started = False
     if not ray.is_initialized():
-        if address:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        except Exception as exc:
+            where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise SweepError(f"cannot start {where}: {type(exc).__name__}: {first}") from None
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(_run_timed)
