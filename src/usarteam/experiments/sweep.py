@@ -17,7 +17,7 @@ line, written by the parent process only, flushed and fsynced before the next on
 * **Determinism.** A trial's result depends only on its :class:`TrialSpec` (its own seed),
   so 1 or N workers, local or Ray, give the same records (in completion order in the file;
   sort by key to compare).
-* **One writer.** The store is locked (``fcntl.flock`` on ``<store>.lock``) while a sweep
+* **One writer.** The store is locked (``fcntl.flock`` on ``.<store>.lock``) while a sweep
   runs: a second sweep on the same store stops with one line instead of interleaving.
 """
 
@@ -174,7 +174,7 @@ class ResultsStore:
 @contextmanager
 def _locked(path: Path) -> Iterator[None]:
     path.parent.mkdir(parents=True, exist_ok=True)
-    lock = path.with_name(path.name + ".lock")
+    lock = path.with_name(f".{path.name}.lock")
     fh = open(lock, "a")  # noqa: SIM115 - held for the whole sweep
     try:
         try:
