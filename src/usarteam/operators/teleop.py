@@ -45,6 +45,7 @@ with a console that raises on anything else.
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 from dataclasses import dataclass
 
@@ -90,6 +91,9 @@ class TeleopConfig:
     look_every_cells: int = 2
     """While driving straight the person re-reads the frame every this many cells (and after
     every turn); frames in between add little and cost a render each."""
+    plan_radius_cells: int = 12
+    """The person looks for the nearest unexplored edge within this many cells of the robot
+    first (the map around it), over the whole map only when there is none."""
     switch_margin_cells: float = 6.0
     """Switch to another robot only if it is this many path cells nearer to unexplored space
     than the current one (the cost of switching keeps people on a robot)."""
@@ -103,6 +107,7 @@ class TeleopConfig:
             "min_high_pixels",
             "min_skin_pixels",
             "look_every_cells",
+            "plan_radius_cells",
         ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -151,34 +156,22 @@ class MentalMap:
         """Fold one camera frame in; return how many cells were seen for the first time.
 
         What the frame shows per cell is counted on its painted samples (every pixel shows
-        one of them: :class:`~usarteam.world.types.PaintedSamples`), so no per-pixel array is
-        gathered for it. Surfaces higher than the camera show above the horizon, which lies in
-        the upper half of the frame for a camera pitched down: the heights are read from the
-        points of that half only.
+        one of them: :class:`~usarteam.world.types.PaintedSamples`, with the height of its
+        top), so no per-pixel array is gathered.
         """
         cs = self.cell_size_m
-        _h, _w = self.shape
         pose = frame.pose
         cx, cy = (pose.col + 0.5) * cs, (pose.row + 0.5) * cs
         painted = frame.painted
-        if painted is not None:
-            xy, px = painted.xy_m, painted.pixels
+        if painted is not None and painted.z_m is not None:
+            x, y, px, z = painted.xy_m[:, 0], painted.xy_m[:, 1], painted.pixels, painted.z_m
         else:
-            xy = frame.points_m[..., :2].reshape(-1, 2)
-            px = np.ones(xy.shape[0], dtype=np.int64)
-        count = self._per_cell(xy[:, 0], xy[:, 1], px, cx, cy, config.see_range_m)
-        n_rows = int(frame.depth_m.shape[0]) if painted is None else painted.shape_px[0]
-        _, pts = frame.rows(0, n_rows // 2)
-        pts = pts.reshape(-1, 3)
-        high = pts[pts[:, 2] > config.blocked_height_m]
-        high_count = self._per_cell(
-            high[:, 0],
-            high[:, 1],
-            np.ones(high.shape[0], dtype=np.int64),
-            cx,
-            cy,
-            config.see_range_m,
-        )
+            pts = frame.points_m.reshape(-1, 3)
+            x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+            px = np.ones(x.shape[0], dtype=np.int64)
+        count = self._per_cell(x, y, px, cx, cy, config.see_range_m)
+        high = z > config.blocked_height_m
+        high_count = self._per_cell(x[high], y[high], px[high], cx, cy, config.see_range_m)
         seen_now = count >= config.min_pixels
         new = seen_now & ~self.seen
         looks_blocked = seen_now & (high_count >= config.min_high_pixels)
@@ -655,7 +648,9 @@ class Teleoperator:
         return (rest[0] if rest else None), self._path_d[i]
 
     def _replan(self, console: Console, robot: int, r: int, c: int) -> None:
-        """Shortest path over the cells that look drivable to the nearest unexplored edge."""
+        """Shortest path over the cells that look drivable to the nearest unexplored edge:
+        first within ``plan_radius_cells`` of the robot (the part of the map a person scans
+        around it), over the whole map when there is none there."""
         mm = self.mental
         assert mm is not None
         view = console.view
@@ -663,9 +658,14 @@ class Teleoperator:
         others = np.arange(view.n_robots) != robot
         passable[view.rows[others], view.cols[others]] = False
         passable[r, c] = True
-        dist = distance_map(self._frontier(passable), passable)
+        frontier = self._frontier(passable)
         self.replans += 1
         self._path_robot = robot
+        found = _nearest_path(passable, frontier, r, c, self.config.plan_radius_cells)
+        if found is not None:
+            self._path, self._path_d = found
+            return
+        dist = distance_map(frontier, passable)
         self._path, self._path_d = _descend(dist, passable, r, c)
 
     # ------------------------------------------------------------------ helpers
@@ -718,3 +718,45 @@ def _descend(
         path.append(best)
         left.append(d)
     return path, left
+
+
+_SQRT2 = float(np.sqrt(2.0))
+
+
+def _nearest_path(
+    passable: np.ndarray, goal: np.ndarray, r: int, c: int, radius: int
+) -> tuple[list[tuple[int, int]], list[float]] | None:
+    """Dijkstra from ``(r, c)`` to the nearest ``goal`` cell within ``radius`` cells (moves
+    and corner rule of :func:`~usarteam.mapping.grid.distance_map`): the path and the
+    distance left at each of its cells, or ``None`` when no goal is that near. Cheaper than
+    a whole-map distance map when the goal is close, as it mostly is."""
+    h, w = passable.shape
+    if goal[r, c]:
+        return [(r, c)], [0.0]
+    best = {(r, c): 0.0}
+    parent: dict[tuple[int, int], tuple[int, int]] = {}
+    heap: list[tuple[float, int, int]] = [(0.0, r, c)]
+    while heap:
+        d, a, b = heapq.heappop(heap)
+        if d > best.get((a, b), float("inf")):
+            continue
+        if goal[a, b]:
+            path = [(a, b)]
+            while path[-1] != (r, c):
+                path.append(parent[path[-1]])
+            path.reverse()
+            return path, [d - best[cell] for cell in path]
+        for dr, dc in _STEPS:
+            ta, tb = a + dr, b + dc
+            if abs(ta - r) > radius or abs(tb - c) > radius:
+                continue
+            if not (0 <= ta < h and 0 <= tb < w) or not passable[ta, tb]:
+                continue
+            if dr and dc and not passable[a, tb] and not passable[ta, b]:
+                continue
+            nd = d + (_SQRT2 if dr and dc else 1.0)
+            if nd < best.get((ta, tb), float("inf")):
+                best[(ta, tb)] = nd
+                parent[(ta, tb)] = (a, b)
+                heapq.heappush(heap, (nd, ta, tb))
+    return None

@@ -227,7 +227,9 @@ class CameraRenderer:
         dist2 = self._dist2[heading].take(slots)
         j_slot = self._j_of_slot.take(slots)
 
-        painted = PaintedSamples(rgb=colour_u8, xy_m=xyz[:, :2], pixels=counts, shape_px=(h, w))
+        painted = PaintedSamples(
+            rgb=colour_u8, xy_m=xyz[:, :2], pixels=counts, shape_px=(h, w), z_m=z_top
+        )
         return _GatheredFrame(
             self,
             (counts, colour_u8, xyz, z_top, dist2, j_slot, cam_z),

@@ -64,6 +64,9 @@ class PaintedSamples:
     """``int [k]``: pixels each sample paints (>= 1; they add up to the frame's pixels)."""
     shape_px: tuple[int, int]
     """``(height, width)`` of the frame in pixels."""
+    z_m: np.ndarray | None = None
+    """``float32 [k]``: height of the top of each sample (the highest surface its pixels
+    show; other robots' boxes included); ``nan`` for the sky. ``None`` if not provided."""
 
 
 @dataclass(frozen=True)
