@@ -20,7 +20,8 @@ driving slips both cause collisions.
 shortest path over the cells it believes drivable (seen and not blocked, or visited) to the
 nearest *unexplored edge*: a drivable-looking cell next to a cell never seen. On that edge the
 robot turns towards the unseen cell and the person looks again. Each command takes the person
-a keystroke (K), plus a mental preparation (M) when it differs from the previous command; a
+a keystroke (K) (none to repeat the last primitive: the stick is held), plus a mental
+preparation (M) when the plan changes (keystroke-level model: one M per cognitive unit); a
 command is a random other primitive with the person's driving-error probability.
 
 **Which robot next** (a named rule): the person keeps driving the current robot unless another
@@ -91,6 +92,9 @@ class TeleopConfig:
     look_every_cells: int = 2
     """While driving straight the person re-reads the frame every this many cells (and after
     every turn); frames in between add little and cost a render each."""
+    hold_to_repeat: bool = True
+    """Repeating the last primitive within one plan costs no keystroke (the person holds the
+    gamepad's stick); ``False``: every command costs a K."""
     plan_radius_cells: int = 12
     """The person looks for the nearest unexplored edge within this many cells of the robot
     first (the map around it), over the whole map only when there is none."""
@@ -401,9 +405,13 @@ class Teleoperator:
         # Keystroke-level model heuristics (Card, Moran & Newell 1980, rules 2 and 4): the
         # commands that follow one plan form a cognitive unit and need one M; the person
         # thinks again (M) when the plan changes: the way to unexplored space got longer
-        # (a new goal, or what the last frame showed), or after a bump or a slip.
-        delay = self._draw(t.keystroke_s)
-        if self._rethink or d_here > self._last_d:
+        # (a new goal, or what the last frame showed), or after a bump or a slip. Going on
+        # with the same primitive in the same plan is holding the stick: no new keystroke.
+        rethink = self._rethink or d_here > self._last_d
+        delay = 0.0
+        if rethink or prim != self._last_prim or not self.config.hold_to_repeat:
+            delay = self._draw(t.keystroke_s)
+        if rethink:
             delay += self._draw(t.mental_s)
         self._rethink = False
         self._last_d = d_here
