@@ -294,3 +294,15 @@ def test_semi_operator_with_a_profile_serves_requests(small) -> None:
     plain = run_trial(small, 2, "semi", 1)
     plain_lag = plain.outcome.log.intervals[0].start_s - plain.outcome.log.requests[0].time_s
     assert 2.0 <= plain_lag <= 3.0
+
+
+def test_semi_operator_verdicts_follow_the_participants_rates(small) -> None:
+    never = replace(median_participant(), d_prime=0.0, criterion=6.0)
+    op = make_operator("semi", never)
+    trial = run_trial(small, 2, "semi", 1, operator=op)
+    verdicts = trial.outcome.log.verdicts
+    assert verdicts and not any(v[3] for v in verdicts)
+    sure = replace(median_participant(), d_prime=0.0, criterion=-6.0)
+    op = make_operator("semi", sure)
+    verdicts = run_trial(small, 2, "semi", 1, operator=op).outcome.log.verdicts
+    assert verdicts and all(v[3] for v in verdicts)
