@@ -207,7 +207,27 @@ def experiment_main(args: argparse.Namespace) -> int:
         for line in _summary(result):
             print(line)
     if args.experiment == "all":
-        from usarteam.experiments.report import write_report
-
-        write_report(out)
+        _report(out)
     return 0
+
+
+def _report(out: Path) -> None:
+    """``usarteam report OUT`` after ``all``: the tables and figures of what was run."""
+    try:
+        import pingouin  # noqa: F401
+        import statsmodels  # noqa: F401
+    except ImportError:
+        raise ExperimentError(
+            f"the results are in {out / 'results'}; the report needs the statistics packages: "
+            f"pip install 'usarteam[stats]', then usarteam report {out}"
+        ) from None
+    from usarteam.experiments.report import write_report
+    from usarteam.experiments.stats import AnalysisError
+
+    try:
+        files = write_report(out)
+    except AnalysisError as exc:
+        raise ExperimentError(str(exc)) from None
+    for finding in files.findings:
+        print(f"- {finding.replace('**', '')}")
+    print(f"wrote {files.markdown} and {files.html} ({len(files.figures)} figures)")
