@@ -36,6 +36,11 @@ def main() -> None:
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--out", default=None, help="results folder (default: a fresh temp dir)")
     parser.add_argument("--json", default=None, help="write the figures here")
+    parser.add_argument(
+        "--timings",
+        default=None,
+        help="append each trial's key, wall and CPU seconds here as it finishes (JSON lines)",
+    )
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args()
 
@@ -44,6 +49,13 @@ def main() -> None:
     )
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="usarteam-bench-"))
     load_before = os.getloadavg()
+
+    def log_timing(key: str, wall_s: float, cpu_s: float) -> None:
+        if args.timings:
+            with open(args.timings, "a", encoding="utf-8") as fh:
+                row = {"key": key, "wall_s": wall_s, "cpu_s": cpu_s, "t": time.time()}
+                fh.write(json.dumps(row) + "\n")
+
     t0 = time.perf_counter()
     result = run_sweep(
         design,
@@ -51,6 +63,7 @@ def main() -> None:
         workers=args.workers,
         backend=args.backend,
         progress=not args.no_progress,
+        on_timing=log_timing,
     )
     wall = time.perf_counter() - t0
     load_after = os.getloadavg()

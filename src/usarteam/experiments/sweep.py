@@ -369,6 +369,7 @@ def run_sweep(
     address: str | None = None,
     progress: bool = True,
     on_record: Callable[[TrialRecord], None] | None = None,
+    on_timing: Callable[[str, float, float], None] | None = None,
 ) -> SweepResult:
     """Run every trial of ``design`` not yet in its results store, appending each at once.
 
@@ -381,6 +382,7 @@ def run_sweep(
             Ray instance of ``workers`` CPUs, unless Ray is already initialised.
         progress: Show a rich progress bar (trials done, time left).
         on_record: Called with each record stored (in completion order).
+        on_timing: Called with ``(key, wall_s, cpu_s)`` of each trial stored.
 
     Returns:
         What was run and every record of the design.
@@ -424,6 +426,8 @@ def run_sweep(
                         ran += 1
                         if on_record is not None:
                             on_record(rec)
+                        if on_timing is not None:
+                            on_timing(spec.key, walls[spec.key], cpus[spec.key])
                     advance()
         records = [store.records[t.key] for t in design.trials if t.key in store]
     if failures:
