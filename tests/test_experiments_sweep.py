@@ -74,9 +74,18 @@ def test_records_are_whole_trial_records(reference) -> None:
 
 
 def test_two_workers_give_the_same_records(tmp_path: Path, reference) -> None:
-    result = run_sweep(tiny_design(), tmp_path, workers=2, progress=False)
+    timed: list[str] = []
+    result = run_sweep(
+        tiny_design(),
+        tmp_path,
+        workers=2,
+        progress=False,
+        on_timing=lambda key, wall_s, cpu_s: timed.append(key) if wall_s > 0 else None,
+    )
     assert result.ran == len(TINY_SPECS)
     assert _lines(result.path) == reference
+    assert sorted(timed) == sorted(t.key for t in tiny_design().trials)
+    assert set(result.trial_cpu_s) == set(timed)
 
 
 def test_ray_gives_the_same_records(tmp_path: Path, reference) -> None:
