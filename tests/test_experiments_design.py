@@ -213,5 +213,5 @@ def test_the_baseline_and_scale_defaults() -> None:
         "teleop": 26,
     }
     s = scale_design()
-    assert Counter(t.mode for t in s.trials) == {"semi": 10, "teleop": 10, "auto": 5}
+    assert Counter(t.mode for t in s.trials) == {"semi": 5, "teleop": 5, "auto": 5}
     assert max(t.robots for t in s.trials) == 100

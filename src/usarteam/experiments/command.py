@@ -87,7 +87,7 @@ def add_experiment_arguments(parser: argparse.ArgumentParser) -> None:
         "--participants",
         type=_positive,
         default=None,
-        help="simulated participants (default: ratio 21, baseline 13, scale 2; with all: the "
+        help="simulated participants (default: ratio 21, baseline 13, scale 1; with all: the "
         "ratio study's, the baseline keeps 13)",
     )
     parser.add_argument(

@@ -275,8 +275,10 @@ class BaselineConfig:
 class ScaleConfig:
     """One operator and 5 to 100 robots: where the operator saturates (fan-out)."""
 
-    participants: int = 2
-    """Simulated participants for the modes with a person (each runs every size)."""
+    participants: int = 1
+    """Simulated participants for the modes with a person (each runs every size). One by
+    default: the run is bounded by its semi-autonomous 100-robot trial (docs/experiments.md,
+    "Cost")."""
     sizes: tuple[int, ...] = (5, 10, 20, 50, 100)
     """Team sizes; scenes are the study's for 5-20 and grown (58.5 m2 per robot) beyond."""
     modes: tuple[str, ...] = ("semi", "teleop", "auto")
