@@ -569,9 +569,12 @@ class Teleoperator:
         """Path cells from every cell to the nearest unexplored edge (robots ignored)."""
         assert self.mental is not None
         view = console.view
-        key = (self.mental.version, view.rows.tobytes(), view.cols.tobytes())
+        passable = self._passable(console)
+        # Robots on cells that do not look drivable (never looked through yet) count as
+        # standing on drivable cells; only those cells change the map between two versions.
+        off = ~passable[view.rows, view.cols]
+        key = (self.mental.version, view.rows[off].tobytes(), view.cols[off].tobytes())
         if key != self._pick_key or self._pick_dist is None:
-            passable = self._passable(console)
             passable[view.rows, view.cols] = True
             self._pick_dist = distance_map(self._frontier(passable), passable)
             self._pick_key = key
