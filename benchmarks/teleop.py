@@ -11,18 +11,23 @@ trial took (the study's time budget: 168 trials in under 5 minutes on 2 cores).
 No parameter here or in the population was tuned to the paper's numbers.
 
 Run: ``.venv/bin/python benchmarks/teleop.py --sizes 5,10,15,20 --participants 4 --seed 0``.
+Sensitivity to a modelling choice: ``--population patience_median_s=180`` (a
+``PopulationConfig`` field) or ``--teleop switch_margin_cells=0`` (a ``TeleopConfig`` field),
+each repeatable.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 from rich.progress import Progress
 
 from usarteam.experiments.trial import run_trial
-from usarteam.operators import make_operator, sample_participants
+from usarteam.operators import PopulationConfig, sample_participants
+from usarteam.operators.teleop import TeleopConfig, Teleoperator
 from usarteam.scene import builtin_scene
 
 # Paper, Table 2, teleoperation: mean (range) per team size.
@@ -50,16 +55,54 @@ def _paper(size: int, key: str) -> str:
     return f"{m:g} ({lo:g}-{hi:g})"
 
 
+def _override(config, pairs: list[str], ap: argparse.ArgumentParser):
+    names = {f.name: f for f in dataclasses.fields(config)}
+    changes = {}
+    for pair in pairs:
+        name, sep, value = pair.partition("=")
+        if not sep or name not in names:
+            ap.error(f"{pair!r}: expected FIELD=VALUE with FIELD one of {sorted(names)}")
+        current = getattr(config, name)
+        try:
+            changes[name] = (
+                (value.lower() in ("1", "true", "yes"))
+                if isinstance(current, bool)
+                else type(current)(value)
+            )
+        except ValueError:
+            ap.error(f"{pair!r}: {value!r} is not a {type(current).__name__}")
+    try:
+        return dataclasses.replace(config, **changes)
+    except ValueError as exc:
+        ap.error(str(exc))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="5,10,15,20", help="team sizes (study-N scenes)")
     ap.add_argument("--participants", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0, help="population and mission seed")
     ap.add_argument("--scene-seed", type=int, default=None, help="layout seed (default: built-in)")
+    ap.add_argument(
+        "--population",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a PopulationConfig field",
+    )
+    ap.add_argument(
+        "--teleop",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a TeleopConfig field",
+    )
     args = ap.parse_args()
+    population = _override(PopulationConfig(), args.population, ap)
+    teleop = _override(TeleopConfig(), args.teleop, ap)
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     rng = np.random.default_rng(args.seed)
-    people = sample_participants(args.participants, rng)
+    people = sample_participants(args.participants, rng, population)
     orders = [rng.permutation(len(sizes)) for _ in people]
     rows: dict[int, dict[str, list[float]]] = {n: {} for n in sizes}
     scenes = {n: builtin_scene(f"study-{n}", args.scene_seed) for n in sizes}
@@ -68,7 +111,7 @@ def main() -> None:
         for i, person in enumerate(people):
             for j, n in enumerate(sizes):
                 profile = person.at_trial(int(orders[i][j]))
-                op = make_operator("teleop", profile)
+                op = Teleoperator(profile, teleop)
                 seed = int(args.seed * 1000 + i * 10 + j)
                 w0, c0 = time.perf_counter(), time.process_time()
                 m = run_trial(scenes[n], n, "teleop", seed, operator=op).metrics
@@ -93,7 +136,8 @@ def main() -> None:
                 bar.advance(task)
     print(
         f"teleop, {args.participants} simulated participants, seed {args.seed}, "
-        f"scene seed {args.scene_seed if args.scene_seed is not None else 'built-in'}"
+        f"scene seed {args.scene_seed if args.scene_seed is not None else 'built-in'}; "
+        f"overrides: {args.population + args.teleop or 'none'}"
     )
     print("metric per size: ours mean (range) | paper Table 2 mean (range)")
     for n in sizes:
