@@ -306,3 +306,23 @@ def test_semi_operator_verdicts_follow_the_participants_rates(small) -> None:
     op = make_operator("semi", sure)
     verdicts = run_trial(small, 2, "semi", 1, operator=op).outcome.log.verdicts
     assert verdicts and all(v[3] for v in verdicts)
+
+
+def test_painted_samples_carry_the_top_height_the_pixels_show(small) -> None:
+    world = World(small, 2, seed=0)
+    world.reset(seed=0)
+    s = small.starts[0]
+    for heading in (0, 3, 6):
+        frame = world.render_view(s.row, s.col, heading)
+        p = frame.painted
+        assert p is not None and p.z_m is not None and p.z_m.shape == p.pixels.shape
+        sky = np.isnan(p.xy_m[:, 0])
+        assert np.isnan(p.z_m[sky]).all() and np.isfinite(p.z_m[~sky]).all()
+        # Every pixel of a sample shows a point at or below the sample's top.
+        top = {}
+        for (x, y), z in zip(p.xy_m[~sky].tolist(), p.z_m[~sky].tolist(), strict=True):
+            top[(x, y)] = max(top.get((x, y), -np.inf), z)
+        pts = frame.points_m.reshape(-1, 3)
+        pts = pts[np.isfinite(pts[:, 0])]
+        for x, y, z in pts[:: max(1, len(pts) // 2000)].tolist():
+            assert z <= top[(x, y)] + 1e-5

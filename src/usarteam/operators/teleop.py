@@ -279,6 +279,8 @@ class Teleoperator:
     # ------------------------------------------------------------------ Operator protocol
 
     def reset(self, console: Console, rng: np.random.Generator) -> None:
+        """Start of mission: an empty mental map; the person first decides which robot to
+        drive (one M)."""
         self._rng = rng
         self._reset_state()
         grid = console.map_view()
@@ -289,9 +291,11 @@ class Teleoperator:
         self._next_s = console.time_s + self._draw(self.timings.mental_s)
 
     def next_event_s(self) -> float:
+        """Time of the person's next action (``inf`` while the driven robot is busy)."""
         return self._next_s
 
     def notify(self, console: Console) -> None:
+        """When the driven robot stops: see whether it moved, then look and decide."""
         if self._stage != "wait" or self.active is None:
             return
         robot = self.active
@@ -301,6 +305,7 @@ class Teleoperator:
         self._decide(console, robot)
 
     def on_event(self, console: Console) -> None:
+        """Carry out the action decided before (drive, tag, take a robot over, end)."""
         action, self._action = self._action, None
         self._next_s = float("inf")
         if action is None:
