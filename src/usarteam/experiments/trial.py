@@ -20,11 +20,12 @@ from usarteam.experiments.metrics import (
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
 
-MODES = ("frontier", "semi", "teleop", "auto")
+MODES = ("frontier", "semi", "teleop", "auto", "direction", "coordinated")
 """Modes ``usarteam run`` knows: the nearest-frontier baseline; the MAXQ semi-autonomous
 controller with a scripted operator serving its help requests (``semi``) or with nobody at
 the console (``auto``); teleoperation (``teleop``: every robot MAN, driven one at a time by
-the simulated teleoperator of :mod:`usarteam.operators.teleop`)."""
+the simulated teleoperator of :mod:`usarteam.operators.teleop`); the direction-based reactive
+explorer and the coordinated (utility-based) frontier assignment (docs/baselines.md)."""
 
 TELEOPERATED_MODES = ("teleop",)
 """Modes run with ``MissionConfig(teleoperation=True)``."""
@@ -38,6 +39,14 @@ def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
     """
     if mode == "frontier":
         return NearestFrontierExplorer(), None
+    if mode == "direction":
+        from usarteam.control.direction import DirectionExplorer
+
+        return DirectionExplorer(), None
+    if mode == "coordinated":
+        from usarteam.control.coordinated import CoordinatedExplorer
+
+        return CoordinatedExplorer(), None
     if mode == "semi":
         from usarteam.control.semi import SemiAutonomousController
         from usarteam.operators.scripted import ScriptedOperator
