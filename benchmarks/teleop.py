@@ -49,7 +49,7 @@ def _cell(values: list[float], digits: int = 1) -> str:
 
 
 def _paper(size: int, key: str) -> str:
-    if size not in PAPER:
+    if size not in PAPER or key not in PAPER[size]:
         return "-"
     m, lo, hi = PAPER[size][key]
     return f"{m:g} ({lo:g}-{hi:g})"
@@ -84,6 +84,11 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="population and mission seed")
     ap.add_argument("--scene-seed", type=int, default=None, help="layout seed (default: built-in)")
     ap.add_argument(
+        "--scene",
+        default=None,
+        help="one built-in scene for every size (default: study-N for N robots)",
+    )
+    ap.add_argument(
         "--population",
         action="append",
         default=[],
@@ -105,7 +110,7 @@ def main() -> None:
     people = sample_participants(args.participants, rng, population)
     orders = [rng.permutation(len(sizes)) for _ in people]
     rows: dict[int, dict[str, list[float]]] = {n: {} for n in sizes}
-    scenes = {n: builtin_scene(f"study-{n}", args.scene_seed) for n in sizes}
+    scenes = {n: builtin_scene(args.scene or f"study-{n}", args.scene_seed) for n in sizes}
     with Progress() as bar:
         task = bar.add_task("teleop trials", total=len(sizes) * len(people))
         for i, person in enumerate(people):
@@ -142,7 +147,7 @@ def main() -> None:
     print("metric per size: ours mean (range) | paper Table 2 mean (range)")
     for n in sizes:
         r = rows[n]
-        print(f"\nstudy-{n} ({n} robots)")
+        print(f"\n{scenes[n].name} ({n} robots)")
         print(f"  coverage %        {_cell(r['coverage'])} | {_paper(n, 'coverage')}")
         print(f"  victims found %   {_cell(r['victims'])} | {_paper(n, 'victims')}")
         print(f"  collisions        {_cell(r['collisions'])} | {_paper(n, 'collisions')}")
