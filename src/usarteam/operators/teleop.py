@@ -279,6 +279,8 @@ class Teleoperator:
     # ------------------------------------------------------------------ Operator protocol
 
     def reset(self, console: Console, rng: np.random.Generator) -> None:
+        """Start of mission: an empty mental map; the person first decides which robot to
+        drive (one M)."""
         self._rng = rng
         self._reset_state()
         grid = console.map_view()
@@ -289,9 +291,11 @@ class Teleoperator:
         self._next_s = console.time_s + self._draw(self.timings.mental_s)
 
     def next_event_s(self) -> float:
+        """Time of the person's next action (``inf`` while the driven robot is busy)."""
         return self._next_s
 
     def notify(self, console: Console) -> None:
+        """When the driven robot stops: see whether it moved, then look and decide."""
         if self._stage != "wait" or self.active is None:
             return
         robot = self.active
@@ -301,6 +305,7 @@ class Teleoperator:
         self._decide(console, robot)
 
     def on_event(self, console: Console) -> None:
+        """Carry out the action decided before (drive, tag, take a robot over, end)."""
         action, self._action = self._action, None
         self._next_s = float("inf")
         if action is None:
@@ -569,9 +574,12 @@ class Teleoperator:
         """Path cells from every cell to the nearest unexplored edge (robots ignored)."""
         assert self.mental is not None
         view = console.view
-        key = (self.mental.version, view.rows.tobytes(), view.cols.tobytes())
+        passable = self._passable(console)
+        # Robots on cells that do not look drivable (never looked through yet) count as
+        # standing on drivable cells; only those cells change the map between two versions.
+        off = ~passable[view.rows, view.cols]
+        key = (self.mental.version, view.rows[off].tobytes(), view.cols[off].tobytes())
         if key != self._pick_key or self._pick_dist is None:
-            passable = self._passable(console)
             passable[view.rows, view.cols] = True
             self._pick_dist = distance_map(self._frontier(passable), passable)
             self._pick_key = key
