@@ -9,7 +9,9 @@ machine's load average is printed beside it (the figures are only comparable wit
 run on a shared machine).
 
 Run: ``.venv/bin/python benchmarks/experiments.py --workers 2`` (the full study) or
-``--participants 2`` for a quick look; ``--json FILE`` writes the figures.
+``--participants 2`` for a quick look; ``--json FILE`` writes the figures. ``--experiment
+scale`` (or ``baseline``) times that experiment's design the same way (``--participants``
+and ``--sizes`` then default to its own).
 """
 
 from __future__ import annotations
@@ -23,14 +25,15 @@ from collections import defaultdict
 from pathlib import Path
 
 from usarteam.experiments.command import parse_sizes
-from usarteam.experiments.design import RatioConfig, ratio_design
+from usarteam.experiments.design import BaselineConfig, RatioConfig, ScaleConfig, design_for
 from usarteam.experiments.sweep import run_sweep
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--participants", type=int, default=21)
-    parser.add_argument("--sizes", type=parse_sizes, default=(5, 10, 15, 20))
+    parser.add_argument("--experiment", choices=("ratio", "baseline", "scale"), default="ratio")
+    parser.add_argument("--participants", type=int, default=None, help="default: the design's")
+    parser.add_argument("--sizes", type=parse_sizes, default=None, help="default: the design's")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -44,9 +47,14 @@ def main() -> None:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args()
 
-    design = ratio_design(
-        RatioConfig(participants=args.participants, sizes=args.sizes, seed=args.seed)
-    )
+    configs = {"ratio": RatioConfig, "baseline": BaselineConfig, "scale": ScaleConfig}
+    kw: dict = {"seed": args.seed}
+    if args.participants is not None:
+        kw["participants"] = args.participants
+    if args.sizes is not None:
+        kw["sizes"] = args.sizes
+    config = configs[args.experiment](**kw)
+    design = design_for(args.experiment, config)
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="usarteam-bench-"))
     load_before = os.getloadavg()
 
@@ -85,8 +93,8 @@ def main() -> None:
     busy = sum(walls.values())
     cpu = sum(cpus.values())
     print(
-        f"ratio study: {result.ran} trials ({args.participants} participants x "
-        f"{len(args.sizes)} sizes x 2 modes), {args.workers} workers, backend {args.backend}"
+        f"{args.experiment}: {result.ran} trials ({config.participants} participants, sizes "
+        f"{','.join(map(str, config.sizes))}), {args.workers} workers, backend {args.backend}"
     )
     print(f"wall time {wall:.1f} s = {wall / 60:.2f} min; {result.ran / wall:.3f} trials/s")
     print(
