@@ -17,6 +17,7 @@ from usarteam.experiments.records import TrialRecord
 from usarteam.experiments.sweep import (
     ResultsStore,
     StoreError,
+    SweepError,
     _locked,
     results_path,
     run_sweep,
@@ -208,3 +209,16 @@ def test_a_killed_sweep_resumes_without_redoing_or_duplicating(
     result = run_sweep(tiny_design(), tmp_path, workers=1, progress=False)
     assert result.skipped == len(set(stored_keys)) and result.ran == len(TINY_SPECS) - kept
     assert _lines(path) == reference  # every trial once, as a clean run has it
+
+
+def test_a_failing_trial_is_one_line_and_the_others_are_kept(tmp_path: Path, reference) -> None:
+    good = tiny_design(n=1).trials[0]
+    bad = TrialSpec("tiny", "warp/1", "warp", 1, "cluttered-96", 11, 1, max_time_s=20.0)
+    design = Design("tiny", {"broken": True}, (good, bad))
+    for _ in range(2):  # the rerun skips the stored trial and retries the failed one
+        with pytest.raises(SweepError) as err:
+            run_sweep(design, tmp_path, workers=1, progress=False)
+        msg = str(err.value)
+        assert "\n" not in msg and "1 of" in msg and "warp/1: ValueError: unknown mode" in msg
+        lines = results_path(tmp_path, "tiny").read_text().splitlines()
+        assert [json.loads(line)["key"] for line in lines] == [good.key]

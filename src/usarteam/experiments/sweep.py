@@ -432,9 +432,12 @@ def run_sweep(
         records = [store.records[t.key] for t in design.trials if t.key in store]
     if failures:
         key, exc = failures[0]
+        cause = getattr(exc, "cause", None) or exc  # Ray wraps the trial's exception
+        text = str(cause).strip().splitlines()
         raise SweepError(
             f"{len(failures)} of {len(pending)} trials failed (stored the others in {path}; "
-            f"a rerun retries the failed ones); first {key}: {type(exc).__name__}: {exc}"
+            f"a rerun retries the failed ones); first {key}: {type(cause).__name__}: "
+            f"{text[0] if text else ''}"
         )
     return SweepResult(
         path=path,
