@@ -10,6 +10,7 @@ from scipy.sparse import csr_array
 from scipy.sparse.csgraph import dijkstra
 
 from usarteam.scene.cells import CellClass
+from usarteam.world import jit
 
 __all__ = [
     "NEIGHBOURS_8",
@@ -48,6 +49,8 @@ def frontiers(grid: np.ndarray) -> np.ndarray:
     Returns:
         ``bool [H, W]``.
     """
+    if jit.enabled() and grid.ndim == 2 and grid.dtype == np.uint8:
+        return _frontiers_kernel(grid)
     unknown = grid == CellClass.UNKNOWN
     # Dilate UNKNOWN by one cell in 8-connectivity with padded slicing.
     p = np.pad(unknown, 1, constant_values=False)
@@ -126,6 +129,9 @@ def _neighbour_table(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 _STEP_LEN = np.where((NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0), _SQRT2, 1.0)
 _IS_DIAG = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
+_D_ROW = np.ascontiguousarray(NEIGHBOURS_8[:, 0])
+_D_COL = np.ascontiguousarray(NEIGHBOURS_8[:, 1])
+_HALF_LEN = _STEP_LEN * 0.5  # the numpy graph's ``_STEP_LEN * 0.5 * (c_u + c_v)``, first product
 
 
 def _graph(passable: np.ndarray, cost: np.ndarray, strict_corners: bool) -> csr_array:
@@ -148,6 +154,167 @@ def _graph(passable: np.ndarray, cost: np.ndarray, strict_corners: bool) -> csr_
     n = h * w
     indptr = np.arange(0, 8 * n + 1, 8, dtype=np.int64)
     return csr_array((wt.ravel(), nbr.ravel(), indptr), shape=(n, n))
+
+
+@jit.njit
+def _frontiers_kernel(grid: np.ndarray) -> np.ndarray:
+    """:func:`frontiers` of a ``uint8`` grid (numba)."""
+    h, w = grid.shape
+    out = np.zeros((h, w), np.bool_)
+    for r in range(h):
+        for c in range(w):
+            g = grid[r, c]
+            if g != 1 and g != 2:
+                continue
+            found = False
+            for rr in range(max(r - 1, 0), min(r + 2, h)):
+                for cc in range(max(c - 1, 0), min(c + 2, w)):
+                    if grid[rr, cc] == 0 and (rr != r or cc != c):
+                        found = True
+            out[r, c] = found
+    return out
+
+
+@jit.njit
+def _dijkstra_kernel(
+    passable: np.ndarray,
+    cost: np.ndarray,
+    sources: np.ndarray,
+    half_len: np.ndarray,
+    d_row: np.ndarray,
+    d_col: np.ndarray,
+    strict_corners: bool,
+) -> np.ndarray:
+    """:func:`distance_map`'s graph and Dijkstra in one kernel (numba, binary heap).
+
+    The edge weights are the numpy graph's (``max(half_len * (c_u + c_v), 1e-9)``), and a
+    correct Dijkstra's distances are determined by the weights alone (each is the minimum
+    over the neighbours of ``d_u + w``), so they equal scipy's bit for bit."""
+    h, w = passable.shape
+    n = h * w
+    dist = np.full(n, np.inf)
+    done = np.zeros(n, np.bool_)
+    cap = 8 * n + sources.shape[0] + 1
+    hd = np.empty(cap)
+    hn = np.empty(cap, np.int64)
+    size = 0
+    for s in sources:
+        dist[s] = 0.0
+    for s in sources:
+        # Push (0, s); all keys are 0 so the heap property holds as appended.
+        hd[size] = 0.0
+        hn[size] = s
+        size += 1
+    while size > 0:
+        du = hd[0]
+        u = hn[0]
+        size -= 1
+        if size > 0:
+            # Sift the last entry down from the root.
+            kd = hd[size]
+            kn = hn[size]
+            i = 0
+            while True:
+                j = 2 * i + 1
+                if j >= size:
+                    break
+                if j + 1 < size and hd[j + 1] < hd[j]:
+                    j += 1
+                if hd[j] < kd:
+                    hd[i] = hd[j]
+                    hn[i] = hn[j]
+                    i = j
+                else:
+                    break
+            hd[i] = kd
+            hn[i] = kn
+        if done[u]:
+            continue
+        done[u] = True
+        r = u // w
+        c = u - r * w
+        cu = cost[r, c]
+        for k in range(8):
+            dr = d_row[k]
+            dc = d_col[k]
+            nr = r + dr
+            nc = c + dc
+            if nr < 0 or nr >= h or nc < 0 or nc >= w or not passable[nr, nc]:
+                continue
+            if dr != 0 and dc != 0:
+                a = passable[r, nc]
+                b = passable[nr, c]
+                if strict_corners:
+                    if not (a and b):
+                        continue
+                elif not (a or b):
+                    continue
+            v = nr * w + nc
+            if done[v]:
+                continue
+            wt = half_len[k] * (cu + cost[nr, nc])
+            if wt < 1e-9:
+                wt = 1e-9
+            nd = du + wt
+            if nd < dist[v]:
+                dist[v] = nd
+                # Push (nd, v) and sift up.
+                i = size
+                size += 1
+                while i > 0:
+                    pi = (i - 1) // 2
+                    if hd[pi] > nd:
+                        hd[i] = hd[pi]
+                        hn[i] = hn[pi]
+                        i = pi
+                    else:
+                        break
+                hd[i] = nd
+                hn[i] = v
+    return dist
+
+
+@jit.njit
+def _next_steps_kernel(
+    dist: np.ndarray,
+    passable: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    d_row: np.ndarray,
+    d_col: np.ndarray,
+    strict_corners: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`next_steps_towards` (numba): the first lowest neighbour in ``NEIGHBOURS_8``
+    order, as ``np.argmin`` picks it."""
+    h, w = dist.shape
+    k = rows.shape[0]
+    out_r = rows.copy()
+    out_c = cols.copy()
+    for i in range(k):
+        r = rows[i]
+        c = cols[i]
+        best = np.inf
+        best_j = 0
+        for j in range(8):
+            nr = r + d_row[j]
+            nc = c + d_col[j]
+            d = np.inf
+            if 0 <= nr < h and 0 <= nc < w:
+                d = dist[nr, nc]
+                if d_row[j] != 0 and d_col[j] != 0:
+                    a = 0 <= nc < w and 0 <= r < h and passable[r, nc]
+                    b = 0 <= nr < h and 0 <= c < w and passable[nr, c]
+                    allowed = (a and b) if strict_corners else (a or b)
+                    if not allowed:
+                        d = np.inf
+            if d < best:
+                best = d
+                best_j = j
+        here = dist[r, c] if (0 <= r < h and 0 <= c < w) else np.inf
+        if best < here:
+            out_r[i] = r + d_row[best_j]
+            out_c[i] = c + d_col[best_j]
+    return out_r, out_c
 
 
 def distance_map(
@@ -206,6 +373,18 @@ def distance_map(
     out = np.full(h * w, np.inf)
     if src_flat.size == 0:
         return out.reshape(h, w)
+    if jit.enabled():
+        out = _dijkstra_kernel(
+            np.ascontiguousarray(passable),
+            np.ascontiguousarray(cost),
+            src_flat.astype(np.int64, copy=False),
+            _HALF_LEN,
+            _D_ROW,
+            _D_COL,
+            bool(strict_corners),
+        )
+        out[~passable.ravel()] = np.inf
+        return out.reshape(h, w)
     graph = _graph(passable, cost, strict_corners)
     dist = dijkstra(graph, directed=True, indices=src_flat, min_only=True)
     out[:] = dist
@@ -241,6 +420,27 @@ def next_steps_towards(
     cols = np.asarray(cols, dtype=np.int64).reshape(-1)
     if passable is None:
         passable = np.isfinite(dist)
+    h, w = dist.shape
+    if (
+        jit.enabled()
+        and rows.size
+        and dist.dtype == np.float64
+        and passable.dtype == bool
+        and passable.shape == dist.shape
+        and int(rows.min()) >= 0
+        and int(rows.max()) < h
+        and int(cols.min()) >= 0
+        and int(cols.max()) < w
+    ):
+        return _next_steps_kernel(
+            np.ascontiguousarray(dist),
+            np.ascontiguousarray(passable),
+            rows,
+            cols,
+            _D_ROW,
+            _D_COL,
+            bool(strict_corners),
+        )
     pad_d = np.pad(dist, 1, constant_values=np.inf)
     pad_p = np.pad(passable, 1, constant_values=False)
     r1, c1 = rows + 1, cols + 1

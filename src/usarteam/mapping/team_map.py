@@ -21,6 +21,7 @@ import numpy as np
 from usarteam.mapping.grid import distance_map, frontiers, traversable_mask
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.scene.cells import CellClass
+from usarteam.world import jit
 
 __all__ = ["Tag", "TeamMap", "TeamMapConfig"]
 
@@ -38,6 +39,86 @@ def _umax(a: np.ndarray) -> int:
         return int(a.view(np.uint64).max())
     lo = int(a.min())
     return 2**63 if lo < 0 else int(a.max())
+
+
+@jit.njit
+def _update_kernel(
+    robot_cls: np.ndarray,
+    votes: np.ndarray,
+    merged: np.ndarray,
+    victim: np.ndarray,
+    weights: np.ndarray,
+    rob: np.ndarray,
+    row: np.ndarray,
+    col: np.ndarray,
+    cls: np.ndarray,
+    n_robots: int,
+    h: int,
+    w: int,
+    cap: int,
+    apply_cap: bool,
+    overlay: bool,
+) -> bool:
+    """:meth:`TeamMap.update` in one pass (numba; the numpy path's operations in its order).
+    Returns ``False``, changing nothing, when an entry is out of range."""
+    m = rob.shape[0]
+    hw = h * w
+    for i in range(m):
+        if not (
+            0 <= rob[i] < n_robots and 0 <= row[i] < h and 0 <= col[i] < w and 1 <= cls[i] <= 3
+        ):
+            return False
+    for i in range(m):
+        cell = np.int64(row[i]) * w + col[i]
+        robot_cls[np.int64(rob[i]) * hw + cell] = cls[i]
+        k = np.int64(cls[i]) - 1
+        votes[k * hw + cell] += weights[k]
+    if apply_cap:
+        for j in range(votes.shape[0]):
+            if votes[j] > cap:
+                votes[j] = cap
+    for i in range(m):
+        cell = np.int64(row[i]) * w + col[i]
+        v_open = votes[cell]
+        v_climb = votes[hw + cell]
+        v_non = votes[2 * hw + cell]
+        if v_non >= v_climb and v_non >= v_open:
+            merged[cell] = 3
+        elif v_climb >= v_open:
+            merged[cell] = 2
+        else:
+            merged[cell] = 1
+        if overlay and victim[cell]:
+            merged[cell] = 4
+    return True
+
+
+@jit.njit
+def _visit_kernel(
+    visited: np.ndarray,
+    visited_any: np.ndarray,
+    merged: np.ndarray,
+    robots: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    n_robots: int,
+    h: int,
+    w: int,
+) -> bool:
+    """:meth:`TeamMap.mark_visited` (numba); ``False``, changing nothing, when an index is
+    out of range (the numpy path then raises or wraps as numpy indexing does)."""
+    m = robots.shape[0]
+    for i in range(m):
+        if not (0 <= robots[i] < n_robots and 0 <= rows[i] < h and 0 <= cols[i] < w):
+            return False
+    hw = h * w
+    for i in range(m):
+        cell = rows[i] * w + cols[i]
+        visited[robots[i] * hw + cell] = True
+        visited_any[cell] = True
+        if merged[cell] == 0:
+            merged[cell] = 1
+    return True
 
 
 @dataclass(frozen=True)
@@ -164,6 +245,32 @@ class TeamMap:
         self.version += 1
         rob, row, col, cls = obs.robot, obs.row, obs.col, obs.cls
         h, w = self.shape
+        if (
+            jit.enabled()
+            and rob.dtype == row.dtype == col.dtype == np.int32
+            and cls.dtype == np.uint8
+            and rob.shape == row.shape == col.shape == cls.shape
+        ):
+            cap_due = (self._n_updates + 1) % _CAP_CHECK_EVERY == 0
+            if _update_kernel(
+                self.robot_cls.reshape(-1),
+                self.votes.reshape(-1),
+                self._merged.reshape(-1),
+                self.victim.reshape(-1),
+                self._weights,
+                rob,
+                row,
+                col,
+                cls,
+                self.n_robots,
+                h,
+                w,
+                int(self.config.vote_cap),
+                cap_due,
+                bool(self._n_victims),
+            ):
+                self._n_updates += 1
+                return
         # One max per array checks both ends: negatives wrap to huge unsigned values.
         if (
             _umax(rob) >= self.n_robots
@@ -220,6 +327,19 @@ class TeamMap:
                 f"{robots.size}, {rows.size}, {cols.size}"
             )
         self.version += 1
+        h, w = self.shape
+        if jit.enabled() and _visit_kernel(
+            self.visited.reshape(-1),
+            self._visited_any.reshape(-1),
+            self._merged.reshape(-1),
+            robots.astype(np.int64, copy=False),
+            rows.astype(np.int64, copy=False),
+            cols.astype(np.int64, copy=False),
+            self.n_robots,
+            h,
+            w,
+        ):
+            return
         self.visited[robots, rows, cols] = True
         self._visited_any[rows, cols] = True
         merged = self._merged[rows, cols]

@@ -48,6 +48,7 @@ from usarteam.scene.traversability import (
     TerrainThresholds,
     classify_surface,
 )
+from usarteam.world import jit
 from usarteam.world.types import DepthScan
 
 __all__ = [
@@ -246,6 +247,223 @@ def _group_range(
     return np.maximum(rmax - rmin - fit.range_noise_k * fit.noise_sigma_m, 0.0)
 
 
+@jit.njit
+def _classify_kernel(
+    pts: np.ndarray,
+    seg_start: np.ndarray,
+    seg_len: np.ndarray,
+    scale_xy: np.float32,
+    rows: int,
+    cols: int,
+    s2: float,
+    min_points: int,
+    min_points_tall: int,
+    climb_height_m: float,
+    range_allowance_m: float,
+    inv_unit: float,
+) -> tuple:
+    """The ``"range"`` classification of one scan in one pass (numba): the same float
+    operations, in the same order, as the numpy path of :meth:`TerrainClassifier.classify`
+    (bincount sums in point order, the closed-form fit, max minus min residual). Returns
+    ``n_present = -1`` when a point is not finite or off the grid (the caller then takes the
+    numpy path, which drops such points)."""
+    n = pts.shape[0]
+    n_seg = seg_start.shape[0]
+    uvz = np.empty((n, 3), np.float32)
+    cell = np.empty((n, 2), np.int64)
+    lo_c = np.empty(n_seg, np.int64)
+    lo_r = np.empty(n_seg, np.int64)
+    w_c = np.empty(n_seg, np.int64)
+    offs = np.empty(n_seg + 1, np.int64)
+    offs[0] = 0
+    fail = (
+        -1,
+        np.empty(0, np.int64),
+        np.empty(0, np.int64),
+        np.empty(0, np.int64),
+        np.empty(0, np.float64),
+        np.empty(0, np.float64),
+        np.empty(0, np.float64),
+        np.empty(0, np.float64),
+        np.empty(0, np.bool_),
+    )
+    for s in range(n_seg):
+        a = seg_start[s]
+        b = a + seg_len[s]
+        c0 = cols
+        c1 = -1
+        r0 = rows
+        r1 = -1
+        for i in range(a, b):
+            x = pts[i, 0] * scale_xy
+            y = pts[i, 1] * scale_xy
+            z = pts[i, 2] * np.float32(1.0)
+            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+                return fail
+            fx = np.floor(x)
+            fy = np.floor(y)
+            if fx < 0 or fy < 0 or fx >= cols or fy >= rows:
+                return fail
+            ci = np.int64(fx)
+            ri = np.int64(fy)
+            cell[i, 0] = ci
+            cell[i, 1] = ri
+            uvz[i, 0] = x - fx
+            uvz[i, 1] = y - fy
+            uvz[i, 2] = z
+            c0 = min(c0, ci)
+            c1 = max(c1, ci)
+            r0 = min(r0, ri)
+            r1 = max(r1, ri)
+        lo_c[s] = c0
+        lo_r[s] = r0
+        w_c[s] = c1 - c0 + 1
+        offs[s + 1] = offs[s] + (c1 - c0 + 1) * (r1 - r0 + 1)
+    n_keys = offs[n_seg]
+    st = np.zeros((n_keys, 10))
+    key = np.empty(n, np.int64)
+    for s in range(n_seg):
+        a = seg_start[s]
+        b = a + seg_len[s]
+        base = offs[s] - lo_r[s] * w_c[s] - lo_c[s]
+        wc = w_c[s]
+        for i in range(a, b):
+            k = base + cell[i, 1] * wc + cell[i, 0]
+            key[i] = k
+            u = uvz[i, 0]
+            v = uvz[i, 1]
+            z = uvz[i, 2]
+            st[k, 0] += 1.0
+            st[k, 1] += np.float64(u)
+            st[k, 2] += np.float64(v)
+            st[k, 3] += np.float64(z)
+            st[k, 4] += np.float64(u * u)
+            st[k, 5] += np.float64(u * v)
+            st[k, 6] += np.float64(v * v)
+            st[k, 7] += np.float64(u * z)
+            st[k, 8] += np.float64(v * z)
+            st[k, 9] += np.float64(z * z)
+    ok = np.zeros(n_keys, np.bool_)
+    coef = np.zeros((n_keys, 3))  # a, b, mean z
+    for k in range(n_keys):
+        cnt = st[k, 0]
+        if cnt == 0.0:
+            continue
+        d = max(cnt, 1.0)
+        mu = st[k, 1] / d
+        mv = st[k, 2] / d
+        mzk = st[k, 3] / d
+        cuu = st[k, 4] / d - mu * mu
+        cuv = st[k, 5] / d - mu * mv
+        cvv = st[k, 6] / d - mv * mv
+        cuz = st[k, 7] / d - mu * mzk
+        cvz = st[k, 8] / d - mv * mzk
+        det = cuu * cvv - cuv * cuv
+        tr = cuu + cvv
+        good = (cnt >= min_points) and (tr >= 2.0 * s2) and (det >= s2 * (tr - s2))
+        inv = 1.0 / (det if good else 1.0)
+        ok[k] = good
+        coef[k, 0] = (cvv * cuz - cuv * cvz) * inv
+        coef[k, 1] = (cuu * cvz - cuv * cuz) * inv
+        coef[k, 2] = mzk
+    rng_ = np.empty((n_keys, 2))
+    for k in range(n_keys):
+        rng_[k, 0] = -np.inf
+        rng_[k, 1] = np.inf
+    for i in range(n):
+        k = key[i]
+        r = (
+            np.float64(uvz[i, 2])
+            - coef[k, 0] * np.float64(uvz[i, 0])
+            - coef[k, 1] * np.float64(uvz[i, 1])
+        )
+        if r > rng_[k, 0]:
+            rng_[k, 0] = r
+        if r < rng_[k, 1]:
+            rng_[k, 1] = r
+    out_seg = np.empty(n_keys, np.int64)
+    out_row = np.empty(n_keys, np.int64)
+    out_col = np.empty(n_keys, np.int64)
+    out_n = np.empty(n_keys, np.float64)
+    out_tan = np.empty(n_keys, np.float64)
+    out_step = np.empty(n_keys, np.float64)
+    out_mz = np.empty(n_keys, np.float64)
+    out_tall = np.empty(n_keys, np.bool_)
+    m = 0
+    for s in range(n_seg):
+        for k in range(offs[s], offs[s + 1]):
+            cnt = st[k, 0]
+            if cnt == 0.0:
+                continue
+            tall = (not ok[k]) and cnt >= min_points_tall and coef[k, 2] > climb_height_m
+            if not (ok[k] or tall):
+                continue
+            wr = (k - offs[s]) // w_c[s]
+            out_seg[m] = s
+            out_row[m] = wr + lo_r[s]
+            out_col[m] = (k - offs[s]) - wr * w_c[s] + lo_c[s]
+            out_n[m] = cnt
+            a_k = coef[k, 0]
+            b_k = coef[k, 1]
+            out_tan[m] = np.sqrt(a_k * a_k + b_k * b_k) * inv_unit
+            step = rng_[k, 0] - rng_[k, 1] - range_allowance_m
+            out_step[m] = 0.0 if step < 0.0 else step
+            out_mz[m] = coef[k, 2]
+            out_tall[m] = tall
+            m += 1
+    return m, out_seg, out_row, out_col, out_n, out_tan, out_step, out_mz, out_tall
+
+
+@jit.njit
+def _finish_kernel(
+    m: int,
+    seg: np.ndarray,
+    seg_robot: np.ndarray,
+    row: np.ndarray,
+    col: np.ndarray,
+    n_pts: np.ndarray,
+    slope: np.ndarray,
+    step: np.ndarray,
+    mz: np.ndarray,
+    tall: np.ndarray,
+    open_slope_deg: float,
+    open_step_m: float,
+    climb_slope_deg: float,
+    climb_step_m: float,
+    climb_height_m: float,
+) -> tuple:
+    """The classes (``classify_surface``'s comparisons), the tall-front rule and the output
+    dtypes of the numba path."""
+    robot = np.empty(m, np.int32)
+    row32 = np.empty(m, np.int32)
+    col32 = np.empty(m, np.int32)
+    cls = np.empty(m, np.uint8)
+    n32 = np.empty(m, np.int32)
+    slope32 = np.empty(m, np.float32)
+    step32 = np.empty(m, np.float32)
+    mz32 = np.empty(m, np.float32)
+    for i in range(m):
+        robot[i] = seg_robot[seg[i]]
+        row32[i] = row[i]
+        col32[i] = col[i]
+        n32[i] = np.int32(n_pts[i])
+        sl, sp, hz = slope[i], step[i], mz[i]
+        c = 2
+        if sl <= open_slope_deg and sp <= open_step_m and hz <= open_step_m:
+            c = 1
+        if sl > climb_slope_deg or sp > climb_step_m or hz > climb_height_m:
+            c = 3
+        if tall[i]:
+            sl = np.nan
+            sp = np.nan
+            c = 3
+        cls[i] = c
+        slope32[i] = np.float32(sl)
+        step32[i] = np.float32(sp)
+        mz32[i] = np.float32(hz)
+    return robot, row32, col32, cls, n32, slope32, step32, mz32
+
+
 def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
     if min_points < 3:
         raise ValueError(f"min_points must be >= 3 to fit a plane, got {min_points}")
@@ -373,6 +591,17 @@ class TerrainClassifier:
         r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
         if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
             raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
+        if (
+            jit.enabled()
+            and self.fit.step_method == "range"
+            and pts.dtype == np.float32
+            and self._scale.dtype == np.float32
+        ):
+            obs = self._classify_jit(
+                pts if order is None else pts[order], seg_start, seg_robot, seg_len
+            )
+            if obs is not None:
+                return obs
         p = pts * self._scale  # (col, row, z) in cells, cells, metres
         if order is not None:
             p = p[order]
@@ -434,6 +663,60 @@ class TerrainClassifier:
             slope_deg=slope.astype(np.float32),
             step_m=step.astype(np.float32),
             height_m=mz.astype(np.float32),
+        )
+
+    def _classify_jit(
+        self, pts: np.ndarray, seg_start: np.ndarray, seg_robot: np.ndarray, seg_len: np.ndarray
+    ) -> TerrainObservation | None:
+        """The numba path of :meth:`classify` (bit-identical to the numpy path); ``None``
+        when a point is not finite or off the grid (the numpy path handles those)."""
+        rows, cols = self.shape
+        th, fit = self.thresholds, self.fit
+        m, seg, row, col, n_pts, tan, step, mz, tall = _classify_kernel(
+            pts,
+            seg_start.astype(np.int64, copy=False),
+            seg_len.astype(np.int64, copy=False),
+            self._scale[0],
+            rows,
+            cols,
+            (fit.min_spread_m / self.cell_size_m) ** 2,
+            self.min_points,
+            fit.min_points_tall,
+            th.climb_height_m,
+            fit.range_noise_k * fit.noise_sigma_m,
+            1.0 / self.cell_size_m,
+        )
+        if m < 0:
+            return None
+        if m == 0:
+            return TerrainObservation.empty()
+        slope = np.arctan(tan[:m]) * (180.0 / math.pi)  # numpy's arctan, as the numpy path
+        robot, row32, col32, cls, n32, slope32, step32, mz32 = _finish_kernel(
+            m,
+            seg,
+            seg_robot.astype(np.int64, copy=False),
+            row,
+            col,
+            n_pts,
+            slope,
+            step,
+            mz,
+            tall,
+            th.open_slope_deg,
+            th.open_step_m,
+            th.climb_slope_deg,
+            th.climb_step_m,
+            th.climb_height_m,
+        )
+        return TerrainObservation(
+            robot=robot,
+            row=row32,
+            col=col32,
+            cls=cls,
+            n_points=n32,
+            slope_deg=slope32,
+            step_m=step32,
+            height_m=mz32,
         )
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usarteam.scene.types import Scene
+from usarteam.world import jit
 from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import DepthScan
 
@@ -42,6 +43,8 @@ SENSOR_NAMES: tuple[str, ...] = ("front", "left", "right", "back")
 
 SENSOR_CENTRES_RAD: np.ndarray = np.array([0.0, 0.5 * np.pi, -0.5 * np.pi, np.pi])
 """Direction of each sensor's axis relative to the heading (counter-clockwise positive)."""
+
+_EMPTY_F32 = np.zeros(0, dtype=np.float32)
 
 OUTSIDE_HEIGHT_M: float = -1.0e3
 """Height stored around the scene in the padded heightmap: far below every elevation, so it
@@ -177,6 +180,88 @@ def _keep_masks(
     return keep
 
 
+@jit.njit
+def _points_kernel(
+    tab: np.ndarray,
+    ki: np.ndarray,
+    pixel: np.ndarray,
+    origin: np.ndarray,
+    rel_x: np.ndarray,
+    rel_y: np.ndarray,
+    off: np.ndarray,
+    heights: np.ndarray,
+    sigma_inv_dist: np.ndarray,
+    normals: np.ndarray,
+    start: int,
+    noisy: bool,
+) -> np.ndarray:
+    """World points of the returned samples (numba): :meth:`DepthSensors.scan_from`'s float32
+    gathers, range noise along the beam and origin shift, in the same operations."""
+    n = tab.shape[0]
+    points = np.empty((n, 3), np.float32)
+    one = np.float32(1.0)
+    for i in range(n):
+        t = tab[i]
+        k = ki[i]
+        dx = rel_x[t]
+        dy = rel_y[t]
+        dz = heights[pixel[k] + off[t]] - origin[k, 2]
+        if noisy:
+            g = normals[start + i] * sigma_inv_dist[t] + one
+            dx = dx * g
+            dy = dy * g
+            dz = dz * g
+        points[i, 0] = dx + origin[k, 0]
+        points[i, 1] = dy + origin[k, 1]
+        points[i, 2] = dz + origin[k, 2]
+    return points
+
+
+@jit.njit
+def _line_of_sight_kernel(
+    pixel: np.ndarray,
+    z0: np.ndarray,
+    headings: np.ndarray,
+    off: np.ndarray,
+    inv_dist: np.ndarray,
+    keep: np.ndarray,
+    heights: np.ndarray,
+    edge_step_m: np.float32,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`DepthSensors._line_of_sight` (numba): the same float32 elevations, visibility
+    against the running maximum, thinning and rising edges; indices in ``[k, S, R]`` order."""
+    s1 = off.shape[0]
+    n_r = off.shape[2]
+    k = pixel.shape[0]
+    sr = s1 * n_r
+    vis = np.empty((s1, n_r), np.bool_)
+    f = np.empty(k * sr, np.int64)
+    ki = np.empty(k * sr, np.int64)
+    m = 0
+    for j in range(k):
+        hd = headings[j]
+        px = pixel[j]
+        z = z0[j]
+        for r in range(n_r):
+            run = -np.inf
+            h_prev = np.float32(0.0)
+            for s in range(s1):
+                h = heights[px + off[s, hd, r]]
+                e = (h - z) * inv_dist[s, hd, r]
+                if e > run:
+                    run = e
+                sel = keep[s, hd, r] or (s > 0 and h > h_prev + edge_step_m)
+                vis[s, r] = e >= run and sel
+                h_prev = h
+        for s in range(s1):
+            for r in range(n_r):
+                if vis[s, r]:
+                    f[m] = j * sr + s * n_r + r
+                    ki[m] = j
+                    m += 1
+    return f[:m], ki[:m]
+
+
 def make_noise_table(rng: np.random.Generator, size: int) -> np.ndarray | None:
     """A table of ``size`` i.i.d. standard normals (float32) drawn from ``rng``.
 
@@ -303,6 +388,17 @@ class DepthSensors:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Returned samples of ``k`` poses: flat indices into ``[k, S, R]`` and their robot."""
         s1 = self._s1
+        if jit.enabled() and z0.dtype == np.float32:
+            return _line_of_sight_kernel(
+                pixel.astype(np.int64, copy=False),
+                z0,
+                headings.astype(np.int64, copy=False),
+                self._off,
+                self._inv_dist,
+                self._keep,
+                self.heights.flat,
+                self._edge_step_m,
+            )
         # Line of sight over the [S, k, R] batch.
         idx = self._off[:, headings]
         idx += pixel[None, :, None]
@@ -335,6 +431,15 @@ class DepthSensors:
             return rng.standard_normal(n, dtype=np.float32)
         start = int(rng.integers(0, table.shape[0] - n + 1))
         return table[start : start + n].copy()
+
+    @staticmethod
+    def _normal_window(
+        rng: np.random.Generator, n: int, table: np.ndarray | None
+    ) -> tuple[np.ndarray, int]:
+        """:meth:`_normals` as ``(array, offset)`` without the copy (same draws from ``rng``)."""
+        if table is None or table.shape[0] < 2 * n:
+            return rng.standard_normal(n, dtype=np.float32), 0
+        return table, int(rng.integers(0, table.shape[0] - n + 1))
 
     def origin_of(self, row: int, col: int) -> tuple[int, float, float, float]:
         """Scalar :meth:`origins` of one cell: ``(pixel, x_m, y_m, z_m)`` (cheap per move)."""
@@ -447,6 +552,32 @@ class DepthSensors:
                 ki = np.repeat(np.arange(k), counts)
             tab = (headings * sr).take(ki)
             tab += loc
+        if jit.enabled() and ins_error is None and origin.dtype == np.float32:
+            n = tab.shape[0]
+            noisy = bool(self._sigma > 0 and n > 0)
+            normals, start = _EMPTY_F32, 0
+            if noisy:
+                normals, start = self._normal_window(rng, n, noise_table)
+            points = _points_kernel(
+                tab,
+                ki,
+                pixel,
+                origin,
+                self._rel_x_flat,
+                self._rel_y_flat,
+                self._off_flat,
+                self.heights.flat,
+                self._sigma_inv_dist_flat,
+                normals,
+                start,
+                noisy,
+            )
+            return DepthScan(
+                points_m=points,
+                robot=robots.take(ki),
+                sensor=self._sensor_flat.take(tab),
+                counts=counts,
+            )
         # Planar (x, y, z) arrays: numpy broadcasting over [n, 3] rows is several times
         # slower than three flat loops.
         dx = self._rel_x_flat.take(tab)

@@ -23,6 +23,7 @@ import numpy as np
 
 from usarteam.scene.cells import HEADING_ANGLES_RAD, HEADING_DELTAS, CellClass
 from usarteam.scene.types import Pose, Scene
+from usarteam.world import jit
 from usarteam.world.config import WorldConfig
 from usarteam.world.sensors import DepthSensors, PaddedHeights, make_noise_table
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
@@ -36,6 +37,7 @@ _TAG = int(Primitive.TAG)
 _STANDBY = int(Primitive.STANDBY)
 
 _BLOCKED = 0
+_DELTAS = np.ascontiguousarray(HEADING_DELTAS, dtype=np.int64)
 _OPEN = 1
 _CLIMB = 2
 
@@ -492,6 +494,29 @@ class World:
             )
         robots = robots.astype(np.int64, copy=False)
         prims = primitives.astype(np.int64, copy=False)
+        if jit.enabled():
+            ticks = _command_kernel(
+                robots,
+                prims,
+                self._current,
+                self._until,
+                self._target,
+                self._rows,
+                self._cols,
+                self._headings,
+                self._move,
+                self._move_ticks,
+                self._fixed_ticks,
+                _DELTAS,
+                self._tick,
+                self._shape[0],
+                self._shape[1],
+            )
+            if ticks.shape[0] == m:
+                heap = self._events_heap
+                for u, r in zip((ticks + self._tick).tolist(), robots.tolist(), strict=True):
+                    heapq.heappush(heap, (u, r))
+                return ticks * self._quantum_s
         bad = (robots < 0) | (robots >= self.n_robots)
         if bad.any():
             raise ValueError(
@@ -598,10 +623,45 @@ class World:
         self._tick = tick
         t_s = tick * self._quantum_s
         k = len(done)
-        prims = np.empty(k, dtype=np.int64)
-        collided = np.zeros(k, dtype=bool)
         rows, cols, heads, cur = self._rows, self._cols, self._headings, self._current
         move, occ = self._move, self._occ
+        if jit.enabled():
+            hgt = self._heights
+            depth = self._depth
+            prims, collided = _complete_kernel(
+                np.array(done, dtype=np.int64),
+                cur,
+                rows,
+                cols,
+                heads,
+                move,
+                occ,
+                self._pix,
+                self._origin,
+                self._env_collisions,
+                self._robot_collisions,
+                self._collisions,
+                _DELTAS,
+                hgt.flat,
+                hgt.px_per_cell,
+                hgt.pad_px,
+                hgt.width_px,
+                float(depth._cell_m),
+                float(depth._centre_m),
+                float(depth._height_m),
+            )
+            if (prims == _TAG).any():
+                for i, r in enumerate(done):
+                    if prims[i] == _TAG:
+                        self.tags.append(
+                            Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
+                        )
+            done_list = done
+            done = []  # the loop below has nothing left to apply
+        else:
+            done_list = done
+            prims = np.empty(k, dtype=np.int64)
+            collided = np.zeros(k, dtype=bool)
         for i, r in enumerate(done):
             p = int(cur[r])
             prims[i] = p
@@ -637,6 +697,7 @@ class World:
                     self._origin[r] = (x, y, z)
             elif p == _TAG:
                 self.tags.append(Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s))
+        done = done_list
         robots = np.array(done, dtype=np.int64)
         if self.config.record_events:
             for i, r in enumerate(done):
@@ -828,6 +889,140 @@ class World:
         noise_seed = int(state.get("noise_seed", self._noise_seed))
         if noise_seed != self._noise_seed:
             self._set_noise_seed(noise_seed)
+
+
+@jit.njit
+def _command_kernel(
+    robots: np.ndarray,
+    prims: np.ndarray,
+    current: np.ndarray,
+    until: np.ndarray,
+    target: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    headings: np.ndarray,
+    move: np.ndarray,
+    move_ticks: np.ndarray,
+    fixed_ticks: np.ndarray,
+    deltas: np.ndarray,
+    tick: int,
+    n_rows: int,
+    n_cols: int,
+) -> np.ndarray:
+    """:meth:`World.command_many` (numba) for valid input; returns an empty array, changing
+    nothing, when any pair is invalid (the numpy path then raises its error)."""
+    m = robots.shape[0]
+    n = current.shape[0]
+    bad = np.empty(0, np.int64)
+    seen = np.zeros(n, np.bool_)
+    for i in range(m):
+        r = robots[i]
+        if r < 0 or r >= n or prims[i] < 0 or prims[i] >= fixed_ticks.shape[0]:
+            return bad
+        if seen[r] or current[r] >= 0:
+            return bad
+        seen[r] = True
+    ticks = np.empty(m, np.int64)
+    tr = np.empty(m, np.int64)
+    tc = np.empty(m, np.int64)
+    for i in range(m):
+        r = robots[i]
+        p = prims[i]
+        dr = deltas[headings[r], 0]
+        dc = deltas[headings[r], 1]
+        if p == 3:  # BACKWARD
+            dr = -dr
+            dc = -dc
+        tr[i] = rows[r] + dr
+        tc[i] = cols[r] + dc
+        if p == 2 or p == 3:
+            diag = 1 if (dr != 0 and dc != 0) else 0
+            ticks[i] = move_ticks[diag, move[tr[i] + 1, tc[i] + 1]]
+        else:
+            ticks[i] = fixed_ticks[p]
+        if p == 4 and (tr[i] < 0 or tr[i] >= n_rows or tc[i] < 0 or tc[i] >= n_cols):
+            return bad
+    for i in range(m):
+        r = robots[i]
+        if prims[i] == 4:
+            target[r, 0] = tr[i]
+            target[r, 1] = tc[i]
+        current[r] = prims[i]
+        until[r] = ticks[i] + tick
+    return ticks
+
+
+@jit.njit
+def _complete_kernel(
+    done: np.ndarray,
+    current: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    headings: np.ndarray,
+    move: np.ndarray,
+    occ: np.ndarray,
+    pix: np.ndarray,
+    origin: np.ndarray,
+    env_collisions: np.ndarray,
+    robot_collisions: np.ndarray,
+    collisions: np.ndarray,
+    deltas: np.ndarray,
+    heights_flat: np.ndarray,
+    px_per_cell: int,
+    pad_px: int,
+    width_px: int,
+    cell_m: float,
+    centre_m: float,
+    sensor_height_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The completion loop of :meth:`World.advance` (numba): the same rules, in ascending
+    robot order, and the moved robots' sensor origins as ``DepthSensors.origin_of`` gives
+    them. Returns ``(primitives, collided)``."""
+    k = done.shape[0]
+    prims = np.empty(k, np.int64)
+    collided = np.zeros(k, np.bool_)
+    c0p = px_per_cell // 2 + pad_px
+    for i in range(k):
+        r = done[i]
+        p = current[r]
+        prims[i] = p
+        current[r] = -1
+        if p == 0:
+            headings[r] = (headings[r] + 1) % 8
+        elif p == 1:
+            headings[r] = (headings[r] + 7) % 8
+        elif p == 2 or p == 3:
+            r0 = rows[r]
+            c0 = cols[r]
+            dr = deltas[headings[r], 0]
+            dc = deltas[headings[r], 1]
+            if p == 3:
+                dr = -dr
+                dc = -dc
+            tr = r0 + dr
+            tc = c0 + dc
+            env_blocked = move[tr + 1, tc + 1] == 0 or (
+                dr != 0 and dc != 0 and move[tr + 1, c0 + 1] == 0 and move[r0 + 1, tc + 1] == 0
+            )
+            if env_blocked:
+                collided[i] = True
+                env_collisions[r] += 1
+                collisions[r] += 1
+            elif occ[tr, tc] >= 0:
+                collided[i] = True
+                robot_collisions[r] += 1
+                collisions[r] += 1
+            else:
+                occ[r0, c0] = -1
+                occ[tr, tc] = r
+                rows[r] = tr
+                cols[r] = tc
+                pixel = (tr * px_per_cell + c0p) * width_px + tc * px_per_cell + c0p
+                pix[r] = pixel
+                origin[r, 0] = np.float32(tc * cell_m + centre_m)
+                origin[r, 1] = np.float32(tr * cell_m + centre_m)
+                origin[r, 2] = np.float32(np.float64(heights_flat[pixel]) + sensor_height_m)
+    return prims, collided
 
 
 def _copy_plain(value: Any) -> Any:

@@ -1,0 +1,61 @@
+"""The compiled kernels' switch: numba where it is installed, the numpy code otherwise.
+
+The hot loops of the sensing pipeline (the plane fit per cell, the team-map merge, the
+distance map's Dijkstra, the depth scan's gathers) have two implementations: vectorised numpy
+(the reference) and a numba kernel that runs the very same floating-point operations in the
+same order, one pass over the points instead of a fixed number of numpy calls per scan (a scan
+holds a few robots, so numpy's per-call cost dominated). The results are bit-identical
+(``tests/test_jit_kernels_exact.py`` runs both on the same inputs and compares every byte).
+
+The numba kernels are used when :func:`enabled` is true: numba importable and the environment
+variable ``USARTEAM_NUMBA`` not ``"0"``. :func:`numpy_only` switches them off for a block
+(tests, comparisons). Kernels are compiled on first use and cached on disk
+(``cache=True``: a few seconds once per machine, then ~0.1 s per process).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Callable, Iterator
+from typing import Any
+
+try:  # pragma: no cover - exercised by whichever of the two is installed
+    import numba as _numba
+except ImportError:  # pragma: no cover
+    _numba = None
+
+__all__ = ["available", "enabled", "njit", "numpy_only"]
+
+_ENV = "USARTEAM_NUMBA"
+_state = {"on": _numba is not None and os.environ.get(_ENV, "1") != "0"}
+
+
+def available() -> bool:
+    """Whether numba is installed."""
+    return _numba is not None
+
+
+def enabled() -> bool:
+    """Whether the numba kernels run (numba installed, not switched off)."""
+    return _state["on"]
+
+
+@contextlib.contextmanager
+def numpy_only() -> Iterator[None]:
+    """Run the block with the numpy implementations (the reference) only."""
+    before = _state["on"]
+    _state["on"] = False
+    try:
+        yield
+    finally:
+        _state["on"] = before
+
+
+def njit(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Compile ``func`` with numba (``nopython``, cached, no fast-math: IEEE results), or
+    return it unchanged when numba is missing (then :func:`enabled` is false and the caller's
+    numpy path runs instead)."""
+    if _numba is None:  # pragma: no cover
+        return func
+    return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(func)
