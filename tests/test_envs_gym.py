@@ -31,13 +31,26 @@ ROOT = Path(__file__).resolve().parents[1]
 SMALL = str(ROOT / "scenarios" / "small-handmade.yaml")
 
 
+@pytest.fixture(autouse=True)
+def _offscreen_human_render(monkeypatch: pytest.MonkeyPatch) -> None:
+    # check_env renders every mode in metadata, "human" too: draw it off-screen.
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+
+
+def _layouts(scenario: str) -> dict:
+    """Default options (a fresh layout per seed) on the small scene; one layout drawn from
+    a set of one elsewhere, so that the big scenes build their world once."""
+    return {} if scenario == "cluttered-96" else {"num_layouts": 1}
+
+
 @pytest.mark.parametrize("scenario", BUILTIN_SCENES)
 def test_check_env_and_conformance_on_every_builtin(scenario: str) -> None:
-    # Through gymnasium.make, so that the env has a spec and check_env tests its render modes.
-    check_env(gymnasium.make(GYM_ID, scenario=scenario, render_mode="rgb_array").unwrapped)
+    # Through gymnasium.make, so that the env has a spec and check_env tests its render modes
+    # (rgb_array and human, drawn off-screen here).
+    check_env(gymnasium.make(GYM_ID, scenario=scenario, **_layouts(scenario)).unwrapped)
 
     def make() -> RescueEnv:
-        return RescueEnv(scenario)
+        return RescueEnv(scenario, **_layouts(scenario))
 
     check_env_determinism(make, seed=1, steps=60)
     check_no_shared_observations(make, seed=2, steps=25)
@@ -57,7 +70,7 @@ def test_registered_under_a_versioned_id() -> None:
 
 
 def test_frontier_policy_explores_the_small_scene() -> None:
-    env = RescueEnv(SMALL, max_steps=4000)
+    env = RescueEnv(SMALL, max_steps=4000, reward_fn=table_reward)
     obs, info = env.reset(seed=0)
     total, term, trunc = 0.0, False, False
     while not (term or trunc):
@@ -88,7 +101,7 @@ def test_observation_contents() -> None:
 
 
 def test_collision_reward_and_info() -> None:
-    env = RescueEnv("cluttered-96")
+    env = RescueEnv("cluttered-96", reward_fn=table_reward)
     env.reset(seed=0)
     # Drive forward until something is hit: -25 and info["collided"].
     for _ in range(200):
@@ -171,14 +184,16 @@ def test_custom_reward_fn_and_camera_in_info() -> None:
 
     env = RescueEnv("cluttered-96", reward_fn=reward, camera_in_info=True)
     _, info = env.reset(seed=0)
-    assert info["camera"].rgb.shape == (240, 320, 3)
+    assert info["camera"]["rgb"].shape == (240, 320, 3)
     _, rew, _, _, info = env.step(int(Primitive.ROTATE_LEFT))
     assert rew == pytest.approx(0.5) and seen[-1].primitive == Primitive.ROTATE_LEFT
-    assert info["camera"].pose.heading == env.sim.world.headings[0]
+    frame = env.sim.camera(0)
+    np.testing.assert_array_equal(info["camera"]["rgb"], frame.rgb)
+    np.testing.assert_array_equal(info["camera"]["depth_m"], frame.depth_m)
 
 
 def test_bad_arguments_raise_clear_errors() -> None:
-    with pytest.raises(ValueError, match="crop_size must be odd"):
+    with pytest.raises(ValueError, match="crop_size must be an odd int"):
         RescueEnv(crop_size=10)
     with pytest.raises(ValueError, match="max_steps"):
         RescueEnv(max_steps=0)
@@ -244,8 +259,11 @@ def test_render_picture() -> None:
     env.reset(seed=0)
     img = env.render()
     rows, cols = env.sim.scene.shape
-    assert img.shape == (rows * 8, cols * 8, 3) and img.dtype == np.uint8
-    assert len(np.unique(img.reshape(-1, 3), axis=0)) >= 4  # classes, robot, heading tick
+    bare = env.sim.picture(legend=False)
+    assert bare.shape == (rows * 12, cols * 12, 3) and img.dtype == np.uint8
+    assert img.shape[1] == cols * 12 + 150 and img.shape[0] >= rows * 12
+    np.testing.assert_array_equal(img[: rows * 12, : cols * 12], bare)
+    assert len(np.unique(bare.reshape(-1, 3), axis=0)) >= 4  # classes, robot, heading bar
 
 
 def test_victim_checks_feed_the_confidence_observation() -> None:
@@ -278,7 +296,7 @@ def test_state_roundtrip_with_victim_checks() -> None:
 
 
 def test_tag_targets_the_best_candidate_and_finds_each_victim_once() -> None:
-    env = RescueEnv(SMALL)
+    env = RescueEnv(SMALL, reward_fn=table_reward)
     env.reset(seed=0)
     sim = env.sim
     r, c = int(sim.world.rows[0]), int(sim.world.cols[0])
@@ -298,7 +316,7 @@ def test_tag_targets_the_best_candidate_and_finds_each_victim_once() -> None:
 
 
 def test_a_victim_is_found_once() -> None:
-    env = RescueEnv(SMALL)
+    env = RescueEnv(SMALL, reward_fn=table_reward)
     env.reset(seed=0)
     sim = env.sim
     victim = sim.scene.victims[0]
@@ -319,6 +337,8 @@ def test_reset_options_and_team_states() -> None:
     env = RescueEnv()
     env.reset(seed=0, options={"scenario": "cluttered-96", "scene_seed": 3})
     assert env.sim.scene.name == "cluttered-96" and env.sim.scene.seed == 3
+    env.reset(seed=0)  # the layout option held for that episode only; the family stays
+    assert env.sim.scene.name == "cluttered-96" and env.sim.scene.seed != 3
     team = RescueTeamEnv(scenario="cluttered-96", n_robots=2)
     team.reset(seed=0)
     with pytest.raises(ValueError, match="drives one"):

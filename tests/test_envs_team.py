@@ -54,8 +54,11 @@ def _quiet_unknown_option() -> None:
 def test_parallel_api_and_conformance_on_every_builtin(scenario: str) -> None:
     n = _team(scenario)
 
+    # Default options (a fresh layout per seed) on the small scene; one layout elsewhere.
+    layouts = {} if scenario == "cluttered-96" else {"num_layouts": 1}
+
     def make() -> RescueTeamEnv:
-        return parallel_env(scenario=scenario, n_robots=n)
+        return parallel_env(scenario=scenario, n_robots=n, **layouts)
 
     parallel_api_test(make(), num_cycles=60)
     parallel_seed_test(make, num_cycles=20)
@@ -193,13 +196,13 @@ def test_render_rgb_array_and_camera_in_info() -> None:
     par.reset(seed=0)
     img = par.render()
     rows, cols = par.sim.scene.shape
-    assert img.dtype == np.uint8 and img.shape == (rows * 8, cols * 8, 3)
+    assert img.dtype == np.uint8 and img.shape[:2] == (max(rows * 12, 150), cols * 12 + 150)
     _, _, _, _, info = par.step({"robot_0": 0, "robot_1": 2})
-    assert info["robot_0"]["camera"].rgb.shape == (240, 320, 3)
+    assert info["robot_0"]["camera"]["rgb"].shape == (240, 320, 3)
     assert "camera" not in info["robot_1"]  # still busy: nothing rendered
     assert parallel_env(n_robots=1).render() is None
     with pytest.raises(ValueError, match="render_mode"):
-        parallel_env(render_mode="human")
+        parallel_env(render_mode="window")
 
 
 def test_state_restores_into_another_scenario_env() -> None:

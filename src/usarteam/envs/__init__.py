@@ -10,14 +10,26 @@ from __future__ import annotations
 
 import gymnasium
 
+from usarteam.envs.base import BUILTIN_LAYOUT
+from usarteam.envs.render import NoDisplayError
 from usarteam.envs.rescue import RescueEnv
 from usarteam.envs.rescue_team import RescueTeamEnv
 from usarteam.envs.rescue_team_v0 import env, parallel_env, raw_env
-from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
+from usarteam.envs.rewards import (
+    ExplorationReward,
+    RewardFn,
+    Transition,
+    earns_bonus,
+    exploration_reward,
+    table_reward,
+)
 from usarteam.envs.state_io import StateFileError, load_state, save_state
 
 __all__ = [
+    "BUILTIN_LAYOUT",
     "GYM_ID",
+    "ExplorationReward",
+    "NoDisplayError",
     "RescueEnv",
     "RescueTeamEnv",
     "RewardFn",
@@ -25,6 +37,7 @@ __all__ = [
     "Transition",
     "earns_bonus",
     "env",
+    "exploration_reward",
     "load_state",
     "parallel_env",
     "raw_env",

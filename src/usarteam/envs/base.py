@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,14 +13,20 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from usarteam.envs.core import RescueSim
-from usarteam.envs.rewards import RewardFn, table_reward
-from usarteam.scene.builtins import resolve_scene
+from usarteam.envs.rewards import RewardFn, exploration_reward
+from usarteam.scene.builtins import BUILTIN_SPECS, resolve_scene
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
 
 RESET_OPTIONS = ("scenario", "scene_seed", "n_robots")
 """Keys ``reset(options=...)`` understands; others are ignored with a warning."""
-STATE_VERSION = 1
+BUILTIN_LAYOUT = "builtin"
+"""``scene_seed="builtin"`` pins the built-in scene's own fixed layout (the one
+``usarteam.scene.builtin_scene(name)`` and the experiments use)."""
+LAYOUT_CACHE_SIZE = 16
+"""Layouts (scene + world) an env keeps built; replaying one of them resets in well under a
+millisecond, a new one costs the scene generator and the world's ray tables."""
+STATE_VERSION = 2
 """Version of the dict :meth:`SimEnvCore.get_state` returns."""
 
 
@@ -29,8 +36,20 @@ class EnvSettings:
 
     scenario: str | Path = "default"
     """A built-in scene name (``usarteam.scene.BUILTIN_SCENES``) or a scenario YAML path."""
-    scene_seed: int | None = None
-    """Layout seed of a built-in scene; ``None``: the built-in's fixed layout."""
+    scene_seed: int | str | None = None
+    """Layout of a built-in scene: ``None`` draws a fresh layout on every reset from the
+    env's seeded generator (``reset(seed=k)``: one layout per ``k``); an int pins that layout;
+    ``"builtin"`` pins the built-in's own fixed layout. A scenario file has one layout."""
+    num_layouts: int = 0
+    """With ``scene_seed=None``: ``0`` draws from unlimited layouts; ``N > 0`` draws layout
+    seeds ``0 .. N-1`` only (Procgen's ``num_levels``: a fixed training set of layouts)."""
+    strict: bool = False
+    """Make misuse an error: an action outside the agent's ``action_mask`` (e.g. for a busy
+    agent) or an idle agent missing from the action dict raises ``ValueError``."""
+    mask_known_obstacles: bool = False
+    """The ``action_mask`` also rules out FORWARD / BACKWARD into a cell the team map knows
+    as NON_CLIMBABLE or VICTIM, off the grid, or holding another robot (a hand-written rule,
+    off by default)."""
     n_robots: int = 5
     """Team size."""
     crop_size: int = 11
@@ -45,7 +64,7 @@ class EnvSettings:
     """Camera-based victim checks every ``k`` primitives per robot (``0``: never)."""
     world_config: WorldConfig = field(default_factory=WorldConfig)
     """Kinematics and sensors of the world."""
-    reward_fn: RewardFn = table_reward
+    reward_fn: RewardFn = exploration_reward
     """Scores each completed primitive."""
 
     def __post_init__(self) -> None:
@@ -59,6 +78,29 @@ class EnvSettings:
             raise ValueError(f"world_config must be a WorldConfig, got {self.world_config!r}")
         if not callable(self.reward_fn):
             raise ValueError(f"reward_fn must be callable, got {self.reward_fn!r}")
+        c = self.crop_size
+        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 3 or c % 2 == 0:
+            raise ValueError(
+                f"crop_size must be an odd int >= 3 (the robot is the centre), got {c!r}"
+            )
+        k = self.victim_check_interval
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
+            raise ValueError(f"victim_check_interval must be an int >= 0 (0 = never), got {k!r}")
+        _check_scene_seed(self.scene_seed, "scene_seed")
+        n = self.num_layouts
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"num_layouts must be an int >= 0 (0 = unlimited), got {n!r}")
+
+
+def _check_scene_seed(value: Any, where: str) -> int | str | None:
+    if value is None or value == BUILTIN_LAYOUT:
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(
+            f"{where} must be None (a fresh layout per reset), an int >= 0 (that layout) or "
+            f"{BUILTIN_LAYOUT!r} (the built-in's fixed layout), got {value!r}"
+        )
+    return int(value)
 
 
 def _check_n_robots(n_robots: Any, scene: Scene) -> int:
@@ -73,7 +115,8 @@ def _check_n_robots(n_robots: Any, scene: Scene) -> int:
 
 
 class SimEnvCore:
-    """Owns the :class:`RescueSim` of an env and rebuilds it when the reset options ask.
+    """Owns the :class:`RescueSim` of an env: draws each episode's layout and keeps the
+    recently used layouts built.
 
     Args:
         settings: The env's constructor arguments.
@@ -81,35 +124,73 @@ class SimEnvCore:
 
     def __init__(self, settings: EnvSettings) -> None:
         self.settings = settings
-        self._scenes: dict[tuple[str, int | None], Scene] = {}
+        self._sims: OrderedDict[tuple[str, int | None, int], RescueSim] = OrderedDict()
+        self._scene_key: tuple[str, int | None] | None = None
+        self._scene: Scene | None = None
         self.scenario = str(settings.scenario)
-        self.scene_seed = settings.scene_seed
-        self.n_robots = _check_n_robots(settings.n_robots, self._scene())
-        self.sim = self._build()
+        if self.scenario not in BUILTIN_SPECS and not Path(self.scenario).exists():
+            resolve_scene(self.scenario)  # one clear ScenarioError naming the bad scenario
+        layout = _layout_of(self.scenario, settings.scene_seed)
+        if layout is None and self.scenario in BUILTIN_SPECS:
+            # Before the first reset: the built-in's fixed layout.
+            layout = BUILTIN_SPECS[self.scenario].default_seed
+        n = settings.n_robots
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n_robots must be a positive int, got {n!r}")
+        self.scene_seed, self.n_robots = layout, int(n)
+        # Built on first use: a fresh-layout env builds only the layouts it resets to.
+        self._sim: RescueSim | None = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self.steps = 0
 
-    def _scene(self) -> Scene:
-        key = (self.scenario, self.scene_seed)
-        scene = self._scenes.get(key)
-        if scene is None:
-            scene = resolve_scene(self.scenario, self.scene_seed)
-            self._scenes = {key: scene}  # keep one: scenes hold big heightmaps
-        return scene
+    @property
+    def sim(self) -> RescueSim:
+        """The current layout's sim (before the first reset: the pinned or fixed layout)."""
+        if self._sim is None:
+            scene = self._scene_for(self.scenario, self.scene_seed)
+            n = _check_n_robots(self.n_robots, scene)
+            self._sim = self._sim_for(self.scenario, self.scene_seed, n)
+        return self._sim
 
-    def _build(self) -> RescueSim:
+    def _scene_for(self, scenario: str, layout: int | None) -> Scene:
+        """The scene of ``layout`` (from a cached sim, or generated / loaded)."""
+        key = (scenario, layout)
+        for (name, lay, _), sim in self._sims.items():
+            if (name, lay) == key:
+                return sim.scene
+        if self._scene_key != key or self._scene is None:
+            self._scene = _shared_scene(scenario, layout)
+            self._scene_key = key
+        return self._scene
+
+    def _sim_for(self, scenario: str, layout: int | None, n_robots: int) -> RescueSim:
+        """The sim of ``layout`` and team size (built on first use, then cached)."""
+        key = (scenario, layout, n_robots)
+        sim = self._sims.get(key)
+        if sim is not None:
+            self._sims.move_to_end(key)
+            return sim
         s = self.settings
-        return RescueSim(
-            self._scene(),
-            self.n_robots,
+        sim = RescueSim(
+            self._scene_for(scenario, layout),
+            n_robots,
             s.world_config,
             crop_size=s.crop_size,
             victim_check_interval=s.victim_check_interval,
             reward_fn=s.reward_fn,
+            mask_known_obstacles=s.mask_known_obstacles,
         )
+        self._sims[key] = sim
+        while len(self._sims) > LAYOUT_CACHE_SIZE:
+            self._sims.popitem(last=False)
+        return sim
 
     def reset(self, seed: int | None, options: dict[str, Any] | None) -> None:
-        """Apply the reset options, re-seed if asked and start a mission."""
+        """Apply the reset options, re-seed if asked, draw the layout and start a mission.
+
+        ``scenario`` and ``n_robots`` in ``options`` reconfigure the env (this and the
+        following episodes); ``scene_seed`` picks this episode's layout only.
+        """
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         options = dict(options or {})
@@ -119,18 +200,19 @@ class SimEnvCore:
                 f"reset options {unknown} are not used (known: {', '.join(RESET_OPTIONS)})",
                 stacklevel=3,
             )
-        rebuild = False
-        if "scenario" in options and str(options["scenario"]) != self.scenario:
-            self.scenario = str(options["scenario"])
-            rebuild = True
-        if "scene_seed" in options and options["scene_seed"] != self.scene_seed:
-            seed_value = options["scene_seed"]
-            self.scene_seed = None if seed_value is None else int(seed_value)
-            rebuild = True
-        n = options.get("n_robots", self.n_robots)
-        if rebuild or n != self.n_robots:
-            self.n_robots = _check_n_robots(n, self._scene())
-            self.sim = self._build()
+        scenario = str(options.get("scenario", self.scenario))
+        pinned = self.settings.scene_seed
+        if "scene_seed" in options:
+            pinned = _check_scene_seed(options["scene_seed"], 'reset option "scene_seed"')
+        layout = _layout_of(scenario, pinned)
+        if layout is None and pinned is None and scenario in BUILTIN_SPECS:
+            n_layouts = int(self.settings.num_layouts)
+            layout = int(self.np_random.integers(n_layouts if n_layouts else 2**31 - 1))
+        n = _check_n_robots(
+            options.get("n_robots", self.n_robots), self._scene_for(scenario, layout)
+        )
+        self._sim = self._sim_for(scenario, layout, n)
+        self.scenario, self.scene_seed, self.n_robots = scenario, layout, n
         # One draw per reset gives the world its seed: the same reset seed, the same episode.
         world_seed = int(self.np_random.integers(0, 2**63 - 1))
         self.sim.reset(world_seed)
@@ -161,15 +243,47 @@ class SimEnvCore:
                 f"env state version {version!r} is not supported (expected {STATE_VERSION})"
             )
         seed_value = state["scene_seed"]
-        key = (str(state["scenario"]), None if seed_value is None else int(seed_value))
-        if key != (self.scenario, self.scene_seed) or int(state["n_robots"]) != self.n_robots:
-            self.scenario, self.scene_seed = key
-            self.n_robots = _check_n_robots(int(state["n_robots"]), self._scene())
-            self.sim = self._build()
+        scenario = str(state["scenario"])
+        layout = None if seed_value is None else int(seed_value)
+        n = _check_n_robots(int(state["n_robots"]), self._scene_for(scenario, layout))
+        self._sim = self._sim_for(scenario, layout, n)
+        self.scenario, self.scene_seed, self.n_robots = scenario, layout, n
         self.sim.set_state(state["sim"])
         self.steps = int(state["steps"])
         self.np_random = np.random.Generator(np.random.PCG64())
         self.np_random.bit_generator.state = _plain_copy(state["np_random"])
+
+
+_SCENE_CACHE: OrderedDict[tuple[str, int], Scene] = OrderedDict()
+_SCENE_CACHE_SIZE = 64
+
+
+def _shared_scene(scenario: str, layout: int | None) -> Scene:
+    """A built-in layout, generated once per process (envs only read scenes); scenario files
+    are loaded anew."""
+    if layout is None or scenario not in BUILTIN_SPECS:
+        return resolve_scene(scenario, layout)
+    key = (scenario, layout)
+    scene = _SCENE_CACHE.get(key)
+    if scene is None:
+        scene = resolve_scene(scenario, layout)
+        _SCENE_CACHE[key] = scene
+        while len(_SCENE_CACHE) > _SCENE_CACHE_SIZE:
+            _SCENE_CACHE.popitem(last=False)
+    else:
+        _SCENE_CACHE.move_to_end(key)
+    return scene
+
+
+def _layout_of(scenario: str, scene_seed: int | str | None) -> int | None:
+    """The layout seed ``scene_seed`` pins for ``scenario`` (``None``: not pinned, or a
+    scenario file, which has one layout)."""
+    spec = BUILTIN_SPECS.get(scenario)
+    if spec is None:
+        return None
+    if scene_seed == BUILTIN_LAYOUT:
+        return spec.default_seed
+    return None if scene_seed is None else int(scene_seed)
 
 
 def _plain_copy(value: Any) -> Any:

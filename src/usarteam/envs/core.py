@@ -19,8 +19,8 @@ from usarteam.control.base import TeamView
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
 from usarteam.control.mission import fold_step, new_team_map
 from usarteam.control.rewards import heading_error
-from usarteam.envs.render import map_picture
-from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, table_reward
+from usarteam.envs.render import frame_with_legend, map_picture
+from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, exploration_reward
 from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import next_steps_towards
 from usarteam.perception.terrain import TerrainObservation
@@ -62,7 +62,15 @@ _OBS_KEYS = (
     "heading",
     "local_map",
     "victim_confidence",
+    "action_mask",
+    "busy",
 )
+N_ACTIONS = len(Primitive)
+"""Size of the action space: the world's primitives."""
+BUSY_MASK = np.zeros(N_ACTIONS, dtype=np.int8)
+"""``action_mask`` of a busy agent: STANDBY only (its action is ignored until it is idle)."""
+BUSY_MASK[int(Primitive.STANDBY)] = 1
+BUSY_MASK.flags.writeable = False
 
 
 TAG_RADIUS_CELLS = 1
@@ -99,6 +107,8 @@ def observation_space(crop_size: int) -> spaces.Dict:
             "heading": spaces.Discrete(N_DIRECTIONS),
             "local_map": spaces.Box(0, high, dtype=np.uint8),
             "victim_confidence": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+            "action_mask": spaces.MultiBinary(N_ACTIONS),
+            "busy": spaces.Discrete(2),
         }
     )
 
@@ -119,6 +129,8 @@ class StepOutcome:
     """``float64 [k]`` how long each primitive ran."""
     rewards: np.ndarray
     """``float64 [k]`` the reward function's score of each."""
+    new_cells: np.ndarray
+    """``int64 [k]`` cells each one's scan newly classified."""
 
 
 class RescueSim:
@@ -132,7 +144,7 @@ class RescueSim:
         victim_check_interval: Render a robot's camera and look for victims at the start and
             after every ``k``-th primitive it completes; ``0`` never renders.
         reward_fn: Scores each completed primitive (default
-            :func:`~usarteam.envs.rewards.table_reward`).
+            :data:`~usarteam.envs.rewards.exploration_reward`).
 
     Raises:
         ValueError: On a bad crop size or interval (and whatever the world rejects).
@@ -146,7 +158,8 @@ class RescueSim:
         *,
         crop_size: int = 11,
         victim_check_interval: int = 0,
-        reward_fn: RewardFn = table_reward,
+        reward_fn: RewardFn = exploration_reward,
+        mask_known_obstacles: bool = False,
     ) -> None:
         if isinstance(crop_size, bool) or int(crop_size) != crop_size or crop_size < 3:
             raise ValueError(f"crop_size must be an odd int >= 3, got {crop_size!r}")
@@ -162,6 +175,7 @@ class RescueSim:
         self.crop_size = int(crop_size)
         self.victim_check_interval = int(victim_check_interval)
         self.reward_fn = reward_fn
+        self.mask_known_obstacles = bool(mask_known_obstacles)
         self.world = World(scene, self.n_robots, world_config, seed=0)
         self.team_map: TeamMap = new_team_map(scene, self.n_robots)
         self.view: TeamView = self._new_view()
@@ -185,7 +199,11 @@ class RescueSim:
             "heading": np.zeros(n, dtype=np.int64),
             "local_map": np.zeros((n, LOCAL_CHANNELS, c, c), dtype=np.uint8),
             "victim_confidence": np.zeros((n, 1), dtype=np.float32),
+            "action_mask": np.ones((n, N_ACTIONS), dtype=np.int8),
+            "busy": np.zeros(n, dtype=np.int64),
         }
+        # Cells each robot's last scan classified that the team map had not known before.
+        self._new_cells = np.zeros(n, dtype=np.int64)
         # What each robot saw when it was last commanded (the reward's "before" facts).
         self._cmd = {
             "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
@@ -239,6 +257,8 @@ class RescueSim:
         self._bonus_used[...] = False
         self._n_done[...] = 0
         self._found[...] = False
+        self._obs["busy"][...] = 0
+        self._obs["action_mask"][...] = 1
         self._had_candidates = True
         w = self.world
         self._ingest(first, w.env_collisions.copy())
@@ -247,8 +267,15 @@ class RescueSim:
         self._observe(first.robots)
 
     def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
-        """The mission loop's map update (:func:`usarteam.control.mission.fold_step`)."""
+        """The mission loop's map update (:func:`usarteam.control.mission.fold_step`); counts
+        each robot's newly known cells (cells its scan classified that the map had not known)."""
+        unknown_before = self.team_map.merged == CellClass.UNKNOWN
         terrain, _ = fold_step(self.world, self.team_map, result, env_before)
+        if len(terrain):
+            fresh = unknown_before[terrain.row, terrain.col]
+            self._new_cells[...] = np.bincount(terrain.robot[fresh], minlength=self.n_robots)
+        else:
+            self._new_cells[...] = 0
         self.last_result, self.last_terrain = result, terrain
         self.view.time_s = result.time_s
         self._refresh_plan()
@@ -304,6 +331,16 @@ class RescueSim:
         obs["direction"][robots] = np.where(step, (absolute - heads) % N_DIRECTIONS, NO_DIRECTION)
         obs["heading"][robots] = heads
         obs["victim_confidence"][robots, 0] = conf[rr[:, :, None], cc[:, None, :]].max(axis=(1, 2))
+        obs["busy"][robots] = 0
+        mask = obs["action_mask"]
+        mask[robots] = 1
+        if self.mask_known_obstacles:
+            # Ahead is neighbour 0, behind neighbour 4 (heading-relative).
+            for k, prim in ((0, _FWD), (4, _BWD)):
+                blocked = (obs["neighbours"][robots, k] >= CellClass.NON_CLIMBABLE) | (
+                    obs["robots_adjacent"][robots, k] > 0
+                )
+                mask[robots, prim] = ~blocked
 
     def command(self, robot: int, primitive: int) -> None:
         """Start ``primitive`` on the idle ``robot`` and remember what it saw (for the reward)."""
@@ -329,6 +366,8 @@ class RescueSim:
             if 0 <= tr < rows and 0 <= tc < cols:
                 cmd["cost_to"][robot] = self._dist[tr, tc]
         cmd["start_s"][robot] = w.time_s
+        obs["busy"][robot] = 1
+        obs["action_mask"][robot] = BUSY_MASK
         w.command(robot, primitive, self._tag_target(robot) if primitive == _TAG else None)
 
     def _tag_target(self, robot: int) -> tuple[int, int] | None:
@@ -410,6 +449,7 @@ class RescueSim:
                 bonus_used=bool(self._bonus_used[r, r0, c0]),
                 tag_new_victim=tag_outcome.get(r, (False, False))[0],
                 tag_found_before=tag_outcome.get(r, (False, False))[1],
+                new_cells=int(self._new_cells[r]),
             )
             rewards[i] = self.reward_fn(t)
             if earns_bonus(t):
@@ -421,6 +461,7 @@ class RescueSim:
             collided=collided,
             durations_s=durations,
             rewards=rewards,
+            new_cells=self._new_cells[robots].copy(),
         )
 
     def _faced_unvisited(self, robots: np.ndarray) -> np.ndarray:
@@ -453,7 +494,26 @@ class RescueSim:
             "heading": int(obs["heading"][robot]),
             "local_map": obs["local_map"][robot].copy(),
             "victim_confidence": obs["victim_confidence"][robot].copy(),
+            "action_mask": obs["action_mask"][robot].copy(),
+            "busy": int(obs["busy"][robot]),
         }
+
+    def action_mask(self, robot: int) -> np.ndarray:
+        """``int8 [6]`` the actions ``robot`` may take now (a copy; see the env docstrings)."""
+        return self._obs["action_mask"][robot].copy()
+
+    def is_busy(self, robot: int) -> bool:
+        """Whether ``robot`` is executing a primitive (its next action would be ignored)."""
+        return bool(self._obs["busy"][robot])
+
+    def camera_info(self, robot: int) -> dict[str, Any]:
+        """``robot``'s camera now as plain arrays (``info["camera"]``; costly: ~1 ms).
+
+        ``{"rgb": uint8 [240, 320, 3], "depth_m": float32 [240, 320] (inf where nothing is
+        hit)}``: plain numpy arrays, so that checkers can compare infos.
+        """
+        frame = self.world.render_camera(robot)
+        return {"rgb": np.array(frame.rgb), "depth_m": np.array(frame.depth_m)}
 
     @property
     def victims_found(self) -> int:
@@ -468,10 +528,22 @@ class RescueSim:
         """Render ``robot``'s camera now (costly: only on request)."""
         return self.world.render_camera(robot)
 
-    def picture(self, scale_px: int = 8) -> np.ndarray:
-        """The merged map with trails, frontiers and robots as ``uint8 [H, W, 3]``."""
+    def picture(
+        self, scale_px: int = 12, *, victims: bool = False, legend: bool = True
+    ) -> np.ndarray:
+        """The merged map with trails, frontiers and robots (ids on them) as ``uint8 [H, W,
+        3]`` (``usarteam.envs.render``); ``victims`` outlines the ground-truth victims,
+        ``legend`` adds the palette panel on the right."""
         w = self.world
-        return map_picture(
+        truth = None
+        if victims:
+            truth = np.zeros(self.scene.shape, dtype=bool)
+            h, wd = self.scene.shape
+            for v in self.scene.victims:
+                for r, c in victim_cells(v):
+                    if 0 <= r < h and 0 <= c < wd:
+                        truth[r, c] = True
+        img = map_picture(
             self.team_map.merged,
             self.team_map.visited_any,
             self._frontier,
@@ -479,7 +551,9 @@ class RescueSim:
             w.cols,
             w.headings,
             scale_px,
+            victims=truth,
         )
+        return frame_with_legend(img) if legend else img
 
     # ------------------------------------------------------------------ save / restore
 

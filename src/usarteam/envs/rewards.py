@@ -25,7 +25,15 @@ from dataclasses import dataclass
 from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
 from usarteam.world.types import Primitive
 
-__all__ = ["NG_PRIMITIVES", "RewardFn", "Transition", "earns_bonus", "table_reward"]
+__all__ = [
+    "NG_PRIMITIVES",
+    "ExplorationReward",
+    "RewardFn",
+    "Transition",
+    "earns_bonus",
+    "exploration_reward",
+    "table_reward",
+]
 
 NG_PRIMITIVES = frozenset(
     (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.FORWARD, Primitive.BACKWARD)
@@ -78,6 +86,10 @@ class Transition:
     within one cell of the tagged cell)."""
     tag_found_before: bool
     """TAG only: the tag lies on a victim that an earlier tag already found."""
+    new_cells: int = 0
+    """Cells this robot's scan after the primitive classified that the team map had not known
+    before (the exploration the primitive bought; several robots completing at one instant
+    may each count a cell they all saw first)."""
 
     @property
     def desired_heading(self) -> int | None:
@@ -128,3 +140,44 @@ def earns_bonus(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> bool:
     if t.bonus_used or t.primitive not in NG_PRIMITIVES:
         return False
     return _ng(t, table, False) != _ng(t, table, True)
+
+
+@dataclass(frozen=True)
+class ExplorationReward:
+    """The envs' default reward: exploring pays, and the penalties do not swamp it.
+
+    ``new_cell * new_cells + victim_found * [a tag found a new victim] + false_tag * [a tag
+    found none] + collision * [a collision] + per_second * duration_s``. With the defaults a
+    move into the unknown (about 5-20 newly known cells) earns +0.5 to +2, a collision costs
+    0.5, a tag of no victim 2 (a false tag also walls off a cell), and an idle second 0.05;
+    a re-tag of a victim found before costs only the time. Nothing here reads the desired
+    direction, so a policy is paid for what it finds, not for following the planner.
+    """
+
+    new_cell: float = 0.1
+    """Per cell the robot's scan newly classified (:attr:`Transition.new_cells`)."""
+    victim_found: float = 10.0
+    """A TAG that finds a victim no tag had found (ground truth)."""
+    false_tag: float = -2.0
+    """A TAG within one cell of no victim (ground truth)."""
+    collision: float = -0.5
+    """A FORWARD / BACKWARD that hit something."""
+    per_second: float = -0.05
+    """Per simulated second the primitive ran (time is the mission's budget)."""
+
+    def __call__(self, t: Transition) -> float:
+        """Score one completed primitive."""
+        r = self.new_cell * t.new_cells + self.per_second * t.duration_s
+        if t.collided:
+            r += self.collision
+        if t.primitive == Primitive.TAG:
+            if t.tag_new_victim:
+                r += self.victim_found
+            elif not t.tag_found_before:
+                r += self.false_tag
+        return float(r)
+
+
+exploration_reward = ExplorationReward()
+"""The default ``reward_fn`` of both envs (:class:`ExplorationReward` with its defaults); the
+paper's reward table is :func:`table_reward`."""
