@@ -498,6 +498,11 @@ class RescueSim:
             "busy": int(obs["busy"][robot]),
         }
 
+    def stacked_observations(self) -> dict[str, np.ndarray]:
+        """Every robot's observation stacked, ``{key: [n, ...]}``: the live buffers (do not
+        modify; :meth:`observation` gives copies). The batched env copies them."""
+        return self._obs
+
     def action_mask(self, robot: int) -> np.ndarray:
         """``int8 [6]`` the actions ``robot`` may take now (a copy; see the env docstrings)."""
         return self._obs["action_mask"][robot].copy()

@@ -260,10 +260,15 @@ class World:
         self._pix, self._origin = self._depth.origins(self._rows, self._cols)
         self._ids32 = np.arange(n, dtype=np.int32)
 
-    @staticmethod
-    def _ro(a: np.ndarray) -> np.ndarray:
-        v = a.view()
-        v.flags.writeable = False
+    def _ro(self, a: np.ndarray) -> np.ndarray:
+        """A read-only view of the state array ``a``, made once and handed out again (the
+        arrays are written in place, so the views stay live; properties are read often)."""
+        views = self.__dict__.setdefault("_views", {})
+        v = views.get(id(a))
+        if v is None or v.base is not a:
+            v = a.view()
+            v.flags.writeable = False
+            views[id(a)] = v
         return v
 
     @property

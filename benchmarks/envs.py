@@ -1,0 +1,269 @@
+"""Env speed beside its peers, measured in one run (issue 16, item 5).
+
+Each figure is printed next to a peer measured in the same process, interleaved (best of
+``--repeats`` alternating runs), so the ratio holds on a shared machine:
+
+- ``usarteam/Rescue-v0`` env steps/s and ``reset()`` ms vs MiniGrid ``MiniGrid-Empty-8x8-v0``;
+- the team env (``rescue_team_v0``, ``study-20``, 20 robots) agent-steps/s vs PettingZoo MPE
+  ``simple_spread`` with N = 20 (``mpe2.simple_spread_v4``);
+- the pipeline (``benchmarks/world.py``: depth sensing, plane fit, map merge; 20 robots,
+  camera off) robot-steps/s, numba kernels vs the numpy reference;
+- the batched env (``usarteam.envs.batched``, 64 worlds x 5 robots of ``default``) agent-steps/s
+  vs the same 64 worlds stepped as 64 single ``RescueTeamEnv`` in a loop.
+
+Random actions throughout (uniform over the action space; episodes reset when they end). The
+peers come with the ``bench`` extra: ``.venv/bin/pip install -e ".[bench]"``.
+
+Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+import usarteam.envs  # noqa: F401  (registers usarteam/Rescue-v0)
+from usarteam.envs.batched import BatchedRescue
+from usarteam.envs.rescue_team import RescueTeamEnv
+from usarteam.world import jit
+
+BATCH_WORLDS, BATCH_ROBOTS = 64, 5
+BATCH_LAYOUTS = 8  # the batch draws its layouts from 8 seeds: generating 64 takes ~20 s
+
+
+def _load_world_bench():
+    """``benchmarks/world.py`` as a module (benchmarks/ is not a package)."""
+    path = Path(__file__).with_name("world.py")
+    spec = importlib.util.spec_from_file_location("bench_world", path)
+    module = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(module)
+    return module
+
+
+def timed(step: Callable[[], int], seconds: float) -> tuple[float, float]:
+    """Run ``step`` (returns units done) for ``seconds``: (units per wall s, per CPU s)."""
+    done = 0
+    t0, c0 = time.perf_counter(), time.process_time()
+    while time.perf_counter() - t0 < seconds:
+        done += step()
+    return done / (time.perf_counter() - t0), done / max(time.process_time() - c0, 1e-9)
+
+
+def gym_stepper(env: gymnasium.Env, seed: int) -> Callable[[], int]:
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+
+    def step() -> int:
+        _, _, term, trunc, _ = env.step(env.action_space.sample())
+        if term or trunc:
+            env.reset()
+        return 1
+
+    return step
+
+
+def reset_ms(env: gymnasium.Env, n: int) -> float:
+    """Mean ``reset(seed=k)`` time over ``n`` seeds (after one warm-up reset)."""
+    env.reset(seed=10_000)
+    t0 = time.perf_counter()
+    for k in range(n):
+        env.reset(seed=k)
+    return (time.perf_counter() - t0) / n * 1e3
+
+
+def parallel_stepper(env, seed: int) -> Callable[[], int]:
+    """Agent-steps of a PettingZoo parallel env (every live agent counts once per step)."""
+    env.reset(seed=seed)
+    spaces = {a: env.action_space(a) for a in env.possible_agents}
+    for i, s in enumerate(spaces.values()):
+        s.seed(seed + i)
+
+    def step() -> int:
+        if not env.agents:
+            env.reset()
+        actions = {a: spaces[a].sample() for a in env.agents}
+        env.step(actions)
+        return len(actions)
+
+    return step
+
+
+def best_of(
+    repeats: int, runs: dict[str, Callable[[], tuple[float, float]]]
+) -> dict[str, tuple[float, float]]:
+    """Alternate the runs ``repeats`` times; the best (wall) of each."""
+    best: dict[str, tuple[float, float]] = {}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            r = run()
+            if name not in best or r[0] > best[name][0]:
+                best[name] = r
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
+    ap.add_argument("--repeats", type=int, default=2, help="alternating runs (best is shown)")
+    ap.add_argument("--resets", type=int, default=30, help="seeds per reset() timing")
+    args = ap.parse_args()
+    try:
+        import minigrid  # noqa: F401  (registers the MiniGrid ids)
+        from mpe2 import simple_spread_v4
+    except ImportError as err:
+        sys.exit(f"benchmarks/envs.py needs the peers: pip install -e '.[bench]' ({err})")
+    con = Console(width=150)
+    sec, rep = args.seconds, args.repeats
+    table = Table(title=f"Env speed beside its peers (best of {rep} alternating runs of {sec} s)")
+    for col in ("figure", "ours", "peer", "peer value", "ratio", "target"):
+        table.add_column(col, justify="right" if col not in ("figure", "peer") else "left")
+
+    def row(figure: str, ours: float, peer: str, theirs: float, unit: str, target: str) -> None:
+        table.add_row(
+            figure,
+            f"{ours:,.{2 if ours < 10 else 0}f} {unit}",
+            peer,
+            f"{theirs:,.{2 if theirs < 10 else 0}f} {unit}",
+            f"{ours / theirs:.2f}x",
+            target,
+        )
+
+    # 1. Rescue-v0 vs MiniGrid Empty-8x8.
+    rescue = gymnasium.make("usarteam/Rescue-v0")
+    grid = gymnasium.make("MiniGrid-Empty-8x8-v0")
+    rescue_step, grid_step = gym_stepper(rescue, 0), gym_stepper(grid, 0)
+    for _ in range(200):  # warm-up: kernels, layout caches
+        rescue_step()
+        grid_step()
+    res = best_of(
+        rep, {"rescue": lambda: timed(rescue_step, sec), "grid": lambda: timed(grid_step, sec)}
+    )
+    row(
+        "Rescue-v0 env steps/s",
+        res["rescue"][0],
+        "MiniGrid-Empty-8x8-v0",
+        res["grid"][0],
+        "steps/s",
+        ">= 0.5x",
+    )
+    r_ms = min(reset_ms(rescue, args.resets) for _ in range(rep))
+    g_ms = min(reset_ms(grid, args.resets) for _ in range(rep))
+    table.add_row(
+        "Rescue-v0 reset() (fresh layout per seed)",
+        f"{r_ms:.2f} ms",
+        "MiniGrid-Empty-8x8-v0",
+        f"{g_ms:.2f} ms",
+        f"{r_ms / g_ms:.1f}x the time",
+        "< 1 ms",
+    )
+    rescue.close()
+    grid.close()
+
+    # 2. The team at 20 robots vs MPE simple_spread N=20.
+    team = RescueTeamEnv("study-20", 20, max_cycles=5000)
+    mpe = simple_spread_v4.parallel_env(N=20)
+    team_step, mpe_step = parallel_stepper(team, 0), parallel_stepper(mpe, 0)
+    for _ in range(20):
+        team_step()
+        mpe_step()
+    res = best_of(rep, {"team": lambda: timed(team_step, sec), "mpe": lambda: timed(mpe_step, sec)})
+    row(
+        "team env, 20 robots, agent-steps/s",
+        res["team"][0],
+        "MPE simple_spread N=20",
+        res["mpe"][0],
+        "agent-steps/s",
+        ">= 2x",
+    )
+
+    # 3. The pipeline, numba kernels vs the numpy reference.
+    world = _load_world_bench()
+    scene = world.scene_for(20)
+    paths = {"numba": contextlib.nullcontext, "numpy": jit.numpy_only}
+
+    def pipeline(path: str) -> tuple[float, float]:
+        with paths[path]():
+            r = world.pipeline_rate(scene, 20, sec, world.WorldConfig().time_quantum_s)
+        return r["steps_s"], r["steps_cpu_s"]
+
+    measured = [p for p in paths if p != "numba" or jit.enabled()]
+    res = best_of(rep, {p: (lambda p=p: pipeline(p)) for p in measured})
+    if "numba" in res:
+        row(
+            "pipeline, 20 robots, robot-steps/s",
+            res["numba"][0],
+            "same, numpy reference",
+            res["numpy"][0],
+            "robot-steps/s",
+            ">= 20,000",
+        )
+        pipeline_cpu = res["numba"][1]
+    else:
+        pipeline_cpu = res["numpy"][1]
+
+    # 4. The batched env vs the same worlds as single envs in a loop.
+    batch = BatchedRescue(BATCH_WORLDS, "default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+    batch.reset(seed=0)
+    singles = [
+        RescueTeamEnv("default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+        for _ in range(BATCH_WORLDS)
+    ]
+    for w, env in enumerate(singles):
+        env.reset(seed=w)
+    act_rng = np.random.default_rng(0)
+    actions = act_rng.integers(0, 6, (64, BATCH_WORLDS, BATCH_ROBOTS))
+    counter = {"batch": 0, "single": 0}
+
+    def batch_step() -> int:
+        batch.step_arrays(actions[counter["batch"] % 64])
+        counter["batch"] += 1
+        return BATCH_WORLDS * BATCH_ROBOTS
+
+    def single_step() -> int:
+        a = actions[counter["single"] % 64]
+        counter["single"] += 1
+        done = 0
+        for w, env in enumerate(singles):
+            if not env.agents:
+                env.reset()
+            act = {agent: int(a[w, i]) for i, agent in enumerate(env.agents)}
+            env.step(act)
+            done += len(act)
+        return done
+
+    batch_step()
+    single_step()
+    res = best_of(
+        rep, {"batch": lambda: timed(batch_step, sec), "single": lambda: timed(single_step, sec)}
+    )
+    row(
+        f"batched env, {BATCH_WORLDS} worlds x {BATCH_ROBOTS} robots, agent-steps/s",
+        res["batch"][0],
+        f"{BATCH_WORLDS} single RescueTeamEnv in a loop",
+        res["single"][0],
+        "agent-steps/s",
+        ">= 30,000",
+    )
+    con.print(table)
+    load = Path("/proc/loadavg")
+    con.print(
+        f"per CPU second of this process: pipeline {pipeline_cpu:,.0f} robot-steps, batched env "
+        f"{res['batch'][1]:,.0f} agent-steps (single envs {res['single'][1]:,.0f}); numba "
+        f"kernels {'on' if jit.enabled() else 'off'}"
+        + (f"; load average {load.read_text().split()[0]}" if load.exists() else "")
+    )
+
+
+if __name__ == "__main__":
+    main()
