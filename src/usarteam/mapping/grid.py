@@ -28,6 +28,8 @@ NEIGHBOURS_8: np.ndarray = np.array(
 """``(d_row, d_col)`` of the 8 neighbours, in heading order (``HEADING_DELTAS``)."""
 
 _SQRT2 = float(np.sqrt(2.0))
+# Plain ints: comparing an array with an IntEnum member goes through the enum machinery.
+_UNKNOWN, _OPEN, _CLIMBABLE = int(CellClass.UNKNOWN), int(CellClass.OPEN), int(CellClass.CLIMBABLE)
 
 
 def traversable_mask(grid: np.ndarray) -> np.ndarray:
@@ -35,7 +37,7 @@ def traversable_mask(grid: np.ndarray) -> np.ndarray:
 
     VICTIM cells are not traversable: a victim lies there.
     """
-    return (grid == CellClass.OPEN) | (grid == CellClass.CLIMBABLE)
+    return (grid == _OPEN) | (grid == _CLIMBABLE)
 
 
 def frontiers(grid: np.ndarray) -> np.ndarray:
@@ -51,7 +53,7 @@ def frontiers(grid: np.ndarray) -> np.ndarray:
     """
     if jit.enabled() and grid.ndim == 2 and grid.dtype == np.uint8:
         return _frontiers_kernel(grid)
-    unknown = grid == CellClass.UNKNOWN
+    unknown = grid == _UNKNOWN
     # Dilate UNKNOWN by one cell in 8-connectivity with padded slicing.
     p = np.pad(unknown, 1, constant_values=False)
     h, w = grid.shape

@@ -26,6 +26,7 @@ from usarteam.world import jit
 __all__ = ["Tag", "TeamMap", "TeamMapConfig"]
 
 _N_TERRAIN = 3  # OPEN, CLIMBABLE, NON_CLIMBABLE: the classes that receive votes
+_UNKNOWN, _CLIMBABLE = int(CellClass.UNKNOWN), int(CellClass.CLIMBABLE)
 _CAP_CHECK_EVERY = 256
 """Updates between two applications of ``TeamMapConfig.vote_cap`` (a vote adds at most a few
 units per update, so the cap is far from overflow in between)."""
@@ -413,7 +414,7 @@ class TeamMap:
     @property
     def known(self) -> np.ndarray:
         """``bool [H, W]`` cells with at least one observation (or a confirmed victim)."""
-        return self._merged != CellClass.UNKNOWN
+        return self._merged != _UNKNOWN
 
     def robot_map(self, robot: int) -> np.ndarray:
         """``uint8 [H, W]`` robot ``robot``'s own class grid with confirmed victims overlaid."""
@@ -463,7 +464,7 @@ class TeamMap:
     def path_cost(self) -> np.ndarray:
         """``float64 [H, W]`` cell entry costs: 1 for open, ``climb_cost`` for climbable."""
         cost = np.ones(self.shape)
-        cost[self._merged == CellClass.CLIMBABLE] = self.config.climb_cost
+        cost[self._merged == _CLIMBABLE] = self.config.climb_cost
         return cost
 
     def distance_map(
