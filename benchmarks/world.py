@@ -126,7 +126,7 @@ def main() -> None:
     ap.add_argument("--no-explorer", action="store_true", help="skip the whole-mission table")
     ap.add_argument("--profile", action="store_true", help="print a cProfile of 20 robots")
     args = ap.parse_args()
-    con = Console()
+    con = Console(width=130)
     paths = _paths(args.paths)
     table = Table(
         title=f"Pipeline (depth + plane fit + map merge, camera off), quantum {args.quantum} s, "
