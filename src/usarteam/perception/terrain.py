@@ -464,6 +464,40 @@ def _finish_kernel(
     return robot, row32, col32, cls, n32, slope32, step32, mz32
 
 
+@jit.njit
+def _segments_kernel(
+    robot: np.ndarray, counts: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_robot_segments`' fast path (numba): ``counts`` cover the points robot after
+    robot in ascending order; ``ok = False`` otherwise (the numpy function then sorts)."""
+    n = robot.shape[0]
+    total = 0
+    m = 0
+    for c in counts:
+        if c < 0:
+            return False, np.empty(0, np.int64), np.empty(0, robot.dtype), np.empty(0, np.int64)
+        total += c
+        if c > 0:
+            m += 1
+    start = np.empty(m, np.int64)
+    ids = np.empty(m, robot.dtype)
+    length = np.empty(m, np.int64)
+    if total != n or m == 0:
+        return False, start, ids, length
+    pos = 0
+    j = 0
+    for c in counts:
+        if c > 0:
+            start[j] = pos
+            ids[j] = robot[pos]
+            length[j] = c
+            if j > 0 and ids[j] <= ids[j - 1]:
+                return False, start, ids, length
+            j += 1
+        pos += c
+    return True, start, ids, length
+
+
 def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
     if min_points < 3:
         raise ValueError(f"min_points must be >= 3 to fit a plane, got {min_points}")
@@ -587,7 +621,15 @@ class TerrainClassifier:
         if n == 0:
             return TerrainObservation.empty()
         rows, cols = self.shape
-        seg_start, seg_robot, seg_len, order = _robot_segments(robot, scan.counts)
+        segments = None
+        counts = scan.counts
+        if jit.enabled() and counts is not None and counts.dtype == np.int64 and counts.ndim == 1:
+            ok, start, ids, length = _segments_kernel(robot, counts)
+            if ok:
+                segments = start, ids, length, None
+        if segments is None:
+            segments = _robot_segments(robot, counts)
+        seg_start, seg_robot, seg_len, order = segments
         r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
         if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
             raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
