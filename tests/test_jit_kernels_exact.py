@@ -66,8 +66,9 @@ def _pipeline_digest(scene, n_robots: int, steps: int, config: WorldConfig) -> s
         WorldConfig(),
         WorldConfig(depth=replace(WorldConfig().depth, visibility_cache_poses=0)),
         WorldConfig(depth=replace(WorldConfig().depth, noise_table_size=0)),
+        WorldConfig(depth=replace(WorldConfig().depth, visibility_cache_poses=3)),
     ],
-    ids=["default", "no-visibility-cache", "fresh-noise"],
+    ids=["default", "no-visibility-cache", "fresh-noise", "tiny-visibility-cache"],
 )
 def test_pipeline_with_kernels_equals_numpy(config: WorldConfig) -> None:
     scene = generate_scene(150.0, 2, seed=11, name="jit-check")

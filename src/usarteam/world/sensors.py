@@ -262,6 +262,106 @@ def _line_of_sight_kernel(
     return f[:m], ki[:m]
 
 
+@jit.njit
+def _cached_tab_kernel(
+    pixel: np.ndarray,
+    z0: np.ndarray,
+    headings: np.ndarray,
+    off: np.ndarray,
+    inv_dist: np.ndarray,
+    keep: np.ndarray,
+    heights: np.ndarray,
+    edge_step_m: np.float32,
+    pose_start: np.ndarray,
+    pose_len: np.ndarray,
+    store: np.ndarray,
+    state: np.ndarray,
+    cap_poses: int,
+    centre_px: int,
+    px_per_cell: int,
+    width_px: int,
+    n_cols: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """Returned samples of ``k`` poses through the visibility cache (numba): table indices
+    ``heading * S * R + sample``, robot of each, counts; ``hits = -1`` when the store is
+    full (the caller grows it and calls again)."""
+    s1 = off.shape[0]
+    n_r = off.shape[2]
+    sr = s1 * n_r
+    k = pixel.shape[0]
+    vis = np.empty((s1, n_r), np.bool_)
+    loc = np.empty(sr, np.int64)
+    total = 0
+    hits = 0
+    misses = 0
+    starts = np.empty(k, np.int64)
+    counts = np.empty(k, np.int64)
+    if state[1] + k > cap_poses:
+        # Cache full: forget every pose, as the dict cache is cleared (never in mid-scan,
+        # so the poses of this scan stay valid).
+        for i in range(pose_start.shape[0]):
+            pose_start[i] = -1
+        state[0] = 0
+        state[1] = 0
+    for j in range(k):
+        px = pixel[j]
+        hd = headings[j]
+        row = (px // width_px - centre_px) // px_per_cell
+        col = (px % width_px - centre_px) // px_per_cell
+        pose = (row * n_cols + col) * 8 + hd
+        if pose_start[pose] >= 0:
+            hits += 1
+        else:
+            misses += 1
+            z = z0[j]
+            for r in range(n_r):
+                run = -np.inf
+                h_prev = np.float32(0.0)
+                for s in range(s1):
+                    h = heights[px + off[s, hd, r]]
+                    e = (h - z) * inv_dist[s, hd, r]
+                    if e > run:
+                        run = e
+                    sel = keep[s, hd, r] or (s > 0 and h > h_prev + edge_step_m)
+                    vis[s, r] = e >= run and sel
+                    h_prev = h
+            m = 0
+            for s in range(s1):
+                for r in range(n_r):
+                    if vis[s, r]:
+                        loc[m] = s * n_r + r
+                        m += 1
+            if state[0] + m > store.shape[0]:
+                return (
+                    np.empty(0, np.int64),
+                    np.empty(0, np.int64),
+                    np.empty(0, np.int64),
+                    -1,
+                    misses,
+                )
+            f0 = state[0]
+            for i in range(m):
+                store[f0 + i] = loc[i]
+            pose_start[pose] = f0
+            pose_len[pose] = m
+            state[0] = f0 + m
+            state[1] += 1
+        starts[j] = pose_start[pose]
+        counts[j] = pose_len[pose]
+        total += pose_len[pose]
+    tab = np.empty(total, np.int64)
+    ki = np.empty(total, np.int64)
+    m = 0
+    for j in range(k):
+        base = headings[j] * sr
+        a = starts[j]
+        for i in range(counts[j]):
+            tab[m] = base + store[a + i]
+            ki[m] = j
+            m += 1
+    return tab, ki, counts, hits, misses
+
+
 def make_noise_table(rng: np.random.Generator, size: int) -> np.ndarray | None:
     """A table of ``size`` i.i.d. standard normals (float32) drawn from ``rng``.
 
@@ -432,6 +532,53 @@ class DepthSensors:
         start = int(rng.integers(0, table.shape[0] - n + 1))
         return table[start : start + n].copy()
 
+    def _cached_tab_jit(
+        self, pixel: np.ndarray, z0: np.ndarray, headings: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The visibility cache of the numba path: a dense (cell, heading) index into one
+        growing store of sample indices (the same samples as the dict cache gives; which
+        poses are kept only changes the speed)."""
+        hgt = self.heights
+        if not hasattr(self, "_pose_start"):
+            n_rows = (hgt.flat.shape[0] // hgt.width_px - 2 * hgt.pad_px) // hgt.px_per_cell
+            n_cols = (hgt.width_px - 2 * hgt.pad_px) // hgt.px_per_cell
+            self._pose_cols = n_cols
+            self._pose_start = np.full(n_rows * n_cols * 8, -1, dtype=np.int64)
+            self._pose_len = np.zeros(n_rows * n_cols * 8, dtype=np.int64)
+            self._store = np.empty(1 << 16, dtype=self._loc_dtype)
+            self._store_state = np.zeros(2, dtype=np.int64)  # fill, poses cached
+        pixel = pixel.astype(np.int64, copy=False)
+        headings = headings.astype(np.int64, copy=False)
+        while True:
+            tab, ki, counts, hits, misses = _cached_tab_kernel(
+                pixel,
+                z0,
+                headings,
+                self._off,
+                self._inv_dist,
+                self._keep,
+                hgt.flat,
+                self._edge_step_m,
+                self._pose_start,
+                self._pose_len,
+                self._store,
+                self._store_state,
+                self._cache_cap,
+                hgt.px_per_cell // 2 + hgt.pad_px,
+                hgt.px_per_cell,
+                hgt.width_px,
+                self._pose_cols,
+            )
+            if hits >= 0:
+                break
+            # The store is full: double it (the poses cached so far stay valid) and retry.
+            grown = np.empty(2 * self._store.shape[0], dtype=self._store.dtype)
+            grown[: self._store.shape[0]] = self._store
+            self._store = grown
+        self.cache_hits += int(hits)
+        self.cache_misses += int(misses)
+        return tab, ki, counts
+
     @staticmethod
     def _normal_window(
         rng: np.random.Generator, n: int, table: np.ndarray | None
@@ -518,7 +665,9 @@ class DepthSensors:
         sr = self._s1 * self.n_rays
         z0 = origin[:, 2]
         cache = self._cache
-        if cache is None:
+        if cache is not None and jit.enabled() and z0.dtype == np.float32:
+            tab, ki, counts = self._cached_tab_jit(pixel, z0, headings)
+        elif cache is None:
             f, ki = self._line_of_sight(pixel, z0, headings)
             tab = f + ((headings - np.arange(k)) * sr).take(ki)
             counts = np.diff(np.searchsorted(ki, np.arange(k + 1)))
