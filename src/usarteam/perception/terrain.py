@@ -276,17 +276,7 @@ def _classify_kernel(
     w_c = np.empty(n_seg, np.int64)
     offs = np.empty(n_seg + 1, np.int64)
     offs[0] = 0
-    fail = (
-        -1,
-        np.empty(0, np.int64),
-        np.empty(0, np.int64),
-        np.empty(0, np.int64),
-        np.empty(0, np.float64),
-        np.empty(0, np.float64),
-        np.empty(0, np.float64),
-        np.empty(0, np.float64),
-        np.empty(0, np.bool_),
-    )
+    fail = (-1, np.empty((8, 0)))
     for s in range(n_seg):
         a = seg_start[s]
         b = a + seg_len[s]
@@ -381,14 +371,7 @@ def _classify_kernel(
             rng_[k, 0] = r
         if r < rng_[k, 1]:
             rng_[k, 1] = r
-    out_seg = np.empty(n_keys, np.int64)
-    out_row = np.empty(n_keys, np.int64)
-    out_col = np.empty(n_keys, np.int64)
-    out_n = np.empty(n_keys, np.float64)
-    out_tan = np.empty(n_keys, np.float64)
-    out_step = np.empty(n_keys, np.float64)
-    out_mz = np.empty(n_keys, np.float64)
-    out_tall = np.empty(n_keys, np.bool_)
+    out = np.empty((8, n_keys))  # seg, row, col, n, tan, step, mean z, tall (exact in float64)
     m = 0
     for s in range(n_seg):
         for k in range(offs[s], offs[s + 1]):
@@ -399,69 +382,59 @@ def _classify_kernel(
             if not (ok[k] or tall):
                 continue
             wr = (k - offs[s]) // w_c[s]
-            out_seg[m] = s
-            out_row[m] = wr + lo_r[s]
-            out_col[m] = (k - offs[s]) - wr * w_c[s] + lo_c[s]
-            out_n[m] = cnt
+            out[0, m] = s
+            out[1, m] = wr + lo_r[s]
+            out[2, m] = (k - offs[s]) - wr * w_c[s] + lo_c[s]
+            out[3, m] = cnt
             a_k = coef[k, 0]
             b_k = coef[k, 1]
-            out_tan[m] = np.sqrt(a_k * a_k + b_k * b_k) * inv_unit
+            out[4, m] = np.sqrt(a_k * a_k + b_k * b_k) * inv_unit
             step = rng_[k, 0] - rng_[k, 1] - range_allowance_m
-            out_step[m] = 0.0 if step < 0.0 else step
-            out_mz[m] = coef[k, 2]
-            out_tall[m] = tall
+            out[5, m] = 0.0 if step < 0.0 else step
+            out[6, m] = coef[k, 2]
+            out[7, m] = 1.0 if tall else 0.0
             m += 1
-    return m, out_seg, out_row, out_col, out_n, out_tan, out_step, out_mz, out_tall
+    return m, out
 
 
 @jit.njit
 def _finish_kernel(
     m: int,
-    seg: np.ndarray,
+    packed: np.ndarray,
     seg_robot: np.ndarray,
-    row: np.ndarray,
-    col: np.ndarray,
-    n_pts: np.ndarray,
     slope: np.ndarray,
-    step: np.ndarray,
-    mz: np.ndarray,
-    tall: np.ndarray,
     open_slope_deg: float,
     open_step_m: float,
     climb_slope_deg: float,
     climb_step_m: float,
     climb_height_m: float,
-) -> tuple:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The classes (``classify_surface``'s comparisons), the tall-front rule and the output
-    dtypes of the numba path."""
-    robot = np.empty(m, np.int32)
-    row32 = np.empty(m, np.int32)
-    col32 = np.empty(m, np.int32)
+    dtypes of the numba path: ``int32 [4, m]`` robot, row, col, points; ``float32 [3, m]``
+    slope, step, height; ``uint8 [m]`` class."""
+    ints = np.empty((4, m), np.int32)
+    floats = np.empty((3, m), np.float32)
     cls = np.empty(m, np.uint8)
-    n32 = np.empty(m, np.int32)
-    slope32 = np.empty(m, np.float32)
-    step32 = np.empty(m, np.float32)
-    mz32 = np.empty(m, np.float32)
     for i in range(m):
-        robot[i] = seg_robot[seg[i]]
-        row32[i] = row[i]
-        col32[i] = col[i]
-        n32[i] = np.int32(n_pts[i])
-        sl, sp, hz = slope[i], step[i], mz[i]
+        ints[0, i] = seg_robot[np.int64(packed[0, i])]
+        ints[1, i] = np.int32(packed[1, i])
+        ints[2, i] = np.int32(packed[2, i])
+        ints[3, i] = np.int32(packed[3, i])
+        sl, sp, hz = slope[i], packed[5, i], packed[6, i]
         c = 2
         if sl <= open_slope_deg and sp <= open_step_m and hz <= open_step_m:
             c = 1
         if sl > climb_slope_deg or sp > climb_step_m or hz > climb_height_m:
             c = 3
-        if tall[i]:
+        if packed[7, i] != 0.0:
             sl = np.nan
             sp = np.nan
             c = 3
         cls[i] = c
-        slope32[i] = np.float32(sl)
-        step32[i] = np.float32(sp)
-        mz32[i] = np.float32(hz)
-    return robot, row32, col32, cls, n32, slope32, step32, mz32
+        floats[0, i] = np.float32(sl)
+        floats[1, i] = np.float32(sp)
+        floats[2, i] = np.float32(hz)
+    return ints, floats, cls
 
 
 @jit.njit
@@ -714,7 +687,7 @@ class TerrainClassifier:
         when a point is not finite or off the grid (the numpy path handles those)."""
         rows, cols = self.shape
         th, fit = self.thresholds, self.fit
-        m, seg, row, col, n_pts, tan, step, mz, tall = _classify_kernel(
+        m, packed = _classify_kernel(
             pts,
             seg_start.astype(np.int64, copy=False),
             seg_len.astype(np.int64, copy=False),
@@ -732,18 +705,12 @@ class TerrainClassifier:
             return None
         if m == 0:
             return TerrainObservation.empty()
-        slope = np.arctan(tan[:m]) * (180.0 / math.pi)  # numpy's arctan, as the numpy path
-        robot, row32, col32, cls, n32, slope32, step32, mz32 = _finish_kernel(
+        slope = np.arctan(packed[4, :m]) * (180.0 / math.pi)  # numpy's arctan, as numpy's path
+        ints, floats, cls = _finish_kernel(
             m,
-            seg,
+            packed,
             seg_robot.astype(np.int64, copy=False),
-            row,
-            col,
-            n_pts,
             slope,
-            step,
-            mz,
-            tall,
             th.open_slope_deg,
             th.open_step_m,
             th.climb_slope_deg,
@@ -751,14 +718,14 @@ class TerrainClassifier:
             th.climb_height_m,
         )
         return TerrainObservation(
-            robot=robot,
-            row=row32,
-            col=col32,
+            robot=ints[0],
+            row=ints[1],
+            col=ints[2],
             cls=cls,
-            n_points=n32,
-            slope_deg=slope32,
-            step_m=step32,
-            height_m=mz32,
+            n_points=ints[3],
+            slope_deg=floats[0],
+            step_m=floats[1],
+            height_m=floats[2],
         )
 
 
