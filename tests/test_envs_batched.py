@@ -124,6 +124,14 @@ def test_bad_input_is_one_clear_error() -> None:
         batch.reset(seed=[1, 2, 3])
     with pytest.raises(ValueError, match="num_worlds"):
         BatchedRescue(0)
+    with pytest.raises(ValueError, match="robots per world"):
+        batch.reset(seed=0, options={"n_robots": 3})
+    team = BatchedRescueTeam(2, "default", n_robots=2, **KW)
+    team.reset(seed=0)
+    with pytest.raises(ValueError, match="ints of shape"):
+        team.step({"robot_0": np.array([0.5, 1.0])})
+    with pytest.raises(ValueError, match="unknown agent"):
+        team.step({"robot_9": np.array([0, 1])})
     strict = BatchedRescue(1, "default", 2, strict=True, **KW)
     strict.reset(seed=0)
     strict.step_arrays(np.array([[2, 0]]))  # FORWARD (1 s) and a 0.5 s turn: both idle

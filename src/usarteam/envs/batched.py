@@ -102,6 +102,9 @@ class BatchedRescue:
             busy agent's mask allows only STANDBY (without ``strict`` its action is ignored).
         mask_known_obstacles: The single env's masking rule (off by default).
 
+    Not offered (they are per-robot camera frames and pictures, not batch arrays): the single
+    env's ``camera_in_info`` and ``render``; use a single env to look at one world.
+
     Raises:
         ValueError: On bad arguments (and whatever the single env rejects).
     """
@@ -241,6 +244,11 @@ class BatchedRescue:
             ``(observations, infos)``: the env's buffers (see :attr:`observations`).
         """
         seeds = _world_seeds(seed, self.num_worlds)
+        if options and "n_robots" in options and options["n_robots"] != self.n_robots:
+            raise ValueError(
+                f"reset option n_robots={options['n_robots']!r}: a batch keeps its "
+                f"{self.n_robots} robots per world (build another BatchedRescue)"
+            )
         for w, s in enumerate(seeds):
             self._reset_world(w, s, options)
         self._started = True
@@ -469,10 +477,10 @@ class BatchedRescueTeam:
         for agent, a in actions.items():
             i = self._index(agent)
             col = np.asarray(a)
-            if col.shape != (b.num_worlds,):
+            if col.shape != (b.num_worlds,) or col.dtype.kind not in "iu":
                 raise ValueError(
-                    f"actions[{agent!r}] must have shape ({b.num_worlds},) (one per world), got "
-                    f"{col.shape}"
+                    f"actions[{agent!r}] must be ints of shape ({b.num_worlds},) (one per "
+                    f"world), got shape {col.shape} dtype {col.dtype}"
                 )
             acts[:, i] = col
         obs, rew, term, trunc, infos = b.step_arrays(acts)
