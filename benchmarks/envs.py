@@ -14,14 +14,20 @@ Each figure is printed next to a peer measured in the same process, interleaved 
 Random actions throughout (uniform over the action space; episodes reset when they end). The
 peers come with the ``bench`` extra: ``.venv/bin/pip install -e ".[bench]"``.
 
-Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2]``
+``--where`` adds where a world-step of the batch spends its time: the cumulative share of the
+pipeline's parts and of the env layer's functions under ``cProfile`` (16 worlds, 100 steps;
+the profiler adds its own cost per call, so the shares are indicative).
+
+Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2] [--where]``
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import cProfile
 import importlib.util
+import pstats
 import sys
 import time
 from collections.abc import Callable
@@ -112,11 +118,55 @@ def best_of(
     return best
 
 
+WHERE = (
+    ("pipeline: World.advance (world step, depth scans)", "world/world.py", "advance"),
+    ("pipeline: fold_step (plane fit, map merge, visits)", "control/mission.py", "fold_step"),
+    (
+        "pipeline + env: RescueSim._refresh_plan (frontiers, distance map)",
+        "envs/core.py",
+        "_refresh_plan",
+    ),
+    ("env layer: RescueSim._observe", "envs/core.py", "_observe"),
+    ("env layer: RescueSim.command", "envs/core.py", "command"),
+    ("env layer: RescueSim._faced_unvisited", "envs/core.py", "_faced_unvisited"),
+    ("env layer: RescueSim.advance (all of the above but command)", "envs/core.py", "advance"),
+    ("batch: BatchedRescue._gather", "envs/batched.py", "_gather"),
+)
+
+
+def where(con: Console) -> None:
+    """Cumulative time shares of a 16-world batch's step under cProfile."""
+    batch = BatchedRescue(16, "default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+    batch.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        batch.step_arrays(rng.integers(0, 6, (16, BATCH_ROBOTS)))
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(100):
+        batch.step_arrays(rng.integers(0, 6, (16, BATCH_ROBOTS)))
+    prof.disable()
+    stats = pstats.Stats(prof).stats
+    total = sum(tt for (_, _, _), (_, _, tt, _, _) in stats.items())
+    table = Table(title="Where a batch world-step goes (cProfile, 16 worlds x 100 steps)")
+    table.add_column("part")
+    table.add_column("share of the step", justify="right")
+    for label, path, name in WHERE:
+        cum = sum(
+            ct
+            for (file, _, func), (_, _, _, ct, _) in stats.items()
+            if func == name and file.replace("\\", "/").endswith(path)
+        )
+        table.add_row(label, f"{cum / total:.0%}")
+    con.print(table)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs (best is shown)")
     ap.add_argument("--resets", type=int, default=30, help="seeds per reset() timing")
+    ap.add_argument("--where", action="store_true", help="profile a batch's world-steps")
     args = ap.parse_args()
     try:
         import minigrid  # noqa: F401  (registers the MiniGrid ids)
@@ -256,6 +306,8 @@ def main() -> None:
         ">= 30,000",
     )
     con.print(table)
+    if args.where:
+        where(con)
     load = Path("/proc/loadavg")
     con.print(
         f"per CPU second of this process: pipeline {pipeline_cpu:,.0f} robot-steps, batched env "
