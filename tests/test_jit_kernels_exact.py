@@ -67,8 +67,9 @@ def _pipeline_digest(scene, n_robots: int, steps: int, config: WorldConfig) -> s
         WorldConfig(depth=replace(WorldConfig().depth, visibility_cache_poses=0)),
         WorldConfig(depth=replace(WorldConfig().depth, noise_table_size=0)),
         WorldConfig(depth=replace(WorldConfig().depth, visibility_cache_poses=3)),
+        WorldConfig(ins_xy_noise_m=0.02, ins_heading_noise_rad=0.01),
     ],
-    ids=["default", "no-visibility-cache", "fresh-noise", "tiny-visibility-cache"],
+    ids=["default", "no-visibility-cache", "fresh-noise", "tiny-visibility-cache", "ins-noise"],
 )
 def test_pipeline_with_kernels_equals_numpy(config: WorldConfig) -> None:
     scene = generate_scene(150.0, 2, seed=11, name="jit-check")
