@@ -24,6 +24,7 @@ from usarteam.envs import (
 from usarteam.envs.core import BUSY_MASK
 from usarteam.scene import builtin_scene
 from usarteam.testing import check_env_determinism, check_state_roundtrip
+from usarteam.world import WorldConfig
 from usarteam.world.types import Primitive
 
 SCENE = "cluttered-96"
@@ -261,12 +262,12 @@ def _t(**kw: object) -> Transition:
 
 def test_exploration_reward_terms() -> None:
     r = ExplorationReward()
-    assert r(_t(new_cells=12)) == pytest.approx(1.2 - 0.05)
-    assert r(_t(collided=True, moved=False)) == pytest.approx(-0.55)
+    assert r(_t(new_cells=12)) == pytest.approx(6 - 0.02)
+    assert r(_t(collided=True, moved=False)) == pytest.approx(-0.52)
     tag = int(Primitive.TAG)
-    assert r(_t(primitive=tag, tag_new_victim=True)) == pytest.approx(10 - 0.05)
-    assert r(_t(primitive=tag)) == pytest.approx(-2.05)
-    assert r(_t(primitive=tag, tag_found_before=True)) == pytest.approx(-0.05)
+    assert r(_t(primitive=tag, tag_new_victim=True)) == pytest.approx(10 - 0.02)
+    assert r(_t(primitive=tag)) == pytest.approx(-2.02)
+    assert r(_t(primitive=tag, tag_found_before=True)) == pytest.approx(-0.02)
     custom = ExplorationReward(new_cell=1.0, per_second=0.0)
     assert custom(_t(new_cells=3)) == 3.0
 
@@ -297,3 +298,46 @@ def test_following_the_planner_earns_more_than_a_random_policy() -> None:
     rand = [run("random", s) for s in seeds]
     assert sum(f[0] for f in frontier) > sum(r[0] for r in rand)
     assert all(f[0] > 0 for f in frontier)
+
+
+# ---------------------------------------------------------------- the plan cache
+
+
+def test_cached_plan_gives_the_episode_fresh_planning_gives() -> None:
+    """The env replans only when the map, frontier or passable cells changed: the same
+    observations and rewards as recomputing the explorer's plan on every advance."""
+    from usarteam.envs.core import RescueSim
+    from usarteam.mapping.grid import next_steps_towards
+
+    class Fresh(RescueSim):
+        def _refresh_plan(self) -> None:
+            w, tm = self.world, self.team_map
+            self._frontier = self._explorer.frontier_mask(self.view)
+            passable = tm.traversable()
+            passable[w.rows, w.cols] = True
+            self._passable = passable
+            self._dist = tm.distance_map(self._frontier, passable=passable)
+            self._reachable = bool(np.isfinite(self._dist[w.rows, w.cols]).any())
+            self._plan_version += 1  # a new plan every advance: no next cell is reused
+
+        def _next_steps(self, rows: np.ndarray, cols: np.ndarray) -> tuple:
+            return next_steps_towards(self._dist, rows, cols, self._passable)
+
+    scene = builtin_scene(SCENE, seed=12)
+    cached, fresh = (cls(scene, 3, WorldConfig()) for cls in (RescueSim, Fresh))
+    for sim in (cached, fresh):
+        sim.reset(5)
+    rng = np.random.default_rng(1)
+    for step in range(300):
+        for r in cached.world.idle_robots():
+            act = int(rng.integers(6))
+            cached.command(int(r), act)
+            fresh.command(int(r), act)
+        a, b = cached.advance(), fresh.advance()
+        assert np.array_equal(a.rewards, b.rewards), step
+        for r in range(3):
+            ob_a, ob_b = cached.observation(r), fresh.observation(r)
+            assert all(np.array_equal(ob_a[k], ob_b[k]) for k in ob_a), (step, r)
+        assert cached.mission_over == fresh.mission_over
+        if cached.mission_over:
+            break

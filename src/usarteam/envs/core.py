@@ -22,7 +22,7 @@ from usarteam.control.rewards import heading_error
 from usarteam.envs.render import frame_with_legend, map_picture
 from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, exploration_reward
 from usarteam.mapping import TeamMap
-from usarteam.mapping.grid import next_steps_towards
+from usarteam.mapping.grid import NEIGHBOURS_8, distance_map
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
@@ -52,6 +52,16 @@ _TAG = int(Primitive.TAG)
 _ROT_L = int(Primitive.ROTATE_LEFT)
 _ROT_R = int(Primitive.ROTATE_RIGHT)
 # Heading index of a (d_row, d_col) step, looked up as _DELTA_DIR[d_row + 1, d_col + 1].
+_DIAG = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
+_OPEN = int(CellClass.OPEN)
+_CLIMBABLE = int(CellClass.CLIMBABLE)
+_NON_CLIMBABLE = int(CellClass.NON_CLIMBABLE)
+_MOVES = np.array([_FWD, _BWD])
+# Heading-relative neighbour offsets per heading h: _TURNED_DR[h, k] is the row step of
+# direction k (k x 45 deg counter-clockwise from ahead); the same for columns.
+_TURNED = HEADING_DELTAS[(np.arange(8)[:, None] + np.arange(8)[None, :]) % 8]
+_TURNED_DR = _TURNED[:, :, 0]
+_TURNED_DC = _TURNED[:, :, 1]
 _DELTA_DIR = np.full((3, 3), -1, dtype=np.int64)
 for _h, (_dr, _dc) in enumerate(HEADING_DELTAS):
     _DELTA_DIR[_dr + 1, _dc + 1] = _h
@@ -223,6 +233,21 @@ class RescueSim:
         self._n_done = np.zeros(n, dtype=np.int64)
         self._reachable = True
         self._frontier = np.zeros(scene.shape, dtype=bool)
+        self._passable = np.zeros(scene.shape, dtype=bool)
+        self._plan_merged: np.ndarray | None = None  # the merged map the plan was made on
+        self._plan_version = 0
+        # Each robot's next cell on the plan, the plan version and the cell it was found from.
+        self._next_cell = np.zeros((n, 2), dtype=np.int64)
+        self._next_from = np.full((n, 2), -1, dtype=np.int64)
+        self._next_at = np.full(n, -1, dtype=np.int64)
+        self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
+        self._coverage = 0.0
+        self._raw_frontier = self._traversable = self._frontier
+        self._cost = np.ones(scene.shape)
+        self._dist = np.full(scene.shape, np.inf)
+        # The plan padded by one cell (unreachable, impassable) for the neighbour lookups.
+        self._dist_pad = np.full((scene.shape[0] + 2, scene.shape[1] + 2), np.inf)
+        self._pass_pad = np.zeros((scene.shape[0] + 2, scene.shape[1] + 2), dtype=bool)
         # Padded work layers of the observations, reused every step; beyond the grid reads
         # NON_CLIMBABLE (the world's walls), unvisited, no robot, no candidate.
         pad = self._pad
@@ -230,6 +255,14 @@ class RescueSim:
         self._layers = np.zeros((LOCAL_CHANNELS, rows + 2 * pad, cols + 2 * pad), np.uint8)
         self._layers[0] = CellClass.NON_CLIMBABLE
         self._conf = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float32)
+        inner = (slice(pad, pad + rows), slice(pad, pad + cols))
+        self._inner = (*(self._layers[k][inner] for k in range(LOCAL_CHANNELS)), self._conf[inner])
+        self._robot_cells: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))
+        # Read-only windows of the padded layers: _windows[:, r, c] is the crop of (r, c).
+        c = self.crop_size
+        self._windows = np.lib.stride_tricks.sliding_window_view(self._layers, (c, c), (1, 2))
+        self._conf_windows = np.lib.stride_tricks.sliding_window_view(self._conf, (c, c))
+        self._faced = np.zeros(0, dtype=bool)
         self._had_candidates = True  # first observation writes the candidate layers
 
     # ------------------------------------------------------------------ pipeline
@@ -251,6 +284,7 @@ class RescueSim:
         first = self.world.reset(seed=seed)
         self.team_map = new_team_map(self.scene, self.n_robots)
         self.view = self._new_view()
+        self._plan_merged = None
         for v in self._cmd.values():
             v[...] = 0
         self._cmd["direction"][...] = NO_DIRECTION
@@ -295,52 +329,69 @@ class RescueSim:
                 self.team_map.mark_candidate(cand.row, cand.col, cand.confidence)
 
     def _observe(self, robots: np.ndarray) -> None:
-        """Recompute the stacked observations of ``robots`` from the current map."""
+        """Recompute the stacked observations of ``robots`` from the current map (and
+        whether the cell in front of each is known traversable and unvisited)."""
         if robots.size == 0:
             return
         w, tm, p = self.world, self.team_map, self._pad
-        h, wd = self.scene.shape
-        layers, conf = self._layers, self._conf
-        inner = (slice(p, p + h), slice(p, p + wd))
-        layers[0][inner] = tm.merged
-        layers[1][inner] = tm.visited_any
-        layers[2][inner] = 0
-        layers[2, p + w.rows, p + w.cols] = 1
+        layers = self._layers
+        cls_in, vis_in, _, cand_in, conf_in = self._inner
+        cls_in[...] = tm.merged
+        vis_in[...] = tm.visited_any
+        rob = layers[2]
+        rob[self._robot_cells] = 0
+        self._robot_cells = (w.rows + p, w.cols + p)
+        rob[self._robot_cells] = 1
         has_candidates = bool(tm.candidate_conf.any())
         if has_candidates or self._had_candidates:
             untagged = np.where(tm.tagged, 0.0, tm.candidate_conf)
-            conf[inner] = untagged
-            layers[3][inner] = untagged > 0
+            conf_in[...] = untagged
+            cand_in[...] = untagged > 0
         self._had_candidates = has_candidates
         rows = w.rows[robots]
         cols = w.cols[robots]
         heads = w.headings[robots]
-        dirs = (heads[:, None] + np.arange(N_DIRECTIONS)[None, :]) % N_DIRECTIONS
-        nr = rows[:, None] + HEADING_DELTAS[dirs, 0] + p
-        nc = cols[:, None] + HEADING_DELTAS[dirs, 1] + p
+        nr = rows[:, None] + (_TURNED_DR[heads] + p)
+        nc = cols[:, None] + (_TURNED_DC[heads] + p)
         obs = self._obs
-        obs["neighbours"][robots] = layers[0][nr, nc]
-        obs["robots_adjacent"][robots] = layers[2][nr, nc]
-        span = np.arange(self.crop_size)
-        rr = rows[:, None] + span[None, :]
-        cc = cols[:, None] + span[None, :]
-        obs["local_map"][robots] = layers[:, rr[:, :, None], cc[:, None, :]].transpose(1, 0, 2, 3)
-        nxt_r, nxt_c = next_steps_towards(self._dist, rows, cols, self._passable)
+        neighbours = layers[0][nr, nc]
+        obs["neighbours"][robots] = neighbours
+        adjacent = rob[nr, nc]
+        obs["robots_adjacent"][robots] = adjacent
+        # Crops: windows of the padded layers whose corner is the robot's cell.
+        obs["local_map"][robots] = self._windows[:, rows, cols].transpose(1, 0, 2, 3)
+        # A robot that neither moved nor saw the plan change keeps its next cell.
+        keep = (
+            (self._next_at[robots] == self._plan_version)
+            & (self._next_from[robots, 0] == rows)
+            & (self._next_from[robots, 1] == cols)
+        )
+        if keep.all():
+            nxt_r, nxt_c = self._next_cell[robots, 0], self._next_cell[robots, 1]
+        else:
+            nxt_r, nxt_c = self._next_steps(rows, cols)
+            self._next_at[robots] = self._plan_version
+            self._next_from[robots, 0], self._next_from[robots, 1] = rows, cols
+            self._next_cell[robots, 0], self._next_cell[robots, 1] = nxt_r, nxt_c
         step = (nxt_r != rows) | (nxt_c != cols)
         absolute = _DELTA_DIR[nxt_r - rows + 1, nxt_c - cols + 1]
         obs["direction"][robots] = np.where(step, (absolute - heads) % N_DIRECTIONS, NO_DIRECTION)
         obs["heading"][robots] = heads
-        obs["victim_confidence"][robots, 0] = conf[rr[:, :, None], cc[:, None, :]].max(axis=(1, 2))
+        if has_candidates:
+            obs["victim_confidence"][robots, 0] = self._conf_windows[rows, cols].max(axis=(1, 2))
+        else:
+            obs["victim_confidence"][robots, 0] = 0.0
         obs["busy"][robots] = 0
         mask = obs["action_mask"]
         mask[robots] = 1
         if self.mask_known_obstacles:
             # Ahead is neighbour 0, behind neighbour 4 (heading-relative).
-            for k, prim in ((0, _FWD), (4, _BWD)):
-                blocked = (obs["neighbours"][robots, k] >= CellClass.NON_CLIMBABLE) | (
-                    obs["robots_adjacent"][robots, k] > 0
-                )
-                mask[robots, prim] = ~blocked
+            blocked = (neighbours[:, (0, 4)] >= _NON_CLIMBABLE) | (adjacent[:, (0, 4)] > 0)
+            mask[robots[:, None], _MOVES] = ~blocked
+        front = neighbours[:, 0]
+        self._faced = ((front == _OPEN) | (front == _CLIMBABLE)) & (
+            layers[1][nr[:, 0], nc[:, 0]] == 0
+        )
 
     def command(self, robot: int, primitive: int) -> None:
         """Start ``primitive`` on the idle ``robot`` and remember what it saw (for the reward)."""
@@ -412,7 +463,7 @@ class RescueSim:
         self._observe(robots)
         cmd = self._cmd
         durations = result.time_s - cmd["start_s"][robots]
-        faced = self._faced_unvisited(robots)
+        faced = self._faced
         rewards = np.empty(robots.size, dtype=np.float64)
         for i, r in enumerate(robots):
             r = int(r)
@@ -464,19 +515,6 @@ class RescueSim:
             new_cells=self._new_cells[robots].copy(),
         )
 
-    def _faced_unvisited(self, robots: np.ndarray) -> np.ndarray:
-        """Whether the cell in front of each robot is known traversable and unvisited."""
-        w, tm = self.world, self.team_map
-        h, wd = self.scene.shape
-        heads = w.headings[robots]
-        fr = w.rows[robots] + HEADING_DELTAS[heads, 0]
-        fc = w.cols[robots] + HEADING_DELTAS[heads, 1]
-        inside = (fr >= 0) & (fr < h) & (fc >= 0) & (fc < wd)
-        fr, fc = np.clip(fr, 0, h - 1), np.clip(fc, 0, wd - 1)
-        cls = tm.merged[fr, fc]
-        open_ = (cls == CellClass.OPEN) | (cls == CellClass.CLIMBABLE)
-        return inside & open_ & ~tm.visited_any[fr, fc]
-
     # ------------------------------------------------------------------ views
 
     @property
@@ -521,8 +559,18 @@ class RescueSim:
         return int(self._found.sum())
 
     def coverage(self) -> float:
-        """Fraction of the scene's accessible cells the team has observed (ground truth)."""
-        return self.team_map.coverage(self.scene.accessible)
+        """Fraction of the scene's accessible cells the team has observed (ground truth;
+        :meth:`TeamMap.coverage`, kept up to date with the plan)."""
+        merged = self.team_map.merged
+        if self._plan_merged is None or not np.array_equal(merged, self._plan_merged):
+            return self._known_fraction(merged)
+        return self._coverage
+
+    def _known_fraction(self, merged: np.ndarray) -> float:
+        cells = self._accessible_cells
+        return (
+            float(np.count_nonzero(merged.ravel().take(cells)) / cells.size) if cells.size else 0.0
+        )
 
     def camera(self, robot: int) -> CameraFrame:
         """Render ``robot``'s camera now (costly: only on request)."""
@@ -584,14 +632,58 @@ class RescueSim:
         self._n_done[...] = np.asarray(state["n_done"])
         self._found[...] = np.asarray(state["found"])
         self._had_candidates = True  # rewrite the candidate layers on the next observation
+        self._plan_merged = None
         self._refresh_plan()
 
     def _refresh_plan(self) -> None:
-        """The frontier distance map: every robot's desired direction and the end rule."""
+        """The frontier distance map: every robot's desired direction and the end rule.
+
+        The nearest-frontier explorer's plan (its frontier mask, the known traversable cells
+        plus the robots' own, the map's path costs), recomputed only when one of its inputs
+        changed: the same map as a fresh computation, at a fraction of the cost (most clock
+        advances change no cell's class).
+        """
         w, tm = self.world, self.team_map
-        self._frontier = self._explorer.frontier_mask(self.view)
-        passable = tm.traversable()
+        merged = tm.merged
+        fresh = self._plan_merged is None or not np.array_equal(merged, self._plan_merged)
+        if fresh:
+            self._plan_merged = merged.copy()
+            self._raw_frontier = tm.frontiers()
+            self._traversable = tm.traversable()
+            self._cost = tm.path_cost()
+            self._coverage = self._known_fraction(merged)
+        frontier = self._raw_frontier.copy()
+        if self._explorer.config.exclude_visited:
+            frontier &= ~tm.visited_any
+        passable = self._traversable.copy()
         passable[w.rows, w.cols] = True
-        self._passable = passable
-        self._dist = tm.distance_map(self._frontier, passable=passable)
+        if (
+            fresh
+            or not np.array_equal(frontier, self._frontier)
+            or not np.array_equal(passable, self._passable)
+        ):
+            self._dist = distance_map(frontier, passable, self._cost)
+            self._plan_version += 1
+            h, wd = self.scene.shape
+            self._dist_pad[1 : h + 1, 1 : wd + 1] = self._dist
+            self._pass_pad[1 : h + 1, 1 : wd + 1] = passable
+        self._frontier, self._passable = frontier, passable
         self._reachable = bool(np.isfinite(self._dist[w.rows, w.cols]).any())
+
+    def _next_steps(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`usarteam.mapping.grid.next_steps_towards` on the current plan (the same
+        cells), reading the padded copies of the distance map and passable mask."""
+        pd, pp = self._dist_pad, self._pass_pad
+        r1, c1 = rows + 1, cols + 1
+        nr = r1[:, None] + NEIGHBOURS_8[None, :, 0]
+        nc = c1[:, None] + NEIGHBOURS_8[None, :, 1]
+        cand = pd[nr, nc]
+        # A diagonal may not cut the corner between two impassable cells.
+        cut = ~(pp[r1[:, None], nc] | pp[nr, c1[:, None]]) & _DIAG
+        cand[cut] = np.inf
+        best = np.argmin(cand, axis=1)
+        move = cand[np.arange(rows.size), best] < pd[r1, c1]
+        return (
+            np.where(move, rows + NEIGHBOURS_8[best, 0], rows),
+            np.where(move, cols + NEIGHBOURS_8[best, 1], cols),
+        )

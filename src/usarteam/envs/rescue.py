@@ -69,10 +69,10 @@ class RescueEnv(gymnasium.Env):
     ## Rewards
 
     Each completed primitive is scored by ``reward_fn``, by default
-    ``usarteam.envs.rewards.exploration_reward`` (``ExplorationReward()``): +0.1 per map cell
+    ``usarteam.envs.rewards.exploration_reward`` (``ExplorationReward()``): +0.5 per map cell
     the robot's scan newly classified, +10 for a tag that finds a new victim (ground truth: a
     victim's body within one cell of the tagged cell), -2 for a tag that finds none, -0.5 for
-    a collision, -0.05 per simulated second. Exploring pays, and the penalties do not swamp
+    a collision, -0.02 per simulated second. Exploring pays, and the penalties do not swamp
     it. The paper's reward table, which the MAXQ controller trains on, is
     ``reward_fn=usarteam.envs.rewards.table_reward`` (``docs/rewards.md``: +10 avoiding an
     obstacle, +10 into an unvisited cell in the desired direction, -1 a rotation or a move

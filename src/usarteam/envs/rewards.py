@@ -148,13 +148,17 @@ class ExplorationReward:
 
     ``new_cell * new_cells + victim_found * [a tag found a new victim] + false_tag * [a tag
     found none] + collision * [a collision] + per_second * duration_s``. With the defaults a
-    move into the unknown (about 5-20 newly known cells) earns +0.5 to +2, a collision costs
-    0.5, a tag of no victim 2 (a false tag also walls off a cell), and an idle second 0.05;
-    a re-tag of a victim found before costs only the time. Nothing here reads the desired
+    move into the unknown (a few newly classified cells) earns about +1 to +3, a collision
+    costs 0.5, a tag of no victim 2 (a false tag also walls off a cell), a second 0.02; a
+    re-tag of a victim found before costs only the time. Nothing here reads the desired
     direction, so a policy is paid for what it finds, not for following the planner.
+
+    Measured on ``cluttered-96`` (4 layouts, 200 steps; ``docs/envs.md``): driving forward
+    whenever the cell ahead is free earns about +49, the nearest-frontier explorer +160,
+    turning on the spot -2, a random policy over the four moves +7.
     """
 
-    new_cell: float = 0.1
+    new_cell: float = 0.5
     """Per cell the robot's scan newly classified (:attr:`Transition.new_cells`)."""
     victim_found: float = 10.0
     """A TAG that finds a victim no tag had found (ground truth)."""
@@ -162,7 +166,7 @@ class ExplorationReward:
     """A TAG within one cell of no victim (ground truth)."""
     collision: float = -0.5
     """A FORWARD / BACKWARD that hit something."""
-    per_second: float = -0.05
+    per_second: float = -0.02
     """Per simulated second the primitive ran (time is the mission's budget)."""
 
     def __call__(self, t: Transition) -> float:
