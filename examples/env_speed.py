@@ -8,7 +8,12 @@ Three loops over the same scene and team, each driven by random navigation primi
 - ``raw+plan``: the same plus one frontier distance map per advance (what the nearest-frontier
   explorer and the env's ``direction`` observation need);
 - ``env``: ``RescueTeamEnv.step`` (PettingZoo) or ``RescueEnv.step`` (Gymnasium, 1 robot):
-  the above plus observations, rewards and infos.
+  the above plus observations, rewards and infos (the env replans only when the map, the
+  frontier or the passable cells changed, so it may beat ``raw+plan``).
+
+Then the cost of ``RescueEnv.reset()``: on a pinned layout, on a warm set of 4 layouts
+(``num_layouts=4``), and on a fresh layout (the default: the scene generator and the world's
+ray tables run for every new layout).
 
 Rates are per CPU second of this process (``time.process_time``), so that other load on the
 machine does not skew them.
@@ -59,7 +64,9 @@ def raw_loop(scenario: str, n_robots: int, advances: int, plan: bool) -> tuple[f
 
 
 def team_env_loop(scenario: str, n_robots: int, advances: int) -> tuple[float, int]:
-    env = parallel_env(scenario=scenario, n_robots=n_robots, max_cycles=advances)
+    env = parallel_env(
+        scenario=scenario, n_robots=n_robots, max_cycles=advances, scene_seed="builtin"
+    )
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     start = time.process_time()
@@ -69,7 +76,7 @@ def team_env_loop(scenario: str, n_robots: int, advances: int) -> tuple[float, i
 
 
 def gym_env_loop(scenario: str, advances: int) -> tuple[float, int]:
-    env = RescueEnv(scenario, max_steps=advances)
+    env = RescueEnv(scenario, max_steps=advances, scene_seed="builtin")
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     start = time.process_time()
@@ -80,9 +87,25 @@ def gym_env_loop(scenario: str, advances: int) -> tuple[float, int]:
     return time.process_time() - start, env.sim.world.n_steps
 
 
+def reset_cost(kwargs: dict, seeded: bool, calls: int) -> float:
+    """CPU seconds per ``reset()`` of a Rescue-v0 env built with ``kwargs`` (a warm-up
+    reset of each layout first, except for fresh layouts, which are new on every call)."""
+    env = RescueEnv("study-5", **kwargs)
+    if "num_layouts" in kwargs:
+        for k in range(8 * kwargs["num_layouts"]):
+            env.reset(seed=k)
+    else:
+        env.reset(seed=0)
+    start = time.process_time()
+    for k in range(calls):
+        env.reset(seed=1000 + k) if seeded else env.reset()
+    return (time.process_time() - start) / calls
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--advances", type=int, default=2000, help="clock advances per loop")
+    parser.add_argument("--resets", type=int, default=20, help="reset() calls per row")
     args = parser.parse_args(argv)
     n = args.advances
     rows: list[tuple[str, int, str, Callable[[], tuple[float, int]]]] = []
@@ -105,6 +128,13 @@ def main(argv: list[str] | None = None) -> None:
     for scenario, robots, name, fn in rows:
         seconds, prims = fn()
         print(f"{scenario:10s} {robots:6d}  {name:18s} {n / seconds:11.0f} {prims / seconds:14.0f}")
+    print(f"\nRescue-v0 reset() on study-5, CPU ms per call ({args.resets} calls each)")
+    for name, kwargs, seeded in (
+        ("pinned layout", {"scene_seed": "builtin"}, True),
+        ("4 layouts (warm)", {"num_layouts": 4}, False),
+        ("fresh layout", {}, True),
+    ):
+        print(f"  {name:18s} {1000 * reset_cost(kwargs, seeded, args.resets):8.2f}")
 
 
 if __name__ == "__main__":

@@ -21,13 +21,20 @@ import numpy as np
 from usarteam.control.base import TeamController
 from usarteam.control.frontier import NearestFrontierExplorer
 from usarteam.control.semi import SemiAutonomousController
-from usarteam.envs import parallel_env
+from usarteam.envs import parallel_env, table_reward
 from usarteam.maxq.errors import CheckpointError
 
 
 def drive(controller: TeamController, args: argparse.Namespace) -> dict:
     """One episode of ``controller`` through the PettingZoo API; returns its figures."""
-    env = parallel_env(scenario=args.scenario, n_robots=args.robots, max_cycles=args.steps)
+    # The built-in's fixed layout (the experiments'), scored with the paper's reward table.
+    env = parallel_env(
+        scenario=args.scenario,
+        n_robots=args.robots,
+        max_cycles=args.steps,
+        scene_seed="builtin",
+        reward_fn=table_reward,
+    )
     _, infos = env.reset(seed=args.seed)
     sim = env.sim
     controller.reset(sim.view, np.random.default_rng(args.seed))

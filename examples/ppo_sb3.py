@@ -62,6 +62,37 @@ def evaluate(policy, scenario: str, max_steps: int, layouts: int, seed: int) -> 
     }
 
 
+def plot_curve(curve: list[dict], base: dict, args: argparse.Namespace) -> None:
+    """Coverage of PPO over training steps beside the random policy's (mean +- sd)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [c["steps"] for c in curve]
+    mean = np.array([c["coverage"] for c in curve]) * 100
+    sd = np.array([c["coverage_sd"] for c in curve]) * 100
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    ax.plot(steps, mean, "o-", color="tab:blue", label="PPO (MultiInputPolicy)")
+    ax.fill_between(steps, mean - sd, mean + sd, color="tab:blue", alpha=0.2)
+    ax.axhline(100 * base["coverage"], color="tab:red", ls="--", label="random policy")
+    ax.axhspan(
+        100 * (base["coverage"] - base["coverage_sd"]),
+        100 * (base["coverage"] + base["coverage_sd"]),
+        color="tab:red",
+        alpha=0.1,
+    )
+    ax.set_xlabel("training steps")
+    ax.set_ylabel(f"coverage after {args.max_steps} steps (%)")
+    ax.set_title(f"PPO on usarteam/Rescue-v0 ({args.scenario}), {args.eval_layouts} unseen layouts")
+    ax.legend(loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="cluttered-96")
@@ -145,40 +176,27 @@ def main(argv: list[str] | None = None) -> int:
                 self.next += args.eval_every
             return True
 
+    def save() -> None:
+        plot_curve(curve, base, args)
+        result = {"args": {k: str(v) for k, v in vars(args).items()}, "random": base, "ppo": curve}
+        args.out.with_suffix(".json").write_text(json.dumps(result, indent=1), encoding="utf-8")
+
     log_eval(0)
-    model.learn(total_timesteps=args.steps, callback=Evaluator())
+    save()
+
+    class Saver(Evaluator):
+        def _on_step(self) -> bool:
+            before = len(curve)
+            super()._on_step()
+            if len(curve) > before:
+                save()  # the curve so far, after every evaluation
+            return True
+
+    model.learn(total_timesteps=args.steps, callback=Saver())
     if curve[-1]["steps"] < model.num_timesteps:
         log_eval(model.num_timesteps)
     vec.close()
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = [c["steps"] for c in curve]
-    mean = np.array([c["coverage"] for c in curve]) * 100
-    sd = np.array([c["coverage_sd"] for c in curve]) * 100
-    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
-    ax.plot(steps, mean, "o-", color="tab:blue", label="PPO (MultiInputPolicy)")
-    ax.fill_between(steps, mean - sd, mean + sd, color="tab:blue", alpha=0.2)
-    ax.axhline(100 * base["coverage"], color="tab:red", ls="--", label="random policy")
-    ax.axhspan(
-        100 * (base["coverage"] - base["coverage_sd"]),
-        100 * (base["coverage"] + base["coverage_sd"]),
-        color="tab:red",
-        alpha=0.1,
-    )
-    ax.set_xlabel("training steps")
-    ax.set_ylabel(f"coverage after {args.max_steps} steps (%)")
-    ax.set_title(f"PPO on usarteam/Rescue-v0 ({args.scenario}), {args.eval_layouts} unseen layouts")
-    ax.legend(loc="lower right")
-    ax.grid(alpha=0.3)
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out)
-    result = {"args": {k: str(v) for k, v in vars(args).items()}, "random": base, "ppo": curve}
-    args.out.with_suffix(".json").write_text(json.dumps(result, indent=1), encoding="utf-8")
+    save()
     print(f"curve: {args.out} (data {args.out.with_suffix('.json')})")
     return 0
 

@@ -19,6 +19,7 @@ import gymnasium
 import numpy as np
 
 import usarteam.envs  # noqa: F401  (registers usarteam/Rescue-v0)
+from usarteam.envs import table_reward
 
 
 def state_key(obs: dict) -> tuple[int, ...]:
@@ -77,7 +78,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tests", type=int, default=3, help="unseen evaluation seeds")
     args = parser.parse_args(argv)
 
-    env = gymnasium.make("usarteam/Rescue-v0", scenario=args.scenario, max_steps=args.steps)
+    # The paper's reward table (the controller's), not the env's default exploration reward:
+    # a flat table learns to follow the desired direction from it.
+    env = gymnasium.make(
+        "usarteam/Rescue-v0", scenario=args.scenario, max_steps=args.steps, reward_fn=table_reward
+    )
     n_actions = int(env.action_space.n)
     q: defaultdict = defaultdict(lambda: np.zeros(n_actions))
     rng = np.random.default_rng(args.seed)

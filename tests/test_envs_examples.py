@@ -13,7 +13,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 CASES = {
     "random_policy.py": (["--robots", "2", "--steps", "40"], ["coverage", "env steps/s"]),
     "tabular_q.py": (["--episodes", "2", "--steps", "40"], ["greedy Q", "states in the table"]),
-    "env_speed.py": (["--advances", "20"], ["raw+plan", "env (PettingZoo)", "env (Gymnasium)"]),
+    "env_speed.py": (
+        ["--advances", "20", "--resets", "1"],
+        ["raw+plan", "env (PettingZoo)", "env (Gymnasium)", "fresh layout"],
+    ),
     "maxq_controller.py": (
         ["--scenario", "cluttered-96", "--robots", "2", "--steps", "60"],
         ["MAXQ (shipped)", "nearest frontier"],

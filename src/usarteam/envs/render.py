@@ -54,19 +54,19 @@ ROBOT_PALETTE: np.ndarray = np.array(
     [
         (31, 119, 180),
         (255, 127, 14),
-        (44, 160, 44),
         (148, 103, 189),
         (23, 190, 207),
-        (140, 86, 75),
         (227, 119, 194),
-        (127, 127, 127),
         (188, 189, 34),
         (0, 0, 128),
+        (255, 255, 0),
+        (128, 0, 0),
+        (0, 0, 0),
     ],
     dtype=np.uint8,
 )
-"""``uint8 [10, 3]`` robot colours (matplotlib's tab10 without its red); robot ``i`` gets
-``ROBOT_PALETTE[i % 10]``, and its id is written on it."""
+"""``uint8 [10, 3]`` robot colours, chosen apart from the cell colours above; robot ``i``
+gets ``ROBOT_PALETTE[i % 10]``, and its id is written on it."""
 
 # 3x5 pixel digits, one row per string, "#" = ink.
 _DIGITS = (
