@@ -23,11 +23,19 @@ from usarteam.envs import (
 )
 from usarteam.envs.core import BUSY_MASK
 from usarteam.scene import builtin_scene
-from usarteam.testing import check_env_determinism, check_state_roundtrip
+from usarteam.testing import (
+    ConformanceError,
+    check_action_masks,
+    check_env_determinism,
+    check_seed_variety,
+    check_state_roundtrip,
+)
 from usarteam.world import WorldConfig
+from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import Primitive
 
 SCENE = "cluttered-96"
+_NOISELESS = WorldConfig(depth=DepthSensorConfig(range_noise_m=0.0))
 
 
 @pytest.fixture(autouse=True)
@@ -341,3 +349,23 @@ def test_cached_plan_gives_the_episode_fresh_planning_gives() -> None:
         assert cached.mission_over == fresh.mission_over
         if cached.mission_over:
             break
+
+
+# ---------------------------------------------------------------- reusable checkers
+
+
+@pytest.mark.parametrize("scenario", ["cluttered-96", "default"])
+def test_seed_variety_checker(scenario: str) -> None:
+    check_seed_variety(lambda: RescueEnv(scenario), steps=5)
+    check_seed_variety(lambda: parallel_env(scenario=scenario, n_robots=2), steps=5)
+
+
+def test_seed_variety_checker_catches_a_seed_that_changes_nothing() -> None:
+    with pytest.raises(ConformanceError, match="distinct episodes"):
+        # A pinned layout on a noiseless world: the seed changes nothing the robot sees.
+        check_seed_variety(lambda: RescueEnv(SCENE, scene_seed=3, world_config=_NOISELESS))
+
+
+def test_action_mask_checker() -> None:
+    check_action_masks(lambda: RescueEnv(SCENE, mask_known_obstacles=True, strict=True))
+    check_action_masks(lambda: parallel_env(scenario=SCENE, n_robots=3, strict=True))

@@ -20,6 +20,7 @@ from usarteam.scene import BUILTIN_SCENES
 from usarteam.scene.cells import HEADING_DELTAS
 from usarteam.testing import (
     ConformanceError,
+    check_action_masks,
     check_env_determinism,
     check_no_shared_observations,
     check_spaces_cached,
@@ -56,6 +57,7 @@ def test_check_env_and_conformance_on_every_builtin(scenario: str) -> None:
     check_no_shared_observations(make, seed=2, steps=25)
     check_spaces_cached(make)
     check_state_roundtrip(make, seed=3, steps_before=20, steps_after=40)
+    check_action_masks(make, seed=4, steps=15)
 
 
 def test_registered_under_a_versioned_id() -> None:

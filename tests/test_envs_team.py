@@ -28,6 +28,7 @@ from usarteam.envs import (
 from usarteam.envs.core import NO_DIRECTION
 from usarteam.scene import BUILTIN_SCENES
 from usarteam.testing import (
+    check_action_masks,
     check_env_determinism,
     check_no_shared_observations,
     check_spaces_cached,
@@ -66,6 +67,7 @@ def test_parallel_api_and_conformance_on_every_builtin(scenario: str) -> None:
     check_no_shared_observations(make, seed=4, steps=25)
     check_spaces_cached(make)
     check_state_roundtrip(make, seed=5, steps_before=20, steps_after=40)
+    check_action_masks(make, seed=6, steps=15)
 
 
 def test_aec_api_and_max_cycles() -> None:

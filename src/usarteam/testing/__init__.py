@@ -8,9 +8,11 @@ Example:
 
 from usarteam.testing.conformance import (
     ConformanceError,
+    check_action_masks,
     check_env_determinism,
     check_no_shared_observations,
     check_plain_data,
+    check_seed_variety,
     check_spaces_cached,
     check_state_roundtrip,
     rollout,
@@ -18,9 +20,11 @@ from usarteam.testing.conformance import (
 
 __all__ = [
     "ConformanceError",
+    "check_action_masks",
     "check_env_determinism",
     "check_no_shared_observations",
     "check_plain_data",
+    "check_seed_variety",
     "check_spaces_cached",
     "check_state_roundtrip",
     "rollout",

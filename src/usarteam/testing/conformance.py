@@ -13,6 +13,11 @@ from a generator seeded with ``seed`` (a random policy), so a check is itself de
   the same object on every call, across resets.
 - :func:`check_state_roundtrip`: ``get_state()`` is plain data, and restoring it (in the same
   env and in a fresh one) reproduces the original trajectory.
+- :func:`check_seed_variety`: different reset seeds start different episodes, the same seed
+  the same one, and a reset without a seed starts yet another.
+- :func:`check_action_masks`: every observation's ``action_mask`` is in its space and allows
+  some action, a ``busy`` flag agrees with ``info["busy"]``, and a policy that samples from
+  the masks runs (under ``strict=True`` it would raise on anything else).
 """
 
 from __future__ import annotations
@@ -25,9 +30,11 @@ from gymnasium.utils.env_checker import data_equivalence
 
 __all__ = [
     "ConformanceError",
+    "check_action_masks",
     "check_env_determinism",
     "check_no_shared_observations",
     "check_plain_data",
+    "check_seed_variety",
     "check_spaces_cached",
     "check_state_roundtrip",
     "rollout",
@@ -311,3 +318,115 @@ def _replay(env: Any, actions: list[Any]) -> list[tuple]:
         obs, rew, term, trunc, info = env.step(a)
         out.append(("step", a, obs, rew, term, trunc, info))
     return out
+
+
+def _digest(obj: Any) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+
+    def feed(o: Any) -> None:
+        if isinstance(o, dict):
+            for k in sorted(o, key=str):
+                h.update(str(k).encode())
+                feed(o[k])
+        elif isinstance(o, (list, tuple)):
+            for v in o:
+                feed(v)
+        elif isinstance(o, np.ndarray):
+            h.update(str(o.dtype).encode() + str(o.shape).encode() + o.tobytes())
+        else:
+            h.update(repr(o).encode())
+
+    feed(obj)
+    return h.hexdigest()
+
+
+def check_seed_variety(
+    env_fn: EnvFn, seeds: tuple[int, ...] = (0, 1, 2), *, steps: int = 5, min_distinct: int = 3
+) -> None:
+    """Reset seeds make different episodes (the Gymnasium / PettingZoo seeding contract).
+
+    Each seed's reset and first ``steps`` steps under one fixed action sequence (the same
+    for every seed, so only the env's seeding can tell the runs apart) must give at least
+    ``min_distinct`` distinct runs; a second run of a seed must repeat it, and a reset
+    without a seed after a seeded one must start a run unlike that seed's.
+
+    Raises:
+        ConformanceError: Too few distinct episodes, or a seed that does not repeat.
+    """
+    env = env_fn()
+    try:
+
+        def run(seed: int) -> str:
+            first = env.reset(seed=seed)
+            return _digest([first, *rollout(env, 12345, steps, reset=False)])
+
+        runs = {s: run(s) for s in seeds}
+        if len(set(runs.values())) < min_distinct:
+            raise ConformanceError(
+                f"reset seeds {list(seeds)} gave {len(set(runs.values()))} distinct episodes, "
+                f"expected at least {min_distinct}: the seed changes too little"
+            )
+        again = run(seeds[0])
+        if again != runs[seeds[0]]:
+            raise ConformanceError(f"reset(seed={seeds[0]}) did not repeat its episode")
+        env.reset(seed=seeds[0])
+        first = env.reset()
+        if _digest(first) == _digest(env.reset(seed=seeds[0])):
+            raise ConformanceError(
+                "reset() without a seed repeated the previous seed's episode: it must continue "
+                "the generator"
+            )
+    finally:
+        env.close()
+
+
+def check_action_masks(env_fn: EnvFn, seed: int = 0, steps: int = 50) -> None:
+    """``action_mask`` (and ``busy``) observations are consistent and usable.
+
+    Runs a policy that samples each agent's action from its mask. Every observation that
+    holds an ``action_mask`` must have it inside its space with at least one allowed action;
+    where the observation has ``busy`` and the info ``busy``, they agree.
+
+    Raises:
+        ConformanceError: A mask outside its space or allowing nothing, or busy flags that
+            disagree.
+    """
+    env = env_fn()
+    parallel = _is_parallel(env)
+    rng = np.random.default_rng(seed)
+
+    def check(agent: str, obs: Any, info: Any, space: Any) -> None:
+        if not isinstance(obs, dict) or "action_mask" not in obs:
+            raise ConformanceError(f"{agent}: the observation has no action_mask")
+        mask = obs["action_mask"]
+        if not space["action_mask"].contains(mask):
+            raise ConformanceError(f"{agent}: action_mask {mask!r} is outside its space")
+        if not np.any(mask):
+            raise ConformanceError(f"{agent}: action_mask allows no action")
+        has_busy = "busy" in obs and isinstance(info, dict) and "busy" in info
+        if has_busy and bool(obs["busy"]) != bool(info["busy"]):
+            raise ConformanceError(
+                f"{agent}: observation busy={obs['busy']} but info busy={info['busy']}"
+            )
+
+    def pick(obs: Any) -> int:
+        return int(rng.choice(np.flatnonzero(obs["action_mask"])))
+
+    try:
+        obs, info = env.reset(seed=seed)
+        for _ in range(steps):
+            if parallel:
+                if not env.agents:
+                    break
+                for a in env.agents:
+                    check(a, obs[a], info.get(a), env.observation_space(a))
+                obs, _, _, _, info = env.step({a: pick(obs[a]) for a in env.agents})
+            else:
+                check("the agent", obs, info, env.observation_space)
+                obs, _, term, trunc, info = env.step(pick(obs))
+                if term or trunc:
+                    obs, info = env.reset()
+    finally:
+        env.close()
