@@ -150,6 +150,8 @@ def test_strict_mode_makes_misuse_an_error() -> None:
                 continue
             acts[a] = int(rng.choice(allowed))
         obs, *_ = par.step(acts)
+    # PettingZoo's API test samples from the masks: it passes under strict mode.
+    parallel_api_test(parallel_env(scenario=SCENE, n_robots=3, strict=True), num_cycles=15)
     # Not strict: the same misuse is documented behaviour (STANDBY, ignored).
     loose = parallel_env(scenario=SCENE, n_robots=3)
     loose.reset(seed=1)
