@@ -1,10 +1,13 @@
-"""What the envs reward: one primitive's outcome, scored by the controller's reward table.
+"""What the envs reward: one primitive's outcome, as a :class:`Transition`, scored by a
+reward function.
 
 The envs describe each completed primitive as a :class:`Transition` (plain facts, taken from
 the robot's observation when it was commanded and from the world's outcome) and pass it to a
-reward function ``Callable[[Transition], float]``. The default, :func:`table_reward`, scores
-it with :mod:`usarteam.control.rewards`, the table the MAXQ controller trains on, so an RL
-agent in these envs and the shipped controller are judged alike:
+reward function ``Callable[[Transition], float]``. The default is
+:data:`exploration_reward` (:class:`ExplorationReward`: newly classified cells and victims
+found pay, small penalties). :func:`table_reward` scores it with
+:mod:`usarteam.control.rewards`, the paper's table the MAXQ controller trains on, so an RL
+agent and the shipped controller can be judged alike:
 
 - ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_reward`
   (the paper's NG rewards: +10 avoiding an obstacle, +10 into an unvisited cell in the desired
@@ -121,7 +124,7 @@ def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
 
 
 def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
-    """The envs' default reward: the controller's reward table (see the module docstring)."""
+    """The paper's reward table, the controller's (see the module docstring)."""
     if t.primitive in NG_PRIMITIVES:
         return _ng(t, table, t.bonus_used)
     if t.primitive == Primitive.TAG:
