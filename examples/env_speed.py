@@ -11,9 +11,10 @@ Three loops over the same scene and team, each driven by random navigation primi
   the above plus observations, rewards and infos (the env replans only when the map, the
   frontier or the passable cells changed, so it may beat ``raw+plan``).
 
-Then the cost of ``RescueEnv.reset()``: on a pinned layout, on a warm set of 4 layouts
-(``num_layouts=4``), and on a fresh layout (the default: the scene generator and the world's
-ray tables run for every new layout).
+Then the cost of ``RescueEnv.reset()``: on a pinned layout, the same without the world's
+range-noise table (``noise_table_size=0``: the table the world rebuilds from every new seed),
+on a warm set of 4 layouts (``num_layouts=4``), and on a fresh layout (the default: the scene
+generator and the world's ray tables run for every new layout).
 
 Rates are per CPU second of this process (``time.process_time``), so that other load on the
 machine does not skew them.
@@ -33,7 +34,8 @@ from usarteam.control.mission import new_team_map
 from usarteam.envs import RescueEnv, parallel_env
 from usarteam.perception.terrain import classify_terrain
 from usarteam.scene import builtin_scene
-from usarteam.world import World
+from usarteam.world import World, WorldConfig
+from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import Primitive
 
 
@@ -87,6 +89,10 @@ def gym_env_loop(scenario: str, advances: int) -> tuple[float, int]:
     return time.process_time() - start, env.sim.world.n_steps
 
 
+NO_NOISE_TABLE = DepthSensorConfig(noise_table_size=0)
+"""Depth sensors drawing fresh normals per scan: no range-noise table to rebuild per reset."""
+
+
 def reset_cost(kwargs: dict, seeded: bool, calls: int) -> float:
     """CPU seconds per ``reset()`` of a Rescue-v0 env built with ``kwargs`` (a warm-up
     reset of each layout first, except for fresh layouts, which are new on every call)."""
@@ -131,6 +137,11 @@ def main(argv: list[str] | None = None) -> None:
     print(f"\nRescue-v0 reset() on study-5, CPU ms per call ({args.resets} calls each)")
     for name, kwargs, seeded in (
         ("pinned layout", {"scene_seed": "builtin"}, True),
+        (
+            "pinned, no table",
+            {"scene_seed": "builtin", "world_config": WorldConfig(depth=NO_NOISE_TABLE)},
+            True,
+        ),
         ("4 layouts (warm)", {"num_layouts": 4}, False),
         ("fresh layout", {}, True),
     ):
