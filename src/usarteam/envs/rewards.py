@@ -156,9 +156,9 @@ class ExplorationReward:
     re-tag of a victim found before costs only the time. Nothing here reads the desired
     direction, so a policy is paid for what it finds, not for following the planner.
 
-    Measured on ``cluttered-96`` (4 layouts, 200 steps; ``docs/envs.md``): driving forward
-    whenever the cell ahead is free earns about +49, the nearest-frontier explorer +160,
-    turning on the spot -2, a random policy over the four moves +7.
+    Measured on ``cluttered-96`` (4 layouts, 200 steps; ``benchmarks/env_rewards.py``):
+    driving forward whenever the cell ahead is free earns about +26, the nearest-frontier
+    explorer +155, turning on the spot -2, a random policy over the four moves about 0.
     """
 
     new_cell: float = 0.5
