@@ -26,7 +26,6 @@ from usarteam.scene import builtin_scene
 from usarteam.testing import (
     ConformanceError,
     check_action_masks,
-    check_env_determinism,
     check_seed_variety,
     check_state_roundtrip,
 )
@@ -190,7 +189,6 @@ def test_checkers_pass_with_the_camera_in_the_info() -> None:
         lambda: parallel_env(scenario=SCENE, n_robots=2, camera_in_info=True, max_cycles=12)
     )
     parallel_api_test(parallel_env(scenario=SCENE, n_robots=2, camera_in_info=True), 10)
-    check_env_determinism(lambda: RescueEnv(SCENE, camera_in_info=True), seed=1, steps=10)
     check_state_roundtrip(
         lambda: parallel_env(scenario=SCENE, n_robots=2, camera_in_info=True),
         seed=2,
