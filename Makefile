@@ -39,11 +39,15 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/world.py
 	$(BIN)/python benchmarks/perception.py
 
-# The shipped MAXQ model (src/usarteam/data/maxq_team.maxq.json), made by the training command.
+# The shipped MAXQ models (src/usarteam/data/), made by the training command: the shielded
+# configuration (every shield on) and the paper configuration (no shield).
 model: $(STAMP)
-	$(BIN)/python -m usarteam.control.training --robots 10 --trials 30 --seed 0 \
+	$(BIN)/python -m usarteam.control.training --config shielded --robots 10 --trials 30 --seed 0 \
 		--out src/usarteam/data/maxq_team.maxq.json \
 		--csv $(OUT)/train/maxq_team.csv --png $(OUT)/train/maxq_team.png
+	$(BIN)/python -m usarteam.control.training --config paper --robots 10 --trials 30 --seed 0 \
+		--out src/usarteam/data/maxq_team_paper.maxq.json \
+		--csv $(OUT)/train/maxq_team_paper.csv --png $(OUT)/train/maxq_team_paper.png
 
 clean:
 	rm -rf $(OUT) .pytest_cache

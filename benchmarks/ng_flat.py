@@ -10,7 +10,7 @@ the start (to its nearest free neighbour), E is 6-24 from V's free neighbours.
 Actions (both learners): RotL, RotR, Fwd, Bwd, Wait (STANDBY), Tag, ESS. Rewards
 (``usarteam.control.rewards``, ``DEFAULT_REWARDS``):
 
-- NG primitives: :func:`~usarteam.control.rewards.ng_reward` with the desired direction D_E
+- NG primitives: :func:`~usarteam.control.rewards.ng_outcome` with the desired direction D_E
   towards the *current* target (V until tagged, then E): D_E is the first step of the shortest
   path (climbable cells cost 2, no corner cutting, ties within 0.3 go straight ahead, as the
   controller's ``best_step``); next to V it is the direction to face V. The path progress is
@@ -86,11 +86,11 @@ from usarteam.control.features import (
     CLIMB,
     FREE,
     ROBOT,
-    _Graph,
     dist_class,
     local_cells,
 )
-from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, heading_error, ng_reward
+from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, heading_error, ng_outcome
+from usarteam.mapping import GridGraph
 from usarteam.maxq import (
     AgentConfig,
     Call,
@@ -266,7 +266,7 @@ class SceneMap:
         self.merged = np.where(self.free, terrain, CellClass.NON_CLIMBABLE).astype(np.uint8)
         self.cost = np.where(terrain == CellClass.CLIMBABLE, config.climb_cost, 1.0)
         self.cost_flat: list[float] = self.cost.ravel().tolist()
-        self.graph = _Graph(self.h, self.w)
+        self.graph = GridGraph(self.h, self.w)
         self.cells = np.flatnonzero(self.free)
         doors = {r * self.w + c for d in scene.doorways for r, c in d.cells}
         self.doors = np.array(sorted(k for k in doors if self.free.ravel()[k]), dtype=np.int64)
@@ -509,7 +509,7 @@ class IdentifyAndLeave:
         return r, self.state, self.done, truncated
 
     def _navigate(self, action: int) -> float:
-        """One NG primitive, rewarded by ``ng_reward`` as the controller rewards it."""
+        """One NG primitive, rewarded by ``ng_outcome`` as the controller rewards it."""
         ep = self._episode()
         w = self.scene.w
         target = _E if self.tagged else _V
@@ -526,7 +526,7 @@ class IdentifyAndLeave:
             nr, nc = self._front()
             faced = self._ok(nr, nc) and not bool(self.visited[nr * w + nc])
             turn = heading_error(h0, d) - heading_error(self.heading, d) if d >= 0 else 0
-            r = ng_reward(
+            out = ng_outcome(
                 prim,
                 heading_after=self.heading,
                 desired_direction=desired,
@@ -539,9 +539,9 @@ class IdentifyAndLeave:
                 turn_progress_steps=turn,
                 table=self.rw,
             )
-            if not bonus_used and (front_blocked or faced):
+            if out.bonus_paid:
                 self.bonus_paid[here] = True
-            return r
+            return out.reward
         move_dir = h0 if action == FWD else (h0 + 4) % 8
         collided = not self._step_ok(self.r, self.c, move_dir)
         dist = ep.to_e if self.tagged else ep.to_v
@@ -552,7 +552,7 @@ class IdentifyAndLeave:
             there = tr * w + tc
             progress = dist[here] - dist[there]
             entered_unvisited = not bool(self.visited[there])
-        r = ng_reward(
+        out = ng_outcome(
             prim,
             heading_after=h0,
             desired_direction=desired,
@@ -565,7 +565,7 @@ class IdentifyAndLeave:
             path_progress_cells=progress,
             table=self.rw,
         )
-        if action == BWD and front_blocked and not bonus_used:
+        if out.bonus_paid:
             self.bonus_paid[here] = True
         if not collided:
             self.r, self.c = tr, tc
@@ -575,7 +575,7 @@ class IdentifyAndLeave:
         # avoiding (the controller's ``entry_blocked``).
         nfr, nfc = self._front()
         self.entry_blocked = collided or not self._ok(nfr, nfc)
-        return r
+        return out.reward
 
 
 _DIR_OF = {(_DR[d], _DC[d]): d for d in range(8)}

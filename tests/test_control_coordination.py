@@ -7,10 +7,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from usarteam.control.features import BLOCKED, FREE, ROBOT, FeatureConfig, _Graph
-from usarteam.control.hierarchy import TURN_LEFT, TURN_RIGHT, HierarchyConfig, RobotState
+from usarteam.control.features import BLOCKED, FREE, ROBOT, FeatureConfig
+from usarteam.control.hierarchy import (
+    SHIELDED,
+    TURN_LEFT,
+    TURN_RIGHT,
+    HierarchyConfig,
+    RobotState,
+)
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
+from usarteam.mapping import GridGraph
 from usarteam.scene import generate_scene
 from usarteam.world.types import Primitive
 
@@ -30,8 +37,9 @@ def _started(
 @pytest.mark.parametrize("free_first", [True, False])
 def test_root_offers_occupied_sub_scenes_only_when_none_is_free(free_first):
     # Nearest first, whatever is left there (test_control_join covers the time saved).
-    config = SemiConfig(camera=False, free_first=free_first, join_gain_fraction=None)
-    ctrl = _started(config, n_robots=6)
+    shields = SHIELDED - {"join_gain"} - (set() if free_first else {"free_first"})
+    config = SemiConfig(camera=False, hierarchy=HierarchyConfig(shields=frozenset(shields)))
+    ctrl = _started(config, n_robots=6, tables=None)
     offered = ctrl.region_candidates(0)
     assert len(offered) == ctrl.hconfig.root_candidates
     assert all(key[0] != 1 for _, key in offered)  # nobody bound anywhere: all free
@@ -52,7 +60,7 @@ def test_root_offers_occupied_sub_scenes_only_when_none_is_free(free_first):
 def test_diagonals_follow_the_worlds_corner_rule():
     passable = np.ones((2, 2), dtype=bool)
     cost = np.ones((2, 2))
-    graph = _Graph(2, 2)
+    graph = GridGraph(2, 2)
 
     def diagonal(p: np.ndarray, strict: bool) -> bool:
         return bool(graph.build(p, cost, strict).toarray()[0, 3] > 0)
@@ -145,7 +153,10 @@ def test_a_robot_works_on_the_frontier_lying_in_its_sub_scene():
     """Frontier cells that explore another sub-scene but lie in the robot's (here: hall cells
     in front of unseen doorways) are the robot's work too (NUR offered three clusters: the
     shipped hierarchy offers the nearest only)."""
-    three = SemiConfig(camera=False, hierarchy=HierarchyConfig(nur_candidates=3))
+    three = SemiConfig(
+        camera=False,
+        hierarchy=HierarchyConfig(nur_candidates=3, shields=SHIELDED - {"nearest_cluster"}),
+    )
     ctrl = _started(three, tables=None)
     f = ctrl.features
     mine = ctrl.robot_frontier(0)
@@ -165,7 +176,11 @@ def test_a_robot_works_on_the_frontier_lying_in_its_sub_scene():
 def test_nur_is_offered_the_nearest_cluster():
     """The shipped hierarchy's NUR binds the nearest of the clusters a wider one offers."""
     ctrl = _started(
-        SemiConfig(camera=False, hierarchy=HierarchyConfig(nur_candidates=3)), tables=None
+        SemiConfig(
+            camera=False,
+            hierarchy=HierarchyConfig(nur_candidates=3, shields=SHIELDED - {"nearest_cluster"}),
+        ),
+        tables=None,
     )
     f = ctrl.features
     r, c = int(f.rows[0]), int(f.cols[0])

@@ -207,7 +207,7 @@ def test_ng_reward_pays_no_cycle():
     )
     assert fwd > 0 > fwd + bwd
     assert heading_error(0, 7) == 1 and heading_error(2, 6) == 4
-    with pytest.raises(ValueError, match="ng_reward needs"):
+    with pytest.raises(ValueError, match="ng_outcome needs"):
         ng_reward(
             Primitive.TAG,
             heading_after=0,

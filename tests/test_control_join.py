@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import usarteam.control.semi as semi
+import usarteam.control.semi.allocation as semi
+from usarteam.control.hierarchy import SHIELDED, HierarchyConfig
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig, open_unknown_cells
 from usarteam.scene import generate_scene
@@ -16,7 +17,7 @@ def _all_bound(config: SemiConfig, n_robots: int = 6) -> SemiAutonomousControlle
     """A controller three seconds into a mission, every robot but 0 bound to a sub-scene
     with a frontier, so that none is free for robot 0."""
     scene = generate_scene(240, 4, seed=3)
-    ctrl = SemiAutonomousController(config)
+    ctrl = SemiAutonomousController(config, tables=None)
     run_mission(scene, n_robots, ctrl, seed=0, config=MissionConfig(max_time_s=3.0))
     for m in ctrl.memory:
         m.assigned = None
@@ -67,9 +68,16 @@ def test_join_gain_halves_with_a_second_robot_and_falls_with_the_distance():
     assert ctrl.join_gains(regions, far, none)[g] < 0
 
 
+def _config(fraction: float | None) -> SemiConfig:
+    """``None``: the join_gain shield off."""
+    if fraction is None:
+        return SemiConfig(camera=False, hierarchy=HierarchyConfig(shields=SHIELDED - {"join_gain"}))
+    return SemiConfig(camera=False, join_gain_fraction=fraction)
+
+
 @pytest.mark.parametrize("fraction", [0.5, None])
 def test_a_robot_joins_where_search_is_left(monkeypatch, fraction):
-    ctrl = _all_bound(SemiConfig(camera=False, join_gain_fraction=fraction))
+    ctrl = _all_bound(_config(fraction))
     nearest_first = [g for g, _ in ctrl.region_candidates(0)]
     near, far = nearest_first[0], nearest_first[-1]
     assert near != far
@@ -91,7 +99,7 @@ def test_a_robot_joins_where_search_is_left(monkeypatch, fraction):
 def test_the_larger_free_room_starts_first(monkeypatch, fraction):
     """Among free sub-scenes too: a far room with much left before a near one with little
     (longest first shortens the mission's last room)."""
-    ctrl = _all_bound(SemiConfig(camera=False, join_gain_fraction=fraction))
+    ctrl = _all_bound(_config(fraction))
     for m in ctrl.memory:
         m.assigned = None
     nearest_first = [g for g, _ in ctrl.region_candidates(0)]

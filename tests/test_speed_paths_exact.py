@@ -11,8 +11,9 @@ import numpy as np
 from scipy import ndimage
 
 from helpers_world import SKIN_RGB, walled_scene
-from usarteam.control.features import CameraCoverage, TeamFeatures, _Graph, _region_clusters
+from usarteam.control.features import CameraCoverage, TeamFeatures, _region_clusters
 from usarteam.control.mission import new_team_map
+from usarteam.mapping import GridGraph
 from usarteam.perception import classify_terrain
 from usarteam.scene import generate_scene
 from usarteam.scene.cells import Heading
@@ -55,11 +56,11 @@ def test_coverage_counted_on_samples_equals_counting_pixels() -> None:
 def test_graph_with_the_same_passable_cells_equals_a_fresh_build() -> None:
     rng = np.random.default_rng(0)
     passable = rng.random((9, 11)) < 0.7
-    graph = _Graph(9, 11)
+    graph = GridGraph(9, 11)
     graph.build(passable, np.ones((9, 11)))
     cost = np.where(rng.random((9, 11)) < 0.3, 2.0, 1.0)
     kept = graph.build(passable, cost)  # edges kept, weights recomputed
-    fresh = _Graph(9, 11).build(passable, cost)
+    fresh = GridGraph(9, 11).build(passable, cost)
     assert np.array_equal(kept.indptr, fresh.indptr)
     assert np.array_equal(kept.indices, fresh.indices)
     assert kept.data.tobytes() == fresh.data.tobytes()

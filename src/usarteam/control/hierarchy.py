@@ -53,37 +53,139 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from enum import IntEnum
+from typing import Any, Protocol
 
-from usarteam.control.features import BLOCKED, CLIMB, FREE, ROBOT, dist_class, local_cells
+from usarteam.control.features import BLOCKED, CLIMB, FREE, ROBOT, dist_class
+from usarteam.control.rewards import RewardTable
 from usarteam.maxq import Call, Hierarchy, Primitive, Subtask, constant_key
 from usarteam.world.types import Primitive as WorldPrimitive
 
-if TYPE_CHECKING:
-    from usarteam.control.semi import SemiAutonomousController
-
 __all__ = [
+    "CONFIGS",
     "LOGICAL",
+    "PAPER_CONFIG",
+    "SHIELDED",
+    "SHIELDED_CONFIG",
+    "SHIELDS",
     "TURN_LEFT",
     "TURN_RIGHT",
     "WORLD_ACTION",
+    "CandidateView",
     "HierarchyConfig",
+    "Logical",
+    "LogicalAction",
+    "MemoryView",
     "RobotState",
+    "StateQueries",
     "build_hierarchy",
 ]
 
 
+SHIELDS: dict[str, str] = {
+    "free_first": "Root is offered only sub-scenes no other robot is bound to while one of them "
+    "has a reachable frontier (occupied ones once none is free).",
+    "join_gain": "Of those, Root is offered only the sub-scenes where the robot saves the "
+    "search at least SemiConfig.join_gain_fraction of the best saving (time-saved rule).",
+    "nearest_cluster": "NUR is offered only the nearest frontier cluster of its sub-scene as "
+    "the exploration target (Aim_0), not a choice among nur_candidates clusters.",
+    "forward_when_free": "NG may not rotate while the robot faces a free cell in the desired "
+    "direction D_E: only Fwd / Bwd remain.",
+    "back_up_behind": "With D_E straight behind a free cell (and nothing new for the camera "
+    "there), NG's only choice is Bwd.",
+    "no_undo_turn": "NG may not undo its last rotation (for the same D_E) before the robot "
+    "has moved.",
+    "wait_only_for_robot": "NG's Wait is offered only while another robot stands (or drives "
+    "into) the cell in front.",
+    "victim_interrupts": "A victim candidate of the robot ends NUR at once (SSS then "
+    "chooses VI or HighHC); without it a candidate waits until NUR ends (Standby).",
+    "help_when_triggered": "While a help trigger holds (stuck; a victim candidate in the "
+    "uncertain band) the HC subtask is the only choice; without it HC is one more learned "
+    "option next to the others.",
+}
+"""Every hand-written rule that removes or replaces a learned choice, one line each.
+
+Masks for what is impossible or meaningless (tagging with no candidate, navigating without a
+target, a zero-time exit before any primitive in the sub-scene) are not shields: they hold in
+every configuration."""
+
+SHIELDED: frozenset[str] = frozenset(SHIELDS)
+"""All shields on: the ``shielded`` configuration."""
+
+
 @dataclass(frozen=True)
 class HierarchyConfig:
-    """Shape of the hierarchy (part of a model's identity)."""
+    """Shape of the hierarchy and the shields on its choices (part of a model's identity)."""
 
     root_candidates: int = 3
     """Number of ``Select_k`` children of Root."""
     nur_candidates: int = 1
-    """Number of ``Aim_k`` children of NUR. One: NUR binds the nearest frontier cluster of its
-    sub-scene and learns when to navigate, stand by or hand over. With three, the learned
-    choice among the nearest clusters took a farther one on 10-14 % of its choices and cost
-    4-23 s at 5 robots (18 layouts), nothing gained at 10 or 15 (see docs/control.md)."""
+    """Number of ``Aim_k`` children of NUR (the exploration targets NUR chooses among)."""
+    shields: frozenset[str] = SHIELDED
+    """The shields that are on (names of :data:`SHIELDS`)."""
+    name: str = "shielded"
+    """Name of the configuration (``shielded``, ``paper`` or any other)."""
+
+    def __post_init__(self) -> None:
+        shields = frozenset(self.shields)
+        unknown = sorted(shields - SHIELDED)
+        if unknown:
+            raise ValueError(
+                f"HierarchyConfig.shields: unknown shield(s) {unknown}; valid: {sorted(SHIELDED)}"
+            )
+        object.__setattr__(self, "shields", shields)
+        if self.root_candidates < 1 or self.nur_candidates < 1:
+            raise ValueError(
+                "root_candidates and nur_candidates must be >= 1, got "
+                f"{self.root_candidates} and {self.nur_candidates}"
+            )
+
+    def shield(self, name: str) -> bool:
+        """Whether shield ``name`` is on.
+
+        Raises:
+            ValueError: If ``name`` is not a shield.
+        """
+        if name not in SHIELDS:
+            raise ValueError(f"unknown shield {name!r}; valid: {sorted(SHIELDED)}")
+        return name in self.shields
+
+    def identity(self) -> dict[str, object]:
+        """What a model file records of the configuration (compared on loading)."""
+        return {
+            "name": self.name,
+            "root_candidates": int(self.root_candidates),
+            "nur_candidates": int(self.nur_candidates),
+            "shields": sorted(self.shields),
+        }
+
+    @classmethod
+    def from_identity(cls, data: dict[str, object]) -> HierarchyConfig:
+        """The inverse of :meth:`identity`.
+
+        Raises:
+            ValueError: If ``data`` is not a configuration identity.
+        """
+        try:
+            return cls(
+                root_candidates=int(data["root_candidates"]),  # type: ignore[call-overload]
+                nur_candidates=int(data["nur_candidates"]),  # type: ignore[call-overload]
+                shields=frozenset(str(x) for x in data["shields"]),  # type: ignore[attr-defined]
+                name=str(data["name"]),
+            )
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"not a hierarchy configuration: {data!r} ({exc})") from None
+
+
+SHIELDED_CONFIG = HierarchyConfig()
+"""The shielded configuration: every shield on, NUR bound to the nearest cluster."""
+
+PAPER_CONFIG = HierarchyConfig(nur_candidates=3, shields=frozenset(), name="paper")
+"""The paper's configuration: no shield; Root's sub-scene, NUR's target among three
+clusters, NG's primitive, Standby, VI and HC are all learned choices of Fig. 1."""
+
+CONFIGS: dict[str, HierarchyConfig] = {"shielded": SHIELDED_CONFIG, "paper": PAPER_CONFIG}
+"""The named configurations (``usarteam train --config NAME``)."""
 
 
 WORLD_ACTION: dict[str, WorldPrimitive] = {
@@ -99,8 +201,32 @@ WORLD_ACTION: dict[str, WorldPrimitive] = {
 NAME_OF_WORLD: dict[int, str] = {int(v): k for k, v in WORLD_ACTION.items()}
 """World primitive -> hierarchy primitive name (for the operator's primitives)."""
 
+
+class Logical(IntEnum):
+    """Zero-time primitives the controller executes itself (no world primitive)."""
+
+    SELECT = 0
+    """Root's ``Select_k``: bind SSS to candidate sub-scene ``k``."""
+    AIM = 1
+    """NUR's ``Aim_k``: bind candidate exploration target ``k``."""
+    STANDBY = 2
+    """NUR's ``Standby``: end the exploration of the sub-scene."""
+    EXIT = 3
+    """SSS's ``ESS``: exit the sub-scene."""
+
+
+@dataclass(frozen=True)
+class LogicalAction:
+    """The ``action`` of a zero-time hierarchy primitive."""
+
+    kind: Logical
+    """What it does."""
+    slot: int = 0
+    """The candidate it binds (``SELECT`` / ``AIM``)."""
+
+
 LOGICAL = frozenset({"ESS", "Standby"})
-"""Zero-time primitives executed by the controller itself (besides ``Select_k``/``Aim_k``)."""
+"""Names of the zero-time primitives besides ``Select_k`` / ``Aim_k``."""
 
 TURN_LEFT, TURN_RIGHT = 1, 2
 """Values of the controller's per-robot ``last_turn`` (0: none since the last move)."""
@@ -108,6 +234,74 @@ TURN_LEFT, TURN_RIGHT = 1, 2
 _DIST_BOUNDS_ROOT = (10.0, 25.0)
 _DIST_BOUNDS_NUR = (3.0, 8.0, 16.0)
 _DIST_BOUNDS_PATH = (1.0, 3.0, 7.0)
+
+
+class MemoryView(Protocol):
+    """What the hierarchy reads of the controller's memory of one robot."""
+
+    assigned: int | None
+    """Sub-scene SSS is bound to (``None``: none)."""
+    exited: bool
+    """ESS was executed since the binding."""
+    standby: bool
+    """Standby was executed since the binding."""
+    target: int
+    """Flat cell of NG's target (``-1``: none)."""
+    desired: int
+    """The desired direction ``D_E`` (heading 0..7; ``-1``: none)."""
+    moves: int
+    """Successful moves so far."""
+    moves_in_sss: int
+    """World primitives since the sub-scene was bound."""
+    last_turn: int
+    """Last rotation since the last move (``TURN_LEFT`` / ``TURN_RIGHT``, 0: none)."""
+    turn_desired: int
+    """The ``D_E`` that rotation was made for."""
+
+    def path_left(self) -> int:
+        """Path length to NG's target in cells (0 without a target)."""
+        ...
+
+
+class CandidateView(Protocol):
+    """What the hierarchy reads of a victim candidate."""
+
+    row: int
+    col: int
+    band: int
+
+
+class StateQueries(Protocol):
+    """The queries the hierarchy's state functions and masks ask of a controller.
+
+    :class:`usarteam.control.semi.SemiAutonomousController` answers them; the hierarchy needs
+    nothing else of it.
+    """
+
+    hconfig: HierarchyConfig
+    rewards: RewardTable
+    memory: Sequence[MemoryView]
+
+    def heading(self, robot: int) -> int: ...
+    def has_work(self, robot: int) -> bool: ...
+    def sub_scenes_with_work(self) -> int: ...
+    def region_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]: ...
+    def region_frontiers_for(self, robot: int, region: int) -> int: ...
+    def robot_region(self, robot: int) -> int: ...
+    def has_claimed(self, robot: int) -> bool: ...
+    def claimed_candidate(self, robot: int) -> CandidateView | None: ...
+    def victim_uncertain(self, robot: int) -> bool: ...
+    def stuck(self, robot: int) -> bool: ...
+    def target_candidates(self, robot: int) -> list[tuple[int, tuple[int, ...]]]: ...
+    def local_cells(self, robot: int) -> tuple[int, ...]: ...
+    def front_visited(self, robot: int) -> bool: ...
+    def bonus_used(self, robot: int) -> bool: ...
+    def distance_to_cell(self, robot: int, row: int, col: int) -> float: ...
+    def faces(self, robot: int, row: int, col: int) -> bool: ...
+    def can_tag(self, robot: int, cand: Any) -> bool: ...
+    def camera_would_see_new(self, robot: int, heading: int) -> bool: ...
+    def joint_exit_choice(self, robot: int) -> str | None: ...
+    def robots_in_group(self, robot: int) -> int: ...
 
 
 class RobotState:
@@ -128,7 +322,7 @@ class RobotState:
         "robot",
     )
 
-    def __init__(self, ctrl: SemiAutonomousController, robot: int) -> None:
+    def __init__(self, ctrl: StateQueries, robot: int) -> None:
         self.ctrl = ctrl
         self.robot = robot
         self.mem = ctrl.memory[robot]
@@ -160,7 +354,7 @@ class RobotState:
 
     def root_progress_key(self) -> int:
         """Class of how many sub-scenes still have reachable frontiers (0, 1-2, 3+)."""
-        n = int((self.ctrl.features.region_frontier_counts > 0).sum())
+        n = self.ctrl.sub_scenes_with_work()
         return 0 if n == 0 else (1 if n <= 2 else 2)
 
     # -- SSS --------------------------------------------------------------------------------
@@ -200,14 +394,7 @@ class RobotState:
     def local(self) -> tuple[int, ...]:
         """The 8 surrounding cells' local classes, relative to the heading."""
         if self._local is None:
-            f = self.ctrl.features
-            self._local = local_cells(
-                f.merged,
-                self.ctrl.others_at(self.robot),
-                int(f.rows[self.robot]),
-                int(f.cols[self.robot]),
-                int(self.ctrl.heading(self.robot)),
-            )
+            self._local = self.ctrl.local_cells(self.robot)
         return self._local
 
     def desired_rel(self) -> int:
@@ -279,8 +466,10 @@ def _sss_key(s: RobotState, p: Any) -> tuple[int, int, int]:
 
 
 def _sss_available(s: RobotState, p: Any) -> Sequence[bool]:
-    # Children: NUR, VI, ESS, HighHC. HighHC is the only choice while its trigger holds.
-    if s.ctrl.victim_uncertain(s.robot):
+    # Children: NUR, VI, ESS, HighHC. Shield help_when_triggered: HighHC is the only choice
+    # while its trigger holds; without it HighHC is offered next to the others.
+    uncertain = s.ctrl.victim_uncertain(s.robot)
+    if uncertain and s.ctrl.hconfig.shield("help_when_triggered"):
         return [False, False, False, True]
     vi = s.ctrl.has_claimed(s.robot)
     # ESS before the sub-scene is done needs one world primitive in it (no zero-time cycles).
@@ -293,7 +482,7 @@ def _sss_available(s: RobotState, p: Any) -> Sequence[bool]:
             ess = False
         elif joint == "ESS":
             nur = False
-    return [nur, vi, ess, False]
+    return [nur, vi, ess, uncertain]
 
 
 def _sss_coordination(others: tuple[str, ...]) -> tuple[int, int]:
@@ -303,19 +492,20 @@ def _sss_coordination(others: tuple[str, ...]) -> tuple[int, int]:
 
 
 def _nur_terminal(s: RobotState, p: Any) -> bool:
-    # A victim candidate interrupts exploration: SSS then chooses VI (or HighHC).
-    return (
-        s.mem.standby
-        or s.mem.assigned is None
-        or s.ctrl.has_claimed(s.robot)
-        or s.ctrl.victim_uncertain(s.robot)
-    )
+    # Shield victim_interrupts: a victim candidate interrupts exploration (SSS then chooses
+    # VI or HighHC); without it a candidate waits until NUR ends (Standby).
+    if s.mem.standby or s.mem.assigned is None:
+        return True
+    if not s.ctrl.hconfig.shield("victim_interrupts"):
+        return False
+    return s.ctrl.has_claimed(s.robot) or s.ctrl.victim_uncertain(s.robot)
 
 
 def _nur_available(s: RobotState, p: Any) -> Sequence[bool]:
     # Children: Aim_0..Aim_{K-1}, NG(step=0), NG(step=1), Standby, LowHC.
     k_nur = s.ctrl.hconfig.nur_candidates
-    if s.ctrl.stuck(s.robot):
+    stuck = s.ctrl.stuck(s.robot)
+    if stuck and s.ctrl.hconfig.shield("help_when_triggered"):
         return [False] * (k_nur + 3) + [True]
     n = len(s.aim_candidates())
     has_target = s.mem.target >= 0
@@ -325,7 +515,7 @@ def _nur_available(s: RobotState, p: Any) -> Sequence[bool]:
         has_target and par == 0,
         has_target and par == 1,
         standby,
-        False,
+        stuck,
     ]
 
 
@@ -339,46 +529,44 @@ def _vi_terminal(s: RobotState, p: Any) -> bool:
 
 def _vi_available(s: RobotState, p: Any) -> Sequence[bool]:
     # Children: NG(step=0), NG(step=1), Tag, LowHC.
-    if s.ctrl.stuck(s.robot):
+    stuck = s.ctrl.stuck(s.robot)
+    if stuck and s.ctrl.hconfig.shield("help_when_triggered"):
         return [False, False, False, True]
     c = s.ctrl.claimed_candidate(s.robot)
     can_tag = c is not None and s.ctrl.can_tag(s.robot, c)
     has_target = s.mem.target >= 0
     par = s.mem.moves % 2
-    return [has_target and par == 0, has_target and par == 1, can_tag, False]
+    return [has_target and par == 0, has_target and par == 1, can_tag, stuck]
 
 
 def _ng_available(s: RobotState, p: Any) -> Sequence[bool]:
-    # Children: RotL, RotR, Fwd, Bwd, Wait. No turning away from a free cell in the desired
-    # direction, and no undoing the last turn (for the same D_E) before the robot has moved:
-    # every NG call then ends in a move, even where the values have not settled (one trained
-    # model turned left and right on the team's most common state for minutes). Wait is for a
-    # robot in the way.
+    # Children: RotL, RotR, Fwd, Bwd, Wait. Every mask here is a shield (HierarchyConfig).
     key = s.ng_key()
     front = key[1]
     m = s.mem
-    if m.desired >= 0 and key[0] == 0 and front in (FREE, CLIMB):
+    hc = s.ctrl.hconfig
+    # forward_when_free: no turning away from a free cell in the desired direction, so that
+    # every NG call ends in a move even where the values have not settled.
+    if hc.shield("forward_when_free") and m.desired >= 0 and key[0] == 0 and front in (FREE, CLIMB):
         return [False, False, True, True, False]
-    # D_E straight behind a free cell: back into it (one primitive) rather than turn round
-    # (four rotations, then a move). The rewards pay a turn round more (the facing bonus, then
-    # the entering one): the learned NG turned round 73 of the 74 times (three 5-robot missions).
-    # Only BACKWARD: FORWARD would drive away from D_E (the zero-table ablation, which takes
-    # the first child available, drove into walls). Not when the camera, turned round, would
-    # see something new: backing, it looks where the robot has been (victims were missed).
+    # back_up_behind: D_E straight behind a free cell: back into it (one primitive) rather
+    # than turn round (four rotations, then a move), unless the camera, turned round, would
+    # see something new there (backing, it looks where the robot has been).
     if (
-        m.desired >= 0
+        hc.shield("back_up_behind")
+        and m.desired >= 0
         and key[0] == 4
         and s.local()[4] in (FREE, CLIMB)
         and not s.ctrl.camera_would_see_new(s.robot, (int(s.ctrl.heading(s.robot)) + 4) % 8)
     ):
         return [False, False, False, True, False]
-    undo = m.turn_desired == m.desired
+    undo = hc.shield("no_undo_turn") and m.turn_desired == m.desired
     return [
         not (undo and m.last_turn == TURN_RIGHT),
         not (undo and m.last_turn == TURN_LEFT),
         True,
         True,
-        front == ROBOT,
+        front == ROBOT or not hc.shield("wait_only_for_robot"),
     ]
 
 
@@ -454,13 +642,9 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
 
     Returns:
         A validated :class:`usarteam.maxq.Hierarchy` whose callables expect
-        :class:`RobotState` states.
+        :class:`RobotState` states (of a controller answering :class:`StateQueries`).
     """
     k_root, k_nur = int(config.root_candidates), int(config.nur_candidates)
-    if k_root < 1 or k_nur < 1:
-        raise ValueError(
-            f"root_candidates and nur_candidates must be >= 1, got {k_root} and {k_nur}"
-        )
     prims = [
         Primitive("RotL", WORLD_ACTION["RotL"], abstraction=_prim_ng_key),
         Primitive("RotR", WORLD_ACTION["RotR"], abstraction=_prim_ng_key),
@@ -468,19 +652,26 @@ def build_hierarchy(config: HierarchyConfig = HierarchyConfig()) -> Hierarchy:
         Primitive("Bwd", WORLD_ACTION["Bwd"], abstraction=_prim_ng_key),
         Primitive("Tag", WORLD_ACTION["Tag"], abstraction=_tag_key),
         Primitive("Wait", WORLD_ACTION["Wait"], abstraction=constant_key),
-        Primitive("ESS", "ESS", abstraction=_ess_key),
-        Primitive("Standby", "Standby", abstraction=_standby_key),
+        Primitive("ESS", LogicalAction(Logical.EXIT), abstraction=_ess_key),
+        Primitive("Standby", LogicalAction(Logical.STANDBY), abstraction=_standby_key),
     ]
     # Select_k / Aim_k are slots for "the k-th candidate": the keys describe the candidate,
     # the slot means nothing, so all slots learn one table (V here, C in Root / NUR below).
     prims += [
-        Primitive(f"Select{k}", ("Select", k), abstraction=constant_key, value_table="Select")
+        Primitive(
+            f"Select{k}",
+            LogicalAction(Logical.SELECT, k),
+            abstraction=constant_key,
+            value_table="Select",
+        )
         for k in range(k_root)
     ]
     # Binding a target is charged its path's progress potential, so V(Aim_k) depends on the
     # candidate (its distance class is in the key).
     prims += [
-        Primitive(f"Aim{k}", ("Aim", k), abstraction=_aim_v_key(k), value_table="Aim")
+        Primitive(
+            f"Aim{k}", LogicalAction(Logical.AIM, k), abstraction=_aim_v_key(k), value_table="Aim"
+        )
         for k in range(k_nur)
     ]
     selects = [tuple(f"Select{k}" for k in range(k_root))] if k_root > 1 else []

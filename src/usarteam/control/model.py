@@ -2,8 +2,11 @@
 
 A model is a :mod:`usarteam.maxq.checkpoint` file for the hierarchy of
 :func:`usarteam.control.hierarchy.build_hierarchy`, with training metadata (command line,
-seeds, primitives, convergence). The pretrained model ships in the package as
-``usarteam/data/maxq_team.maxq.json``; ``make model`` reproduces it with ``usarteam train``.
+seeds, primitives, convergence) and the :class:`HierarchyConfig` it was trained with (its
+shape and shields: loading it for another configuration is an error). One pretrained model per
+named configuration ships in the package (``usarteam/data/maxq_team.maxq.json`` for
+``shielded``, ``usarteam/data/maxq_team_paper.maxq.json`` for ``paper``); ``make model``
+reproduces both with ``usarteam train``.
 """
 
 from __future__ import annotations
@@ -14,13 +17,29 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from usarteam.control.hierarchy import HierarchyConfig
 from usarteam.maxq import Hierarchy, MaxQTables, load_checkpoint, save_tables
 from usarteam.maxq.errors import CheckpointError
 
-__all__ = ["SHIPPED_MODEL_NAME", "Model", "load_model", "save_model", "shipped_model_path"]
+__all__ = [
+    "SHIPPED_MODEL_NAME",
+    "SHIPPED_MODEL_NAMES",
+    "Model",
+    "load_model",
+    "save_model",
+    "shipped_model_path",
+]
 
-SHIPPED_MODEL_NAME = "maxq_team.maxq.json"
-"""File name of the pretrained model inside ``usarteam/data``."""
+SHIPPED_MODEL_NAMES: dict[str, str] = {
+    "shielded": "maxq_team.maxq.json",
+    "paper": "maxq_team_paper.maxq.json",
+}
+"""File name of each configuration's pretrained model inside ``usarteam/data``."""
+
+SHIPPED_MODEL_NAME = SHIPPED_MODEL_NAMES["shielded"]
+"""File name of the shielded configuration's pretrained model."""
+
+_CONFIG_KEY = "hierarchy_config"
 
 
 @dataclass(frozen=True)
@@ -31,25 +50,49 @@ class Model:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-def shipped_model_path() -> Path:
-    """Path of the pretrained model shipped in the package."""
-    return Path(str(resources.files("usarteam") / "data" / SHIPPED_MODEL_NAME))
-
-
-def load_model(path: str | Path, hierarchy: Hierarchy) -> Model:
-    """Load a model for ``hierarchy``.
+def shipped_model_path(config: str = "shielded") -> Path:
+    """Path of the pretrained model of configuration ``config`` shipped in the package.
 
     Raises:
-        CheckpointError: If the file is missing, corrupted or made for another hierarchy (the
-            message names the file and, for the shipped model, how to rebuild it).
+        ValueError: If no model ships for ``config``.
+    """
+    name = SHIPPED_MODEL_NAMES.get(config)
+    if name is None:
+        raise ValueError(
+            f"no shipped model for configuration {config!r}; shipped: {sorted(SHIPPED_MODEL_NAMES)}"
+        )
+    return Path(str(resources.files("usarteam") / "data" / name))
+
+
+def load_model(path: str | Path, hierarchy: Hierarchy, config: HierarchyConfig) -> Model:
+    """Load a model for ``hierarchy``, built from ``config``.
+
+    Raises:
+        CheckpointError: If the file is missing, corrupted, made for another hierarchy or
+            trained with another configuration (shape or shields); the message names the file
+            and, for a shipped model, how to rebuild it.
     """
     path = Path(path)
+    shipped = path in {shipped_model_path(n) for n in SHIPPED_MODEL_NAMES}
+    hint = " (rebuild the shipped models with `make model`)" if shipped else ""
     try:
         ckpt = load_checkpoint(path, hierarchy)
     except CheckpointError as exc:
-        if path == shipped_model_path():
-            raise CheckpointError(f"{exc} (rebuild the shipped model with `make model`)") from None
+        if shipped:
+            raise CheckpointError(f"{exc}{hint}") from None
         raise
+    recorded = ckpt.metadata.get(_CONFIG_KEY)
+    if recorded is None:
+        raise CheckpointError(
+            f"{path}: the model records no hierarchy configuration (metadata "
+            f"{_CONFIG_KEY!r}): it was written by an older trainer; retrain it{hint}"
+        )
+    want = config.identity()
+    if recorded != want:
+        raise CheckpointError(
+            f"{path}: the model was trained with hierarchy configuration {recorded}, not "
+            f"{want}; load it with that configuration or retrain{hint}"
+        )
     tables = ckpt.tables.get("default")
     if tables is None:
         tables = next(iter(ckpt.tables.values()))
@@ -57,9 +100,14 @@ def load_model(path: str | Path, hierarchy: Hierarchy) -> Model:
 
 
 def save_model(
-    path: str | Path, tables: MaxQTables, metadata: Mapping[str, Any] | None = None
+    path: str | Path,
+    tables: MaxQTables,
+    config: HierarchyConfig,
+    metadata: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write a model atomically (see :func:`usarteam.maxq.save_tables`)."""
+    """Write a model atomically (see :func:`usarteam.maxq.save_tables`), recording the
+    hierarchy configuration ``config`` it was trained with."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return save_tables(path, tables, metadata=dict(metadata or {}))
+    meta = {**dict(metadata or {}), _CONFIG_KEY: config.identity()}
+    return save_tables(path, tables, metadata=meta)

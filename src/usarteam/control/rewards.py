@@ -5,8 +5,9 @@ Values the paper states are marked *paper*; the others are chosen by the paper's
 each reward by the benefit or cost it stands for, so that the learned policies converge to the
 intended ones). ``docs/rewards.md`` has the whole table with the reasoning per entry.
 
-The NG reward is a plain function of a transition (:func:`ng_reward`) so that the Gymnasium
-and PettingZoo environments compute exactly what the controller trains on.
+The NG reward is a plain function of a transition (:func:`ng_outcome`: the reward and whether
+it paid the once-per-cell avoidance / turning bonus) so that the controller, the Gymnasium and
+PettingZoo environments and ``benchmarks/ng_flat.py`` score NG alike, through this one path.
 """
 
 from __future__ import annotations
@@ -15,7 +16,14 @@ from dataclasses import dataclass
 
 from usarteam.world.types import Primitive
 
-__all__ = ["DEFAULT_REWARDS", "RewardTable", "heading_error", "ng_reward"]
+__all__ = [
+    "DEFAULT_REWARDS",
+    "NgOutcome",
+    "RewardTable",
+    "heading_error",
+    "ng_outcome",
+    "ng_reward",
+]
 
 
 @dataclass(frozen=True)
@@ -90,7 +98,18 @@ def heading_error(heading: int, direction: int) -> int:
     return d if d <= 4 else 8 - d
 
 
-def ng_reward(
+@dataclass(frozen=True)
+class NgOutcome:
+    """What one NG primitive earns."""
+
+    reward: float
+    """The reward (see :class:`RewardTable` for each term)."""
+    bonus_paid: bool
+    """The reward includes an avoidance or turning bonus: the robot's cell is then used up
+    for bonuses (they are paid once per robot and cell)."""
+
+
+def ng_outcome(
     primitive: Primitive | int,
     *,
     heading_after: int,
@@ -104,8 +123,9 @@ def ng_reward(
     path_progress_cells: float = 0.0,
     turn_progress_steps: int = 0,
     table: RewardTable = DEFAULT_REWARDS,
-) -> float:
-    """Reward of one NG primitive (rotate, forward, backward) from plain facts about it.
+) -> NgOutcome:
+    """Reward of one NG primitive (rotate, forward, backward) from plain facts about it, and
+    whether it paid the once-per-cell bonus.
 
     Args:
         primitive: ROTATE_LEFT, ROTATE_RIGHT, FORWARD or BACKWARD.
@@ -127,10 +147,10 @@ def ng_reward(
         table: Reward values.
 
     Returns:
-        The reward (see :class:`RewardTable` for each term). The paper's example (a
-        non-climbable cell in front, unvisited cells to the sides): rotating towards the
-        desired side earns +19 (+10 avoid, +10 unvisited region, -1 rotation), forward -25,
-        backward +9 (+10 avoid, -1 visited cell), before the shaping terms.
+        The :class:`NgOutcome`. The paper's example (a non-climbable cell in front, unvisited
+        cells to the sides): rotating towards the desired side earns +19 (+10 avoid, +10
+        unvisited region, -1 rotation), forward -25, backward +9 (+10 avoid, -1 visited
+        cell), before the shaping terms.
 
     Raises:
         ValueError: If ``primitive`` is not a navigation primitive.
@@ -139,31 +159,67 @@ def ng_reward(
     t = table
     if p in (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT):
         r = t.visited + t.turn * turn_progress_steps
+        paid = False
         if not bonus_used:
             if front_blocked_before:
                 r += t.avoid_obstacle
+                paid = True
             if (
                 desired_direction is not None
                 and faced_unvisited
                 and heading_error(heading_after, desired_direction) == 0
             ):
                 r += t.unvisited_desired
-        return r
+                paid = True
+        return NgOutcome(r, paid)
     if p in (Primitive.FORWARD, Primitive.BACKWARD):
         if collided:
-            return t.collision
+            return NgOutcome(t.collision, False)
         r = 0.0
-        if p == Primitive.BACKWARD and front_blocked_before and not bonus_used:
+        paid = p == Primitive.BACKWARD and front_blocked_before and not bonus_used
+        if paid:
             r += t.avoid_obstacle
         if desired_direction is not None and not moved_in_desired_direction:
             # Off the planned direction: a step cost and the off-course penalty, no credit.
-            return r + t.visited + t.off_course
+            return NgOutcome(r + t.visited + t.off_course, paid)
         r += t.progress * path_progress_cells
         if entered_unvisited and moved_in_desired_direction:
             r += t.unvisited_desired
         else:
             r += t.visited
-        return r
+        return NgOutcome(r, paid)
     raise ValueError(
-        f"ng_reward needs ROTATE_LEFT, ROTATE_RIGHT, FORWARD or BACKWARD, got {primitive!r}"
+        f"ng_outcome needs ROTATE_LEFT, ROTATE_RIGHT, FORWARD or BACKWARD, got {primitive!r}"
     )
+
+
+def ng_reward(
+    primitive: Primitive | int,
+    *,
+    heading_after: int,
+    desired_direction: int | None,
+    collided: bool,
+    front_blocked_before: bool,
+    entered_unvisited: bool,
+    moved_in_desired_direction: bool,
+    faced_unvisited: bool,
+    bonus_used: bool,
+    path_progress_cells: float = 0.0,
+    turn_progress_steps: int = 0,
+    table: RewardTable = DEFAULT_REWARDS,
+) -> float:
+    """The reward of :func:`ng_outcome` (same arguments)."""
+    return ng_outcome(
+        primitive,
+        heading_after=heading_after,
+        desired_direction=desired_direction,
+        collided=collided,
+        front_blocked_before=front_blocked_before,
+        entered_unvisited=entered_unvisited,
+        moved_in_desired_direction=moved_in_desired_direction,
+        faced_unvisited=faced_unvisited,
+        bonus_used=bonus_used,
+        path_progress_cells=path_progress_cells,
+        turn_progress_steps=turn_progress_steps,
+        table=table,
+    ).reward

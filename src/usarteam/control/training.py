@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from usarteam.control.hierarchy import build_hierarchy
+from usarteam.control.hierarchy import CONFIGS, HierarchyConfig, build_hierarchy
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.model import save_model
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
@@ -53,6 +53,8 @@ __all__ = [
 class TrainConfig:
     """What to train on and how."""
 
+    hierarchy: HierarchyConfig = field(default_factory=HierarchyConfig)
+    """Hierarchy shape and shields to train (``--config shielded`` or ``paper``)."""
     robots: int = 10
     """Team size (and the size ``area_m2`` and ``subscenes`` are for)."""
     team_sizes: tuple[int, ...] = ()
@@ -275,7 +277,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
         )
     sizes = config.team_sizes or (config.robots,)
     t0 = time.perf_counter()
-    hierarchy = build_hierarchy()
+    hierarchy = build_hierarchy(config.hierarchy)
     tables = MaxQTables(hierarchy)
     root = np.random.default_rng(config.seed)
     records: list[TrialRecord] = []
@@ -312,6 +314,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
             )
             ctrl = SemiAutonomousController(
                 SemiConfig(
+                    hierarchy=config.hierarchy,
                     epsilon=eps,
                     learning_rate=config.learning_rate,
                     sample_average=False,
@@ -376,13 +379,17 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
     wall = time.perf_counter() - t0
     metadata = {
         "trained_by": "usarteam train",
-        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
+        "config": {
+            k: str(v) if isinstance(v, Path) else v
+            for k, v in asdict(config).items()
+            if k != "hierarchy"
+        },
         "total_primitives": int(stream.size),
         "converged_primitives": converged,
         "wall_s": round(wall, 1),
         "trials": [asdict(t) for t in records],
     }
-    save_model(out_path, tables, metadata)
+    save_model(out_path, tables, config.hierarchy, metadata)
     result = TrainResult(
         config=config,
         trials=records,
@@ -404,7 +411,8 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
             f"trained {config.trials} trials x {'/'.join(str(n) for n in sizes)} robots: "
             f"{stream.size:,} primitive "
             f"actions in {wall:.1f} s; converged after {conv} primitive actions "
-            f"(paper: ~407,697); {result.table_entries} table entries -> {out_path}"
+            f"(paper: ~407,697); {result.table_entries} table entries, configuration "
+            f"{config.hierarchy.name!r} -> {out_path}"
         )
     return result
 
@@ -412,6 +420,12 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``usarteam train`` options."""
     d = TrainConfig()
+    parser.add_argument(
+        "--config",
+        choices=sorted(CONFIGS),
+        default=d.hierarchy.name,
+        help="hierarchy configuration: shielded (every shield on) or paper (no shield)",
+    )
     parser.add_argument("--robots", type=int, default=d.robots, help="team size")
     parser.add_argument(
         "--team-sizes",
@@ -437,6 +451,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 def train_main(args: argparse.Namespace) -> int:
     """Run ``usarteam train`` from parsed arguments; returns the exit code."""
     cfg = TrainConfig(
+        hierarchy=CONFIGS[args.config],
         robots=args.robots,
         team_sizes=tuple(args.team_sizes),
         trials=args.trials,

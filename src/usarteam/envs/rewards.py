@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
+from usarteam.control.rewards import DEFAULT_REWARDS, NgOutcome, RewardTable, ng_outcome
 from usarteam.world.types import Primitive
 
 __all__ = ["NG_PRIMITIVES", "RewardFn", "Transition", "earns_bonus", "table_reward"]
@@ -91,8 +91,8 @@ RewardFn = Callable[[Transition], float]
 """Scores one :class:`Transition`."""
 
 
-def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
-    return ng_reward(
+def _ng(t: Transition, table: RewardTable) -> NgOutcome:
+    return ng_outcome(
         t.primitive,
         heading_after=t.heading_after,
         desired_direction=t.desired_heading,
@@ -101,7 +101,7 @@ def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
         entered_unvisited=t.entered_unvisited,
         moved_in_desired_direction=t.moved_in_desired_direction,
         faced_unvisited=t.faced_unvisited,
-        bonus_used=bonus_used,
+        bonus_used=t.bonus_used,
         path_progress_cells=t.path_progress_cells,
         turn_progress_steps=t.turn_progress_steps,
         table=table,
@@ -111,7 +111,7 @@ def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
 def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
     """The envs' default reward: the controller's reward table (see the module docstring)."""
     if t.primitive in NG_PRIMITIVES:
-        return _ng(t, table, t.bonus_used)
+        return _ng(t, table).reward
     if t.primitive == Primitive.TAG:
         if t.tag_new_victim:
             return table.tag_victim
@@ -120,11 +120,11 @@ def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
 
 
 def earns_bonus(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> bool:
-    """Whether ``t`` (with its bonus still unused) is paid an avoidance / turning bonus.
+    """Whether ``t`` is paid an avoidance / turning bonus (``control.rewards.ng_outcome``).
 
     The table pays those bonuses once per robot and cell; the env asks this to mark the cell
     as used for the robot.
     """
-    if t.bonus_used or t.primitive not in NG_PRIMITIVES:
+    if t.primitive not in NG_PRIMITIVES:
         return False
-    return _ng(t, table, False) != _ng(t, table, True)
+    return _ng(t, table).bonus_paid

@@ -5,6 +5,7 @@ grids and a vote-merged team grid (per sub-scene: its region of the merged grid)
 and ``distance_map`` serve the explorers and planners.
 """
 
+from usarteam.mapping.graph import GridGraph
 from usarteam.mapping.grid import (
     NEIGHBOURS_8,
     distance_map,
@@ -18,6 +19,7 @@ from usarteam.mapping.team_map import Tag, TeamMap, TeamMapConfig
 
 __all__ = [
     "NEIGHBOURS_8",
+    "GridGraph",
     "Tag",
     "TeamMap",
     "TeamMapConfig",

@@ -193,6 +193,10 @@ class MaxQAgent:
         self.updates = 0
         """Number of learning steps taken (primitive transitions observed while training)."""
         self._choice_count = [0] * len(hierarchy.nodes)
+        self.choice_observer: Callable[[int, Sequence[int], int], None] | None = None
+        """Called at every choice :meth:`act` makes as ``(node index, available child
+        positions in order, chosen position)``: to measure how often the tables choose
+        something else than the first available child (what zero tables choose)."""
         # State keys (without the coordination context) per node of the state that observe()
         # ended in: the act() after it evaluates the same state again (the subtasks the ended
         # ones return to, the children it descends into). Keys are functions of the state,
@@ -531,6 +535,8 @@ class MaxQAgent:
                 pos = cp.explore[i].choose(qt, cands, n, self._u)
             else:
                 pos = cands[best]
+            if self.choice_observer is not None:
+                self.choice_observer(i, cands, pos)
             self._set_choice(level, pos)
             c = cp.children[i][pos]
             if cp.is_prim[c]:
