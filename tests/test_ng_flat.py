@@ -1,4 +1,5 @@
-"""The NG-level comparison of benchmarks/ng_flat.py: task rewards, shared NG tables, learning."""
+"""The NG-level comparison of benchmarks/ng_flat.py (its task: usarteam.control.ng_task): task
+rewards, shared NG tables, learning."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import usarteam.control.ng_task as T  # noqa: N812
 from usarteam.control.rewards import DEFAULT_REWARDS
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "ng_flat.py"
@@ -28,12 +30,12 @@ def _load() -> ModuleType:
 
 
 N = _load()
-TASK = N.TaskConfig()
+TASK = T.TaskConfig()
 
 
 @pytest.fixture(scope="module")
 def scene() -> Any:
-    return N.SceneMap(7, TASK)
+    return T.SceneMap(7, TASK)
 
 
 @pytest.fixture(scope="module")
@@ -43,15 +45,15 @@ def eval_eps(scene: Any) -> list[Any]:
 
 
 def test_planner_tags_and_exits_every_episode(scene: Any, eval_eps: list[Any]) -> None:
-    env = N.IdentifyAndLeave(scene)
+    env = T.IdentifyAndLeave(scene)
     for ep in eval_eps:
         s = env.reset(ep)
         total, tag_rewards = 0.0, []
         while True:
-            a = N.planner_action(s)
+            a = T.planner_action(s)
             r, s, term, trunc = env.step(a)
             total += r
-            if a == N.TAG:
+            if a == T.TAG:
                 tag_rewards.append(r)
             if term or trunc:
                 break
@@ -62,26 +64,26 @@ def test_planner_tags_and_exits_every_episode(scene: Any, eval_eps: list[Any]) -
 
 def test_tag_and_ess_rewards(scene: Any, eval_eps: list[Any]) -> None:
     rw = DEFAULT_REWARDS
-    env = N.IdentifyAndLeave(scene)
+    env = T.IdentifyAndLeave(scene)
     s = env.reset(eval_eps[0])
     assert not s.facing_v and not s.at_e
-    r, s, term, _ = env.step(N.TAG)
+    r, s, term, _ = env.step(T.TAG)
     assert (r, s.tagged, term) == (rw.tag_false, False, False)
-    r, s, term, _ = env.step(N.ESS)
+    r, s, term, _ = env.step(T.ESS)
     assert (r, term) == (rw.exit_premature, False)
     # Walk the planner to E, then leave: +50 only after the tag.
     while not s.at_e:
-        r, s, term, _ = env.step(N.planner_action(s))
-    r, s, term, _ = env.step(N.ESS)
+        r, s, term, _ = env.step(T.planner_action(s))
+    r, s, term, _ = env.step(T.ESS)
     assert (r, term) == (rw.exit_explored, True)
     with pytest.raises(ValueError, match="after the episode ended"):
-        env.step(N.WAIT)
+        env.step(T.WAIT)
 
 
 def test_ng_completion_tables_are_shared_by_both_targets() -> None:
-    h = N.build_maxq()
-    tables = N.maxq_tables(h)
-    ng = N.ng_nodes(h)
+    h = T.build_maxq()
+    tables = T.maxq_tables(h)
+    ng = T.ng_nodes(h)
     assert [h.nodes[i].name for i in ng] == [
         "NG(step=0, t='V')",
         "NG(step=1, t='V')",
@@ -106,7 +108,7 @@ def test_ng_completion_tables_are_shared_by_both_targets() -> None:
         v_class=3,
         e_class=3,
     )
-    s = N.NGState(rel_v=2, rel_e=2, **base)
+    s = T.NGState(rel_v=2, rel_e=2, **base)
     fwd = [n.name for n in h.nodes].index("Fwd")
     tables.C[ng[0]][h.nodes[ng[0]].children.index(fwd)][s.ng_key("V")] = 7.5
     q_v = agent.q_values("NG(step=0, t='V')", s)
@@ -116,7 +118,7 @@ def test_ng_completion_tables_are_shared_by_both_targets() -> None:
 
 def _outcomes(scene: Any, eps: list[Any], policy: Any) -> tuple[list[float], int]:
     """Per-episode greedy returns and how many episodes tagged V and left by E."""
-    out = N.greedy_outcomes(N.IdentifyAndLeave(scene), eps, policy)
+    out = N.greedy_outcomes(T.IdentifyAndLeave(scene), eps, policy)
     return [r for r, _ in out], sum(done for _, done in out)
 
 
@@ -151,7 +153,7 @@ def test_flat_state_has_more_keys_than_maxq_ng(trained: dict[str, Any]) -> None:
     ng_keys = trained["maxq"][1].keys
     flat_keys = trained["flat"][1].keys
     assert 0 < ng_keys < flat_keys
-    assert ng_keys == N.ng_keys(trained["maxq"][0].agent)
+    assert ng_keys == T.ng_keys(trained["maxq"][0].agent)
 
 
 def test_same_seed_same_curve(scene: Any, eval_eps: list[Any]) -> None:
