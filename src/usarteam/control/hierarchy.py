@@ -43,10 +43,15 @@ terminal in that very state and MAXQ could not choose it again, so NUR alternate
 ``NG(step=0)`` and ``NG(step=1)`` (the two share the primitives' values).
 
 HC subtasks are *available only when a trigger holds* (stuck for LowHC, a victim candidate in
-the uncertain band for HighHC) and then they are the only choice: the robot raises a help
-request and waits (``Wait`` = STANDBY) until the operator takes over or the request times out.
-While the operator drives, the agent is suspended and the operator's primitives train the
+the uncertain band for HighHC); with the ``help_when_triggered`` shield they are then the only
+choice: the robot waits (``Wait`` = STANDBY) until the operator takes over or the request times
+out. While the operator drives, the agent is suspended and the operator's primitives train the
 tables through ``observe_external``.
+
+Shields. Every hand-written rule that removes or replaces a learned choice is a named shield
+(:data:`SHIELDS`), switched on or off in :class:`HierarchyConfig` (recorded in the model file):
+``shielded`` has them all on, ``paper`` none. Masks for what is impossible or meaningless are
+not shields. The callables read the controller only through :class:`StateQueries`.
 """
 
 from __future__ import annotations
