@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("6819475b4b8c0c4b", "4a3ebc4a9e3ec080", "62c6d90ef25195a0"),
+    ("default", 10, "semi", 0): ("38876c387f6aaaa5", "5188c44c102f769e", "618e122fe19dc0e1"),
     ("default", 10, "frontier", 0): ("c4ab476059799ca5", "af500eb8486d8b5e", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("cd03eb0fdf9a9b21", "e0bac8105b55a317", "7957c52db60a8df7"),
+    ("study-5", 5, "semi", 1): ("b28cc2e462fb19a8", "cd297196a8bd2b74", "9465bd805f1f2d29"),
 }
 
 

@@ -6,7 +6,7 @@ reward function ``Callable[[Transition], float]``. The default, :func:`table_rew
 it with :mod:`usarteam.control.rewards`, the table the MAXQ controller trains on, so an RL
 agent in these envs and the shipped controller are judged alike:
 
-- ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_reward`
+- ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_outcome`
   (the paper's NG rewards: +10 avoiding an obstacle, +10 into an unvisited cell in the desired
   direction, -1 a rotation or a move within visited cells, -25 a collision; plus the table's
   shaping terms: path cost gained towards the nearest frontier by a move, turning towards the
@@ -30,7 +30,7 @@ __all__ = ["NG_PRIMITIVES", "RewardFn", "Transition", "earns_bonus", "table_rewa
 NG_PRIMITIVES = frozenset(
     (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.FORWARD, Primitive.BACKWARD)
 )
-"""The navigation primitives NG chooses among (scored by ``control.rewards.ng_reward``)."""
+"""The navigation primitives NG chooses among (scored by ``control.rewards.ng_outcome``)."""
 
 
 @dataclass(frozen=True)
