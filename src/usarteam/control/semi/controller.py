@@ -79,6 +79,10 @@ __all__ = ["SemiAutonomousController"]
 
 _DEFAULT_CONFIG = SemiConfig()
 
+_MAX_ZERO_TIME = 256
+"""Zero-time primitives (Select, Aim, Standby, ESS) one decision may take before it is an
+error: each failed Aim gives its target up, so a decision binds a target or runs out of them."""
+
 
 class SemiAutonomousController(
     VictimCandidates,
@@ -301,7 +305,7 @@ class SemiAutonomousController(
             m.done = True
             return self._issue(robot, "Wait", state, agent_step=False)
         m.done = False
-        for _ in range(64):
+        for _ in range(_MAX_ZERO_TIME):
             prim = agent.act(state)
             action = prim.action
             if not isinstance(action, LogicalAction):
@@ -313,8 +317,9 @@ class SemiAutonomousController(
                 m.done = True
                 return self._issue(robot, "Wait", state, agent_step=False)
         raise RuntimeError(
-            f"robot {robot}: 64 zero-time primitives in a row (stack {agent.stack}); the "
-            "availability masks should make a premature ESS / Standby need a world primitive"
+            f"robot {robot}: {_MAX_ZERO_TIME} zero-time primitives in a row (stack "
+            f"{agent.stack}); a premature ESS / Standby needs a world primitive and a failed Aim "
+            "gives its target up, so this is a bug"
         )
 
     def _logical(self, robot: int, action: LogicalAction) -> float:
@@ -336,6 +341,10 @@ class SemiAutonomousController(
         if kind == Logical.AIM:
             cell = st.aim_candidates()[action.slot][0]
             self._set_target(robot, cell)
+            if m.target < 0:
+                # No step towards it (an instant's map can close the way): leave it alone for
+                # a while, as a target given up, so that the next Aim binds another one.
+                self._give_up(robot, cell, team=False)
             # Charge the progress potential of the whole path (see RewardTable.progress); the
             # path's steps stand for its cost (other robots' cells are priced higher).
             cost = float(m.path_len) if m.target >= 0 else 0.0
