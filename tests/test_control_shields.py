@@ -130,3 +130,21 @@ def test_zero_tables_never_change_a_choice_and_the_shipped_ones_do():
     s = shipped.choices.total()
     assert s.differs > 0 and 0.0 < s.share < 1.0
     assert np.isclose(sum(c.total for c in shipped.choices.per_node().values()), s.total)
+
+
+def test_an_aim_without_a_step_gives_its_target_up():
+    """A bound target NG cannot step towards is left alone, so that the next Aim binds
+    another one (no zero-time loop of Aims)."""
+    from usarteam.control.hierarchy import Logical, LogicalAction
+
+    ctrl = _started(SemiConfig(camera=False))
+    f = ctrl.features
+    ctrl.memory[0].assigned = int(f.search_region[int(f.rows[0]), int(f.cols[0])])
+    ctrl.memory[0].clear_target()
+    offered = ctrl.target_candidates(0)
+    assert offered
+    cell = offered[0][0]
+    ctrl._set_target = lambda robot, c: ctrl.memory[robot].clear_target()  # type: ignore[method-assign]
+    ctrl._logical(0, LogicalAction(Logical.AIM, 0))
+    assert ctrl.avoid_until[0].ravel()[cell] > ctrl._view.time_s
+    assert all(c != cell for c, _ in ctrl.target_candidates(0))
