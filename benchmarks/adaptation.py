@@ -26,6 +26,7 @@ Run: ``.venv/bin/python benchmarks/adaptation.py`` (``--seeds 3 --missions 20`` 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -136,6 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--png", type=Path, default=Path("out/bench/adaptation.png"))
     ap.add_argument("--modes", nargs="+", choices=MODES, default=["learning", "frozen"])
     ap.add_argument("--constant-alpha", type=float, default=0.05, help="step of 'constant'")
+    ap.add_argument("--jsonl", type=Path, default=None, help="append each sequence to this file")
+    ap.add_argument(
+        "--from-jsonl", type=Path, nargs="+", default=None, help="report these sequences only"
+    )
     args = ap.parse_args(argv)
     if "learning" not in args.modes or "frozen" not in args.modes:
         print("adaptation.py: --modes must include learning and frozen (they are compared)")
@@ -157,24 +162,46 @@ def main(argv: list[str] | None = None) -> int:
     ]
     from rich.progress import Progress
 
+    by: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    if args.from_jsonl:
+        for path in args.from_jsonl:
+            for line in path.read_text().splitlines():
+                d = json.loads(line)
+                by[(d["mode"], d["seed"])] = d["rows"]
+        args.modes = [m for m in MODES if any(k[0] == m for k in by)]
+        seeds = sorted({k[1] for k in by if all((m, k[1]) in by for m in args.modes)})
+        by = {(m, i): by[(m, s)] for i, s in enumerate(seeds) for m in args.modes}
+        args.seeds, args.missions = len(seeds), min(len(r) for r in by.values())
+        jobs = []
+    sink = args.jsonl.open("a") if args.jsonl is not None else None
     with Progress(transient=True) as bar:
         task = bar.add_task("sequences", total=len(jobs))
         results: list[list[dict[str, Any]]] = []
         if args.workers > 1:
             with ProcessPoolExecutor(args.workers) as pool:
-                for r in pool.map(run_sequence, jobs):
+                for job, r in zip(jobs, pool.map(run_sequence, jobs), strict=True):
                     results.append(r)
+                    by[(job[0], job[2])] = r
+                    if sink is not None:
+                        sink.write(json.dumps({"mode": job[0], "seed": job[2], "rows": r}) + "\n")
+                        sink.flush()
                     bar.advance(task)
         else:
             for job in jobs:
-                results.append(run_sequence(job))
+                r = run_sequence(job)
+                results.append(r)
+                by[(job[0], job[2])] = r
+                if sink is not None:
+                    sink.write(json.dumps({"mode": job[0], "seed": job[2], "rows": r}) + "\n")
+                    sink.flush()
                 bar.advance(task)
-    by = {(j[0], j[2]): r for j, r in zip(jobs, results, strict=True)}
+    results = list(by.values())
     curves: dict[str, np.ndarray] = {}
     for mode in args.modes:
         for key in ("time_s", "help", "collisions", "updates", "entries", "victims", "coverage"):
             curves[f"{mode}:{key}"] = np.array(
-                [[row[key] for row in by[(mode, s)]] for s in range(args.seeds)], dtype=float
+                [[row[key] for row in by[(mode, s)][: args.missions]] for s in range(args.seeds)],
+                dtype=float,
             )
     unfinished = sum(not row["finished"] for rows in results for row in rows)
     print(

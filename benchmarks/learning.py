@@ -27,6 +27,7 @@ Run: ``.venv/bin/python benchmarks/learning.py`` (``--layouts 2`` for a shorter 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -99,6 +100,7 @@ def _summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         for k in ("time_s", "coverage", "victims", "collisions", "help")
     }
     s["min_victims"] = float(np.min([r["victims"] for r in rows]))
+    s["n"] = len(rows)
     s["unfinished"] = sum(1 for r in rows if r["ended_by"] != "controller")
     if "choices" in rows[0]:
         tot = np.sum([r["choices"] for r in rows], axis=0)
@@ -160,6 +162,16 @@ def main(argv: list[str] | None = None) -> int:
         "--workers", type=int, default=1, help="processes (results do not depend on it)"
     )
     ap.add_argument("--png", type=Path, default=Path("out/bench/learning.png"))
+    ap.add_argument(
+        "--jsonl", type=Path, default=None, help="append one line per mission to this file"
+    )
+    ap.add_argument(
+        "--from-jsonl",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="print the tables of the missions in these files (no new missions)",
+    )
     args = ap.parse_args(argv)
     bad = [c for c in args.controllers if c not in CONTROLLERS]
     if bad:
@@ -175,16 +187,40 @@ def main(argv: list[str] | None = None) -> int:
     from rich.progress import Progress
 
     rows: list[dict[str, Any]] = []
+    if args.from_jsonl:
+        for path in args.from_jsonl:
+            for line in path.read_text().splitlines():
+                r = json.loads(line)
+                r["job"] = tuple(r["job"])
+                rows.append(r)
+        settings = list(
+            dict.fromkeys(
+                ("study" if r["job"][1].startswith("study-") else r["job"][1], r["job"][2])
+                for r in rows
+            )
+        )
+        args.controllers = list(dict.fromkeys(r["job"][0] for r in rows))
+        seeds = sorted({r["job"][3] for r in rows})
+        args.first_seed, args.layouts = seeds[0], len(seeds)
+        jobs = []
+    sink = args.jsonl.open("a") if args.jsonl is not None else None
+
+    def keep(r: dict[str, Any]) -> None:
+        rows.append(r)
+        if sink is not None:
+            sink.write(json.dumps(r) + "\n")
+            sink.flush()
+
     with Progress(transient=True) as bar:
         task = bar.add_task("missions", total=len(jobs))
         if args.workers > 1:
             with ProcessPoolExecutor(args.workers) as pool:
                 for r in pool.map(run_one, jobs):
-                    rows.append(r)
+                    keep(r)
                     bar.advance(task)
         else:
             for job in jobs:
-                rows.append(run_one(job))
+                keep(run_one(job))
                 bar.advance(task)
     results: dict[tuple[str, int, str], dict[str, Any]] = {}
     for sc, n in settings:
@@ -196,11 +232,15 @@ def main(argv: list[str] | None = None) -> int:
                 and r["job"][2] == n
                 and (r["job"][1] == f"study-{n}") == (sc == "study")
             ]
-            results[(sc, n, name)] = _summary(mine)
-    seeds = f"{args.first_seed}-{args.first_seed + args.layouts - 1}"
-    print(f"layouts {seeds} per setting; means (min victims in brackets)")
+            if mine:
+                results[(sc, n, name)] = _summary(mine)
+    seeds = sorted({r["job"][3] for r in rows})
+    print(
+        f"layouts {seeds[0]}-{seeds[-1]} (at most {len(seeds)} per setting, 'n' column); means "
+        "(min victims in brackets)"
+    )
     head = (
-        f"{'scene':<13} {'robots':>6} {'controller':<14} {'time_s':>7} {'cover%':>7} "
+        f"{'scene':<13} {'robots':>6} {'controller':<14} {'n':>2} {'time_s':>7} {'cover%':>7} "
         f"{'victims%':>13} {'coll':>6} {'help':>6} {'choices':>8} {'multi':>7} {'learned%':>9}"
     )
     print(head)
@@ -214,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         unf = f"  ({s['unfinished']} unfinished)" if s["unfinished"] else ""
         print(
-            f"{sc:<13} {n:>6} {name:<14} {s['time_s']:>7.1f} {s['coverage']:>7.1f} "
+            f"{sc:<13} {n:>6} {name:<14} {s['n']:>2} {s['time_s']:>7.1f} {s['coverage']:>7.1f} "
             f"{s['victims']:>6.1f} ({s['min_victims']:>4.0f}) {s['collisions']:>6.1f} "
             f"{s['help']:>6.1f} {extra}{unf}"
         )
