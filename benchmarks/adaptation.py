@@ -91,6 +91,64 @@ def run_sequence(
     return rows
 
 
+def diagnose(
+    config_name: str, missions: int, robots: int, scene_name: str, first_seed: int
+) -> None:
+    """Print where the online updates of ``missions`` learning missions go: how many updates
+    hit entries by their update count before, how far those entries moved, new entries."""
+    hconfig = CONFIGS[config_name]
+    hierarchy = build_hierarchy(hconfig)
+    tables = load_model(shipped_model_path(config_name), hierarchy, hconfig).tables
+    before = tables.copy()
+    for k in range(missions):
+        scene = builtin_scene(scene_name, seed=first_seed + k)
+        ctrl = SemiAutonomousController(
+            SemiConfig(hierarchy=hconfig), tables=tables, hierarchy=hierarchy
+        )
+        run_mission(
+            scene,
+            robots,
+            ctrl,
+            seed=first_seed + k,
+            operator=ScriptedOperator(),
+            config=MissionConfig(record_trails=False),
+        )
+    seen: set[int] = set()
+    upd = []  # (updates before, updates in these missions, |value change|)
+    for i in range(len(tables.V)):
+        groups = []
+        if tables.V[i] is not None:
+            groups.append((tables.V[i], tables.NV[i], before.V[i], before.NV[i]))
+        if tables.C[i] is not None:
+            groups += list(zip(tables.C[i], tables.NC[i], before.C[i], before.NC[i], strict=True))
+        for v, n, bv, bn in groups:
+            if id(v) in seen:
+                continue
+            seen.add(id(v))
+            for key, cnt in n.items():
+                d = cnt - bn.get(key, 0)
+                if d > 0:
+                    upd.append((bn.get(key, 0), d, abs(v.get(key, 0.0) - bv.get(key, 0.0))))
+    a = np.array(upd, dtype=float).reshape(-1, 3)
+    total = max(1.0, a[:, 1].sum())
+    print(
+        f"{missions} learning missions ({scene_name}, {robots} robots, '{config_name}'): "
+        f"{int(a[:, 1].sum())} updates on {len(a)} entries, {int((a[:, 0] == 0).sum())} new "
+        f"(table entries {before.size()} -> {tables.size()})"
+    )
+    print(
+        f"{'updates before':>16} {'entries':>8} {'updates':>8} {'share':>7} {'mean |change|':>14}"
+    )
+    for lo, hi in ((0, 1), (1, 10), (10, 100), (100, 1000), (1000, None)):
+        m = (a[:, 0] >= lo) & (a[:, 0] < (np.inf if hi is None else hi))
+        label = f"{lo}-{hi - 1}" if hi is not None else f">= {lo}"
+        mean = float(a[m, 2].mean()) if m.any() else 0.0
+        print(
+            f"{label:>16} {int(m.sum()):>8} {int(a[m, 1].sum()):>8} "
+            f"{100 * a[m, 1].sum() / total:>6.1f}% {mean:>14.3f}"
+        )
+
+
 def _plot(curves: dict[str, np.ndarray], path: Path, title: str) -> None:
     import matplotlib
 
@@ -141,7 +199,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--from-jsonl", type=Path, nargs="+", default=None, help="report these sequences only"
     )
+    ap.add_argument(
+        "--diagnose",
+        type=int,
+        default=0,
+        metavar="N",
+        help="only print where the updates of N learning missions go",
+    )
     args = ap.parse_args(argv)
+    if args.diagnose > 0:
+        diagnose(args.config, args.diagnose, args.robots, args.scene, args.first_seed)
+        return 0
     if "learning" not in args.modes or "frozen" not in args.modes:
         print("adaptation.py: --modes must include learning and frozen (they are compared)")
         return 2
