@@ -134,7 +134,7 @@ BAD_STATES = [
     ("steps", "7", "expected an integer"),
     ("n_robots", 0, "n_robots is 0"),
     ("scene_seed", -3, "scene_seed is -3"),
-    ("version", 2, "version 2"),
+    ("version", 99, "version 99"),
     ("agents", ["robot_0", "robot_0"], "agents"),
     ("agents", ["robot_9"], "agents"),
 ]

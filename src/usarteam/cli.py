@@ -272,6 +272,18 @@ def _train(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
 
 
+# ---------------------------------------------------------------------------- experiment
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from usarteam.experiments.command import ExperimentError, experiment_main
+
+    try:
+        return experiment_main(args)
+    except ExperimentError as exc:
+        raise UserError(str(exc)) from None
+
+
 # ---------------------------------------------------------------------------- report
 
 
@@ -374,6 +386,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=seed_int, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
+
+    from usarteam.experiments.command import add_experiment_arguments
+
+    experiment = sub.add_parser(
+        "experiment", help="run the paper's experiments with simulated operators (resumable)"
+    )
+    add_experiment_arguments(experiment)
+    experiment.set_defaults(func=cmd_experiment)
 
     report = sub.add_parser(
         "report",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -14,16 +14,22 @@ from usarteam.experiments.metrics import (
     MissionMetrics,
     TagRecord,
     coverage_pct,
+    help_queue,
     match_tags,
     victims_found_pct,
 )
 from usarteam.scene.types import Scene
 from usarteam.world import WorldConfig
 
-MODES = ("frontier", "semi", "direction", "coordinated")
-"""Modes ``usarteam run`` knows: the nearest-frontier baseline, the MAXQ semi-autonomous
-controller with a scripted operator serving its help requests, the direction-based reactive
+MODES = ("frontier", "semi", "teleop", "auto", "direction", "coordinated")
+"""Modes ``usarteam run`` knows: the nearest-frontier baseline; the MAXQ semi-autonomous
+controller with a scripted operator serving its help requests (``semi``) or with nobody at
+the console (``auto``); teleoperation (``teleop``: every robot MAN, driven one at a time by
+the simulated teleoperator of :mod:`usarteam.operators.teleop`); the direction-based reactive
 explorer and the coordinated (utility-based) frontier assignment (docs/baselines.md)."""
+
+TELEOPERATED_MODES = ("teleop",)
+"""Modes run with ``MissionConfig(teleoperation=True)``."""
 
 
 def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
@@ -47,6 +53,14 @@ def make_controller(mode: str) -> tuple[TeamController, Operator | None]:
         from usarteam.operators.scripted import ScriptedOperator
 
         return SemiAutonomousController(), ScriptedOperator()
+    if mode == "auto":
+        from usarteam.control.semi import SemiAutonomousController
+
+        return SemiAutonomousController(), None
+    if mode == "teleop":
+        from usarteam.operators.teleop import NoAutonomy, Teleoperator
+
+        return NoAutonomy(), Teleoperator()
     raise ValueError(f"unknown mode {mode!r}; expected one of {', '.join(MODES)}")
 
 
@@ -58,6 +72,7 @@ def compute_metrics(outcome: MissionOutcome, mode: str, seed: int | None) -> Mis
     found, false_tags = match_tags(scene, tags)
     control_s = outcome.log.control_time_s(world.time_s)
     reasons = Counter(r.reason.name.lower() for r in outcome.log.requests)
+    queue = help_queue(outcome.log.requests, outcome.log.intervals, world.time_s)
     return MissionMetrics(
         scene=scene.name,
         robots=world.n_robots,
@@ -76,6 +91,12 @@ def compute_metrics(outcome: MissionOutcome, mode: str, seed: int | None) -> Mis
         primitives=outcome.primitives,
         help_requests=dict(sorted(reasons.items())),
         ended_by=outcome.ended_by,
+        help_served=queue.served,
+        help_unserved=queue.unserved,
+        help_wait_mean_s=queue.wait_mean_s,
+        help_wait_max_s=queue.wait_max_s,
+        help_queue_mean=queue.queue_mean,
+        help_queue_max=queue.queue_max,
     )
 
 
@@ -108,11 +129,13 @@ def run_trial(
         controller: Use this controller instead of the mode's default.
         operator: Use this operator instead of the mode's default.
         world_config: World settings.
-        config: Mission limits.
+        config: Mission limits (teleoperated modes always run with ``teleoperation=True``).
     """
     if controller is None:
         controller, default_op = make_controller(mode)
         operator = operator if operator is not None else default_op
+    if mode in TELEOPERATED_MODES:
+        config = replace(config if config is not None else MissionConfig(), teleoperation=True)
     outcome = run_mission(
         scene,
         n_robots,
