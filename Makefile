@@ -6,14 +6,14 @@ STAMP := $(VENV)/.installed
 STAMP_DEV := $(VENV)/.installed-dev
 OUT ?= out
 
-.PHONY: demo test install install-dev lint bench clean model
+.PHONY: demo test install install-dev lint bench clean model browser
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e ".[ui]"
 	touch $@
 
 $(STAMP_DEV): $(STAMP) pyproject.toml
@@ -27,7 +27,13 @@ install-dev: $(STAMP_DEV)
 demo: $(STAMP)
 	$(BIN)/usarteam demo --out $(OUT)/demo
 
-test: $(STAMP_DEV)
+# The console's end-to-end tests drive Debian's chromium (Playwright's own browser download
+# does not work here): installed with apt-get when missing (CI runs as root).
+browser:
+	@test -x /usr/bin/chromium || { apt-get update && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium; }
+
+test: $(STAMP_DEV) browser
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 

@@ -209,6 +209,67 @@ def _train(args: argparse.Namespace) -> int:
     return train_main(args)
 
 
+# ---------------------------------------------------------------------------- ui
+
+
+def _speed(text: str) -> float:
+    from usarteam.ui.session import check_speed
+
+    try:
+        return check_speed(float(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _port(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 < value < 65536:
+        raise argparse.ArgumentTypeError(f"expected a port number 1-65535, got {value}")
+    return value
+
+
+def cmd_ui(args: argparse.Namespace) -> int:
+    try:
+        import fastapi  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise UserError(
+            f"the console needs the ui extra ({exc.name} is missing): pip install 'usarteam[ui]'"
+        ) from None
+    from usarteam.scene import ScenarioError
+    from usarteam.ui.server import ConsoleHost, serve
+    from usarteam.ui.session import MissionSpec
+
+    spec = MissionSpec(
+        scenario=args.scenario,
+        robots=args.robots,
+        mode=args.mode,
+        seed=args.seed,
+        scene_seed=args.scene_seed,
+    )
+    try:
+        host = ConsoleHost(spec, speed=args.speed)
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
+    session = host.session
+    shown = "localhost" if args.host in ("127.0.0.1", "::1") else args.host
+    print(
+        f"usarteam console: {session.scene.name}, {spec.robots} robots, {spec.mode}, "
+        f"speed {args.speed:g}x"
+    )
+    print(f"open http://{shown}:{args.port}/ in Chromium (Ctrl+C stops the server)", flush=True)
+    if args.host not in ("127.0.0.1", "::1", "localhost"):
+        print(f"warning: listening on {args.host}: anyone who can reach it can drive the robots")
+    try:
+        serve(host, host_addr=args.host, port=args.port)
+    except OSError as exc:
+        raise UserError(f"cannot listen on {args.host}:{args.port}: {exc.strerror}") from None
+    return 0
+
+
 # ---------------------------------------------------------------------------- parser
 
 
@@ -260,6 +321,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=_seed, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
+
+    ui = sub.add_parser("ui", help="serve the operator console (browser) for one mission")
+    ui.add_argument(
+        "--scenario",
+        default="auto",
+        help="built-in name or YAML file (default: the study scene for the team size)",
+    )
+    ui.add_argument("--robots", type=_positive_int, default=5, help="team size")
+    ui.add_argument(
+        "--mode", choices=("semi", "teleop"), default="semi", help="semi-autonomous or teleop"
+    )
+    ui.add_argument("--speed", type=_speed, default=1.0, help="simulated seconds per second")
+    ui.add_argument("--seed", type=_seed, default=0, help="mission seed")
+    ui.add_argument("--scene-seed", type=_seed, default=None, help="layout seed (built-ins)")
+    ui.add_argument("--host", default="127.0.0.1", help="address to listen on (default: local)")
+    ui.add_argument("--port", type=_port, default=8000, help="port to listen on")
+    ui.set_defaults(func=cmd_ui)
     return parser
 
 

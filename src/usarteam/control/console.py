@@ -132,6 +132,12 @@ class Console:
         self._check(robot)
         return bool(self._idle[robot]) and not self._queues[robot]
 
+    def queued(self, robot: int) -> int:
+        """How many of the operator's primitives wait in the robot's queue (not yet started):
+        a console that repeats a held input sends the next one only when this is 0."""
+        self._check(robot)
+        return len(self._queues[robot])
+
     def camera(self, robot: int) -> CameraFrame:
         """The robot's camera frame (the operator's camera view)."""
         self._check(robot)
