@@ -374,6 +374,7 @@ def test_serving_a_help_request_in_semi_mode(study5) -> None:
     if alert["reason"] == "victim_uncertain":
         out = s.command("resolve_victim", robot=robot, is_victim=True)
         assert out["cell"] == alert["cell"]
+        assert s.state()["serving"] == []  # settled by the verdict
         s.command("tag", robot=robot, cell=out["cell"])
     else:
         s.command("drive", robot=robot, action="forward")

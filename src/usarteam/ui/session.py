@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from usarteam.control.base import HelpRequest, SupervisedController
+from usarteam.control.base import HelpReason, HelpRequest, SupervisedController
 from usarteam.control.console import Console, ConsoleError
 from usarteam.control.frontier import NearestFrontierExplorer
 from usarteam.control.mission import Mission, MissionConfig, MissionOutcome
@@ -366,7 +366,8 @@ class MissionSession:
         return r, c
 
     def serving(self) -> list[HelpRequest]:
-        """The help requests the operator took the active robot over for."""
+        """The help requests the operator took the active robot over for and has not settled
+        yet (a victim candidate is settled by a verdict on its cell)."""
         with self.lock:
             console = self.console
             if console.active_robot is None or not console.log.intervals:
@@ -375,7 +376,22 @@ class MissionSession:
             if iv.end_s is not None:
                 return []
             ids = set(iv.request_ids)
-            return [r for r in console.log.requests if r.id in ids]
+            verdicts = [
+                cell
+                for t, robot, cell, _ in console.log.verdicts
+                if robot == iv.robot and t >= iv.start_s
+            ]
+
+            def settled(r: HelpRequest) -> bool:
+                return r.cell is not None and any(
+                    max(abs(r.cell[0] - c[0]), abs(r.cell[1] - c[1])) <= 1 for c in verdicts
+                )
+
+            return [
+                r
+                for r in console.log.requests
+                if r.id in ids and not (r.reason == HelpReason.VICTIM_UNCERTAIN and settled(r))
+            ]
 
     def command(self, name: str, **args: Any) -> dict[str, Any]:
         """Carry out one console command (the names and arguments the browser sends).
@@ -412,7 +428,9 @@ class MissionSession:
                     cands = [
                         r
                         for r in self.serving()
-                        if r.robot == robot and r.cell is not None and r.reason.name != "STUCK"
+                        if r.robot == robot
+                        and r.cell is not None
+                        and r.reason == HelpReason.VICTIM_UNCERTAIN
                     ]
                     if not cands:
                         raise SessionError(

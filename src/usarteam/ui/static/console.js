@@ -160,7 +160,9 @@
     const now = performance.now();
     S.camTimes.push(now);
     while (S.camTimes.length && now - S.camTimes[0] > 2000) S.camTimes.shift();
-    $("cam-fps").textContent = `${(S.camTimes.length / 2).toFixed(1)} frames/s, t=${fmtClock(msg.time_s)}`;
+    const span = (now - S.camTimes[0]) / 1000;
+    const fps = S.camTimes.length > 1 && span > 0 ? (S.camTimes.length - 1) / span : 0;
+    $("cam-fps").textContent = `${fps.toFixed(1)} frames/s, t=${fmtClock(msg.time_s)}`;
   }
 
   function onState(msg) {
@@ -301,32 +303,53 @@
     }
   }
 
+  // The team view and the alerts are updated in place (rows are rebuilt only when the team or
+  // the set of alerts changes), so a click is never lost to a re-render.
   function renderTeam() {
     const st = S.state;
-    const rows = st.robots.map((r) =>
-      `<tr data-robot="${r.id}" class="${r.id === S.selected ? "selected" : ""} ${r.help ? "help" : ""}">` +
-      `<td><span style="color:${robotColor(r.id)}">&#9679;</span> R${r.id}</td>` +
-      `<td class="mode-${r.mode}">${r.mode}${st.active_robot === r.id ? " *" : ""}</td>` +
-      `<td>${escapeHtml(r.subtask)}</td><td>${r.help ? "HELP" : ""}</td>` +
-      `<td>${r.idle_s.toFixed(0)} s</td></tr>`).join("");
-    $("team").tBodies[0].innerHTML = rows;
+    const body = $("team").tBodies[0];
+    if (body.rows.length !== st.robots.length) {
+      body.innerHTML = st.robots.map((r) =>
+        `<tr data-robot="${r.id}"><td><span style="color:${robotColor(r.id)}">&#9679;</span> R${r.id}</td>` +
+        "<td></td><td></td><td></td><td></td></tr>").join("");
+    }
+    st.robots.forEach((r, i) => {
+      const tr = body.rows[i];
+      tr.className = `${r.id === S.selected ? "selected" : ""} ${r.help ? "help" : ""}`;
+      const c = tr.cells;
+      setText(c[1], r.mode + (st.active_robot === r.id ? " *" : ""));
+      c[1].className = "mode-" + r.mode;
+      setText(c[2], r.subtask);
+      setText(c[3], r.help ? "HELP" : "");
+      setText(c[4], `${r.idle_s.toFixed(0)} s`);
+    });
   }
+
+  function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
 
   function renderAlerts() {
     const st = S.state;
     const el = $("alerts");
-    $("alert-count").textContent = st.alerts.length ? `${st.alerts.length} open` : "";
-    if (!st.alerts.length) {
-      el.innerHTML = `<li class="none">${st.supervised ? "no robot needs help" : "teleoperation: no help requests"}</li>`;
-      return;
+    setText($("alert-count"), st.alerts.length ? `${st.alerts.length} open` : "");
+    const key = st.alerts.map((a) => a.id).join(",") || (st.supervised ? "none" : "teleop");
+    if (el.dataset.key !== key) {
+      el.dataset.key = key;
+      if (!st.alerts.length) {
+        el.innerHTML = `<li class="none">${st.supervised ? "no robot needs help" : "teleoperation: no help requests"}</li>`;
+      } else {
+        el.innerHTML = st.alerts.map((a, i) => {
+          const what = a.reason === "stuck" ? "stuck" :
+            `victim? (confidence ${a.confidence != null ? a.confidence.toFixed(2) : "-"})`;
+          return `<li class="${i === 0 ? "newest" : ""}" data-robot="${a.robot}" data-alert="${a.id}">` +
+            `<span><b>R${a.robot}</b> ${what} <small>${a.level}-level, <span class="age"></span></small></span>` +
+            `<button data-jump="${a.robot}">Go</button></li>`;
+        }).join("");
+      }
     }
-    el.innerHTML = st.alerts.map((a, i) => {
-      const what = a.reason === "stuck" ? "stuck" :
-        `victim? (confidence ${a.confidence != null ? a.confidence.toFixed(2) : "-"})`;
-      return `<li class="${i === 0 ? "newest" : ""}" data-robot="${a.robot}">` +
-        `<span><b>R${a.robot}</b> ${what} <small>${a.level}-level, ${a.age_s.toFixed(0)} s ago</small></span>` +
-        `<button data-jump="${a.robot}">Go</button></li>`;
-    }).join("");
+    st.alerts.forEach((a, i) => {
+      const age = el.children[i] && el.children[i].querySelector(".age");
+      if (age) setText(age, `${a.age_s.toFixed(0)} s ago`);
+    });
   }
 
   function renderRobot() {
@@ -571,6 +594,8 @@
   document.addEventListener("click", (e) => {
     const t = e.target;
     if (!(t instanceof Element)) return;
+    const button = t.closest("button");
+    if (button) button.blur(); // keys go to the console, never to a focused button
     const jump = t.closest("[data-jump]");
     if (jump) { select(Number(jump.dataset.jump)); return; }
     const row = t.closest("tr[data-robot], li[data-robot]");
