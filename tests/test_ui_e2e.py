@@ -112,6 +112,7 @@ def test_semi_autonomous_session_in_chromium(browser, tmp_path) -> None:
         assert "ago" in alert.inner_text()
         alert.locator("button").click()
         assert page.evaluate("window.usarConsole.selected") == robot
+        _shot(page, tmp_path, "console-semi-alert.png")
         # Take it over (T): MAN in the team view.
         page.keyboard.press("t")
         _wait(lambda: host.session.console.active_robot == robot, "the takeover")

@@ -265,14 +265,16 @@
     });
     const st = S.state;
     if (!st) return;
-    ctx.strokeStyle = "#ff4d4d";
-    ctx.lineWidth = Math.max(1.5, k * 0.2);
-    for (const [r, c] of st.tags) {
-      const x = X(c), y = Y(r), d = k * 0.45;
-      ctx.beginPath();
-      ctx.moveTo(x - d, y - d); ctx.lineTo(x + d, y + d);
-      ctx.moveTo(x + d, y - d); ctx.lineTo(x - d, y + d);
-      ctx.stroke();
+    for (const [r, c] of st.tags) { // a white X with a dark edge: visible on the victim's red
+      const x = X(c), y = Y(r), d = Math.max(3, k * 0.6);
+      for (const [col, w] of [["#0d1014", Math.max(3, k * 0.35)], ["#ffffff", Math.max(1.5, k * 0.16)]]) {
+        ctx.strokeStyle = col;
+        ctx.lineWidth = w;
+        ctx.beginPath();
+        ctx.moveTo(x - d, y - d); ctx.lineTo(x + d, y + d);
+        ctx.moveTo(x + d, y - d); ctx.lineTo(x - d, y + d);
+        ctx.stroke();
+      }
     }
     const blink = Math.floor(performance.now() / 400) % 2 === 0;
     for (const rb of st.robots) {
