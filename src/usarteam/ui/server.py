@@ -22,8 +22,10 @@ import asyncio
 import base64
 import contextlib
 import json
+import sys
 import threading
 import time
+import traceback
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
@@ -260,6 +262,7 @@ class ConsoleHost:
             try:
                 self.tick(budget_s=period * self.config.sim_budget)
             except Exception as exc:  # a bug must not silently freeze the console
+                traceback.print_exc(file=sys.stderr)
                 self._broadcast_error(f"simulation error: {type(exc).__name__}: {exc}")
                 self._stop.wait(1.0)
             left = period - (time.perf_counter() - t0)
