@@ -378,7 +378,6 @@ def build_parser() -> argparse.ArgumentParser:
     ui.add_argument("--host", default="127.0.0.1", help="address to listen on (default: local)")
     ui.add_argument("--port", type=_port, default=8000, help="port to listen on")
     ui.set_defaults(func=cmd_ui)
-    return 0
 
     report = sub.add_parser(
         "report",
