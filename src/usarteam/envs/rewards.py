@@ -9,7 +9,7 @@ found pay, small penalties). :func:`table_reward` scores it with
 :mod:`usarteam.control.rewards`, the paper's table the MAXQ controller trains on, so an RL
 agent and the shipped controller can be judged alike:
 
-- ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_reward`
+- ROTATE_LEFT / ROTATE_RIGHT / FORWARD / BACKWARD: :func:`usarteam.control.rewards.ng_outcome`
   (the paper's NG rewards: +10 avoiding an obstacle, +10 into an unvisited cell in the desired
   direction, -1 a rotation or a move within visited cells, -25 a collision; plus the table's
   shaping terms: path cost gained towards the nearest frontier by a move, turning towards the
@@ -25,7 +25,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable, ng_reward
+from usarteam.control.rewards import DEFAULT_REWARDS, NgOutcome, RewardTable, ng_outcome
 from usarteam.world.types import Primitive
 
 __all__ = [
@@ -41,7 +41,7 @@ __all__ = [
 NG_PRIMITIVES = frozenset(
     (Primitive.ROTATE_LEFT, Primitive.ROTATE_RIGHT, Primitive.FORWARD, Primitive.BACKWARD)
 )
-"""The navigation primitives NG chooses among (scored by ``control.rewards.ng_reward``)."""
+"""The navigation primitives NG chooses among (scored by ``control.rewards.ng_outcome``)."""
 
 
 @dataclass(frozen=True)
@@ -106,8 +106,8 @@ RewardFn = Callable[[Transition], float]
 """Scores one :class:`Transition`."""
 
 
-def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
-    return ng_reward(
+def _ng(t: Transition, table: RewardTable) -> NgOutcome:
+    return ng_outcome(
         t.primitive,
         heading_after=t.heading_after,
         desired_direction=t.desired_heading,
@@ -116,7 +116,7 @@ def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
         entered_unvisited=t.entered_unvisited,
         moved_in_desired_direction=t.moved_in_desired_direction,
         faced_unvisited=t.faced_unvisited,
-        bonus_used=bonus_used,
+        bonus_used=t.bonus_used,
         path_progress_cells=t.path_progress_cells,
         turn_progress_steps=t.turn_progress_steps,
         table=table,
@@ -126,7 +126,7 @@ def _ng(t: Transition, table: RewardTable, bonus_used: bool) -> float:
 def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
     """The paper's reward table, the controller's (see the module docstring)."""
     if t.primitive in NG_PRIMITIVES:
-        return _ng(t, table, t.bonus_used)
+        return _ng(t, table).reward
     if t.primitive == Primitive.TAG:
         if t.tag_new_victim:
             return table.tag_victim
@@ -135,14 +135,14 @@ def table_reward(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> float:
 
 
 def earns_bonus(t: Transition, table: RewardTable = DEFAULT_REWARDS) -> bool:
-    """Whether ``t`` (with its bonus still unused) is paid an avoidance / turning bonus.
+    """Whether ``t`` is paid an avoidance / turning bonus (``control.rewards.ng_outcome``).
 
     The table pays those bonuses once per robot and cell; the env asks this to mark the cell
     as used for the robot.
     """
-    if t.bonus_used or t.primitive not in NG_PRIMITIVES:
+    if t.primitive not in NG_PRIMITIVES:
         return False
-    return _ng(t, table, False) != _ng(t, table, True)
+    return _ng(t, table).bonus_paid
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ from usarteam.scene.traversability import (
     TerrainThresholds,
     classify_surface,
 )
+from usarteam.world import jit
 from usarteam.world.types import DepthScan
 
 __all__ = [
@@ -246,6 +247,230 @@ def _group_range(
     return np.maximum(rmax - rmin - fit.range_noise_k * fit.noise_sigma_m, 0.0)
 
 
+@jit.njit
+def _classify_kernel(
+    pts: np.ndarray,
+    seg_start: np.ndarray,
+    seg_len: np.ndarray,
+    scale_xy: np.float32,
+    rows: int,
+    cols: int,
+    s2: float,
+    min_points: int,
+    min_points_tall: int,
+    climb_height_m: float,
+    range_allowance_m: float,
+    inv_unit: float,
+) -> tuple:
+    """The ``"range"`` classification of one scan in one pass (numba): the same float
+    operations, in the same order, as the numpy path of :meth:`TerrainClassifier.classify`
+    (bincount sums in point order, the closed-form fit, max minus min residual). Returns
+    ``n_present = -1`` when a point is not finite or off the grid (the caller then takes the
+    numpy path, which drops such points)."""
+    n = pts.shape[0]
+    n_seg = seg_start.shape[0]
+    uvz = np.empty((n, 3), np.float32)
+    cell = np.empty((n, 2), np.int64)
+    lo_c = np.empty(n_seg, np.int64)
+    lo_r = np.empty(n_seg, np.int64)
+    w_c = np.empty(n_seg, np.int64)
+    offs = np.empty(n_seg + 1, np.int64)
+    offs[0] = 0
+    fail = (-1, np.empty((8, 0)))
+    for s in range(n_seg):
+        a = seg_start[s]
+        b = a + seg_len[s]
+        c0 = cols
+        c1 = -1
+        r0 = rows
+        r1 = -1
+        for i in range(a, b):
+            x = pts[i, 0] * scale_xy
+            y = pts[i, 1] * scale_xy
+            z = pts[i, 2] * np.float32(1.0)
+            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+                return fail
+            fx = np.floor(x)
+            fy = np.floor(y)
+            if fx < 0 or fy < 0 or fx >= cols or fy >= rows:
+                return fail
+            ci = np.int64(fx)
+            ri = np.int64(fy)
+            cell[i, 0] = ci
+            cell[i, 1] = ri
+            uvz[i, 0] = x - fx
+            uvz[i, 1] = y - fy
+            uvz[i, 2] = z
+            c0 = min(c0, ci)
+            c1 = max(c1, ci)
+            r0 = min(r0, ri)
+            r1 = max(r1, ri)
+        lo_c[s] = c0
+        lo_r[s] = r0
+        w_c[s] = c1 - c0 + 1
+        offs[s + 1] = offs[s] + (c1 - c0 + 1) * (r1 - r0 + 1)
+    n_keys = offs[n_seg]
+    st = np.zeros((n_keys, 10))
+    key = np.empty(n, np.int64)
+    for s in range(n_seg):
+        a = seg_start[s]
+        b = a + seg_len[s]
+        base = offs[s] - lo_r[s] * w_c[s] - lo_c[s]
+        wc = w_c[s]
+        for i in range(a, b):
+            k = base + cell[i, 1] * wc + cell[i, 0]
+            key[i] = k
+            u = uvz[i, 0]
+            v = uvz[i, 1]
+            z = uvz[i, 2]
+            st[k, 0] += 1.0
+            st[k, 1] += np.float64(u)
+            st[k, 2] += np.float64(v)
+            st[k, 3] += np.float64(z)
+            st[k, 4] += np.float64(u * u)
+            st[k, 5] += np.float64(u * v)
+            st[k, 6] += np.float64(v * v)
+            st[k, 7] += np.float64(u * z)
+            st[k, 8] += np.float64(v * z)
+            st[k, 9] += np.float64(z * z)
+    ok = np.zeros(n_keys, np.bool_)
+    coef = np.zeros((n_keys, 3))  # a, b, mean z
+    for k in range(n_keys):
+        cnt = st[k, 0]
+        if cnt == 0.0:
+            continue
+        d = max(cnt, 1.0)
+        mu = st[k, 1] / d
+        mv = st[k, 2] / d
+        mzk = st[k, 3] / d
+        cuu = st[k, 4] / d - mu * mu
+        cuv = st[k, 5] / d - mu * mv
+        cvv = st[k, 6] / d - mv * mv
+        cuz = st[k, 7] / d - mu * mzk
+        cvz = st[k, 8] / d - mv * mzk
+        det = cuu * cvv - cuv * cuv
+        tr = cuu + cvv
+        good = (cnt >= min_points) and (tr >= 2.0 * s2) and (det >= s2 * (tr - s2))
+        inv = 1.0 / (det if good else 1.0)
+        ok[k] = good
+        coef[k, 0] = (cvv * cuz - cuv * cvz) * inv
+        coef[k, 1] = (cuu * cvz - cuv * cuz) * inv
+        coef[k, 2] = mzk
+    rng_ = np.empty((n_keys, 2))
+    for k in range(n_keys):
+        rng_[k, 0] = -np.inf
+        rng_[k, 1] = np.inf
+    for i in range(n):
+        k = key[i]
+        r = (
+            np.float64(uvz[i, 2])
+            - coef[k, 0] * np.float64(uvz[i, 0])
+            - coef[k, 1] * np.float64(uvz[i, 1])
+        )
+        if r > rng_[k, 0]:
+            rng_[k, 0] = r
+        if r < rng_[k, 1]:
+            rng_[k, 1] = r
+    out = np.empty((8, n_keys))  # seg, row, col, n, tan, step, mean z, tall (exact in float64)
+    m = 0
+    for s in range(n_seg):
+        for k in range(offs[s], offs[s + 1]):
+            cnt = st[k, 0]
+            if cnt == 0.0:
+                continue
+            tall = (not ok[k]) and cnt >= min_points_tall and coef[k, 2] > climb_height_m
+            if not (ok[k] or tall):
+                continue
+            wr = (k - offs[s]) // w_c[s]
+            out[0, m] = s
+            out[1, m] = wr + lo_r[s]
+            out[2, m] = (k - offs[s]) - wr * w_c[s] + lo_c[s]
+            out[3, m] = cnt
+            a_k = coef[k, 0]
+            b_k = coef[k, 1]
+            out[4, m] = np.sqrt(a_k * a_k + b_k * b_k) * inv_unit
+            step = rng_[k, 0] - rng_[k, 1] - range_allowance_m
+            out[5, m] = 0.0 if step < 0.0 else step
+            out[6, m] = coef[k, 2]
+            out[7, m] = 1.0 if tall else 0.0
+            m += 1
+    return m, out
+
+
+@jit.njit
+def _finish_kernel(
+    m: int,
+    packed: np.ndarray,
+    seg_robot: np.ndarray,
+    slope: np.ndarray,
+    open_slope_deg: float,
+    open_step_m: float,
+    climb_slope_deg: float,
+    climb_step_m: float,
+    climb_height_m: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The classes (``classify_surface``'s comparisons), the tall-front rule and the output
+    dtypes of the numba path: ``int32 [4, m]`` robot, row, col, points; ``float32 [3, m]``
+    slope, step, height; ``uint8 [m]`` class."""
+    ints = np.empty((4, m), np.int32)
+    floats = np.empty((3, m), np.float32)
+    cls = np.empty(m, np.uint8)
+    for i in range(m):
+        ints[0, i] = seg_robot[np.int64(packed[0, i])]
+        ints[1, i] = np.int32(packed[1, i])
+        ints[2, i] = np.int32(packed[2, i])
+        ints[3, i] = np.int32(packed[3, i])
+        sl, sp, hz = slope[i], packed[5, i], packed[6, i]
+        c = 2
+        if sl <= open_slope_deg and sp <= open_step_m and hz <= open_step_m:
+            c = 1
+        if sl > climb_slope_deg or sp > climb_step_m or hz > climb_height_m:
+            c = 3
+        if packed[7, i] != 0.0:
+            sl = np.nan
+            sp = np.nan
+            c = 3
+        cls[i] = c
+        floats[0, i] = np.float32(sl)
+        floats[1, i] = np.float32(sp)
+        floats[2, i] = np.float32(hz)
+    return ints, floats, cls
+
+
+@jit.njit
+def _segments_kernel(
+    robot: np.ndarray, counts: np.ndarray
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_robot_segments`' fast path (numba): ``counts`` cover the points robot after
+    robot in ascending order; ``ok = False`` otherwise (the numpy function then sorts)."""
+    n = robot.shape[0]
+    total = 0
+    m = 0
+    for c in counts:
+        if c < 0:
+            return False, np.empty(0, np.int64), np.empty(0, robot.dtype), np.empty(0, np.int64)
+        total += c
+        if c > 0:
+            m += 1
+    start = np.empty(m, np.int64)
+    ids = np.empty(m, robot.dtype)
+    length = np.empty(m, np.int64)
+    if total != n or m == 0:
+        return False, start, ids, length
+    pos = 0
+    j = 0
+    for c in counts:
+        if c > 0:
+            start[j] = pos
+            ids[j] = robot[pos]
+            length[j] = c
+            if j > 0 and ids[j] <= ids[j - 1]:
+                return False, start, ids, length
+            j += 1
+        pos += c
+    return True, start, ids, length
+
+
 def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
     if min_points < 3:
         raise ValueError(f"min_points must be >= 3 to fit a plane, got {min_points}")
@@ -369,10 +594,29 @@ class TerrainClassifier:
         if n == 0:
             return TerrainObservation.empty()
         rows, cols = self.shape
-        seg_start, seg_robot, seg_len, order = _robot_segments(robot, scan.counts)
+        segments = None
+        counts = scan.counts
+        if jit.enabled() and counts is not None and counts.dtype == np.int64 and counts.ndim == 1:
+            ok, start, ids, length = _segments_kernel(robot, counts)
+            if ok:
+                segments = start, ids, length, None
+        if segments is None:
+            segments = _robot_segments(robot, counts)
+        seg_start, seg_robot, seg_len, order = segments
         r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
         if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
             raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
+        if (
+            jit.enabled()
+            and self.fit.step_method == "range"
+            and pts.dtype == np.float32
+            and self._scale.dtype == np.float32
+        ):
+            obs = self._classify_jit(
+                pts if order is None else pts[order], seg_start, seg_robot, seg_len
+            )
+            if obs is not None:
+                return obs
         p = pts * self._scale  # (col, row, z) in cells, cells, metres
         if order is not None:
             p = p[order]
@@ -434,6 +678,54 @@ class TerrainClassifier:
             slope_deg=slope.astype(np.float32),
             step_m=step.astype(np.float32),
             height_m=mz.astype(np.float32),
+        )
+
+    def _classify_jit(
+        self, pts: np.ndarray, seg_start: np.ndarray, seg_robot: np.ndarray, seg_len: np.ndarray
+    ) -> TerrainObservation | None:
+        """The numba path of :meth:`classify` (bit-identical to the numpy path); ``None``
+        when a point is not finite or off the grid (the numpy path handles those)."""
+        rows, cols = self.shape
+        th, fit = self.thresholds, self.fit
+        m, packed = _classify_kernel(
+            pts,
+            seg_start.astype(np.int64, copy=False),
+            seg_len.astype(np.int64, copy=False),
+            self._scale[0],
+            rows,
+            cols,
+            (fit.min_spread_m / self.cell_size_m) ** 2,
+            self.min_points,
+            fit.min_points_tall,
+            th.climb_height_m,
+            fit.range_noise_k * fit.noise_sigma_m,
+            1.0 / self.cell_size_m,
+        )
+        if m < 0:
+            return None
+        if m == 0:
+            return TerrainObservation.empty()
+        slope = np.arctan(packed[4, :m]) * (180.0 / math.pi)  # numpy's arctan, as numpy's path
+        ints, floats, cls = _finish_kernel(
+            m,
+            packed,
+            seg_robot.astype(np.int64, copy=False),
+            slope,
+            th.open_slope_deg,
+            th.open_step_m,
+            th.climb_slope_deg,
+            th.climb_step_m,
+            th.climb_height_m,
+        )
+        return TerrainObservation(
+            robot=ints[0],
+            row=ints[1],
+            col=ints[2],
+            cls=cls,
+            n_points=ints[3],
+            slope_deg=floats[0],
+            step_m=floats[1],
+            height_m=floats[2],
         )
 
 
