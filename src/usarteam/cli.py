@@ -270,6 +270,18 @@ def cmd_ui(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- experiment
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from usarteam.experiments.command import ExperimentError, experiment_main
+
+    try:
+        return experiment_main(args)
+    except ExperimentError as exc:
+        raise UserError(str(exc)) from None
+
+
 # ---------------------------------------------------------------------------- report
 
 
@@ -378,6 +390,14 @@ def build_parser() -> argparse.ArgumentParser:
     ui.add_argument("--host", default="127.0.0.1", help="address to listen on (default: local)")
     ui.add_argument("--port", type=_port, default=8000, help="port to listen on")
     ui.set_defaults(func=cmd_ui)
+
+    from usarteam.experiments.command import add_experiment_arguments
+
+    experiment = sub.add_parser(
+        "experiment", help="run the paper's experiments with simulated operators (resumable)"
+    )
+    add_experiment_arguments(experiment)
+    experiment.set_defaults(func=cmd_experiment)
 
     report = sub.add_parser(
         "report",
