@@ -267,6 +267,8 @@ def cmd_ui(args: argparse.Namespace) -> int:
         serve(host, host_addr=args.host, port=args.port)
     except OSError as exc:
         raise UserError(f"cannot listen on {args.host}:{args.port}: {exc.strerror}") from None
+
+
 # ---------------------------------------------------------------------------- report
 
 
