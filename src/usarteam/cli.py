@@ -269,6 +269,92 @@ def cmd_ui(args: argparse.Namespace) -> int:
         raise UserError(f"cannot listen on {args.host}:{args.port}: {exc.strerror}") from None
 
 
+# ---------------------------------------------------------------------------- study
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated team sizes (5,10,15,20), got {text!r}"
+        ) from None
+    if len(set(sizes)) != len(sizes):
+        raise argparse.ArgumentTypeError(f"team sizes repeat: {text!r}")
+    return sizes
+
+
+def _time_s(text: str) -> float:
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from usarteam.experiments.human_study import StudyError, StudyLog, export_study
+
+    if args.study_command == "export":
+        try:
+            rec, q, n = export_study(args.export_db, args.export_out)
+        except StudyError as exc:
+            raise UserError(str(exc)) from None
+        print(f"wrote {n} trials to {rec} and the answers to {q}")
+        print(f"next: usarteam report {args.export_out}")
+        return 0
+    try:
+        import fastapi  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise UserError(
+            f"the study needs the ui extra ({exc.name} is missing): pip install 'usarteam[ui]'"
+        ) from None
+    from usarteam.experiments.human_study import check_participant_id, load_questionnaire
+    from usarteam.ui.server import ConsoleHost, serve
+    from usarteam.ui.study import StudyConfig, StudyRunner, create_study_app
+
+    try:
+        if args.participant is not None:
+            check_participant_id(args.participant)
+        questionnaire = load_questionnaire(args.questionnaire)
+        config = StudyConfig(
+            sizes=args.sizes,
+            seed=args.seed,
+            max_time_s=args.max_time_s,
+            training_time_s=args.training_time_s,
+            participant=args.participant,
+            index=args.index,
+        )
+        log = StudyLog(args.db)
+    except StudyError as exc:
+        raise UserError(str(exc)) from None
+    try:
+        host = ConsoleHost(None, speed=args.speed)
+        try:
+            runner = StudyRunner(host, log, questionnaire, config)
+        except StudyError as exc:
+            raise UserError(str(exc)) from None
+        shown = "localhost" if args.host in ("127.0.0.1", "::1") else args.host
+        who = args.participant or "asked on the start page"
+        print(
+            f"usarteam study: participant {who}, "
+            f"sizes {','.join(map(str, args.sizes))}, log {args.db}"
+        )
+        print(f"open http://{shown}:{args.port}/ in Chromium (Ctrl+C stops the server)", flush=True)
+        with runner:
+            serve(host, host_addr=args.host, port=args.port, app=create_study_app(runner))
+    except OSError as exc:
+        raise UserError(f"cannot listen on {args.host}:{args.port}: {exc.strerror}") from None
+    finally:
+        log.close()
+    return 0
+
+
 # ---------------------------------------------------------------------------- report
 
 
@@ -377,6 +463,47 @@ def build_parser() -> argparse.ArgumentParser:
     ui.add_argument("--host", default="127.0.0.1", help="address to listen on (default: local)")
     ui.add_argument("--port", type=_port, default=8000, help="port to listen on")
     ui.set_defaults(func=cmd_ui)
+
+    study = sub.add_parser(
+        "study",
+        help="run a human participant through the study in the console (section 5.1); "
+        "`study export` writes what `usarteam report` reads",
+    )
+    study.add_argument("--participant", default=None, help="participant ID (default: asked)")
+    study.add_argument(
+        "--index",
+        type=_seed,
+        default=None,
+        help="participant index (even: teleop first; default: next free one in --db)",
+    )
+    study.add_argument("--db", default="study.sqlite", help="the study's SQLite log")
+    study.add_argument(
+        "--sizes", type=_sizes, default=(5, 10, 15, 20), help="team sizes per mode block"
+    )
+    study.add_argument("--seed", type=_seed, default=0, help="the study's seed (plans, missions)")
+    study.add_argument("--speed", type=_speed, default=1.0, help="simulated seconds per second")
+    study.add_argument(
+        "--questionnaire", default=None, help="questionnaire YAML (default: the shipped one)"
+    )
+    study.add_argument(
+        "--max-time-s",
+        type=_time_s,
+        default=7200.0,
+        help="simulated-time limit of a trial (the paper has none; a safety net)",
+    )
+    study.add_argument(
+        "--training-time-s",
+        type=_time_s,
+        default=300.0,
+        help="simulated-time limit of the training run",
+    )
+    study.add_argument("--host", default="127.0.0.1", help="address to listen on (default: local)")
+    study.add_argument("--port", type=_port, default=8000, help="port to listen on")
+    study.set_defaults(func=cmd_study, study_command=None)
+    study_sub = study.add_subparsers(dest="study_command", metavar="ACTION")
+    export = study_sub.add_parser("export", help="write OUT/results/study.jsonl, questionnaire.csv")
+    export.add_argument("--db", dest="export_db", required=True, help="the study's SQLite log")
+    export.add_argument("--out", dest="export_out", required=True, help="output folder")
 
     report = sub.add_parser(
         "report",

@@ -14,6 +14,7 @@ import csv
 import hashlib
 import io
 import json
+import re
 import sqlite3
 import threading
 import time
@@ -36,6 +37,30 @@ MODE_NAMES = {"teleop": "teleoperation", "semi": "semi-autonomous"}
 
 class StudyError(ValueError):
     """A bad study input (questionnaire file, participant id, answer): one line, says where."""
+
+
+# ---------------------------------------------------------------------------- participants
+
+PARTICIPANT_ID_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,31}$")
+"""A participant ID: 1-32 letters, digits, ``_ . -`` (starting with a letter or digit). It is
+only ever stored in the study database and its exports, never used as a file name."""
+
+
+def check_participant_id(value: object) -> str:
+    """The participant ID, checked.
+
+    Raises:
+        StudyError: Not a string, empty, too long, or with characters outside ``A-Za-z0-9_.-``.
+    """
+    if not isinstance(value, str):
+        raise StudyError(f"participant ID must be text, got {type(value).__name__}")
+    if not PARTICIPANT_ID_RE.fullmatch(value):
+        shown = value[:40].encode("unicode_escape").decode("ascii")
+        raise StudyError(
+            f"participant ID {shown!r}: use 1-32 letters, digits, '_', '.' or '-' "
+            "(starting with a letter or digit)"
+        )
+    return value
 
 
 # ---------------------------------------------------------------------------- the plan
@@ -231,6 +256,9 @@ CREATE TABLE IF NOT EXISTS events (
 CREATE TABLE IF NOT EXISTS states (
     trial INTEGER NOT NULL, wall REAL NOT NULL, sim_s REAL NOT NULL, summary TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS participants (
+    participant TEXT PRIMARY KEY, idx INTEGER NOT NULL UNIQUE, started_wall REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS answers (
     participant TEXT NOT NULL, mode TEXT NOT NULL, item TEXT NOT NULL, value INTEGER NOT NULL,
     wall REAL NOT NULL, PRIMARY KEY (participant, mode, item)
@@ -345,7 +373,56 @@ class StudyLog:
             except sqlite3.Error:  # pragma: no cover - the disk went away; close() reports it
                 return
 
+    def participant_index(self, participant: str, requested: int | None = None) -> int:
+        """The participant's index in the study (it fixes the condition order).
+
+        A returning participant keeps the index stored at their first session; a new one gets
+        ``requested`` or, without it, the smallest index no participant has yet. Committed at
+        once.
+
+        Raises:
+            StudyError: ``requested`` differs from the returning participant's index, or another
+                participant already has it.
+        """
+        with self._lock:
+            row = self._db.execute(
+                "SELECT idx FROM participants WHERE participant = ?", (participant,)
+            ).fetchone()
+            taken = {int(i) for (i,) in self._db.execute("SELECT idx FROM participants")}
+        if row is not None:
+            if requested is not None and requested != int(row[0]):
+                raise StudyError(
+                    f"participant {participant!r} has index {row[0]} in {self.path}, "
+                    f"not {requested}: leave out --index to resume them"
+                )
+            return int(row[0])
+        if requested is None:
+            requested = next(i for i in range(len(taken) + 1) if i not in taken)
+        elif requested in taken:
+            raise StudyError(
+                f"index {requested} already belongs to another participant in {self.path}"
+            )
+        self._write(
+            "INSERT INTO participants VALUES (?, ?, ?)", (participant, requested, time.time())
+        )
+        self.flush()
+        return requested
+
     # ------------------------------------------------------------------ reading
+
+    def get_meta(self, key: str) -> object | None:
+        """A stored study setting (``None`` when not set)."""
+        with self._lock:
+            row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else json.loads(row[0])
+
+    def answered_modes(self, participant: str) -> set[str]:
+        """Modes the participant has answered the questionnaire for."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT DISTINCT mode FROM answers WHERE participant = ?", (participant,)
+            ).fetchall()
+        return {str(m) for (m,) in rows}
 
     def completed_orders(self, participant: str) -> set[int]:
         """Orders of the participant's trials that ended (a resumed session skips them)."""

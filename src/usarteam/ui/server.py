@@ -349,6 +349,15 @@ class ConsoleHost:
         for c in list(self.clients):
             loop.call_soon_threadsafe(c.wake.set)
 
+    def broadcast(self, text: str) -> None:
+        """Send a message (JSON text) to every connected tab, from any thread (a study
+        runner's screens)."""
+        loop = self._loop
+        if loop is None:
+            return
+        for c in list(self.clients):
+            loop.call_soon_threadsafe(c.reply, text)
+
     def _broadcast_error(self, message: str) -> None:
         loop = self._loop
         if loop is None:
@@ -462,10 +471,29 @@ def _static(name: str) -> str:
     return resources.files("usarteam.ui").joinpath("static", name).read_text(encoding="utf-8")
 
 
-def create_app(host: ConsoleHost) -> FastAPI:
-    """The FastAPI app serving ``host``'s console."""
+def create_app(
+    host: ConsoleHost, *, extra_files: dict[str, tuple[str, str]] | None = None
+) -> FastAPI:
+    """The FastAPI app serving ``host``'s console.
+
+    Args:
+        host: The console host.
+        extra_files: More front-end files, ``name -> (text, media type)`` (a study's page
+            script and style sheet): served under ``/static/NAME`` like the console's own, and
+            loaded by the console page (``.js`` after the console's script, ``.css`` after its
+            style sheet).
+    """
     pages = {name: (_static(name), kind) for name, kind in STATIC_FILES.items()}
     index = _static("index.html")
+    for name, (text, kind) in (extra_files or {}).items():
+        if name in pages or not name.replace(".", "").replace("-", "").isalnum():
+            raise ValueError(f"extra front-end file {name!r}: taken, or not a plain file name")
+        pages[name] = (text, kind)
+        if name.endswith(".js"):
+            index = index.replace("</body>", f'<script src="/static/{name}"></script>\n</body>')
+        elif name.endswith(".css"):
+            tag = f'<link rel="stylesheet" href="/static/{name}">'
+            index = index.replace("</head>", f"{tag}\n</head>")
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI):
@@ -518,12 +546,18 @@ def create_app(host: ConsoleHost) -> FastAPI:
     return app
 
 
-def serve(host: ConsoleHost, *, host_addr: str = "127.0.0.1", port: int = 8000) -> None:
-    """Serve the console with uvicorn until interrupted."""
+def serve(
+    host: ConsoleHost,
+    *,
+    host_addr: str = "127.0.0.1",
+    port: int = 8000,
+    app: FastAPI | None = None,
+) -> None:
+    """Serve the console (or ``app``, built on ``host``) with uvicorn until interrupted."""
     import uvicorn
 
     uvicorn.run(
-        create_app(host),
+        create_app(host) if app is None else app,
         host=host_addr,
         port=port,
         log_level="warning",

@@ -18,6 +18,9 @@
     ws: null, nextId: 1, waiting: new Map(), camTimes: [], camFrames: 0, confirmEnd: false,
     held: { key: null, pad: null }, driveAckSeq: -1, lastSeq: -1, padPrev: [], padName: "",
     errors: [], connected: false,
+    // Hooks for a page built on the console (the study mode): listeners get every server
+    // message; while suspended, keys and gamepad go to that page, not to the robots.
+    listeners: [], suspended: false, send: null,
   };
   window.usarConsole = S; // read by the end-to-end tests and handy in the browser's devtools
 
@@ -69,6 +72,7 @@
       case "error": onReply(msg); toast(msg.message); S.errors.push(msg.message); break;
       default: break;
     }
+    for (const listener of S.listeners) listener(msg);
   }
 
   function onReply(msg) {
@@ -501,6 +505,7 @@
   // ------------------------------------------------------------------ keyboard
 
   document.addEventListener("keydown", (e) => {
+    if (S.suspended) return;
     if (e.target && (e.target.tagName === "SELECT" || e.target.tagName === "INPUT")) return;
     const k = e.key.toLowerCase();
     if (S.confirmEnd) {
@@ -553,6 +558,7 @@
       return;
     }
     if (S.padName !== pad.id) { S.padName = pad.id; $("pad-status").textContent = "gamepad: " + pad.id; }
+    if (S.suspended) { S.held.pad = null; S.padPrev = pad.buttons.map((b) => !!b && (b.pressed || b.value > 0.5)); return; }
     const down = (i) => { const b = pad.buttons[i]; return !!b && (b.pressed || b.value > 0.5); };
     const prev = S.padPrev;
     const hit = (i) => down(i) && !prev[i];
@@ -629,5 +635,6 @@
   window.addEventListener("resize", drawMap);
   setInterval(() => { if (S.state) drawMap(); }, 400); // blink the help rings
 
+  S.send = send;
   connect();
 })();
