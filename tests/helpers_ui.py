@@ -11,12 +11,13 @@ from usarteam.ui.server import ConsoleHost, create_app
 
 
 @contextlib.contextmanager
-def running_server(host: ConsoleHost) -> Iterator[str]:
-    """Serve ``host`` with uvicorn on 127.0.0.1 and a free port; yield the base URL."""
+def running_server(host: ConsoleHost, *, app: object = None) -> Iterator[str]:
+    """Serve ``host`` (or ``app`` built on it) with uvicorn on 127.0.0.1 and a free port;
+    yield the base URL."""
     import uvicorn
 
     config = uvicorn.Config(
-        create_app(host),
+        create_app(host) if app is None else app,
         host="127.0.0.1",
         port=0,
         log_level="warning",

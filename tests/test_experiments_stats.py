@@ -175,3 +175,15 @@ def test_cli_report_errors_are_one_line(tmp_path, capsys) -> None:
     (tmp_path / "x.jsonl").write_text(_records(1)[0].to_json_line() + "\n")
     assert main(["report", str(tmp_path), "--weights", "1,1,1"]) == 2
     assert "sum to 1" in capsys.readouterr().err
+
+
+def test_two_way_anova_with_one_team_size_is_a_one_way_anova() -> None:
+    # Means 1.25 and 2.25: SS between 1.0 (df 1), SS within 0.25 (df 2): F = 1.0 / 0.125 = 8.
+    d = pd.DataFrame(
+        {"mode": ["a", "b", "a", "b"], "robots": [5] * 4, "exploration_time_s": [1, 2, 1.5, 2.5]}
+    )
+    (row,) = stats.two_way_anova(d)
+    assert (row.effect, row.df1, row.df2) == ("mode", 1.0, 2.0)
+    assert row.f_value == pytest.approx(8.0)
+    # One trial per mode: no error degrees of freedom, no F.
+    assert stats.two_way_anova(d.iloc[:2]) == []

@@ -341,6 +341,21 @@ def two_way_anova(df: pd.DataFrame, metrics: Sequence[str] = ANOVA_METRICS) -> l
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             aov = pg.anova(data=sub, dv=metric, between=factors, ss_type=2, effsize="np2")
+        if "DF" not in aov.columns:  # one factor: pingouin's one-way table (ddof1, ddof2)
+            r = aov.iloc[0]
+            if float(r["ddof2"]) > 0 and "F" in aov.columns:
+                rows.append(
+                    AnovaRow(
+                        metric=metric,
+                        effect=str(r["Source"]),
+                        df1=float(r["ddof1"]),
+                        df2=float(r["ddof2"]),
+                        f_value=_finite(r["F"]),
+                        p=_finite(r["p_unc"] if "p_unc" in r else r["p-unc"]),
+                        effect_size=_finite(r["np2"]),
+                    )
+                )
+            continue
         resid = aov[aov["Source"] == "Residual"]
         df2 = float(resid["DF"].iloc[0])
         for _, r in aov.iterrows():
