@@ -4,7 +4,8 @@ A tiny plan (one team size, so a training run and one trial per mode, with a sho
 time limit and a fast clock) taken through the browser: the start page, the training run, a
 teleoperation trial driven with the keyboard and ended by the participant, a semi-autonomous
 trial, the questionnaire for each mode, the end page; then the export and ``usarteam report``.
-The questionnaire's screenshot goes to ``USARTEAM_UI_SHOTS`` when set (docs/ has it).
+Screenshots of a between-trials screen and of the questionnaire go to ``USARTEAM_UI_SHOTS``
+when set (the ones in docs/ are made that way).
 """
 
 from __future__ import annotations
@@ -105,6 +106,7 @@ def test_a_study_in_chromium_to_the_questionnaire_and_the_report(
         _phase(page, "between", v)
         box = page.inner_text("#study-box")
         assert "Trial 2 of 2" in box and "A new block begins" in box and "semi-autonomous" in box
+        _shot(page, tmp_path, "study-between.png")
         # Trial 2, semi-autonomous: the robots explore; the participant ends it.
         v = _version(page)
         page.click("#study-next")

@@ -388,6 +388,7 @@ class StudyRunner:
                     "mode": mode,
                     "mode_name": MODE_NAMES[mode],
                     "modes_left": self.modes_left(),
+                    "modes_left_names": [MODE_NAMES[m] for m in self.modes_left()],
                     "scale": {
                         "min": q.scale.min,
                         "max": q.scale.max,

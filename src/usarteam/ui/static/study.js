@@ -74,11 +74,11 @@
       const q = st.questionnaire;
       const sc = q.scale;
       const values = [];
-      for (let v = sc.max; v >= sc.min; v--) values.push(v);
+      for (let v = sc.min; v <= sc.max; v++) values.push(v);
       const label = (v) => sc.labels[v - sc.min] || "";
       html = `<h1>Questionnaire: the ${esc(q.mode_name)} mode</h1>` +
         `<p>Think of the trials in the <b>${esc(q.mode_name)}</b> mode. How much do you agree with ` +
-        `each statement? (${sc.max} = ${esc(label(sc.max))} ... ${sc.min} = ${esc(label(sc.min))})</p>` +
+        `each statement? (${sc.min} = ${esc(label(sc.min))} ... ${sc.max} = ${esc(label(sc.max))})</p>` +
         '<form id="study-form"><table class="likert"><thead><tr><th></th>' +
         values.map((v) => `<th>${v}<br><small>${esc(label(v))}</small></th>`).join("") +
         "</tr></thead><tbody>" +
@@ -87,7 +87,7 @@
             `aria-label="${esc(it.id)} ${v}"></td>`).join("") + "</tr>").join("") +
         "</tbody></table></form>" +
         (q.modes_left.length > 1 ? `<p class="study-note">Then the same statements for the ` +
-          `${esc(q.modes_left.slice(1).join(", "))} mode.</p>` : "") +
+          `${esc(q.modes_left_names.slice(1).join(", "))} mode.</p>` : "") +
         '<button id="study-submit">Submit answers</button>';
     } else if (phase === "done") {
       html = "<h1>Thank you</h1><p class='study-big'>The study is complete.</p>" +
@@ -151,6 +151,13 @@
     if (t.id === "study-begin") begin();
     else if (t.id === "study-next") request("study_next");
     else if (t.id === "study-submit") submit();
+  });
+  root.addEventListener("change", (e) => {
+    const tr = e.target instanceof Element ? e.target.closest("tr.missing") : null;
+    if (!tr) return;
+    tr.classList.remove("missing");
+    const left = box.querySelectorAll("tr.missing").length;
+    showError(left ? `Please answer every statement (${left} left).` : "");
   });
   root.addEventListener("keydown", (e) => {
     if (e.key === "Enter" && e.target && e.target.id === "study-participant") begin();
