@@ -322,3 +322,35 @@ def test_cli_study_rejects_bad_values_with_one_line(tmp_path, capsys) -> None:
     bad_db.write_bytes(b"not a database" * 100)
     assert _cli(["study", "--db", str(bad_db), "--sizes", "5"]) == 2
     assert "not a usable study database" in capsys.readouterr().err
+
+
+def test_a_failing_log_is_shown_and_the_command_still_stands(tmp_path, scenes, monkeypatch) -> None:
+    runner = _runner(tmp_path / "s.sqlite", scenes, speed=1.0)
+    with (
+        runner,
+        TestClient(create_study_app(runner)) as client,
+        client.websocket_connect("/ws") as ws,
+    ):
+        _send(ws, 1, type="hello", token=TOKEN)
+        _send(ws, 2, type="study_begin", participant="P01")
+        _send(ws, 3, type="study_next")
+        _send(ws, 4, type="pause")
+
+        def broken(*args, **kwargs):
+            raise StudyError("s.sqlite: cannot write the study log (disk I/O error)")
+
+        monkeypatch.setattr(runner.log, "log_command", broken)
+        ws.send_text(json.dumps({"id": 5, "type": "take_control", "robot": 0}))
+        got: dict[str, dict] = {}
+
+        def both(m: dict) -> bool:
+            if m["type"] == "ack" and m["id"] == 5:
+                got["ack"] = m
+            if m["type"] == "error" and m["about"] == "study_log":
+                got["error"] = m
+            return len(got) == 2
+
+        _recv_until(ws, both)  # the command's ack, and the log's error shown on every tab
+        assert "cannot write the study log" in got["error"]["message"]
+        assert runner.host.session.console.active_robot == 0
+    runner.log.close()

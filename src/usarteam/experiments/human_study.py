@@ -302,10 +302,13 @@ class StudyLog:
         with self._lock:
             if self._closed:
                 raise StudyError(f"{self.path}: the study log is closed")
-            if not self._dirty:
-                self._db.execute("BEGIN")
-                self._dirty = True
-            cur = self._db.execute(sql, params)
+            try:
+                if not self._dirty:
+                    self._db.execute("BEGIN")
+                    self._dirty = True
+                cur = self._db.execute(sql, params)
+            except sqlite3.Error as exc:
+                raise StudyError(f"{self.path}: cannot write the study log ({exc})") from None
             return int(cur.lastrowid or 0)
 
     def set_meta(self, key: str, value: object) -> None:

@@ -299,7 +299,7 @@ class StudyRunner:
             trial = self.log.start_trial(self.participant or "", cond)
             self.trial_id, self.mission_id = trial, session.mission_id
             session.console.add_listener(
-                lambda t, cmd, args: self.log.log_command(trial, t, cmd, _jsonable(args))
+                lambda t, cmd, args: self._log_command(trial, t, cmd, args)
             )
             self.phase = "trial"
             self.version += 1
@@ -307,6 +307,14 @@ class StudyRunner:
             session.resume()
         self._broadcast()
         return session
+
+    def _log_command(self, trial: int, time_s: float, command: str, args: dict) -> None:
+        # The command has been carried out: a failing log must not undo or hide it, but the
+        # experimenter must see that the log failed.
+        try:
+            self.log.log_command(trial, time_s, command, _jsonable(args))
+        except StudyError as exc:
+            self.host.broadcast(proto.reply_error(str(exc), None, "study_log"))
 
     def _on_end(self, session: MissionSession) -> None:
         with self._lock:
@@ -415,7 +423,10 @@ class StudyRunner:
                 state = json.loads(bundle.state_json)
                 if state.get("done"):
                     continue  # the end listener logs the last state
-                self.log.log_state(trial, state["clock"]["time_s"], self._summary(state))
+                try:
+                    self.log.log_state(trial, state["clock"]["time_s"], self._summary(state))
+                except StudyError as exc:
+                    self.host.broadcast(proto.reply_error(str(exc), None, "study_log"))
 
     # ------------------------------------------------------------------ websocket handlers
 
