@@ -75,8 +75,15 @@ def seed_int(text: str) -> int:
     return value
 
 
-_positive_int = positive_int  # the names the other subcommands use
-_seed = seed_int
+def _positive_int(text: str) -> int:
+    """argparse type: a positive integer (the scene then bounds team sizes)."""
+    value = _int_text(text, "a positive integer")
+    if not 1 <= value <= 10**6:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+_seed = seed_int  # the name the other subcommands use
 
 
 def check_output(
