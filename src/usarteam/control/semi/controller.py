@@ -79,6 +79,10 @@ __all__ = ["SemiAutonomousController"]
 
 _DEFAULT_CONFIG = SemiConfig()
 
+_MAX_EMPTY_CYCLES = 2
+"""Sub-scene exits (ESS) one decision may take without a world primitive before the robot
+waits (the empty-cycle rule of :meth:`SemiAutonomousController.act`, ``docs/control.md``)."""
+
 _MAX_ZERO_TIME = 256
 """Zero-time primitives (Select, Aim, Standby, ESS) one decision may take before it is an
 error: each failed Aim gives its target up, so a decision binds a target or runs out of them."""
@@ -144,6 +148,8 @@ class SemiAutonomousController(
         self.camera_frames = 0
         self.camera_s = 0.0
         self.decisions = 0
+        self.empty_cycles = 0
+        """Decisions ended by the empty-cycle rule (see :meth:`act`)."""
         self.reward_log: list[tuple[int, float]] = []
         """``(robot, reward)`` of every primitive observed (own and operator's)."""
         self._bands = self._band_thresholds()
@@ -206,6 +212,7 @@ class SemiAutonomousController(
         self.camera_s = 0.0
         """Wall time spent rendering, detecting and recording camera frames (perception)."""
         self.decisions = 0
+        self.empty_cycles = 0
         self.reward_log = []
         self._hall = tm.n_regions - 1
 
@@ -305,6 +312,7 @@ class SemiAutonomousController(
             m.done = True
             return self._issue(robot, "Wait", state, agent_step=False)
         m.done = False
+        exits = 0
         for _ in range(_MAX_ZERO_TIME):
             prim = agent.act(state)
             action = prim.action
@@ -316,6 +324,14 @@ class SemiAutonomousController(
             if state.all_searched():
                 m.done = True
                 return self._issue(robot, "Wait", state, agent_step=False)
+            if action.kind == Logical.EXIT:
+                exits += 1
+                if exits >= _MAX_EMPTY_CYCLES:
+                    # Empty-cycle rule: every sub-scene Root offers ends at once (Select ->
+                    # Standby -> ESS) for this robot; it waits one STANDBY for the team's map
+                    # to change instead of cycling through Root without time passing.
+                    self.empty_cycles += 1
+                    return self._issue(robot, "Wait", state, agent_step=False)
         raise RuntimeError(
             f"robot {robot}: {_MAX_ZERO_TIME} zero-time primitives in a row (stack "
             f"{agent.stack}); a premature ESS / Standby needs a world primitive and a failed Aim "
