@@ -329,15 +329,6 @@ class Mission:
                 self._sync_clock()
                 self._end("time_limit")
         return events
-        t_s = min(t_s, self.config.max_time_s)
-        if t_s > self.world.time_s:
-            self.world.advance_to(t_s)
-            self.view.time_s = self.world.time_s
-        if self.world.time_s >= self.config.max_time_s:
-            self._end("time_limit")
-        else:
-            self._check_end()
-        return events
 
     def run(self) -> MissionOutcome:
         """Run to the end on the event clock (offline): see :func:`run_mission`."""
