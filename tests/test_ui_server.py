@@ -193,7 +193,14 @@ def test_reconnect_picks_up_the_running_mission(study5) -> None:
             _send(ws, 1, type="hello", token=TOKEN)
             _send(ws, 2, type="resume")
             assert _send(ws, 3, type="take_control", robot=1)["type"] == "ack"
-            _recv_until(ws, lambda m: m["type"] == "state" and m["active_robot"] == 1)
+            # Wait for the clock to have moved (a loaded machine may take a while to).
+            _recv_until(
+                ws,
+                lambda m: (
+                    m["type"] == "state" and m["active_robot"] == 1 and m["clock"]["time_s"] > 0
+                ),
+                limit=100_000,
+            )
         # The tab closed: an observer may claim the seat; the operator's tab is not back.
         with client.websocket_connect("/ws") as other:
             assert _send(other, 1, type="hello", token="tab-two-0002")["role"] == "operator"
