@@ -1,55 +1,8 @@
 """MAXQ versus flat Q-learning on the NG level: primitive steps until the greedy policy converges.
 
-The task, "identify and leave" (:mod:`usarteam.control.ng_task`, where it and its MAXQ
-hierarchy live), is Dietterich's Taxi built from the real NG pieces of the
-controller: one robot on a known map (a generated scene's ground truth; cells nobody can reach
-read as obstacles) starts at a random free cell with a random heading; a victim cell V (a
-blocked VICTIM cell for the episode) must be approached, faced and tagged; then the robot must
-reach an exit cell E (a sub-scene doorway cell) and take ESS. V is 6-24 path-cost units from
-the start (to its nearest free neighbour), E is 6-24 from V's free neighbours.
-
-Actions (both learners): RotL, RotR, Fwd, Bwd, Wait (STANDBY), Tag, ESS. Rewards
-(``usarteam.control.rewards``, ``DEFAULT_REWARDS``):
-
-- NG primitives: :func:`~usarteam.control.rewards.ng_outcome` with the desired direction D_E
-  towards the *current* target (V until tagged, then E): D_E is the first step of the shortest
-  path (climbable cells cost 2, no corner cutting, ties within 0.3 go straight ahead, as the
-  controller's ``best_step``); next to V it is the direction to face V. The path progress is
-  the fall of the path cost to the target, the turn shaping the fall of the heading error to
-  D_E; avoidance / turning bonuses are paid once per cell and only on a cell whose front was
-  blocked on arrival, as the controller pays them. Wait costs ``wait`` (-1).
-- Tag: ``tag_victim`` (+20) if V is not tagged yet and the robot stands next to V facing it,
-  else ``tag_false`` (-20); nothing else happens.
-- ESS at E ends the episode: ``exit_explored`` (+50) if V is tagged, ``exit_premature`` (-10)
-  before. ESS anywhere else fails (no doorway there) and costs ``exit_premature``.
-- An episode is cut at ``episode_cap`` primitives.
-
-NG's state (the controller's NG features, relative to a target t): D_E relative to the heading
-(0-7; next to V, 8 + the direction to turn to), the front cell's local class, back blocked,
-front unvisited, whether the cell one step along D_E is unvisited (what a move along D_E earns
-depends on it, and with backward moves that is not the front cell), bonus available.
-
-MAXQ (``usarteam.maxq``, MAXQ-Q, all-states updating)::
-
-    Root   key: tagged
-     ├─ VI    key: facing V, path class to V, NG's state towards V
-     │   ├─ NG(t=V, step=0|1)
-     │   └─ Tag   V key: facing V, tagged
-     └─ Exit  key: at E, path class to E, NG's state towards E
-         ├─ NG(t=E, step=0|1)
-         └─ ESS   V key: at E, tagged
-    NG(t, step)  key: NG's state towards t; children RotL RotR Fwd Bwd Wait
-                 (V of each keyed by NG's state towards the current target)
-
-Exit is terminal until V is tagged, as Taxi's Put is while the passenger is not in the taxi:
-the order is part of the structure. NG navigates one cell towards t per call, as the
-controller's NG does: it ends when the move count's parity differs from ``step`` (so that the
-parent can call it again at once) or at t (next to V facing it; at E). The engine gives every
-bound parameter value its own node and tables; :func:`maxq_tables` makes the four NG nodes
-share one set of completion tables (NG's key is relative to its target, so t adds nothing to
-it) and a parent's two NG children share one completion table. Path classes use the
-controller's bounds (1, 3, 7). VI's and Exit's key is the same for all their children: a failed
-Tag or ESS leaves the robot where it was, and its completion must be comparable with NG's.
+The task, "identify and leave", its rewards, NG's state and the MAXQ hierarchy are
+:mod:`usarteam.control.ng_task` (its module docstring says them whole): Dietterich's Taxi built
+from the real NG pieces of the controller.
 
 Flat Q (``FlatQLearner``) sees the same information without the decomposition: (tagged, D_E to
 V, D_E to E, front class, back blocked, front unvisited, step-along-D_E unvisited towards V and

@@ -272,7 +272,7 @@ def test_a_returning_participant_continues_at_the_first_unfinished_condition(
     )
     with pytest.raises(StudyError, match="has index 0"):
         fixed.begin("P07")
-    with pytest.raises(StudyError, match="started for 'P07'"):
+    with pytest.raises(StudyError, match="admits only participant 'P07'"):
         fixed.begin("P09")
     for r in (again, other, fixed):
         r.log.close()

@@ -1,11 +1,11 @@
 """The NG-level task "identify and leave" and its MAXQ hierarchy (``benchmarks/ng_flat.py``).
 
-The task, is Dietterich's Taxi built from the real NG pieces of the
-controller: one robot on a known map (a generated scene's ground truth; cells nobody can reach
-read as obstacles) starts at a random free cell with a random heading; a victim cell V (a
-blocked VICTIM cell for the episode) must be approached, faced and tagged; then the robot must
-reach an exit cell E (a sub-scene doorway cell) and take ESS. V is 6-24 path-cost units from
-the start (to its nearest free neighbour), E is 6-24 from V's free neighbours.
+The task is Dietterich's Taxi built from the real NG pieces of the controller: one robot on a
+known map (a generated scene's ground truth; cells nobody can reach read as obstacles) starts
+at a random free cell with a random heading; a victim cell V (a blocked VICTIM cell for the
+episode) must be approached, faced and tagged; then the robot must reach an exit cell E (a
+sub-scene doorway cell) and take ESS. V is 6-24 path-cost units from the start (to its nearest
+free neighbour), E is 6-24 from V's free neighbours.
 
 Actions (both learners): RotL, RotR, Fwd, Bwd, Wait (STANDBY), Tag, ESS. Rewards
 (``usarteam.control.rewards``, ``DEFAULT_REWARDS``):

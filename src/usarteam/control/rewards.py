@@ -13,6 +13,7 @@ PettingZoo environments and ``benchmarks/ng_flat.py`` score NG alike, through th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from usarteam.world.types import Primitive
 
@@ -193,33 +194,6 @@ def ng_outcome(
     )
 
 
-def ng_reward(
-    primitive: Primitive | int,
-    *,
-    heading_after: int,
-    desired_direction: int | None,
-    collided: bool,
-    front_blocked_before: bool,
-    entered_unvisited: bool,
-    moved_in_desired_direction: bool,
-    faced_unvisited: bool,
-    bonus_used: bool,
-    path_progress_cells: float = 0.0,
-    turn_progress_steps: int = 0,
-    table: RewardTable = DEFAULT_REWARDS,
-) -> float:
-    """The reward of :func:`ng_outcome` (same arguments)."""
-    return ng_outcome(
-        primitive,
-        heading_after=heading_after,
-        desired_direction=desired_direction,
-        collided=collided,
-        front_blocked_before=front_blocked_before,
-        entered_unvisited=entered_unvisited,
-        moved_in_desired_direction=moved_in_desired_direction,
-        faced_unvisited=faced_unvisited,
-        bonus_used=bonus_used,
-        path_progress_cells=path_progress_cells,
-        turn_progress_steps=turn_progress_steps,
-        table=table,
-    ).reward
+def ng_reward(primitive: Primitive | int, **facts: Any) -> float:
+    """The reward of :func:`ng_outcome` (same arguments, given by keyword)."""
+    return ng_outcome(primitive, **facts).reward

@@ -237,7 +237,7 @@ class StudyRunner:
                 raise StudyError(f"the study has begun for participant {self.participant!r}")
             if self.config.participant is not None and pid != self.config.participant:
                 raise StudyError(
-                    f"participant ID {pid!r}: this session was started for "
+                    f"participant ID {pid!r}: this server admits only participant "
                     f"{self.config.participant!r} (usarteam study --participant)"
                 )
             index = self.log.participant_index(pid, self.config.index)
