@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -179,6 +180,33 @@ def _lay_out(
     area_m2: float, n: int, layout: LayoutConfig, rng: np.random.Generator
 ) -> tuple[int, int, Rect, list[Rect]]:
     """Choose the grid size, the hall and the sub-scene rectangles."""
+    k_bot = n // 2
+    near = _layout_options(area_m2, n, layout)
+    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
+    n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
+    rects: list[Rect] = []
+    r0 = 1
+    col = 1
+    for w in _split_widths((n + 1) // 2, d_top, n_cols, layout, rng):
+        rects.append(Rect(r0, col, r0 + d_top, col + w))
+        col += w + 1
+    hall_r0 = r0 + d_top + 1
+    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
+    if k_bot:
+        r0 = hall.row1 + 1
+        col = 1
+        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
+            rects.append(Rect(r0, col, r0 + d_bot, col + w))
+            col += w + 1
+    return n_rows, n_cols, hall, rects
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_options(
+    area_m2: float, n: int, layout: LayoutConfig
+) -> tuple[tuple[float, int, int, int, int], ...]:
+    """The layouts ``(err, d_top, d_bot, h_hall, n_cols)`` within 1 % of the best area match
+    (a pure function of the family: computed once, then the seed picks one of them)."""
     target_cells = area_m2 / CELL_SIZE_M**2
     k_top, k_bot = (n + 1) // 2, n // 2
     min_hall = max(20, layout.min_starts_per_subscene * n)
@@ -203,24 +231,7 @@ def _lay_out(
             f"{SUBSCENE_MIN_M2:g}-{SUBSCENE_MAX_M2:g} m2 and the hall >= {min_hall} cells)"
         )
     best = min(o[0] for o in options)
-    near = [o for o in options if o[0] <= best + 0.01]
-    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
-    n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
-    rects: list[Rect] = []
-    r0 = 1
-    col = 1
-    for w in _split_widths(k_top, d_top, n_cols, layout, rng):
-        rects.append(Rect(r0, col, r0 + d_top, col + w))
-        col += w + 1
-    hall_r0 = r0 + d_top + 1
-    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
-    if k_bot:
-        r0 = hall.row1 + 1
-        col = 1
-        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
-            rects.append(Rect(r0, col, r0 + d_bot, col + w))
-            col += w + 1
-    return n_rows, n_cols, hall, rects
+    return tuple(o for o in options if o[0] <= best + 0.01)
 
 
 def _row_fits(k: int, depth: int, n_cols: int, layout: LayoutConfig) -> bool:

@@ -176,7 +176,8 @@ def reachable_from(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     """
     from scipy import ndimage  # local import keeps module import light
 
-    labels, _ = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
-    hit = np.unique(labels[seeds & passable])
-    hit = hit[hit > 0]
-    return np.isin(labels, hit)
+    labels, n = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
+    hit = np.zeros(n + 1, dtype=bool)  # a lookup table by label (np.isin sorts: slower)
+    hit[labels[seeds & passable]] = True
+    hit[0] = False
+    return hit[labels]
