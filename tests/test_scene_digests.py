@@ -161,3 +161,34 @@ def test_noise_tables_equal_numpys_standard_normal_draws() -> None:
             assert got.dtype == np.float32
             np.testing.assert_array_equal(got, ref)
     assert make_noise_table(np.random.default_rng(0), 0) is None
+
+
+def test_noise_table_kernel_gives_numpys_values_and_generator_state() -> None:
+    """The numba ziggurat against numpy's own draws (``jit.numpy_only``), over tables that go
+    through the tail and wedge branches, with the generator's state after each call."""
+    from numba.np.random import _constants as zig
+
+    from usarteam.world import jit
+
+    tails = wedges = 0
+    reuse = np.empty(1 << 16, dtype=np.float32)
+    for seed in range(12):
+        words = np.random.default_rng(seed).bit_generator.random_raw(1 << 15).view(np.uint32)
+        idx = words & 0xFF
+        slow = ((words >> 9) & 0x7FFFFF) >= zig.ki_float[idx]
+        tails += int((slow & (idx == 0)).sum())
+        wedges += int((slow & (idx > 0)).sum())
+        for size in (1 << 16, 3, 1):
+            r_jit, r_np = np.random.default_rng(seed), np.random.default_rng(seed)
+            r_jit.random()  # a generator that has drawn before
+            r_np.random()
+            got = make_noise_table(r_jit, size, out=reuse if size == 1 << 16 else None)
+            with jit.numpy_only():
+                ref = make_noise_table(r_np, size)
+            np.testing.assert_array_equal(got, ref)
+            assert r_jit.bit_generator.state == r_np.bit_generator.state
+            # A buffered 32-bit half: the kernel steps aside, numpy draws (still the same).
+            np.testing.assert_array_equal(
+                make_noise_table(r_jit, 5), r_np.standard_normal(5, dtype=np.float32)
+            )
+    assert tails > 0 and wedges > 0

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -362,18 +363,141 @@ def _cached_tab_kernel(
     return tab, ki, counts, hits, misses
 
 
-def make_noise_table(rng: np.random.Generator, size: int) -> np.ndarray | None:
+def make_noise_table(
+    rng: np.random.Generator, size: int, out: np.ndarray | None = None
+) -> np.ndarray | None:
     """A table of ``size`` i.i.d. standard normals (float32) drawn from ``rng``.
 
     Scans take their noise as a window of the table at an offset drawn from the world's
     generator: within a scan the values are i.i.d. Gaussian, and the window moves at random
     between scans. Drawing fresh normals costs ~10 ns each on the reference machine, the
     largest single cost of a scan; a window costs ~0.5 ns. ``size == 0`` gives ``None``
-    (fresh draws).
+    (fresh draws). ``out`` (float32 ``[size]``) is filled in place and returned instead of a
+    new array (a world re-seeded many times keeps one table).
+
+    The values are ``rng.standard_normal(size, dtype=np.float32)``'s, drawn by a numba
+    kernel when the kernels are on (:func:`_ziggurat_f32`), and ``rng`` is left as that call
+    leaves it.
     """
     if size <= 0:
         return None
-    return rng.standard_normal(int(size), dtype=np.float32)
+    size = int(size)
+    if out is None or out.shape != (size,) or out.dtype != np.float32:
+        out = np.empty(size, dtype=np.float32)
+    state = rng.bit_generator.state
+    if (
+        not jit.enabled()
+        or state.get("bit_generator") != "PCG64"
+        or state.get("has_uint32")
+        or sys.byteorder != "little"
+    ):
+        return rng.standard_normal(size, dtype=np.float32, out=out)
+    return _ziggurat_f32(rng, out)
+
+
+def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
+    """``rng.standard_normal(out.shape[0], dtype=np.float32)`` into ``out``, with numba: the
+    same values, and ``rng`` left in the same state.
+
+    numpy draws each float32 normal with a 256-step ziggurat on the generator's 32-bit
+    outputs (PCG64 gives the low then the high half of each 64-bit output). Here the 64-bit
+    outputs are drawn in one batch (``random_raw``) and :func:`_ziggurat_f32_kernel` runs the
+    same algorithm, with numpy's tables (as numba ships them), on their halves. The
+    generator is then put where numpy's call would have left it (advanced by the outputs
+    used, the unused high half buffered). ``tests/test_scene_digests.py`` compares both.
+    """
+    from numba.np.random import _constants as zig  # numba ships numpy's ziggurat tables
+
+    bitgen = rng.bit_generator
+    start = bitgen.state
+    size = out.shape[0]
+    words = np.empty(0, dtype=np.uint32)
+    done, used, drawn = 0, 0, 0
+    while done < size:
+        # ~1 % of the normals take more than one 32-bit word: draw a little more than half.
+        n_raw = (size - done) // 2 + (size - done) // 32 + 64
+        raw = bitgen.random_raw(n_raw)
+        drawn += n_raw
+        words = (
+            raw.view(np.uint32)
+            if used == words.shape[0]
+            else np.concatenate([words[used:], raw.view(np.uint32)])
+        )
+        done, used = _ziggurat_f32_kernel(
+            words, out, done, zig.wi_float, zig.ki_float, zig.fi_float
+        )
+    consumed = 2 * drawn - (words.shape[0] - used)  # 32-bit words numpy would have taken
+    bitgen.state = start
+    bitgen.advance((consumed + 1) // 2)
+    # numpy keeps the high half of the last output: buffered for the next draw when the
+    # count is odd, else left behind (stale) once it was used.
+    state = bitgen.state
+    state["has_uint32"] = consumed % 2
+    state["uinteger"] = int(words[used] if consumed % 2 else words[used - 1])
+    bitgen.state = state
+    return out
+
+
+@jit.njit
+def _ziggurat_f32_kernel(
+    words: np.ndarray,
+    out: np.ndarray,
+    done: int,
+    wi: np.ndarray,
+    ki: np.ndarray,
+    fi: np.ndarray,
+) -> tuple[int, int]:
+    """Fill ``out[done:]`` from the 32-bit words as numpy's ``random_standard_normal_f``;
+    stop before a normal whose words run out. Returns ``(normals done, words used)``."""
+    n_words = words.shape[0]
+    j = 0
+    r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
+    inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
+    scale = np.float32(1.0) / np.float32(16777216.0)
+    for i in range(done, out.shape[0]):
+        k = j
+        while True:
+            if k >= n_words:
+                return i, j
+            r = np.uint32(words[k])
+            k += 1
+            idx = r & np.uint32(0xFF)
+            rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
+            x = np.float32(rabs) * wi[idx]
+            if (r >> np.uint32(8)) & np.uint32(1):
+                x = -x
+            if rabs < ki[idx]:
+                break
+            if idx == 0:  # the tail: Marsaglia's exponential method
+                found = False
+                while k + 1 < n_words:
+                    f1 = np.float32(words[k] >> np.uint32(8)) * scale
+                    f2 = np.float32(words[k + 1] >> np.uint32(8)) * scale
+                    k += 2
+                    xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
+                    yy = -np.float32(np.log1p(np.float32(-f2)))
+                    if yy + yy > xx * xx:
+                        x = r_f + xx
+                        if (rabs >> np.uint32(8)) & np.uint32(1):
+                            x = -x
+                        found = True
+                        break
+                if found:
+                    break
+                if k + 1 >= n_words:
+                    return i, j
+            else:  # the wedge: numpy compares in double precision
+                if k >= n_words:
+                    return i, j
+                f = np.float32(words[k] >> np.uint32(8)) * scale
+                k += 1
+                lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
+                xd = np.float64(x)
+                if np.float64(lhs) < math.exp(-0.5 * xd * xd):
+                    break
+        out[i] = x
+        j = k
+    return out.shape[0], j
 
 
 class DepthSensors:

@@ -209,10 +209,25 @@ class World:
         self._set_noise_seed(int(rng.integers(0, 2**63 - 1)))
 
     def _set_noise_seed(self, noise_seed: int) -> None:
+        """Adopt the seed of the range-noise table; the table is drawn from it on first use
+        (a world built and then re-seeded by ``reset(seed=...)`` draws one table, not two)."""
         self._noise_seed = noise_seed
-        self._noise = make_noise_table(
-            np.random.default_rng(noise_seed), self.config.depth.noise_table_size
-        )
+        if not hasattr(self, "_noise_table"):
+            self._noise_table: np.ndarray | None = None
+            self._noise_of: int | None = None  # the seed the table was drawn from
+
+    @property
+    def _noise(self) -> np.ndarray | None:
+        """The range-noise table of ``_noise_seed`` (2^18 normals by default; drawn when first
+        needed, refilled in place on a new seed)."""
+        if self._noise_of != self._noise_seed:
+            self._noise_table = make_noise_table(
+                np.random.default_rng(self._noise_seed),
+                self.config.depth.noise_table_size,
+                out=self._noise_table,
+            )
+            self._noise_of = self._noise_seed
+        return self._noise_table
 
     def _ticks(self, duration_s: float) -> int:
         return max(1, round(duration_s / self._quantum_s))
