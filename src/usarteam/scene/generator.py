@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
 from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
@@ -386,6 +387,9 @@ def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
 
 _NC_KINDS = (ObjectKind.NON_CLIMBABLE_PILE, ObjectKind.WALL, ObjectKind.FURNITURE)
 _NC_WEIGHTS = np.array([0.45, 0.2, 0.35])
+_NC_CDF = _NC_WEIGHTS.cumsum()
+_NC_CDF /= _NC_CDF[-1]  # as rng.choice(p=...) builds it: the kernel draws one uniform on it
+_NC_KIND_VALUES = np.array([int(k) for k in _NC_KINDS], dtype=np.int64)
 
 
 def _nc_object_size(kind: ObjectKind, rng: np.random.Generator) -> tuple[int, int, float]:
@@ -428,7 +432,7 @@ def _place_rubble(
     canvas: Canvas, work: _Work, target: int, layout: LayoutConfig, rng: np.random.Generator
 ) -> bool:
     """Cover exactly ``target`` cells with rubble without cutting off traversable space."""
-    n_rows, n_cols = work.covered.shape
+    n_cols = work.covered.shape[1]
     nc_target = round(target * rng.uniform(*layout.nc_share_range))
     # (a) ridges and (b) dead ends; their insides stay clear of rubble while it is placed.
     reserved = np.zeros_like(work.covered)
@@ -441,36 +445,10 @@ def _place_rubble(
             _place_dead_end(canvas, work, reserved, rng)
     entries = work.keep_clear.copy()
     work.keep_clear |= reserved
-    # Non-climbable objects first, each checked not to wall off any free cell.
-    for _ in range(80):
-        if work.covered.sum() >= nc_target:
-            break
-        kind = _NC_KINDS[int(rng.choice(len(_NC_KINDS), p=_NC_WEIGHTS))]
-        h, w, height_m = _nc_object_size(kind, rng)
-        if h > n_rows or w > n_cols or work.covered.sum() + h * w > target:
-            continue
-        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
-        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
-            continue
-        blocked = work.blocked.copy()
-        blocked[r : r + h, c : c + w] = True
-        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
-            continue
-        _add_object(canvas, work, kind, r, c, h, w, height_m, rng)
-    # Climbable piles (they never disconnect anything), then single-cell debris to the target.
-    for _ in range(120):
-        left = target - int(work.covered.sum())
-        if left < 4:
-            break
-        h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
-        if h > n_rows or w > n_cols or h * w > left:
-            continue
-        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
-        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
-            continue
-        _add_object(
-            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, h, w, float(rng.uniform(0.12, 0.30)), rng
-        )
+    if jit.enabled():  # (c) and (d) below in one compiled pass: the same draws and objects
+        _rubble_jit(canvas, work, target, nc_target, rng)
+    else:
+        _rubble_reference(canvas, work, target, nc_target, rng)
     left = target - int(work.covered.sum())
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
     work.keep_clear = entries
@@ -510,6 +488,78 @@ def _place_rubble(
     for r, c in np.argwhere(pockets):
         _add_object(canvas, work, ObjectKind.NON_CLIMBABLE_PILE, int(r), int(c), 1, 1, 0.6, rng)
     return True
+
+
+def _rubble_reference(
+    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
+) -> None:
+    """Steps (c) and (d): non-climbable objects first, each checked not to wall off any free
+    cell, then climbable piles (they never disconnect anything); the numpy reference of
+    :func:`_rubble_jit`."""
+    n_rows, n_cols = work.covered.shape
+    for _ in range(80):
+        if work.covered.sum() >= nc_target:
+            break
+        kind = _NC_KINDS[int(rng.choice(len(_NC_KINDS), p=_NC_WEIGHTS))]
+        h, w, height_m = _nc_object_size(kind, rng)
+        if h > n_rows or w > n_cols or work.covered.sum() + h * w > target:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        blocked = work.blocked.copy()
+        blocked[r : r + h, c : c + w] = True
+        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
+            continue
+        _add_object(canvas, work, kind, r, c, h, w, height_m, rng)
+    # Climbable piles (they never disconnect anything), then single-cell debris to the target.
+    for _ in range(120):
+        left = target - int(work.covered.sum())
+        if left < 4:
+            break
+        h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
+        if h > n_rows or w > n_cols or h * w > left:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        _add_object(
+            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, h, w, float(rng.uniform(0.12, 0.30)), rng
+        )
+
+
+def _rubble_jit(
+    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
+) -> None:
+    """:func:`_rubble_reference` by :func:`usarteam.scene.kernels.rubble_kernel`."""
+    n = work.covered.size + 1  # every object covers a cell of its own
+    cells = np.empty((n, 5), dtype=np.int64)
+    heights = np.empty(n, dtype=np.float64)
+    rect = work.rect
+    k = kernels.rubble_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.blocked,
+        work.keep_clear,
+        work.hall_entries,
+        rect.row0,
+        rect.col0,
+        canvas.px_per_cell,
+        int(target),
+        int(nc_target),
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        cells,
+        heights,
+    )
+    for (kind, r0, c0, r1, c1), height_m in zip(
+        cells[:k].tolist(), heights[:k].tolist(), strict=True
+    ):
+        work.objects.append(RubbleObject(ObjectKind(kind), r0, c0, r1, c1, height_m))
 
 
 def _place_ridge(

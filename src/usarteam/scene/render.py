@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from usarteam.scene import jit as _jit
 from usarteam.scene.cells import HEADING_DELTAS, DistractorKind, ObjectKind
 from usarteam.scene.types import Distractor, RubbleObject, Victim
 
@@ -144,6 +145,24 @@ def render_object(
 ) -> None:
     """Rasterise ``obj`` into the arrays (surface = max of what is there and the object)."""
     p = px_per_cell
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels  # the same draws and values in one compiled pass
+
+        kernels.render_object_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            int(obj.kind),
+            int(obj.row0),
+            int(obj.col0),
+            int(obj.row1),
+            int(obj.col1),
+            float(obj.height_m),
+            p,
+            kernels.SURFACE_CONSTANTS,
+            kernels.SURFACE_COLOURS,
+        )
+        return
     rs = slice(obj.row0 * p, obj.row1 * p)
     cs = slice(obj.col0 * p, obj.col1 * p)
     z, rgb = object_surface(

@@ -1,0 +1,374 @@
+"""numba kernels of the scene generator: the same draws and the same arithmetic as the
+numpy/Python reference, in one compiled pass (see :mod:`usarteam.scene.jit`).
+
+- :func:`render_object_kernel` is :func:`usarteam.scene.render.render_object`: the object's
+  surface (:func:`~usarteam.scene.render.object_surface`: shape, then its height noise, then
+  its colour noise, drawn in that order and in C order over the footprint's samples) and the
+  "surface = max of what is there and the object" write.
+- :func:`rubble_kernel` is steps (c) and (d) of
+  :func:`usarteam.scene.generator._place_rubble`: non-climbable objects, each checked not to
+  cut any free cell off the hall's doorways, then climbable piles, every draw in the
+  reference's order.
+- :func:`round3` is Python's ``round(x, 3)`` (correctly rounded, ties to even), which the
+  reference applies to every object's height before rendering it.
+
+numba's ``numpy.random.Generator`` support runs numpy's own algorithms (Lemire's bounded
+integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``)
+on the generator's bit generator, so the kernels and the Python code can draw from one
+generator in turn.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from usarteam.scene import render
+from usarteam.scene.cells import ObjectKind
+from usarteam.scene.jit import njit
+
+_KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
+_KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
+_KIND_WALL = int(ObjectKind.WALL)
+_KIND_FURN = int(ObjectKind.FURNITURE)
+
+SURFACE_CONSTANTS = np.array(
+    [
+        np.tan(np.radians(render.CLIMBABLE_SLOPE_DEG)),  # 0: as object_surface computes it
+        np.tan(np.radians(render.NC_SLOPE_DEG)),  # 1
+        render.PX_M,  # 2
+        render.CLIMBABLE_RIM_M,  # 3
+        render.CLIMBABLE_TERRACE_M,  # 4
+        render.CLIMBABLE_RIM_M + render.CLIMBABLE_TERRACE_M,  # 5: lowest cap of a pile
+        render.NC_RIM_M,  # 6
+    ],
+    dtype=np.float64,
+)
+"""Scalars of :func:`usarteam.scene.render.object_surface`, computed as it computes them."""
+
+SURFACE_COLOURS = np.array(
+    [
+        render.CONCRETE_RGB,  # 0: climbable piles (noise 14)
+        render.NC_PILE_RGB,  # 1: non-climbable piles (14)
+        render.WALL_SEGMENT_RGB,  # 2: walls (6)
+        *render.FURNITURE_RGBS,  # 3..: furniture, one drawn per object (5)
+    ],
+    dtype=np.int64,
+)
+"""Base colours of :func:`usarteam.scene.render.object_surface`."""
+
+
+@njit
+def round3(x: float) -> float:
+    """Python's ``round(x, 3)``: the double nearest to ``k / 1000``, ``k`` the integer nearest
+    to the exact ``1000 x`` (ties to even)."""
+    hi = x * 1000.0
+    # Dekker's exact product: 1000 x = hi + lo exactly (Veltkamp split, no FMA needed).
+    split = 134217729.0  # 2^27 + 1
+    t = split * x
+    xh = t - (t - x)
+    xl = x - xh
+    yh, yl = 1000.0, 0.0  # 1000 splits exactly
+    lo = ((xh * yh - hi) + xh * yl + xl * yh) + xl * yl
+    fl = math.floor(hi)
+    frac = hi - fl  # exact: both are multiples of hi's ulp
+    if frac > 0.5:
+        k = fl + 1.0
+    elif frac < 0.5:
+        k = fl
+    elif lo > 0.0:  # hi is a half-integer: the rounding error of the product decides
+        k = fl + 1.0
+    elif lo < 0.0:
+        k = fl
+    else:  # an exact tie: to even
+        k = fl if fl - 2.0 * math.floor(fl / 2.0) == 0.0 else fl + 1.0
+    return k / 1000.0
+
+
+@njit
+def render_object_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    kind: int,
+    row0: int,
+    col0: int,
+    row1: int,
+    col1: int,
+    height_m: float,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    hp = (row1 - row0) * p
+    wp = (col1 - col0) * p
+    z = np.empty((hp, wp), dtype=np.float64)
+    for i in range(hp):
+        for j in range(wp):
+            d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
+            z[i, j] = d
+    if kind == 0:  # climbable pile: terraced pyramid
+        cap = max(height_m, consts[5])
+        for i in range(hp):
+            for j in range(wp):
+                rise = consts[0] * (z[i, j] + 0.5) * consts[2]
+                v = consts[3] + rise + rng.uniform(-0.01, 0.01)
+                v = math.ceil(v / consts[4]) * consts[4]
+                z[i, j] = min(v, cap)
+        base, noise = 0, 14
+    elif kind == 1:  # non-climbable pile
+        hi = max(height_m, consts[6])
+        for i in range(hp):
+            for j in range(wp):
+                rise = consts[1] * (z[i, j] + 0.5) * consts[2]
+                v = consts[6] + rise + rng.uniform(-0.04, 0.04)
+                z[i, j] = min(max(v, consts[6]), hi)
+        base, noise = 1, 14
+    elif kind == 2:  # wall segment
+        for i in range(hp):
+            for j in range(wp):
+                z[i, j] = height_m + rng.uniform(-0.02, 0.0)
+        base, noise = 2, 6
+    else:  # furniture
+        for i in range(hp):
+            for j in range(wp):
+                z[i, j] = height_m
+        base = 3 + rng.integers(0, colours.shape[0] - 3)
+        noise = 5
+    r0, c0 = row0 * p, col0 * p
+    for i in range(hp):
+        for j in range(wp):
+            delta = rng.integers(-noise, noise + 1)
+            v = z[i, j]
+            if v >= heightmap_m[r0 + i, c0 + j]:
+                heightmap_m[r0 + i, c0 + j] = v
+                for ch in range(3):
+                    albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
+
+
+@njit
+def _all_reach(passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray) -> bool:
+    """Every passable cell 4-connected to a passable seed cell (``_connected_ok``)."""
+    n_rows, n_cols = passable.shape
+    seen = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    top = 0
+    total = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if passable[r, c]:
+                total += 1
+                if seeds[r, c]:
+                    seen[r, c] = True
+                    stack[top] = r * n_cols + c
+                    top += 1
+    reached = top
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not seen[rr, cc]:
+                seen[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+                reached += 1
+    return reached == total
+
+
+@njit
+def _add(
+    rng,
+    heightmap_m,
+    albedo,
+    covered,
+    blocked,
+    kind,
+    r,
+    c,
+    h,
+    w,
+    height_m,
+    row0,
+    col0,
+    p,
+    consts,
+    colours,
+    out_cells,
+    out_heights,
+    n_out,
+) -> int:
+    """``_add_object``: mark the cells, record the object, render it."""
+    for i in range(r, r + h):
+        for j in range(c, c + w):
+            covered[i, j] = True
+            if kind != 0:
+                blocked[i, j] = True
+    rounded = round3(height_m)
+    out_cells[n_out, 0] = kind
+    out_cells[n_out, 1] = row0 + r
+    out_cells[n_out, 2] = col0 + c
+    out_cells[n_out, 3] = row0 + r + h
+    out_cells[n_out, 4] = col0 + c + w
+    out_heights[n_out] = rounded
+    render_object_kernel(
+        rng,
+        heightmap_m,
+        albedo,
+        kind,
+        row0 + r,
+        col0 + c,
+        row0 + r + h,
+        col0 + c + w,
+        rounded,
+        p,
+        consts,
+        colours,
+    )
+    return n_out + 1
+
+
+@njit
+def _box_free(covered, keep_clear, r, c, h, w) -> bool:
+    for i in range(r, r + h):
+        for j in range(c, c + w):
+            if covered[i, j] or keep_clear[i, j]:
+                return False
+    return True
+
+
+@njit
+def rubble_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    blocked: np.ndarray,
+    keep_clear: np.ndarray,
+    hall_entries: np.ndarray,
+    row0: int,
+    col0: int,
+    p: int,
+    target: int,
+    nc_target: int,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+) -> int:
+    """Steps (c) and (d) of ``_place_rubble`` (see its reference code); returns the number of
+    objects written to ``out_cells`` (``kind, row0, col0, row1, col1``) and ``out_heights``."""
+    n_rows, n_cols = covered.shape
+    n_covered = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if covered[i, j]:
+                n_covered += 1
+    n_out = 0
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for _ in range(80):
+        if n_covered >= nc_target:
+            break
+        u = rng.random()  # rng.choice(3, p=weights): one uniform against the cdf
+        pick = 0
+        for k in range(nc_cdf.shape[0]):
+            if nc_cdf[k] <= u:
+                pick = k + 1
+        kind = nc_kinds[pick]
+        if kind == _KIND_NC:
+            h = rng.integers(2, 5)
+            w = rng.integers(2, 5)
+            height_m = rng.uniform(0.6, 1.4)
+        elif kind == _KIND_WALL:
+            length = rng.integers(2, 7)
+            if rng.random() < 0.5:
+                h, w = 1, length
+            else:
+                h, w = length, 1
+            height_m = rng.uniform(1.0, 2.0)
+        else:
+            a = rng.integers(1, 3)
+            b = rng.integers(2, 5)
+            if rng.random() < 0.5:
+                h, w = a, b
+            else:
+                h, w = b, a
+            height_m = rng.uniform(0.5, 0.9)
+        if h > n_rows or w > n_cols or n_covered + h * w > target:
+            continue
+        r = rng.integers(0, n_rows - h + 1)
+        c = rng.integers(0, n_cols - w + 1)
+        if not _box_free(covered, keep_clear, r, c, h, w):
+            continue
+        for i in range(n_rows):
+            for j in range(n_cols):
+                inside = r <= i < r + h and c <= j < c + w
+                free = not (blocked[i, j] or inside)
+                passable[i, j] = free
+                seeds[i, j] = hall_entries[i, j] and free
+        if not _all_reach(passable, seeds, stack):
+            continue
+        n_out = _add(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            kind,
+            r,
+            c,
+            h,
+            w,
+            height_m,
+            row0,
+            col0,
+            p,
+            consts,
+            colours,
+            out_cells,
+            out_heights,
+            n_out,
+        )
+        n_covered += h * w
+    for _ in range(120):
+        left = target - n_covered
+        if left < 4:
+            break
+        h = rng.integers(1, 4)
+        w = rng.integers(1, 5)
+        if h > n_rows or w > n_cols or h * w > left:
+            continue
+        r = rng.integers(0, n_rows - h + 1)
+        c = rng.integers(0, n_cols - w + 1)
+        if not _box_free(covered, keep_clear, r, c, h, w):
+            continue
+        height_m = rng.uniform(0.12, 0.30)
+        n_out = _add(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            _KIND_CLIMB,
+            r,
+            c,
+            h,
+            w,
+            height_m,
+            row0,
+            col0,
+            p,
+            consts,
+            colours,
+            out_cells,
+            out_heights,
+            n_out,
+        )
+        n_covered += h * w
+    return n_out
