@@ -372,3 +372,51 @@ def rubble_kernel(
         )
         n_covered += h * w
     return n_out
+
+
+@njit
+def sees_any_kernel(
+    heightmap_m: np.ndarray,
+    cell_mean: np.ndarray,
+    vps: np.ndarray,
+    targets: np.ndarray,
+    dist: np.ndarray,
+    f: np.ndarray,
+    cell_size_m: float,
+    sample_m: float,
+    camera_height_m: float,
+    max_range_m: float,
+    clearance_m: float,
+) -> bool:
+    """Whether a viewpoint of ``vps`` (in order) sees a target: the arithmetic of
+    :func:`usarteam.scene.visibility.visible_viewpoints` per ray, stopping at the first hit.
+
+    ``dist`` is ``[M, K]`` (numpy's ``hypot`` of the horizontal offsets), ``f`` the ray's
+    sample fractions (``arange(1, S) / S``)."""
+    h_px, w_px = heightmap_m.shape
+    for m in range(vps.shape[0]):
+        r, c = vps[m, 0], vps[m, 1]
+        cx = (c + 0.5) * cell_size_m
+        cy = (r + 0.5) * cell_size_m
+        cz = cell_mean[r, c] + camera_height_m
+        for k in range(targets.shape[0]):
+            dm = dist[m, k]
+            if not dm <= max_range_m:
+                continue
+            dx = targets[k, 0] - cx
+            dy = targets[k, 1] - cy
+            dz = targets[k, 2] - cz
+            blocked = False
+            for s in range(f.shape[0]):
+                fs = f[s]
+                x = cx + dx * fs
+                y = cy + dy * fs
+                z = cz + dz * fs
+                iy = min(max(int(y / sample_m), 0), h_px - 1)
+                ix = min(max(int(x / sample_m), 0), w_px - 1)
+                if heightmap_m[iy, ix] > z + 1e-6 and not (dm * (1.0 - fs) < clearance_m):
+                    blocked = True
+                    break
+            if not blocked:
+                return True
+    return False
