@@ -85,6 +85,9 @@ class Canvas:
     objects: list[RubbleObject] = field(default_factory=list)
     victims: list[Victim] = field(default_factory=list)
     distractors: list[Distractor] = field(default_factory=list)
+    _last_terrain: tuple[Rect | None, np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         p = self.px_per_cell
@@ -117,10 +120,21 @@ class Canvas:
         self.doorways.append(Doorway(region_a, region_b, tuple(cells)))
 
     def terrain(self, rect: Rect | None = None) -> np.ndarray:
-        """Ground-truth classes of ``rect`` (default: the whole scene)."""
+        """Ground-truth classes of ``rect`` (default: the whole scene).
+
+        The generator asks for the same sub-scene's classes over and over, often with its
+        heights unchanged since the last call (a victim placed, then the next one starts
+        from there): the last result is kept with a copy of the heights it came from and
+        handed out again (a copy) while they are equal.
+        """
         p = self.px_per_cell
         hm = self.heightmap_m if rect is None else self.heightmap_m[rect.px_slices(p)]
-        return ground_truth_terrain(hm, p, self.thresholds, self.cell_size_m / p)
+        last = self._last_terrain
+        if last is not None and last[0] == rect and np.array_equal(last[1], hm):
+            return last[2].copy()
+        out = ground_truth_terrain(hm, p, self.thresholds, self.cell_size_m / p)
+        self._last_terrain = (rect, hm.copy(), out.copy())
+        return out
 
     def finish(
         self,
