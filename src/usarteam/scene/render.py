@@ -12,6 +12,8 @@ never the hue), furniture is desaturated blue/green-grey, clothes are saturated 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from usarteam.scene import jit as _jit
@@ -254,9 +256,37 @@ def victim_footprint_cells(victim: Victim) -> list[tuple[int, int]]:
 def _victim_raster(
     victim: Victim, px_per_cell: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Samples of the body: ``(py, px, height_m, part)`` arrays (global sample indices)."""
-    p = px_per_cell
+    """Samples of the body: ``(py, px, height_m, part)`` arrays (global sample indices).
+
+    The body's shape depends only on the heading and ``px_per_cell`` (every coordinate below
+    is a small multiple of 0.5, so the offsets from the cells' corner are exact wherever the
+    victim lies): it is computed once per heading and shifted to the victim.
+    """
     (hr, hc), (fr, fc) = victim_cells(victim)
+    p = int(px_per_cell)
+    oy, ox, height, part = _victim_template(int(victim.heading) % 8, p)
+    return oy + min(hr, fr) * p, ox + min(hc, fc) * p, height, part
+
+
+@functools.lru_cache(maxsize=64)
+def _victim_template(
+    heading: int, px_per_cell: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_victim_raster` of a victim with heading ``heading`` whose cells' corner is
+    sample ``(0, 0)`` (read-only arrays)."""
+    dr, dc = (int(v) for v in HEADING_DELTAS[heading])
+    hr, hc = max(dr, 0), max(dc, 0)  # head cell such that min(head, feet) is cell (0, 0)
+    out = _victim_raster_at(hr, hc, hr - dr, hc - dc, heading, px_per_cell)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _victim_raster_at(
+    hr: int, hc: int, fr: int, fc: int, heading: int, px_per_cell: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The body's samples for head cell ``(hr, hc)`` and feet cell ``(fr, fc)``."""
+    p = px_per_cell
     r0, r1 = min(hr, fr) * p, (max(hr, fr) + 1) * p
     c0, c1 = min(hc, fc) * p, (max(hc, fc) + 1) * p
     py, px = np.mgrid[r0:r1, c0:c1]
@@ -265,7 +295,7 @@ def _victim_raster(
     cx = ((hc + fc) / 2.0 + 0.5) * p
     dy = py + 0.5 - cy
     dx = px + 0.5 - cx
-    ang = np.pi / 4.0 * (int(victim.heading) % 8)
+    ang = np.pi / 4.0 * heading
     ux, uy = np.cos(ang), -np.sin(ang)  # heading unit vector in (x=col, y=row) samples
     t = dx * ux + dy * uy  # along the body, towards the head
     s = -dx * uy + dy * ux  # across
