@@ -65,8 +65,18 @@ def _grey_texture(
     rgb: tuple[int, int, int], shape: tuple[int, int], noise: int, rng: np.random.Generator
 ) -> np.ndarray:
     """``uint8 [h, w, 3]`` of ``rgb`` with brightness-only noise (the hue never changes)."""
-    delta = rng.integers(-noise, noise + 1, size=shape)[..., None]
-    return np.clip(np.asarray(rgb, dtype=np.int32) + delta, 0, 255).astype(np.uint8)
+    delta = rng.integers(-noise, noise + 1, size=shape)
+    return _grey_levels(tuple(int(v) for v in rgb), int(noise))[delta + noise]
+
+
+@functools.lru_cache(maxsize=64)
+def _grey_levels(rgb: tuple[int, int, int], noise: int) -> np.ndarray:
+    """``uint8 [2 noise + 1, 3]``: ``clip(rgb + k, 0, 255)`` for ``k = -noise .. noise`` (the
+    texture's colours, looked up by its noise instead of computed per sample)."""
+    k = np.arange(-noise, noise + 1)[:, None]
+    out = np.clip(np.asarray(rgb, dtype=np.int32) + k, 0, 255).astype(np.uint8)
+    out.setflags(write=False)
+    return out
 
 
 def _tinted_texture(
@@ -341,7 +351,9 @@ def render_victim(
         albedo[py[covered], px[covered]] = _grey_texture(
             CONCRETE_RGB, (int(covered.size),), 14, rng
         )
-    visible = np.setdiff1d(skin_idx, covered)
+    keep = skin.copy()  # np.setdiff1d(skin_idx, covered): the skin left uncovered, in order
+    keep[covered] = False
+    visible = np.flatnonzero(keep)
     return np.stack([py[visible], px[visible]], axis=1)
 
 
