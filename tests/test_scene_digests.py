@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from usarteam.scene import builtin_scene, generate_scene, load_scene
+from usarteam.scene import jit as scene_jit
 from usarteam.scene.generator import HIGHLY_CLUTTERED_LAYOUT
 from usarteam.scene.types import Scene
 from usarteam.world.sensors import make_noise_table
@@ -127,24 +128,45 @@ def _noise_digest(seed: int, size: int) -> str:
     ).hexdigest()[:16]
 
 
+@pytest.fixture(params=["kernels", "numpy"])
+def mode(request):
+    """Run the test with the scene kernels (when numba is there) and with the numpy/Python
+    reference (``usarteam.scene.jit.numpy_only``): both must give the pinned scenes."""
+    if request.param == "numpy":
+        with scene_jit.numpy_only():
+            yield request.param
+    else:
+        if not scene_jit.enabled():
+            pytest.skip("scene kernels are off (numba missing or USARTEAM_NUMBA=0)")
+        yield request.param
+
+
 @pytest.mark.parametrize("case", sorted(FAMILY_DIGESTS))
 def test_generated_families_match_the_recorded_digests(case) -> None:
     name, seeds = case
     assert family_digest(name, _SEED_LISTS[seeds]) == FAMILY_DIGESTS[case]
 
 
+def test_generated_family_matches_with_the_numpy_reference() -> None:
+    """The reference path on the family that uses every step (ridges and dead ends too)."""
+    with scene_jit.numpy_only():
+        assert (
+            family_digest("cluttered-96", SEEDS_20) == FAMILY_DIGESTS[("cluttered-96", "SEEDS_20")]
+        )
+
+
 @pytest.mark.parametrize("name", sorted(BUILTIN_DIGESTS))
-def test_builtin_layouts_match_the_recorded_digests(name) -> None:
+def test_builtin_layouts_match_the_recorded_digests(name, mode) -> None:
     assert scene_digest(builtin_scene(name)) == BUILTIN_DIGESTS[name]
 
 
 @pytest.mark.parametrize("case", sorted(OTHER_DIGESTS))
-def test_generator_arguments_match_the_recorded_digests(case) -> None:
+def test_generator_arguments_match_the_recorded_digests(case, mode) -> None:
     assert scene_digest(_other(case)) == OTHER_DIGESTS[case]
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIO_DIGESTS))
-def test_scenario_files_match_the_recorded_digests(name) -> None:
+def test_scenario_files_match_the_recorded_digests(name, mode) -> None:
     assert scene_digest(load_scene(SCENARIOS / name)) == SCENARIO_DIGESTS[name]
 
 
@@ -192,3 +214,23 @@ def test_noise_table_kernel_gives_numpys_values_and_generator_state() -> None:
                 make_noise_table(r_jit, 5), r_np.standard_normal(5, dtype=np.float32)
             )
     assert tails > 0 and wedges > 0
+
+
+def test_kernel_round3_is_pythons_round() -> None:
+    from usarteam.scene import kernels
+
+    rng = np.random.default_rng(2026)
+    values = [
+        *rng.uniform(0.0, 3.0, 20_000).tolist(),
+        *rng.uniform(0.1, 0.3, 20_000).tolist(),
+        *(k / 16 for k in range(1, 64, 2)),  # exact ties: 1000 x = n + 0.5
+        *(np.nextafter(k / 16, 0.0) for k in range(1, 64, 2)),
+        *(np.nextafter(k / 16, 1.0) for k in range(1, 64, 2)),
+        *(k / 1000 for k in range(0, 3001)),
+        *((k + 0.5) / 1000 for k in range(0, 3000)),
+        0.0,
+        0.6,
+        1e-9,
+    ]
+    got = [kernels.round3(float(v)) for v in values]
+    assert got == [round(float(v), 3) for v in values]

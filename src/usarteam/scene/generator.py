@@ -708,6 +708,9 @@ def _dilate8(mask_cells: list[tuple[int, int]], shape: tuple[int, int]) -> np.nd
     return m
 
 
+_VICTIM_HEADINGS = (int(Heading.E), int(Heading.N), int(Heading.W), int(Heading.S))
+
+
 def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> bool:
     """Place one victim on open floor, reachable and visible from an accessible cell."""
     rect = work.rect
@@ -721,7 +724,8 @@ def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Genera
     n_skin = victim_skin_count()
     for _ in range(40):
         r, c = (int(v) for v in candidates[int(rng.integers(len(candidates)))])
-        heading = int(rng.choice([Heading.E, Heading.N, Heading.W, Heading.S]))
+        # rng.choice of the four headings: one integers(0, 4) draw.
+        heading = _VICTIM_HEADINGS[int(rng.integers(0, len(_VICTIM_HEADINGS)))]
         covered = int(rng.integers(0, math.floor(MAX_COVERED_FRACTION * n_skin) + 1)) / n_skin
         victim = Victim(rect.row0 + r, rect.col0 + c, covered, heading, index)
         _, (fr, fc) = victim_cells(victim)

@@ -8,6 +8,7 @@ and not two different rules.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,17 +119,28 @@ def cell_surface_stats(
         .transpose(0, 2, 1, 3)
         .reshape(rows, cols, p * p)
     )
-    offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
-    u = np.tile(offs, p)  # x offset (along cols) of each sample
-    v = np.repeat(offs, p)  # y offset (along rows)
-    design = np.stack([u, v, np.ones(p * p)], axis=1)  # [p*p, 3]
+    design, proj = _plane_design(p)
     # Orthogonal design: the least-squares solution is a plain projection.
-    coef = z @ (design / np.sum(design**2, axis=0))  # [rows, cols, 3] = (a, b, c)
+    coef = z @ proj  # [rows, cols, 3] = (a, b, c)
     resid = z - coef @ design.T
     step = resid.max(axis=-1) - resid.min(axis=-1)
     a, b, c = coef[..., 0], coef[..., 1], coef[..., 2]
     slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
     return slope.astype(np.float32), step.astype(np.float32), c.astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _plane_design(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """The plane fit's design ``[p*p, 3]`` (``u``, ``v``, ``1`` per sample) and its projection
+    ``design / sum(design**2, axis=0)`` (read-only; built once per ``p``)."""
+    offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
+    u = np.tile(offs, p)  # x offset (along cols) of each sample
+    v = np.repeat(offs, p)  # y offset (along rows)
+    design = np.stack([u, v, np.ones(p * p)], axis=1)  # [p*p, 3]
+    proj = design / np.sum(design**2, axis=0)
+    design.setflags(write=False)
+    proj.setflags(write=False)
+    return design, proj
 
 
 def ground_truth_terrain(
