@@ -79,13 +79,27 @@ def gym_stepper(env: gymnasium.Env, seed: int) -> Callable[[], int]:
     return step
 
 
-def reset_ms(env: gymnasium.Env, n: int) -> float:
-    """Mean ``reset(seed=k)`` time over ``n`` seeds (after one warm-up reset)."""
-    env.reset(seed=10_000)
+def reset_ms(env: gymnasium.Env, seeds: range) -> tuple[float, list[int]]:
+    """Mean ``reset(seed=k)`` time over ``seeds`` (after one warm-up reset), and the layouts
+    drawn (``info["layout"]``, MiniGrid: none). Each call gets seeds no other call used, so
+    every Rescue-v0 reset generates and builds a layout it never saw (no cache hit)."""
+    env.reset(seed=10_000_000 + seeds.start)
+    layouts = []
     t0 = time.perf_counter()
-    for k in range(n):
-        env.reset(seed=k)
-    return (time.perf_counter() - t0) / n * 1e3
+    for k in seeds:
+        _, info = env.reset(seed=k)
+        layouts.append(info.get("layout", -1))
+    return (time.perf_counter() - t0) / len(seeds) * 1e3, layouts
+
+
+def generation_ms(scenario: str, layouts: list[int]) -> float:
+    """Mean time of ``builtin_scene(scenario, layout)`` alone (the reset's layout generation)."""
+    from usarteam.scene import builtin_scene
+
+    t0 = time.perf_counter()
+    for layout in layouts:
+        builtin_scene(scenario, layout)
+    return (time.perf_counter() - t0) / len(layouts) * 1e3
 
 
 def parallel_stepper(env, seed: int) -> Callable[[], int]:
@@ -165,7 +179,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs (best is shown)")
-    ap.add_argument("--resets", type=int, default=30, help="seeds per reset() timing")
+    ap.add_argument("--resets", type=int, default=30, help="fresh seeds per reset() timing")
     ap.add_argument("--where", action="store_true", help="profile a batch's world-steps")
     args = ap.parse_args()
     try:
@@ -207,8 +221,13 @@ def main() -> None:
         "steps/s",
         ">= 0.5x",
     )
-    r_ms = min(reset_ms(rescue, args.resets) for _ in range(rep))
-    g_ms = min(reset_ms(grid, args.resets) for _ in range(rep))
+    n = args.resets
+    r_runs, g_runs = [], []
+    for i in range(rep):  # alternating, fresh seeds every run
+        r_runs.append(reset_ms(rescue, range(1000 + 2 * i * n, 1000 + (2 * i + 1) * n)))
+        g_runs.append(reset_ms(grid, range(1000 + 2 * i * n, 1000 + (2 * i + 1) * n)))
+    (r_ms, layouts), (g_ms, _) = min(r_runs), min(g_runs)
+    gen_ms = generation_ms("default", layouts)
     table.add_row(
         "Rescue-v0 reset() (fresh layout per seed)",
         f"{r_ms:.2f} ms",
@@ -216,6 +235,22 @@ def main() -> None:
         f"{g_ms:.2f} ms",
         f"{r_ms / g_ms:.1f}x the time",
         "< 1 ms",
+    )
+    table.add_row(
+        "  of which: layout generation (builtin_scene)",
+        f"{gen_ms:.2f} ms",
+        "",
+        "",
+        "",
+        "",
+    )
+    table.add_row(
+        "  of which: the rest (world build, first scans, map, plan, obs)",
+        f"{r_ms - gen_ms:.2f} ms",
+        "",
+        "",
+        "",
+        "",
     )
     rescue.close()
     grid.close()
