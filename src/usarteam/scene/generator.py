@@ -751,10 +751,15 @@ def _victim_ok(
     rect = work.rect
     p = canvas.px_per_cell
     terrain = canvas.terrain(rect)
-    passable = traversable(terrain)
-    reach = reachable_from(passable, work.hall_entries)
-    if (passable & ~reach).any():
-        return False
+    if jit.enabled():
+        reach = np.empty(terrain.shape, dtype=bool)
+        if not kernels.reach_all_kernel(terrain, work.hall_entries, reach):
+            return False
+    else:
+        passable = traversable(terrain)
+        reach = reachable_from(passable, work.hall_entries)
+        if (passable & ~reach).any():
+            return False
     if not any(reach[r, c] for r, c in _neighbours4(body, reach.shape)):
         return False
     mask = np.zeros((canvas.rows, canvas.cols), dtype=bool)

@@ -420,3 +420,111 @@ def sees_any_kernel(
             if not blocked:
                 return True
     return False
+
+
+@njit
+def render_victim_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    py: np.ndarray,
+    px: np.ndarray,
+    hz: np.ndarray,
+    part: np.ndarray,
+    n_cover: int,
+    skin_rgb: np.ndarray,
+    cloth_rgbs: np.ndarray,
+    concrete_rgb: np.ndarray,
+    cover_raise_m: np.float32,
+    visible: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.render.render_victim` on the body's samples (its draws, its
+    writes); the visible skin samples' indices go to ``visible``, their number is returned."""
+    n = py.shape[0]
+    for k in range(n):
+        b = np.float64(heightmap_m[py[k], px[k]])
+        heightmap_m[py[k], px[k]] = max(b, b + hz[k])
+    n_skin = 0
+    for k in range(n):
+        if part[k] == 1:
+            n_skin += 1
+    skin_scale = rng.uniform(0.85, 1.04)
+    cloth = rng.integers(0, cloth_rgbs.shape[0])
+    delta = rng.integers(-5, 6, size=(n_skin, 3))
+    j = 0
+    for k in range(n):
+        if part[k] == 1:
+            for ch in range(3):
+                v = np.rint(skin_rgb[ch] * skin_scale) + delta[j, ch]
+                albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
+            j += 1
+    delta = rng.integers(-6, 7, size=(n - n_skin, 3))
+    j = 0
+    for k in range(n):
+        if part[k] != 1:
+            for ch in range(3):
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + delta[j, ch]
+                albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
+            j += 1
+    skin_idx = np.empty(n_skin, dtype=np.int64)
+    j = 0
+    for k in range(n):
+        if part[k] == 1:
+            skin_idx[j] = k
+            j += 1
+    covered = rng.permutation(skin_idx)[:n_cover]
+    keep = part == 1
+    if covered.shape[0] > 0:
+        for c in covered:
+            heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
+        grey = rng.integers(-14, 15, size=covered.shape[0])
+        for i in range(covered.shape[0]):
+            c = covered[i]
+            for ch in range(3):
+                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey[i], 0), 255)
+            keep[c] = False
+    m = 0
+    for k in range(n):
+        if keep[k]:
+            visible[m] = k
+            m += 1
+    return m
+
+
+@njit
+def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.ndarray) -> bool:
+    """``reach`` = traversable cells (OPEN or CLIMBABLE) 4-connected to a traversable hall
+    entry; returns whether that is every traversable cell (``_victim_ok``'s first test)."""
+    n_rows, n_cols = terrain.shape
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            t = terrain[i, j]
+            passable[i, j] = t == 1 or t == 2
+            seeds[i, j] = passable[i, j] and hall_entries[i, j]
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    top = 0
+    total = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            reach[i, j] = False
+            if passable[i, j]:
+                total += 1
+                if seeds[i, j]:
+                    reach[i, j] = True
+                    stack[top] = i * n_cols + j
+                    top += 1
+    reached = top
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
+                reach[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+                reached += 1
+    return reached == total

@@ -335,6 +335,27 @@ def render_victim(
         ``int64 [k, 2]`` sample indices ``(py, px)`` of the skin that stays visible.
     """
     py, px, hz, part = _victim_raster(victim, px_per_cell)
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels
+
+        n_skin = int(np.count_nonzero(part == 1))
+        visible = np.empty(n_skin, dtype=np.int64)
+        m = kernels.render_victim_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            py,
+            px,
+            hz,
+            part,
+            round(float(victim.covered_fraction) * n_skin),
+            _SKIN_RGB_ARRAY,
+            _CLOTH_RGB_ARRAY,
+            _CONCRETE_RGB_ARRAY,
+            np.float32(COVER_RAISE_M),
+            visible,
+        )
+        return np.stack([py[visible[:m]], px[visible[:m]]], axis=1)
     base = heightmap_m[py, px]
     heightmap_m[py, px] = np.maximum(base, base + hz)
     skin = part == 1
@@ -355,6 +376,11 @@ def render_victim(
     keep[covered] = False
     visible = np.flatnonzero(keep)
     return np.stack([py[visible], px[visible]], axis=1)
+
+
+_SKIN_RGB_ARRAY = np.array(SKIN_RGB, dtype=np.float64)
+_CLOTH_RGB_ARRAY = np.array(CLOTH_RGBS, dtype=np.float64)
+_CONCRETE_RGB_ARRAY = np.array(CONCRETE_RGB, dtype=np.int64)
 
 
 def victim_skin_count() -> int:
