@@ -138,9 +138,11 @@ def render_object_kernel(
         base = 3 + rng.integers(0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
+    # One batch, as the reference draws it (numba's scalar integers is several times slower).
+    deltas = rng.integers(-noise, noise + 1, size=(hp, wp))
     for i in range(hp):
         for j in range(wp):
-            delta = rng.integers(-noise, noise + 1)
+            delta = deltas[i, j]
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
@@ -528,3 +530,36 @@ def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.nd
                 top += 1
                 reached += 1
     return reached == total
+
+
+@njit
+def render_unit_piles_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    cells: np.ndarray,
+    heights_m: np.ndarray,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
+    k = cells.shape[0]
+    noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
+    deltas = rng.integers(-14, 15, size=(k, p, p))
+    for n in range(k):
+        cap = max(heights_m[n], consts[5])
+        r0, c0 = cells[n, 0] * p, cells[n, 1] * p
+        for i in range(p):
+            for j in range(p):
+                d = float(min(min(i, p - 1 - i), min(j, p - 1 - j)))
+                rise = consts[0] * (d + 0.5) * consts[2]
+                v = consts[3] + rise + noise[n, i, j]
+                v = math.ceil(v / consts[4]) * consts[4]
+                v = min(v, cap)
+                if v >= heightmap_m[r0 + i, c0 + j]:
+                    heightmap_m[r0 + i, c0 + j] = v
+                    for ch in range(3):
+                        albedo[r0 + i, c0 + j, ch] = min(
+                            max(colours[0, ch] + deltas[n, i, j], 0), 255
+                        )

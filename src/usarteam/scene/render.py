@@ -211,6 +211,20 @@ def render_unit_piles(
     k, p = len(cells), px_per_cell
     if k == 0:
         return
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels
+
+        kernels.render_unit_piles_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            np.ascontiguousarray(cells),
+            np.ascontiguousarray(heights_m, dtype=np.float64).reshape(-1),
+            int(p),
+            kernels.SURFACE_CONSTANTS,
+            kernels.SURFACE_COLOURS,
+        )
+        return
     d = np.broadcast_to(boundary_distance_px(p, p), (k, p, p))
     z = _climbable_z(d, np.asarray(heights_m, dtype=np.float64)[:, None, None], rng)
     rgb = _grey_texture(CONCRETE_RGB, (k, p, p), 14, rng)
