@@ -79,27 +79,25 @@ def gym_stepper(env: gymnasium.Env, seed: int) -> Callable[[], int]:
     return step
 
 
-def reset_ms(env: gymnasium.Env, seeds: range) -> tuple[float, list[int]]:
-    """Mean ``reset(seed=k)`` time over ``seeds`` (after one warm-up reset), and the layouts
-    drawn (``info["layout"]``, MiniGrid: none). Each call gets seeds no other call used, so
-    every Rescue-v0 reset generates and builds a layout it never saw (no cache hit)."""
-    env.reset(seed=10_000_000 + seeds.start)
-    layouts = []
-    t0 = time.perf_counter()
-    for k in seeds:
-        _, info = env.reset(seed=k)
-        layouts.append(info.get("layout", -1))
-    return (time.perf_counter() - t0) / len(seeds) * 1e3, layouts
-
-
-def generation_ms(scenario: str, layouts: list[int]) -> float:
-    """Mean time of ``builtin_scene(scenario, layout)`` alone (the reset's layout generation)."""
+def reset_ms(env: gymnasium.Env, seeds: range, scenario: str | None = None) -> tuple[float, float]:
+    """Mean ``reset(seed=k)`` time over ``seeds`` (after one warm-up reset), in ms, and with
+    ``scenario`` the mean time of generating each reset's layout again right after it
+    (``builtin_scene(scenario, info["layout"])``, timed apart: the reset's generation share,
+    measured under the same load). Each call gets seeds no other call used, so every
+    Rescue-v0 reset generates and builds a layout it never saw (no cache hit)."""
     from usarteam.scene import builtin_scene
 
-    t0 = time.perf_counter()
-    for layout in layouts:
-        builtin_scene(scenario, layout)
-    return (time.perf_counter() - t0) / len(layouts) * 1e3
+    env.reset(seed=10_000_000 + seeds.start)
+    total = gen = 0.0
+    for k in seeds:
+        t0 = time.perf_counter()
+        _, info = env.reset(seed=k)
+        total += time.perf_counter() - t0
+        if scenario is not None:
+            t0 = time.perf_counter()
+            builtin_scene(scenario, info["layout"])
+            gen += time.perf_counter() - t0
+    return total / len(seeds) * 1e3, gen / len(seeds) * 1e3
 
 
 def parallel_stepper(env, seed: int) -> Callable[[], int]:
@@ -224,10 +222,10 @@ def main() -> None:
     n = args.resets
     r_runs, g_runs = [], []
     for i in range(rep):  # alternating, fresh seeds every run
-        r_runs.append(reset_ms(rescue, range(1000 + 2 * i * n, 1000 + (2 * i + 1) * n)))
-        g_runs.append(reset_ms(grid, range(1000 + 2 * i * n, 1000 + (2 * i + 1) * n)))
-    (r_ms, layouts), (g_ms, _) = min(r_runs), min(g_runs)
-    gen_ms = generation_ms("default", layouts)
+        seeds = range(1000 + i * n, 1000 + (i + 1) * n)
+        r_runs.append(reset_ms(rescue, seeds, "default"))
+        g_runs.append(reset_ms(grid, seeds))
+    (r_ms, gen_ms), (g_ms, _) = min(r_runs), min(g_runs)
     table.add_row(
         "Rescue-v0 reset() (fresh layout per seed)",
         f"{r_ms:.2f} ms",
@@ -236,21 +234,9 @@ def main() -> None:
         f"{r_ms / g_ms:.1f}x the time",
         "< 1 ms",
     )
+    table.add_row("  its layout generation", f"{gen_ms:.2f} ms", "", "", "", "")
     table.add_row(
-        "  of which: layout generation (builtin_scene)",
-        f"{gen_ms:.2f} ms",
-        "",
-        "",
-        "",
-        "",
-    )
-    table.add_row(
-        "  of which: the rest (world build, first scans, map, plan, obs)",
-        f"{r_ms - gen_ms:.2f} ms",
-        "",
-        "",
-        "",
-        "",
+        "  the rest (world, first scans, map, obs)", f"{r_ms - gen_ms:.2f} ms", "", "", "", ""
     )
     rescue.close()
     grid.close()
