@@ -445,7 +445,7 @@ def _place_rubble(
             _place_dead_end(canvas, work, reserved, rng)
     entries = work.keep_clear.copy()
     work.keep_clear |= reserved
-    if jit.enabled():  # (c) and (d) below in one compiled pass: the same draws and objects
+    if jit.enabled():  # steps (c) and (d) in one compiled pass: the same draws and objects
         _rubble_jit(canvas, work, target, nc_target, rng)
     else:
         _rubble_reference(canvas, work, target, nc_target, rng)

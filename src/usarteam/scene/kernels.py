@@ -377,54 +377,6 @@ def rubble_kernel(
 
 
 @njit
-def sees_any_kernel(
-    heightmap_m: np.ndarray,
-    cell_mean: np.ndarray,
-    vps: np.ndarray,
-    targets: np.ndarray,
-    dist: np.ndarray,
-    f: np.ndarray,
-    cell_size_m: float,
-    sample_m: float,
-    camera_height_m: float,
-    max_range_m: float,
-    clearance_m: float,
-) -> bool:
-    """Whether a viewpoint of ``vps`` (in order) sees a target: the arithmetic of
-    :func:`usarteam.scene.visibility.visible_viewpoints` per ray, stopping at the first hit.
-
-    ``dist`` is ``[M, K]`` (numpy's ``hypot`` of the horizontal offsets), ``f`` the ray's
-    sample fractions (``arange(1, S) / S``)."""
-    h_px, w_px = heightmap_m.shape
-    for m in range(vps.shape[0]):
-        r, c = vps[m, 0], vps[m, 1]
-        cx = (c + 0.5) * cell_size_m
-        cy = (r + 0.5) * cell_size_m
-        cz = cell_mean[r, c] + camera_height_m
-        for k in range(targets.shape[0]):
-            dm = dist[m, k]
-            if not dm <= max_range_m:
-                continue
-            dx = targets[k, 0] - cx
-            dy = targets[k, 1] - cy
-            dz = targets[k, 2] - cz
-            blocked = False
-            for s in range(f.shape[0]):
-                fs = f[s]
-                x = cx + dx * fs
-                y = cy + dy * fs
-                z = cz + dz * fs
-                iy = min(max(int(y / sample_m), 0), h_px - 1)
-                ix = min(max(int(x / sample_m), 0), w_px - 1)
-                if heightmap_m[iy, ix] > z + 1e-6 and not (dm * (1.0 - fs) < clearance_m):
-                    blocked = True
-                    break
-            if not blocked:
-                return True
-    return False
-
-
-@njit
 def render_victim_kernel(
     rng,
     heightmap_m: np.ndarray,
@@ -563,3 +515,117 @@ def render_unit_piles_kernel(
                         albedo[r0 + i, c0 + j, ch] = min(
                             max(colours[0, ch] + deltas[n, i, j], 0), 255
                         )
+
+
+@njit
+def _mean_f32(heightmap_m: np.ndarray, r0: int, c0: int, p: int) -> np.float32:
+    """numpy's float32 ``mean`` of the ``p x p`` block at ``(r0, c0)``: its pairwise sum
+    (for up to 128 values: eight running sums, combined pairwise, then the remainder), divided
+    by the count."""
+    n = p * p
+    if n < 8:
+        res = np.float32(0.0)
+        for i in range(n):
+            res = np.float32(res + heightmap_m[r0 + i // p, c0 + i % p])
+        return np.float32(res / np.float32(n))
+    r = np.empty(8, dtype=np.float32)
+    for j in range(8):
+        r[j] = heightmap_m[r0 + j // p, c0 + j % p]
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] = np.float32(r[j] + heightmap_m[r0 + (i + j) // p, c0 + (i + j) % p])
+        i += 8
+    res = np.float32(
+        np.float32(np.float32(r[0] + r[1]) + np.float32(r[2] + r[3]))
+        + np.float32(np.float32(r[4] + r[5]) + np.float32(r[6] + r[7]))
+    )
+    while i < n:
+        res = np.float32(res + heightmap_m[r0 + i // p, c0 + i % p])
+        i += 1
+    return np.float32(res / np.float32(n))
+
+
+@njit
+def skin_visible_kernel(
+    heightmap_m: np.ndarray,
+    viewpoint_mask: np.ndarray,
+    skin_px: np.ndarray,
+    p: int,
+    cell_size_m: float,
+    camera_height_m: float,
+    max_range_m: float,
+    clearance_m: float,
+    n_steps: int,
+) -> bool:
+    """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
+    viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
+    the first viewpoint that sees a target (the reference's chunks give the same answer)."""
+    k = skin_px.shape[0]
+    sample_m = cell_size_m / p
+    tx = np.empty(k)
+    ty = np.empty(k)
+    tz = np.empty(k)
+    sr = 0.0
+    sc = 0.0
+    for i in range(k):
+        tx[i] = (skin_px[i, 1] + 0.5) * sample_m
+        ty[i] = (skin_px[i, 0] + 0.5) * sample_m
+        tz[i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
+        sr += skin_px[i, 0]  # integers: exact in any order
+        sc += skin_px[i, 1]
+    cr = sr / k / p
+    cc_ = sc / k / p
+    rows, cols = viewpoint_mask.shape
+    n_vp = 0
+    for r in range(rows):
+        for c in range(cols):
+            if viewpoint_mask[r, c]:
+                n_vp += 1
+    vr = np.empty(n_vp, dtype=np.int64)
+    vc = np.empty(n_vp, dtype=np.int64)
+    near = np.empty(n_vp)
+    m = 0
+    for r in range(rows):
+        for c in range(cols):
+            if viewpoint_mask[r, c]:
+                d = math.hypot(r + 0.5 - cr, c + 0.5 - cc_) * cell_size_m
+                if d <= max_range_m + cell_size_m:
+                    vr[m] = r
+                    vc[m] = c
+                    near[m] = d
+                    m += 1
+    if m == 0:
+        return False
+    order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
+    f = np.empty(n_steps - 1)
+    for s in range(1, n_steps):
+        f[s - 1] = s / n_steps
+    h_px, w_px = heightmap_m.shape
+    for q in range(m):
+        r = vr[order[q]]
+        c = vc[order[q]]
+        cx = (c + 0.5) * cell_size_m
+        cy = (r + 0.5) * cell_size_m
+        cz = np.float64(_mean_f32(heightmap_m, r * p, c * p, p)) + camera_height_m
+        for t in range(k):
+            dx = tx[t] - cx
+            dy = ty[t] - cy
+            dm = math.hypot(dx, dy)
+            if not dm <= max_range_m:
+                continue
+            dz = tz[t] - cz
+            blocked = False
+            for s in range(f.shape[0]):
+                fs = f[s]
+                x = cx + dx * fs
+                y = cy + dy * fs
+                z = cz + dz * fs
+                iy = min(max(int(y / sample_m), 0), h_px - 1)
+                ix = min(max(int(x / sample_m), 0), w_px - 1)
+                if heightmap_m[iy, ix] > z + 1e-6 and not (dm * (1.0 - fs) < clearance_m):
+                    blocked = True
+                    break
+            if not blocked:
+                return True
+    return False

@@ -96,6 +96,22 @@ def skin_visible(
     skin_px = np.asarray(skin_px, dtype=np.int64).reshape(-1, 2)
     if skin_px.size == 0:
         return False
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and px_per_cell**2 <= 128:
+        from usarteam.scene import kernels  # the same answer in one compiled pass
+
+        return bool(
+            kernels.skin_visible_kernel(
+                heightmap_m,
+                np.ascontiguousarray(viewpoint_mask, dtype=bool),
+                np.ascontiguousarray(skin_px),
+                int(px_per_cell),
+                float(cell_size_m),
+                float(camera_height_m),
+                float(max_range_m),
+                _TARGET_CLEARANCE_M,
+                max(2, int(np.ceil(max_range_m / _RAY_STEP_M))),
+            )
+        )
     sample_m = cell_size_m / px_per_cell
     targets = np.empty((len(skin_px), 3))
     targets[:, 0] = (skin_px[:, 1] + 0.5) * sample_m
@@ -114,10 +130,6 @@ def skin_visible(
     cell_mean = np.zeros((rows, cols))  # only the viewpoints' means are needed
     blocks = heightmap_m.reshape(rows, p, cols, p)[vps[:, 0], :, vps[:, 1], :]
     cell_mean[vps[:, 0], vps[:, 1]] = blocks.mean(axis=(1, 2))
-    if _jit.enabled() and heightmap_m.dtype == np.float32:
-        return _skin_visible_jit(
-            heightmap_m, cell_mean, p, cell_size_m, vps, targets, camera_height_m, max_range_m
-        )
     for k in range(0, len(vps), _CHUNK):
         chunk = vps[k : k + _CHUNK]
         seen = visible_viewpoints(
@@ -126,41 +138,3 @@ def skin_visible(
         if seen.any():
             return True
     return False
-
-
-def _skin_visible_jit(
-    heightmap_m: np.ndarray,
-    cell_mean: np.ndarray,
-    px_per_cell: int,
-    cell_size_m: float,
-    vps: np.ndarray,
-    targets: np.ndarray,
-    camera_height_m: float,
-    max_range_m: float,
-) -> bool:
-    """:func:`skin_visible`'s chunked :func:`visible_viewpoints` calls as one kernel that
-    stops at the first viewpoint seeing a target (the same answer: any viewpoint of any
-    chunk). The horizontal distances are numpy's ``hypot``, computed here as the reference
-    computes them."""
-    from usarteam.scene import kernels
-
-    cam_x = (vps[:, 1] + 0.5) * cell_size_m
-    cam_y = (vps[:, 0] + 0.5) * cell_size_m
-    dist = np.hypot(targets[None, :, 0] - cam_x[:, None], targets[None, :, 1] - cam_y[:, None])
-    n_steps = max(2, int(np.ceil(max_range_m / _RAY_STEP_M)))
-    f = np.arange(1, n_steps) / n_steps
-    return bool(
-        kernels.sees_any_kernel(
-            heightmap_m,
-            cell_mean,
-            vps,
-            targets,
-            dist,
-            f,
-            float(cell_size_m),
-            cell_size_m / px_per_cell,
-            float(camera_height_m),
-            float(max_range_m),
-            _TARGET_CLEARANCE_M,
-        )
-    )

@@ -1,0 +1,116 @@
+"""The scene kernels against the numpy/Python reference on random inputs: the same arrays
+bit for bit, the same answers, and the generator left in the same state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usarteam.scene import jit as scene_jit
+from usarteam.scene.cells import ObjectKind
+from usarteam.scene.render import render_object, render_unit_piles, render_victim
+from usarteam.scene.types import RubbleObject, Victim
+from usarteam.scene.visibility import skin_visible
+
+pytestmark = pytest.mark.skipif(not scene_jit.enabled(), reason="scene kernels are off")
+
+P = 5
+
+
+def _canvas(rng: np.random.Generator, rows: int = 14, cols: int = 18):
+    hm = np.zeros((rows * P, cols * P), dtype=np.float32)
+    hm[rng.random(hm.shape) < 0.15] = rng.uniform(0.0, 1.5)
+    albedo = rng.integers(0, 256, size=(*hm.shape, 3), dtype=np.uint8)
+    return hm, albedo
+
+
+def _both(fn, seed: int, *state):
+    """``fn(rng, *copies of state)`` with the kernels and under ``numpy_only``."""
+    out = []
+    for kernels_on in (True, False):
+        arrays = [a.copy() for a in state]
+        rng = np.random.default_rng(seed)
+        if kernels_on:
+            ret = fn(rng, *arrays)
+        else:
+            with scene_jit.numpy_only():
+                ret = fn(rng, *arrays)
+        out.append((ret, arrays, rng.bit_generator.state))
+    return out
+
+
+def test_render_object_kernel_matches_the_reference() -> None:
+    rng = np.random.default_rng(0)
+    for seed in range(60):
+        hm, albedo = _canvas(rng)
+        kind = ObjectKind(seed % 4)
+        r0, c0 = int(rng.integers(0, 10)), int(rng.integers(0, 12))
+        obj = RubbleObject(
+            kind,
+            r0,
+            c0,
+            r0 + int(rng.integers(1, 5)),
+            c0 + int(rng.integers(1, 6)),
+            round(float(rng.uniform(0.05, 2.0)), 3),
+        )
+        (_, a, sa), (_, b, sb) = _both(
+            lambda g, h, al, obj=obj: render_object(h, al, obj, P, g), seed, hm, albedo
+        )
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert sa == sb
+
+
+def test_render_unit_piles_and_victims_match_the_reference() -> None:
+    rng = np.random.default_rng(1)
+    for seed in range(60):
+        hm, albedo = _canvas(rng)
+        flat = rng.choice(14 * 18, size=int(rng.integers(1, 30)), replace=False)
+        cells = np.stack(np.divmod(np.sort(flat), 18), axis=1)
+        caps = np.round(rng.uniform(0.12, 0.30, size=len(cells)), 3)
+        (_, a, sa), (_, b, sb) = _both(
+            lambda g, h, al, c=cells, k=caps: render_unit_piles(h, al, c, k, P, g),
+            seed,
+            hm,
+            albedo,
+        )
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert sa == sb
+        victim = Victim(
+            int(rng.integers(2, 12)),
+            int(rng.integers(2, 16)),
+            int(rng.integers(0, 15)) / 25,
+            int(rng.integers(0, 8)),
+            0,
+        )
+        (va, a, sa), (vb, b, sb) = _both(
+            lambda g, h, al, v=victim: render_victim(h, al, v, P, g), seed, hm, albedo
+        )
+        np.testing.assert_array_equal(va, vb)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert sa == sb
+
+
+def test_skin_visible_kernel_matches_the_reference() -> None:
+    rng = np.random.default_rng(2)
+    answers = []
+    for _ in range(300):
+        hm, _ = _canvas(rng)
+        mask = rng.random((14, 18)) < rng.uniform(0.0, 0.3)
+        r, c = int(rng.integers(0, 14 * P)), int(rng.integers(0, 18 * P))
+        skin = np.stack(
+            [
+                np.clip(r + rng.integers(-3, 4, 12), 0, 14 * P - 1),
+                np.clip(c + rng.integers(-3, 4, 12), 0, 18 * P - 1),
+            ],
+            axis=1,
+        )[: int(rng.integers(1, 13))]
+        hm[skin[:, 0], skin[:, 1]] = rng.uniform(0.0, 0.4)
+        got = skin_visible(hm, P, 0.5, mask, skin)
+        with scene_jit.numpy_only():
+            ref = skin_visible(hm, P, 0.5, mask, skin)
+        assert got == ref
+        answers.append(ref)
+    assert 20 <= sum(answers) <= len(answers) - 20  # both answers are exercised
