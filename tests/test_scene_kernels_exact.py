@@ -114,3 +114,37 @@ def test_skin_visible_kernel_matches_the_reference() -> None:
         assert got == ref
         answers.append(ref)
     assert 20 <= sum(answers) <= len(answers) - 20  # both answers are exercised
+
+
+def test_reachable_from_and_floor_textures_match_the_reference() -> None:
+    from usarteam.scene.build import Canvas
+    from usarteam.scene.render import paint_floor
+    from usarteam.scene.traversability import reachable_from
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        shape = (int(rng.integers(1, 30)), int(rng.integers(1, 30)))
+        passable = rng.random(shape) < rng.uniform(0.3, 0.9)
+        seeds = rng.random(shape) < 0.05
+        got = reachable_from(passable, seeds)
+        with scene_jit.numpy_only():
+            ref = reachable_from(passable, seeds)
+        np.testing.assert_array_equal(got, ref)
+    for seed in range(20):
+        (_, a, sa), (_, b, sb) = _both(
+            lambda g, al: paint_floor(al, slice(3, 41), slice(7, 66), (112, 114, 120), g),
+            seed,
+            np.zeros((50, 80, 3), dtype=np.uint8),
+        )
+        np.testing.assert_array_equal(a[0], b[0])
+        assert sa == sb
+        canvases = []
+        for kernels_on in (True, False):
+            g = np.random.default_rng(seed)
+            if kernels_on:
+                canvases.append((Canvas(9, 13, g).albedo, g.bit_generator.state))
+            else:
+                with scene_jit.numpy_only():
+                    canvases.append((Canvas(9, 13, g).albedo, g.bit_generator.state))
+        np.testing.assert_array_equal(canvases[0][0], canvases[1][0])
+        assert canvases[0][1] == canvases[1][1]

@@ -12,12 +12,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from usarteam.scene import jit as _jit
 from usarteam.scene.cells import CellClass
 from usarteam.scene.render import (
     FLOOR_RGB,
     HALL_FLOOR_RGB,
     STRUCTURAL_WALL_HEIGHT_M,
     STRUCTURAL_WALL_RGB,
+    _grey_levels,
     _grey_texture,
     paint_floor,
 )
@@ -93,7 +95,14 @@ class Canvas:
         p = self.px_per_cell
         shape_px = (self.rows * p, self.cols * p)
         self.heightmap_m = np.full(shape_px, STRUCTURAL_WALL_HEIGHT_M, dtype=np.float32)
-        self.albedo = _grey_texture(STRUCTURAL_WALL_RGB, shape_px, 4, self.rng)
+        if _jit.enabled():  # the same draws, written in place
+            from usarteam.scene import kernels
+
+            self.albedo = np.empty((*shape_px, 3), dtype=np.uint8)
+            levels = _grey_levels(STRUCTURAL_WALL_RGB, 4)
+            kernels.grey_texture_kernel(self.rng, self.albedo, levels, 4)
+        else:
+            self.albedo = _grey_texture(STRUCTURAL_WALL_RGB, shape_px, 4, self.rng)
         self.region = np.full((self.rows, self.cols), -1, dtype=np.int16)
 
     def carve_region(self, rect: Rect, region_id: int, *, hall: bool = False) -> None:

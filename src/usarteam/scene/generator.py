@@ -390,6 +390,7 @@ _NC_WEIGHTS = np.array([0.45, 0.2, 0.35])
 _NC_CDF = _NC_WEIGHTS.cumsum()
 _NC_CDF /= _NC_CDF[-1]  # as rng.choice(p=...) builds it: the kernel draws one uniform on it
 _NC_KIND_VALUES = np.array([int(k) for k in _NC_KINDS], dtype=np.int64)
+_OBJECT_KINDS = tuple(ObjectKind)  # ObjectKind(k) by index (the enum call is slow)
 
 
 def _nc_object_size(kind: ObjectKind, rng: np.random.Generator) -> tuple[int, int, float]:
@@ -559,7 +560,7 @@ def _rubble_jit(
     for (kind, r0, c0, r1, c1), height_m in zip(
         cells[:k].tolist(), heights[:k].tolist(), strict=True
     ):
-        work.objects.append(RubbleObject(ObjectKind(kind), r0, c0, r1, c1, height_m))
+        work.objects.append(RubbleObject(_OBJECT_KINDS[kind], r0, c0, r1, c1, height_m))
 
 
 def _place_ridge(

@@ -629,3 +629,42 @@ def skin_visible_kernel(
             if not blocked:
                 return True
     return False
+
+
+@njit
+def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray) -> None:
+    """:func:`usarteam.scene.traversability.reachable_from` into ``reach``: the passable
+    cells 4-connected to a passable seed (a flood fill: the same cells as the labelling)."""
+    n_rows, n_cols = passable.shape
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    top = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            hit = passable[i, j] and seeds[i, j]
+            reach[i, j] = hit
+            if hit:
+                stack[top] = i * n_cols + j
+                top += 1
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
+                reach[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+
+
+@njit
+def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int) -> None:
+    """:func:`usarteam.scene.render._grey_texture` written into ``albedo [h, w, 3]`` (a view):
+    one batch of ``integers(-noise, noise + 1)`` in C order, each sample's colour looked up."""
+    h, w = albedo.shape[0], albedo.shape[1]
+    deltas = rng.integers(-noise, noise + 1, size=(h, w))
+    for i in range(h):
+        for j in range(w):
+            k = deltas[i, j] + noise
+            for ch in range(3):
+                albedo[i, j, ch] = levels[k, ch]

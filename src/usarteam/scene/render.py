@@ -101,6 +101,12 @@ def paint_floor(
 ) -> None:
     """Paint a floor texture into ``albedo[px_rows, px_cols]``."""
     view = albedo[px_rows, px_cols]
+    if _jit.enabled() and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels  # the same draws, written in place
+
+        levels = _grey_levels(tuple(int(v) for v in rgb), 6)
+        kernels.grey_texture_kernel(rng, view, levels, 6)
+        return
     view[...] = _grey_texture(rgb, view.shape[:2], 6, rng)
 
 

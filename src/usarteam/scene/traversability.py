@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usarteam.scene import jit as _jit
 from usarteam.scene.cells import CellClass
 
 
@@ -186,6 +187,18 @@ def reachable_from(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     Returns:
         ``bool [rows, cols]``.
     """
+    if (
+        _jit.enabled()
+        and passable.dtype == np.bool_
+        and seeds.dtype == np.bool_
+        and passable.ndim == 2
+        and passable.shape == seeds.shape
+    ):
+        from usarteam.scene import kernels  # the same cells by a compiled flood fill
+
+        reach = np.empty(passable.shape, dtype=bool)
+        kernels.reachable_kernel(passable, seeds, reach)
+        return reach
     from scipy import ndimage  # local import keeps module import light
 
     labels, n = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
