@@ -148,3 +148,21 @@ def test_reachable_from_and_floor_textures_match_the_reference() -> None:
                     canvases.append((Canvas(9, 13, g).albedo, g.bit_generator.state))
         np.testing.assert_array_equal(canvases[0][0], canvases[1][0])
         assert canvases[0][1] == canvases[1][1]
+
+
+def test_plane_fit_step_matches_the_reference() -> None:
+    from usarteam.scene.traversability import cell_surface_stats, ground_truth_terrain
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        hm, _ = _canvas(rng, int(rng.integers(1, 12)), int(rng.integers(1, 12)))
+        hm += np.round(rng.uniform(0, 0.2, hm.shape) * (rng.random(hm.shape) < 0.3), 2).astype(
+            np.float32
+        )
+        got = cell_surface_stats(hm, P)
+        with scene_jit.numpy_only():
+            ref = cell_surface_stats(hm, P)
+            ref_terrain = ground_truth_terrain(hm, P)
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(g, r)
+        np.testing.assert_array_equal(ground_truth_terrain(hm, P), ref_terrain)

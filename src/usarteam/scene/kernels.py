@@ -668,3 +668,24 @@ def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int)
             k = deltas[i, j] + noise
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
+
+
+@njit
+def step_kernel(z: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """``(z - plane).max(-1) - (z - plane).min(-1)`` as float32 (``cell_surface_stats``'s
+    step; max and min are exact, so their order does not matter)."""
+    rows, cols, n = z.shape
+    out = np.empty((rows, cols), dtype=np.float32)
+    for i in range(rows):
+        for j in range(cols):
+            r = z[i, j, 0] - plane[i, j, 0]
+            mx = r
+            mn = r
+            for k in range(1, n):
+                r = z[i, j, k] - plane[i, j, k]
+                if r > mx:
+                    mx = r
+                if r < mn:
+                    mn = r
+            out[i, j] = mx - mn
+    return out

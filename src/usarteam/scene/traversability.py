@@ -123,11 +123,16 @@ def cell_surface_stats(
     design, proj = _plane_design(p)
     # Orthogonal design: the least-squares solution is a plain projection.
     coef = z @ proj  # [rows, cols, 3] = (a, b, c)
-    resid = z - coef @ design.T
-    step = resid.max(axis=-1) - resid.min(axis=-1)
+    if _jit.enabled():
+        from usarteam.scene import kernels  # the same step: max and min are exact
+
+        step = kernels.step_kernel(z, coef @ design.T)
+    else:
+        resid = z - coef @ design.T
+        step = (resid.max(axis=-1) - resid.min(axis=-1)).astype(np.float32)
     a, b, c = coef[..., 0], coef[..., 1], coef[..., 2]
     slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
-    return slope.astype(np.float32), step.astype(np.float32), c.astype(np.float32)
+    return slope.astype(np.float32), step, c.astype(np.float32)
 
 
 @functools.lru_cache(maxsize=8)
