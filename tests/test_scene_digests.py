@@ -209,7 +209,7 @@ def test_noise_table_kernel_gives_numpys_values_and_generator_state() -> None:
                 ref = make_noise_table(r_np, size)
             np.testing.assert_array_equal(got, ref)
             assert r_jit.bit_generator.state == r_np.bit_generator.state
-            # A buffered 32-bit half: the kernel steps aside, numpy draws (still the same).
+            # A generator holding a buffered 32-bit half: the kernel starts from it, as numpy.
             np.testing.assert_array_equal(
                 make_noise_table(r_jit, 5), r_np.standard_normal(5, dtype=np.float32)
             )

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -385,14 +384,14 @@ def make_noise_table(
     if out is None or out.shape != (size,) or out.dtype != np.float32:
         out = np.empty(size, dtype=np.float32)
     state = rng.bit_generator.state
-    if (
-        not jit.enabled()
-        or state.get("bit_generator") != "PCG64"
-        or state.get("has_uint32")
-        or sys.byteorder != "little"
-    ):
+    if not jit.enabled() or state.get("bit_generator") != "PCG64":
         return rng.standard_normal(size, dtype=np.float32, out=out)
     return _ziggurat_f32(rng, out)
+
+
+_PCG64_MULT = (2549297995355413924 << 64) + 4865540595714422341
+"""PCG64's 128-bit LCG multiplier (numpy's ``PCG_DEFAULT_MULTIPLIER_128``)."""
+_U64 = (1 << 64) - 1
 
 
 def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
@@ -400,67 +399,79 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
     same values, and ``rng`` left in the same state.
 
     numpy draws each float32 normal with a 256-step ziggurat on the generator's 32-bit
-    outputs (PCG64 gives the low then the high half of each 64-bit output). Here the 64-bit
-    outputs are drawn in one batch (``random_raw``) and :func:`_ziggurat_f32_kernel` runs the
-    same algorithm, with numpy's tables (as numba ships them), on their halves. The
-    generator is then put where numpy's call would have left it (advanced by the outputs
-    used, the unused high half buffered). ``tests/test_scene_digests.py`` compares both.
+    outputs (PCG64: the low, then the high half of each 64-bit output, the high half kept in
+    the state until used). :func:`_ziggurat_f32_kernel` steps the same PCG64 (128-bit LCG,
+    XSL-RR output) from the generator's state and runs the same ziggurat with numpy's tables
+    (as numba ships them); the generator gets the kernel's final state back.
+    ``tests/test_scene_digests.py`` compares both.
     """
     from numba.np.random import _constants as zig  # numba ships numpy's ziggurat tables
 
     bitgen = rng.bit_generator
-    start = bitgen.state
-    size = out.shape[0]
-    words = np.empty(0, dtype=np.uint32)
-    done, used, drawn = 0, 0, 0
-    while done < size:
-        # ~1 % of the normals take more than one 32-bit word: draw a little more than half.
-        n_raw = (size - done) // 2 + (size - done) // 32 + 64
-        raw = bitgen.random_raw(n_raw)
-        drawn += n_raw
-        words = (
-            raw.view(np.uint32)
-            if used == words.shape[0]
-            else np.concatenate([words[used:], raw.view(np.uint32)])
-        )
-        done, used = _ziggurat_f32_kernel(
-            words, out, done, zig.wi_float, zig.ki_float, zig.fi_float
-        )
-    consumed = 2 * drawn - (words.shape[0] - used)  # 32-bit words numpy would have taken
-    bitgen.state = start
-    bitgen.advance((consumed + 1) // 2)
-    # numpy keeps the high half of the last output: buffered for the next draw when the
-    # count is odd, else left behind (stale) once it was used.
     state = bitgen.state
-    state["has_uint32"] = consumed % 2
-    state["uinteger"] = int(words[used] if consumed % 2 else words[used - 1])
+    s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
+    st = np.array(
+        [
+            s >> 64,
+            s & _U64,
+            inc >> 64,
+            inc & _U64,
+            _PCG64_MULT >> 64,
+            _PCG64_MULT & _U64,
+            int(state["has_uint32"]),
+            int(state["uinteger"]),
+        ],
+        dtype=np.uint64,
+    )
+    _ziggurat_f32_kernel(st, out, zig.wi_float, zig.ki_float, zig.fi_float)
+    hi, lo = int(st[0]), int(st[1])
+    state["state"]["state"] = (hi << 64) | lo
+    state["has_uint32"] = int(st[6])
+    state["uinteger"] = int(st[7])
     bitgen.state = state
     return out
 
 
 @jit.njit
+def _pcg64_next32(st: np.ndarray) -> np.uint32:
+    """numpy's ``pcg64_next32``: the buffered high half, or a new 64-bit output's low half.
+    ``st``: ``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo, has, buffered]``."""
+    if st[6] != np.uint64(0):
+        st[6] = np.uint64(0)
+        return np.uint32(st[7])
+    m32 = np.uint64(0xFFFFFFFF)
+    s32 = np.uint64(32)
+    ah, al, bh, bl = st[0], st[1], st[4], st[5]
+    # state = state * mult + inc (mod 2^128), with 64-bit halves.
+    a0, a1, b0, b1 = al & m32, al >> s32, bl & m32, bl >> s32
+    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    mid = (p00 >> s32) + (p01 & m32) + (p10 & m32)
+    lo = al * bl
+    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + ah * bl + al * bh
+    lo2 = lo + st[3]
+    hi += st[2] + (np.uint64(1) if lo2 < lo else np.uint64(0))
+    st[0], st[1] = hi, lo2
+    # XSL-RR output of the new state.
+    x = hi ^ lo2
+    rot = hi >> np.uint64(58)
+    value = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
+    st[6] = np.uint64(1)
+    st[7] = value >> s32
+    return np.uint32(value & m32)
+
+
+@jit.njit
 def _ziggurat_f32_kernel(
-    words: np.ndarray,
-    out: np.ndarray,
-    done: int,
-    wi: np.ndarray,
-    ki: np.ndarray,
-    fi: np.ndarray,
-) -> tuple[int, int]:
-    """Fill ``out[done:]`` from the 32-bit words as numpy's ``random_standard_normal_f``;
-    stop before a normal whose words run out. Returns ``(normals done, words used)``."""
-    n_words = words.shape[0]
-    j = 0
+    st: np.ndarray, out: np.ndarray, wi: np.ndarray, ki: np.ndarray, fi: np.ndarray
+) -> None:
+    """Fill ``out`` as numpy's ``random_standard_normal_f`` does, drawing 32-bit words from
+    the PCG64 state ``st`` (see :func:`_pcg64_next32`)."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
-    for i in range(done, out.shape[0]):
-        k = j
+    for i in range(out.shape[0]):
         while True:
-            if k >= n_words:
-                return i, j
-            r = np.uint32(words[k])
-            k += 1
+            r = _pcg64_next32(st)
             idx = r & np.uint32(0xFF)
             rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
             x = np.float32(rabs) * wi[idx]
@@ -469,35 +480,24 @@ def _ziggurat_f32_kernel(
             if rabs < ki[idx]:
                 break
             if idx == 0:  # the tail: Marsaglia's exponential method
-                found = False
-                while k + 1 < n_words:
-                    f1 = np.float32(words[k] >> np.uint32(8)) * scale
-                    f2 = np.float32(words[k + 1] >> np.uint32(8)) * scale
-                    k += 2
+                while True:
+                    f1 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+                    f2 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
                     xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
                     yy = -np.float32(np.log1p(np.float32(-f2)))
                     if yy + yy > xx * xx:
                         x = r_f + xx
                         if (rabs >> np.uint32(8)) & np.uint32(1):
                             x = -x
-                        found = True
                         break
-                if found:
-                    break
-                if k + 1 >= n_words:
-                    return i, j
-            else:  # the wedge: numpy compares in double precision
-                if k >= n_words:
-                    return i, j
-                f = np.float32(words[k] >> np.uint32(8)) * scale
-                k += 1
-                lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
-                xd = np.float64(x)
-                if np.float64(lhs) < math.exp(-0.5 * xd * xd):
-                    break
+                break
+            # the wedge: numpy compares in double precision
+            f = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+            lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
+            xd = np.float64(x)
+            if np.float64(lhs) < math.exp(-0.5 * xd * xd):
+                break
         out[i] = x
-        j = k
-    return out.shape[0], j
 
 
 class DepthSensors:
