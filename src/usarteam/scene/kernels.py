@@ -1,21 +1,25 @@
 """numba kernels of the scene generator: the same draws and the same arithmetic as the
 numpy/Python reference, in one compiled pass (see :mod:`usarteam.scene.jit`).
 
-- :func:`render_object_kernel` is :func:`usarteam.scene.render.render_object`: the object's
-  surface (:func:`~usarteam.scene.render.object_surface`: shape, then its height noise, then
-  its colour noise, drawn in that order and in C order over the footprint's samples) and the
-  "surface = max of what is there and the object" write.
-- :func:`rubble_kernel` is steps (c) and (d) of
-  :func:`usarteam.scene.generator._place_rubble`: non-climbable objects, each checked not to
-  cut any free cell off the hall's doorways, then climbable piles, every draw in the
-  reference's order.
-- :func:`round3` is Python's ``round(x, 3)`` (correctly rounded, ties to even), which the
+- :func:`rubble_kernel`: steps (c) and (d) of :func:`usarteam.scene.generator._place_rubble`
+  (non-climbable objects, each checked not to cut any free cell off the hall's doorways, then
+  climbable piles), every draw in the reference's order;
+- :func:`render_object_kernel`, :func:`render_unit_piles_kernel`,
+  :func:`render_victim_kernel`, :func:`grey_texture_kernel`: the rasterisers of
+  :mod:`usarteam.scene.render` (shape, then height noise, then colour noise, each drawn in one
+  batch in C order as the reference draws it, and the same writes);
+- :func:`skin_visible_kernel`: :func:`usarteam.scene.visibility.skin_visible`;
+- :func:`reachable_kernel`, :func:`reach_all_kernel`: 4-connected flood fills (the cells of
+  ``scipy.ndimage.label``'s components);
+- :func:`step_kernel`: the plane fit's step (max minus min of the residuals);
+- :func:`round3`: Python's ``round(x, 3)`` (correctly rounded, ties to even), which the
   reference applies to every object's height before rendering it.
 
 numba's ``numpy.random.Generator`` support runs numpy's own algorithms (Lemire's bounded
-integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``)
-on the generator's bit generator, so the kernels and the Python code can draw from one
-generator in turn.
+integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``,
+``random``, ``permutation``) on the generator's bit generator, so the kernels and the Python
+code draw from one generator in turn. Comparisons and arithmetic keep numpy's types (float32
+where numpy computes in float32, e.g. the cover raise and the cell means).
 """
 
 from __future__ import annotations
@@ -109,7 +113,7 @@ def render_object_kernel(
         for j in range(wp):
             d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
             z[i, j] = d
-    if kind == 0:  # climbable pile: terraced pyramid
+    if kind == _KIND_CLIMB:  # climbable pile: terraced pyramid
         cap = max(height_m, consts[5])
         for i in range(hp):
             for j in range(wp):
@@ -118,7 +122,7 @@ def render_object_kernel(
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
         base, noise = 0, 14
-    elif kind == 1:  # non-climbable pile
+    elif kind == _KIND_NC:  # non-climbable pile
         hi = max(height_m, consts[6])
         for i in range(hp):
             for j in range(wp):
@@ -126,12 +130,12 @@ def render_object_kernel(
                 v = consts[6] + rise + rng.uniform(-0.04, 0.04)
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
-    elif kind == 2:  # wall segment
+    elif kind == _KIND_WALL:  # wall segment
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m + rng.uniform(-0.02, 0.0)
         base, noise = 2, 6
-    else:  # furniture
+    else:  # furniture (_KIND_FURN)
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
@@ -206,7 +210,7 @@ def _add(
     for i in range(r, r + h):
         for j in range(c, c + w):
             covered[i, j] = True
-            if kind != 0:
+            if kind != _KIND_CLIMB:
                 blocked[i, j] = True
     rounded = round3(height_m)
     out_cells[n_out, 0] = kind
