@@ -172,14 +172,37 @@ class BatchedRescue:
         }
         self._needs_reset = np.ones(w, dtype=bool)
         self._started = False
+        # Each world's sim writes its observations and per-agent outcome straight into its
+        # rows of the batch (RescueSim.bind): no copy per step.
+        self._bound: list[Any] = [None] * w
+        self._views = [
+            ({k: self._obs[k][i] for k in OBS_KEYS}, self._outcome_rows(i)) for i in range(w)
+        ]
+
+    def _outcome_rows(self, w: int) -> dict[str, np.ndarray]:
+        info = self._info
+        return {
+            "reward": self._rewards[w],
+            "busy": info["busy"][w],
+            "primitive": info["primitive"][w],
+            "collided": info["collided"][w],
+            "duration_s": info["duration_s"][w],
+            "new_cells": info["new_cells"][w],
+        }
 
     # ------------------------------------------------------------------ internals
 
     def _gather(self, w: int) -> None:
-        """Copy world ``w``'s stacked observations into the batch."""
-        stacked = self._cores[w].sim.stacked_observations()
-        for k in OBS_KEYS:
-            self._obs[k][w] = stacked[k]
+        """Bind world ``w``'s current sim to its rows of the batch (a new layout brings a new
+        sim; the one it replaces gets private copies back)."""
+        sim = self._cores[w].sim
+        old = self._bound[w]
+        if old is sim:
+            return
+        if old is not None:
+            old.bind(None, None)
+        sim.bind(*self._views[w])
+        self._bound[w] = sim
 
     def _world_info(self, w: int) -> None:
         core = self._cores[w]
@@ -296,43 +319,27 @@ class BatchedRescue:
                     f"{r} of world {w} is masked out (action_mask "
                     f"{self._obs['action_mask'][w, r].tolist()}; strict=True)"
                 )
-        acts_list = acts.tolist()
+        acts = acts.astype(np.int64, copy=False)
         info = self._info
         info["reset"][:] = False
+        time_s, coverage, found = info["time_s"], info["coverage"], info["victims_found"]
+        steps = info["steps"]
         for w, core in enumerate(self._cores):
             if self._needs_reset[w]:
                 self._reset_world(w, None, None)
                 continue
             sim = core.sim
-            row = acts_list[w]
-            for r in sim.world.idle_robots().tolist():
-                sim.command(r, row[r])
+            # The sim writes observations, rewards and per-agent infos into the batch rows.
+            idle = sim.world.idle_robots()
+            sim.command_many(idle, acts[w, idle])
             out = sim.advance()
             core.steps += 1
             terminated = sim.mission_over
             truncated = not terminated and core.truncated()
-            self._gather(w)
-            robots = out.robots
-            rew = self._rewards[w]
-            rew[:] = 0.0
-            rew[robots] = out.rewards
-            busy = info["busy"][w]
-            busy[:] = True
-            busy[robots] = False
-            prim = info["primitive"][w]
-            prim[:] = -1
-            prim[robots] = out.primitives
-            coll = info["collided"][w]
-            coll[:] = False
-            coll[robots] = out.collided
-            dur = info["duration_s"][w]
-            dur[:] = 0.0
-            dur[robots] = out.durations_s
-            new = info["new_cells"][w]
-            new[:] = 0
-            new[robots] = out.new_cells
-            info["time_s"][w] = out.time_s
-            self._world_info(w)
+            time_s[w] = out.time_s
+            coverage[w] = sim.coverage()
+            found[w] = sim.victims_found
+            steps[w] = core.steps
             self._terminated[w] = terminated
             self._truncated[w] = truncated
             self._needs_reset[w] = terminated or truncated

@@ -19,8 +19,15 @@ from usarteam.control.base import TeamView
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
 from usarteam.control.mission import fold_step, new_team_map
 from usarteam.control.rewards import heading_error
+from usarteam.envs import _kernels as kern
 from usarteam.envs.render import frame_with_legend, map_picture
-from usarteam.envs.rewards import RewardFn, Transition, earns_bonus, exploration_reward
+from usarteam.envs.rewards import (
+    ExplorationReward,
+    RewardFn,
+    Transition,
+    earns_bonus,
+    exploration_reward,
+)
 from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import NEIGHBOURS_8, distance_map
 from usarteam.perception.terrain import TerrainObservation
@@ -28,7 +35,7 @@ from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
 from usarteam.scene.render import victim_cells
 from usarteam.scene.types import Scene
-from usarteam.world import CameraFrame, StepResult, World, WorldConfig
+from usarteam.world import CameraFrame, StepResult, World, WorldConfig, jit
 from usarteam.world.types import Primitive
 
 __all__ = [
@@ -62,6 +69,7 @@ _MOVES = np.array([_FWD, _BWD])
 _TURNED = HEADING_DELTAS[(np.arange(8)[:, None] + np.arange(8)[None, :]) % 8]
 _TURNED_DR = _TURNED[:, :, 0]
 _TURNED_DC = _TURNED[:, :, 1]
+_HEADING_STEPS = [(int(dr), int(dc)) for dr, dc in HEADING_DELTAS]
 _DELTA_DIR = np.full((3, 3), -1, dtype=np.int64)
 for _h, (_dr, _dc) in enumerate(HEADING_DELTAS):
     _DELTA_DIR[_dr + 1, _dc + 1] = _h
@@ -81,6 +89,7 @@ BUSY_MASK = np.zeros(N_ACTIONS, dtype=np.int8)
 """``action_mask`` of a busy agent: STANDBY only (its action is ignored until it is idle)."""
 BUSY_MASK[int(Primitive.STANDBY)] = 1
 BUSY_MASK.flags.writeable = False
+_NO_WEIGHTS = np.zeros(5, dtype=np.float64)
 
 
 TAG_RADIUS_CELLS = 1
@@ -236,6 +245,9 @@ class RescueSim:
         self._passable = np.zeros(scene.shape, dtype=bool)
         self._plan_merged: np.ndarray | None = None  # the merged map the plan was made on
         self._plan_version = 0
+        # The plan's copy of the merged map and the map version it was taken at (a version
+        # the map still has means no call could have changed the grid since).
+        self._plan_map_version = -1
         # Each robot's next cell on the plan, the plan version and the cell it was found from.
         self._next_cell = np.zeros((n, 2), dtype=np.int64)
         self._next_from = np.full((n, 2), -1, dtype=np.int64)
@@ -248,6 +260,7 @@ class RescueSim:
         # The plan padded by one cell (unreachable, impassable) for the neighbour lookups.
         self._dist_pad = np.full((scene.shape[0] + 2, scene.shape[1] + 2), np.inf)
         self._pass_pad = np.zeros((scene.shape[0] + 2, scene.shape[1] + 2), dtype=bool)
+        self._pads_stale = False
         # Padded work layers of the observations, reused every step; beyond the grid reads
         # NON_CLIMBABLE (the world's walls), unvisited, no robot, no candidate.
         pad = self._pad
@@ -264,6 +277,40 @@ class RescueSim:
         self._conf_windows = np.lib.stride_tricks.sliding_window_view(self._conf, (c, c))
         self._faced = np.zeros(0, dtype=bool)
         self._had_candidates = True  # first observation writes the candidate layers
+        # The plan's copy of the merged map (valid after the first plan); scratch of the
+        # robots' cells for the passable mask.
+        self._plan_copy = np.zeros(scene.shape, dtype=np.uint8)
+        self._plan_valid = False
+        self._occ_scratch = np.zeros(scene.shape, dtype=bool)
+        self._n_found = 0
+        # Live read-only views (the world and the map write their state in place).
+        w = self.world
+        self._w_rows, self._w_cols, self._w_heads = w.rows, w.cols, w.headings
+        self._w_env_collisions = w.env_collisions
+        self._map_views()
+        # Direct references to the command context (set_state writes them in place).
+        cmd = self._cmd
+        self._c_direction, self._c_heading = cmd["direction"], cmd["heading"]
+        self._c_row, self._c_col = cmd["row"], cmd["col"]
+        self._c_front, self._c_cost, self._c_cost_to = (
+            cmd["front_blocked"],
+            cmd["cost"],
+            cmd["cost_to"],
+        )
+        self._c_start = cmd["start_s"]
+        self._outcome: dict[str, np.ndarray] | None = None  # see bind()
+        # The default reward's weights, scored in the transitions kernel (same arithmetic).
+        self._exploration_weights: np.ndarray | None = None
+        if type(reward_fn) is ExplorationReward:
+            rf = reward_fn
+            self._exploration_weights = np.array(
+                [rf.new_cell, rf.per_second, rf.collision, rf.victim_found, rf.false_tag],
+                dtype=np.float64,
+            )
+
+    def _map_views(self) -> None:
+        tm = self.team_map
+        self._merged_v, self._visited_v = tm.merged, tm.visited_any
 
     # ------------------------------------------------------------------ pipeline
 
@@ -284,7 +331,9 @@ class RescueSim:
         first = self.world.reset(seed=seed)
         self.team_map = new_team_map(self.scene, self.n_robots)
         self.view = self._new_view()
-        self._plan_merged = None
+        self._map_views()
+        self._plan_valid = False
+        self._n_found = 0
         for v in self._cmd.values():
             v[...] = 0
         self._cmd["direction"][...] = NO_DIRECTION
@@ -303,9 +352,18 @@ class RescueSim:
     def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
         """The mission loop's map update (:func:`usarteam.control.mission.fold_step`); counts
         each robot's newly known cells (cells its scan classified that the map had not known)."""
-        unknown_before = self.team_map.merged == CellClass.UNKNOWN
-        terrain, _ = fold_step(self.world, self.team_map, result, env_before)
-        if len(terrain):
+        tm = self.team_map
+        # The plan's copy is the merged map before this update while the map's version is
+        # the one the copy was taken at.
+        copy_is_before = jit.enabled() and self._plan_valid and tm.version == self._plan_map_version
+        if not copy_is_before:
+            unknown_before = tm.merged == CellClass.UNKNOWN
+        terrain, _ = fold_step(self.world, tm, result, env_before)
+        if copy_is_before:
+            kern.new_cells_kernel(
+                terrain.robot, terrain.row, terrain.col, self._plan_copy, self._new_cells
+            )
+        elif len(terrain):
             fresh = unknown_before[terrain.row, terrain.col]
             self._new_cells[...] = np.bincount(terrain.robot[fresh], minlength=self.n_robots)
         else:
@@ -333,6 +391,42 @@ class RescueSim:
         whether the cell in front of each is known traversable and unvisited)."""
         if robots.size == 0:
             return
+        if not jit.enabled():
+            self._observe_numpy(robots)
+            return
+        tm, obs = self.team_map, self._obs
+        faced = np.empty(robots.size, dtype=bool)
+        kern.observe_kernel(
+            robots,
+            self._w_rows,
+            self._w_cols,
+            self._w_heads,
+            self._merged_v,
+            self._visited_v,
+            tm.candidate_conf,
+            tm.tagged,
+            bool(tm.candidate_conf.any()),
+            self._dist,
+            self._passable,
+            _TURNED,
+            NEIGHBOURS_8,
+            _DELTA_DIR,
+            self.mask_known_obstacles,
+            obs["neighbours"],
+            obs["robots_adjacent"],
+            obs["direction"],
+            obs["heading"],
+            obs["local_map"],
+            obs["victim_confidence"],
+            obs["action_mask"],
+            obs["busy"],
+            faced,
+        )
+        self._faced = faced
+        self._had_candidates = True  # the numpy path's layers are stale: rewrite them
+
+    def _observe_numpy(self, robots: np.ndarray) -> None:
+        """:meth:`_observe`'s numpy reference (padded layers, windows, the cached plan)."""
         w, tm, p = self.world, self.team_map, self._pad
         layers = self._layers
         cls_in, vis_in, _, cand_in, conf_in = self._inner
@@ -395,31 +489,93 @@ class RescueSim:
 
     def command(self, robot: int, primitive: int) -> None:
         """Start ``primitive`` on the idle ``robot`` and remember what it saw (for the reward)."""
-        obs, cmd, w = self._obs, self._cmd, self.world
-        cmd["direction"][robot] = obs["direction"][robot]
-        cmd["heading"][robot] = w.headings[robot]
-        cmd["row"][robot] = w.rows[robot]
-        cmd["col"][robot] = w.cols[robot]
-        cmd["front_blocked"][robot] = bool(
-            obs["neighbours"][robot, 0] >= CellClass.NON_CLIMBABLE
-            or obs["robots_adjacent"][robot, 0]
+        obs, w = self._obs, self.world
+        r0, c0, h = int(self._w_rows[robot]), int(self._w_cols[robot]), int(self._w_heads[robot])
+        self._c_direction[robot] = obs["direction"][robot]
+        self._c_heading[robot] = h
+        self._c_row[robot] = r0
+        self._c_col[robot] = c0
+        self._c_front[robot] = bool(
+            obs["neighbours"][robot, 0] >= _NON_CLIMBABLE or obs["robots_adjacent"][robot, 0]
         )
         # Shaping potential: the frontier distance at command time, here and at the cell a
         # move drives to (one potential for both ends, so moves along the plan gain exactly
         # their path cost and no cycle pays).
-        r0, c0 = int(w.rows[robot]), int(w.cols[robot])
-        cmd["cost"][robot] = self._dist[r0, c0]
-        cmd["cost_to"][robot] = np.inf
+        dist = self._dist
+        self._c_cost[robot] = dist[r0, c0]
+        cost_to = np.inf
         if primitive in (_FWD, _BWD):
-            h = int(w.headings[robot]) if primitive == _FWD else (int(w.headings[robot]) + 4) % 8
-            tr, tc = r0 + int(HEADING_DELTAS[h, 0]), c0 + int(HEADING_DELTAS[h, 1])
-            rows, cols = self.scene.shape
+            dr, dc = _HEADING_STEPS[h if primitive == _FWD else (h + 4) % 8]
+            tr, tc = r0 + dr, c0 + dc
+            rows, cols = dist.shape
             if 0 <= tr < rows and 0 <= tc < cols:
-                cmd["cost_to"][robot] = self._dist[tr, tc]
-        cmd["start_s"][robot] = w.time_s
+                cost_to = dist[tr, tc]
+        self._c_cost_to[robot] = cost_to
+        self._c_start[robot] = w.time_s
         obs["busy"][robot] = 1
         obs["action_mask"][robot] = BUSY_MASK
         w.command(robot, primitive, self._tag_target(robot) if primitive == _TAG else None)
+
+    def command_many(self, robots: np.ndarray, primitives: np.ndarray) -> None:
+        """:meth:`command` for each of ``robots`` (distinct idle ids, ascending) in one call:
+        the same context, the same world commands in the same order
+        (:meth:`World.command_many`; one by one where a TAG may aim at a candidate).
+
+        Raises:
+            ValueError: Whatever :meth:`World.command_many` rejects (nothing is started).
+        """
+        if robots.size == 0:
+            return
+        prims = np.asarray(primitives, dtype=np.int64)
+        if not jit.enabled() or (
+            self.team_map.candidate_conf.any() and bool((prims == _TAG).any())
+        ):
+            for r, p in zip(robots.tolist(), prims.tolist(), strict=True):
+                self.command(r, p)
+            return
+        obs = self._obs
+        kern.command_kernel(
+            robots,
+            prims,
+            self._w_rows,
+            self._w_cols,
+            self._w_heads,
+            obs["direction"],
+            obs["neighbours"],
+            obs["robots_adjacent"],
+            self._dist,
+            self.world.time_s,
+            HEADING_DELTAS,
+            self._c_direction,
+            self._c_heading,
+            self._c_row,
+            self._c_col,
+            self._c_front,
+            self._c_cost,
+            self._c_cost_to,
+            self._c_start,
+            obs["busy"],
+            obs["action_mask"],
+            BUSY_MASK,
+        )
+        self.world.command_many(robots, prims)
+
+    def bind(
+        self, observations: dict[str, np.ndarray] | None, outcome: dict[str, np.ndarray] | None
+    ) -> None:
+        """Keep the stacked observations in ``observations`` (``{key: [n, ...]}`` arrays, e.g.
+        one world's rows of a batch; the current values are copied in) and write each
+        advance's per-robot outcome into ``outcome`` (``reward``, ``busy``, ``primitive``,
+        ``collided``, ``duration_s``, ``new_cells``: ``[n]`` arrays; completed robots' values,
+        the others busy with 0). ``None`` gives the sim private copies back / stops writing."""
+        if observations is None:
+            self._obs = {k: v.copy() for k, v in self._obs.items()}
+        else:
+            for k in _OBS_KEYS:
+                if observations[k] is not self._obs[k]:
+                    observations[k][...] = self._obs[k]
+            self._obs = {k: observations[k] for k in _OBS_KEYS}
+        self._outcome = outcome
 
     def _tag_target(self, robot: int) -> tuple[int, int] | None:
         """TAG's cell: the most confident untagged victim candidate in the robot's crop, or
@@ -440,6 +596,148 @@ class RescueSim:
 
     def advance(self) -> StepOutcome:
         """Advance the clock to the next completion(s); update map, observations, rewards."""
+        if not jit.enabled():
+            return self._advance_numpy()
+        w = self.world
+        env_before = self._w_env_collisions.copy()
+        n_tags_before = len(w.tags)
+        result = w.advance()
+        robots, prims, collided = result.robots, result.primitives, result.collided
+        k = robots.size
+        # Unvisited is judged on the map before this batch's visits are marked.
+        entered = np.empty(k, dtype=bool)
+        kern.entered_kernel(
+            robots, prims, collided, self._w_rows, self._w_cols, self._visited_v, entered
+        )
+        tag_new = np.zeros(k, dtype=bool)
+        tag_before = np.zeros(k, dtype=bool)
+        if len(w.tags) > n_tags_before:
+            # The world appended this batch's tags in ascending robot order.
+            at = {int(r): i for i, r in enumerate(robots.tolist())}
+            for tag in w.tags[n_tags_before:]:
+                victim = int(self._victim_at[tag.row, tag.col])
+                new = victim >= 0 and not self._found[victim]
+                i = at[tag.robot]
+                tag_new[i], tag_before[i] = new, victim >= 0 and not new
+                if victim >= 0:
+                    if not self._found[victim]:
+                        self._n_found += 1
+                    self._found[victim] = True
+        self._ingest(result, env_before)
+        self._n_done[robots] += 1
+        self._check_victims(robots)
+        self._observe(robots)
+        durations = np.empty(k, dtype=np.float64)
+        along = np.empty(k, dtype=bool)
+        progress = np.empty(k, dtype=np.float64)
+        turn = np.empty(k, dtype=np.int64)
+        used = np.empty(k, dtype=bool)
+        rewards = np.empty(k, dtype=np.float64)
+        weights = self._exploration_weights
+        fast = weights is not None
+        kern.transitions_kernel(
+            robots,
+            prims,
+            collided,
+            entered,
+            self._faced,
+            self._w_heads,
+            result.time_s,
+            self._c_direction,
+            self._c_heading,
+            self._c_row,
+            self._c_col,
+            self._c_front,
+            self._c_cost,
+            self._c_cost_to,
+            self._c_start,
+            self._bonus_used,
+            self._new_cells,
+            tag_new,
+            tag_before,
+            fast,
+            weights if fast else _NO_WEIGHTS,
+            durations,
+            along,
+            progress,
+            turn,
+            used,
+            rewards,
+        )
+        if not fast:
+            faced = self._faced
+            for i, r in enumerate(robots.tolist()):
+                rel = int(self._c_direction[r])
+                p = int(prims[i])
+                is_move = p in (_FWD, _BWD)
+                rewards[i] = self.reward_fn(
+                    Transition(
+                        robot=r,
+                        primitive=p,
+                        duration_s=float(durations[i]),
+                        heading_before=int(self._c_heading[r]),
+                        heading_after=int(self._w_heads[r]),
+                        desired_direction=rel,
+                        collided=bool(collided[i]),
+                        moved=is_move and not collided[i],
+                        moved_in_desired_direction=bool(along[i]),
+                        path_progress_cells=float(progress[i]),
+                        turn_progress_steps=int(turn[i]),
+                        entered_unvisited=bool(entered[i]),
+                        front_blocked_before=bool(self._c_front[r]),
+                        faced_unvisited=bool(faced[i]),
+                        bonus_used=bool(used[i]),
+                        tag_new_victim=bool(tag_new[i]),
+                        tag_found_before=bool(tag_before[i]),
+                        new_cells=int(self._new_cells[r]),
+                    )
+                )
+        out = self._outcome
+        if out is not None:
+            kern.dense_kernel(
+                robots,
+                rewards,
+                prims,
+                collided,
+                durations,
+                self._new_cells,
+                out["reward"],
+                out["busy"],
+                out["primitive"],
+                out["collided"],
+                out["duration_s"],
+                out["new_cells"],
+            )
+        return StepOutcome(
+            time_s=result.time_s,
+            robots=robots,
+            primitives=prims,
+            collided=collided,
+            durations_s=durations,
+            rewards=rewards,
+            new_cells=self._new_cells[robots],
+        )
+
+    def _write_outcome(self, o: StepOutcome) -> None:
+        """:func:`usarteam.envs._kernels.dense_kernel`'s numpy reference."""
+        out = self._outcome
+        if out is None:
+            return
+        robots = o.robots
+        for key, value, rest in (
+            ("reward", o.rewards, 0.0),
+            ("busy", False, True),
+            ("primitive", o.primitives, -1),
+            ("collided", o.collided, False),
+            ("duration_s", o.durations_s, 0.0),
+            ("new_cells", o.new_cells, 0),
+        ):
+            out[key][:] = rest
+            out[key][robots] = value
+
+    def _advance_numpy(self) -> StepOutcome:
+        """:meth:`advance`'s numpy reference (a :class:`Transition` per robot, scored by
+        ``reward_fn``, and ``earns_bonus``)."""
         w = self.world
         env_before = w.env_collisions.copy()
         result = w.advance()
@@ -456,6 +754,8 @@ class RescueSim:
             new = victim >= 0 and not self._found[victim]
             tag_outcome[tag.robot] = (new, victim >= 0 and not new)
             if victim >= 0:
+                if not self._found[victim]:
+                    self._n_found += 1
                 self._found[victim] = True
         self._ingest(result, env_before)
         self._n_done[robots] += 1
@@ -505,7 +805,7 @@ class RescueSim:
             rewards[i] = self.reward_fn(t)
             if earns_bonus(t):
                 self._bonus_used[r, r0, c0] = True
-        return StepOutcome(
+        outcome = StepOutcome(
             time_s=result.time_s,
             robots=robots,
             primitives=prims,
@@ -514,6 +814,8 @@ class RescueSim:
             rewards=rewards,
             new_cells=self._new_cells[robots].copy(),
         )
+        self._write_outcome(outcome)
+        return outcome
 
     # ------------------------------------------------------------------ views
 
@@ -561,13 +863,16 @@ class RescueSim:
     @property
     def victims_found(self) -> int:
         """Victims found by a tag so far (ground truth, for logging)."""
-        return int(self._found.sum())
+        return self._n_found
 
     def coverage(self) -> float:
         """Fraction of the scene's accessible cells the team has observed (ground truth;
         :meth:`TeamMap.coverage`, kept up to date with the plan)."""
-        merged = self.team_map.merged
-        if self._plan_merged is None or not np.array_equal(merged, self._plan_merged):
+        tm = self.team_map
+        if self._plan_valid and tm.version == self._plan_map_version:
+            return self._coverage
+        merged = tm.merged
+        if not self._plan_valid or not np.array_equal(merged, self._plan_copy):
             return self._known_fraction(merged)
         return self._coverage
 
@@ -636,8 +941,9 @@ class RescueSim:
         self._bonus_used[...] = np.asarray(state["bonus_used"])
         self._n_done[...] = np.asarray(state["n_done"])
         self._found[...] = np.asarray(state["found"])
+        self._n_found = int(self._found.sum())
         self._had_candidates = True  # rewrite the candidate layers on the next observation
-        self._plan_merged = None
+        self._plan_valid = False
         self._refresh_plan()
 
     def _refresh_plan(self) -> None:
@@ -649,35 +955,66 @@ class RescueSim:
         advances change no cell's class).
         """
         w, tm = self.world, self.team_map
-        merged = tm.merged
-        fresh = self._plan_merged is None or not np.array_equal(merged, self._plan_merged)
+        merged = self._merged_v
+        kernels = jit.enabled()
+        if not self._plan_valid:
+            self._plan_copy[...] = merged
+            fresh = True
+        elif tm.version == self._plan_map_version:
+            fresh = False  # no call that may change the grid since the copy
+        elif kernels:
+            fresh = kern.sync_kernel(merged, self._plan_copy)
+        else:
+            fresh = not np.array_equal(merged, self._plan_copy)
+            if fresh:
+                self._plan_copy[...] = merged
+        self._plan_valid = True
+        self._plan_map_version = tm.version
         if fresh:
-            self._plan_merged = merged.copy()
             self._raw_frontier = tm.frontiers()
             self._traversable = tm.traversable()
             self._cost = tm.path_cost()
             self._coverage = self._known_fraction(merged)
-        frontier = self._raw_frontier.copy()
-        if self._explorer.config.exclude_visited:
-            frontier &= ~tm.visited_any
-        passable = self._traversable.copy()
-        passable[w.rows, w.cols] = True
-        if (
-            fresh
-            or not np.array_equal(frontier, self._frontier)
-            or not np.array_equal(passable, self._passable)
-        ):
-            self._dist = distance_map(frontier, passable, self._cost)
+        exclude = self._explorer.config.exclude_visited
+        if kernels:
+            changed = kern.plan_masks_kernel(
+                self._raw_frontier,
+                self._visited_v,
+                exclude,
+                self._traversable,
+                self._w_rows,
+                self._w_cols,
+                self._frontier,
+                self._passable,
+                self._occ_scratch,
+            )
+        else:
+            frontier = self._raw_frontier.copy()
+            if exclude:
+                frontier &= ~tm.visited_any
+            passable = self._traversable.copy()
+            passable[w.rows, w.cols] = True
+            changed = not np.array_equal(frontier, self._frontier) or not np.array_equal(
+                passable, self._passable
+            )
+            self._frontier, self._passable = frontier, passable
+        if fresh or changed:
+            self._dist = distance_map(self._frontier, self._passable, self._cost)
             self._plan_version += 1
-            h, wd = self.scene.shape
-            self._dist_pad[1 : h + 1, 1 : wd + 1] = self._dist
-            self._pass_pad[1 : h + 1, 1 : wd + 1] = passable
-        self._frontier, self._passable = frontier, passable
-        self._reachable = bool(np.isfinite(self._dist[w.rows, w.cols]).any())
+            self._pads_stale = True  # the numpy observations' padded copies
+        if kernels:
+            self._reachable = kern.reachable_kernel(self._dist, self._w_rows, self._w_cols)
+        else:
+            self._reachable = bool(np.isfinite(self._dist[w.rows, w.cols]).any())
 
     def _next_steps(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`usarteam.mapping.grid.next_steps_towards` on the current plan (the same
         cells), reading the padded copies of the distance map and passable mask."""
+        if self._pads_stale:
+            h, wd = self.scene.shape
+            self._dist_pad[1 : h + 1, 1 : wd + 1] = self._dist
+            self._pass_pad[1 : h + 1, 1 : wd + 1] = self._passable
+            self._pads_stale = False
         pd, pp = self._dist_pad, self._pass_pad
         r1, c1 = rows + 1, cols + 1
         nr = r1[:, None] + NEIGHBOURS_8[None, :, 0]
