@@ -79,6 +79,25 @@ def gym_stepper(env: gymnasium.Env, seed: int) -> Callable[[], int]:
     return step
 
 
+def steps_only(env: gymnasium.Env, seed: int, seconds: float) -> float:
+    """``step()`` calls per second of time spent in ``step()`` (the resets between
+    episodes are run but not counted: they are the reset figure's)."""
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    done = 0
+    in_step = 0.0
+    t_end = time.perf_counter() + seconds
+    while time.perf_counter() < t_end:
+        a = env.action_space.sample()
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        in_step += time.perf_counter() - t0
+        done += 1
+        if term or trunc:
+            env.reset()
+    return done / in_step
+
+
 def reset_ms(env: gymnasium.Env, n: int) -> float:
     """Mean ``reset(seed=k)`` time over ``n`` seeds (after one warm-up reset)."""
     env.reset(seed=10_000)
@@ -127,10 +146,9 @@ WHERE = (
         "_refresh_plan",
     ),
     ("env layer: RescueSim._observe", "envs/core.py", "_observe"),
-    ("env layer: RescueSim.command", "envs/core.py", "command"),
-    ("env layer: RescueSim._faced_unvisited", "envs/core.py", "_faced_unvisited"),
+    ("env layer: RescueSim.command_many", "envs/core.py", "command_many"),
     ("env layer: RescueSim.advance (all of the above but command)", "envs/core.py", "advance"),
-    ("batch: BatchedRescue._gather", "envs/batched.py", "_gather"),
+    ("batch: BatchedRescue.step_arrays (everything)", "envs/batched.py", "step_arrays"),
 )
 
 
@@ -206,6 +224,21 @@ def main() -> None:
         res["grid"][0],
         "steps/s",
         ">= 0.5x",
+    )
+    res = best_of(
+        rep,
+        {
+            "rescue": lambda: (steps_only(rescue, 1, sec),) * 2,
+            "grid": lambda: (steps_only(grid, 1, sec),) * 2,
+        },
+    )
+    row(
+        "Rescue-v0 step() alone (resets not counted)",
+        res["rescue"][0],
+        "MiniGrid-Empty-8x8-v0",
+        res["grid"][0],
+        "steps/s",
+        "",
     )
     r_ms = min(reset_ms(rescue, args.resets) for _ in range(rep))
     g_ms = min(reset_ms(grid, args.resets) for _ in range(rep))
