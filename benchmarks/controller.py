@@ -35,6 +35,7 @@ from usarteam.control.frontier import NearestFrontierExplorer
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
 from usarteam.experiments.metrics import coverage_pct, match_tags, victims_found_pct
+from usarteam.operators.scripted import ScriptedOperator
 from usarteam.scene import builtin_scene
 
 
@@ -87,14 +88,6 @@ def _timed(ctrl: Any) -> tuple[Any, dict[str, float]]:
     return ctrl, stats
 
 
-def _operator() -> Any:
-    try:
-        from usarteam.operators.scripted import ScriptedOperator
-    except ImportError:
-        return None
-    return ScriptedOperator()
-
-
 def run_one(name: str, scene: Any, n: int, seed: int, max_time_s: float) -> dict[str, Any]:
     operator = None
     if name == "frontier":
@@ -104,7 +97,7 @@ def run_one(name: str, scene: Any, n: int, seed: int, max_time_s: float) -> dict
     else:
         ctrl = SemiAutonomousController(SemiConfig())
         if name == "maxq-semi":
-            operator = _operator()
+            operator = ScriptedOperator()
     ctrl, stats = _timed(ctrl)
     out = run_mission(
         scene,
