@@ -88,6 +88,28 @@ def test_repeated_measures_with_two_levels_is_the_paired_t_squared() -> None:
     assert pw.participants_for_80pct is not None and pw.participants_for_80pct >= 2
 
 
+def _paired_frame(diffs: np.ndarray) -> pd.DataFrame:
+    rows = []
+    for i, dv in enumerate(diffs):
+        rows.append({"participant": f"P{i}", "mode": "semi", "robots": 5, "x": 10.0})
+        rows.append({"participant": f"P{i}", "mode": "teleop", "robots": 5, "x": 10.0 - dv})
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize("dz", [0.5, 8.95])
+def test_power_is_the_noncentral_t_survival_even_for_huge_effects(dz: float) -> None:
+    from scipy import stats as sps
+
+    z = np.linspace(-1.0, 1.0, 21)
+    z = (z - z.mean()) / z.std(ddof=1)
+    (pw,) = stats.power_analysis(_paired_frame(dz + z), ["x"])
+    assert pw.effect_size_dz == pytest.approx(dz)
+    # One-tailed paired t-test: P(T' > t_crit) with T' noncentral t (df n-1, nc dz sqrt(n)).
+    expected = sps.nct.sf(sps.t.isf(0.05, 20), 20, dz * np.sqrt(21))
+    assert pw.achieved_power == pytest.approx(expected)
+    assert pw.participants_for_80pct is not None
+
+
 def test_slopes_of_exact_lines() -> None:
     df = _frame(
         {

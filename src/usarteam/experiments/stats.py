@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -461,6 +462,22 @@ class PowerRow:
     """Participants needed for 0.8 power (``None``: no difference to detect)."""
 
 
+def _paired_power(analysis: Any, dz: float, n: int, alpha: float) -> float:
+    """One-tailed power of a paired t-test with effect ``dz`` and ``n`` pairs.
+
+    statsmodels computes it as ``1 - cdf`` of the noncentral t, which scipy returns as NaN for
+    some large noncentralities (d_z 8.95 with 21 pairs); the survival function gives the same
+    quantity without that cancellation, so it is used when statsmodels gives NaN.
+    """
+    power = float(analysis.power(effect_size=dz, nobs=n, alpha=alpha, alternative="larger"))
+    if math.isnan(power):
+        from scipy import stats
+
+        df = n - 1
+        power = float(stats.nct.sf(stats.t.isf(alpha, df), df, dz * math.sqrt(n)))
+    return power
+
+
 def power_analysis(
     df: pd.DataFrame,
     metrics: Sequence[str] = ANOVA_METRICS,
@@ -495,18 +512,11 @@ def power_analysis(
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            achieved = float(
-                analysis.power(effect_size=dz, nobs=len(per), alpha=alpha, alternative="larger")
-            )
-            # The smallest sample with 0.8 power, by statsmodels' power at each n (its root
+            achieved = _paired_power(analysis, dz, len(per), alpha)
+            # The smallest sample with 0.8 power, by the power at each n (statsmodels' root
             # finder fails for the very large effects a simulated study can give).
             needed = next(
-                (
-                    n
-                    for n in range(2, 10_001)
-                    if analysis.power(effect_size=dz, nobs=n, alpha=alpha, alternative="larger")
-                    >= 0.8
-                ),
+                (n for n in range(2, 10_001) if _paired_power(analysis, dz, n, alpha) >= 0.8),
                 None,
             )
         rows.append(PowerRow(metric, len(per), dz, achieved, needed))
