@@ -12,7 +12,7 @@ them with victim candidates (column ``cands``). Every robot of the scene is draw
 
 ``record`` is timed three times on the same frames: ``record_old``, a verbatim copy of the
 version in ``usarteam.control.features`` at commit ef56fcc (every finite pixel binned onto
-the whole grid, run on a copy of that class's setup, ``_Coverage``), ``record_new``, the
+the whole grid, on the installed class's state and cone), ``record_new``, the
 installed ``CameraCoverage.record`` with one look per cell (only the pixels in the window of
 cells within range, binned onto that window), checked to give the same coverage frame by
 frame, and ``record_live``, the installed one with the controller's two looks per cell.
@@ -66,50 +66,10 @@ def pose_set(scene: Scene, n_random: int, seed: int = 0) -> list[tuple[int, int,
 # ------------------------------------------------------------------ CameraCoverage.record
 
 
-class _Coverage:
-    """The state and cone of ``CameraCoverage`` (copied from ``usarteam.control.features`` at
-    commit ef56fcc), for the two ``record`` versions timed here."""
-
-    def __init__(
-        self,
-        shape: tuple[int, int],
-        cell_size_m: float,
-        hfov_deg: float = 65.0,
-        range_m: float = 3.0,
-        attempts: int = 4,
-        min_pixels: int = 150,
-    ) -> None:
-        self.shape = shape
-        self.cell_size_m = cell_size_m
-        self.range_m = range_m
-        self.attempts = attempts
-        self.min_pixels = min_pixels
-        self.covered = np.zeros(shape, dtype=bool)
-        self._tries = np.zeros(shape, dtype=np.int16)
-        rad = int(np.ceil(range_m / cell_size_m))
-        dr, dc = np.mgrid[-rad : rad + 1, -rad : rad + 1]
-        dist = np.hypot(dr, dc)
-        half = np.deg2rad(hfov_deg) / 2.0
-        self._cones: list[tuple[np.ndarray, np.ndarray]] = []
-        for h in range(8):
-            ang = h * np.pi / 4.0
-            fx, fy = np.cos(ang), -np.sin(ang)
-            cosang = (dc * fx + dr * fy) / np.maximum(dist, 1e-9)
-            keep = (dist >= 1.0) & (dist <= rad) & (cosang >= np.cos(half))
-            self._cones.append((dr[keep].astype(np.int64), dc[keep].astype(np.int64)))
-
-    def cone(self, row: int, col: int, heading: int) -> tuple[np.ndarray, np.ndarray]:
-        """Cells in the camera cone (inside the grid), as ``(rows, cols)``."""
-        dr, dc = self._cones[int(heading) % 8]
-        r = dr + int(row)
-        c = dc + int(col)
-        ok = (r >= 0) & (r < self.shape[0]) & (c >= 0) & (c < self.shape[1])
-        return r[ok], c[ok]
-
-
-class WholeGridCoverage(_Coverage):
+class WholeGridCoverage(CameraCoverage):
     """``record`` of ``usarteam.control.features`` at commit ef56fcc: every finite pixel is
-    binned onto the whole grid."""
+    binned onto the whole grid (on the installed class's state and cone, which that version's
+    ``record`` used unchanged)."""
 
     def record(
         self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
