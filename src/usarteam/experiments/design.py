@@ -344,6 +344,50 @@ def _participant_blocks(
     return seqs
 
 
+def _person_trials(
+    experiment: str,
+    seqs: list[list[tuple[str, int]]],
+    profiles: Sequence[Any],
+    sizes: Sequence[int],
+    max_time_s: float,
+    layout_of: Callable[[int, int, int], tuple[str, int]],
+    seed_of: Callable[[int, str, int], int],
+) -> list[TrialSpec]:
+    """The trials of simulated participants: participant ``p`` runs ``seqs[p]`` in order.
+
+    Args:
+        experiment: The experiment's name (part of every trial).
+        seqs: Per participant, the ``(mode, robots)`` trials in the order they are run.
+        profiles: Per participant, the operator profile.
+        sizes: The experiment's team sizes (``s`` below is the index of a size).
+        max_time_s: Mission cut-off.
+        layout_of: ``(p, s, robots) -> (scene, scene_seed)``.
+        seed_of: ``(p, mode, s) -> trial seed``.
+    """
+    trials = []
+    for p, seq in enumerate(seqs):
+        pid = f"P{p + 1:02d}"
+        for order, (mode, size) in enumerate(seq):
+            s = list(sizes).index(size)
+            scene, scene_seed = layout_of(p, s, size)
+            trials.append(
+                TrialSpec(
+                    experiment=experiment,
+                    key=f"{pid}/{mode}/{size}",
+                    mode=mode,
+                    robots=size,
+                    scene=scene,
+                    scene_seed=scene_seed,
+                    seed=seed_of(p, mode, s),
+                    order=order,
+                    participant=pid,
+                    profile=profiles[p],
+                    max_time_s=max_time_s,
+                )
+            )
+    return trials
+
+
 def ratio_design(
     config: RatioConfig = RatioConfig(),
     *,
@@ -367,27 +411,20 @@ def ratio_design(
         config.participants, config.modes, config.sizes, np.random.default_rng(order_ss)
     )
     mode_index = {m: i for i, m in enumerate(config.modes)}
-    trials = []
-    for p, seq in enumerate(seqs):
-        pid = f"P{p + 1:02d}"
-        for order, (mode, size) in enumerate(seq):
-            s = config.sizes.index(size)
-            layout = _child(layout_ss, s) if config.layouts == "shared" else _child(layout_ss, s, p)
-            trials.append(
-                TrialSpec(
-                    experiment="ratio",
-                    key=f"{pid}/{mode}/{size}",
-                    mode=mode,
-                    robots=size,
-                    scene=scene_name_for_size(size),
-                    scene_seed=_seed_int(layout),
-                    seed=_seed_int(_child(trial_ss, p, mode_index[mode], s)),
-                    order=order,
-                    participant=pid,
-                    profile=profiles[p],
-                    max_time_s=config.max_time_s,
-                )
-            )
+
+    def layout_of(p: int, s: int, size: int) -> tuple[str, int]:
+        layout = _child(layout_ss, s) if config.layouts == "shared" else _child(layout_ss, s, p)
+        return scene_name_for_size(size), _seed_int(layout)
+
+    trials = _person_trials(
+        "ratio",
+        seqs,
+        profiles,
+        config.sizes,
+        config.max_time_s,
+        layout_of,
+        lambda p, mode, s: _seed_int(_child(trial_ss, p, mode_index[mode], s)),
+    )
     return Design("ratio", _config_dict(config), tuple(trials))
 
 
@@ -431,26 +468,15 @@ def baseline_design(
             np.random.default_rng(order_ss),
         )
         mode_index = {m: i for i, m in enumerate(config.person_modes)}
-        for p, seq in enumerate(seqs):
-            pid = f"P{p + 1:02d}"
-            k = p % config.scene_seeds
-            for order, (mode, size) in enumerate(seq):
-                s = config.sizes.index(size)
-                trials.append(
-                    TrialSpec(
-                        experiment="baseline",
-                        key=f"{pid}/{mode}/{size}",
-                        mode=mode,
-                        robots=size,
-                        scene=config.scene,
-                        scene_seed=layouts[k],
-                        seed=_seed_int(_child(trial_ss, 1, p, mode_index[mode], s)),
-                        order=order,
-                        participant=pid,
-                        profile=profiles[p],
-                        max_time_s=config.max_time_s,
-                    )
-                )
+        trials += _person_trials(
+            "baseline",
+            seqs,
+            profiles,
+            config.sizes,
+            config.max_time_s,
+            lambda p, s, size: (config.scene, layouts[p % config.scene_seeds]),
+            lambda p, mode, s: _seed_int(_child(trial_ss, 1, p, mode_index[mode], s)),
+        )
     return Design("baseline", _config_dict(config), tuple(trials))
 
 
@@ -494,25 +520,15 @@ def scale_design(
         seqs = _participant_blocks(
             config.participants, person, config.sizes, np.random.default_rng(order_ss)
         )
-        for p, seq in enumerate(seqs):
-            pid = f"P{p + 1:02d}"
-            for order, (mode, n) in enumerate(seq):
-                s = config.sizes.index(n)
-                trials.append(
-                    TrialSpec(
-                        experiment="scale",
-                        key=f"{pid}/{mode}/{n}",
-                        mode=mode,
-                        robots=n,
-                        scene=scene_name_for_size(n),
-                        scene_seed=layout[n],
-                        seed=_seed_int(_child(trial_ss, 1, p, config.modes.index(mode), s)),
-                        order=order,
-                        participant=pid,
-                        profile=profiles[p],
-                        max_time_s=config.max_time_s,
-                    )
-                )
+        trials += _person_trials(
+            "scale",
+            seqs,
+            profiles,
+            config.sizes,
+            config.max_time_s,
+            lambda p, s, size: (scene_name_for_size(size), layout[size]),
+            lambda p, mode, s: _seed_int(_child(trial_ss, 1, p, config.modes.index(mode), s)),
+        )
     return Design("scale", _config_dict(config), tuple(trials))
 
 
