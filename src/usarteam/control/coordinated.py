@@ -44,12 +44,16 @@ import numpy as np
 from scipy.sparse import csr_array
 from scipy.sparse.csgraph import dijkstra
 
-from usarteam.control.base import Command, TeamController, TeamView
-from usarteam.control.frontier import ConfidentVictimTagger, direction_to, primitive_towards
+from usarteam.control.base import Command, TeamView
+from usarteam.control.frontier import (
+    ConfidentVictimTagger,
+    FrontierBaseline,
+    direction_to,
+    primitive_towards,
+)
 from usarteam.mapping.grid import NEIGHBOURS_8
-from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import VictimDetectorConfig
-from usarteam.world.types import Primitive, StepResult
+from usarteam.world.types import Primitive
 
 
 @dataclass(frozen=True)
@@ -186,7 +190,7 @@ def trace_path(
     return path
 
 
-class CoordinatedExplorer(TeamController):
+class CoordinatedExplorer(FrontierBaseline):
     """Utility-based coordinated frontier exploration for a team sharing one map.
 
     Args:
@@ -210,28 +214,12 @@ class CoordinatedExplorer(TeamController):
         """Assignment rounds run this mission."""
 
     @property
-    def camera_frames(self) -> int:
-        """Camera frames rendered so far this mission."""
-        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
-
-    @property
     def targets(self) -> list[tuple[int, int] | None]:
         """Each robot's current target cell."""
         return list(self._target)
 
-    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
-        if self.config.identify_victims:
-            self._tagger.observe(result, view)
-
     # ------------------------------------------------------------ planning
-
-    def frontier_mask(self, view: TeamView) -> np.ndarray:
-        """Step 1: the target cells."""
-        tm = view.team_map
-        mask = tm.frontiers()
-        if self.config.exclude_visited:
-            mask &= ~tm.visited_any
-        return mask
+    # Step 1, the target cells, is ``FrontierBaseline.frontier_mask``.
 
     def _passable(self, view: TeamView) -> np.ndarray:
         passable = view.team_map.traversable()

@@ -44,8 +44,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usarteam.control.base import Command, TeamController, TeamView
-from usarteam.control.frontier import ConfidentVictimTagger, primitive_towards
+from usarteam.control.base import Command, TeamView
+from usarteam.control.frontier import ConfidentVictimTagger, FrontierBaseline, primitive_towards
 from usarteam.perception.terrain import TerrainObservation
 from usarteam.perception.victims import VictimDetectorConfig
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
@@ -106,7 +106,7 @@ def sector_utilities(frontier: np.ndarray, row: int, col: int) -> np.ndarray:
     return util
 
 
-class DirectionExplorer(TeamController):
+class DirectionExplorer(FrontierBaseline):
     """Direction-based frontier explorer with reactive 8-neighbour obstacle avoidance.
 
     A hand-written rule, stated in the module doc: no learning, no path planning.
@@ -140,11 +140,6 @@ class DirectionExplorer(TeamController):
         self._frontier_key = b""
         self.trap_events = 0
         """How many times a robot got trapped this mission."""
-
-    @property
-    def camera_frames(self) -> int:
-        """Camera frames rendered so far this mission."""
-        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
 
     @property
     def trapped(self) -> np.ndarray:

@@ -15,6 +15,7 @@ uncertain candidates are ignored.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -119,7 +120,36 @@ class FrontierConfig:
     """Skin detector; candidates at or above ``detector.high_confidence`` are tagged."""
 
 
-class NearestFrontierExplorer(TeamController):
+class FrontierBaseline(TeamController):
+    """What the frontier baselines share: the confident-victim tagger (``self._tagger``, made
+    in ``reset``) and the frontier cells they drive to.
+
+    Subclasses set ``config`` with ``identify_victims``, ``exclude_visited`` and ``detector``.
+    """
+
+    config: Any
+    _tagger: ConfidentVictimTagger
+
+    @property
+    def camera_frames(self) -> int:
+        """Camera frames rendered so far this mission."""
+        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
+
+    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
+        if self.config.identify_victims:
+            self._tagger.observe(result, view)
+
+    def frontier_mask(self, view: TeamView) -> np.ndarray:
+        """The frontier cells the explorer drives to (without the cells a robot stood on,
+        with ``exclude_visited``)."""
+        tm = view.team_map
+        mask = tm.frontiers()
+        if self.config.exclude_visited:
+            mask &= ~tm.visited_any
+        return mask
+
+
+class NearestFrontierExplorer(FrontierBaseline):
     """Yamauchi's nearest-frontier explorer for a team sharing one map.
 
     Args:
@@ -139,23 +169,6 @@ class NearestFrontierExplorer(TeamController):
         self._dist = None
         self._planned_at = -1.0
         self._tagger = ConfidentVictimTagger(view, self.config.detector)
-
-    @property
-    def camera_frames(self) -> int:
-        """Camera frames rendered so far this mission."""
-        return self._tagger.camera_frames if hasattr(self, "_tagger") else 0
-
-    def observe(self, result: StepResult, terrain: TerrainObservation, view: TeamView) -> None:
-        if self.config.identify_victims:
-            self._tagger.observe(result, view)
-
-    def frontier_mask(self, view: TeamView) -> np.ndarray:
-        """The frontier cells the explorer drives to."""
-        tm = view.team_map
-        mask = tm.frontiers()
-        if self.config.exclude_visited:
-            mask &= ~tm.visited_any
-        return mask
 
     def _plan(self, view: TeamView) -> np.ndarray:
         # The map changes only when the clock advances: one distance map per instant.
