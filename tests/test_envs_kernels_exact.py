@@ -199,3 +199,23 @@ def test_transitions_kernel_matches_earns_bonus_and_the_default_reward() -> None
             assert bonus_used[r, c_row[r], c_col[r]] == (t.bonus_used or earns_bonus(t))
             assert rewards[i] == exploration_reward(t)
             assert durations[i] == t.duration_s
+
+
+def test_a_sim_replaced_in_a_batch_row_gets_private_buffers_back() -> None:
+    """``RescueSim.bind``: a world's new layout brings a new sim bound to the world's rows;
+    the sim it replaced keeps its own copies (nothing aliases the batch any more)."""
+    batch = BatchedRescue(1, "default", 2, num_layouts=3, max_cycles=3)
+    batch.reset(seed=0)
+    sims = {id(batch._cores[0].sim): batch._cores[0].sim}
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        batch.step_arrays(rng.integers(0, 6, (1, 2)))
+        sims[id(batch._cores[0].sim)] = batch._cores[0].sim
+    assert len(sims) >= 2  # the world changed layout
+    current = batch._cores[0].sim
+    for sim in sims.values():
+        stacked = sim.stacked_observations()
+        shares = any(np.shares_memory(stacked[k], batch.observations[k]) for k in stacked)
+        assert shares == (sim is current)
+    for k, v in current.stacked_observations().items():
+        assert np.array_equal(v, batch.observations[k][0])

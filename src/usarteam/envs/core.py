@@ -840,7 +840,7 @@ class RescueSim:
 
     def stacked_observations(self) -> dict[str, np.ndarray]:
         """Every robot's observation stacked, ``{key: [n, ...]}``: the live buffers (do not
-        modify; :meth:`observation` gives copies). The batched env copies them."""
+        modify; :meth:`observation` gives copies). A batch binds them to its rows (:meth:`bind`)."""
         return self._obs
 
     def action_mask(self, robot: int) -> np.ndarray:
