@@ -120,11 +120,20 @@ def test_team_episodes_match_the_numpy_reference(n_robots: int, kwargs: dict) ->
     assert kernels == reference
 
 
-def test_batch_matches_the_numpy_reference() -> None:
-    """The batch's bound rows, ``command_many`` and per-agent outcome kernel included."""
+@pytest.mark.parametrize(
+    ("scenario", "kwargs"),
+    [
+        ("default", {"num_layouts": 3, "max_cycles": 20}),
+        ("cluttered-96", {"num_layouts": 2, "max_cycles": 30, "victim_check_interval": 1}),
+    ],
+    ids=["default", "victim-candidates"],
+)
+def test_batch_matches_the_numpy_reference(scenario: str, kwargs: dict) -> None:
+    """The batch's bound rows, ``command_many`` (TAGs aimed at candidates included) and the
+    per-agent outcome kernel."""
 
     def run() -> str:
-        batch = BatchedRescue(3, "default", 3, num_layouts=3, max_cycles=20)
+        batch = BatchedRescue(3, scenario, 3, **kwargs)
         h = hashlib.sha256()
         rng = np.random.default_rng(7)
         _feed(h, batch.reset(seed=2))

@@ -34,7 +34,6 @@ def observe_kernel(
     visited_any,
     cand_conf,
     tagged,
-    has_candidates,
     dist,
     passable,
     turned,
@@ -90,13 +89,11 @@ def observe_kernel(
                 if 0 <= rr < h and 0 <= cc < w:
                     o_local[r, 0, a, b] = merged[rr, cc]
                     o_local[r, 1, a, b] = visited_any[rr, cc]
-                    if has_candidates:
-                        u = np.float32(0.0) if tagged[rr, cc] else cand_conf[rr, cc]
-                        o_local[r, 3, a, b] = 1 if u > 0 else 0
-                        if u > best:
-                            best = u
-                    else:
-                        o_local[r, 3, a, b] = 0
+                    # Untagged candidates (none anywhere: the channel and confidence are 0).
+                    u = np.float32(0.0) if tagged[rr, cc] else cand_conf[rr, cc]
+                    o_local[r, 3, a, b] = 1 if u > 0 else 0
+                    if u > best:
+                        best = u
                 else:
                     o_local[r, 0, a, b] = NON_CLIMBABLE
                     o_local[r, 1, a, b] = 0
@@ -330,8 +327,10 @@ def command_kernel(
     busy_mask,
 ):
     """``RescueSim.command``'s context for each of ``robots`` (what it saw when commanded:
-    the reward's "before" facts) and its busy observation; the world is commanded apart."""
+    the reward's "before" facts) and its busy observation; the world is commanded apart.
+    Returns whether one of the primitives is a TAG."""
     h, w = dist.shape
+    tag = False
     for i in range(robots.shape[0]):
         r = robots[i]
         p = prims[i]
@@ -356,6 +355,8 @@ def command_kernel(
         o_busy[r] = 1
         for a in range(o_mask.shape[1]):
             o_mask[r, a] = busy_mask[a]
+        tag = tag or p == TAG
+    return tag
 
 
 @njit

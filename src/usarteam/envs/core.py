@@ -405,7 +405,6 @@ class RescueSim:
             self._visited_v,
             tm.candidate_conf,
             tm.tagged,
-            bool(tm.candidate_conf.any()),
             self._dist,
             self._passable,
             _TURNED,
@@ -527,14 +526,12 @@ class RescueSim:
         if robots.size == 0:
             return
         prims = np.asarray(primitives, dtype=np.int64)
-        if not jit.enabled() or (
-            self.team_map.candidate_conf.any() and bool((prims == _TAG).any())
-        ):
+        if not jit.enabled():
             for r, p in zip(robots.tolist(), prims.tolist(), strict=True):
                 self.command(r, p)
             return
         obs = self._obs
-        kern.command_kernel(
+        tagging = kern.command_kernel(
             robots,
             prims,
             self._w_rows,
@@ -558,7 +555,13 @@ class RescueSim:
             obs["action_mask"],
             BUSY_MASK,
         )
-        self.world.command_many(robots, prims)
+        w = self.world
+        if tagging and self.team_map.candidate_conf.any():
+            # A TAG may aim at a candidate: command one by one, as command() does.
+            for r, p in zip(robots.tolist(), prims.tolist(), strict=True):
+                w.command(r, p, self._tag_target(r) if p == _TAG else None)
+            return
+        w.command_many(robots, prims)
 
     def bind(
         self, observations: dict[str, np.ndarray] | None, outcome: dict[str, np.ndarray] | None
