@@ -181,6 +181,25 @@ def plan_masks_kernel(raw_frontier, visited_any, exclude_visited, traversable, r
 
 
 @njit
+def plan_inputs_kernel(merged, climb_cost, accessible_cells, traversable, cost):
+    """``TeamMap.traversable()`` (OPEN or CLIMBABLE) and ``TeamMap.path_cost()`` (1, or
+    ``climb_cost`` on CLIMBABLE) written into ``traversable`` / ``cost``; returns how many
+    of ``accessible_cells`` (flat indices) are known (not UNKNOWN)."""
+    m = merged.ravel()
+    t = traversable.ravel()
+    k = cost.ravel()
+    for i in range(m.shape[0]):
+        v = m[i]
+        t[i] = v in (OPEN, CLIMBABLE)
+        k[i] = climb_cost if v == CLIMBABLE else 1.0
+    known = 0
+    for j in range(accessible_cells.shape[0]):
+        if m[accessible_cells[j]] != UNKNOWN:
+            known += 1
+    return known
+
+
+@njit
 def reachable_kernel(dist, rows, cols):
     """Whether any robot's cell has a finite frontier distance (the end rule)."""
     found = False

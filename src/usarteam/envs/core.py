@@ -254,7 +254,9 @@ class RescueSim:
         self._next_at = np.full(n, -1, dtype=np.int64)
         self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
         self._coverage = 0.0
-        self._raw_frontier = self._traversable = self._frontier
+        self._raw_frontier = self._frontier
+        # The plan's inputs, written in place by the kernels (their own arrays).
+        self._traversable = np.zeros(scene.shape, dtype=bool)
         self._cost = np.ones(scene.shape)
         self._dist = np.full(scene.shape, np.inf)
         # The plan padded by one cell (unreachable, impassable) for the neighbour lookups.
@@ -975,9 +977,21 @@ class RescueSim:
         self._plan_map_version = tm.version
         if fresh:
             self._raw_frontier = tm.frontiers()
-            self._traversable = tm.traversable()
-            self._cost = tm.path_cost()
-            self._coverage = self._known_fraction(merged)
+            if kernels:
+                # TeamMap.traversable / path_cost and the known fraction in one pass.
+                known = kern.plan_inputs_kernel(
+                    merged,
+                    float(tm.config.climb_cost),
+                    self._accessible_cells,
+                    self._traversable,
+                    self._cost,
+                )
+                cells = self._accessible_cells
+                self._coverage = float(known / cells.size) if cells.size else 0.0
+            else:
+                self._traversable = tm.traversable()
+                self._cost = tm.path_cost()
+                self._coverage = self._known_fraction(merged)
         exclude = self._explorer.config.exclude_visited
         if kernels:
             changed = kern.plan_masks_kernel(
