@@ -218,12 +218,14 @@ def new_cells_kernel(t_robot, t_row, t_col, merged_before, out):
 
 
 @njit
-def entered_kernel(robots, prims, collided, rows, cols, visited_any, out):
+def entered_kernel(robots, prims, collided, rows, cols, visited_any, out, n_done):
     """``out[i]``: robot ``robots[i]`` moved (FORWARD / BACKWARD, no collision) onto a cell
-    no robot had stood on (``visited_any`` before the batch's visits are marked)."""
+    no robot had stood on (``visited_any`` before the batch's visits are marked); counts one
+    more completed primitive of each in ``n_done``."""
     for i in range(robots.shape[0]):
         p = prims[i]
         r = robots[i]
+        n_done[r] += 1
         out[i] = (p in (FWD, BWD)) and not collided[i] and not visited_any[rows[r], cols[r]]
 
 

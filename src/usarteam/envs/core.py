@@ -612,7 +612,14 @@ class RescueSim:
         # Unvisited is judged on the map before this batch's visits are marked.
         entered = np.empty(k, dtype=bool)
         kern.entered_kernel(
-            robots, prims, collided, self._w_rows, self._w_cols, self._visited_v, entered
+            robots,
+            prims,
+            collided,
+            self._w_rows,
+            self._w_cols,
+            self._visited_v,
+            entered,
+            self._n_done,
         )
         tag_new = np.zeros(k, dtype=bool)
         tag_before = np.zeros(k, dtype=bool)
@@ -629,7 +636,6 @@ class RescueSim:
                         self._n_found += 1
                     self._found[victim] = True
         self._ingest(result, env_before)
-        self._n_done[robots] += 1
         self._check_victims(robots)
         self._observe(robots)
         durations = np.empty(k, dtype=np.float64)
