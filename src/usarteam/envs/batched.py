@@ -192,7 +192,7 @@ class BatchedRescue:
 
     # ------------------------------------------------------------------ internals
 
-    def _gather(self, w: int) -> None:
+    def _bind(self, w: int) -> None:
         """Bind world ``w``'s current sim to its rows of the batch (a new layout brings a new
         sim; the one it replaces gets private copies back)."""
         sim = self._cores[w].sim
@@ -221,7 +221,7 @@ class BatchedRescue:
                 f"reset options changed the team size to {core.n_robots}; a batch keeps "
                 f"{self.n_robots} robots per world"
             )
-        self._gather(w)
+        self._bind(w)
         info = self._info
         info["busy"][w] = False
         info["primitive"][w] = -1
