@@ -48,7 +48,8 @@ def scene_digest(scene: Scene) -> str:
         "distractors": [[d.row, d.col, int(d.kind), d.subscene] for d in scene.distractors],
         "starts": [asdict(s) for s in scene.starts],
         "seed": scene.seed,
-        "meta": scene.meta,
+        # A file's absolute path differs between checkouts: only its name counts.
+        "meta": {k: Path(v).name if k == "source" else v for k, v in scene.meta.items()},
     }
     # repr keeps every float exactly (json would too, but say it explicitly).
     h.update(json.dumps(parts, sort_keys=True, default=repr).encode())
@@ -95,8 +96,8 @@ OTHER_DIGESTS = {
 }
 
 SCENARIO_DIGESTS = {
-    "small-handmade.yaml": "73ac8b040da69e1b",
-    "generated-288.yaml": "e622413b0fc499a8",
+    "small-handmade.yaml": "67a503a12497c858",
+    "generated-288.yaml": "3ddef3ca05368177",
 }
 
 # noise seed -> digest of make_noise_table(default_rng(seed), size)
