@@ -51,7 +51,7 @@ model: $(STAMP)
 	$(BIN)/python -m usarteam.control.training --config shielded --robots 10 --trials 30 --seed 0 \
 		--out src/usarteam/data/maxq_team.maxq.json \
 		--csv $(OUT)/train/maxq_team.csv --png $(OUT)/train/maxq_team.png
-	$(BIN)/python -m usarteam.control.training --config paper --robots 10 --trials 30 --seed 0 \
+	$(BIN)/python -m usarteam.control.training --config paper --robots 10 --trials 60 --seed 0 \
 		--out src/usarteam/data/maxq_team_paper.maxq.json \
 		--csv $(OUT)/train/maxq_team_paper.csv --png $(OUT)/train/maxq_team_paper.png
 

@@ -23,10 +23,12 @@ from usarteam.control.hierarchy import (
 )
 from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.model import load_model, save_model
+from usarteam.control.rewards import DEFAULT_REWARDS, PAPER_REWARDS, ng_reward
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
 from usarteam.maxq import MaxQTables
 from usarteam.maxq.errors import CheckpointError
 from usarteam.scene import generate_scene
+from usarteam.world.types import Primitive
 
 
 def test_every_shield_is_documented_and_switchable():
@@ -39,6 +41,48 @@ def test_every_shield_is_documented_and_switchable():
         SHIELDED_CONFIG.shield("x")
     some = HierarchyConfig(shields=frozenset({"no_undo_turn"}), name="x")
     assert HierarchyConfig.from_identity(some.identity()) == some
+    assert HierarchyConfig.from_identity(PAPER_CONFIG.identity()) == PAPER_CONFIG
+
+
+def test_the_reward_table_belongs_to_the_configuration(tmp_path):
+    # The paper configuration learns without the heading shaping; its model records the
+    # table, so a model trained with another table is refused.
+    assert PAPER_CONFIG.rewards == PAPER_REWARDS and PAPER_REWARDS.turn == 0.0
+    assert (
+        SHIELDED_CONFIG.rewards == DEFAULT_REWARDS and "rewards" not in SHIELDED_CONFIG.identity()
+    )
+    assert PAPER_CONFIG.identity()["rewards"]["turn"] == 0.0
+    # Backing into an unvisited cell along D_E: the bonus in the shielded table, a move within
+    # visited cells (-1) in the paper's; forward earns it in both.
+    facts = dict(
+        heading_after=0,
+        desired_direction=4,
+        collided=False,
+        front_blocked_before=False,
+        entered_unvisited=True,
+        moved_in_desired_direction=True,
+        faced_unvisited=False,
+        bonus_used=False,
+        path_progress_cells=1.0,
+    )
+    assert ng_reward(Primitive.BACKWARD, **facts) == 12.0
+    assert ng_reward(Primitive.BACKWARD, table=PAPER_REWARDS, **facts) == 1.0
+    assert ng_reward(Primitive.FORWARD, table=PAPER_REWARDS, **facts) == 12.0
+    # Turning towards D_E costs the rotation's -1 in the paper's table (+1 - 1 = 0 shaped).
+    turn = dict(facts, faced_unvisited=False, turn_progress_steps=1)
+    assert ng_reward(Primitive.ROTATE_LEFT, **turn) == 0.0
+    assert ng_reward(Primitive.ROTATE_LEFT, table=PAPER_REWARDS, **turn) == -1.0
+    ctrl = SemiAutonomousController(SemiConfig(hierarchy=PAPER_CONFIG), tables=None)
+    assert ctrl.rewards == PAPER_REWARDS
+    mine = SemiConfig(hierarchy=PAPER_CONFIG, rewards=DEFAULT_REWARDS)
+    assert SemiAutonomousController(mine, tables=None).rewards == DEFAULT_REWARDS
+    shaped = HierarchyConfig(nur_candidates=3, shields=frozenset(), name="paper")
+    h = build_hierarchy(shaped)
+    path = save_model(tmp_path / "m.maxq.json", MaxQTables(h), shaped, {})
+    with pytest.raises(CheckpointError, match="trained with hierarchy configuration"):
+        load_model(path, h, PAPER_CONFIG)
+    with pytest.raises(ValueError, match="not a hierarchy configuration"):
+        HierarchyConfig.from_identity({**PAPER_CONFIG.identity(), "rewards": {"tun": 1.0}})
 
 
 def test_a_model_is_loaded_only_for_its_configuration(tmp_path):

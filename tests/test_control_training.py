@@ -49,6 +49,9 @@ def test_train_writes_model_csv_and_plot_and_is_deterministic(tmp_path: Path) ->
     ta = load_checkpoint(a.model_path, h)
     tb = load_checkpoint(b.model_path, h)
     assert ta.tables["default"].V == tb.tables["default"].V
+    # The same command writes the same bytes wherever it writes them (`make model` is
+    # checked by cmp): no wall time and no output path in the file.
+    assert a.model_path.read_bytes() == b.model_path.read_bytes()
     assert ta.tables["default"].size() == a.table_entries > 0
     assert ta.metadata["total_primitives"] == a.total_primitives
     rows = list(csv.DictReader(a.csv_path.open()))

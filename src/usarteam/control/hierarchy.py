@@ -62,7 +62,7 @@ from enum import IntEnum
 from typing import Any, Protocol
 
 from usarteam.control.features import BLOCKED, CLIMB, FREE, ROBOT, dist_class
-from usarteam.control.rewards import RewardTable
+from usarteam.control.rewards import DEFAULT_REWARDS, PAPER_REWARDS, RewardTable
 from usarteam.maxq import Call, Hierarchy, Primitive, Subtask, constant_key
 from usarteam.world.types import Primitive as WorldPrimitive
 
@@ -130,6 +130,9 @@ class HierarchyConfig:
     """The shields that are on (names of :data:`SHIELDS`)."""
     name: str = "shielded"
     """Name of the configuration (``shielded``, ``paper`` or any other)."""
+    rewards: RewardTable = DEFAULT_REWARDS
+    """The reward table the configuration learns with (in training and online): part of the
+    model's identity, since values learned under one table mean nothing under another."""
 
     def __post_init__(self) -> None:
         shields = frozenset(self.shields)
@@ -156,13 +159,17 @@ class HierarchyConfig:
         return name in self.shields
 
     def identity(self) -> dict[str, object]:
-        """What a model file records of the configuration (compared on loading)."""
-        return {
+        """What a model file records of the configuration (compared on loading); the reward
+        table only when it is not :data:`~usarteam.control.rewards.DEFAULT_REWARDS`."""
+        out: dict[str, object] = {
             "name": self.name,
             "root_candidates": int(self.root_candidates),
             "nur_candidates": int(self.nur_candidates),
             "shields": sorted(self.shields),
         }
+        if self.rewards != DEFAULT_REWARDS:
+            out["rewards"] = dict(self.rewards.as_rows())
+        return out
 
     @classmethod
     def from_identity(cls, data: dict[str, object]) -> HierarchyConfig:
@@ -172,22 +179,32 @@ class HierarchyConfig:
             ValueError: If ``data`` is not a configuration identity.
         """
         try:
+            table = data.get("rewards")
+            rewards = (
+                DEFAULT_REWARDS
+                if table is None
+                else RewardTable(**{str(k): float(v) for k, v in table.items()})  # type: ignore[attr-defined]
+            )
             return cls(
                 root_candidates=int(data["root_candidates"]),  # type: ignore[call-overload]
                 nur_candidates=int(data["nur_candidates"]),  # type: ignore[call-overload]
                 shields=frozenset(str(x) for x in data["shields"]),  # type: ignore[attr-defined]
                 name=str(data["name"]),
+                rewards=rewards,
             )
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
             raise ValueError(f"not a hierarchy configuration: {data!r} ({exc})") from None
 
 
 SHIELDED_CONFIG = HierarchyConfig()
 """The shielded configuration: every shield on, NUR bound to the nearest cluster."""
 
-PAPER_CONFIG = HierarchyConfig(nur_candidates=3, shields=frozenset(), name="paper")
+PAPER_CONFIG = HierarchyConfig(
+    nur_candidates=3, shields=frozenset(), name="paper", rewards=PAPER_REWARDS
+)
 """The paper's configuration: no shield; Root's sub-scene, NUR's target among three
-clusters, NG's primitive, Standby, VI and HC are all learned choices of Fig. 1."""
+clusters, NG's primitive, Standby, VI and HC are all learned choices of Fig. 1; the paper's
+NG rewards without the heading shaping (:data:`~usarteam.control.rewards.PAPER_REWARDS`)."""
 
 CONFIGS: dict[str, HierarchyConfig] = {"shielded": SHIELDED_CONFIG, "paper": PAPER_CONFIG}
 """The named configurations (``usarteam train --config NAME``)."""

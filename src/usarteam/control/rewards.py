@@ -19,6 +19,7 @@ from usarteam.world.types import Primitive
 
 __all__ = [
     "DEFAULT_REWARDS",
+    "PAPER_REWARDS",
     "NgOutcome",
     "RewardTable",
     "heading_error",
@@ -63,6 +64,10 @@ class RewardTable:
     unvisited_desired: float = 10.0
     """*paper*: moving (or turning to face) into an unvisited cell in the desired
     exploration direction. Rotations earn it once per robot and cell."""
+    unvisited_backward: float = 10.0
+    """A backward move into an unvisited cell along the desired direction (in place of
+    ``unvisited_desired``): the robot backs into new ground that its camera and depth
+    sensor, facing away, do not look at."""
     visited: float = -1.0
     """*paper*: a rotation, or a move into an already visited cell (also charged for a move
     that earns no bonus: every primitive costs time)."""
@@ -90,7 +95,21 @@ class RewardTable:
 
 
 DEFAULT_REWARDS = RewardTable()
-"""The table the shipped model was trained with."""
+"""The table of the ``shielded`` configuration (and of every configuration that names none)."""
+
+PAPER_REWARDS = RewardTable(turn=0.0, unvisited_backward=-1.0)
+"""The table of the ``paper`` configuration: the paper's NG terms without the heading shaping
+(``turn``), and the unvisited-cell bonus for what the robot moves *towards* (forward; backing
+into a cell is a move within visited cells, as in the paper's example: -1).
+
+A rotation costs its -1 (Table 1: a rotation within a visited cell) and earns the avoidance /
+facing bonuses only. With ``turn`` the four rotations that turn a robot round to a ``D_E``
+behind it cost nothing (-1 + 1 each), so they tie with backing up into the same cell (one
+primitive, a third of the time) and the facing bonus breaks the tie for turning; nothing then
+charges the heading back, because NG ends at the move. Without it, backing into a visited cell
+is worth 4 more than turning round, and turning round to face new ground is worth more than
+backing into it blind (the camera looks where the robot has been): the choice the
+``back_up_behind`` shield makes by rule is NG's to learn."""
 
 
 def heading_error(heading: int, direction: int) -> int:
@@ -185,7 +204,7 @@ def ng_outcome(
             return NgOutcome(r + t.visited + t.off_course, paid)
         r += t.progress * path_progress_cells
         if entered_unvisited and moved_in_desired_direction:
-            r += t.unvisited_desired
+            r += t.unvisited_desired if p == Primitive.FORWARD else t.unvisited_backward
         else:
             r += t.visited
         return NgOutcome(r, paid)

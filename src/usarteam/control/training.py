@@ -53,6 +53,11 @@ __all__ = [
 ]
 
 
+_NOT_IN_METADATA = frozenset({"hierarchy", "out", "csv_path", "png_path"})
+"""TrainConfig fields the model file does not record (the hierarchy configuration is recorded
+on its own, by ``save_model``; the output paths do not change the tables)."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """What to train on and how."""
@@ -381,16 +386,13 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
         Path(config.png_path) if config.png_path else out_path.with_suffix("").with_suffix(".png")
     )
     wall = time.perf_counter() - t0
+    # Only what determines the tables: no wall time and no output paths, so that the same
+    # command writes the same bytes wherever it writes them (`make model` is checked by cmp).
     metadata = {
         "trained_by": "usarteam train",
-        "config": {
-            k: str(v) if isinstance(v, Path) else v
-            for k, v in asdict(config).items()
-            if k != "hierarchy"
-        },
+        "config": {k: v for k, v in asdict(config).items() if k not in _NOT_IN_METADATA},
         "total_primitives": int(stream.size),
         "converged_primitives": converged,
-        "wall_s": round(wall, 1),
         "trials": [asdict(t) for t in records],
     }
     save_model(out_path, tables, config.hierarchy, metadata)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from usarteam.control.features import FeatureConfig
 from usarteam.control.hierarchy import HierarchyConfig
-from usarteam.control.rewards import DEFAULT_REWARDS, RewardTable
+from usarteam.control.rewards import RewardTable
 
 __all__ = ["SemiConfig"]
 
@@ -19,8 +19,9 @@ class SemiConfig:
     """Shape of the hierarchy (must match the model's)."""
     features: FeatureConfig = field(default_factory=FeatureConfig)
     """Feature extraction."""
-    rewards: RewardTable = DEFAULT_REWARDS
-    """The reward table."""
+    rewards: RewardTable | None = None
+    """The reward table; ``None``: the hierarchy configuration's (``HierarchyConfig.rewards``,
+    the one its model was trained with)."""
     learning_rate: float = 0.2
     """alpha of the online MAXQ-Q updates (with ``sample_average``, its upper bound)."""
     sample_average: bool = True

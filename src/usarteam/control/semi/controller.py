@@ -120,7 +120,7 @@ class SemiAutonomousController(
     ) -> None:
         self.config = config
         self.hconfig = config.hierarchy
-        self.rewards = config.rewards
+        self.rewards = config.rewards if config.rewards is not None else self.hconfig.rewards
         self.hierarchy = hierarchy if hierarchy is not None else build_hierarchy(config.hierarchy)
         if isinstance(tables, MaxQTables):
             self.tables = tables
