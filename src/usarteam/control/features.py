@@ -751,6 +751,13 @@ class CameraCoverage:
             frame to count as a look at it.
         looks: Looks (frames, each with ``min_pixels``) after which a cell counts as covered:
             a partly buried victim may show its skin from one side only.
+        by_side: The ``look_sides`` rule: looks and tries count per *side* of the cell (the
+            quadrant, north / east / south / west, of the bearing from the cell to the
+            camera), not per frame: a cell counts as covered once looked at from ``looks``
+            different sides, or tried from ``attempts`` different sides (``attempts`` is then
+            capped at 4). Frames from one side repeat the same view of a body whose skin
+            may show on another side only, and tries from one side may all be blocked by
+            the same rubble. ``False``: every frame counts (the original rule).
     """
 
     def __init__(
@@ -762,6 +769,7 @@ class CameraCoverage:
         attempts: int = 4,
         min_pixels: int = 150,
         looks: int = 1,
+        by_side: bool = False,
     ) -> None:
         self.shape = shape
         self.cell_size_m = cell_size_m
@@ -769,9 +777,14 @@ class CameraCoverage:
         self.attempts = attempts
         self.min_pixels = min_pixels
         self.looks = looks
+        self.by_side = by_side
         self.covered = np.zeros(shape, dtype=bool)
         self._looks = np.zeros(shape, dtype=np.int16)
         self._tries = np.zeros(shape, dtype=np.int16)
+        self._look_sides = np.zeros(shape, dtype=np.uint8)
+        """Per cell, bit ``k`` set: looked at from side ``k`` (``by_side`` only)."""
+        self._try_sides = np.zeros(shape, dtype=np.uint8)
+        """Per cell, bit ``k`` set: tried from side ``k`` (``by_side`` only)."""
         rad = int(np.ceil(range_m / cell_size_m))
         self._win_rad = rad
         d = np.arange(-rad, rad + 1, dtype=np.int64)
@@ -809,6 +822,8 @@ class CameraCoverage:
             box = (slice(max(0, row - 1), row + 2), slice(max(0, col - 1), col + 2))
             self.covered[box] = False
             self._looks[box] = 0
+            self._look_sides[box] = 0
+            self._try_sides[box] = 0
 
     def record(
         self, interesting: np.ndarray, row: int, col: int, heading: int, points_m: np.ndarray
@@ -882,9 +897,33 @@ class CameraCoverage:
             cc += col - rad
             inside = (rr >= 0) & (rr < self.shape[0]) & (cc >= 0) & (cc < self.shape[1])
             rr, cc = rr[inside], cc[inside]
-            self._looks[rr, cc] += 1
-            self.covered[rr, cc] |= self._looks[rr, cc] >= self.looks
+            if self.by_side:
+                self._look_sides[rr, cc] |= _side_bits(row - rr, col - cc)
+                self.covered[rr, cc] |= _POPCOUNT4[self._look_sides[rr, cc]] >= self.looks
+            else:
+                self._looks[rr, cc] += 1
+                self.covered[rr, cc] |= self._looks[rr, cc] >= self.looks
         r, c = self.cone(row, col, heading)
         look = interesting[r, c] & ~self.covered[r, c]
+        if self.by_side:
+            rl, cl = r[look], c[look]
+            self._try_sides[rl, cl] |= _side_bits(row - rl, col - cl)
+            self.covered[rl, cl] |= _POPCOUNT4[self._try_sides[rl, cl]] >= min(self.attempts, 4)
+            return
         self._tries[r[look], c[look]] += 1
         self.covered[r, c] |= self._tries[r, c] >= self.attempts
+
+
+_POPCOUNT4 = np.array([bin(k).count("1") for k in range(16)], dtype=np.int16)
+"""Set bits of a 4-bit side mask."""
+
+
+def _side_bits(d_row: np.ndarray, d_col: np.ndarray) -> np.ndarray:
+    """Side bit (``uint8``: 1 north, 2 east, 4 south, 8 west) of the camera at ``(d_row,
+    d_col)`` from a cell: the quadrant of that bearing (ties between two quadrants go to east
+    or west; the cell under the camera counts as east)."""
+    d_row = np.asarray(d_row)
+    d_col = np.asarray(d_col)
+    ew = np.abs(d_col) >= np.abs(d_row)
+    bits = np.where(ew, np.where(d_col >= 0, 2, 8), np.where(d_row < 0, 1, 4))
+    return bits.astype(np.uint8)

@@ -64,7 +64,16 @@ class SemiConfig:
     camera: bool = True
     """Look for victims with the camera (rendered only when it can show something new)."""
     camera_looks: int = 2
-    """Close looks (frames) after which a cell counts as seen (see ``CameraCoverage``)."""
+    """Close looks (frames) after which a cell counts as seen (see ``CameraCoverage``); with
+    ``look_sides``, looks from that many different sides of the cell."""
+    camera_attempts: int = 4
+    """Cone looks after which a cell counts as covered even if too few pixels saw it (see
+    ``CameraCoverage``); with ``look_sides``, tries from that many different sides (at
+    most 4)."""
+    look_sides: bool = False
+    """The ``look_sides`` rule (``CameraCoverage(by_side=True)``): looks and tries of the
+    camera coverage count per side of a cell, so that a body whose skin shows on one side
+    only, or that rubble hides from one side, is looked at again from another side."""
     tag_range_cells: float = 8.0
     """Farthest candidate (in cells) a robot tags from where it stands."""
     high_confidence: float | None = None
@@ -73,6 +82,10 @@ class SemiConfig:
     """Confidence below which a candidate is ignored; ``None``: the detector's."""
 
     def __post_init__(self) -> None:
+        for name in ("camera_looks", "camera_attempts"):
+            value = getattr(self, name)
+            if value < 1:
+                raise ValueError(f"SemiConfig.{name} must be >= 1, actual value: {value!r}")
         frac = self.join_gain_fraction
         if not 0.0 <= frac <= 1.0:
             raise ValueError(

@@ -204,7 +204,11 @@ class SemiAutonomousController(
         self._work: dict[int, np.ndarray] = {}
         self._work_stamp: float | None = None
         self.coverage = CameraCoverage(
-            (h, w), float(getattr(view, "cell_size_m", 0.5)), looks=cfg.camera_looks
+            (h, w),
+            float(getattr(view, "cell_size_m", 0.5)),
+            attempts=cfg.camera_attempts,
+            looks=cfg.camera_looks,
+            by_side=cfg.look_sides,
         )
         self._interesting: np.ndarray | None = None
         self._interesting_stamp: float | None = None
