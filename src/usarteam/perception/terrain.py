@@ -155,6 +155,8 @@ class CellPlanes:
     ``dx, dy``)."""
 
 
+_NO_RUNS = np.zeros(0, dtype=np.int64)
+
 # Rows of the per-group sums: count, then the sums of u, v, z and of their products.
 _N, _SU, _SV, _SZ = 0, 1, 2, 3
 # Second moments (rows 4..9 of the sums) as products of the means (rows 1..3): uu uv vv uz vz zz.
@@ -250,8 +252,11 @@ def _group_range(
 @jit.njit
 def _classify_kernel(
     pts: np.ndarray,
-    seg_start: np.ndarray,
-    seg_len: np.ndarray,
+    robot: np.ndarray,
+    counts: np.ndarray,
+    seg_start_in: np.ndarray,
+    seg_len_in: np.ndarray,
+    from_counts: bool,
     scale_xy: np.float32,
     rows: int,
     cols: int,
@@ -264,11 +269,45 @@ def _classify_kernel(
 ) -> tuple:
     """The ``"range"`` classification of one scan in one pass (numba): the same float
     operations, in the same order, as the numpy path of :meth:`TerrainClassifier.classify`
-    (bincount sums in point order, the closed-form fit, max minus min residual). Returns
-    ``n_present = -1`` when a point is not finite or off the grid (the caller then takes the
-    numpy path, which drops such points)."""
+    (bincount sums in point order, the closed-form fit, max minus min residual).
+
+    The robots' runs of points come from ``counts`` (``from_counts``: the world's scans, robot
+    after robot in ascending id) or from ``seg_start_in, seg_len_in`` (:func:`_robot_segments`).
+    Returns ``(m, packed, first robot, last robot)``: ``packed [8, >= m]`` holds robot, row,
+    col, points, tan(slope), step, mean z and the tall flag of the ``m`` classified cells in
+    (robot, row, col) order; ``m = -2`` when ``counts`` do not describe ascending runs (the
+    caller then sorts) and ``m = -1`` when a point is not finite or off the grid (the caller
+    then takes the numpy path, which drops such points)."""
     n = pts.shape[0]
-    n_seg = seg_start.shape[0]
+    if from_counts:
+        n_seg = 0
+        total = 0
+        for c in counts:
+            if c < 0:
+                return -2, np.empty((8, 0)), 0, 0
+            total += c
+            if c > 0:
+                n_seg += 1
+        if total != n or n_seg == 0:
+            return -2, np.empty((8, 0)), 0, 0
+        seg_start = np.empty(n_seg, np.int64)
+        seg_len = np.empty(n_seg, np.int64)
+        pos = 0
+        j = 0
+        for c in counts:
+            if c > 0:
+                seg_start[j] = pos
+                seg_len[j] = c
+                if j > 0 and robot[pos] <= robot[seg_start[j - 1]]:
+                    return -2, np.empty((8, 0)), 0, 0
+                j += 1
+            pos += c
+    else:
+        seg_start = seg_start_in
+        seg_len = seg_len_in
+        n_seg = seg_start.shape[0]
+    r_first = np.int64(robot[seg_start[0]])
+    r_last = np.int64(robot[seg_start[n_seg - 1]])
     uvz = np.empty((n, 3), np.float32)
     cell = np.empty((n, 2), np.int64)
     lo_c = np.empty(n_seg, np.int64)
@@ -276,7 +315,6 @@ def _classify_kernel(
     w_c = np.empty(n_seg, np.int64)
     offs = np.empty(n_seg + 1, np.int64)
     offs[0] = 0
-    fail = (-1, np.empty((8, 0)))
     for s in range(n_seg):
         a = seg_start[s]
         b = a + seg_len[s]
@@ -289,11 +327,11 @@ def _classify_kernel(
             y = pts[i, 1] * scale_xy
             z = pts[i, 2] * np.float32(1.0)
             if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
-                return fail
+                return -1, np.empty((8, 0)), r_first, r_last
             fx = np.floor(x)
             fy = np.floor(y)
             if fx < 0 or fy < 0 or fx >= cols or fy >= rows:
-                return fail
+                return -1, np.empty((8, 0)), r_first, r_last
             ci = np.int64(fx)
             ri = np.int64(fy)
             cell[i, 0] = ci
@@ -310,8 +348,12 @@ def _classify_kernel(
         w_c[s] = c1 - c0 + 1
         offs[s + 1] = offs[s] + (c1 - c0 + 1) * (r1 - r0 + 1)
     n_keys = offs[n_seg]
-    st = np.zeros((n_keys, 10))
-    key = np.empty(n, np.int64)
+    # Groups are numbered in the order their first point comes (``slot``): the sums, fits
+    # and ranges live in [groups] arrays, and only the window's slot table spans every key.
+    slot = np.full(n_keys, -1, np.int64)
+    st = np.empty((n, 10))
+    g_of = np.empty(n, np.int64)
+    n_g = 0
     for s in range(n_seg):
         a = seg_start[s]
         b = a + seg_len[s]
@@ -319,89 +361,96 @@ def _classify_kernel(
         wc = w_c[s]
         for i in range(a, b):
             k = base + cell[i, 1] * wc + cell[i, 0]
-            key[i] = k
+            g = slot[k]
+            if g < 0:
+                g = n_g
+                slot[k] = g
+                n_g += 1
+                for j in range(10):
+                    st[g, j] = 0.0
+            g_of[i] = g
             u = uvz[i, 0]
             v = uvz[i, 1]
             z = uvz[i, 2]
-            st[k, 0] += 1.0
-            st[k, 1] += np.float64(u)
-            st[k, 2] += np.float64(v)
-            st[k, 3] += np.float64(z)
-            st[k, 4] += np.float64(u * u)
-            st[k, 5] += np.float64(u * v)
-            st[k, 6] += np.float64(v * v)
-            st[k, 7] += np.float64(u * z)
-            st[k, 8] += np.float64(v * z)
-            st[k, 9] += np.float64(z * z)
-    ok = np.zeros(n_keys, np.bool_)
-    coef = np.zeros((n_keys, 3))  # a, b, mean z
-    for k in range(n_keys):
-        cnt = st[k, 0]
-        if cnt == 0.0:
-            continue
+            st[g, 0] += 1.0
+            st[g, 1] += np.float64(u)
+            st[g, 2] += np.float64(v)
+            st[g, 3] += np.float64(z)
+            st[g, 4] += np.float64(u * u)
+            st[g, 5] += np.float64(u * v)
+            st[g, 6] += np.float64(v * v)
+            st[g, 7] += np.float64(u * z)
+            st[g, 8] += np.float64(v * z)
+            st[g, 9] += np.float64(z * z)
+    ok = np.empty(n_g, np.bool_)
+    coef = np.empty((n_g, 3))  # a, b, mean z
+    rng_ = np.empty((n_g, 2))
+    for g in range(n_g):
+        cnt = st[g, 0]
         d = max(cnt, 1.0)
-        mu = st[k, 1] / d
-        mv = st[k, 2] / d
-        mzk = st[k, 3] / d
-        cuu = st[k, 4] / d - mu * mu
-        cuv = st[k, 5] / d - mu * mv
-        cvv = st[k, 6] / d - mv * mv
-        cuz = st[k, 7] / d - mu * mzk
-        cvz = st[k, 8] / d - mv * mzk
+        mu = st[g, 1] / d
+        mv = st[g, 2] / d
+        mzk = st[g, 3] / d
+        cuu = st[g, 4] / d - mu * mu
+        cuv = st[g, 5] / d - mu * mv
+        cvv = st[g, 6] / d - mv * mv
+        cuz = st[g, 7] / d - mu * mzk
+        cvz = st[g, 8] / d - mv * mzk
         det = cuu * cvv - cuv * cuv
         tr = cuu + cvv
         good = (cnt >= min_points) and (tr >= 2.0 * s2) and (det >= s2 * (tr - s2))
         inv = 1.0 / (det if good else 1.0)
-        ok[k] = good
-        coef[k, 0] = (cvv * cuz - cuv * cvz) * inv
-        coef[k, 1] = (cuu * cvz - cuv * cuz) * inv
-        coef[k, 2] = mzk
-    rng_ = np.empty((n_keys, 2))
-    for k in range(n_keys):
-        rng_[k, 0] = -np.inf
-        rng_[k, 1] = np.inf
+        ok[g] = good
+        coef[g, 0] = (cvv * cuz - cuv * cvz) * inv
+        coef[g, 1] = (cuu * cvz - cuv * cuz) * inv
+        coef[g, 2] = mzk
+        rng_[g, 0] = -np.inf
+        rng_[g, 1] = np.inf
     for i in range(n):
-        k = key[i]
+        g = g_of[i]
+        if not ok[g]:
+            continue  # (a range is only reported for fitted groups)
         r = (
             np.float64(uvz[i, 2])
-            - coef[k, 0] * np.float64(uvz[i, 0])
-            - coef[k, 1] * np.float64(uvz[i, 1])
+            - coef[g, 0] * np.float64(uvz[i, 0])
+            - coef[g, 1] * np.float64(uvz[i, 1])
         )
-        if r > rng_[k, 0]:
-            rng_[k, 0] = r
-        if r < rng_[k, 1]:
-            rng_[k, 1] = r
-    out = np.empty((8, n_keys))  # seg, row, col, n, tan, step, mean z, tall (exact in float64)
+        if r > rng_[g, 0]:
+            rng_[g, 0] = r
+        if r < rng_[g, 1]:
+            rng_[g, 1] = r
+    out = np.empty((8, n_g))  # robot, row, col, n, tan, step, mean z, tall (exact in float64)
     m = 0
     for s in range(n_seg):
+        rob = np.float64(robot[seg_start[s]])
         for k in range(offs[s], offs[s + 1]):
-            cnt = st[k, 0]
-            if cnt == 0.0:
+            g = slot[k]
+            if g < 0:
                 continue
-            tall = (not ok[k]) and cnt >= min_points_tall and coef[k, 2] > climb_height_m
-            if not (ok[k] or tall):
+            cnt = st[g, 0]
+            tall = (not ok[g]) and cnt >= min_points_tall and coef[g, 2] > climb_height_m
+            if not (ok[g] or tall):
                 continue
             wr = (k - offs[s]) // w_c[s]
-            out[0, m] = s
+            out[0, m] = rob
             out[1, m] = wr + lo_r[s]
             out[2, m] = (k - offs[s]) - wr * w_c[s] + lo_c[s]
             out[3, m] = cnt
-            a_k = coef[k, 0]
-            b_k = coef[k, 1]
+            a_k = coef[g, 0]
+            b_k = coef[g, 1]
             out[4, m] = np.sqrt(a_k * a_k + b_k * b_k) * inv_unit
-            step = rng_[k, 0] - rng_[k, 1] - range_allowance_m
+            step = rng_[g, 0] - rng_[g, 1] - range_allowance_m
             out[5, m] = 0.0 if step < 0.0 else step
-            out[6, m] = coef[k, 2]
+            out[6, m] = coef[g, 2]
             out[7, m] = 1.0 if tall else 0.0
             m += 1
-    return m, out
+    return m, out, r_first, r_last
 
 
 @jit.njit
 def _finish_kernel(
     m: int,
     packed: np.ndarray,
-    seg_robot: np.ndarray,
     slope: np.ndarray,
     open_slope_deg: float,
     open_step_m: float,
@@ -416,7 +465,7 @@ def _finish_kernel(
     floats = np.empty((3, m), np.float32)
     cls = np.empty(m, np.uint8)
     for i in range(m):
-        ints[0, i] = seg_robot[np.int64(packed[0, i])]
+        ints[0, i] = np.int32(packed[0, i])
         ints[1, i] = np.int32(packed[1, i])
         ints[2, i] = np.int32(packed[2, i])
         ints[3, i] = np.int32(packed[3, i])
@@ -435,40 +484,6 @@ def _finish_kernel(
         floats[1, i] = np.float32(sp)
         floats[2, i] = np.float32(hz)
     return ints, floats, cls
-
-
-@jit.njit
-def _segments_kernel(
-    robot: np.ndarray, counts: np.ndarray
-) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_robot_segments`' fast path (numba): ``counts`` cover the points robot after
-    robot in ascending order; ``ok = False`` otherwise (the numpy function then sorts)."""
-    n = robot.shape[0]
-    total = 0
-    m = 0
-    for c in counts:
-        if c < 0:
-            return False, np.empty(0, np.int64), np.empty(0, robot.dtype), np.empty(0, np.int64)
-        total += c
-        if c > 0:
-            m += 1
-    start = np.empty(m, np.int64)
-    ids = np.empty(m, robot.dtype)
-    length = np.empty(m, np.int64)
-    if total != n or m == 0:
-        return False, start, ids, length
-    pos = 0
-    j = 0
-    for c in counts:
-        if c > 0:
-            start[j] = pos
-            ids[j] = robot[pos]
-            length[j] = c
-            if j > 0 and ids[j] <= ids[j - 1]:
-                return False, start, ids, length
-            j += 1
-        pos += c
-    return True, start, ids, length
 
 
 def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
@@ -580,6 +595,25 @@ class TerrainClassifier:
         inv = 1.0 / self.cell_size_m
         self._scale = np.array([inv, inv, 1.0], dtype=np.float32)
         self._limits = np.array([cols, rows], dtype=np.int64)
+        th = thresholds
+        self._kernel_args = (
+            self._scale[0],
+            rows,
+            cols,
+            (fit.min_spread_m / self.cell_size_m) ** 2,
+            self.min_points,
+            int(fit.min_points_tall),
+            float(th.climb_height_m),
+            fit.range_noise_k * fit.noise_sigma_m,
+            1.0 / self.cell_size_m,
+        )
+        self._finish_args = (
+            float(th.open_slope_deg),
+            float(th.open_step_m),
+            float(th.climb_slope_deg),
+            float(th.climb_step_m),
+            float(th.climb_height_m),
+        )
 
     def classify(self, scan: DepthScan, n_robots: int | None = None) -> TerrainObservation:
         """Classify every ``(robot, cell)`` of ``scan``; see :func:`classify_terrain`."""
@@ -594,26 +628,31 @@ class TerrainClassifier:
         if n == 0:
             return TerrainObservation.empty()
         rows, cols = self.shape
-        segments = None
         counts = scan.counts
-        if jit.enabled() and counts is not None and counts.dtype == np.int64 and counts.ndim == 1:
-            ok, start, ids, length = _segments_kernel(robot, counts)
-            if ok:
-                segments = start, ids, length, None
-        if segments is None:
-            segments = _robot_segments(robot, counts)
-        seg_start, seg_robot, seg_len, order = segments
-        r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
-        if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
-            raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
-        if (
+        fast = (
             jit.enabled()
             and self.fit.step_method == "range"
             and pts.dtype == np.float32
-            and self._scale.dtype == np.float32
-        ):
+            and robot.dtype == np.int32
+        )
+        if fast and counts is not None and counts.dtype == np.int64 and counts.ndim == 1:
+            # The world's scans: the runs of points come from the counts, inside the kernel.
+            obs = self._classify_jit(pts, robot, counts, _NO_RUNS, _NO_RUNS, True, n_robots)
+            if obs is not None:
+                return obs
+        seg_start, seg_robot, seg_len, order = _robot_segments(robot, counts)
+        r_lo, r_hi = int(seg_robot[0]), int(seg_robot[-1])
+        if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
+            raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
+        if fast:
             obs = self._classify_jit(
-                pts if order is None else pts[order], seg_start, seg_robot, seg_len
+                pts if order is None else pts[order],
+                robot if order is None else robot[order],
+                _NO_RUNS,
+                seg_start.astype(np.int64, copy=False),
+                seg_len.astype(np.int64, copy=False),
+                False,
+                n_robots,
             )
             if obs is not None:
                 return obs
@@ -681,51 +720,33 @@ class TerrainClassifier:
         )
 
     def _classify_jit(
-        self, pts: np.ndarray, seg_start: np.ndarray, seg_robot: np.ndarray, seg_len: np.ndarray
+        self,
+        pts: np.ndarray,
+        robot: np.ndarray,
+        counts: np.ndarray,
+        seg_start: np.ndarray,
+        seg_len: np.ndarray,
+        from_counts: bool,
+        n_robots: int | None,
     ) -> TerrainObservation | None:
         """The numba path of :meth:`classify` (bit-identical to the numpy path); ``None``
-        when a point is not finite or off the grid (the numpy path handles those)."""
-        rows, cols = self.shape
-        th, fit = self.thresholds, self.fit
-        m, packed = _classify_kernel(
-            pts,
-            seg_start.astype(np.int64, copy=False),
-            seg_len.astype(np.int64, copy=False),
-            self._scale[0],
-            rows,
-            cols,
-            (fit.min_spread_m / self.cell_size_m) ** 2,
-            self.min_points,
-            fit.min_points_tall,
-            th.climb_height_m,
-            fit.range_noise_k * fit.noise_sigma_m,
-            1.0 / self.cell_size_m,
+        when a point is not finite or off the grid (the numpy path handles those) or when
+        ``counts`` do not describe ascending runs (the caller then sorts)."""
+        m, packed, r_lo, r_hi = _classify_kernel(
+            pts, robot, counts, seg_start, seg_len, from_counts, *self._kernel_args
         )
+        if m == -2:
+            return None
+        if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):
+            raise ValueError(f"scan robot indices must be in [0, {n_robots}), got [{r_lo}, {r_hi}]")
         if m < 0:
             return None
         if m == 0:
             return TerrainObservation.empty()
         slope = np.arctan(packed[4, :m]) * (180.0 / math.pi)  # numpy's arctan, as numpy's path
-        ints, floats, cls = _finish_kernel(
-            m,
-            packed,
-            seg_robot.astype(np.int64, copy=False),
-            slope,
-            th.open_slope_deg,
-            th.open_step_m,
-            th.climb_slope_deg,
-            th.climb_step_m,
-            th.climb_height_m,
-        )
+        ints, floats, cls = _finish_kernel(m, packed, slope, *self._finish_args)
         return TerrainObservation(
-            robot=ints[0],
-            row=ints[1],
-            col=ints[2],
-            cls=cls,
-            n_points=ints[3],
-            slope_deg=floats[0],
-            step_m=floats[1],
-            height_m=floats[2],
+            ints[0], ints[1], ints[2], cls, ints[3], floats[0], floats[1], floats[2]
         )
 
 
@@ -769,6 +790,9 @@ def _classifier(
     )
 
 
+_BY_IDENTITY: dict[tuple, TerrainClassifier] = {}
+
+
 def classify_terrain(
     scan: DepthScan,
     shape: tuple[int, int],
@@ -804,7 +828,14 @@ def classify_terrain(
         ValueError: On a bad shape, cell size, ``min_points`` or robot index, or a malformed
             scan.
     """
-    clf = _classifier(
-        int(shape[0]), int(shape[1]), float(cell_size_m), int(min_points), thresholds, fit
-    )
+    rows, cols = int(shape[0]), int(shape[1])
+    # By identity first: hashing the two frozen configs costs more than a small scan's fit.
+    # The classifier holds both objects, so their ids stay theirs while it is cached here.
+    ident = (rows, cols, cell_size_m, min_points, id(thresholds), id(fit))
+    clf = _BY_IDENTITY.get(ident)
+    if clf is None or clf.thresholds is not thresholds or clf.fit is not fit:
+        clf = _classifier(rows, cols, float(cell_size_m), int(min_points), thresholds, fit)
+        if len(_BY_IDENTITY) >= 16:
+            _BY_IDENTITY.clear()
+        _BY_IDENTITY[ident] = clf
     return clf.classify(scan, n_robots=n_robots)
