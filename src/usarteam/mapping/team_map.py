@@ -215,6 +215,18 @@ class TeamMap:
         self._merged = np.zeros((h, w), dtype=np.uint8)
         self._visited_any = np.zeros((h, w), dtype=bool)
         self._hw = h * w
+        # Flat views of the grids the kernels write (the grids are only ever written in place).
+        self._flat_visit = (
+            self.visited.reshape(-1),
+            self._visited_any.reshape(-1),
+            self._merged.reshape(-1),
+        )
+        self._flat_update = (
+            self.robot_cls.reshape(-1),
+            self.votes.reshape(-1),
+            self._merged.reshape(-1),
+            self.victim.reshape(-1),
+        )
         self._n_updates = 0
         self._n_victims = 0
         self.version = 0
@@ -254,10 +266,7 @@ class TeamMap:
         ):
             cap_due = (self._n_updates + 1) % _CAP_CHECK_EVERY == 0
             if _update_kernel(
-                self.robot_cls.reshape(-1),
-                self.votes.reshape(-1),
-                self._merged.reshape(-1),
-                self.victim.reshape(-1),
+                *self._flat_update,
                 self._weights,
                 rob,
                 row,
@@ -319,6 +328,18 @@ class TeamMap:
         in the merged map (its first terrain votes replace that). Without this, the unseen
         cell under every robot would make its neighbours frontiers.
         """
+        if (
+            jit.enabled()
+            and type(robots) is type(rows) is type(cols) is np.ndarray
+            and robots.dtype == rows.dtype == cols.dtype == np.int64
+            and robots.ndim == rows.ndim == cols.ndim == 1
+            and robots.shape == rows.shape == cols.shape
+        ):
+            # The world's arrays (the mission loop): straight to the kernel.
+            self.version += 1
+            if _visit_kernel(*self._flat_visit, robots, rows, cols, self.n_robots, *self.shape):
+                return
+            self.version -= 1  # the general path below counts this call
         robots = np.asarray(robots, dtype=np.intp).reshape(-1)
         rows = np.asarray(rows, dtype=np.intp).reshape(-1)
         cols = np.asarray(cols, dtype=np.intp).reshape(-1)
@@ -330,9 +351,7 @@ class TeamMap:
         self.version += 1
         h, w = self.shape
         if jit.enabled() and _visit_kernel(
-            self.visited.reshape(-1),
-            self._visited_any.reshape(-1),
-            self._merged.reshape(-1),
+            *self._flat_visit,
             robots.astype(np.int64, copy=False),
             rows.astype(np.int64, copy=False),
             cols.astype(np.int64, copy=False),

@@ -181,91 +181,10 @@ def _keep_masks(
 
 
 @jit.njit
-def _points_kernel(
-    tab: np.ndarray,
-    ki: np.ndarray,
+def _lookup_kernel(
+    sel: np.ndarray,
     pixel: np.ndarray,
     origin: np.ndarray,
-    rel_x: np.ndarray,
-    rel_y: np.ndarray,
-    off: np.ndarray,
-    heights: np.ndarray,
-    sigma_inv_dist: np.ndarray,
-    normals: np.ndarray,
-    start: int,
-    noisy: bool,
-) -> np.ndarray:
-    """World points of the returned samples (numba): :meth:`DepthSensors.scan_from`'s float32
-    gathers, range noise along the beam and origin shift, in the same operations."""
-    n = tab.shape[0]
-    points = np.empty((n, 3), np.float32)
-    one = np.float32(1.0)
-    for i in range(n):
-        t = tab[i]
-        k = ki[i]
-        dx = rel_x[t]
-        dy = rel_y[t]
-        dz = heights[pixel[k] + off[t]] - origin[k, 2]
-        if noisy:
-            g = normals[start + i] * sigma_inv_dist[t] + one
-            dx = dx * g
-            dy = dy * g
-            dz = dz * g
-        points[i, 0] = dx + origin[k, 0]
-        points[i, 1] = dy + origin[k, 1]
-        points[i, 2] = dz + origin[k, 2]
-    return points
-
-
-@jit.njit
-def _line_of_sight_kernel(
-    pixel: np.ndarray,
-    z0: np.ndarray,
-    headings: np.ndarray,
-    off: np.ndarray,
-    inv_dist: np.ndarray,
-    keep: np.ndarray,
-    heights: np.ndarray,
-    edge_step_m: np.float32,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:meth:`DepthSensors._line_of_sight` (numba): the same float32 elevations, visibility
-    against the running maximum, thinning and rising edges; indices in ``[k, S, R]`` order."""
-    s1 = off.shape[0]
-    n_r = off.shape[2]
-    k = pixel.shape[0]
-    sr = s1 * n_r
-    vis = np.empty((s1, n_r), np.bool_)
-    f = np.empty(k * sr, np.int64)
-    ki = np.empty(k * sr, np.int64)
-    m = 0
-    for j in range(k):
-        hd = headings[j]
-        px = pixel[j]
-        z = z0[j]
-        for r in range(n_r):
-            run = -np.inf
-            h_prev = np.float32(0.0)
-            for s in range(s1):
-                h = heights[px + off[s, hd, r]]
-                e = (h - z) * inv_dist[s, hd, r]
-                if e > run:
-                    run = e
-                sel = keep[s, hd, r] or (s > 0 and h > h_prev + edge_step_m)
-                vis[s, r] = e >= run and sel
-                h_prev = h
-        for s in range(s1):
-            for r in range(n_r):
-                if vis[s, r]:
-                    f[m] = j * sr + s * n_r + r
-                    ki[m] = j
-                    m += 1
-    return f[:m], ki[:m]
-
-
-@jit.njit
-def _cached_tab_kernel(
-    pixel: np.ndarray,
-    z0: np.ndarray,
     headings: np.ndarray,
     off: np.ndarray,
     inv_dist: np.ndarray,
@@ -281,22 +200,29 @@ def _cached_tab_kernel(
     px_per_cell: int,
     width_px: int,
     n_cols: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
-    """Returned samples of ``k`` poses through the visibility cache (numba): table indices
-    ``heading * S * R + sample``, robot of each, counts; ``hits = -1`` when the store is
-    full (the caller grows it and calls again)."""
-    s1 = off.shape[0]
-    n_r = off.shape[2]
-    sr = s1 * n_r
-    k = pixel.shape[0]
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The returned samples of the poses ``sel`` (rows of ``pixel``, ``origin``,
+    ``headings``), as runs of ``store`` (numba): :meth:`DepthSensors._line_of_sight`'s float32
+    elevations, visibility against the running maximum, thinning and rising edges, computed
+    for the poses the visibility cache does not hold (all of them when ``cap_poses == 0``:
+    then the store is scratch space). The tables are ``[heading, ray, sample]``, so a ray's
+    samples are adjacent; a pose's run lists its samples ``sample * R + ray`` ascending.
+
+    Returns ``(starts, counts, hits, misses)``: pose ``j``'s samples are
+    ``store[starts[j] : starts[j] + counts[j]]``. The caller makes room in the store for
+    ``len(sel)`` poses first (:meth:`DepthSensors.cache_args`)."""
+    n_r = off.shape[1]
+    s1 = off.shape[2]
+    k = sel.shape[0]
     vis = np.empty((s1, n_r), np.bool_)
-    loc = np.empty(sr, np.int64)
-    total = 0
     hits = 0
     misses = 0
     starts = np.empty(k, np.int64)
     counts = np.empty(k, np.int64)
-    if state[1] + k > cap_poses:
+    cached = cap_poses > 0
+    if not cached:
+        state[0] = 0
+    elif state[1] + k > cap_poses:
         # Cache full: forget every pose, as the dict cache is cleared (never in mid-scan,
         # so the poses of this scan stay valid).
         for i in range(pose_start.shape[0]):
@@ -304,62 +230,108 @@ def _cached_tab_kernel(
         state[0] = 0
         state[1] = 0
     for j in range(k):
-        px = pixel[j]
-        hd = headings[j]
-        row = (px // width_px - centre_px) // px_per_cell
-        col = (px % width_px - centre_px) // px_per_cell
-        pose = (row * n_cols + col) * 8 + hd
-        if pose_start[pose] >= 0:
-            hits += 1
-        else:
-            misses += 1
-            z = z0[j]
-            for r in range(n_r):
-                run = -np.inf
-                h_prev = np.float32(0.0)
-                for s in range(s1):
-                    h = heights[px + off[s, hd, r]]
-                    e = (h - z) * inv_dist[s, hd, r]
-                    if e > run:
-                        run = e
-                    sel = keep[s, hd, r] or (s > 0 and h > h_prev + edge_step_m)
-                    vis[s, r] = e >= run and sel
-                    h_prev = h
-            m = 0
+        px = pixel[sel[j]]
+        hd = headings[sel[j]]
+        pose = 0
+        if cached:
+            row = (px // width_px - centre_px) // px_per_cell
+            col = (px % width_px - centre_px) // px_per_cell
+            pose = (row * n_cols + col) * 8 + hd
+            if pose_start[pose] >= 0:
+                hits += 1
+                starts[j] = pose_start[pose]
+                counts[j] = pose_len[pose]
+                continue
+        misses += 1
+        z = origin[sel[j], 2]
+        for r in range(n_r):
+            run = -np.inf
+            h_prev = np.float32(0.0)
             for s in range(s1):
-                for r in range(n_r):
-                    if vis[s, r]:
-                        loc[m] = s * n_r + r
-                        m += 1
-            if state[0] + m > store.shape[0]:
-                return (
-                    np.empty(0, np.int64),
-                    np.empty(0, np.int64),
-                    np.empty(0, np.int64),
-                    -1,
-                    misses,
-                )
-            f0 = state[0]
-            for i in range(m):
-                store[f0 + i] = loc[i]
+                h = heights[px + off[hd, r, s]]
+                e = (h - z) * inv_dist[hd, r, s]
+                if e > run:
+                    run = e
+                kept = keep[hd, r, s] or (s > 0 and h > h_prev + edge_step_m)
+                vis[s, r] = e >= run and kept
+                h_prev = h
+        f0 = state[0]
+        m = 0
+        for s in range(s1):
+            for r in range(n_r):
+                if vis[s, r]:
+                    store[f0 + m] = s * n_r + r
+                    m += 1
+        starts[j] = f0
+        counts[j] = m
+        state[0] = f0 + m
+        if cached:
             pose_start[pose] = f0
             pose_len[pose] = m
-            state[0] = f0 + m
             state[1] += 1
-        starts[j] = pose_start[pose]
-        counts[j] = pose_len[pose]
-        total += pose_len[pose]
-    tab = np.empty(total, np.int64)
-    ki = np.empty(total, np.int64)
-    m = 0
+    return starts, counts, hits, misses
+
+
+@jit.njit
+def _points_kernel(
+    sel: np.ndarray,
+    starts: np.ndarray,
+    counts: np.ndarray,
+    pixel: np.ndarray,
+    origin: np.ndarray,
+    headings: np.ndarray,
+    ids: np.ndarray,
+    store: np.ndarray,
+    rel_x: np.ndarray,
+    rel_y: np.ndarray,
+    off: np.ndarray,
+    heights: np.ndarray,
+    sigma_inv_dist: np.ndarray,
+    sensor_of: np.ndarray,
+    normals: np.ndarray,
+    start: int,
+    noisy: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World points of the samples :func:`_lookup_kernel` returned (numba):
+    :meth:`DepthSensors.scan_from`'s float32 gathers, range noise along the beam and origin
+    shift, in the same operations; with each point's robot id (``ids`` of its pose) and
+    sensor code. Returns ``(points, robot, sensor)``."""
+    k = sel.shape[0]
+    n_r_s = off.shape[0] // 8
+    n = 0
     for j in range(k):
-        base = headings[j] * sr
+        n += counts[j]
+    points = np.empty((n, 3), np.float32)
+    robot = np.empty(n, np.int32)
+    sensor = np.empty(n, np.uint8)
+    one = np.float32(1.0)
+    i = 0
+    for j in range(k):
+        q = sel[j]
+        base = headings[q] * n_r_s
+        px = pixel[q]
+        ox = origin[q, 0]
+        oy = origin[q, 1]
+        oz = origin[q, 2]
+        rid = ids[q]
         a = starts[j]
-        for i in range(counts[j]):
-            tab[m] = base + store[a + i]
-            ki[m] = j
-            m += 1
-    return tab, ki, counts, hits, misses
+        for c in range(counts[j]):
+            t = base + store[a + c]
+            dx = rel_x[t]
+            dy = rel_y[t]
+            dz = heights[px + off[t]] - oz
+            if noisy:
+                g = normals[start + i] * sigma_inv_dist[t] + one
+                dx = dx * g
+                dy = dy * g
+                dz = dz * g
+            points[i, 0] = dx + ox
+            points[i, 1] = dy + oy
+            points[i, 2] = dz + oz
+            robot[i] = rid
+            sensor[i] = sensor_of[t]
+            i += 1
+    return points, robot, sensor
 
 
 def make_noise_table(rng: np.random.Generator, size: int) -> np.ndarray | None:
@@ -431,6 +403,10 @@ class DepthSensors:
         self._inv_dist = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
         self._keep = np.ascontiguousarray(keep3.transpose(1, 0, 2))
         self._keep_per_heading = keep3
+        # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
+        self._off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
+        self._inv_dist_hrs = np.ascontiguousarray(inv_dist.transpose(0, 2, 1))
+        self._keep_hrs = np.ascontiguousarray(keep3.transpose(0, 2, 1))
         self._off_flat = off.reshape(-1)
         self._loc_dtype = np.int16 if s1 * n_total < 2**15 else np.int32
         self._cache: dict[int, np.ndarray] | None = (
@@ -445,12 +421,23 @@ class DepthSensors:
         self._rel_y_flat = np.ascontiguousarray(rel[..., 1]).reshape(-1)
         self._sigma_inv_dist_flat = (inv_dist * np.float32(config.range_noise_m)).reshape(-1)
         self._sensor_flat = np.tile(self.sensor_of_ray, 8 * s1)
+        self.sensor_of_sample = self._sensor_flat
+        """``uint8 [8 * S * R]``: sensor code of each table index ``heading * S * R + sample``."""
         ppc = heights.px_per_cell
         self._cell_m = np.float32(px * ppc)
         self._centre_m = np.float32((ppc // 2 + 0.5) * px)  # the robot pixel's centre
         self._edge_step_m = np.float32(self.EDGE_STEP_M)
         self._height_m = np.float32(config.height_m)
         self._sigma = np.float32(config.range_noise_m)
+        self.points_args = (
+            self._rel_x_flat,
+            self._rel_y_flat,
+            self._off_flat,
+            self.heights.flat,
+            self._sigma_inv_dist_flat,
+            self._sensor_flat,
+        )
+        """:func:`_points_kernel`'s table arguments (after the store, before the noise)."""
 
     EDGE_STEP_M: float = 0.08
     """A visible sample whose surface is this much higher than the previous sample of its ray
@@ -488,17 +475,6 @@ class DepthSensors:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Returned samples of ``k`` poses: flat indices into ``[k, S, R]`` and their robot."""
         s1 = self._s1
-        if jit.enabled() and z0.dtype == np.float32:
-            return _line_of_sight_kernel(
-                pixel.astype(np.int64, copy=False),
-                z0,
-                headings.astype(np.int64, copy=False),
-                self._off,
-                self._inv_dist,
-                self._keep,
-                self.heights.flat,
-                self._edge_step_m,
-            )
         # Line of sight over the [S, k, R] batch.
         idx = self._off[:, headings]
         idx += pixel[None, :, None]
@@ -532,52 +508,88 @@ class DepthSensors:
         start = int(rng.integers(0, table.shape[0] - n + 1))
         return table[start : start + n].copy()
 
-    def _cached_tab_jit(
-        self, pixel: np.ndarray, z0: np.ndarray, headings: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The visibility cache of the numba path: a dense (cell, heading) index into one
-        growing store of sample indices (the same samples as the dict cache gives; which
-        poses are kept only changes the speed)."""
+    def cache_args(self, k: int) -> tuple:
+        """The visibility cache's arrays and geometry, as :func:`_lookup_kernel` takes them
+        after its first four arguments, with room in the store for ``k`` new poses (the
+        kernel does not grow it). Builds the cache on first use."""
         hgt = self.heights
         if not hasattr(self, "_pose_start"):
             n_rows = (hgt.flat.shape[0] // hgt.width_px - 2 * hgt.pad_px) // hgt.px_per_cell
             n_cols = (hgt.width_px - 2 * hgt.pad_px) // hgt.px_per_cell
+            n_poses = n_rows * n_cols * 8 if self._cache_cap > 0 else 0
             self._pose_cols = n_cols
-            self._pose_start = np.full(n_rows * n_cols * 8, -1, dtype=np.int64)
-            self._pose_len = np.zeros(n_rows * n_cols * 8, dtype=np.int64)
+            self._pose_start = np.full(n_poses, -1, dtype=np.int64)
+            self._pose_len = np.zeros(n_poses, dtype=np.int64)
             self._store = np.empty(1 << 16, dtype=self._loc_dtype)
             self._store_state = np.zeros(2, dtype=np.int64)  # fill, poses cached
-        pixel = pixel.astype(np.int64, copy=False)
-        headings = headings.astype(np.int64, copy=False)
-        while True:
-            tab, ki, counts, hits, misses = _cached_tab_kernel(
-                pixel,
-                z0,
-                headings,
-                self._off,
-                self._inv_dist,
-                self._keep,
+            self._tab_geometry = (
+                self._off_hrs,
+                self._inv_dist_hrs,
+                self._keep_hrs,
                 hgt.flat,
                 self._edge_step_m,
                 self._pose_start,
                 self._pose_len,
-                self._store,
-                self._store_state,
+            )
+            self._tab_shape = (
                 self._cache_cap,
                 hgt.px_per_cell // 2 + hgt.pad_px,
                 hgt.px_per_cell,
                 hgt.width_px,
                 self._pose_cols,
             )
-            if hits >= 0:
-                break
-            # The store is full: double it (the poses cached so far stay valid) and retry.
-            grown = np.empty(2 * self._store.shape[0], dtype=self._store.dtype)
+        fill = int(self._store_state[0]) if self._cache_cap > 0 else 0
+        need = fill + k * self._s1 * self.n_rays
+        if need > self._store.shape[0]:
+            # Double the store (the poses cached so far stay valid) until k poses fit.
+            size = self._store.shape[0]
+            while size < need:
+                size *= 2
+            grown = np.empty(size, dtype=self._store.dtype)
             grown[: self._store.shape[0]] = self._store
             self._store = grown
-        self.cache_hits += int(hits)
-        self.cache_misses += int(misses)
-        return tab, ki, counts
+        return (*self._tab_geometry, self._store, self._store_state, *self._tab_shape)
+
+    def _scan_jit(
+        self,
+        sel: np.ndarray,
+        pixel: np.ndarray,
+        origin: np.ndarray,
+        headings: np.ndarray,
+        ids: np.ndarray,
+        rng: np.random.Generator,
+        noise_table: np.ndarray | None,
+        looked_up: tuple[np.ndarray, np.ndarray, int, int] | None = None,
+    ) -> DepthScan:
+        """A scan of the poses ``sel`` (rows of ``pixel``, ``origin``, ``headings``, ``ids``)
+        with the compiled kernels: the visible samples through the visibility cache (or
+        ``looked_up``, the world's fused step kernel's result), the noise offset drawn from
+        ``rng`` as the numpy path draws it, then the points."""
+        if looked_up is None:
+            looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(sel.shape[0]))
+        starts, counts, hits, misses = looked_up
+        self.cache_hits += hits
+        self.cache_misses += misses
+        n = int(counts.sum())
+        noisy = bool(self._sigma > 0 and n > 0)
+        normals, start = _EMPTY_F32, 0
+        if noisy:
+            normals, start = self._normal_window(rng, n, noise_table)
+        points, robot, sensor = _points_kernel(
+            sel,
+            starts,
+            counts,
+            pixel,
+            origin,
+            headings,
+            ids,
+            self._store,
+            *self.points_args,
+            normals,
+            start,
+            noisy,
+        )
+        return DepthScan(points_m=points, robot=robot, sensor=sensor, counts=counts)
 
     @staticmethod
     def _normal_window(
@@ -665,8 +677,25 @@ class DepthSensors:
         sr = self._s1 * self.n_rays
         z0 = origin[:, 2]
         cache = self._cache
-        if cache is not None and jit.enabled() and z0.dtype == np.float32:
-            tab, ki, counts = self._cached_tab_jit(pixel, z0, headings)
+        if jit.enabled() and origin.dtype == np.float32 and pixel.dtype.kind == "i":
+            pixel = pixel.astype(np.int64, copy=False)
+            origin = np.ascontiguousarray(origin)
+            headings = headings.astype(np.int64, copy=False)
+            sel = np.arange(k)
+            if ins_error is None:
+                return self._scan_jit(
+                    sel, pixel, origin, headings, robots.astype(np.int32), rng, noise_table
+                )
+            # INS noise places the points in numpy: the samples as table indices.
+            starts, counts, hits, misses = _lookup_kernel(
+                sel, pixel, origin, headings, *self.cache_args(k)
+            )
+            self.cache_hits += hits
+            self.cache_misses += misses
+            ki = np.repeat(sel, counts)
+            first = np.cumsum(counts) - counts
+            pos = np.arange(ki.shape[0]) + (starts - first).take(ki)
+            tab = (headings * sr).take(ki) + self._store.take(pos)
         elif cache is None:
             f, ki = self._line_of_sight(pixel, z0, headings)
             tab = f + ((headings - np.arange(k)) * sr).take(ki)
@@ -701,32 +730,6 @@ class DepthSensors:
                 ki = np.repeat(np.arange(k), counts)
             tab = (headings * sr).take(ki)
             tab += loc
-        if jit.enabled() and ins_error is None and origin.dtype == np.float32:
-            n = tab.shape[0]
-            noisy = bool(self._sigma > 0 and n > 0)
-            normals, start = _EMPTY_F32, 0
-            if noisy:
-                normals, start = self._normal_window(rng, n, noise_table)
-            points = _points_kernel(
-                tab,
-                ki,
-                pixel,
-                origin,
-                self._rel_x_flat,
-                self._rel_y_flat,
-                self._off_flat,
-                self.heights.flat,
-                self._sigma_inv_dist_flat,
-                normals,
-                start,
-                noisy,
-            )
-            return DepthScan(
-                points_m=points,
-                robot=robots.take(ki),
-                sensor=self._sensor_flat.take(tab),
-                counts=counts,
-            )
         # Planar (x, y, z) arrays: numpy broadcasting over [n, 3] rows is several times
         # slower than three flat loops.
         dx = self._rel_x_flat.take(tab)

@@ -25,7 +25,12 @@ from usarteam.scene.cells import HEADING_ANGLES_RAD, HEADING_DELTAS, CellClass
 from usarteam.scene.types import Pose, Scene
 from usarteam.world import jit
 from usarteam.world.config import WorldConfig
-from usarteam.world.sensors import DepthSensors, PaddedHeights, make_noise_table
+from usarteam.world.sensors import (
+    DepthSensors,
+    PaddedHeights,
+    _lookup_kernel,
+    make_noise_table,
+)
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
 
 _N_PRIMITIVES = len(Primitive)
@@ -193,6 +198,9 @@ class World:
         pad_px = math.ceil(reach_m * scene.px_per_cell / cell) + 4
         self._heights = PaddedHeights.from_scene(scene, pad_px)
         self._depth = DepthSensors(self._heights, config.depth)
+        # The fused step (one kernel for completions and visibility) needs exact poses (INS
+        # noise places the points in numpy).
+        self._fused = not (config.ins_xy_noise_m > 0 or config.ins_heading_noise_rad > 0)
         self._camera: Any = None  # built on first render
         self._ins_sigma = np.array(
             [config.ins_xy_noise_m, config.ins_xy_noise_m, config.ins_heading_noise_rad]
@@ -628,6 +636,8 @@ class World:
         self._tick = tick
         t_s = tick * self._quantum_s
         k = len(done)
+        if self._fused and jit.enabled():
+            return self._advance_fused(done, t_s)
         rows, cols, heads, cur = self._rows, self._cols, self._headings, self._current
         move, occ = self._move, self._occ
         if jit.enabled():
@@ -721,6 +731,78 @@ class World:
         return StepResult(
             time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=self.scan(robots)
         )
+
+    def _kernel_state(self) -> tuple:
+        """The arguments of :func:`_complete_kernel` after ``done``: the state arrays (written
+        in place; rebuilt when a reset or restore replaced the derived ones) and geometry."""
+        args = self.__dict__.get("_complete_args")
+        if args is None or args[5] is not self._occ or args[6] is not self._pix:
+            hgt, depth = self._heights, self._depth
+            args = self._complete_args = (
+                self._current,
+                self._rows,
+                self._cols,
+                self._headings,
+                self._move,
+                self._occ,
+                self._pix,
+                self._origin,
+                self._env_collisions,
+                self._robot_collisions,
+                self._collisions,
+                _DELTAS,
+                hgt.flat,
+                hgt.px_per_cell,
+                hgt.pad_px,
+                hgt.width_px,
+                float(depth._cell_m),
+                float(depth._centre_m),
+                float(depth._height_m),
+            )
+        return args
+
+    def _advance_fused(self, done: list[int], t_s: float) -> StepResult:
+        """:meth:`advance` after the completing robots are known, with the compiled kernels:
+        the completion loop and the depth scans' visibility (cache) in one kernel call, the
+        range noise's offset drawn from the generator, then the points in a second call (the
+        same rules, draws and arithmetic as the step-by-step path)."""
+        k = len(done)
+        robots = np.array(done, dtype=np.int64)
+        depth = self._depth
+        prims, collided, n_tags, starts, counts, hits, misses = _advance_kernel(
+            robots, *self._kernel_state(), *depth.cache_args(k)
+        )
+        if n_tags:
+            target = self._target
+            for i, r in enumerate(done):
+                if prims[i] == _TAG:
+                    self.tags.append(Tag(r, int(target[r, 0]), int(target[r, 1]), t_s))
+        if self.config.record_events:
+            rows, cols, heads = self._rows, self._cols, self._headings
+            for i, r in enumerate(done):
+                self.events.append(
+                    (
+                        t_s,
+                        r,
+                        int(prims[i]),
+                        bool(collided[i]),
+                        int(rows[r]),
+                        int(cols[r]),
+                        int(heads[r]),
+                    )
+                )
+        self.n_steps += k
+        scan = depth._scan_jit(
+            robots,
+            self._pix,
+            self._origin,
+            self._headings,
+            self._ids32,
+            self._rng,
+            self._noise,
+            looked_up=(starts, counts, hits, misses),
+        )
+        return StepResult(time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan)
 
     # ------------------------------------------------------------------ sensors
 
@@ -1028,6 +1110,96 @@ def _complete_kernel(
                 origin[r, 1] = np.float32(tr * cell_m + centre_m)
                 origin[r, 2] = np.float32(np.float64(heights_flat[pixel]) + sensor_height_m)
     return prims, collided
+
+
+@jit.njit
+def _advance_kernel(
+    done: np.ndarray,
+    current: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    headings: np.ndarray,
+    move: np.ndarray,
+    occ: np.ndarray,
+    pix: np.ndarray,
+    origin: np.ndarray,
+    env_collisions: np.ndarray,
+    robot_collisions: np.ndarray,
+    collisions: np.ndarray,
+    deltas: np.ndarray,
+    heights_flat: np.ndarray,
+    px_per_cell: int,
+    pad_px: int,
+    width_px: int,
+    cell_m: float,
+    centre_m: float,
+    sensor_height_m: float,
+    off: np.ndarray,
+    inv_dist: np.ndarray,
+    keep: np.ndarray,
+    heights: np.ndarray,
+    edge_step_m: np.float32,
+    pose_start: np.ndarray,
+    pose_len: np.ndarray,
+    store: np.ndarray,
+    state: np.ndarray,
+    cap_poses: int,
+    centre_px: int,
+    ppc: int,
+    width: int,
+    n_cols: int,
+) -> tuple:
+    """:func:`_complete_kernel` then the completed robots' visible samples through the
+    visibility cache (:func:`~usarteam.world.sensors._lookup_kernel`) in one call:
+    ``(primitives, collided, tags placed, starts, counts, hits, misses)``. The caller makes
+    room in the store first (:meth:`DepthSensors.cache_args`)."""
+    prims, collided = _complete_kernel(
+        done,
+        current,
+        rows,
+        cols,
+        headings,
+        move,
+        occ,
+        pix,
+        origin,
+        env_collisions,
+        robot_collisions,
+        collisions,
+        deltas,
+        heights_flat,
+        px_per_cell,
+        pad_px,
+        width_px,
+        cell_m,
+        centre_m,
+        sensor_height_m,
+    )
+    n_tags = 0
+    for p in prims:
+        if p == 4:
+            n_tags += 1
+    starts, counts, hits, misses = _lookup_kernel(
+        done,
+        pix,
+        origin,
+        headings,
+        off,
+        inv_dist,
+        keep,
+        heights,
+        edge_step_m,
+        pose_start,
+        pose_len,
+        store,
+        state,
+        cap_poses,
+        centre_px,
+        ppc,
+        width,
+        n_cols,
+    )
+    return prims, collided, n_tags, starts, counts, hits, misses
 
 
 def _copy_plain(value: Any) -> Any:
