@@ -308,8 +308,32 @@ def _classify_kernel(
         n_seg = seg_start.shape[0]
     r_first = np.int64(robot[seg_start[0]])
     r_last = np.int64(robot[seg_start[n_seg - 1]])
-    uvz = np.empty((n, 3), np.float32)
-    cell = np.empty((n, 2), np.int64)
+    u_ = np.empty(n, np.float32)
+    v_ = np.empty(n, np.float32)
+    z_ = np.empty(n, np.float32)
+    ci_ = np.empty(n, np.int64)
+    ri_ = np.empty(n, np.int64)
+    # Branch-free passes (the compiler vectorises them): offsets in the cell, then one test
+    # of every point (NaN and inf fail the range tests), then the cells and their windows.
+    bad = False
+    colsf = np.float32(cols)
+    rowsf = np.float32(rows)
+    for i in range(n):
+        x = pts[i, 0] * scale_xy
+        y = pts[i, 1] * scale_xy
+        z = pts[i, 2] * np.float32(1.0)
+        fx = np.floor(x)
+        fy = np.floor(y)
+        u_[i] = x - fx
+        v_[i] = y - fy
+        z_[i] = z
+        inside = (fx >= 0) & (fx < colsf) & (fy >= 0) & (fy < rowsf) & (z - z == 0)
+        bad |= not inside
+    if bad:
+        return -1, np.empty((8, 0)), r_first, r_last
+    for i in range(n):
+        ci_[i] = np.int64(np.floor(pts[i, 0] * scale_xy))
+        ri_[i] = np.int64(np.floor(pts[i, 1] * scale_xy))
     lo_c = np.empty(n_seg, np.int64)
     lo_r = np.empty(n_seg, np.int64)
     w_c = np.empty(n_seg, np.int64)
@@ -323,26 +347,10 @@ def _classify_kernel(
         r0 = rows
         r1 = -1
         for i in range(a, b):
-            x = pts[i, 0] * scale_xy
-            y = pts[i, 1] * scale_xy
-            z = pts[i, 2] * np.float32(1.0)
-            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
-                return -1, np.empty((8, 0)), r_first, r_last
-            fx = np.floor(x)
-            fy = np.floor(y)
-            if fx < 0 or fy < 0 or fx >= cols or fy >= rows:
-                return -1, np.empty((8, 0)), r_first, r_last
-            ci = np.int64(fx)
-            ri = np.int64(fy)
-            cell[i, 0] = ci
-            cell[i, 1] = ri
-            uvz[i, 0] = x - fx
-            uvz[i, 1] = y - fy
-            uvz[i, 2] = z
-            c0 = min(c0, ci)
-            c1 = max(c1, ci)
-            r0 = min(r0, ri)
-            r1 = max(r1, ri)
+            c0 = min(c0, ci_[i])
+            c1 = max(c1, ci_[i])
+            r0 = min(r0, ri_[i])
+            r1 = max(r1, ri_[i])
         lo_c[s] = c0
         lo_r[s] = r0
         w_c[s] = c1 - c0 + 1
@@ -351,7 +359,7 @@ def _classify_kernel(
     # Groups are numbered in the order their first point comes (``slot``): the sums, fits
     # and ranges live in [groups] arrays, and only the window's slot table spans every key.
     slot = np.full(n_keys, -1, np.int64)
-    st = np.empty((n, 10))
+    st = np.empty((min(n, n_keys), 10))
     g_of = np.empty(n, np.int64)
     n_g = 0
     for s in range(n_seg):
@@ -360,7 +368,7 @@ def _classify_kernel(
         base = offs[s] - lo_r[s] * w_c[s] - lo_c[s]
         wc = w_c[s]
         for i in range(a, b):
-            k = base + cell[i, 1] * wc + cell[i, 0]
+            k = base + ri_[i] * wc + ci_[i]
             g = slot[k]
             if g < 0:
                 g = n_g
@@ -369,9 +377,9 @@ def _classify_kernel(
                 for j in range(10):
                     st[g, j] = 0.0
             g_of[i] = g
-            u = uvz[i, 0]
-            v = uvz[i, 1]
-            z = uvz[i, 2]
+            u = u_[i]
+            v = v_[i]
+            z = z_[i]
             st[g, 0] += 1.0
             st[g, 1] += np.float64(u)
             st[g, 2] += np.float64(v)
@@ -388,9 +396,19 @@ def _classify_kernel(
     for g in range(n_g):
         cnt = st[g, 0]
         d = max(cnt, 1.0)
+        mzk = st[g, 3] / d
+        coef[g, 2] = mzk
+        rng_[g, 0] = -np.inf
+        rng_[g, 1] = np.inf
+        if cnt < min_points:
+            # Too few points for a plane: only the mean height counts (the tall-front rule;
+            # the slope of such a cell is reported as NaN).
+            ok[g] = False
+            coef[g, 0] = 0.0
+            coef[g, 1] = 0.0
+            continue
         mu = st[g, 1] / d
         mv = st[g, 2] / d
-        mzk = st[g, 3] / d
         cuu = st[g, 4] / d - mu * mu
         cuv = st[g, 5] / d - mu * mv
         cvv = st[g, 6] / d - mv * mv
@@ -403,18 +421,11 @@ def _classify_kernel(
         ok[g] = good
         coef[g, 0] = (cvv * cuz - cuv * cvz) * inv
         coef[g, 1] = (cuu * cvz - cuv * cuz) * inv
-        coef[g, 2] = mzk
-        rng_[g, 0] = -np.inf
-        rng_[g, 1] = np.inf
     for i in range(n):
         g = g_of[i]
         if not ok[g]:
             continue  # (a range is only reported for fitted groups)
-        r = (
-            np.float64(uvz[i, 2])
-            - coef[g, 0] * np.float64(uvz[i, 0])
-            - coef[g, 1] * np.float64(uvz[i, 1])
-        )
+        r = np.float64(z_[i]) - coef[g, 0] * np.float64(u_[i]) - coef[g, 1] * np.float64(v_[i])
         if r > rng_[g, 0]:
             rng_[g, 0] = r
         if r < rng_[g, 1]:
