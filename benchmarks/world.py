@@ -2,7 +2,8 @@
 
 Per completed primitive: the world step (kinematics, collisions, event clock), the four depth
 sensors with line of sight, the least-squares plane fit of every observed cell, and the team
-map update with merging. Robots take random primitives (forward-biased), so the figure is the
+map update with merging, visits and bumps (``control.mission.fold_step``, as every mission
+loop runs it). Robots take random primitives (forward-biased), so the figure is the
 pipeline's, not a controller's. A second table adds the nearest-frontier explorer (one
 multi-source distance map per instant) to show what a controller costs on top.
 
@@ -27,7 +28,7 @@ from rich.console import Console
 from rich.table import Table
 
 from usarteam.control.frontier import FrontierConfig, NearestFrontierExplorer
-from usarteam.control.mission import MissionConfig, new_team_map, run_mission
+from usarteam.control.mission import MissionConfig, fold_step, new_team_map, run_mission
 from usarteam.perception.terrain import classify_terrain
 from usarteam.scene import builtin_scene, generate_scene
 from usarteam.world import World, WorldConfig, jit
@@ -50,21 +51,23 @@ def scene_for(n_robots: int):
 
 
 def pipeline_rate(scene, n_robots: int, seconds: float, quantum_s: float) -> dict:
-    rng = np.random.default_rng(0)
     world = World(scene, n_robots, WorldConfig(time_quantum_s=quantum_s), seed=0)
     first = world.reset(seed=0)
     tmap = new_team_map(scene, n_robots)
-    shape, cell = scene.shape, scene.cell_size_m
-    tmap.update(classify_terrain(first.scan, shape, cell))
+    tmap.update(classify_terrain(first.scan, scene.shape, scene.cell_size_m))
+    # The primitives, drawn in advance (the figure is the pipeline's, not a policy's).
+    stream = MIX[np.random.default_rng(0).integers(0, MIX.size, 1 << 20)]
+    at = [0]
 
     def advance() -> tuple[int, int]:
         idle = world.idle_robots()
         if idle.size:
-            world.command_many(idle, MIX[rng.integers(0, MIX.size, idle.size)])
+            i = at[0] if at[0] + idle.size <= stream.size else 0
+            world.command_many(idle, stream[i : i + idle.size])
+            at[0] = i + idle.size
+        env_before = world.env_collisions.copy()
         res = world.advance()
-        obs = classify_terrain(res.scan, shape, cell)
-        tmap.update(obs)
-        tmap.mark_visited(res.robots, world.rows[res.robots], world.cols[res.robots])
+        fold_step(world, tmap, res, env_before)  # plane fit, merge, visits, bumps, tags
         return int(res.robots.size), int(res.scan.points_m.shape[0])
 
     for _ in range(200):  # untimed: loads (or compiles) the numba kernels, fills the caches

@@ -18,10 +18,11 @@ from usarteam.control.base import Mode, SupervisedController, TeamController, Te
 from usarteam.control.console import Console, ConsoleLog
 from usarteam.mapping import TeamMap
 from usarteam.perception.terrain import TerrainObservation, classify_terrain
-from usarteam.scene.cells import HEADING_DELTAS
 from usarteam.scene.types import Scene
 from usarteam.world import StepResult, World, WorldConfig
 from usarteam.world.types import Primitive
+
+_TAG = int(Primitive.TAG)  # a plain int: comparing an array with an IntEnum member is slower
 
 
 @runtime_checkable
@@ -112,20 +113,17 @@ def fold_step(
     terrain = classify_terrain(result.scan, scene.shape, scene.cell_size_m, n_robots=world.n_robots)
     team_map.update(terrain)
     prims, robots = result.primitives, result.robots
-    moved = robots[
-        ((prims == Primitive.FORWARD) | (prims == Primitive.BACKWARD)) & ~result.collided
-    ]
-    if moved.size:
-        team_map.mark_visited(moved, world.rows[moved], world.cols[moved])
-    bumped_mask = world.env_collisions[robots] > env_before[robots]
-    if bumped_mask.any():
-        bumped = robots[bumped_mask]
-        sign = np.where(prims[bumped_mask] == Primitive.FORWARD, 1, -1)
-        delta = HEADING_DELTAS[world.headings[bumped]] * sign[:, None]
-        team_map.mark_blocked(
-            bumped, world.rows[bumped] + delta[:, 0], world.cols[bumped] + delta[:, 1]
-        )
-    n_tags = int(np.count_nonzero(prims == Primitive.TAG))
+    moved = team_map.record_moves(
+        robots,
+        prims,
+        result.collided,
+        world.rows,
+        world.cols,
+        world.headings,
+        world.env_collisions,
+        env_before,
+    )
+    n_tags = int(np.count_nonzero(prims == _TAG))
     for tag in world.tags[len(world.tags) - n_tags :] if n_tags else ():
         team_map.tag(tag.row, tag.col, tag.robot)
     return terrain, moved

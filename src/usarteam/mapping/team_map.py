@@ -20,13 +20,16 @@ import numpy as np
 
 from usarteam.mapping.grid import distance_map, frontiers, traversable_mask
 from usarteam.perception.terrain import TerrainObservation
-from usarteam.scene.cells import CellClass
+from usarteam.scene.cells import HEADING_DELTAS, CellClass
 from usarteam.world import jit
+from usarteam.world.types import Primitive
 
 __all__ = ["Tag", "TeamMap", "TeamMapConfig"]
 
 _N_TERRAIN = 3  # OPEN, CLIMBABLE, NON_CLIMBABLE: the classes that receive votes
 _UNKNOWN, _CLIMBABLE = int(CellClass.UNKNOWN), int(CellClass.CLIMBABLE)
+_FORWARD, _BACKWARD = int(Primitive.FORWARD), int(Primitive.BACKWARD)
+_DELTAS = np.ascontiguousarray(HEADING_DELTAS, dtype=np.int64)
 _CAP_CHECK_EVERY = 256
 """Updates between two applications of ``TeamMapConfig.vote_cap`` (a vote adds at most a few
 units per update, so the cap is far from overflow in between)."""
@@ -120,6 +123,139 @@ def _visit_kernel(
         if merged[cell] == 0:
             merged[cell] = 1
     return True
+
+
+@jit.njit
+def _bump_kernel(
+    robot_cls: np.ndarray,
+    votes: np.ndarray,
+    merged: np.ndarray,
+    victim: np.ndarray,
+    robots: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    n_robots: int,
+    h: int,
+    w: int,
+    bump_votes: int,
+    cap: int,
+) -> int:
+    """:meth:`TeamMap.mark_blocked` (numba; the numpy path's operations in its order): the
+    number of bumps inside the grid, or ``-1``, changing nothing, when a robot index is out of
+    range (the numpy path then raises or wraps as numpy indexing does)."""
+    m = robots.shape[0]
+    hw = h * w
+    n_in = 0
+    for i in range(m):
+        if 0 <= rows[i] < h and 0 <= cols[i] < w:
+            if not 0 <= robots[i] < n_robots:
+                return -1
+            n_in += 1
+    if n_in == 0:
+        return 0
+    nc = 2 * hw
+    for i in range(m):
+        if 0 <= rows[i] < h and 0 <= cols[i] < w:
+            cell = rows[i] * w + cols[i]
+            robot_cls[robots[i] * hw + cell] = 3
+            votes[nc + cell] += bump_votes
+    for j in range(nc, nc + hw):
+        if votes[j] > cap:
+            votes[j] = cap
+    for i in range(m):
+        if 0 <= rows[i] < h and 0 <= cols[i] < w:
+            cell = rows[i] * w + cols[i]
+            v_open = votes[cell]
+            v_climb = votes[hw + cell]
+            v_non = votes[nc + cell]
+            if v_non >= v_climb and v_non >= v_open:
+                merged[cell] = 3
+            elif v_climb >= v_open:
+                merged[cell] = 2
+            else:
+                merged[cell] = 1
+            if victim[cell]:
+                merged[cell] = 4
+    return n_in
+
+
+@jit.njit
+def _moves_kernel(
+    visited: np.ndarray,
+    visited_any: np.ndarray,
+    robot_cls: np.ndarray,
+    votes: np.ndarray,
+    merged: np.ndarray,
+    victim: np.ndarray,
+    robots: np.ndarray,
+    prims: np.ndarray,
+    collided: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    headings: np.ndarray,
+    env_now: np.ndarray,
+    env_before: np.ndarray,
+    deltas: np.ndarray,
+    n_robots: int,
+    h: int,
+    w: int,
+    bump_votes: int,
+    cap: int,
+) -> tuple[np.ndarray, int]:
+    """:meth:`TeamMap.record_moves` (numba): the moved robots, and how many of the calls
+    :meth:`TeamMap.mark_visited` and :meth:`TeamMap.mark_blocked` would have counted in
+    ``version``; ``-1`` (changing nothing) when an index is out of range."""
+    k = robots.shape[0]
+    moved = np.empty(k, np.int64)
+    m = 0
+    for i in range(k):
+        r = robots[i]
+        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
+            return moved[:0], -1
+        if (prims[i] == _FORWARD or prims[i] == _BACKWARD) and not collided[i]:
+            moved[m] = r
+            m += 1
+    moved = moved[:m]
+    calls = 0
+    if m:
+        calls += 1
+        hw = h * w
+        for i in range(m):
+            cell = rows[moved[i]] * w + cols[moved[i]]
+            visited[moved[i] * hw + cell] = True
+            visited_any[cell] = True
+            if merged[cell] == 0:
+                merged[cell] = 1
+    b_rob = np.empty(k, np.int64)
+    b_row = np.empty(k, np.int64)
+    b_col = np.empty(k, np.int64)
+    nb = 0
+    for i in range(k):
+        r = robots[i]
+        if env_now[r] > env_before[r]:
+            sign = 1 if prims[i] == _FORWARD else -1
+            b_rob[nb] = r
+            b_row[nb] = rows[r] + deltas[headings[r], 0] * sign
+            b_col[nb] = cols[r] + deltas[headings[r], 1] * sign
+            nb += 1
+    if nb:
+        n_in = _bump_kernel(
+            robot_cls,
+            votes,
+            merged,
+            victim,
+            b_rob[:nb],
+            b_row[:nb],
+            b_col[:nb],
+            n_robots,
+            h,
+            w,
+            bump_votes,
+            cap,
+        )
+        if n_in > 0:
+            calls += 1
+    return moved, calls
 
 
 @dataclass(frozen=True)
@@ -377,6 +513,27 @@ class TeamMap:
         rows = np.asarray(rows, dtype=np.intp).reshape(-1)
         cols = np.asarray(cols, dtype=np.intp).reshape(-1)
         h, w = self.shape
+        if (
+            jit.enabled()
+            and robots.dtype == np.int64
+            and robots.shape == rows.shape == cols.shape
+            and self.votes.dtype == np.int32
+        ):
+            n_in = _bump_kernel(
+                *self._flat_update,
+                robots,
+                rows,
+                cols,
+                self.n_robots,
+                h,
+                w,
+                int(self.config.bump_votes),
+                int(self.config.vote_cap),
+            )
+            if n_in >= 0:
+                if n_in:
+                    self.version += 1
+                return
         inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
         robots, rows, cols = robots[inside], rows[inside], cols[inside]
         if robots.size == 0:
@@ -389,6 +546,67 @@ class TeamMap:
         cell = rows * w + cols
         self._merged.reshape(-1)[cell] = self._winner(self.votes.reshape(_N_TERRAIN, -1)[:, cell])
         self._overlay_victims(cell)
+
+    def record_moves(
+        self,
+        robots: np.ndarray,
+        primitives: np.ndarray,
+        collided: np.ndarray,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        headings: np.ndarray,
+        env_collisions: np.ndarray,
+        env_before: np.ndarray,
+    ) -> np.ndarray:
+        """What one world step's completions tell the map besides the depth points: the cells
+        robots moved onto are visited (:meth:`mark_visited`), the cells they bumped into are
+        obstacles (:meth:`mark_blocked`).
+
+        Args:
+            robots: ``int64 [k]`` robots that completed a primitive (``StepResult.robots``).
+            primitives: ``int64 [k]`` their primitives.
+            collided: ``bool [k]`` whether each ended in a collision (the robot stayed).
+            rows: ``int64 [n]`` every robot's row after the step (``World.rows``).
+            cols: ``int64 [n]`` cols.
+            headings: ``int64 [n]`` headings.
+            env_collisions: ``int64 [n]`` collisions with the environment after the step.
+            env_before: ``int64 [n]`` the same before the step: a robot whose count grew
+                bumped into the cell ahead of it (behind it for BACKWARD).
+
+        Returns:
+            ``int64`` the robots that moved (changed cell).
+        """
+        if jit.enabled():
+            moved, calls = _moves_kernel(
+                *self._flat_visit[:2],
+                *self._flat_update,
+                robots,
+                primitives,
+                collided,
+                rows,
+                cols,
+                headings,
+                env_collisions,
+                env_before,
+                _DELTAS,
+                self.n_robots,
+                *self.shape,
+                int(self.config.bump_votes),
+                int(self.config.vote_cap),
+            )
+            if calls >= 0:
+                self.version += calls
+                return moved
+        moved = robots[((primitives == _FORWARD) | (primitives == _BACKWARD)) & ~collided]
+        if moved.size:
+            self.mark_visited(moved, rows[moved], cols[moved])
+        bumped_mask = env_collisions[robots] > env_before[robots]
+        if bumped_mask.any():
+            bumped = robots[bumped_mask]
+            sign = np.where(primitives[bumped_mask] == _FORWARD, 1, -1)
+            delta = HEADING_DELTAS[headings[bumped]] * sign[:, None]
+            self.mark_blocked(bumped, rows[bumped] + delta[:, 0], cols[bumped] + delta[:, 1])
+        return moved
 
     def mark_victim(self, row: int, col: int) -> None:
         """Mark a confirmed victim: the cell becomes VICTIM in the merged map."""
