@@ -490,6 +490,22 @@ class World:
                 grid.
             RobotBusyError: One of the robots is busy.
         """
+        if (
+            type(robots) is np.ndarray
+            and type(primitives) is np.ndarray
+            and robots.dtype == primitives.dtype == np.int64
+            and robots.ndim == primitives.ndim == 1
+            and 0 < robots.shape[0] == primitives.shape[0]
+            and jit.enabled()
+        ):
+            # The common call (idle_robots() and an int64 array): straight to the kernel.
+            ticks = _command_kernel(robots, primitives, *self._command_args(), self._tick)
+            if ticks.shape[0] == robots.shape[0]:
+                heap = self._events_heap
+                tick = self._tick
+                for u, r in zip(ticks.tolist(), robots.tolist(), strict=True):
+                    heapq.heappush(heap, (u + tick, r))
+                return ticks * self._quantum_s
         robots = np.asarray(robots)
         primitives = np.asarray(primitives)
         if robots.shape != primitives.shape or robots.ndim != 1:
@@ -508,23 +524,7 @@ class World:
         robots = robots.astype(np.int64, copy=False)
         prims = primitives.astype(np.int64, copy=False)
         if jit.enabled():
-            ticks = _command_kernel(
-                robots,
-                prims,
-                self._current,
-                self._until,
-                self._target,
-                self._rows,
-                self._cols,
-                self._headings,
-                self._move,
-                self._move_ticks,
-                self._fixed_ticks,
-                _DELTAS,
-                self._tick,
-                self._shape[0],
-                self._shape[1],
-            )
+            ticks = _command_kernel(robots, prims, *self._command_args(), self._tick)
             if ticks.shape[0] == m:
                 heap = self._events_heap
                 for u, r in zip((ticks + self._tick).tolist(), robots.tolist(), strict=True):
@@ -731,6 +731,27 @@ class World:
         return StepResult(
             time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=self.scan(robots)
         )
+
+    def _command_args(self) -> tuple:
+        """The arguments of :func:`_command_kernel` between the pairs and the tick (the state
+        arrays are allocated once and written in place)."""
+        args = self.__dict__.get("_command_state")
+        if args is None:
+            args = self._command_state = (
+                self._current,
+                self._until,
+                self._target,
+                self._rows,
+                self._cols,
+                self._headings,
+                self._move,
+                self._move_ticks,
+                self._fixed_ticks,
+                _DELTAS,
+                self._shape[0],
+                self._shape[1],
+            )
+        return args
 
     def _kernel_state(self) -> tuple:
         """The arguments of :func:`_complete_kernel` after ``done``: the state arrays (written
@@ -992,12 +1013,13 @@ def _command_kernel(
     move_ticks: np.ndarray,
     fixed_ticks: np.ndarray,
     deltas: np.ndarray,
-    tick: int,
     n_rows: int,
     n_cols: int,
+    tick: int,
 ) -> np.ndarray:
-    """:meth:`World.command_many` (numba) for valid input; returns an empty array, changing
-    nothing, when any pair is invalid (the numpy path then raises its error)."""
+    """:meth:`World.command_many` (numba) for valid input: the durations in ticks; returns an
+    empty array, changing nothing, when any pair is invalid (the numpy path then raises its
+    error)."""
     m = robots.shape[0]
     n = current.shape[0]
     bad = np.empty(0, np.int64)
