@@ -133,6 +133,9 @@ _STEP_LEN = np.where((NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0), _SQR
 _IS_DIAG = (NEIGHBOURS_8[:, 0] != 0) & (NEIGHBOURS_8[:, 1] != 0)
 _D_ROW = np.ascontiguousarray(NEIGHBOURS_8[:, 0])
 _D_COL = np.ascontiguousarray(NEIGHBOURS_8[:, 1])
+_MAX_BUCKETS = 4096
+"""Costs spread wider than this many bucket widths (e.g. zero-cost cells) take scipy's
+Dijkstra instead of the bucket-queue kernel (same distances)."""
 _HALF_LEN = _STEP_LEN * 0.5  # the numpy graph's ``_STEP_LEN * 0.5 * (c_u + c_v)``, first product
 
 
@@ -186,93 +189,85 @@ def _dijkstra_kernel(
     d_row: np.ndarray,
     d_col: np.ndarray,
     strict_corners: bool,
+    width: float,
+    n_buckets: int,
 ) -> np.ndarray:
-    """:func:`distance_map`'s graph and Dijkstra in one kernel (numba, binary heap).
+    """:func:`distance_map`'s graph and shortest paths in one kernel (numba): a bucket queue
+    (Dial's algorithm on real weights, buckets ``width`` wide, ``n_buckets`` of them reused
+    in a ring), relaxing as Dijkstra does.
 
-    The edge weights are the numpy graph's (``max(half_len * (c_u + c_v), 1e-9)``), and a
-    correct Dijkstra's distances are determined by the weights alone (each is the minimum
-    over the neighbours of ``d_u + w``), so they equal scipy's bit for bit."""
+    The edge weights are the numpy graph's (``max(half_len * (c_u + c_v), 1e-9)``). No
+    weight is below ``width``, so a cell taken from the lowest bucket cannot be improved by
+    another of that bucket; an entry whose distance has since dropped is skipped, and a cell
+    improved again (a rounding corner) is relaxed again (an empty result: more relaxations than
+    the entry arrays hold, never seen; the caller then runs scipy), so the result is the fixed point
+    ``d_v = min_u (d_u + w_uv)`` of the weights, which is what scipy's Dijkstra computes, bit
+    for bit (each distance is the float sum along the path that minimises it)."""
     h, w = passable.shape
     n = h * w
     dist = np.full(n, np.inf)
-    done = np.zeros(n, np.bool_)
     cap = 8 * n + sources.shape[0] + 1
-    hd = np.empty(cap)
-    hn = np.empty(cap, np.int64)
-    size = 0
+    e_node = np.empty(cap, np.int64)
+    e_dist = np.empty(cap)
+    e_next = np.empty(cap, np.int64)
+    head = np.full(n_buckets, -1, np.int64)
+    n_e = 0
+    pending = 0
     for s in sources:
         dist[s] = 0.0
     for s in sources:
-        # Push (0, s); all keys are 0 so the heap property holds as appended.
-        hd[size] = 0.0
-        hn[size] = s
-        size += 1
-    while size > 0:
-        du = hd[0]
-        u = hn[0]
-        size -= 1
-        if size > 0:
-            # Sift the last entry down from the root.
-            kd = hd[size]
-            kn = hn[size]
-            i = 0
-            while True:
-                j = 2 * i + 1
-                if j >= size:
-                    break
-                if j + 1 < size and hd[j + 1] < hd[j]:
-                    j += 1
-                if hd[j] < kd:
-                    hd[i] = hd[j]
-                    hn[i] = hn[j]
-                    i = j
-                else:
-                    break
-            hd[i] = kd
-            hn[i] = kn
-        if done[u]:
-            continue
-        done[u] = True
-        r = u // w
-        c = u - r * w
-        cu = cost[r, c]
-        for k in range(8):
-            dr = d_row[k]
-            dc = d_col[k]
-            nr = r + dr
-            nc = c + dc
-            if nr < 0 or nr >= h or nc < 0 or nc >= w or not passable[nr, nc]:
-                continue
-            if dr != 0 and dc != 0:
-                a = passable[r, nc]
-                b = passable[nr, c]
-                if strict_corners:
-                    if not (a and b):
-                        continue
-                elif not (a or b):
+        e_node[n_e] = s
+        e_dist[n_e] = 0.0
+        e_next[n_e] = head[0]
+        head[0] = n_e
+        n_e += 1
+        pending += 1
+    b = 0
+    while pending > 0:
+        slot = b % n_buckets
+        while head[slot] >= 0:
+            e = head[slot]
+            head[slot] = e_next[e]
+            pending -= 1
+            u = e_node[e]
+            du = e_dist[e]
+            if du != dist[u]:
+                continue  # improved since it was queued
+            r = u // w
+            c = u - r * w
+            cu = cost[r, c]
+            for k in range(8):
+                dr = d_row[k]
+                dc = d_col[k]
+                nr = r + dr
+                nc = c + dc
+                if nr < 0 or nr >= h or nc < 0 or nc >= w or not passable[nr, nc]:
                     continue
-            v = nr * w + nc
-            if done[v]:
-                continue
-            wt = half_len[k] * (cu + cost[nr, nc])
-            if wt < 1e-9:
-                wt = 1e-9
-            nd = du + wt
-            if nd < dist[v]:
-                dist[v] = nd
-                # Push (nd, v) and sift up.
-                i = size
-                size += 1
-                while i > 0:
-                    pi = (i - 1) // 2
-                    if hd[pi] > nd:
-                        hd[i] = hd[pi]
-                        hn[i] = hn[pi]
-                        i = pi
-                    else:
-                        break
-                hd[i] = nd
-                hn[i] = v
+                if dr != 0 and dc != 0:
+                    pa = passable[r, nc]
+                    pb = passable[nr, c]
+                    if strict_corners:
+                        if not (pa and pb):
+                            continue
+                    elif not (pa or pb):
+                        continue
+                v = nr * w + nc
+                wt = half_len[k] * (cu + cost[nr, nc])
+                if wt < 1e-9:
+                    wt = 1e-9
+                nd = du + wt
+                if nd < dist[v]:
+                    dist[v] = nd
+                    if n_e == cap:
+                        return dist[:0]  # (cells relaxed again and again: scipy instead)
+                    q = np.int64(nd / width) % n_buckets
+                    e_node[n_e] = v
+                    e_dist[n_e] = nd
+                    e_next[n_e] = head[q]
+                    head[q] = n_e
+                    n_e += 1
+                    pending += 1
+        b += 1
     return dist
 
 
@@ -359,7 +354,8 @@ def distance_map(
     cost = np.asarray(cost, dtype=np.float64)
     if cost.shape != (h, w):
         raise ValueError(f"cost shape {cost.shape} does not match passable shape {(h, w)}")
-    if np.any(cost[passable] < 0):
+    c_pass = cost[passable]
+    if c_pass.size and c_pass.min() < 0:  # (NaN passes, as np.any(c < 0) lets it)
         raise ValueError("cost must be >= 0 on passable cells")
     src = np.asarray(sources)
     if src.dtype == bool:
@@ -372,21 +368,30 @@ def distance_map(
         src = src[inside]
         src = src[passable[src[:, 0], src[:, 1]]]
         src_flat = np.unique(src[:, 0] * w + src[:, 1])
-    out = np.full(h * w, np.inf)
     if src_flat.size == 0:
-        return out.reshape(h, w)
+        return np.full((h, w), np.inf)
     if jit.enabled():
-        out = _dijkstra_kernel(
-            np.ascontiguousarray(passable),
-            np.ascontiguousarray(cost),
-            src_flat.astype(np.int64, copy=False),
-            _HALF_LEN,
-            _D_ROW,
-            _D_COL,
-            bool(strict_corners),
-        )
-        out[~passable.ravel()] = np.inf
-        return out.reshape(h, w)
+        # Bucket width: the lightest edge between passable cells (a straight move between two
+        # of the cheapest cells); the heaviest is a diagonal between two of the dearest.
+        lo, hi = float(c_pass.min()), float(c_pass.max())
+        width = max(lo, 1e-9)
+        spread = max(_SQRT2 * hi, 1e-9) / width  # (NaN or inf costs: scipy below)
+        if spread < _MAX_BUCKETS:
+            n_buckets = int(spread) + 2
+            out = _dijkstra_kernel(
+                np.ascontiguousarray(passable),
+                np.ascontiguousarray(cost),
+                src_flat.astype(np.int64, copy=False),
+                _HALF_LEN,
+                _D_ROW,
+                _D_COL,
+                bool(strict_corners),
+                width,
+                n_buckets,
+            )
+            if out.shape[0] == h * w:  # (impassable cells are never reached: inf)
+                return out.reshape(h, w)
+    out = np.full(h * w, np.inf)
     graph = _graph(passable, cost, strict_corners)
     dist = dijkstra(graph, directed=True, indices=src_flat, min_only=True)
     out[:] = dist
