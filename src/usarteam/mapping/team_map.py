@@ -97,35 +97,7 @@ def _update_kernel(
     return True
 
 
-@jit.njit
-def _visit_kernel(
-    visited: np.ndarray,
-    visited_any: np.ndarray,
-    merged: np.ndarray,
-    robots: np.ndarray,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    n_robots: int,
-    h: int,
-    w: int,
-) -> bool:
-    """:meth:`TeamMap.mark_visited` (numba); ``False``, changing nothing, when an index is
-    out of range (the numpy path then raises or wraps as numpy indexing does)."""
-    m = robots.shape[0]
-    for i in range(m):
-        if not (0 <= robots[i] < n_robots and 0 <= rows[i] < h and 0 <= cols[i] < w):
-            return False
-    hw = h * w
-    for i in range(m):
-        cell = rows[i] * w + cols[i]
-        visited[robots[i] * hw + cell] = True
-        visited_any[cell] = True
-        if merged[cell] == 0:
-            merged[cell] = 1
-    return True
-
-
-@jit.njit
+@jit.njit(inline=True)
 def _bump_kernel(
     robot_cls: np.ndarray,
     votes: np.ndarray,
@@ -464,18 +436,6 @@ class TeamMap:
         in the merged map (its first terrain votes replace that). Without this, the unseen
         cell under every robot would make its neighbours frontiers.
         """
-        if (
-            jit.enabled()
-            and type(robots) is type(rows) is type(cols) is np.ndarray
-            and robots.dtype == rows.dtype == cols.dtype == np.int64
-            and robots.ndim == rows.ndim == cols.ndim == 1
-            and robots.shape == rows.shape == cols.shape
-        ):
-            # The world's arrays (the mission loop): straight to the kernel.
-            self.version += 1
-            if _visit_kernel(*self._flat_visit, robots, rows, cols, self.n_robots, *self.shape):
-                return
-            self.version -= 1  # the general path below counts this call
         robots = np.asarray(robots, dtype=np.intp).reshape(-1)
         rows = np.asarray(rows, dtype=np.intp).reshape(-1)
         cols = np.asarray(cols, dtype=np.intp).reshape(-1)
@@ -485,17 +445,6 @@ class TeamMap:
                 f"{robots.size}, {rows.size}, {cols.size}"
             )
         self.version += 1
-        h, w = self.shape
-        if jit.enabled() and _visit_kernel(
-            *self._flat_visit,
-            robots.astype(np.int64, copy=False),
-            rows.astype(np.int64, copy=False),
-            cols.astype(np.int64, copy=False),
-            self.n_robots,
-            h,
-            w,
-        ):
-            return
         self.visited[robots, rows, cols] = True
         self._visited_any[rows, cols] = True
         merged = self._merged[rows, cols]

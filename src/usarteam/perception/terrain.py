@@ -380,16 +380,18 @@ def _classify_kernel(
             u = u_[i]
             v = v_[i]
             z = z_[i]
+            # float32 values and products, widened to float64 as they are added (exact), as
+            # np.bincount adds its float32 weights.
             st[g, 0] += 1.0
-            st[g, 1] += np.float64(u)
-            st[g, 2] += np.float64(v)
-            st[g, 3] += np.float64(z)
-            st[g, 4] += np.float64(u * u)
-            st[g, 5] += np.float64(u * v)
-            st[g, 6] += np.float64(v * v)
-            st[g, 7] += np.float64(u * z)
-            st[g, 8] += np.float64(v * z)
-            st[g, 9] += np.float64(z * z)
+            st[g, 1] += u
+            st[g, 2] += v
+            st[g, 3] += z
+            st[g, 4] += u * u
+            st[g, 5] += u * v
+            st[g, 6] += v * v
+            st[g, 7] += u * z
+            st[g, 8] += v * z
+            st[g, 9] += z * z
     ok = np.empty(n_g, np.bool_)
     coef = np.empty((n_g, 3))  # a, b, mean z
     rng_ = np.empty((n_g, 2))
@@ -425,7 +427,7 @@ def _classify_kernel(
         g = g_of[i]
         if not ok[g]:
             continue  # (a range is only reported for fitted groups)
-        r = np.float64(z_[i]) - coef[g, 0] * np.float64(u_[i]) - coef[g, 1] * np.float64(v_[i])
+        r = z_[i] - coef[g, 0] * u_[i] - coef[g, 1] * v_[i]  # (float32 widened exactly)
         if r > rng_[g, 0]:
             rng_[g, 0] = r
         if r < rng_[g, 1]:

@@ -52,10 +52,22 @@ def numpy_only() -> Iterator[None]:
         _state["on"] = before
 
 
-def njit(func: Callable[..., Any]) -> Callable[..., Any]:
+def njit(func: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
     """Compile ``func`` with numba (``nopython``, cached, no fast-math: IEEE results), or
     return it unchanged when numba is missing (then :func:`enabled` is false and the caller's
-    numpy path runs instead)."""
+    numpy path runs instead).
+
+    ``@njit(inline=True)`` marks a helper that other kernels call: numba inlines its body
+    into theirs (``inline="always"``), so it is not compiled on its own unless Python calls
+    it too (each compiled function costs a fixed part of a second on the first run)."""
+    if func is None:
+        return lambda f: njit(f, inline=inline)
     if _numba is None:  # pragma: no cover
         return func
-    return _numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")(func)
+    return _numba.njit(
+        cache=True,
+        nogil=True,
+        fastmath=False,
+        error_model="numpy",
+        inline="always" if inline else "never",
+    )(func)

@@ -653,6 +653,7 @@ class DepthSensors:
         *,
         ins_error: np.ndarray | None = None,
         noise_table: np.ndarray | None = None,
+        looked_up: tuple[np.ndarray, np.ndarray, int, int] | None = None,
     ) -> DepthScan:
         """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).
 
@@ -665,6 +666,8 @@ class DepthSensors:
             ins_error: ``float [k, 3]`` INS error per robot, as in :meth:`scan`.
             noise_table: Standard normals to take the range noise from, at an offset drawn
                 from ``rng`` (see :func:`make_noise_table`); ``None`` draws fresh normals.
+            looked_up: These poses' visible samples as :func:`_lookup_kernel` returned them
+                (the world's step kernel looks them up; kernels only).
         """
         k = int(pixel.shape[0])
         if k == 0:
@@ -682,14 +685,12 @@ class DepthSensors:
             origin = np.ascontiguousarray(origin)
             headings = headings.astype(np.int64, copy=False)
             sel = np.arange(k)
-            if ins_error is None:
-                return self._scan_jit(
-                    sel, pixel, origin, headings, robots.astype(np.int32), rng, noise_table
-                )
+            if ins_error is None and robots.dtype == np.int32 and looked_up is None:
+                return self._scan_jit(sel, pixel, origin, headings, robots, rng, noise_table)
             # INS noise places the points in numpy: the samples as table indices.
-            starts, counts, hits, misses = _lookup_kernel(
-                sel, pixel, origin, headings, *self.cache_args(k)
-            )
+            if looked_up is None:
+                looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(k))
+            starts, counts, hits, misses = looked_up
             self.cache_hits += hits
             self.cache_misses += misses
             ki = np.repeat(sel, counts)

@@ -198,9 +198,6 @@ class World:
         pad_px = math.ceil(reach_m * scene.px_per_cell / cell) + 4
         self._heights = PaddedHeights.from_scene(scene, pad_px)
         self._depth = DepthSensors(self._heights, config.depth)
-        # The fused step (one kernel for completions and visibility) needs exact poses (INS
-        # noise places the points in numpy).
-        self._fused = not (config.ins_xy_noise_m > 0 or config.ins_heading_noise_rad > 0)
         self._camera: Any = None  # built on first render
         self._ins_sigma = np.array(
             [config.ins_xy_noise_m, config.ins_xy_noise_m, config.ins_heading_noise_rad]
@@ -636,47 +633,12 @@ class World:
         self._tick = tick
         t_s = tick * self._quantum_s
         k = len(done)
-        if self._fused and jit.enabled():
-            return self._advance_fused(done, t_s)
+        if jit.enabled():
+            return self._advance_jit(done, t_s)
         rows, cols, heads, cur = self._rows, self._cols, self._headings, self._current
         move, occ = self._move, self._occ
-        if jit.enabled():
-            hgt = self._heights
-            depth = self._depth
-            prims, collided = _complete_kernel(
-                np.array(done, dtype=np.int64),
-                cur,
-                rows,
-                cols,
-                heads,
-                move,
-                occ,
-                self._pix,
-                self._origin,
-                self._env_collisions,
-                self._robot_collisions,
-                self._collisions,
-                _DELTAS,
-                hgt.flat,
-                hgt.px_per_cell,
-                hgt.pad_px,
-                hgt.width_px,
-                float(depth._cell_m),
-                float(depth._centre_m),
-                float(depth._height_m),
-            )
-            if (prims == _TAG).any():
-                for i, r in enumerate(done):
-                    if prims[i] == _TAG:
-                        self.tags.append(
-                            Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
-                        )
-            done_list = done
-            done = []  # the loop below has nothing left to apply
-        else:
-            done_list = done
-            prims = np.empty(k, dtype=np.int64)
-            collided = np.zeros(k, dtype=bool)
+        prims = np.empty(k, dtype=np.int64)
+        collided = np.zeros(k, dtype=bool)
         for i, r in enumerate(done):
             p = int(cur[r])
             prims[i] = p
@@ -712,7 +674,6 @@ class World:
                     self._origin[r] = (x, y, z)
             elif p == _TAG:
                 self.tags.append(Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s))
-        done = done_list
         robots = np.array(done, dtype=np.int64)
         if self.config.record_events:
             for i, r in enumerate(done):
@@ -782,7 +743,7 @@ class World:
             )
         return args
 
-    def _advance_fused(self, done: list[int], t_s: float) -> StepResult:
+    def _advance_jit(self, done: list[int], t_s: float) -> StepResult:
         """:meth:`advance` after the completing robots are known, with the compiled kernels:
         the completion loop and the depth scans' visibility (cache) in one kernel call, the
         range noise's offset drawn from the generator, then the points in a second call (the
@@ -813,16 +774,34 @@ class World:
                     )
                 )
         self.n_steps += k
-        scan = depth._scan_jit(
-            robots,
-            self._pix,
-            self._origin,
-            self._headings,
-            self._ids32,
-            self._rng,
-            self._noise,
-            looked_up=(starts, counts, hits, misses),
-        )
+        looked_up = (starts, counts, hits, misses)
+        if self._ins_noisy:
+            # A fresh INS reading per scanning robot (as scan() draws it); the points are
+            # placed with it in numpy.
+            err = self._rng.standard_normal((k, 3))
+            err *= self._ins_sigma
+            self._ins_err[robots] = err
+            scan = depth.scan_from(
+                self._pix.take(robots),
+                self._origin.take(robots, axis=0),
+                self._headings.take(robots),
+                self._ids32.take(robots),
+                self._rng,
+                ins_error=err,
+                noise_table=self._noise,
+                looked_up=looked_up,
+            )
+        else:
+            scan = depth._scan_jit(
+                robots,
+                self._pix,
+                self._origin,
+                self._headings,
+                self._ids32,
+                self._rng,
+                self._noise,
+                looked_up=looked_up,
+            )
         return StepResult(time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan)
 
     # ------------------------------------------------------------------ sensors
@@ -1061,7 +1040,7 @@ def _command_kernel(
     return ticks
 
 
-@jit.njit
+@jit.njit(inline=True)
 def _complete_kernel(
     done: np.ndarray,
     current: np.ndarray,
