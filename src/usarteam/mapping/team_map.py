@@ -97,7 +97,7 @@ def _update_kernel(
     return True
 
 
-@jit.njit(inline=True)
+@jit.njit
 def _bump_kernel(
     robot_cls: np.ndarray,
     votes: np.ndarray,
@@ -178,52 +178,46 @@ def _moves_kernel(
     :meth:`TeamMap.mark_visited` and :meth:`TeamMap.mark_blocked` would have counted in
     ``version``; ``-1`` (changing nothing) when an index is out of range."""
     k = robots.shape[0]
-    moved = np.empty(k, np.int64)
     m = 0
-    for i in range(k):
-        r = robots[i]
-        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
-            return moved[:0], -1
-        if (prims[i] == _FORWARD or prims[i] == _BACKWARD) and not collided[i]:
-            moved[m] = r
-            m += 1
-    moved = moved[:m]
-    calls = 0
-    if m:
-        calls += 1
-        hw = h * w
-        for i in range(m):
-            cell = rows[moved[i]] * w + cols[moved[i]]
-            visited[moved[i] * hw + cell] = True
-            visited_any[cell] = True
-            if merged[cell] == 0:
-                merged[cell] = 1
-    b_rob = np.empty(k, np.int64)
-    b_row = np.empty(k, np.int64)
-    b_col = np.empty(k, np.int64)
     nb = 0
     for i in range(k):
         r = robots[i]
+        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
+            return np.empty(0, np.int64), -1
+        if (prims[i] == _FORWARD or prims[i] == _BACKWARD) and not collided[i]:
+            m += 1
+        if env_now[r] > env_before[r]:
+            nb += 1
+    moved = np.empty(m, np.int64)
+    b_rob = np.empty(nb, np.int64)
+    b_row = np.empty(nb, np.int64)
+    b_col = np.empty(nb, np.int64)
+    m = 0
+    nb = 0
+    for i in range(k):
+        r = robots[i]
+        if (prims[i] == _FORWARD or prims[i] == _BACKWARD) and not collided[i]:
+            moved[m] = r
+            m += 1
         if env_now[r] > env_before[r]:
             sign = 1 if prims[i] == _FORWARD else -1
             b_rob[nb] = r
             b_row[nb] = rows[r] + deltas[headings[r], 0] * sign
             b_col[nb] = cols[r] + deltas[headings[r], 1] * sign
             nb += 1
+    calls = 0
+    hw = h * w
+    if m:
+        calls += 1
+        for i in range(m):
+            cell = rows[moved[i]] * w + cols[moved[i]]
+            visited[moved[i] * hw + cell] = True
+            visited_any[cell] = True
+            if merged[cell] == 0:
+                merged[cell] = 1
     if nb:
         n_in = _bump_kernel(
-            robot_cls,
-            votes,
-            merged,
-            victim,
-            b_rob[:nb],
-            b_row[:nb],
-            b_col[:nb],
-            n_robots,
-            h,
-            w,
-            bump_votes,
-            cap,
+            robot_cls, votes, merged, victim, b_rob, b_row, b_col, n_robots, h, w, bump_votes, cap
         )
         if n_in > 0:
             calls += 1
