@@ -568,8 +568,9 @@ class DepthSensors:
         if looked_up is None:
             looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(sel.shape[0]))
         starts, counts, hits, misses = looked_up
-        self.cache_hits += hits
-        self.cache_misses += misses
+        if self._cache_cap > 0:  # (without a cache nothing is counted, as in numpy)
+            self.cache_hits += hits
+            self.cache_misses += misses
         n = int(counts.sum())
         noisy = bool(self._sigma > 0 and n > 0)
         normals, start = _EMPTY_F32, 0
@@ -691,8 +692,9 @@ class DepthSensors:
             if looked_up is None:
                 looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(k))
             starts, counts, hits, misses = looked_up
-            self.cache_hits += hits
-            self.cache_misses += misses
+            if self._cache_cap > 0:
+                self.cache_hits += hits
+                self.cache_misses += misses
             ki = np.repeat(sel, counts)
             first = np.cumsum(counts) - counts
             pos = np.arange(ki.shape[0]) + (starts - first).take(ki)
