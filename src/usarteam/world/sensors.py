@@ -194,6 +194,7 @@ def _lookup_kernel(
     pose_start: np.ndarray,
     pose_len: np.ndarray,
     store: np.ndarray,
+    store_h: np.ndarray,
     state: np.ndarray,
     cap_poses: int,
     centre_px: int,
@@ -206,7 +207,8 @@ def _lookup_kernel(
     elevations, visibility against the running maximum, thinning and rising edges, computed
     for the poses the visibility cache does not hold (all of them when ``cap_poses == 0``:
     then the store is scratch space). The tables are ``[heading, ray, sample]``, so a ray's
-    samples are adjacent; a pose's run lists its samples ``sample * R + ray`` ascending.
+    samples are adjacent; a pose's run lists its samples ``sample * R + ray`` ascending, and
+    ``store_h`` their surface heights (so the points are read in order, not gathered).
 
     Returns ``(starts, counts, hits, misses)``: pose ``j``'s samples are
     ``store[starts[j] : starts[j] + counts[j]]``. The caller makes room in the store for
@@ -215,6 +217,7 @@ def _lookup_kernel(
     s1 = off.shape[2]
     k = sel.shape[0]
     vis = np.empty((s1, n_r), np.bool_)
+    hgt = np.empty((s1, n_r), np.float32)
     hits = 0
     misses = 0
     starts = np.empty(k, np.int64)
@@ -254,6 +257,7 @@ def _lookup_kernel(
                     run = e
                 kept = keep[hd, r, s] or (s > 0 and h > h_prev + edge_step_m)
                 vis[s, r] = e >= run and kept
+                hgt[s, r] = h
                 h_prev = h
         f0 = state[0]
         m = 0
@@ -261,6 +265,7 @@ def _lookup_kernel(
             for r in range(n_r):
                 if vis[s, r]:
                     store[f0 + m] = s * n_r + r
+                    store_h[f0 + m] = hgt[s, r]
                     m += 1
         starts[j] = f0
         counts[j] = m
@@ -282,10 +287,9 @@ def _points_kernel(
     headings: np.ndarray,
     ids: np.ndarray,
     store: np.ndarray,
+    store_h: np.ndarray,
     rel_x: np.ndarray,
     rel_y: np.ndarray,
-    off: np.ndarray,
-    heights: np.ndarray,
     sigma_inv_dist: np.ndarray,
     sensor_of: np.ndarray,
     normals: np.ndarray,
@@ -295,9 +299,10 @@ def _points_kernel(
     """World points of the samples :func:`_lookup_kernel` returned (numba):
     :meth:`DepthSensors.scan_from`'s float32 gathers, range noise along the beam and origin
     shift, in the same operations; with each point's robot id (``ids`` of its pose) and
-    sensor code. Returns ``(points, robot, sensor)``."""
+    sensor code. Returns ``(points, robot, sensor)``. (``pixel`` is unused: the heights come
+    from ``store_h``; kept so both kernels take the poses alike.)"""
     k = sel.shape[0]
-    n_r_s = off.shape[0] // 8
+    n_r_s = rel_x.shape[0] // 8
     n = 0
     for j in range(k):
         n += counts[j]
@@ -309,7 +314,6 @@ def _points_kernel(
     for j in range(k):
         q = sel[j]
         base = headings[q] * n_r_s
-        px = pixel[q]
         ox = origin[q, 0]
         oy = origin[q, 1]
         oz = origin[q, 2]
@@ -319,7 +323,7 @@ def _points_kernel(
             t = base + store[a + c]
             dx = rel_x[t]
             dy = rel_y[t]
-            dz = heights[px + off[t]] - oz
+            dz = store_h[a + c] - oz  # (the height at pixel + offset, stored at lookup)
             if noisy:
                 g = normals[start + i] * sigma_inv_dist[t] + one
                 dx = dx * g
@@ -432,8 +436,6 @@ class DepthSensors:
         self.points_args = (
             self._rel_x_flat,
             self._rel_y_flat,
-            self._off_flat,
-            self.heights.flat,
             self._sigma_inv_dist_flat,
             self._sensor_flat,
         )
@@ -521,6 +523,7 @@ class DepthSensors:
             self._pose_start = np.full(n_poses, -1, dtype=np.int64)
             self._pose_len = np.zeros(n_poses, dtype=np.int64)
             self._store = np.empty(1 << 16, dtype=self._loc_dtype)
+            self._store_h = np.empty(1 << 16, dtype=np.float32)
             self._store_state = np.zeros(2, dtype=np.int64)  # fill, poses cached
             self._tab_geometry = (
                 self._off_hrs,
@@ -545,10 +548,20 @@ class DepthSensors:
             size = self._store.shape[0]
             while size < need:
                 size *= 2
+            fill = self._store.shape[0]
             grown = np.empty(size, dtype=self._store.dtype)
-            grown[: self._store.shape[0]] = self._store
+            grown[:fill] = self._store
             self._store = grown
-        return (*self._tab_geometry, self._store, self._store_state, *self._tab_shape)
+            grown_h = np.empty(size, dtype=np.float32)
+            grown_h[:fill] = self._store_h
+            self._store_h = grown_h
+        return (
+            *self._tab_geometry,
+            self._store,
+            self._store_h,
+            self._store_state,
+            *self._tab_shape,
+        )
 
     def _scan_jit(
         self,
@@ -585,6 +598,7 @@ class DepthSensors:
             headings,
             ids,
             self._store,
+            self._store_h,
             *self.points_args,
             normals,
             start,
