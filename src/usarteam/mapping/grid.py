@@ -163,20 +163,30 @@ def _graph(passable: np.ndarray, cost: np.ndarray, strict_corners: bool) -> csr_
 
 @jit.njit
 def _frontiers_kernel(grid: np.ndarray) -> np.ndarray:
-    """:func:`frontiers` of a ``uint8`` grid (numba)."""
+    """:func:`frontiers` of a ``uint8`` grid (numba): UNKNOWN dilated by one cell in
+    8-connectivity as a column pass then a row pass (a traversable cell is not UNKNOWN itself,
+    so the 3 x 3 block including it is its 8-neighbourhood), kept on traversable cells."""
     h, w = grid.shape
+    col = np.zeros((h, w), np.bool_)  # UNKNOWN in rows r - 1 .. r + 1 of column c
+    for r in range(h):
+        for c in range(w):
+            if grid[r, c] == 0:
+                col[r, c] = True
+                if r > 0:
+                    col[r - 1, c] = True
+                if r + 1 < h:
+                    col[r + 1, c] = True
     out = np.zeros((h, w), np.bool_)
     for r in range(h):
         for c in range(w):
             g = grid[r, c]
-            if g != 1 and g != 2:
-                continue
-            found = False
-            for rr in range(max(r - 1, 0), min(r + 2, h)):
-                for cc in range(max(c - 1, 0), min(c + 2, w)):
-                    if grid[rr, cc] == 0 and (rr != r or cc != c):
-                        found = True
-            out[r, c] = found
+            if g == 1 or g == 2:
+                near = col[r, c]
+                if c > 0:
+                    near = near or col[r, c - 1]
+                if c + 1 < w:
+                    near = near or col[r, c + 1]
+                out[r, c] = near
     return out
 
 
@@ -189,8 +199,7 @@ def _dijkstra_kernel(
     d_row: np.ndarray,
     d_col: np.ndarray,
     strict_corners: bool,
-    width: float,
-    n_buckets: int,
+    max_buckets: int,
 ) -> np.ndarray:
     """:func:`distance_map`'s graph and shortest paths in one kernel (numba): a bucket queue
     (Dial's algorithm on real weights, buckets ``width`` wide, ``n_buckets`` of them reused
@@ -205,6 +214,25 @@ def _dijkstra_kernel(
     for bit (each distance is the float sum along the path that minimises it)."""
     h, w = passable.shape
     n = h * w
+    # Bucket width: the lightest edge between passable cells (a straight move between two of
+    # the cheapest cells); the heaviest is a diagonal between two of the dearest. Negative or
+    # NaN costs, or costs spread too wide, give an empty result (the caller's numpy path then
+    # raises or runs scipy).
+    lo = np.inf
+    hi = 0.0
+    for r in range(h):
+        for c in range(w):
+            if passable[r, c]:
+                x = cost[r, c]
+                if not x >= 0.0:
+                    return np.empty(0)
+                lo = min(lo, x)
+                hi = max(hi, x)
+    width = max(lo, 1e-9)
+    spread = max(np.sqrt(2.0) * hi, 1e-9) / width
+    if not spread < max_buckets:
+        return np.empty(0)
+    n_buckets = np.int64(spread) + 2
     dist = np.full(n, np.inf)
     cap = 8 * n + sources.shape[0] + 1
     e_node = np.empty(cap, np.int64)
@@ -259,7 +287,7 @@ def _dijkstra_kernel(
                 if nd < dist[v]:
                     dist[v] = nd
                     if n_e == cap:
-                        return dist[:0]  # (cells relaxed again and again: scipy instead)
+                        return np.empty(0)  # (cells relaxed again and again: scipy instead)
                     q = np.int64(nd / width) % n_buckets
                     e_node[n_e] = v
                     e_dist[n_e] = nd
@@ -354,9 +382,6 @@ def distance_map(
     cost = np.asarray(cost, dtype=np.float64)
     if cost.shape != (h, w):
         raise ValueError(f"cost shape {cost.shape} does not match passable shape {(h, w)}")
-    c_pass = cost[passable]
-    if c_pass.size and c_pass.min() < 0:  # (NaN passes, as np.any(c < 0) lets it)
-        raise ValueError("cost must be >= 0 on passable cells")
     src = np.asarray(sources)
     if src.dtype == bool:
         if src.shape != (h, w):
@@ -368,29 +393,24 @@ def distance_map(
         src = src[inside]
         src = src[passable[src[:, 0], src[:, 1]]]
         src_flat = np.unique(src[:, 0] * w + src[:, 1])
+    if jit.enabled() and src_flat.size:
+        out = _dijkstra_kernel(
+            np.ascontiguousarray(passable),
+            np.ascontiguousarray(cost),
+            src_flat.astype(np.int64, copy=False),
+            _HALF_LEN,
+            _D_ROW,
+            _D_COL,
+            bool(strict_corners),
+            _MAX_BUCKETS,
+        )
+        if out.shape[0] == h * w:  # (impassable cells are never reached: inf)
+            return out.reshape(h, w)
+    c_pass = cost[passable]
+    if c_pass.size and c_pass.min() < 0:  # (NaN passes, as np.any(c < 0) lets it)
+        raise ValueError("cost must be >= 0 on passable cells")
     if src_flat.size == 0:
         return np.full((h, w), np.inf)
-    if jit.enabled():
-        # Bucket width: the lightest edge between passable cells (a straight move between two
-        # of the cheapest cells); the heaviest is a diagonal between two of the dearest.
-        lo, hi = float(c_pass.min()), float(c_pass.max())
-        width = max(lo, 1e-9)
-        spread = max(_SQRT2 * hi, 1e-9) / width  # (NaN or inf costs: scipy below)
-        if spread < _MAX_BUCKETS:
-            n_buckets = int(spread) + 2
-            out = _dijkstra_kernel(
-                np.ascontiguousarray(passable),
-                np.ascontiguousarray(cost),
-                src_flat.astype(np.int64, copy=False),
-                _HALF_LEN,
-                _D_ROW,
-                _D_COL,
-                bool(strict_corners),
-                width,
-                n_buckets,
-            )
-            if out.shape[0] == h * w:  # (impassable cells are never reached: inf)
-                return out.reshape(h, w)
     out = np.full(h * w, np.inf)
     graph = _graph(passable, cost, strict_corners)
     dist = dijkstra(graph, directed=True, indices=src_flat, min_only=True)

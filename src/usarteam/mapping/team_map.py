@@ -643,9 +643,7 @@ class TeamMap:
 
     def path_cost(self) -> np.ndarray:
         """``float64 [H, W]`` cell entry costs: 1 for open, ``climb_cost`` for climbable."""
-        cost = np.ones(self.shape)
-        cost[self._merged == _CLIMBABLE] = self.config.climb_cost
-        return cost
+        return np.where(self._merged == _CLIMBABLE, float(self.config.climb_cost), 1.0)
 
     def distance_map(
         self,
