@@ -97,7 +97,7 @@ def _update_kernel(
     return True
 
 
-@jit.njit
+@jit.njit(inline=True)
 def _bump_kernel(
     robot_cls: np.ndarray,
     votes: np.ndarray,
