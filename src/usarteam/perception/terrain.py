@@ -424,14 +424,14 @@ def _classify_kernel(
         coef[g, 0] = (cvv * cuz - cuv * cvz) * inv
         coef[g, 1] = (cuu * cvz - cuv * cuz) * inv
     for i in range(n):
+        # Branch-free (the comparisons are coin flips): the residual's running max and min
+        # per group; groups that were not fitted get a range nobody reads.
         g = g_of[i]
-        if not ok[g]:
-            continue  # (a range is only reported for fitted groups)
         r = z_[i] - coef[g, 0] * u_[i] - coef[g, 1] * v_[i]  # (float32 widened exactly)
-        if r > rng_[g, 0]:
-            rng_[g, 0] = r
-        if r < rng_[g, 1]:
-            rng_[g, 1] = r
+        hi = rng_[g, 0]
+        lo = rng_[g, 1]
+        rng_[g, 0] = r if r > hi else hi
+        rng_[g, 1] = r if r < lo else lo
     out = np.empty((8, n_g))  # robot, row, col, n, tan, step, mean z, tall (exact in float64)
     m = 0
     for s in range(n_seg):

@@ -247,26 +247,26 @@ def _lookup_kernel(
                 continue
         misses += 1
         z = origin[sel[j], 2]
+        # Branch-free (visibility flips unpredictably along a ray): selects and bitwise ands.
         for r in range(n_r):
             run = -np.inf
             h_prev = np.float32(0.0)
             for s in range(s1):
                 h = heights[px + off[hd, r, s]]
                 e = (h - z) * inv_dist[hd, r, s]
-                if e > run:
-                    run = e
-                kept = keep[hd, r, s] or (s > 0 and h > h_prev + edge_step_m)
-                vis[s, r] = e >= run and kept
+                run = e if e > run else run
+                kept = keep[hd, r, s] | ((s > 0) & (h > h_prev + edge_step_m))
+                vis[s, r] = (e >= run) & kept
                 hgt[s, r] = h
                 h_prev = h
         f0 = state[0]
         m = 0
         for s in range(s1):
             for r in range(n_r):
-                if vis[s, r]:
-                    store[f0 + m] = s * n_r + r
-                    store_h[f0 + m] = hgt[s, r]
-                    m += 1
+                # Written always, kept when visible (the caller made room for a whole pose).
+                store[f0 + m] = s * n_r + r
+                store_h[f0 + m] = hgt[s, r]
+                m += np.int64(vis[s, r])
         starts[j] = f0
         counts[j] = m
         state[0] = f0 + m
