@@ -464,7 +464,6 @@ def _classify_kernel(
 def _finish_kernel(
     m: int,
     packed: np.ndarray,
-    slope: np.ndarray,
     open_slope_deg: float,
     open_step_m: float,
     climb_slope_deg: float,
@@ -482,7 +481,7 @@ def _finish_kernel(
         ints[1, i] = np.int32(packed[1, i])
         ints[2, i] = np.int32(packed[2, i])
         ints[3, i] = np.int32(packed[3, i])
-        sl, sp, hz = slope[i], packed[5, i], packed[6, i]
+        sl, sp, hz = packed[4, i], packed[5, i], packed[6, i]
         c = 2
         if sl <= open_slope_deg and sp <= open_step_m and hz <= open_step_m:
             c = 1
@@ -756,8 +755,10 @@ class TerrainClassifier:
             return None
         if m == 0:
             return TerrainObservation.empty()
-        slope = np.arctan(packed[4, :m]) * (180.0 / math.pi)  # numpy's arctan, as numpy's path
-        ints, floats, cls = _finish_kernel(m, packed, slope, *self._finish_args)
+        slope = packed[4, :m]
+        np.arctan(slope, out=slope)  # numpy's arctan, as numpy's path, then its product:
+        slope *= 180.0 / math.pi  # packed[4] now holds the slopes in degrees
+        ints, floats, cls = _finish_kernel(m, packed, *self._finish_args)
         return TerrainObservation(
             ints[0], ints[1], ints[2], cls, ints[3], floats[0], floats[1], floats[2]
         )

@@ -543,6 +543,9 @@ class DepthSensors:
             )
         fill = int(self._store_state[0]) if self._cache_cap > 0 else 0
         need = fill + k * self._s1 * self.n_rays
+        args = self.__dict__.get("_cache_args")
+        if args is not None and need <= self._store.shape[0]:
+            return args
         if need > self._store.shape[0]:
             # Double the store (the poses cached so far stay valid) until k poses fit.
             size = self._store.shape[0]
@@ -555,13 +558,14 @@ class DepthSensors:
             grown_h = np.empty(size, dtype=np.float32)
             grown_h[:fill] = self._store_h
             self._store_h = grown_h
-        return (
+        args = self._cache_args = (
             *self._tab_geometry,
             self._store,
             self._store_h,
             self._store_state,
             *self._tab_shape,
         )
+        return args
 
     def _scan_jit(
         self,
