@@ -155,8 +155,6 @@ class CellPlanes:
     ``dx, dy``)."""
 
 
-_NO_RUNS = np.zeros(0, dtype=np.int64)
-
 # Rows of the per-group sums: count, then the sums of u, v, z and of their products.
 _N, _SU, _SV, _SZ = 0, 1, 2, 3
 # Second moments (rows 4..9 of the sums) as products of the means (rows 1..3): uu uv vv uz vz zz.
@@ -254,9 +252,6 @@ def _classify_kernel(
     pts: np.ndarray,
     robot: np.ndarray,
     counts: np.ndarray,
-    seg_start_in: np.ndarray,
-    seg_len_in: np.ndarray,
-    from_counts: bool,
     scale_xy: np.float32,
     rows: int,
     cols: int,
@@ -271,41 +266,37 @@ def _classify_kernel(
     operations, in the same order, as the numpy path of :meth:`TerrainClassifier.classify`
     (bincount sums in point order, the closed-form fit, max minus min residual).
 
-    The robots' runs of points come from ``counts`` (``from_counts``: the world's scans, robot
-    after robot in ascending id) or from ``seg_start_in, seg_len_in`` (:func:`_robot_segments`).
-    Returns ``(m, packed, first robot, last robot)``: ``packed [8, >= m]`` holds robot, row,
-    col, points, tan(slope), step, mean z and the tall flag of the ``m`` classified cells in
+    The robots' runs of points come from ``counts`` (points per run, robot after robot in
+    ascending id: the world's scans, or :func:`_robot_segments` of a sorted scan). Returns
+    ``(m, packed, first robot, last robot)``: ``packed [8, >= m]`` holds robot, row, col,
+    points, tan(slope), step, mean z and the tall flag of the ``m`` classified cells in
     (robot, row, col) order; ``m = -2`` when ``counts`` do not describe ascending runs (the
     caller then sorts) and ``m = -1`` when a point is not finite or off the grid (the caller
     then takes the numpy path, which drops such points)."""
     n = pts.shape[0]
-    if from_counts:
-        n_seg = 0
-        total = 0
-        for c in counts:
-            if c < 0:
-                return -2, np.empty((8, 0)), 0, 0
-            total += c
-            if c > 0:
-                n_seg += 1
-        if total != n or n_seg == 0:
-            return -2, np.empty((8, 0)), 0, 0
-        seg_start = np.empty(n_seg, np.int64)
-        seg_len = np.empty(n_seg, np.int64)
-        pos = 0
-        j = 0
-        for c in counts:
-            if c > 0:
-                seg_start[j] = pos
-                seg_len[j] = c
-                if j > 0 and robot[pos] <= robot[seg_start[j - 1]]:
-                    return -2, np.empty((8, 0)), 0, 0
-                j += 1
-            pos += c
-    else:
-        seg_start = seg_start_in
-        seg_len = seg_len_in
-        n_seg = seg_start.shape[0]
+    none = np.empty((8, 0))
+    n_seg = 0
+    total = 0
+    for c in counts:
+        if c < 0:
+            return -2, none, 0, 0
+        total += c
+        if c > 0:
+            n_seg += 1
+    if total != n or n_seg == 0:
+        return -2, none, 0, 0
+    seg_start = np.empty(n_seg, np.int64)
+    seg_len = np.empty(n_seg, np.int64)
+    pos = 0
+    j = 0
+    for c in counts:
+        if c > 0:
+            seg_start[j] = pos
+            seg_len[j] = c
+            if j > 0 and robot[pos] <= robot[seg_start[j - 1]]:
+                return -2, none, 0, 0
+            j += 1
+        pos += c
     r_first = np.int64(robot[seg_start[0]])
     r_last = np.int64(robot[seg_start[n_seg - 1]])
     u_ = np.empty(n, np.float32)
@@ -330,7 +321,7 @@ def _classify_kernel(
         inside = (fx >= 0) & (fx < colsf) & (fy >= 0) & (fy < rowsf) & (z - z == 0)
         bad |= not inside
     if bad:
-        return -1, np.empty((8, 0)), r_first, r_last
+        return -1, none, r_first, r_last
     for i in range(n):
         ci_[i] = np.int64(np.floor(pts[i, 0] * scale_xy))
         ri_[i] = np.int64(np.floor(pts[i, 1] * scale_xy))
@@ -649,7 +640,7 @@ class TerrainClassifier:
         )
         if fast and counts is not None and counts.dtype == np.int64 and counts.ndim == 1:
             # The world's scans: the runs of points come from the counts, inside the kernel.
-            obs = self._classify_jit(pts, robot, counts, _NO_RUNS, _NO_RUNS, True, n_robots)
+            obs = self._classify_jit(pts, robot, counts, n_robots)
             if obs is not None:
                 return obs
         seg_start, seg_robot, seg_len, order = _robot_segments(robot, counts)
@@ -660,10 +651,7 @@ class TerrainClassifier:
             obs = self._classify_jit(
                 pts if order is None else pts[order],
                 robot if order is None else robot[order],
-                _NO_RUNS,
-                seg_start.astype(np.int64, copy=False),
-                seg_len.astype(np.int64, copy=False),
-                False,
+                seg_len.astype(np.int64),
                 n_robots,
             )
             if obs is not None:
@@ -736,17 +724,12 @@ class TerrainClassifier:
         pts: np.ndarray,
         robot: np.ndarray,
         counts: np.ndarray,
-        seg_start: np.ndarray,
-        seg_len: np.ndarray,
-        from_counts: bool,
         n_robots: int | None,
     ) -> TerrainObservation | None:
         """The numba path of :meth:`classify` (bit-identical to the numpy path); ``None``
         when a point is not finite or off the grid (the numpy path handles those) or when
         ``counts`` do not describe ascending runs (the caller then sorts)."""
-        m, packed, r_lo, r_hi = _classify_kernel(
-            pts, robot, counts, seg_start, seg_len, from_counts, *self._kernel_args
-        )
+        m, packed, r_lo, r_hi = _classify_kernel(pts, robot, counts, *self._kernel_args)
         if m == -2:
             return None
         if r_lo < 0 or (n_robots is not None and r_hi >= n_robots):

@@ -1,16 +1,20 @@
 """The compiled kernels' switch: numba where it is installed, the numpy code otherwise.
 
-The hot loops of the sensing pipeline (the plane fit per cell, the team-map merge, the
-distance map's Dijkstra, the depth scan's gathers) have two implementations: vectorised numpy
-(the reference) and a numba kernel that runs the very same floating-point operations in the
-same order, one pass over the points instead of a fixed number of numpy calls per scan (a scan
-holds a few robots, so numpy's per-call cost dominated). The results are bit-identical
-(``tests/test_jit_kernels_exact.py`` runs both on the same inputs and compares every byte).
+The hot loops of the sensing pipeline (the world step and visibility lookup, the depth
+points, the plane fit per cell, the team-map merge, visits and bumps, the planners' frontiers
+and distance map) have two implementations: vectorised numpy (the reference) and a numba
+kernel that runs the very same floating-point operations in the same order, one call per stage
+instead of a fixed number of numpy calls per scan (a scan holds a few robots, so numpy's
+per-call cost dominated). The results are bit-identical (``tests/test_jit_kernels_exact.py``
+and ``tests/test_pipeline_kernels_exact.py`` run both on the same inputs and compare every
+byte).
 
 The numba kernels are used when :func:`enabled` is true: numba importable and the environment
 variable ``USARTEAM_NUMBA`` not ``"0"``. :func:`numpy_only` switches them off for a block
-(tests, comparisons). Kernels are compiled on first use and cached on disk
-(``cache=True``: a few seconds once per machine, then ~0.1 s per process).
+(tests, comparisons). Kernels are compiled on first use (a run compiles only what it calls)
+and cached on disk next to the sources (``cache=True``: once per checkout, then ~0.1 s per
+process); helpers called only from other kernels are inlined into them
+(``njit(inline=True)``).
 """
 
 from __future__ import annotations
