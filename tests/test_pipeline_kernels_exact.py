@@ -84,6 +84,12 @@ def test_fold_step_with_kernels_equals_numpy(config: WorldConfig) -> None:
         assert counters == ref_counters
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 def _map_after(ops) -> TeamMap:
     tmap = TeamMap((6, 7), 3)
     for name, args in ops:
@@ -105,8 +111,10 @@ def test_mark_blocked_and_record_moves_kernels_equal_numpy() -> None:
         rows_all, cols_all = rng.integers(1, 5, 3), rng.integers(1, 6, 3)
         env_now = rng.integers(0, 3, 3)
         heads = rng.integers(0, 8, 3)
-        args = (np.arange(3), prims, collided, rows_all, cols_all, heads, env_now)
-        ops.append(("record_moves", (*args, np.zeros(3, np.int64))))
+        # The world hands out read-only views of its rows, cols, headings and counters.
+        state = [_read_only(a) for a in (rows_all, cols_all, heads, env_now)]
+        args = (np.arange(3), prims, collided, *state, np.zeros(3, np.int64))
+        ops.append(("record_moves", args))
         if rng.random() < 0.1:
             ops.append(("mark_victim", (int(rng.integers(0, 6)), int(rng.integers(0, 7)))))
     got = _map_after(ops)

@@ -32,6 +32,17 @@ _SQRT2 = float(np.sqrt(2.0))
 _UNKNOWN, _OPEN, _CLIMBABLE = int(CellClass.UNKNOWN), int(CellClass.OPEN), int(CellClass.CLIMBABLE)
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a``: the kernels take the planners' inputs read-only whoever owns
+    them (the team map's own grid, ``World.rows`` views, fresh arrays), so each compiles once
+    (numba types writable and read-only arrays apart)."""
+    if not a.flags.writeable:
+        return a
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 def traversable_mask(grid: np.ndarray) -> np.ndarray:
     """``bool`` mask of known traversable cells (OPEN or CLIMBABLE) of a class grid.
 
@@ -52,7 +63,7 @@ def frontiers(grid: np.ndarray) -> np.ndarray:
         ``bool [H, W]``.
     """
     if jit.enabled() and grid.ndim == 2 and grid.dtype == np.uint8:
-        return _frontiers_kernel(grid)
+        return _frontiers_kernel(_read_only(grid))
     unknown = grid == _UNKNOWN
     # Dilate UNKNOWN by one cell in 8-connectivity with padded slicing.
     p = np.pad(unknown, 1, constant_values=False)
@@ -462,8 +473,8 @@ def next_steps_towards(
         return _next_steps_kernel(
             np.ascontiguousarray(dist),
             np.ascontiguousarray(passable),
-            rows,
-            cols,
+            _read_only(rows),
+            _read_only(cols),
             _D_ROW,
             _D_COL,
             bool(strict_corners),
