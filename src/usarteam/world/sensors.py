@@ -201,7 +201,7 @@ def _lookup_kernel(
     px_per_cell: int,
     width_px: int,
     n_cols: int,
-) -> tuple[np.ndarray, np.ndarray, int, int]:
+) -> tuple[np.ndarray, np.ndarray, int, int, int]:
     """The returned samples of the poses ``sel`` (rows of ``pixel``, ``origin``,
     ``headings``), as runs of ``store`` (numba): :meth:`DepthSensors._line_of_sight`'s float32
     elevations, visibility against the running maximum, thinning and rising edges, computed
@@ -210,7 +210,7 @@ def _lookup_kernel(
     samples are adjacent; a pose's run lists its samples ``sample * R + ray`` ascending, and
     ``store_h`` their surface heights (so the points are read in order, not gathered).
 
-    Returns ``(starts, counts, hits, misses)``: pose ``j``'s samples are
+    Returns ``(starts, counts, hits, misses, total)``: pose ``j``'s samples are
     ``store[starts[j] : starts[j] + counts[j]]``. The caller makes room in the store for
     ``len(sel)`` poses first (:meth:`DepthSensors.cache_args`)."""
     n_r = off.shape[1]
@@ -274,7 +274,10 @@ def _lookup_kernel(
             pose_start[pose] = f0
             pose_len[pose] = m
             state[1] += 1
-    return starts, counts, hits, misses
+    total = 0
+    for j in range(k):
+        total += counts[j]
+    return starts, counts, hits, misses, total
 
 
 @jit.njit
@@ -576,7 +579,7 @@ class DepthSensors:
         ids: np.ndarray,
         rng: np.random.Generator,
         noise_table: np.ndarray | None,
-        looked_up: tuple[np.ndarray, np.ndarray, int, int] | None = None,
+        looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """A scan of the poses ``sel`` (rows of ``pixel``, ``origin``, ``headings``, ``ids``)
         with the compiled kernels: the visible samples through the visibility cache (or
@@ -584,11 +587,10 @@ class DepthSensors:
         ``rng`` as the numpy path draws it, then the points."""
         if looked_up is None:
             looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(sel.shape[0]))
-        starts, counts, hits, misses = looked_up
+        starts, counts, hits, misses, n = looked_up
         if self._cache_cap > 0:  # (without a cache nothing is counted, as in numpy)
             self.cache_hits += hits
             self.cache_misses += misses
-        n = int(counts.sum())
         noisy = bool(self._sigma > 0 and n > 0)
         normals, start = _EMPTY_F32, 0
         if noisy:
@@ -672,7 +674,7 @@ class DepthSensors:
         *,
         ins_error: np.ndarray | None = None,
         noise_table: np.ndarray | None = None,
-        looked_up: tuple[np.ndarray, np.ndarray, int, int] | None = None,
+        looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).
 
@@ -709,7 +711,7 @@ class DepthSensors:
             # INS noise places the points in numpy: the samples as table indices.
             if looked_up is None:
                 looked_up = _lookup_kernel(sel, pixel, origin, headings, *self.cache_args(k))
-            starts, counts, hits, misses = looked_up
+            starts, counts, hits, misses, _ = looked_up
             if self._cache_cap > 0:
                 self.cache_hits += hits
                 self.cache_misses += misses

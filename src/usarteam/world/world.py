@@ -751,7 +751,7 @@ class World:
         k = len(done)
         robots = np.array(done, dtype=np.int64)
         depth = self._depth
-        prims, collided, n_tags, starts, counts, hits, misses = _advance_kernel(
+        prims, collided, n_tags, looked_up = _advance_kernel(
             robots, *self._kernel_state(), *depth.cache_args(k)
         )
         if n_tags:
@@ -774,7 +774,6 @@ class World:
                     )
                 )
         self.n_steps += k
-        looked_up = (starts, counts, hits, misses)
         if self._ins_noisy:
             # A fresh INS reading per scanning robot (as scan() draws it); the points are
             # placed with it in numpy.
@@ -1153,7 +1152,7 @@ def _advance_kernel(
 ) -> tuple:
     """:func:`_complete_kernel` then the completed robots' visible samples through the
     visibility cache (:func:`~usarteam.world.sensors._lookup_kernel`) in one call:
-    ``(primitives, collided, tags placed, starts, counts, hits, misses)``. The caller makes
+    ``(primitives, collided, tags placed, the lookup's result)``. The caller makes
     room in the store first (:meth:`DepthSensors.cache_args`)."""
     prims, collided = _complete_kernel(
         done,
@@ -1181,7 +1180,7 @@ def _advance_kernel(
     for p in prims:
         if p == 4:
             n_tags += 1
-    starts, counts, hits, misses = _lookup_kernel(
+    looked_up = _lookup_kernel(
         done,
         pix,
         origin,
@@ -1202,7 +1201,7 @@ def _advance_kernel(
         width,
         n_cols,
     )
-    return prims, collided, n_tags, starts, counts, hits, misses
+    return prims, collided, n_tags, looked_up
 
 
 def _copy_plain(value: Any) -> Any:
