@@ -98,13 +98,25 @@ def steps_only(env: gymnasium.Env, seed: int, seconds: float) -> float:
     return done / in_step
 
 
-def reset_ms(env: gymnasium.Env, n: int) -> float:
-    """Mean ``reset(seed=k)`` time over ``n`` seeds (after one warm-up reset)."""
-    env.reset(seed=10_000)
-    t0 = time.perf_counter()
-    for k in range(n):
-        env.reset(seed=k)
-    return (time.perf_counter() - t0) / n * 1e3
+def reset_ms(env: gymnasium.Env, seeds: range, scenario: str | None = None) -> tuple[float, float]:
+    """Mean ``reset(seed=k)`` time over ``seeds`` (after one warm-up reset), in ms, and with
+    ``scenario`` the mean time of generating each reset's layout again right after it
+    (``builtin_scene(scenario, info["layout"])``, timed apart: the reset's generation share,
+    measured under the same load). Each call gets seeds no other call used, so every
+    Rescue-v0 reset generates and builds a layout it never saw (no cache hit)."""
+    from usarteam.scene import builtin_scene
+
+    env.reset(seed=10_000_000 + seeds.start)
+    total = gen = 0.0
+    for k in seeds:
+        t0 = time.perf_counter()
+        _, info = env.reset(seed=k)
+        total += time.perf_counter() - t0
+        if scenario is not None:
+            t0 = time.perf_counter()
+            builtin_scene(scenario, info["layout"])
+            gen += time.perf_counter() - t0
+    return total / len(seeds) * 1e3, gen / len(seeds) * 1e3
 
 
 def parallel_stepper(env, seed: int) -> Callable[[], int]:
@@ -183,7 +195,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs (best is shown)")
-    ap.add_argument("--resets", type=int, default=30, help="seeds per reset() timing")
+    ap.add_argument("--resets", type=int, default=30, help="fresh seeds per reset() timing")
     ap.add_argument("--where", action="store_true", help="profile a batch's world-steps")
     args = ap.parse_args()
     try:
@@ -240,8 +252,13 @@ def main() -> None:
         "steps/s",
         "",
     )
-    r_ms = min(reset_ms(rescue, args.resets) for _ in range(rep))
-    g_ms = min(reset_ms(grid, args.resets) for _ in range(rep))
+    n = args.resets
+    r_runs, g_runs = [], []
+    for i in range(rep):  # alternating, fresh seeds every run
+        seeds = range(1000 + i * n, 1000 + (i + 1) * n)
+        r_runs.append(reset_ms(rescue, seeds, "default"))
+        g_runs.append(reset_ms(grid, seeds))
+    (r_ms, gen_ms), (g_ms, _) = min(r_runs), min(g_runs)
     table.add_row(
         "Rescue-v0 reset() (fresh layout per seed)",
         f"{r_ms:.2f} ms",
@@ -249,6 +266,10 @@ def main() -> None:
         f"{g_ms:.2f} ms",
         f"{r_ms / g_ms:.1f}x the time",
         "< 1 ms",
+    )
+    table.add_row("  its layout generation", f"{gen_ms:.2f} ms", "", "", "", "")
+    table.add_row(
+        "  the rest (world, first scans, map, obs)", f"{r_ms - gen_ms:.2f} ms", "", "", "", ""
     )
     rescue.close()
     grid.close()

@@ -17,11 +17,13 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
 from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
@@ -179,6 +181,33 @@ def _lay_out(
     area_m2: float, n: int, layout: LayoutConfig, rng: np.random.Generator
 ) -> tuple[int, int, Rect, list[Rect]]:
     """Choose the grid size, the hall and the sub-scene rectangles."""
+    k_bot = n // 2
+    near = _layout_options(area_m2, n, layout)
+    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
+    n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
+    rects: list[Rect] = []
+    r0 = 1
+    col = 1
+    for w in _split_widths((n + 1) // 2, d_top, n_cols, layout, rng):
+        rects.append(Rect(r0, col, r0 + d_top, col + w))
+        col += w + 1
+    hall_r0 = r0 + d_top + 1
+    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
+    if k_bot:
+        r0 = hall.row1 + 1
+        col = 1
+        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
+            rects.append(Rect(r0, col, r0 + d_bot, col + w))
+            col += w + 1
+    return n_rows, n_cols, hall, rects
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_options(
+    area_m2: float, n: int, layout: LayoutConfig
+) -> tuple[tuple[float, int, int, int, int], ...]:
+    """The layouts ``(err, d_top, d_bot, h_hall, n_cols)`` within 1 % of the best area match
+    (a pure function of the family: computed once, then the seed picks one of them)."""
     target_cells = area_m2 / CELL_SIZE_M**2
     k_top, k_bot = (n + 1) // 2, n // 2
     min_hall = max(20, layout.min_starts_per_subscene * n)
@@ -203,24 +232,7 @@ def _lay_out(
             f"{SUBSCENE_MIN_M2:g}-{SUBSCENE_MAX_M2:g} m2 and the hall >= {min_hall} cells)"
         )
     best = min(o[0] for o in options)
-    near = [o for o in options if o[0] <= best + 0.01]
-    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
-    n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
-    rects: list[Rect] = []
-    r0 = 1
-    col = 1
-    for w in _split_widths(k_top, d_top, n_cols, layout, rng):
-        rects.append(Rect(r0, col, r0 + d_top, col + w))
-        col += w + 1
-    hall_r0 = r0 + d_top + 1
-    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
-    if k_bot:
-        r0 = hall.row1 + 1
-        col = 1
-        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
-            rects.append(Rect(r0, col, r0 + d_bot, col + w))
-            col += w + 1
-    return n_rows, n_cols, hall, rects
+    return tuple(o for o in options if o[0] <= best + 0.01)
 
 
 def _row_fits(k: int, depth: int, n_cols: int, layout: LayoutConfig) -> bool:
@@ -375,6 +387,10 @@ def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
 
 _NC_KINDS = (ObjectKind.NON_CLIMBABLE_PILE, ObjectKind.WALL, ObjectKind.FURNITURE)
 _NC_WEIGHTS = np.array([0.45, 0.2, 0.35])
+_NC_CDF = _NC_WEIGHTS.cumsum()
+_NC_CDF /= _NC_CDF[-1]  # as rng.choice(p=...) builds it: the kernel draws one uniform on it
+_NC_KIND_VALUES = np.array([int(k) for k in _NC_KINDS], dtype=np.int64)
+_OBJECT_KINDS = tuple(ObjectKind)  # ObjectKind(k) by index (the enum call is slow)
 
 
 def _nc_object_size(kind: ObjectKind, rng: np.random.Generator) -> tuple[int, int, float]:
@@ -417,7 +433,7 @@ def _place_rubble(
     canvas: Canvas, work: _Work, target: int, layout: LayoutConfig, rng: np.random.Generator
 ) -> bool:
     """Cover exactly ``target`` cells with rubble without cutting off traversable space."""
-    n_rows, n_cols = work.covered.shape
+    n_cols = work.covered.shape[1]
     nc_target = round(target * rng.uniform(*layout.nc_share_range))
     # (a) ridges and (b) dead ends; their insides stay clear of rubble while it is placed.
     reserved = np.zeros_like(work.covered)
@@ -430,36 +446,10 @@ def _place_rubble(
             _place_dead_end(canvas, work, reserved, rng)
     entries = work.keep_clear.copy()
     work.keep_clear |= reserved
-    # Non-climbable objects first, each checked not to wall off any free cell.
-    for _ in range(80):
-        if work.covered.sum() >= nc_target:
-            break
-        kind = _NC_KINDS[int(rng.choice(len(_NC_KINDS), p=_NC_WEIGHTS))]
-        h, w, height_m = _nc_object_size(kind, rng)
-        if h > n_rows or w > n_cols or work.covered.sum() + h * w > target:
-            continue
-        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
-        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
-            continue
-        blocked = work.blocked.copy()
-        blocked[r : r + h, c : c + w] = True
-        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
-            continue
-        _add_object(canvas, work, kind, r, c, h, w, height_m, rng)
-    # Climbable piles (they never disconnect anything), then single-cell debris to the target.
-    for _ in range(120):
-        left = target - int(work.covered.sum())
-        if left < 4:
-            break
-        h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
-        if h > n_rows or w > n_cols or h * w > left:
-            continue
-        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
-        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
-            continue
-        _add_object(
-            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, h, w, float(rng.uniform(0.12, 0.30)), rng
-        )
+    if jit.enabled():  # steps (c) and (d) in one compiled pass: the same draws and objects
+        _rubble_jit(canvas, work, target, nc_target, rng)
+    else:
+        _rubble_reference(canvas, work, target, nc_target, rng)
     left = target - int(work.covered.sum())
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
     work.keep_clear = entries
@@ -499,6 +489,78 @@ def _place_rubble(
     for r, c in np.argwhere(pockets):
         _add_object(canvas, work, ObjectKind.NON_CLIMBABLE_PILE, int(r), int(c), 1, 1, 0.6, rng)
     return True
+
+
+def _rubble_reference(
+    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
+) -> None:
+    """Steps (c) and (d): non-climbable objects first, each checked not to wall off any free
+    cell, then climbable piles (they never disconnect anything); the numpy reference of
+    :func:`_rubble_jit`."""
+    n_rows, n_cols = work.covered.shape
+    for _ in range(80):
+        if work.covered.sum() >= nc_target:
+            break
+        kind = _NC_KINDS[int(rng.choice(len(_NC_KINDS), p=_NC_WEIGHTS))]
+        h, w, height_m = _nc_object_size(kind, rng)
+        if h > n_rows or w > n_cols or work.covered.sum() + h * w > target:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        blocked = work.blocked.copy()
+        blocked[r : r + h, c : c + w] = True
+        if not _connected_ok(~blocked, work.hall_entries & ~blocked):
+            continue
+        _add_object(canvas, work, kind, r, c, h, w, height_m, rng)
+    # Climbable piles (they never disconnect anything), then single-cell debris to the target.
+    for _ in range(120):
+        left = target - int(work.covered.sum())
+        if left < 4:
+            break
+        h, w = int(rng.integers(1, 4)), int(rng.integers(1, 5))
+        if h > n_rows or w > n_cols or h * w > left:
+            continue
+        r, c = int(rng.integers(0, n_rows - h + 1)), int(rng.integers(0, n_cols - w + 1))
+        if (work.covered[r : r + h, c : c + w] | work.keep_clear[r : r + h, c : c + w]).any():
+            continue
+        _add_object(
+            canvas, work, ObjectKind.CLIMBABLE_PILE, r, c, h, w, float(rng.uniform(0.12, 0.30)), rng
+        )
+
+
+def _rubble_jit(
+    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
+) -> None:
+    """:func:`_rubble_reference` by :func:`usarteam.scene.kernels.rubble_kernel`."""
+    n = work.covered.size + 1  # every object covers a cell of its own
+    cells = np.empty((n, 5), dtype=np.int64)
+    heights = np.empty(n, dtype=np.float64)
+    rect = work.rect
+    k = kernels.rubble_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.blocked,
+        work.keep_clear,
+        work.hall_entries,
+        rect.row0,
+        rect.col0,
+        canvas.px_per_cell,
+        int(target),
+        int(nc_target),
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        cells,
+        heights,
+    )
+    for (kind, r0, c0, r1, c1), height_m in zip(
+        cells[:k].tolist(), heights[:k].tolist(), strict=True
+    ):
+        work.objects.append(RubbleObject(_OBJECT_KINDS[kind], r0, c0, r1, c1, height_m))
 
 
 def _place_ridge(
@@ -647,6 +709,9 @@ def _dilate8(mask_cells: list[tuple[int, int]], shape: tuple[int, int]) -> np.nd
     return m
 
 
+_VICTIM_HEADINGS = (int(Heading.E), int(Heading.N), int(Heading.W), int(Heading.S))
+
+
 def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> bool:
     """Place one victim on open floor, reachable and visible from an accessible cell."""
     rect = work.rect
@@ -660,7 +725,8 @@ def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Genera
     n_skin = victim_skin_count()
     for _ in range(40):
         r, c = (int(v) for v in candidates[int(rng.integers(len(candidates)))])
-        heading = int(rng.choice([Heading.E, Heading.N, Heading.W, Heading.S]))
+        # rng.choice of the four headings: one integers(0, 4) draw.
+        heading = _VICTIM_HEADINGS[int(rng.integers(0, len(_VICTIM_HEADINGS)))]
         covered = int(rng.integers(0, math.floor(MAX_COVERED_FRACTION * n_skin) + 1)) / n_skin
         victim = Victim(rect.row0 + r, rect.col0 + c, covered, heading, index)
         _, (fr, fc) = victim_cells(victim)
@@ -686,10 +752,15 @@ def _victim_ok(
     rect = work.rect
     p = canvas.px_per_cell
     terrain = canvas.terrain(rect)
-    passable = traversable(terrain)
-    reach = reachable_from(passable, work.hall_entries)
-    if (passable & ~reach).any():
-        return False
+    if jit.enabled():
+        reach = np.empty(terrain.shape, dtype=bool)
+        if not kernels.reach_all_kernel(terrain, work.hall_entries, reach):
+            return False
+    else:
+        passable = traversable(terrain)
+        reach = reachable_from(passable, work.hall_entries)
+        if (passable & ~reach).any():
+            return False
     if not any(reach[r, c] for r, c in _neighbours4(body, reach.shape)):
         return False
     mask = np.zeros((canvas.rows, canvas.cols), dtype=bool)

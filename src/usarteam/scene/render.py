@@ -12,8 +12,11 @@ never the hue), furniture is desaturated blue/green-grey, clothes are saturated 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from usarteam.scene import jit as _jit
 from usarteam.scene.cells import HEADING_DELTAS, DistractorKind, ObjectKind
 from usarteam.scene.types import Distractor, RubbleObject, Victim
 
@@ -62,8 +65,18 @@ def _grey_texture(
     rgb: tuple[int, int, int], shape: tuple[int, int], noise: int, rng: np.random.Generator
 ) -> np.ndarray:
     """``uint8 [h, w, 3]`` of ``rgb`` with brightness-only noise (the hue never changes)."""
-    delta = rng.integers(-noise, noise + 1, size=shape)[..., None]
-    return np.clip(np.asarray(rgb, dtype=np.int32) + delta, 0, 255).astype(np.uint8)
+    delta = rng.integers(-noise, noise + 1, size=shape)
+    return _grey_levels(tuple(int(v) for v in rgb), int(noise))[delta + noise]
+
+
+@functools.lru_cache(maxsize=64)
+def _grey_levels(rgb: tuple[int, int, int], noise: int) -> np.ndarray:
+    """``uint8 [2 noise + 1, 3]``: ``clip(rgb + k, 0, 255)`` for ``k = -noise .. noise`` (the
+    texture's colours, looked up by its noise instead of computed per sample)."""
+    k = np.arange(-noise, noise + 1)[:, None]
+    out = np.clip(np.asarray(rgb, dtype=np.int32) + k, 0, 255).astype(np.uint8)
+    out.setflags(write=False)
+    return out
 
 
 def _tinted_texture(
@@ -88,6 +101,12 @@ def paint_floor(
 ) -> None:
     """Paint a floor texture into ``albedo[px_rows, px_cols]``."""
     view = albedo[px_rows, px_cols]
+    if _jit.enabled() and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels  # the same draws, written in place
+
+        levels = _grey_levels(tuple(int(v) for v in rgb), 6)
+        kernels.grey_texture_kernel(rng, view, levels, 6)
+        return
     view[...] = _grey_texture(rgb, view.shape[:2], 6, rng)
 
 
@@ -144,6 +163,24 @@ def render_object(
 ) -> None:
     """Rasterise ``obj`` into the arrays (surface = max of what is there and the object)."""
     p = px_per_cell
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels  # the same draws and values in one compiled pass
+
+        kernels.render_object_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            int(obj.kind),
+            int(obj.row0),
+            int(obj.col0),
+            int(obj.row1),
+            int(obj.col1),
+            float(obj.height_m),
+            p,
+            kernels.SURFACE_CONSTANTS,
+            kernels.SURFACE_COLOURS,
+        )
+        return
     rs = slice(obj.row0 * p, obj.row1 * p)
     cs = slice(obj.col0 * p, obj.col1 * p)
     z, rgb = object_surface(
@@ -179,6 +216,20 @@ def render_unit_piles(
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     k, p = len(cells), px_per_cell
     if k == 0:
+        return
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels
+
+        kernels.render_unit_piles_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            np.ascontiguousarray(cells),
+            np.ascontiguousarray(heights_m, dtype=np.float64).reshape(-1),
+            int(p),
+            kernels.SURFACE_CONSTANTS,
+            kernels.SURFACE_COLOURS,
+        )
         return
     d = np.broadcast_to(boundary_distance_px(p, p), (k, p, p))
     z = _climbable_z(d, np.asarray(heights_m, dtype=np.float64)[:, None, None], rng)
@@ -235,9 +286,37 @@ def victim_footprint_cells(victim: Victim) -> list[tuple[int, int]]:
 def _victim_raster(
     victim: Victim, px_per_cell: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Samples of the body: ``(py, px, height_m, part)`` arrays (global sample indices)."""
-    p = px_per_cell
+    """Samples of the body: ``(py, px, height_m, part)`` arrays (global sample indices).
+
+    The body's shape depends only on the heading and ``px_per_cell`` (every coordinate below
+    is a small multiple of 0.5, so the offsets from the cells' corner are exact wherever the
+    victim lies): it is computed once per heading and shifted to the victim.
+    """
     (hr, hc), (fr, fc) = victim_cells(victim)
+    p = int(px_per_cell)
+    oy, ox, height, part = _victim_template(int(victim.heading) % 8, p)
+    return oy + min(hr, fr) * p, ox + min(hc, fc) * p, height, part
+
+
+@functools.lru_cache(maxsize=64)
+def _victim_template(
+    heading: int, px_per_cell: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_victim_raster` of a victim with heading ``heading`` whose cells' corner is
+    sample ``(0, 0)`` (read-only arrays)."""
+    dr, dc = (int(v) for v in HEADING_DELTAS[heading])
+    hr, hc = max(dr, 0), max(dc, 0)  # head cell such that min(head, feet) is cell (0, 0)
+    out = _victim_raster_at(hr, hc, hr - dr, hc - dc, heading, px_per_cell)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _victim_raster_at(
+    hr: int, hc: int, fr: int, fc: int, heading: int, px_per_cell: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The body's samples for head cell ``(hr, hc)`` and feet cell ``(fr, fc)``."""
+    p = px_per_cell
     r0, r1 = min(hr, fr) * p, (max(hr, fr) + 1) * p
     c0, c1 = min(hc, fc) * p, (max(hc, fc) + 1) * p
     py, px = np.mgrid[r0:r1, c0:c1]
@@ -246,7 +325,7 @@ def _victim_raster(
     cx = ((hc + fc) / 2.0 + 0.5) * p
     dy = py + 0.5 - cy
     dx = px + 0.5 - cx
-    ang = np.pi / 4.0 * (int(victim.heading) % 8)
+    ang = np.pi / 4.0 * heading
     ux, uy = np.cos(ang), -np.sin(ang)  # heading unit vector in (x=col, y=row) samples
     t = dx * ux + dy * uy  # along the body, towards the head
     s = -dx * uy + dy * ux  # across
@@ -276,6 +355,27 @@ def render_victim(
         ``int64 [k, 2]`` sample indices ``(py, px)`` of the skin that stays visible.
     """
     py, px, hz, part = _victim_raster(victim, px_per_cell)
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and albedo.dtype == np.uint8:
+        from usarteam.scene import kernels
+
+        n_skin = int(np.count_nonzero(part == 1))
+        visible = np.empty(n_skin, dtype=np.int64)
+        m = kernels.render_victim_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            py,
+            px,
+            hz,
+            part,
+            round(float(victim.covered_fraction) * n_skin),
+            _SKIN_RGB_ARRAY,
+            _CLOTH_RGB_ARRAY,
+            _CONCRETE_RGB_ARRAY,
+            np.float32(COVER_RAISE_M),
+            visible,
+        )
+        return np.stack([py[visible[:m]], px[visible[:m]]], axis=1)
     base = heightmap_m[py, px]
     heightmap_m[py, px] = np.maximum(base, base + hz)
     skin = part == 1
@@ -292,8 +392,15 @@ def render_victim(
         albedo[py[covered], px[covered]] = _grey_texture(
             CONCRETE_RGB, (int(covered.size),), 14, rng
         )
-    visible = np.setdiff1d(skin_idx, covered)
+    keep = skin.copy()  # np.setdiff1d(skin_idx, covered): the skin left uncovered, in order
+    keep[covered] = False
+    visible = np.flatnonzero(keep)
     return np.stack([py[visible], px[visible]], axis=1)
+
+
+_SKIN_RGB_ARRAY = np.array(SKIN_RGB, dtype=np.float64)
+_CLOTH_RGB_ARRAY = np.array(CLOTH_RGBS, dtype=np.float64)
+_CONCRETE_RGB_ARRAY = np.array(CONCRETE_RGB, dtype=np.int64)
 
 
 def victim_skin_count() -> int:

@@ -8,10 +8,12 @@ and not two different rules.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
+from usarteam.scene import jit as _jit
 from usarteam.scene.cells import CellClass
 
 
@@ -118,17 +120,33 @@ def cell_surface_stats(
         .transpose(0, 2, 1, 3)
         .reshape(rows, cols, p * p)
     )
+    design, proj = _plane_design(p)
+    # Orthogonal design: the least-squares solution is a plain projection.
+    coef = z @ proj  # [rows, cols, 3] = (a, b, c)
+    if _jit.enabled():
+        from usarteam.scene import kernels  # the same step: max and min are exact
+
+        step = kernels.step_kernel(z, coef @ design.T)
+    else:
+        resid = z - coef @ design.T
+        step = (resid.max(axis=-1) - resid.min(axis=-1)).astype(np.float32)
+    a, b, c = coef[..., 0], coef[..., 1], coef[..., 2]
+    slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
+    return slope.astype(np.float32), step, c.astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _plane_design(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """The plane fit's design ``[p*p, 3]`` (``u``, ``v``, ``1`` per sample) and its projection
+    ``design / sum(design**2, axis=0)`` (read-only; built once per ``p``)."""
     offs = np.arange(p, dtype=np.float64) - (p - 1) / 2.0  # sample offsets from the centre
     u = np.tile(offs, p)  # x offset (along cols) of each sample
     v = np.repeat(offs, p)  # y offset (along rows)
     design = np.stack([u, v, np.ones(p * p)], axis=1)  # [p*p, 3]
-    # Orthogonal design: the least-squares solution is a plain projection.
-    coef = z @ (design / np.sum(design**2, axis=0))  # [rows, cols, 3] = (a, b, c)
-    resid = z - coef @ design.T
-    step = resid.max(axis=-1) - resid.min(axis=-1)
-    a, b, c = coef[..., 0], coef[..., 1], coef[..., 2]
-    slope = np.degrees(np.arctan(np.hypot(a, b) / sample_m))
-    return slope.astype(np.float32), step.astype(np.float32), c.astype(np.float32)
+    proj = design / np.sum(design**2, axis=0)
+    design.setflags(write=False)
+    proj.setflags(write=False)
+    return design, proj
 
 
 def ground_truth_terrain(
@@ -174,9 +192,22 @@ def reachable_from(passable: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     Returns:
         ``bool [rows, cols]``.
     """
+    if (
+        _jit.enabled()
+        and passable.dtype == np.bool_
+        and seeds.dtype == np.bool_
+        and passable.ndim == 2
+        and passable.shape == seeds.shape
+    ):
+        from usarteam.scene import kernels  # the same cells by a compiled flood fill
+
+        reach = np.empty(passable.shape, dtype=bool)
+        kernels.reachable_kernel(passable, seeds, reach)
+        return reach
     from scipy import ndimage  # local import keeps module import light
 
-    labels, _ = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
-    hit = np.unique(labels[seeds & passable])
-    hit = hit[hit > 0]
-    return np.isin(labels, hit)
+    labels, n = ndimage.label(passable, structure=FOUR_CONNECTIVITY)
+    hit = np.zeros(n + 1, dtype=bool)  # a lookup table by label (np.isin sorts: slower)
+    hit[labels[seeds & passable]] = True
+    hit[0] = False
+    return hit[labels]

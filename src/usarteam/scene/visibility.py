@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from usarteam.scene import jit as _jit
+
 CAMERA_HEIGHT_M: float = 0.4
 """Height of the robot's camera above the surface it stands on."""
 VIEW_RANGE_M: float = 3.0
@@ -94,6 +96,22 @@ def skin_visible(
     skin_px = np.asarray(skin_px, dtype=np.int64).reshape(-1, 2)
     if skin_px.size == 0:
         return False
+    if _jit.enabled() and heightmap_m.dtype == np.float32 and px_per_cell**2 <= 128:
+        from usarteam.scene import kernels  # the same answer in one compiled pass
+
+        return bool(
+            kernels.skin_visible_kernel(
+                heightmap_m,
+                np.ascontiguousarray(viewpoint_mask, dtype=bool),
+                np.ascontiguousarray(skin_px),
+                int(px_per_cell),
+                float(cell_size_m),
+                float(camera_height_m),
+                float(max_range_m),
+                _TARGET_CLEARANCE_M,
+                max(2, int(np.ceil(max_range_m / _RAY_STEP_M))),
+            )
+        )
     sample_m = cell_size_m / px_per_cell
     targets = np.empty((len(skin_px), 3))
     targets[:, 0] = (skin_px[:, 1] + 0.5) * sample_m

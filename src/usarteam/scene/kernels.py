@@ -1,0 +1,695 @@
+"""numba kernels of the scene generator: the same draws and the same arithmetic as the
+numpy/Python reference, in one compiled pass (see :mod:`usarteam.scene.jit`).
+
+- :func:`rubble_kernel`: steps (c) and (d) of :func:`usarteam.scene.generator._place_rubble`
+  (non-climbable objects, each checked not to cut any free cell off the hall's doorways, then
+  climbable piles), every draw in the reference's order;
+- :func:`render_object_kernel`, :func:`render_unit_piles_kernel`,
+  :func:`render_victim_kernel`, :func:`grey_texture_kernel`: the rasterisers of
+  :mod:`usarteam.scene.render` (shape, then height noise, then colour noise, each drawn in one
+  batch in C order as the reference draws it, and the same writes);
+- :func:`skin_visible_kernel`: :func:`usarteam.scene.visibility.skin_visible`;
+- :func:`reachable_kernel`, :func:`reach_all_kernel`: 4-connected flood fills (the cells of
+  ``scipy.ndimage.label``'s components);
+- :func:`step_kernel`: the plane fit's step (max minus min of the residuals);
+- :func:`round3`: Python's ``round(x, 3)`` (correctly rounded, ties to even), which the
+  reference applies to every object's height before rendering it.
+
+numba's ``numpy.random.Generator`` support runs numpy's own algorithms (Lemire's bounded
+integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``,
+``random``, ``permutation``) on the generator's bit generator, so the kernels and the Python
+code draw from one generator in turn. Comparisons and arithmetic keep numpy's types (float32
+where numpy computes in float32, e.g. the cover raise and the cell means).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from usarteam.scene import render
+from usarteam.scene.cells import ObjectKind
+from usarteam.scene.jit import njit
+
+_KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
+_KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
+_KIND_WALL = int(ObjectKind.WALL)
+_KIND_FURN = int(ObjectKind.FURNITURE)
+
+SURFACE_CONSTANTS = np.array(
+    [
+        np.tan(np.radians(render.CLIMBABLE_SLOPE_DEG)),  # 0: as object_surface computes it
+        np.tan(np.radians(render.NC_SLOPE_DEG)),  # 1
+        render.PX_M,  # 2
+        render.CLIMBABLE_RIM_M,  # 3
+        render.CLIMBABLE_TERRACE_M,  # 4
+        render.CLIMBABLE_RIM_M + render.CLIMBABLE_TERRACE_M,  # 5: lowest cap of a pile
+        render.NC_RIM_M,  # 6
+    ],
+    dtype=np.float64,
+)
+"""Scalars of :func:`usarteam.scene.render.object_surface`, computed as it computes them."""
+
+SURFACE_COLOURS = np.array(
+    [
+        render.CONCRETE_RGB,  # 0: climbable piles (noise 14)
+        render.NC_PILE_RGB,  # 1: non-climbable piles (14)
+        render.WALL_SEGMENT_RGB,  # 2: walls (6)
+        *render.FURNITURE_RGBS,  # 3..: furniture, one drawn per object (5)
+    ],
+    dtype=np.int64,
+)
+"""Base colours of :func:`usarteam.scene.render.object_surface`."""
+
+
+@njit
+def round3(x: float) -> float:
+    """Python's ``round(x, 3)``: the double nearest to ``k / 1000``, ``k`` the integer nearest
+    to the exact ``1000 x`` (ties to even)."""
+    hi = x * 1000.0
+    # Dekker's exact product: 1000 x = hi + lo exactly (Veltkamp split, no FMA needed).
+    split = 134217729.0  # 2^27 + 1
+    t = split * x
+    xh = t - (t - x)
+    xl = x - xh
+    yh, yl = 1000.0, 0.0  # 1000 splits exactly
+    lo = ((xh * yh - hi) + xh * yl + xl * yh) + xl * yl
+    fl = math.floor(hi)
+    frac = hi - fl  # exact: both are multiples of hi's ulp
+    if frac > 0.5:
+        k = fl + 1.0
+    elif frac < 0.5:
+        k = fl
+    elif lo > 0.0:  # hi is a half-integer: the rounding error of the product decides
+        k = fl + 1.0
+    elif lo < 0.0:
+        k = fl
+    else:  # an exact tie: to even
+        k = fl if fl - 2.0 * math.floor(fl / 2.0) == 0.0 else fl + 1.0
+    return k / 1000.0
+
+
+@njit
+def render_object_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    kind: int,
+    row0: int,
+    col0: int,
+    row1: int,
+    col1: int,
+    height_m: float,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    hp = (row1 - row0) * p
+    wp = (col1 - col0) * p
+    z = np.empty((hp, wp), dtype=np.float64)
+    for i in range(hp):
+        for j in range(wp):
+            d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
+            z[i, j] = d
+    if kind == _KIND_CLIMB:  # climbable pile: terraced pyramid
+        cap = max(height_m, consts[5])
+        for i in range(hp):
+            for j in range(wp):
+                rise = consts[0] * (z[i, j] + 0.5) * consts[2]
+                v = consts[3] + rise + rng.uniform(-0.01, 0.01)
+                v = math.ceil(v / consts[4]) * consts[4]
+                z[i, j] = min(v, cap)
+        base, noise = 0, 14
+    elif kind == _KIND_NC:  # non-climbable pile
+        hi = max(height_m, consts[6])
+        for i in range(hp):
+            for j in range(wp):
+                rise = consts[1] * (z[i, j] + 0.5) * consts[2]
+                v = consts[6] + rise + rng.uniform(-0.04, 0.04)
+                z[i, j] = min(max(v, consts[6]), hi)
+        base, noise = 1, 14
+    elif kind == _KIND_WALL:  # wall segment
+        for i in range(hp):
+            for j in range(wp):
+                z[i, j] = height_m + rng.uniform(-0.02, 0.0)
+        base, noise = 2, 6
+    else:  # furniture (_KIND_FURN)
+        for i in range(hp):
+            for j in range(wp):
+                z[i, j] = height_m
+        base = 3 + rng.integers(0, colours.shape[0] - 3)
+        noise = 5
+    r0, c0 = row0 * p, col0 * p
+    # One batch, as the reference draws it (numba's scalar integers is several times slower).
+    deltas = rng.integers(-noise, noise + 1, size=(hp, wp))
+    for i in range(hp):
+        for j in range(wp):
+            delta = deltas[i, j]
+            v = z[i, j]
+            if v >= heightmap_m[r0 + i, c0 + j]:
+                heightmap_m[r0 + i, c0 + j] = v
+                for ch in range(3):
+                    albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
+
+
+@njit
+def _all_reach(passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray) -> bool:
+    """Every passable cell 4-connected to a passable seed cell (``_connected_ok``)."""
+    n_rows, n_cols = passable.shape
+    seen = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    top = 0
+    total = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if passable[r, c]:
+                total += 1
+                if seeds[r, c]:
+                    seen[r, c] = True
+                    stack[top] = r * n_cols + c
+                    top += 1
+    reached = top
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not seen[rr, cc]:
+                seen[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+                reached += 1
+    return reached == total
+
+
+@njit
+def _add(
+    rng,
+    heightmap_m,
+    albedo,
+    covered,
+    blocked,
+    kind,
+    r,
+    c,
+    h,
+    w,
+    height_m,
+    row0,
+    col0,
+    p,
+    consts,
+    colours,
+    out_cells,
+    out_heights,
+    n_out,
+) -> int:
+    """``_add_object``: mark the cells, record the object, render it."""
+    for i in range(r, r + h):
+        for j in range(c, c + w):
+            covered[i, j] = True
+            if kind != _KIND_CLIMB:
+                blocked[i, j] = True
+    rounded = round3(height_m)
+    out_cells[n_out, 0] = kind
+    out_cells[n_out, 1] = row0 + r
+    out_cells[n_out, 2] = col0 + c
+    out_cells[n_out, 3] = row0 + r + h
+    out_cells[n_out, 4] = col0 + c + w
+    out_heights[n_out] = rounded
+    render_object_kernel(
+        rng,
+        heightmap_m,
+        albedo,
+        kind,
+        row0 + r,
+        col0 + c,
+        row0 + r + h,
+        col0 + c + w,
+        rounded,
+        p,
+        consts,
+        colours,
+    )
+    return n_out + 1
+
+
+@njit
+def _box_free(covered, keep_clear, r, c, h, w) -> bool:
+    for i in range(r, r + h):
+        for j in range(c, c + w):
+            if covered[i, j] or keep_clear[i, j]:
+                return False
+    return True
+
+
+@njit
+def rubble_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    blocked: np.ndarray,
+    keep_clear: np.ndarray,
+    hall_entries: np.ndarray,
+    row0: int,
+    col0: int,
+    p: int,
+    target: int,
+    nc_target: int,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+) -> int:
+    """Steps (c) and (d) of ``_place_rubble`` (see its reference code); returns the number of
+    objects written to ``out_cells`` (``kind, row0, col0, row1, col1``) and ``out_heights``."""
+    n_rows, n_cols = covered.shape
+    n_covered = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if covered[i, j]:
+                n_covered += 1
+    n_out = 0
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for _ in range(80):
+        if n_covered >= nc_target:
+            break
+        u = rng.random()  # rng.choice(3, p=weights): one uniform against the cdf
+        pick = 0
+        for k in range(nc_cdf.shape[0]):
+            if nc_cdf[k] <= u:
+                pick = k + 1
+        kind = nc_kinds[pick]
+        if kind == _KIND_NC:
+            h = rng.integers(2, 5)
+            w = rng.integers(2, 5)
+            height_m = rng.uniform(0.6, 1.4)
+        elif kind == _KIND_WALL:
+            length = rng.integers(2, 7)
+            if rng.random() < 0.5:
+                h, w = 1, length
+            else:
+                h, w = length, 1
+            height_m = rng.uniform(1.0, 2.0)
+        else:
+            a = rng.integers(1, 3)
+            b = rng.integers(2, 5)
+            if rng.random() < 0.5:
+                h, w = a, b
+            else:
+                h, w = b, a
+            height_m = rng.uniform(0.5, 0.9)
+        if h > n_rows or w > n_cols or n_covered + h * w > target:
+            continue
+        r = rng.integers(0, n_rows - h + 1)
+        c = rng.integers(0, n_cols - w + 1)
+        if not _box_free(covered, keep_clear, r, c, h, w):
+            continue
+        for i in range(n_rows):
+            for j in range(n_cols):
+                inside = r <= i < r + h and c <= j < c + w
+                free = not (blocked[i, j] or inside)
+                passable[i, j] = free
+                seeds[i, j] = hall_entries[i, j] and free
+        if not _all_reach(passable, seeds, stack):
+            continue
+        n_out = _add(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            kind,
+            r,
+            c,
+            h,
+            w,
+            height_m,
+            row0,
+            col0,
+            p,
+            consts,
+            colours,
+            out_cells,
+            out_heights,
+            n_out,
+        )
+        n_covered += h * w
+    for _ in range(120):
+        left = target - n_covered
+        if left < 4:
+            break
+        h = rng.integers(1, 4)
+        w = rng.integers(1, 5)
+        if h > n_rows or w > n_cols or h * w > left:
+            continue
+        r = rng.integers(0, n_rows - h + 1)
+        c = rng.integers(0, n_cols - w + 1)
+        if not _box_free(covered, keep_clear, r, c, h, w):
+            continue
+        height_m = rng.uniform(0.12, 0.30)
+        n_out = _add(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            _KIND_CLIMB,
+            r,
+            c,
+            h,
+            w,
+            height_m,
+            row0,
+            col0,
+            p,
+            consts,
+            colours,
+            out_cells,
+            out_heights,
+            n_out,
+        )
+        n_covered += h * w
+    return n_out
+
+
+@njit
+def render_victim_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    py: np.ndarray,
+    px: np.ndarray,
+    hz: np.ndarray,
+    part: np.ndarray,
+    n_cover: int,
+    skin_rgb: np.ndarray,
+    cloth_rgbs: np.ndarray,
+    concrete_rgb: np.ndarray,
+    cover_raise_m: np.float32,
+    visible: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.render.render_victim` on the body's samples (its draws, its
+    writes); the visible skin samples' indices go to ``visible``, their number is returned."""
+    n = py.shape[0]
+    for k in range(n):
+        b = np.float64(heightmap_m[py[k], px[k]])
+        heightmap_m[py[k], px[k]] = max(b, b + hz[k])
+    n_skin = 0
+    for k in range(n):
+        if part[k] == 1:
+            n_skin += 1
+    skin_scale = rng.uniform(0.85, 1.04)
+    cloth = rng.integers(0, cloth_rgbs.shape[0])
+    delta = rng.integers(-5, 6, size=(n_skin, 3))
+    j = 0
+    for k in range(n):
+        if part[k] == 1:
+            for ch in range(3):
+                v = np.rint(skin_rgb[ch] * skin_scale) + delta[j, ch]
+                albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
+            j += 1
+    delta = rng.integers(-6, 7, size=(n - n_skin, 3))
+    j = 0
+    for k in range(n):
+        if part[k] != 1:
+            for ch in range(3):
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + delta[j, ch]
+                albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
+            j += 1
+    skin_idx = np.empty(n_skin, dtype=np.int64)
+    j = 0
+    for k in range(n):
+        if part[k] == 1:
+            skin_idx[j] = k
+            j += 1
+    covered = rng.permutation(skin_idx)[:n_cover]
+    keep = part == 1
+    if covered.shape[0] > 0:
+        for c in covered:
+            heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
+        grey = rng.integers(-14, 15, size=covered.shape[0])
+        for i in range(covered.shape[0]):
+            c = covered[i]
+            for ch in range(3):
+                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey[i], 0), 255)
+            keep[c] = False
+    m = 0
+    for k in range(n):
+        if keep[k]:
+            visible[m] = k
+            m += 1
+    return m
+
+
+@njit
+def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.ndarray) -> bool:
+    """``reach`` = traversable cells (OPEN or CLIMBABLE) 4-connected to a traversable hall
+    entry; returns whether that is every traversable cell (``_victim_ok``'s first test)."""
+    n_rows, n_cols = terrain.shape
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            t = terrain[i, j]
+            passable[i, j] = t == 1 or t == 2
+            seeds[i, j] = passable[i, j] and hall_entries[i, j]
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    top = 0
+    total = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            reach[i, j] = False
+            if passable[i, j]:
+                total += 1
+                if seeds[i, j]:
+                    reach[i, j] = True
+                    stack[top] = i * n_cols + j
+                    top += 1
+    reached = top
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
+                reach[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+                reached += 1
+    return reached == total
+
+
+@njit
+def render_unit_piles_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    cells: np.ndarray,
+    heights_m: np.ndarray,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
+    k = cells.shape[0]
+    noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
+    deltas = rng.integers(-14, 15, size=(k, p, p))
+    for n in range(k):
+        cap = max(heights_m[n], consts[5])
+        r0, c0 = cells[n, 0] * p, cells[n, 1] * p
+        for i in range(p):
+            for j in range(p):
+                d = float(min(min(i, p - 1 - i), min(j, p - 1 - j)))
+                rise = consts[0] * (d + 0.5) * consts[2]
+                v = consts[3] + rise + noise[n, i, j]
+                v = math.ceil(v / consts[4]) * consts[4]
+                v = min(v, cap)
+                if v >= heightmap_m[r0 + i, c0 + j]:
+                    heightmap_m[r0 + i, c0 + j] = v
+                    for ch in range(3):
+                        albedo[r0 + i, c0 + j, ch] = min(
+                            max(colours[0, ch] + deltas[n, i, j], 0), 255
+                        )
+
+
+@njit
+def _mean_f32(heightmap_m: np.ndarray, r0: int, c0: int, p: int) -> np.float32:
+    """numpy's float32 ``mean`` of the ``p x p`` block at ``(r0, c0)``: its pairwise sum
+    (for up to 128 values: eight running sums, combined pairwise, then the remainder), divided
+    by the count."""
+    n = p * p
+    if n < 8:
+        res = np.float32(0.0)
+        for i in range(n):
+            res = np.float32(res + heightmap_m[r0 + i // p, c0 + i % p])
+        return np.float32(res / np.float32(n))
+    r = np.empty(8, dtype=np.float32)
+    for j in range(8):
+        r[j] = heightmap_m[r0 + j // p, c0 + j % p]
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] = np.float32(r[j] + heightmap_m[r0 + (i + j) // p, c0 + (i + j) % p])
+        i += 8
+    res = np.float32(
+        np.float32(np.float32(r[0] + r[1]) + np.float32(r[2] + r[3]))
+        + np.float32(np.float32(r[4] + r[5]) + np.float32(r[6] + r[7]))
+    )
+    while i < n:
+        res = np.float32(res + heightmap_m[r0 + i // p, c0 + i % p])
+        i += 1
+    return np.float32(res / np.float32(n))
+
+
+@njit
+def skin_visible_kernel(
+    heightmap_m: np.ndarray,
+    viewpoint_mask: np.ndarray,
+    skin_px: np.ndarray,
+    p: int,
+    cell_size_m: float,
+    camera_height_m: float,
+    max_range_m: float,
+    clearance_m: float,
+    n_steps: int,
+) -> bool:
+    """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
+    viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
+    the first viewpoint that sees a target (the reference's chunks give the same answer)."""
+    k = skin_px.shape[0]
+    sample_m = cell_size_m / p
+    tx = np.empty(k)
+    ty = np.empty(k)
+    tz = np.empty(k)
+    sr = 0.0
+    sc = 0.0
+    for i in range(k):
+        tx[i] = (skin_px[i, 1] + 0.5) * sample_m
+        ty[i] = (skin_px[i, 0] + 0.5) * sample_m
+        tz[i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
+        sr += skin_px[i, 0]  # integers: exact in any order
+        sc += skin_px[i, 1]
+    cr = sr / k / p
+    cc_ = sc / k / p
+    rows, cols = viewpoint_mask.shape
+    n_vp = 0
+    for r in range(rows):
+        for c in range(cols):
+            if viewpoint_mask[r, c]:
+                n_vp += 1
+    vr = np.empty(n_vp, dtype=np.int64)
+    vc = np.empty(n_vp, dtype=np.int64)
+    near = np.empty(n_vp)
+    m = 0
+    for r in range(rows):
+        for c in range(cols):
+            if viewpoint_mask[r, c]:
+                d = math.hypot(r + 0.5 - cr, c + 0.5 - cc_) * cell_size_m
+                if d <= max_range_m + cell_size_m:
+                    vr[m] = r
+                    vc[m] = c
+                    near[m] = d
+                    m += 1
+    if m == 0:
+        return False
+    order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
+    f = np.empty(n_steps - 1)
+    for s in range(1, n_steps):
+        f[s - 1] = s / n_steps
+    h_px, w_px = heightmap_m.shape
+    for q in range(m):
+        r = vr[order[q]]
+        c = vc[order[q]]
+        cx = (c + 0.5) * cell_size_m
+        cy = (r + 0.5) * cell_size_m
+        cz = np.float64(_mean_f32(heightmap_m, r * p, c * p, p)) + camera_height_m
+        for t in range(k):
+            dx = tx[t] - cx
+            dy = ty[t] - cy
+            dm = math.hypot(dx, dy)
+            if not dm <= max_range_m:
+                continue
+            dz = tz[t] - cz
+            blocked = False
+            for s in range(f.shape[0]):
+                fs = f[s]
+                x = cx + dx * fs
+                y = cy + dy * fs
+                z = cz + dz * fs
+                iy = min(max(int(y / sample_m), 0), h_px - 1)
+                ix = min(max(int(x / sample_m), 0), w_px - 1)
+                if heightmap_m[iy, ix] > z + 1e-6 and not (dm * (1.0 - fs) < clearance_m):
+                    blocked = True
+                    break
+            if not blocked:
+                return True
+    return False
+
+
+@njit
+def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray) -> None:
+    """:func:`usarteam.scene.traversability.reachable_from` into ``reach``: the passable
+    cells 4-connected to a passable seed (a flood fill: the same cells as the labelling)."""
+    n_rows, n_cols = passable.shape
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    top = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            hit = passable[i, j] and seeds[i, j]
+            reach[i, j] = hit
+            if hit:
+                stack[top] = i * n_cols + j
+                top += 1
+    while top > 0:
+        top -= 1
+        r, c = divmod(stack[top], n_cols)
+        for k in range(4):
+            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
+            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
+                reach[rr, cc] = True
+                stack[top] = rr * n_cols + cc
+                top += 1
+
+
+@njit
+def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int) -> None:
+    """:func:`usarteam.scene.render._grey_texture` written into ``albedo [h, w, 3]`` (a view):
+    one batch of ``integers(-noise, noise + 1)`` in C order, each sample's colour looked up."""
+    h, w = albedo.shape[0], albedo.shape[1]
+    deltas = rng.integers(-noise, noise + 1, size=(h, w))
+    for i in range(h):
+        for j in range(w):
+            k = deltas[i, j] + noise
+            for ch in range(3):
+                albedo[i, j, ch] = levels[k, ch]
+
+
+@njit
+def step_kernel(z: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """``(z - plane).max(-1) - (z - plane).min(-1)`` as float32 (``cell_surface_stats``'s
+    step; max and min are exact, so their order does not matter)."""
+    rows, cols, n = z.shape
+    out = np.empty((rows, cols), dtype=np.float32)
+    for i in range(rows):
+        for j in range(cols):
+            r = z[i, j, 0] - plane[i, j, 0]
+            mx = r
+            mn = r
+            for k in range(1, n):
+                r = z[i, j, k] - plane[i, j, k]
+                if r > mx:
+                    mx = r
+                if r < mn:
+                    mn = r
+            out[i, j] = mx - mn
+    return out
