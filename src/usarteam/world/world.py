@@ -25,7 +25,12 @@ from usarteam.scene.cells import HEADING_ANGLES_RAD, HEADING_DELTAS, CellClass
 from usarteam.scene.types import Pose, Scene
 from usarteam.world import jit
 from usarteam.world.config import WorldConfig
-from usarteam.world.sensors import DepthSensors, PaddedHeights, make_noise_table
+from usarteam.world.sensors import (
+    DepthSensors,
+    PaddedHeights,
+    _lookup_kernel,
+    make_noise_table,
+)
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
 
 _N_PRIMITIVES = len(Primitive)
@@ -497,6 +502,22 @@ class World:
                 grid.
             RobotBusyError: One of the robots is busy.
         """
+        if (
+            type(robots) is np.ndarray
+            and type(primitives) is np.ndarray
+            and robots.dtype == primitives.dtype == np.int64
+            and robots.ndim == primitives.ndim == 1
+            and 0 < robots.shape[0] == primitives.shape[0]
+            and jit.enabled()
+        ):
+            # The common call (idle_robots() and an int64 array): straight to the kernel.
+            ticks = _command_kernel(robots, primitives, *self._command_args(), self._tick)
+            if ticks.shape[0] == robots.shape[0]:
+                heap = self._events_heap
+                tick = self._tick
+                for u, r in zip(ticks.tolist(), robots.tolist(), strict=True):
+                    heapq.heappush(heap, (u + tick, r))
+                return ticks * self._quantum_s
         robots = np.asarray(robots)
         primitives = np.asarray(primitives)
         if robots.shape != primitives.shape or robots.ndim != 1:
@@ -515,23 +536,7 @@ class World:
         robots = robots.astype(np.int64, copy=False)
         prims = primitives.astype(np.int64, copy=False)
         if jit.enabled():
-            ticks = _command_kernel(
-                robots,
-                prims,
-                self._current,
-                self._until,
-                self._target,
-                self._rows,
-                self._cols,
-                self._headings,
-                self._move,
-                self._move_ticks,
-                self._fixed_ticks,
-                _DELTAS,
-                self._tick,
-                self._shape[0],
-                self._shape[1],
-            )
+            ticks = _command_kernel(robots, prims, *self._command_args(), self._tick)
             if ticks.shape[0] == m:
                 heap = self._events_heap
                 for u, r in zip((ticks + self._tick).tolist(), robots.tolist(), strict=True):
@@ -643,45 +648,12 @@ class World:
         self._tick = tick
         t_s = tick * self._quantum_s
         k = len(done)
+        if jit.enabled():
+            return self._advance_jit(done, t_s)
         rows, cols, heads, cur = self._rows, self._cols, self._headings, self._current
         move, occ = self._move, self._occ
-        if jit.enabled():
-            hgt = self._heights
-            depth = self._depth
-            prims, collided = _complete_kernel(
-                np.array(done, dtype=np.int64),
-                cur,
-                rows,
-                cols,
-                heads,
-                move,
-                occ,
-                self._pix,
-                self._origin,
-                self._env_collisions,
-                self._robot_collisions,
-                self._collisions,
-                _DELTAS,
-                hgt.flat,
-                hgt.px_per_cell,
-                hgt.pad_px,
-                hgt.width_px,
-                float(depth._cell_m),
-                float(depth._centre_m),
-                float(depth._height_m),
-            )
-            if (prims == _TAG).any():
-                for i, r in enumerate(done):
-                    if prims[i] == _TAG:
-                        self.tags.append(
-                            Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s)
-                        )
-            done_list = done
-            done = []  # the loop below has nothing left to apply
-        else:
-            done_list = done
-            prims = np.empty(k, dtype=np.int64)
-            collided = np.zeros(k, dtype=bool)
+        prims = np.empty(k, dtype=np.int64)
+        collided = np.zeros(k, dtype=bool)
         for i, r in enumerate(done):
             p = int(cur[r])
             prims[i] = p
@@ -717,7 +689,6 @@ class World:
                     self._origin[r] = (x, y, z)
             elif p == _TAG:
                 self.tags.append(Tag(r, int(self._target[r, 0]), int(self._target[r, 1]), t_s))
-        done = done_list
         robots = np.array(done, dtype=np.int64)
         if self.config.record_events:
             for i, r in enumerate(done):
@@ -736,6 +707,116 @@ class World:
         return StepResult(
             time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=self.scan(robots)
         )
+
+    def _command_args(self) -> tuple:
+        """The arguments of :func:`_command_kernel` between the pairs and the tick (the state
+        arrays are allocated once and written in place)."""
+        args = self.__dict__.get("_command_state")
+        if args is None:
+            args = self._command_state = (
+                self._current,
+                self._until,
+                self._target,
+                self._rows,
+                self._cols,
+                self._headings,
+                self._move,
+                self._move_ticks,
+                self._fixed_ticks,
+                _DELTAS,
+                self._shape[0],
+                self._shape[1],
+            )
+        return args
+
+    def _kernel_state(self) -> tuple:
+        """The arguments of :func:`_complete_kernel` after ``done``: the state arrays (written
+        in place; rebuilt when a reset or restore replaced the derived ones) and geometry."""
+        args = self.__dict__.get("_complete_args")
+        if args is None or args[5] is not self._occ or args[6] is not self._pix:
+            hgt, depth = self._heights, self._depth
+            args = self._complete_args = (
+                self._current,
+                self._rows,
+                self._cols,
+                self._headings,
+                self._move,
+                self._occ,
+                self._pix,
+                self._origin,
+                self._env_collisions,
+                self._robot_collisions,
+                self._collisions,
+                _DELTAS,
+                hgt.flat,
+                hgt.px_per_cell,
+                hgt.pad_px,
+                hgt.width_px,
+                float(depth._cell_m),
+                float(depth._centre_m),
+                float(depth._height_m),
+            )
+        return args
+
+    def _advance_jit(self, done: list[int], t_s: float) -> StepResult:
+        """:meth:`advance` after the completing robots are known, with the compiled kernels:
+        the completion loop and the depth scans' visibility (cache) in one kernel call, the
+        range noise's offset drawn from the generator, then the points in a second call (the
+        same rules, draws and arithmetic as the step-by-step path)."""
+        k = len(done)
+        robots = np.array(done, dtype=np.int64)
+        depth = self._depth
+        prims, collided, n_tags, looked_up = _advance_kernel(
+            robots, *self._kernel_state(), *depth.cache_args(k)
+        )
+        if n_tags:
+            target = self._target
+            for i, r in enumerate(done):
+                if prims[i] == _TAG:
+                    self.tags.append(Tag(r, int(target[r, 0]), int(target[r, 1]), t_s))
+        if self.config.record_events:
+            rows, cols, heads = self._rows, self._cols, self._headings
+            for i, r in enumerate(done):
+                self.events.append(
+                    (
+                        t_s,
+                        r,
+                        int(prims[i]),
+                        bool(collided[i]),
+                        int(rows[r]),
+                        int(cols[r]),
+                        int(heads[r]),
+                    )
+                )
+        self.n_steps += k
+        if self._ins_noisy:
+            # A fresh INS reading per scanning robot (as scan() draws it); the points are
+            # placed with it in numpy.
+            err = self._rng.standard_normal((k, 3))
+            err *= self._ins_sigma
+            self._ins_err[robots] = err
+            scan = depth.scan_from(
+                self._pix.take(robots),
+                self._origin.take(robots, axis=0),
+                self._headings.take(robots),
+                self._ids32.take(robots),
+                self._rng,
+                ins_error=err,
+                noise_table=self._noise,
+                looked_up=looked_up,
+            )
+        else:
+            scan = depth._scan_jit(
+                robots,
+                self._pix,
+                self._origin,
+                self._headings,
+                self._ids32,
+                self._rng,
+                self._noise,
+                looked_up=looked_up,
+            )
+        return StepResult(time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan)
 
     # ------------------------------------------------------------------ sensors
 
@@ -925,12 +1006,13 @@ def _command_kernel(
     move_ticks: np.ndarray,
     fixed_ticks: np.ndarray,
     deltas: np.ndarray,
-    tick: int,
     n_rows: int,
     n_cols: int,
+    tick: int,
 ) -> np.ndarray:
-    """:meth:`World.command_many` (numba) for valid input; returns an empty array, changing
-    nothing, when any pair is invalid (the numpy path then raises its error)."""
+    """:meth:`World.command_many` (numba) for valid input: the durations in ticks; returns an
+    empty array, changing nothing, when any pair is invalid (the numpy path then raises its
+    error)."""
     m = robots.shape[0]
     n = current.shape[0]
     bad = np.empty(0, np.int64)
@@ -972,7 +1054,7 @@ def _command_kernel(
     return ticks
 
 
-@jit.njit
+@jit.njit(inline=True)
 def _complete_kernel(
     done: np.ndarray,
     current: np.ndarray,
@@ -1043,6 +1125,98 @@ def _complete_kernel(
                 origin[r, 1] = np.float32(tr * cell_m + centre_m)
                 origin[r, 2] = np.float32(np.float64(heights_flat[pixel]) + sensor_height_m)
     return prims, collided
+
+
+@jit.njit
+def _advance_kernel(
+    done: np.ndarray,
+    current: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    headings: np.ndarray,
+    move: np.ndarray,
+    occ: np.ndarray,
+    pix: np.ndarray,
+    origin: np.ndarray,
+    env_collisions: np.ndarray,
+    robot_collisions: np.ndarray,
+    collisions: np.ndarray,
+    deltas: np.ndarray,
+    heights_flat: np.ndarray,
+    px_per_cell: int,
+    pad_px: int,
+    width_px: int,
+    cell_m: float,
+    centre_m: float,
+    sensor_height_m: float,
+    off: np.ndarray,
+    inv_dist: np.ndarray,
+    keep: np.ndarray,
+    heights: np.ndarray,
+    edge_step_m: np.float32,
+    pose_start: np.ndarray,
+    pose_len: np.ndarray,
+    store: np.ndarray,
+    store_h: np.ndarray,
+    state: np.ndarray,
+    cap_poses: int,
+    centre_px: int,
+    ppc: int,
+    width: int,
+    n_cols: int,
+) -> tuple:
+    """:func:`_complete_kernel` then the completed robots' visible samples through the
+    visibility cache (:func:`~usarteam.world.sensors._lookup_kernel`) in one call:
+    ``(primitives, collided, tags placed, the lookup's result)``. The caller makes
+    room in the store first (:meth:`DepthSensors.cache_args`)."""
+    prims, collided = _complete_kernel(
+        done,
+        current,
+        rows,
+        cols,
+        headings,
+        move,
+        occ,
+        pix,
+        origin,
+        env_collisions,
+        robot_collisions,
+        collisions,
+        deltas,
+        heights_flat,
+        px_per_cell,
+        pad_px,
+        width_px,
+        cell_m,
+        centre_m,
+        sensor_height_m,
+    )
+    n_tags = 0
+    for p in prims:
+        if p == 4:
+            n_tags += 1
+    looked_up = _lookup_kernel(
+        done,
+        pix,
+        origin,
+        headings,
+        off,
+        inv_dist,
+        keep,
+        heights,
+        edge_step_m,
+        pose_start,
+        pose_len,
+        store,
+        store_h,
+        state,
+        cap_poses,
+        centre_px,
+        ppc,
+        width,
+        n_cols,
+    )
+    return prims, collided, n_tags, looked_up
 
 
 def _copy_plain(value: Any) -> Any:
