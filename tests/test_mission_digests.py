@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("28dfd8c299056e3c", "5188c44c102f769e", "618e122fe19dc0e1"),
+    ("default", 10, "semi", 0): ("16727abdba4ae5d6", "0a5380337c125da0", "52b441289fda1d1d"),
     ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "af500eb8486d8b5e", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("aec8d29a374314a6", "cd297196a8bd2b74", "9465bd805f1f2d29"),
+    ("study-5", 5, "semi", 1): ("59b3ba10ab31bad3", "0c644034bc54d0e1", "c1c6035134f3cdab"),
 }
 
 

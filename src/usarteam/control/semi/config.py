@@ -70,7 +70,7 @@ class SemiConfig:
     """Cone looks after which a cell counts as covered even if too few pixels saw it (see
     ``CameraCoverage``); with ``look_sides``, tries from that many different sides (at
     most 4)."""
-    look_sides: bool = False
+    look_sides: bool = True
     """The ``look_sides`` rule (``CameraCoverage(by_side=True)``): looks and tries of the
     camera coverage count per side of a cell, so that a body whose skin shows on one side
     only, or that rubble hides from one side, is looked at again from another side."""
