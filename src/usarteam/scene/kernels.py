@@ -154,19 +154,22 @@ def render_object_kernel(
                     albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
 
 
-@njit
-def _all_reach(passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray) -> bool:
-    """Every passable cell 4-connected to a passable seed cell (``_connected_ok``)."""
+@njit(inline=True)
+def _flood_fill(
+    passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray, reach: np.ndarray
+) -> bool:
+    """``reach`` = passable cells 4-connected to a passable seed cell (``stack``: scratch of
+    ``passable.size``); returns whether that is every passable cell."""
     n_rows, n_cols = passable.shape
-    seen = np.zeros((n_rows, n_cols), dtype=np.bool_)
     top = 0
     total = 0
     for r in range(n_rows):
         for c in range(n_cols):
+            reach[r, c] = False
             if passable[r, c]:
                 total += 1
                 if seeds[r, c]:
-                    seen[r, c] = True
+                    reach[r, c] = True
                     stack[top] = r * n_cols + c
                     top += 1
     reached = top
@@ -176,12 +179,18 @@ def _all_reach(passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray) -> bo
         for k in range(4):
             rr = r + (1 if k == 0 else -1 if k == 1 else 0)
             cc = c + (1 if k == 2 else -1 if k == 3 else 0)
-            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not seen[rr, cc]:
-                seen[rr, cc] = True
+            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
+                reach[rr, cc] = True
                 stack[top] = rr * n_cols + cc
                 top += 1
                 reached += 1
     return reached == total
+
+
+@njit(inline=True)
+def _all_reach(passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray) -> bool:
+    """Every passable cell 4-connected to a passable seed cell (``_connected_ok``)."""
+    return _flood_fill(passable, seeds, stack, np.empty(passable.shape, dtype=np.bool_))
 
 
 @njit
@@ -462,30 +471,7 @@ def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.nd
             passable[i, j] = t == 1 or t == 2
             seeds[i, j] = passable[i, j] and hall_entries[i, j]
     stack = np.empty(n_rows * n_cols, dtype=np.int64)
-    top = 0
-    total = 0
-    for i in range(n_rows):
-        for j in range(n_cols):
-            reach[i, j] = False
-            if passable[i, j]:
-                total += 1
-                if seeds[i, j]:
-                    reach[i, j] = True
-                    stack[top] = i * n_cols + j
-                    top += 1
-    reached = top
-    while top > 0:
-        top -= 1
-        r, c = divmod(stack[top], n_cols)
-        for k in range(4):
-            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
-            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
-            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
-                reach[rr, cc] = True
-                stack[top] = rr * n_cols + cc
-                top += 1
-                reached += 1
-    return reached == total
+    return _flood_fill(passable, seeds, stack, reach)
 
 
 @njit
@@ -639,26 +625,7 @@ def skin_visible_kernel(
 def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray) -> None:
     """:func:`usarteam.scene.traversability.reachable_from` into ``reach``: the passable
     cells 4-connected to a passable seed (a flood fill: the same cells as the labelling)."""
-    n_rows, n_cols = passable.shape
-    stack = np.empty(n_rows * n_cols, dtype=np.int64)
-    top = 0
-    for i in range(n_rows):
-        for j in range(n_cols):
-            hit = passable[i, j] and seeds[i, j]
-            reach[i, j] = hit
-            if hit:
-                stack[top] = i * n_cols + j
-                top += 1
-    while top > 0:
-        top -= 1
-        r, c = divmod(stack[top], n_cols)
-        for k in range(4):
-            rr = r + (1 if k == 0 else -1 if k == 1 else 0)
-            cc = c + (1 if k == 2 else -1 if k == 3 else 0)
-            if 0 <= rr < n_rows and 0 <= cc < n_cols and passable[rr, cc] and not reach[rr, cc]:
-                reach[rr, cc] = True
-                stack[top] = rr * n_cols + cc
-                top += 1
+    _flood_fill(passable, seeds, np.empty(passable.size, dtype=np.int64), reach)
 
 
 @njit
