@@ -20,6 +20,9 @@ found, collisions, help requests, and the **learned-choice share** of the MAXQ c
 available child, the share where the chosen child is not the first available one (what zero
 tables choose), overall and per node. A bar plot of time per setting is written to ``--png``.
 
+``--paired A B`` adds A - B mission by mission (same scene, robots, layout) with a paired
+t-test and a Wilcoxon signed-rank test.
+
 Run: ``.venv/bin/python benchmarks/learning.py`` (``--layouts 2`` for a shorter run,
 ``--workers 2`` to use both cores).
 """
@@ -172,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="print the tables of the missions in these files (no new missions)",
     )
+    ap.add_argument(
+        "--paired",
+        nargs=2,
+        metavar=("A", "B"),
+        default=None,
+        help="also compare controllers A and B mission by mission (same scene, robots, layout)",
+    )
     args = ap.parse_args(argv)
     bad = [c for c in args.controllers if c not in CONTROLLERS]
     if bad:
@@ -265,9 +275,33 @@ def main(argv: list[str] | None = None) -> int:
                 f"{k} {m}: {100 * d / m:.1f}%" for k, (m, d) in sorted(s["per_node"].items()) if m
             ]
             print(f"{sc:<13} {n:>6} {name:<14} " + ", ".join(parts))
+    if args.paired:
+        _print_paired(rows, *args.paired)
     _plot(results, args.controllers, args.png)
     print(f"\nplot: {args.png}")
     return 0
+
+
+def _print_paired(rows: list[dict[str, Any]], a: str, b: str) -> None:
+    """A - B per mission on the same (scene, robots, layout): mean, sd, how many lower / equal
+    / higher, and two-sided p-values of the paired t-test and the Wilcoxon signed-rank test."""
+    from scipy import stats
+
+    by = {(r["job"][0], *r["job"][1:4]): r for r in rows}
+    common = sorted(k[1:] for k in by if k[0] == a and (b, *k[1:]) in by)
+    print(f"\npaired {a} - {b} over {len(common)} missions (same scene, robots, layout)")
+    if len(common) < 2:
+        print("  fewer than two common missions: nothing to compare")
+        return
+    for metric in ("time_s", "victims", "collisions", "help"):
+        d = np.array([by[(a, *k)][metric] - by[(b, *k)][metric] for k in common], dtype=float)
+        t_p = stats.ttest_1samp(d, 0.0).pvalue if d.std() > 0 else float("nan")
+        w_p = stats.wilcoxon(d).pvalue if np.any(d != 0) else float("nan")
+        print(
+            f"  {metric:<10} mean {d.mean():>+8.2f}  sd {d.std(ddof=1):>7.2f}  "
+            f"{a} lower / equal / higher {(d < 0).sum()} / {(d == 0).sum()} / {(d > 0).sum()}  "
+            f"paired t p {t_p:.3f}  Wilcoxon p {w_p:.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -120,6 +120,26 @@ def test_run_model_option(tmp_path, capsys) -> None:
     assert json.loads(out.read_text())["mode"] == "semi"
 
 
+def test_run_takes_the_hierarchy_configuration_of_the_model(tmp_path, capsys) -> None:
+    from usarteam.control.model import shipped_model_path
+
+    paper = shipped_model_path("paper")
+    # The paper model loads with the configuration it records; the same mission either way.
+    outs = []
+    for extra in (["--model", str(paper)], ["--hierarchy", "paper"]):
+        out = tmp_path / f"m{len(outs)}.json"
+        argv = ["run", "--scenario", "cluttered-96", "--robots", "2", *extra, "--json", str(out)]
+        assert main(argv) == 0
+        outs.append(json.loads(out.read_text()))
+    assert outs[0] == outs[1]
+    _one_line_error(
+        capsys,
+        ["run", "--model", str(paper), "--hierarchy", "shielded"],
+        "trained with the 'paper' configuration",
+    )
+    _one_line_error(capsys, ["run", "--mode", "teleop", "--hierarchy", "paper"], "only --mode semi")
+
+
 _TERM_DURING_WRITE = """
 import os, signal, sys
 import usarteam.files as files

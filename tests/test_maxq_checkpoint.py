@@ -21,7 +21,7 @@ from usarteam.maxq import (
     load_tables,
     save_tables,
 )
-from usarteam.maxq.checkpoint import decode_key, encode_key
+from usarteam.maxq.checkpoint import decode_key, encode_key, read_metadata
 from usarteam.maxq.examples.taxi import TaxiRun, maxq_policy, taxi_hierarchy, taxi_model, train_maxq
 
 
@@ -88,6 +88,17 @@ def test_truncated_file(saved: Path, trained: MaxQAgent) -> None:
     saved.write_bytes(data[:10])
     with pytest.raises(CheckpointError, match=r"taxi\.maxq\.json"):
         load_tables(saved, trained.hierarchy)
+
+
+def test_metadata_alone_is_checked_as_the_whole_file(saved: Path) -> None:
+    assert read_metadata(saved) == {"steps": 6000}
+    data = saved.read_bytes()
+    saved.write_bytes(data[: len(data) - 50])
+    with pytest.raises(CheckpointError, match=r"taxi\.maxq\.json: truncated"):
+        read_metadata(saved)
+    saved.write_bytes(data.replace(b"6000", b"6001", 1))
+    with pytest.raises(CheckpointError, match="sha256"):
+        read_metadata(saved)
 
 
 def test_corrupted_file(saved: Path, trained: MaxQAgent) -> None:

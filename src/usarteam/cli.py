@@ -216,21 +216,37 @@ def _run(
     seed: int,
     scene_seed: int | None,
     model: str | None = None,
+    hierarchy: str | None = None,
 ):
     from usarteam.experiments.trial import run_trial
 
     controller = operator = None
-    if model is not None:
-        if mode != "semi":
-            raise UserError(f"--model {_printable(model)}: only --mode semi uses a model")
-        from usarteam.control.semi import SemiAutonomousController
+    if (model is not None or hierarchy is not None) and mode != "semi":
+        flag = "--model" if model is not None else "--hierarchy"
+        raise UserError(f"{flag}: only --mode semi uses a MAXQ model (got --mode {mode})")
+    if model is not None or hierarchy is not None:
+        from usarteam.control.hierarchy import CONFIGS
+        from usarteam.control.model import model_config
+        from usarteam.control.semi import SemiAutonomousController, SemiConfig
         from usarteam.operators.scripted import ScriptedOperator
 
-        path = Path(model)
-        if not path.is_file():
-            raise UserError(f"--model {_printable(model)}: no such model file")
-        # Loaded (and validated) before the scene and the mission.
-        controller, operator = SemiAutonomousController(tables=path), ScriptedOperator()
+        if model is not None:
+            path = Path(model)
+            if not path.is_file():
+                raise UserError(f"--model {_printable(model)}: no such model file")
+            # The configuration the file was trained with, then its tables (validated
+            # before the scene and the mission).
+            hconfig = model_config(path)
+            if hierarchy is not None and hconfig.name != hierarchy:
+                raise UserError(
+                    f"--hierarchy {hierarchy}: {_printable(model)} was trained with the "
+                    f"{hconfig.name!r} configuration"
+                )
+            tables: Path | str = path
+        else:
+            hconfig, tables = CONFIGS[str(hierarchy)], "shipped"
+        controller = SemiAutonomousController(SemiConfig(hierarchy=hconfig), tables=tables)
+        operator = ScriptedOperator()
     scene = _load_scene(scenario, scene_seed)
     if robots > len(scene.starts):
         raise UserError(
@@ -248,7 +264,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     out_json = check_output(args.json, JSON, "--json")
     map_png = check_output(args.map, PNG, "--map")
     timeline_png = check_output(args.timeline, PNG, "--timeline")
-    trial = _run(args.scenario, args.robots, args.mode, args.seed, args.scene_seed, args.model)
+    trial = _run(
+        args.scenario,
+        args.robots,
+        args.mode,
+        args.seed,
+        args.scene_seed,
+        args.model,
+        args.hierarchy,
+    )
     print(trial.metrics.summary())
     for p in _write_mission_files(trial, out_json, map_png, timeline_png):
         print(f"wrote {p}")
@@ -520,7 +544,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--model",
         default=None,
         metavar="FILE",
-        help="MAXQ model file for --mode semi (default: the shipped model; see usarteam train)",
+        help="MAXQ model file for --mode semi (default: the shipped model; see usarteam train); "
+        "the controller takes the hierarchy configuration the file was trained with",
+    )
+    run.add_argument(
+        "--hierarchy",
+        choices=("shielded", "paper"),
+        default=None,
+        help="hierarchy configuration of --mode semi (default shielded; docs/control.md): "
+        "with its shipped model, or checked against --model's",
     )
     run.set_defaults(func=cmd_run)
 

@@ -20,7 +20,7 @@ from typing import Any
 from usarteam.control.hierarchy import HierarchyConfig
 from usarteam.files import write_bytes
 from usarteam.maxq import Hierarchy, MaxQTables, load_checkpoint
-from usarteam.maxq.checkpoint import checkpoint_bytes
+from usarteam.maxq.checkpoint import checkpoint_bytes, read_metadata
 from usarteam.maxq.errors import CheckpointError
 
 __all__ = [
@@ -28,6 +28,7 @@ __all__ = [
     "SHIPPED_MODEL_NAMES",
     "Model",
     "load_model",
+    "model_config",
     "save_model",
     "shipped_model_path",
 ]
@@ -64,6 +65,28 @@ def shipped_model_path(config: str = "shielded") -> Path:
             f"no shipped model for configuration {config!r}; shipped: {sorted(SHIPPED_MODEL_NAMES)}"
         )
     return Path(str(resources.files("usarteam") / "data" / name))
+
+
+def model_config(path: str | Path) -> HierarchyConfig:
+    """The hierarchy configuration a model file was trained with (what to build the
+    controller with before loading the file's tables).
+
+    Raises:
+        CheckpointError: If the file is not a readable model or records no configuration.
+    """
+    path = Path(path)
+    recorded = read_metadata(path).get(_CONFIG_KEY)
+    if recorded is None:
+        raise CheckpointError(
+            f"{path}: the model records no hierarchy configuration (metadata "
+            f"{_CONFIG_KEY!r}): it was written by an older trainer; retrain it"
+        )
+    if not isinstance(recorded, dict):
+        raise CheckpointError(f"{path}: corrupted: {_CONFIG_KEY!r} is not an object")
+    try:
+        return HierarchyConfig.from_identity(recorded)
+    except ValueError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
 
 
 def load_model(path: str | Path, hierarchy: Hierarchy, config: HierarchyConfig) -> Model:

@@ -562,6 +562,21 @@ def load_checkpoint(path: str | os.PathLike[str], hierarchy: Hierarchy) -> Check
     return Checkpoint(tables=out, metadata=metadata)
 
 
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The metadata of a checkpoint (header, size and checksum verified), without its tables:
+    what a caller reads to know which hierarchy to build before :func:`load_checkpoint`.
+
+    Raises:
+        CheckpointError: If the file is missing, truncated, corrupted or of another format or
+            version, or its metadata is not an object.
+    """
+    path = Path(path)
+    metadata = _read_payload(path)["metadata"]
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{path}: corrupted: metadata is a {_json_type(metadata)}")
+    return metadata
+
+
 def load_tables(
     path: str | os.PathLike[str], hierarchy: Hierarchy, name: str = DEFAULT_NAME
 ) -> MaxQTables:
@@ -588,5 +603,6 @@ __all__ = [
     "encode_key",
     "load_checkpoint",
     "load_tables",
+    "read_metadata",
     "save_tables",
 ]
