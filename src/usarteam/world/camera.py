@@ -34,9 +34,124 @@ from typing import Any
 import numpy as np
 
 from usarteam.scene.types import Pose
+from usarteam.world import jit
 from usarteam.world.config import CameraConfig
 from usarteam.world.sensors import PaddedHeights
 from usarteam.world.types import CameraFrame, PaintedSamples
+
+_OUTSIDE_BELOW_M = -100.0
+"""Samples below this height lie outside the scene (the padded border): they neither paint
+nor occlude."""
+
+
+@jit.njit
+def _ybuffer_kernel(
+    hs: np.ndarray,
+    cam_z: np.float32,
+    focal: np.float32,
+    horizon: np.float32,
+    forward_m: np.ndarray,
+    h: int,
+    slots_out: np.ndarray,
+    counts_out: np.ndarray,
+) -> int:
+    """:meth:`CameraRenderer._ybuffer` column by column (the same float32 operations in the
+    same order; the python-float ``focal`` and ``horizon`` rounded to float32 as numpy does
+    for a float32 array): writes the painting slots and their row counts to ``slots_out``
+    and ``counts_out`` and returns how many there are."""
+    n_s, w = hs.shape
+    s1 = n_s + 1
+    hf = np.float32(h)
+    n = 0
+    for c in range(w):
+        run = h
+        for j in range(n_s):
+            v = hs[j, c]
+            if v < _OUTSIDE_BELOW_M:
+                top = h
+            else:
+                y = horizon + focal * (cam_z - v) / forward_m[j]
+                y = np.ceil(y)
+                if y < 0:
+                    y = np.float32(0.0)
+                elif y > hf:
+                    y = hf
+                top = int(y)
+            if top < run:
+                slots_out[n] = c * s1 + j
+                counts_out[n] = run - top
+                n += 1
+                run = top
+        if run > 0:  # the sky slot paints the rows above everything: [0, run)
+            slots_out[n] = c * s1 + n_s
+            counts_out[n] = run
+            n += 1
+    return n
+
+
+@jit.njit
+def _slot_kernel(
+    slots: np.ndarray,
+    hs: np.ndarray,
+    off: np.ndarray,
+    albedo_base: int,
+    albedo: np.ndarray,
+    robot_px: np.ndarray,
+    has_robots: bool,
+    robot_rgb: np.ndarray,
+    sky_rgb: np.ndarray,
+    shade: np.ndarray,
+    is_sky: np.ndarray,
+    sample_of_slot: np.ndarray,
+    prev_sample_of_slot: np.ndarray,
+    dc_f: np.ndarray,
+    dr_f: np.ndarray,
+    x_shift: float,
+    y_shift: float,
+    px_m: float,
+    dist2_f: np.ndarray,
+    j_of_slot: np.ndarray,
+    colour_out: np.ndarray,
+    xyz_out: np.ndarray,
+    z_top_out: np.ndarray,
+    dist2_out: np.ndarray,
+    j_out: np.ndarray,
+) -> None:
+    """:meth:`CameraRenderer._slot_tables` slot by slot (``hs``, ``off`` and ``robot_px``
+    flattened ``[sample, column]``): the same float32 shading, clip and truncation to uint8,
+    the same float64 world ``x, y`` rounded to float32, written to the ``*_out`` arrays."""
+    nan = np.float32(np.nan)
+    for i in range(slots.shape[0]):
+        k = slots[i]
+        smp = sample_of_slot[k]
+        if is_sky[k]:
+            for ch in range(3):
+                colour_out[i, ch] = sky_rgb[ch]
+        else:
+            a = off[smp] + albedo_base
+            sh = shade[k]
+            for ch in range(3):
+                if has_robots and robot_px[smp]:
+                    v = robot_rgb[ch] * sh
+                else:
+                    v = np.float32(albedo[a, ch]) * sh
+                if v < 0:
+                    v = np.float32(0.0)
+                elif v > 255:
+                    v = np.float32(255.0)
+                colour_out[i, ch] = np.uint8(int(v))
+        xyz_out[i, 0] = np.float32((dc_f[k] + x_shift) * px_m)
+        xyz_out[i, 1] = np.float32((dr_f[k] + y_shift) * px_m)
+        if is_sky[k]:
+            xyz_out[i, 2] = nan
+            z_top_out[i] = nan
+        else:
+            zt = hs[smp]
+            zp = hs[prev_sample_of_slot[k]]
+            xyz_out[i, 2] = zt if zt < zp else zp  # np.minimum: heights are never nan
+            z_top_out[i] = zt
+        dist2_out[i] = dist2_f[k]
+        j_out[i] = j_of_slot[k]
 
 
 class CameraRenderer:
@@ -138,6 +253,11 @@ class CameraRenderer:
         self._top_a = np.empty((n_s, w), dtype=row_t)
         self._top_b = np.empty((n_s, w), dtype=row_t)
         self._span = np.empty((s1, w), dtype=row_t)
+        self._slots_buf = np.empty(w * s1, dtype=np.intp)
+        self._counts_buf = np.empty(w * s1, dtype=row_t)
+        self._no_robot = np.zeros(1, dtype=bool)
+        self._robot_rgb = np.array(config.robot_rgb, dtype=np.float32)
+        self._sky_rgb = np.array(config.sky_rgb, dtype=np.uint8)
 
     def render(
         self,
@@ -166,42 +286,73 @@ class CameraRenderer:
         """
         cfg = self.config
         hgt = self.heights
-        w, h, n_s = self.width_px, self.height_px, self.n_samples
+        w, h = self.width_px, self.height_px
         base = int(hgt.robot_pixel(np.int64(row), np.int64(col)))
         ground = float(hgt.flat[base])
         cam_z = ground + cfg.height_m
         view = hgt.flat[base + self._off_min :]  # offsets are relative to this view
         off = self._off[heading]
         hs = view.take(off)  # [sample, column]
-        outside = hs < -100.0
         robot_px: np.ndarray | None = None
         if other_rows is not None and other_cols is not None and len(other_rows) > 0:
             robot_px = self._draw_robots(hs, row, col, heading, other_rows, other_cols)
-        y_top = self.horizon_px + self.focal_px * (np.float32(cam_z) - hs) / self.forward_m[:, None]
-        np.ceil(y_top, out=y_top)
-        np.clip(y_top, 0, h, out=y_top)
-        top = self._top_a
-        top[...] = y_top
-        top[outside] = h  # nothing outside the scene: it neither paints nor occludes
-        # Running minimum of the top rows along each ray: a log-step (Hillis-Steele) scan,
-        # several times faster than np.minimum.accumulate along the short axis.
-        run, nxt = top, self._top_b
-        shift = 1
-        while shift < n_s:
-            nxt[:shift] = run[:shift]
-            np.minimum(run[shift:], run[:-shift], out=nxt[shift:])
-            run, nxt = nxt, run
-            shift *= 2
-        # Rows painted by each sample: [run, previous run); the sky slot paints [0, last run).
-        span = self._span
-        np.subtract(h, run[0], out=span[0])
-        np.subtract(run[:-1], run[1:], out=span[1:n_s])
-        span[n_s] = run[-1]
-        span_t = span.T.ravel()  # column-major slots: [column, sample + sky]
-        slots = np.flatnonzero(span_t != 0)  # the slots that paint, column by column
-        counts = span_t.take(slots)  # pixels each painting slot paints
+        if jit.enabled():
+            n = _ybuffer_kernel(
+                hs,
+                np.float32(cam_z),
+                np.float32(self.focal_px),
+                np.float32(self.horizon_px),
+                self.forward_m,
+                h,
+                self._slots_buf,
+                self._counts_buf,
+            )
+            slots = self._slots_buf[:n].copy()
+            counts = self._counts_buf[:n].copy()
+        else:
+            slots, counts = self._ybuffer(hs, cam_z)
 
         # Per-slot quantities, on the painting slots only.
+        if jit.enabled():
+            colour_u8, xyz, z_top, dist2, j_slot = self._slot_tables_jit(
+                slots, hs, off, base, heading, robot_px
+            )
+        else:
+            colour_u8, xyz, z_top, dist2, j_slot = self._slot_tables(
+                slots, hs, off, base, heading, robot_px
+            )
+
+        painted = PaintedSamples(
+            rgb=colour_u8, xy_m=xyz[:, :2], pixels=counts, shape_px=(h, w), z_m=z_top
+        )
+        return _GatheredFrame(
+            self,
+            (counts, colour_u8, xyz, z_top, dist2, j_slot, cam_z),
+            painted=painted,
+            robot=int(robot),
+            pose=Pose(int(row), int(col), int(heading)),
+            time_s=float(time_s),
+        )
+
+    def _slot_tables(
+        self,
+        slots: np.ndarray,
+        hs: np.ndarray,
+        off: np.ndarray,
+        base: int,
+        heading: int,
+        robot_px: np.ndarray | None,
+    ) -> tuple[np.ndarray, ...]:
+        """The per-slot tables of the painting ``slots`` with numpy (the reference of
+        :func:`_slot_kernel`).
+
+        Returns:
+            ``(colour_u8, xyz, z_top, dist2, j_slot)``: per slot, its colour, world ``x, y``
+            and lowest visible height, the top of its sample, its squared horizontal range
+            and its sample index along the ray.
+        """
+        cfg = self.config
+        hgt = self.heights
         sky = self._is_sky.take(slots)
         sample = self._sample_of_slot.take(slots)
         colour = hgt.albedo_flat.take(off.take(sample) + (base + self._off_min), axis=0)
@@ -227,17 +378,90 @@ class CameraRenderer:
         dist2 = self._dist2[heading].take(slots)
         j_slot = self._j_of_slot.take(slots)
 
-        painted = PaintedSamples(
-            rgb=colour_u8, xy_m=xyz[:, :2], pixels=counts, shape_px=(h, w), z_m=z_top
+        return colour_u8, xyz, z_top, dist2, j_slot
+
+    def _slot_tables_jit(
+        self,
+        slots: np.ndarray,
+        hs: np.ndarray,
+        off: np.ndarray,
+        base: int,
+        heading: int,
+        robot_px: np.ndarray | None,
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`_slot_tables` with :func:`_slot_kernel` (the same values, byte for byte)."""
+        hgt = self.heights
+        n = slots.shape[0]
+        colour_u8 = np.empty((n, 3), dtype=np.uint8)
+        xyz = np.empty((n, 3), dtype=np.float32)
+        z_top = np.empty(n, dtype=hs.dtype)
+        dist2 = np.empty(n, dtype=np.float32)
+        j_slot = np.empty(n, dtype=self._j_of_slot.dtype)
+        c0 = hgt.pad_px - 0.5
+        prow, pcol = divmod(base, hgt.width_px)
+        _slot_kernel(
+            slots,
+            hs.reshape(-1),
+            off.reshape(-1),
+            base + self._off_min,
+            hgt.albedo_flat,
+            self._no_robot if robot_px is None else robot_px.reshape(-1),
+            robot_px is not None,
+            self._robot_rgb,
+            self._sky_rgb,
+            self._shade,
+            self._is_sky,
+            self._sample_of_slot,
+            self._prev_sample_of_slot,
+            self._dc_f[heading],
+            self._dr_f[heading],
+            float(pcol - c0),
+            float(prow - c0),
+            float(hgt.px_m),
+            self._dist2[heading],
+            self._j_of_slot,
+            colour_u8,
+            xyz,
+            z_top,
+            dist2,
+            j_slot,
         )
-        return _GatheredFrame(
-            self,
-            (counts, colour_u8, xyz, z_top, dist2, j_slot, cam_z),
-            painted=painted,
-            robot=int(robot),
-            pose=Pose(int(row), int(col), int(heading)),
-            time_s=float(time_s),
-        )
+        return colour_u8, xyz, z_top, dist2, j_slot
+
+    def _ybuffer(self, hs: np.ndarray, cam_z: float) -> tuple[np.ndarray, np.ndarray]:
+        """The y-buffer pass with numpy (the reference of :func:`_ybuffer_kernel`).
+
+        Returns:
+            ``(slots, counts)``: the column-major slots (``[column, sample + sky]``,
+            flattened) that paint at least one row, column by column, and how many rows each
+            paints.
+        """
+        h, n_s = self.height_px, self.n_samples
+        outside = hs < _OUTSIDE_BELOW_M
+        y_top = self.horizon_px + self.focal_px * (np.float32(cam_z) - hs) / self.forward_m[:, None]
+        np.ceil(y_top, out=y_top)
+        np.clip(y_top, 0, h, out=y_top)
+        top = self._top_a
+        top[...] = y_top
+        top[outside] = h  # nothing outside the scene: it neither paints nor occludes
+        # Running minimum of the top rows along each ray: a log-step (Hillis-Steele) scan,
+        # several times faster than np.minimum.accumulate along the short axis.
+        run, nxt = top, self._top_b
+        shift = 1
+        while shift < n_s:
+            nxt[:shift] = run[:shift]
+            np.minimum(run[shift:], run[:-shift], out=nxt[shift:])
+            run, nxt = nxt, run
+            shift *= 2
+        # Rows painted by each sample: [run, previous run); the sky slot paints [0, last run).
+        span = self._span
+        np.subtract(h, run[0], out=span[0])
+        np.subtract(run[:-1], run[1:], out=span[1:n_s])
+        span[n_s] = run[-1]
+        span_t = span.T.ravel()  # column-major slots: [column, sample + sky]
+        slots = np.flatnonzero(span_t != 0)  # the slots that paint, column by column
+        counts = span_t.take(slots)  # pixels each painting slot paints
+        return slots, counts
 
     def _slot_map(self, counts: np.ndarray) -> np.ndarray:
         """``intp [H, W]``: the painting slot (index into the frame's slot tables) of every
