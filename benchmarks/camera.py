@@ -189,7 +189,7 @@ def time_scene(
                 base_frame = base_cam.render(r, c, h, other_rows=rows, other_cols=cols)
                 t8 = clock()
                 base_cands = baseline[1].detect_victims(
-                    frame, cell_size_m=scene.cell_size_m, shape=scene.shape
+                    base_frame, cell_size_m=scene.cell_size_m, shape=scene.shape
                 )
                 t9 = clock()
                 t["render_base"] += t8 - t7

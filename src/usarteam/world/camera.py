@@ -154,6 +154,33 @@ def _slot_kernel(
         j_out[i] = j_of_slot[k]
 
 
+@jit.njit
+def _slot_map_kernel(counts: np.ndarray, pix_out: np.ndarray) -> None:
+    """:meth:`CameraRenderer._slot_map` without the repeat and transpose: the column-major
+    slots (each column's spans add up to its rows) painted bottom-up into ``pix_out``."""
+    h, w = pix_out.shape
+    i = 0
+    for c in range(w):
+        k = 0  # rows painted so far in this column, from the bottom
+        while k < h:
+            for _ in range(counts[i]):
+                pix_out[h - 1 - k, c] = i
+                k += 1
+            i += 1
+
+
+@jit.njit
+def _gather_rows_kernel(table: np.ndarray, pix: np.ndarray, out: np.ndarray) -> None:
+    """``out[r, c] = table[pix[r, c]]`` (``table.take(pix, axis=0)`` for a ``[k, 3]``
+    table)."""
+    h, w = pix.shape
+    for r in range(h):
+        for c in range(w):
+            p = pix[r, c]
+            for ch in range(table.shape[1]):
+                out[r, c, ch] = table[p, ch]
+
+
 class CameraRenderer:
     """Precomputed column rays of the camera for one scene; renders frames on request.
 
@@ -467,6 +494,10 @@ class CameraRenderer:
         """``intp [H, W]``: the painting slot (index into the frame's slot tables) of every
         pixel."""
         w, h = self.width_px, self.height_px
+        if jit.enabled():
+            pix = np.empty((h, w), dtype=np.intp)
+            _slot_map_kernel(counts, pix)
+            return pix
         # Pixels in column-major, bottom-up order (each column's spans add up to h rows):
         # the index of the painting slot of every pixel, then turned to [row, column].
         pix_t = np.repeat(self._slot_ids[: counts.shape[0]], counts)
@@ -654,7 +685,13 @@ class _GatheredFrame(CameraFrame):
             return
         _, colour_u8, *surface = self._tables
         if name == "rgb":
-            d["rgb"] = colour_u8.take(self._slots(), axis=0)
+            pix = self._slots()
+            if jit.enabled():
+                rgb = np.empty((*pix.shape, 3), dtype=colour_u8.dtype)
+                _gather_rows_kernel(colour_u8, pix, rgb)
+                d["rgb"] = rgb
+            else:
+                d["rgb"] = colour_u8.take(pix, axis=0)
         else:
             d["depth_m"], d["points_m"] = self._renderer._surface(self._slots(), 0, *surface)
 
