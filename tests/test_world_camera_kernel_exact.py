@@ -74,8 +74,9 @@ def test_kernel_frames_and_detections_match_numpy(name: str, n_robots: int) -> N
             ref = cam.render(r, c, hd, **kw)
             ref_rows = [np.ascontiguousarray(a).tobytes() for a in ref.rows(100, 180)]
             ref_dets = detect_victims(ref)
+            ref_bytes = _frame_bytes(ref)  # gathered here: the numpy gathers
         assert fast_rows == ref_rows, (name, r, c, hd)
-        assert _frame_bytes(fast) == _frame_bytes(ref), (name, r, c, hd)
+        assert _frame_bytes(fast) == ref_bytes, (name, r, c, hd)
         assert fast.pose == ref.pose
         assert repr(dets) == repr(ref_dets), (name, r, c, hd)
         n_dets += len(dets)
