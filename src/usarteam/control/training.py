@@ -90,6 +90,11 @@ class TrainConfig:
     then robot 0's tables)."""
     help_timeout_s: float = 3.0
     """Delay after which an unserved request times out (the trainer's verdict then)."""
+    look_sides: bool = False
+    """The camera's ``look_sides`` rule during training (``SemiConfig.look_sides``, on in
+    missions). Off by default: the shipped models were trained with per-frame camera coverage,
+    and ``make model`` reproduces them only so. The rule decides when the camera renders, not a
+    learned choice."""
     max_time_s: float = 1500.0
     """Simulated time limit per trial."""
     window_primitives: int = 2000
@@ -330,6 +335,7 @@ def train(config: TrainConfig, *, progress: bool = True) -> TrainResult:
                     learn_online=True,
                     shared_tables=config.shared_tables,
                     help_timeout_s=config.help_timeout_s,
+                    look_sides=config.look_sides,
                 ),
                 tables=tables,
                 oracle=_oracle(scene),
@@ -508,6 +514,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--per-robot-tables", action="store_true", help="each robot learns its own tables"
     )
+    parser.add_argument(
+        "--look-sides",
+        action="store_true",
+        help="train with the camera's look_sides rule (missions use it; the shipped models "
+        "were trained without it)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -565,6 +577,7 @@ def train_main(args: argparse.Namespace) -> int:
         area_m2=args.area,
         subscenes=args.subscenes,
         shared_tables=not args.per_robot_tables,
+        look_sides=args.look_sides,
         out=args.out,
         csv_path=args.csv,
         png_path=args.png,
