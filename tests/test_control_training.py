@@ -65,3 +65,23 @@ def test_train_on_several_team_sizes_scales_the_scenes(tmp_path: Path) -> None:
     assert [t.robots for t in res.trials] == [2, 4, 2]
     with pytest.raises(ValueError, match="team sizes must be >= 1"):
         train(_config(tmp_path, team_sizes=(0,)), progress=False)
+
+
+@pytest.mark.parametrize("look_sides", [False, True])
+def test_training_runs_the_camera_rule_it_is_told(tmp_path: Path, monkeypatch, look_sides) -> None:
+    import usarteam.control.training as training
+
+    seen: list[bool] = []
+    real = training.SemiAutonomousController
+
+    def recording(config, *args, **kwargs):
+        seen.append(config.look_sides)
+        return real(config, *args, **kwargs)
+
+    monkeypatch.setattr(training, "SemiAutonomousController", recording)
+    result = train(_config(tmp_path, trials=1, look_sides=look_sides), progress=False)
+    assert seen == [look_sides]
+    assert (
+        load_checkpoint(result.model_path, build_hierarchy()).metadata["config"]["look_sides"]
+        is look_sides
+    )
