@@ -180,3 +180,17 @@ def test_sigterm_while_writing_keeps_the_old_file_and_prints_one_line(tmp_path: 
     assert lines == ["usarteam: terminated (SIGTERM); no output was left half-written"]
     assert out.read_text() == '{"old": true}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["m.json"]
+
+
+def test_model_config_reads_what_the_file_was_trained_with(tmp_path) -> None:
+    from usarteam.control.hierarchy import PAPER_CONFIG, SHIELDED_CONFIG, build_hierarchy
+    from usarteam.control.model import model_config, shipped_model_path
+    from usarteam.maxq import MaxQTables
+    from usarteam.maxq.checkpoint import save_tables
+    from usarteam.maxq.errors import CheckpointError
+
+    assert model_config(shipped_model_path("shielded")) == SHIELDED_CONFIG
+    assert model_config(shipped_model_path("paper")) == PAPER_CONFIG
+    bare = save_tables(tmp_path / "bare.maxq.json", MaxQTables(build_hierarchy()), metadata={})
+    with pytest.raises(CheckpointError, match="records no hierarchy configuration"):
+        model_config(bare)

@@ -67,6 +67,17 @@ def shipped_model_path(config: str = "shielded") -> Path:
     return Path(str(resources.files("usarteam") / "data" / name))
 
 
+def _recorded_config(path: Path, metadata: dict[str, Any], hint: str) -> Any:
+    """The hierarchy configuration a model's metadata records, or a CheckpointError."""
+    recorded = metadata.get(_CONFIG_KEY)
+    if recorded is None:
+        raise CheckpointError(
+            f"{path}: the model records no hierarchy configuration (metadata "
+            f"{_CONFIG_KEY!r}): it was written by an older trainer; retrain it{hint}"
+        )
+    return recorded
+
+
 def model_config(path: str | Path) -> HierarchyConfig:
     """The hierarchy configuration a model file was trained with (what to build the
     controller with before loading the file's tables).
@@ -75,12 +86,7 @@ def model_config(path: str | Path) -> HierarchyConfig:
         CheckpointError: If the file is not a readable model or records no configuration.
     """
     path = Path(path)
-    recorded = read_metadata(path).get(_CONFIG_KEY)
-    if recorded is None:
-        raise CheckpointError(
-            f"{path}: the model records no hierarchy configuration (metadata "
-            f"{_CONFIG_KEY!r}): it was written by an older trainer; retrain it"
-        )
+    recorded = _recorded_config(path, read_metadata(path), "")
     if not isinstance(recorded, dict):
         raise CheckpointError(f"{path}: corrupted: {_CONFIG_KEY!r} is not an object")
     try:
@@ -106,12 +112,7 @@ def load_model(path: str | Path, hierarchy: Hierarchy, config: HierarchyConfig) 
         if shipped:
             raise CheckpointError(f"{exc}{hint}") from None
         raise
-    recorded = ckpt.metadata.get(_CONFIG_KEY)
-    if recorded is None:
-        raise CheckpointError(
-            f"{path}: the model records no hierarchy configuration (metadata "
-            f"{_CONFIG_KEY!r}): it was written by an older trainer; retrain it{hint}"
-        )
+    recorded = _recorded_config(path, ckpt.metadata, hint)
     want = config.identity()
     if recorded != want:
         raise CheckpointError(
