@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from usarteam.mapping.grid import _dijkstra_kernel, _frontiers_kernel
+from usarteam.mapping.team_map import _moves_kernel, _update_kernel
 from usarteam.world.jit import njit
+from usarteam.world.world import _command_kernel
 
 # Cell classes (usarteam.scene.cells.CellClass) and primitives (usarteam.world.types):
 # plain ints here, so that the kernels read no enum.
@@ -399,3 +402,214 @@ def dense_kernel(robots, rewards, prims, collided, durations, new_cells, o_rewar
         o_collided[r] = collided[i]
         o_duration[r] = durations[i]
         o_new_cells[r] = new_cells[r]
+
+
+# ---------------------------------------------------------------------- the fused env step
+#
+# ``RescueSim.step_team`` runs one env step of a team in a few calls instead of about fifteen:
+# each of these kernels calls the kernels above and the world's and the map's in the order
+# their Python wrappers call them, with the wrappers' bookkeeping (map versions, the plan's
+# change checks) returned for the caller to apply, so the results are the same bit for bit.
+
+
+@njit
+def command_step_kernel(actions, dist, time_s, o_direction, o_neighbours, o_adjacent,
+                        heading_deltas, c_direction, c_heading, c_row, c_col, c_front_blocked,
+                        c_cost, c_cost_to, c_start_s, o_busy, o_mask, busy_mask, cand_conf,
+                        current, until, target, rows, cols, heads, move, move_ticks, fixed_ticks,
+                        deltas, n_rows, n_cols, tick):  # fmt: skip
+    """Command every idle robot (``current < 0``, ascending) with its entry of ``actions``:
+    :func:`command_kernel`'s context, then the world's ``_command_kernel`` (its arguments
+    from ``current`` on). Returns ``(robots, primitives, ticks, state)``: ``state`` 0 when the
+    world was commanded (``ticks`` is empty when a pair was invalid: nothing was started), 1
+    when a TAG may aim at a victim candidate (the world is left to the caller)."""
+    n = current.shape[0]
+    m = 0
+    for r in range(n):
+        if current[r] < 0:
+            m += 1
+    robots = np.empty(m, np.int64)
+    prims = np.empty(m, np.int64)
+    j = 0
+    for r in range(n):
+        if current[r] < 0:
+            robots[j] = r
+            prims[j] = actions[r]
+            j += 1
+    if m == 0:
+        return robots, prims, np.empty(0, np.int64), 0
+    tagging = command_kernel(robots, prims, rows, cols, heads, o_direction, o_neighbours,
+                             o_adjacent, dist, time_s, heading_deltas, c_direction, c_heading,
+                             c_row, c_col, c_front_blocked, c_cost, c_cost_to, c_start_s, o_busy,
+                             o_mask, busy_mask)  # fmt: skip
+    if tagging:
+        for v in cand_conf.ravel():
+            if v != 0:
+                return robots, prims, np.empty(0, np.int64), 1
+    ticks = _command_kernel(robots, prims, current, until, target, rows, cols, heads, move,
+                            move_ticks, fixed_ticks, deltas, n_rows, n_cols, tick)  # fmt: skip
+    return robots, prims, ticks, 0
+
+
+@njit
+def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row, t_col, t_cls,
+                    apply_cap, overlay, raw_frontier, dist, rows, cols, heads, env_now, target,
+                    n_done, visited_flat, visited_any_flat, robot_cls_flat, votes_flat,
+                    merged_flat, victim_flat, vote_weights, map_deltas, n_robots, cap,
+                    bump_votes, merged, visited_any, tagged, cand_conf, victim_at, found,
+                    plan_copy, new_cells, climb_cost, accessible_cells, exclude_visited,
+                    traversable, cost, frontier, passable, scratch, half_len, d_row, d_col,
+                    max_buckets, turned, neighbours8, delta_dir, mask_known_obstacles,
+                    o_neighbours, o_adjacent, o_direction, o_heading, o_local, o_conf, o_mask,
+                    o_busy, c_direction, c_heading, c_row, c_col, c_front_blocked, c_cost,
+                    c_cost_to, c_start_s, bonus_used, weights, out_reward, out_busy,
+                    out_primitive, out_collided, out_duration, out_new_cells,
+                    write_outcome):  # fmt: skip
+    """Everything of ``RescueSim.advance`` after the world's advance and the terrain
+    classification, in the order of its numpy reference: entered-unvisited, the tags'
+    outcomes, ``TeamMap.update`` / ``record_moves`` / ``tag`` (``fold_step``), the new cells,
+    the plan (``RescueSim._refresh_plan``), then :func:`tail_kernel` (observations, reward
+    facts with the default reward, the dense outcome rows).
+
+    The caller has checked that the plan's copy is the map before this update (its map
+    version is the map's). Returns ``(state, map_calls, tag_fresh, tag_victim, n_found,
+    fresh, known, raw_frontier, replanned, dist, reachable, entered, tag_new, tag_before,
+    faced, rewards)``: ``state`` 0 when done; 1 when a terrain entry or a robot is out of
+    range for the map (nothing was changed: the caller runs the step's numpy path, which
+    raises as the map does); 2 when the distance map needs the numpy path (scipy): the
+    plan's masks and costs are written, the caller computes the distances and runs the
+    tail. ``map_calls`` is what the map's ``version`` counts for these calls."""
+    k = robots.shape[0]
+    h, w = merged.shape
+    m = t_robot.shape[0]
+    entered = np.empty(k, np.bool_)
+    tag_new = np.zeros(k, np.bool_)
+    tag_before = np.zeros(k, np.bool_)
+    tag_fresh = np.zeros(k, np.bool_)
+    tag_victim = np.zeros(k, np.bool_)
+    faced = np.empty(k, np.bool_)
+    rewards = np.empty(k, np.float64)
+    # The range checks of _update_kernel and _moves_kernel first, so that nothing changes.
+    ok = True
+    for i in range(m):
+        if not (0 <= t_robot[i] < n_robots and 0 <= t_row[i] < h and 0 <= t_col[i] < w
+                and 1 <= t_cls[i] <= 3):  # fmt: skip
+            ok = False
+    for i in range(k):
+        r = robots[i]
+        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
+            ok = False
+    if not ok:
+        return (1, 0, tag_fresh, tag_victim, 0, False, 0, raw_frontier, False, dist, False,
+                entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+    entered_kernel(robots, prims, collided, rows, cols, visited_any, entered, n_done)
+    # The tags' outcomes (victims found), in ascending robot order as the world placed them.
+    n_found = 0
+    for i in range(k):
+        if prims[i] == TAG:
+            victim = victim_at[target[robots[i], 0], target[robots[i], 1]]
+            new = victim >= 0 and not found[victim]
+            tag_new[i] = new
+            tag_before[i] = victim >= 0 and not new
+            if victim >= 0:
+                if not found[victim]:
+                    n_found += 1
+                found[victim] = True
+    calls = 0
+    if m:
+        calls += 1
+        _update_kernel(robot_cls_flat, votes_flat, merged_flat, victim_flat, vote_weights,
+                       t_robot, t_row, t_col, t_cls, n_robots, h, w, cap, apply_cap,
+                       overlay)  # fmt: skip
+    _, move_calls = _moves_kernel(visited_flat, visited_any_flat, robot_cls_flat, votes_flat,
+                                  merged_flat, victim_flat, robots, prims, collided, rows, cols,
+                                  heads, env_now, env_before, map_deltas, n_robots, h, w,
+                                  bump_votes, cap)  # fmt: skip
+    calls += move_calls
+    # TeamMap.tag: a cell tagged twice keeps one tag; every tag marks the victim.
+    for i in range(k):
+        if prims[i] == TAG:
+            tr = target[robots[i], 0]
+            tc = target[robots[i], 1]
+            tag_fresh[i] = not tagged[tr, tc]
+            tagged[tr, tc] = True
+            calls += 1
+            cell = tr * w + tc
+            tag_victim[i] = not victim_flat[cell]
+            victim_flat[cell] = True
+            merged_flat[cell] = 4
+    new_cells_kernel(t_robot, t_row, t_col, plan_copy, new_cells)
+    # The plan (RescueSim._refresh_plan on a valid plan copy).
+    fresh = False
+    if calls:
+        fresh = sync_kernel(merged, plan_copy)
+    known = 0
+    if fresh:
+        raw_frontier = _frontiers_kernel(merged)
+        known = plan_inputs_kernel(merged, climb_cost, accessible_cells, traversable, cost)
+    changed = plan_masks_kernel(raw_frontier, visited_any, exclude_visited, traversable, rows,
+                                cols, frontier, passable, scratch)  # fmt: skip
+    replanned = fresh or changed
+    if replanned:
+        f_flat = frontier.ravel()
+        p_flat = passable.ravel()
+        n_src = 0
+        for i in range(h * w):
+            if f_flat[i] and p_flat[i]:
+                n_src += 1
+        out = np.empty(0)
+        if n_src:
+            src = np.empty(n_src, np.int64)
+            n_src = 0
+            for i in range(h * w):
+                if f_flat[i] and p_flat[i]:
+                    src[n_src] = i
+                    n_src += 1
+            out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False,
+                                   max_buckets)  # fmt: skip
+        if out.shape[0] != h * w:
+            return (2, calls, tag_fresh, tag_victim, n_found, fresh, known, raw_frontier, True,
+                    dist, False, entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+        dist = out.reshape(h, w)
+    reachable = reachable_kernel(dist, rows, cols)
+    tail_kernel(robots, prims, collided, entered, time_s, rows, cols, heads, merged, visited_any,
+                cand_conf, tagged, dist, passable, turned, neighbours8, delta_dir,
+                mask_known_obstacles, o_neighbours, o_adjacent, o_direction, o_heading, o_local,
+                o_conf, o_mask, o_busy, faced, c_direction, c_heading, c_row, c_col,
+                c_front_blocked, c_cost, c_cost_to, c_start_s, bonus_used, new_cells, tag_new,
+                tag_before, weights, rewards, out_reward, out_busy, out_primitive, out_collided,
+                out_duration, out_new_cells, write_outcome)  # fmt: skip
+    return (0, calls, tag_fresh, tag_victim, n_found, fresh, known, raw_frontier, replanned,
+            dist, reachable, entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+
+
+@njit
+def tail_kernel(robots, prims, collided, entered, time_s, rows, cols, heads, merged, visited_any,
+                cand_conf, tagged, dist, passable, turned, neighbours8, delta_dir,
+                mask_known_obstacles, o_neighbours, o_adjacent, o_direction, o_heading, o_local,
+                o_conf, o_mask, o_busy, faced, c_direction, c_heading, c_row, c_col,
+                c_front_blocked, c_cost, c_cost_to, c_start_s, bonus_used, new_cells, tag_new,
+                tag_before, weights, rewards, out_reward, out_busy, out_primitive, out_collided,
+                out_duration, out_new_cells, write_outcome):  # fmt: skip
+    """The end of the fused step on the current plan: the observations of ``robots``
+    (:func:`observe_kernel`), the reward facts with the default reward
+    (:func:`transitions_kernel`) and, with ``write_outcome``, the dense outcome rows
+    (:func:`dense_kernel`); ``faced`` and ``rewards`` are written."""
+    k = robots.shape[0]
+    observe_kernel(robots, rows, cols, heads, merged, visited_any, cand_conf, tagged, dist,
+                   passable, turned, neighbours8, delta_dir, mask_known_obstacles, o_neighbours,
+                   o_adjacent, o_direction, o_heading, o_local, o_conf, o_mask, o_busy,
+                   faced)  # fmt: skip
+    durations = np.empty(k, np.float64)
+    along = np.empty(k, np.bool_)
+    progress = np.empty(k, np.float64)
+    turn = np.empty(k, np.int64)
+    used = np.empty(k, np.bool_)
+    transitions_kernel(robots, prims, collided, entered, faced, heads, time_s, c_direction,
+                       c_heading, c_row, c_col, c_front_blocked, c_cost, c_cost_to, c_start_s,
+                       bonus_used, new_cells, tag_new, tag_before, True, weights, durations,
+                       along, progress, turn, used, rewards)  # fmt: skip
+    if write_outcome:
+        dense_kernel(robots, rewards, prims, collided, durations, new_cells, out_reward,
+                     out_busy, out_primitive, out_collided, out_duration,
+                     out_new_cells)  # fmt: skip

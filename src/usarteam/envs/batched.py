@@ -319,7 +319,7 @@ class BatchedRescue:
                     f"{r} of world {w} is masked out (action_mask "
                     f"{self._obs['action_mask'][w, r].tolist()}; strict=True)"
                 )
-        acts = acts.astype(np.int64, copy=False)
+        acts = np.ascontiguousarray(acts, dtype=np.int64)
         info = self._info
         info["reset"][:] = False
         time_s, coverage, found = info["time_s"], info["coverage"], info["victims_found"]
@@ -330,13 +330,11 @@ class BatchedRescue:
                 continue
             sim = core.sim
             # The sim writes observations, rewards and per-agent infos into the batch rows.
-            idle = sim.world.idle_robots()
-            sim.command_many(idle, acts[w, idle])
-            out = sim.advance()
+            t_s = sim.step_team(acts[w])
             core.steps += 1
             terminated = sim.mission_over
             truncated = not terminated and core.truncated()
-            time_s[w] = out.time_s
+            time_s[w] = t_s
             coverage[w] = sim.coverage()
             found[w] = sim.victims_found
             steps[w] = core.steps

@@ -29,8 +29,9 @@ from usarteam.envs.rewards import (
     exploration_reward,
 )
 from usarteam.mapping import TeamMap
-from usarteam.mapping.grid import NEIGHBOURS_8, distance_map
-from usarteam.perception.terrain import TerrainObservation
+from usarteam.mapping.grid import DIJKSTRA_TABLES, NEIGHBOURS_8, distance_map
+from usarteam.mapping.team_map import Tag
+from usarteam.perception.terrain import TerrainObservation, classify_terrain
 from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
 from usarteam.scene.render import victim_cells
@@ -309,10 +310,28 @@ class RescueSim:
                 [rf.new_cell, rf.per_second, rf.collision, rf.victim_found, rf.false_tag],
                 dtype=np.float64,
             )
+        # The fused step (step_team): the default reward, no camera checks, exact INS, no
+        # event log; its kernels' arguments are built on first use.
+        cfg = self.world.config
+        self._fusable = (
+            self._exploration_weights is not None
+            and self.victim_check_interval == 0
+            and not (cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0)
+            and not cfg.record_events
+        )
+        self._no_outcome = {
+            "reward": np.zeros(n, dtype=np.float64),
+            "busy": np.zeros(n, dtype=bool),
+            "primitive": np.zeros(n, dtype=np.int64),
+            "collided": np.zeros(n, dtype=bool),
+            "duration_s": np.zeros(n, dtype=np.float64),
+            "new_cells": np.zeros(n, dtype=np.int64),
+        }
 
     def _map_views(self) -> None:
         tm = self.team_map
         self._merged_v, self._visited_v = tm.merged, tm.visited_any
+        self._fused: tuple | None = None  # the fused step's arguments (new map: rebuilt)
 
     # ------------------------------------------------------------------ pipeline
 
@@ -581,6 +600,7 @@ class RescueSim:
                     observations[k][...] = self._obs[k]
             self._obs = {k: observations[k] for k in _OBS_KEYS}
         self._outcome = outcome
+        self._fused = None
 
     def _tag_target(self, robot: int) -> tuple[int, int] | None:
         """TAG's cell: the most confident untagged victim candidate in the robot's crop, or
@@ -599,6 +619,241 @@ class RescueSim:
         dr, dc = divmod(k, c1 - c0)
         return r0 + dr, c0 + dc
 
+    def step_team(self, actions: np.ndarray) -> float:
+        """Command every idle robot with its entry of ``actions`` and advance the clock:
+        :meth:`command_many` on the world's idle robots, then :meth:`advance`, with the same
+        results (a batch world's step).
+
+        With the kernels, the default reward, no camera checks, no INS noise and no event
+        log, the step runs in a few kernel calls (``usarteam.envs._kernels``:
+        ``command_step_kernel``, the world's advance and points, the terrain classification,
+        ``map_step_kernel``) instead of about fifteen; otherwise it calls the two methods.
+
+        Args:
+            actions: ``int64 [n]`` one primitive per robot (C-contiguous; a busy robot's entry
+                is ignored).
+
+        Returns:
+            The clock after the advance (s).
+
+        Raises:
+            ValueError: Whatever :meth:`command_many` rejects.
+        """
+        w = self.world
+        if not (self._fusable and jit.enabled()):
+            idle = w.idle_robots()
+            self.command_many(idle, actions[idle])
+            return self.advance().time_s
+        fused = self._fused
+        if fused is None:
+            fused = self._fused = self._fused_args()
+        robots, prims, ticks, state = kern.command_step_kernel(
+            actions, self._dist, w.time_s, *fused[0], *w.command_kernel_args()
+        )
+        if robots.shape[0]:
+            if state == 1:
+                # A TAG may aim at a candidate: command one by one, as command_many does.
+                for r, p in zip(robots.tolist(), prims.tolist(), strict=True):
+                    w.command(r, p, self._tag_target(r) if p == _TAG else None)
+            elif ticks.shape[0] != robots.shape[0]:
+                w.command_many(robots, prims)  # an invalid pair: raises the world's error
+            else:
+                w.queue_completions(robots, ticks)
+        return self._advance_fused(fused[1], fused[2])
+
+    def _fused_args(self) -> tuple[tuple, tuple, tuple]:
+        """The arguments of the fused step's kernels that stay put between steps (rebuilt
+        after a reset, a restore, a bind or a numpy plan, which may replace arrays)."""
+        obs, tm, w = self._obs, self.team_map, self.world
+        out = self._outcome
+        bound = out is not None
+        if out is None:
+            out = self._no_outcome
+        obs8 = tuple(obs[k] for k in _OBS_KEYS)
+        ctx8 = (
+            self._c_direction,
+            self._c_heading,
+            self._c_row,
+            self._c_col,
+            self._c_front,
+            self._c_cost,
+            self._c_cost_to,
+            self._c_start,
+        )
+        outs = (
+            out["reward"],
+            out["busy"],
+            out["primitive"],
+            out["collided"],
+            out["duration_s"],
+            out["new_cells"],
+            bound,
+        )
+        cmd = (
+            obs["direction"],
+            obs["neighbours"],
+            obs["robots_adjacent"],
+            HEADING_DELTAS,
+            self._c_direction,
+            self._c_heading,
+            self._c_row,
+            self._c_col,
+            self._c_front,
+            self._c_cost,
+            self._c_cost_to,
+            self._c_start,
+            obs["busy"],
+            obs["action_mask"],
+            BUSY_MASK,
+            tm.candidate_conf,
+        )
+        step = (
+            self._w_rows,
+            self._w_cols,
+            self._w_heads,
+            self._w_env_collisions,
+            w.tag_targets,
+            self._n_done,
+            *tm.kernel_grids(),
+            self._merged_v,
+            self._visited_v,
+            tm.tagged,
+            tm.candidate_conf,
+            self._victim_at,
+            self._found,
+            self._plan_copy,
+            self._new_cells,
+            float(tm.config.climb_cost),
+            self._accessible_cells,
+            bool(self._explorer.config.exclude_visited),
+            self._traversable,
+            self._cost,
+            self._frontier,
+            self._passable,
+            self._occ_scratch,
+            *DIJKSTRA_TABLES,
+            _TURNED,
+            NEIGHBOURS_8,
+            _DELTA_DIR,
+            self.mask_known_obstacles,
+            *obs8,
+            *ctx8,
+            self._bonus_used,
+            self._exploration_weights,
+            *outs,
+        )
+        return cmd, step, (obs8, ctx8, outs)
+
+    def _advance_fused(self, static: tuple, tail: tuple) -> float:
+        """:meth:`advance` with the fused kernels (see :meth:`step_team`); the clock after."""
+        w, tm = self.world, self.team_map
+        env_before = self._w_env_collisions.copy()
+        n_tags_before = len(w.tags)
+        result = w.advance()
+        if not (self._plan_valid and tm.version == self._plan_map_version):
+            return self._after_world(result, env_before, n_tags_before).time_s
+        scene = self.scene
+        terrain = classify_terrain(
+            result.scan, scene.shape, scene.cell_size_m, n_robots=self.n_robots
+        )
+        if terrain.robot.dtype != np.int32 or terrain.cls.dtype != np.uint8:
+            return self._after_world(result, env_before, n_tags_before).time_s
+        prims = result.primitives
+        (
+            state,
+            calls,
+            tag_fresh,
+            tag_victim,
+            n_found,
+            fresh,
+            known,
+            raw_frontier,
+            replanned,
+            dist,
+            reachable,
+            entered,
+            tag_new,
+            tag_before,
+            faced,
+            rewards,
+        ) = kern.map_step_kernel(
+            result.robots,
+            prims,
+            result.collided,
+            result.time_s,
+            env_before,
+            terrain.robot,
+            terrain.row,
+            terrain.col,
+            terrain.cls,
+            *tm.kernel_update_flags(),
+            self._raw_frontier,
+            self._dist,
+            *static,
+        )
+        if state == 1:  # an entry out of range: the numpy path raises as the map does
+            return self._after_world(result, env_before, n_tags_before).time_s
+        new_tags: list[Tag] = []
+        n_victims = 0
+        if len(w.tags) > n_tags_before:
+            at = np.flatnonzero(prims == _TAG)
+            for tag, i in zip(w.tags[n_tags_before:], at.tolist(), strict=True):
+                if tag_fresh[i]:
+                    new_tags.append(Tag(tag.row, tag.col, tag.robot))
+                n_victims += int(tag_victim[i])
+        tm.kernel_updated(calls, len(terrain) > 0, new_tags, n_victims)
+        self._n_found += n_found
+        self._plan_map_version = tm.version
+        if fresh:
+            self._raw_frontier = raw_frontier
+            cells = self._accessible_cells
+            self._coverage = float(known / cells.size) if cells.size else 0.0
+        if replanned:
+            if state == 2:  # the distance map's numpy path (scipy), then the tail
+                dist = distance_map(self._frontier, self._passable, self._cost)
+                reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
+            self._dist = dist
+            self._plan_version += 1
+            self._pads_stale = True
+        self._reachable = reachable
+        if state == 2:
+            obs8, ctx8, outs = tail
+            kern.tail_kernel(
+                result.robots,
+                prims,
+                result.collided,
+                entered,
+                result.time_s,
+                self._w_rows,
+                self._w_cols,
+                self._w_heads,
+                self._merged_v,
+                self._visited_v,
+                tm.candidate_conf,
+                tm.tagged,
+                dist,
+                self._passable,
+                _TURNED,
+                NEIGHBOURS_8,
+                _DELTA_DIR,
+                self.mask_known_obstacles,
+                *obs8,
+                faced,
+                *ctx8,
+                self._bonus_used,
+                self._new_cells,
+                tag_new,
+                tag_before,
+                self._exploration_weights,
+                rewards,
+                *outs,
+            )
+        self._faced = faced
+        self._had_candidates = True  # the numpy path's layers are stale: rewrite them
+        self.last_result, self.last_terrain = result, terrain
+        self.view.time_s = result.time_s
+        return result.time_s
+
     def advance(self) -> StepOutcome:
         """Advance the clock to the next completion(s); update map, observations, rewards."""
         if not jit.enabled():
@@ -606,7 +861,14 @@ class RescueSim:
         w = self.world
         env_before = self._w_env_collisions.copy()
         n_tags_before = len(w.tags)
-        result = w.advance()
+        return self._after_world(w.advance(), env_before, n_tags_before)
+
+    def _after_world(
+        self, result: StepResult, env_before: np.ndarray, n_tags_before: int
+    ) -> StepOutcome:
+        """:meth:`advance` (kernels) after the world's advance: map, plan, observations,
+        rewards."""
+        w = self.world
         robots, prims, collided = result.robots, result.primitives, result.collided
         k = robots.size
         # Unvisited is judged on the map before this batch's visits are marked.
@@ -997,6 +1259,7 @@ class RescueSim:
             else:
                 self._traversable = tm.traversable()
                 self._cost = tm.path_cost()
+                self._fused = None  # (new arrays)
                 self._coverage = self._known_fraction(merged)
         exclude = self._explorer.config.exclude_visited
         if kernels:
@@ -1021,6 +1284,7 @@ class RescueSim:
                 passable, self._passable
             )
             self._frontier, self._passable = frontier, passable
+            self._fused = None  # (new arrays)
         if fresh or changed:
             self._dist = distance_map(self._frontier, self._passable, self._cost)
             self._plan_version += 1

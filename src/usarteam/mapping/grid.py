@@ -148,6 +148,9 @@ _MAX_BUCKETS = 4096
 """Costs spread wider than this many bucket widths (e.g. zero-cost cells) take scipy's
 Dijkstra instead of the bucket-queue kernel (same distances)."""
 _HALF_LEN = _STEP_LEN * 0.5  # the numpy graph's ``_STEP_LEN * 0.5 * (c_u + c_v)``, first product
+DIJKSTRA_TABLES = (_HALF_LEN, _D_ROW, _D_COL, _MAX_BUCKETS)
+"""``_dijkstra_kernel``'s tables after the sources (half step lengths, neighbour steps, the
+bucket limit), for compiled callers of the kernel."""
 
 
 def _graph(passable: np.ndarray, cost: np.ndarray, strict_corners: bool) -> csr_array:

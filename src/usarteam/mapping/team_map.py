@@ -422,6 +422,38 @@ class TeamMap:
         if vic.any():
             self._merged.reshape(-1)[cell[vic]] = CellClass.VICTIM
 
+    def kernel_grids(self) -> tuple:
+        """What a compiled caller of the update, moves and tag kernels takes (in place, the
+        grids are only ever written in place): the flat ``visited``, ``visited_any``,
+        ``robot_cls``, ``votes``, ``merged`` and ``victim`` grids, the vote weights, the
+        heading steps, the team size, the vote cap and the bump's votes. It applies the
+        map's bookkeeping with :meth:`kernel_updated`."""
+        return (
+            *self._flat_visit[:2],
+            *self._flat_update,
+            self._weights,
+            _DELTAS,
+            self.n_robots,
+            int(self.config.vote_cap),
+            int(self.config.bump_votes),
+        )
+
+    def kernel_update_flags(self) -> tuple[bool, bool]:
+        """``(apply_cap, overlay)`` of the next :meth:`update` (the vote cap is due; victims
+        are overlaid), as ``_update_kernel`` takes them."""
+        return (self._n_updates + 1) % _CAP_CHECK_EVERY == 0, bool(self._n_victims)
+
+    def kernel_updated(self, calls: int, updated: bool, tags: list[Tag], new_victims: int) -> None:
+        """The bookkeeping of the calls a compiled caller made: ``calls`` counted in
+        :attr:`version`, an :meth:`update` (``updated``), the new ``tags`` and the cells that
+        became victims."""
+        self.version += calls
+        if updated:
+            self._n_updates += 1
+        if tags:
+            self.tags.extend(tags)
+        self._n_victims += new_victims
+
     def mark_visited(self, robots: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
         """Record that ``robots[i]`` stood on ``(rows[i], cols[i])`` (vectorised).
 

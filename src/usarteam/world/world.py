@@ -312,6 +312,12 @@ class World:
         return self._ro(self._current)
 
     @property
+    def tag_targets(self) -> np.ndarray:
+        """``int64 [n, 2]`` the ``(row, col)`` each robot's last TAG aimed at (set when the
+        TAG is commanded; :attr:`tags` records it on completion)."""
+        return self._ro(self._target)
+
+    @property
     def busy_until_s(self) -> np.ndarray:
         """``float64 [n]`` completion time of each robot's current (or last) primitive."""
         return self._until * self._quantum_s
@@ -587,6 +593,22 @@ class World:
         for u, r in zip(until.tolist(), robots.tolist(), strict=True):
             heapq.heappush(heap, (u, r))
         return ticks * self._quantum_s
+
+    def command_kernel_args(self) -> tuple:
+        """The arguments of the compiled command step (``_command_kernel``) after the robots
+        and primitives: the state arrays (written in place), the duration tables, the grid's
+        size and the clock tick. A compiled caller that starts primitives with them queues
+        their completions with :meth:`queue_completions`."""
+        return (*self._command_args(), self._tick)
+
+    def queue_completions(self, robots: np.ndarray, ticks: np.ndarray) -> None:
+        """Queue the completions of the primitives ``_command_kernel`` started for ``robots``
+        (``ticks``: their durations in clock ticks, as the kernel returned them), as
+        :meth:`command_many` does."""
+        heap = self._events_heap
+        tick = self._tick
+        for u, r in zip(ticks.tolist(), robots.tolist(), strict=True):
+            heapq.heappush(heap, (u + tick, r))
 
     # ------------------------------------------------------------------ clock
 
