@@ -463,8 +463,8 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
                     o_neighbours, o_adjacent, o_direction, o_heading, o_local, o_conf, o_mask,
                     o_busy, c_direction, c_heading, c_row, c_col, c_front_blocked, c_cost,
                     c_cost_to, c_start_s, bonus_used, weights, out_reward, out_busy,
-                    out_primitive, out_collided, out_duration, out_new_cells,
-                    write_outcome):  # fmt: skip
+                    out_primitive, out_collided, out_duration, out_new_cells, write_outcome,
+                    flags, reward_rows):  # fmt: skip
     """Everything of ``RescueSim.advance`` after the world's advance and the terrain
     classification, in the order of its numpy reference: entered-unvisited, the tags'
     outcomes, ``TeamMap.update`` / ``record_moves`` / ``tag`` (``fold_step``), the new cells,
@@ -472,23 +472,28 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
     facts with the default reward, the dense outcome rows).
 
     The caller has checked that the plan's copy is the map before this update (its map
-    version is the map's). Returns ``(state, map_calls, tag_fresh, tag_victim, n_found,
-    fresh, known, raw_frontier, replanned, dist, reachable, entered, tag_new, tag_before,
-    faced, rewards)``: ``state`` 0 when done; 1 when a terrain entry or a robot is out of
-    range for the map (nothing was changed: the caller runs the step's numpy path, which
-    raises as the map does); 2 when the distance map needs the numpy path (scipy): the
-    plan's masks and costs are written, the caller computes the distances and runs the
-    tail. ``map_calls`` is what the map's ``version`` counts for these calls."""
+    version is the map's). Per completed robot ``i`` it writes ``flags[:, i]`` (entered
+    unvisited, the tag found a new victim, the tag's victim was found before, a new tag on
+    the map, a new victim cell, faced unvisited) and ``reward_rows[i]``. Returns ``(state,
+    map_calls, n_found, fresh, known, raw_frontier, replanned, dist, reachable)``: ``state``
+    0 when done; 1 when a terrain entry or a robot is out of range for the map (nothing was
+    changed: the caller runs the step's numpy path, which raises as the map does); 2 when
+    the distance map needs the numpy path (scipy): the plan's masks and costs are written,
+    the caller computes the distances and runs the tail. ``map_calls`` is what the map's
+    ``version`` counts for these calls."""
     k = robots.shape[0]
     h, w = merged.shape
     m = t_robot.shape[0]
-    entered = np.empty(k, np.bool_)
-    tag_new = np.zeros(k, np.bool_)
-    tag_before = np.zeros(k, np.bool_)
-    tag_fresh = np.zeros(k, np.bool_)
-    tag_victim = np.zeros(k, np.bool_)
-    faced = np.empty(k, np.bool_)
-    rewards = np.empty(k, np.float64)
+    for j in range(1, 5):
+        for i in range(k):
+            flags[j, i] = False
+    entered = flags[0, :k]
+    tag_new = flags[1, :k]
+    tag_before = flags[2, :k]
+    tag_fresh = flags[3, :k]
+    tag_victim = flags[4, :k]
+    faced = flags[5, :k]
+    rewards = reward_rows[:k]
     # The range checks of _update_kernel and _moves_kernel first, so that nothing changes.
     ok = True
     for i in range(m):
@@ -500,8 +505,7 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
         if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
             ok = False
     if not ok:
-        return (1, 0, tag_fresh, tag_victim, 0, False, 0, raw_frontier, False, dist, False,
-                entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+        return 1, 0, 0, False, 0, raw_frontier, False, dist, False
     entered_kernel(robots, prims, collided, rows, cols, visited_any, entered, n_done)
     # The tags' outcomes (victims found), in ascending robot order as the world placed them.
     n_found = 0
@@ -568,8 +572,7 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
             out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False,
                                    max_buckets)  # fmt: skip
         if out.shape[0] != h * w:
-            return (2, calls, tag_fresh, tag_victim, n_found, fresh, known, raw_frontier, True,
-                    dist, False, entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+            return 2, calls, n_found, fresh, known, raw_frontier, True, dist, False
         dist = out.reshape(h, w)
     reachable = reachable_kernel(dist, rows, cols)
     tail_kernel(robots, prims, collided, entered, time_s, rows, cols, heads, merged, visited_any,
@@ -579,8 +582,7 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
                 c_front_blocked, c_cost, c_cost_to, c_start_s, bonus_used, new_cells, tag_new,
                 tag_before, weights, rewards, out_reward, out_busy, out_primitive, out_collided,
                 out_duration, out_new_cells, write_outcome)  # fmt: skip
-    return (0, calls, tag_fresh, tag_victim, n_found, fresh, known, raw_frontier, replanned,
-            dist, reachable, entered, tag_new, tag_before, faced, rewards)  # fmt: skip
+    return 0, calls, n_found, fresh, known, raw_frontier, replanned, dist, reachable
 
 
 @njit

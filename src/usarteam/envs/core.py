@@ -319,6 +319,10 @@ class RescueSim:
             and not (cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0)
             and not cfg.record_events
         )
+        # Per completed robot: entered unvisited, tag found a new victim / one found before,
+        # new tag, new victim cell, faced unvisited; and the rewards (map_step_kernel's).
+        self._step_flags = np.zeros((6, n), dtype=bool)
+        self._step_rewards = np.zeros(n, dtype=np.float64)
         self._no_outcome = {
             "reward": np.zeros(n, dtype=np.float64),
             "busy": np.zeros(n, dtype=bool),
@@ -741,6 +745,8 @@ class RescueSim:
             self._bonus_used,
             self._exploration_weights,
             *outs,
+            self._step_flags,
+            self._step_rewards,
         )
         return cmd, step, (obs8, ctx8, outs)
 
@@ -762,8 +768,6 @@ class RescueSim:
         (
             state,
             calls,
-            tag_fresh,
-            tag_victim,
             n_found,
             fresh,
             known,
@@ -771,11 +775,6 @@ class RescueSim:
             replanned,
             dist,
             reachable,
-            entered,
-            tag_new,
-            tag_before,
-            faced,
-            rewards,
         ) = kern.map_step_kernel(
             result.robots,
             prims,
@@ -793,14 +792,16 @@ class RescueSim:
         )
         if state == 1:  # an entry out of range: the numpy path raises as the map does
             return self._after_world(result, env_before, n_tags_before).time_s
+        k = prims.shape[0]
+        flags = self._step_flags
         new_tags: list[Tag] = []
         n_victims = 0
         if len(w.tags) > n_tags_before:
             at = np.flatnonzero(prims == _TAG)
             for tag, i in zip(w.tags[n_tags_before:], at.tolist(), strict=True):
-                if tag_fresh[i]:
+                if flags[3, i]:
                     new_tags.append(Tag(tag.row, tag.col, tag.robot))
-                n_victims += int(tag_victim[i])
+                n_victims += int(flags[4, i])
         tm.kernel_updated(calls, len(terrain) > 0, new_tags, n_victims)
         self._n_found += n_found
         self._plan_map_version = tm.version
@@ -822,7 +823,7 @@ class RescueSim:
                 result.robots,
                 prims,
                 result.collided,
-                entered,
+                flags[0, :k],
                 result.time_s,
                 self._w_rows,
                 self._w_cols,
@@ -838,17 +839,17 @@ class RescueSim:
                 _DELTA_DIR,
                 self.mask_known_obstacles,
                 *obs8,
-                faced,
+                flags[5, :k],
                 *ctx8,
                 self._bonus_used,
                 self._new_cells,
-                tag_new,
-                tag_before,
+                flags[1, :k],
+                flags[2, :k],
                 self._exploration_weights,
-                rewards,
+                self._step_rewards[:k],
                 *outs,
             )
-        self._faced = faced
+        self._faced = flags[5, :k]
         self._had_candidates = True  # the numpy path's layers are stale: rewrite them
         self.last_result, self.last_terrain = result, terrain
         self.view.time_s = result.time_s
