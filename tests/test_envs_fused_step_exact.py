@@ -1,0 +1,143 @@
+"""``RescueSim.step_team``'s fused kernels (``command_step_kernel``, ``map_step_kernel``,
+``tail_kernel``) give what ``command_many`` + ``advance`` give, with the kernels and under
+``jit.numpy_only()`` (the numpy reference), bit for bit.
+
+Whole missions to their end (an explorer that follows each robot's ``direction``, with random
+actions and TAGs mixed in), bound to batch-like rows and unbound, with and without
+``mask_known_obstacles``; the digest covers every observation, outcome row, coverage, the end
+rule and the saved state. The fused step's fallback to the numpy distance map (scipy: costs
+spread over too many buckets, or no frontier left) is run by lowering the kernel's bucket
+limit to 0.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+
+from usarteam.envs import _kernels as kern
+from usarteam.envs import core
+from usarteam.envs.core import NO_DIRECTION, RescueSim
+from usarteam.scene.builtins import builtin_scene
+from usarteam.world import WorldConfig, jit
+from usarteam.world.types import Primitive
+
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+
+_OUTCOME = {
+    "reward": np.float64,
+    "busy": bool,
+    "primitive": np.int64,
+    "collided": bool,
+    "duration_s": np.float64,
+    "new_cells": np.int64,
+}
+
+
+def _feed(h: Any, o: Any) -> None:
+    if isinstance(o, dict):
+        for k in sorted(o):
+            h.update(str(k).encode())
+            _feed(h, o[k])
+    elif isinstance(o, (list, tuple)):
+        for x in o:
+            _feed(h, x)
+    elif isinstance(o, np.ndarray):
+        h.update(str(o.dtype).encode())
+        h.update(np.ascontiguousarray(o).tobytes())
+    else:
+        h.update(repr(o).encode())
+
+
+def _explorer_actions(sim: RescueSim, rng: np.random.Generator) -> np.ndarray:
+    """Follow the plan's direction (ahead: FORWARD, left half: ROTATE_LEFT, right half:
+    ROTATE_RIGHT, none: STANDBY); one action in five random (TAGs included)."""
+    d = sim.stacked_observations()["direction"]
+    acts = np.full(sim.n_robots, int(Primitive.STANDBY), dtype=np.int64)
+    acts[d == 0] = int(Primitive.FORWARD)
+    acts[(d >= 1) & (d <= 4)] = int(Primitive.ROTATE_LEFT)
+    acts[(d >= 5) & (d < NO_DIRECTION)] = int(Primitive.ROTATE_RIGHT)
+    noisy = rng.random(sim.n_robots) < 0.2
+    acts[noisy] = rng.integers(0, len(Primitive), int(noisy.sum()))
+    return acts
+
+
+def _mission(step: str, *, bound: bool, mask: bool, scene_name: str) -> tuple[str, int, int]:
+    """Digest of one mission to its end (or 1,500 steps), the steps taken and how many
+    steps ran the fused kernels."""
+    scene = builtin_scene(scene_name)
+    sim = RescueSim(scene, 3, WorldConfig(), mask_known_obstacles=mask)
+    if bound:
+        obs = {k: np.zeros_like(v) for k, v in sim.stacked_observations().items()}
+        out = {k: np.zeros(3, dtype=t) for k, t in _OUTCOME.items()}
+        sim.bind(obs, out)
+    sim.reset(11)
+    h = hashlib.sha256()
+    rng = np.random.default_rng(4)
+    run: Callable[[np.ndarray], float]
+    if step == "fused":
+        run = sim.step_team
+    else:
+
+        def run(acts: np.ndarray) -> float:
+            idle = sim.world.idle_robots()
+            sim.command_many(idle, acts[idle])
+            return sim.advance().time_s
+
+    fused = 0
+    t = 0
+    for t in range(1500):
+        before = sim._fused
+        _feed(h, run(_explorer_actions(sim, rng)))
+        fused += int(sim._fused is not None and before is not None)
+        _feed(h, sim.stacked_observations())
+        if bound:
+            _feed(h, out)
+        _feed(h, (sim.coverage(), sim.mission_over, sim.victims_found))
+        if t % 100 == 0:
+            _feed(h, sim.get_state())
+        if sim.mission_over:
+            break
+    _feed(h, sim.get_state())
+    return h.hexdigest(), t + 1, fused
+
+
+@pytest.mark.parametrize(
+    ("scene_name", "bound", "mask", "scipy"),
+    [
+        ("default", True, False, False),
+        ("default", False, True, False),
+        ("cluttered-96", True, True, False),
+        ("default", True, False, True),
+    ],
+    ids=["default-bound", "default-unbound-mask", "cluttered-bound-mask", "scipy-fallback"],
+)
+def test_step_team_matches_command_many_and_advance_and_the_numpy_reference(
+    scene_name: str, bound: bool, mask: bool, scipy: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    states: list[int] = []
+    if scipy:  # every new plan takes the fallback (the kernel's Dijkstra gives up at once)
+        monkeypatch.setattr(core, "DIJKSTRA_TABLES", (*core.DIJKSTRA_TABLES[:3], 0))
+    step_kernel = kern.map_step_kernel
+
+    def counted(*args: Any) -> tuple:
+        out = step_kernel(*args)
+        states.append(int(out[0]))
+        return out
+
+    monkeypatch.setattr(kern, "map_step_kernel", counted)
+    kwargs = {"bound": bound, "mask": mask, "scene_name": scene_name}
+    fused, steps, n_fused = _mission("fused", **kwargs)
+    unfused, steps_u, _ = _mission("unfused", **kwargs)
+    with jit.numpy_only():
+        reference, steps_r, n_ref = _mission("fused", **kwargs)
+    assert fused == unfused == reference
+    assert steps == steps_u == steps_r
+    assert n_fused >= steps - 2  # the fused kernels ran (all but the first steps)
+    assert n_ref == 0  # and the reference did not
+    assert steps < 1500  # the mission ended
+    assert (2 in states) == scipy
