@@ -324,23 +324,31 @@ class BatchedRescue:
         info["reset"][:] = False
         time_s, coverage, found = info["time_s"], info["coverage"], info["victims_found"]
         steps = info["steps"]
-        for w, core in enumerate(self._cores):
-            if self._needs_reset[w]:
-                self._reset_world(w, None, None)
-                continue
-            sim = core.sim
-            # The sim writes observations, rewards and per-agent infos into the batch rows.
-            t_s = sim.step_team(acts[w])
-            core.steps += 1
-            terminated = sim.mission_over
-            truncated = not terminated and core.truncated()
-            time_s[w] = t_s
-            coverage[w] = sim.coverage()
-            found[w] = sim.victims_found
-            steps[w] = core.steps
-            self._terminated[w] = terminated
-            self._truncated[w] = truncated
-            self._needs_reset[w] = terminated or truncated
+        max_steps, max_time_s = self.settings.max_steps, self.settings.max_time_s
+        term_out, trunc_out = self._terminated, self._truncated
+        needs = self._needs_reset.tolist()
+        try:
+            for w, (core, row) in enumerate(zip(self._cores, acts, strict=True)):
+                if needs[w]:
+                    self._reset_world(w, None, None)
+                    needs[w] = False
+                    continue
+                sim = core.sim
+                # The sim writes observations, rewards and per-agent infos into the batch rows.
+                t_s = sim.step_team(row)
+                n_steps = core.steps = core.steps + 1
+                terminated = sim.mission_over
+                # SimEnvCore.truncated's limits
+                truncated = not terminated and (n_steps >= max_steps or t_s >= max_time_s)
+                time_s[w] = t_s
+                coverage[w] = sim.coverage()
+                found[w] = sim.victims_found
+                steps[w] = n_steps
+                term_out[w] = terminated
+                trunc_out[w] = truncated
+                needs[w] = terminated or truncated
+        finally:
+            self._needs_reset[:] = needs  # (also when a world raised)
         return self._obs, self._rewards, self._terminated, self._truncated, self._info
 
     def close(self) -> None:

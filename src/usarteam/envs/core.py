@@ -191,6 +191,7 @@ class RescueSim:
                 f"{victim_check_interval!r}"
             )
         self.scene = scene
+        self._shape, self._cell_size_m = scene.shape, scene.cell_size_m
         self.n_robots = int(n_robots)
         self.crop_size = int(crop_size)
         self.victim_check_interval = int(victim_check_interval)
@@ -758,9 +759,8 @@ class RescueSim:
         result = w.advance()
         if not (self._plan_valid and tm.version == self._plan_map_version):
             return self._after_world(result, env_before, n_tags_before).time_s
-        scene = self.scene
         terrain = classify_terrain(
-            result.scan, scene.shape, scene.cell_size_m, n_robots=self.n_robots
+            result.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
         )
         if terrain.robot.dtype != np.int32 or terrain.cls.dtype != np.uint8:
             return self._after_world(result, env_before, n_tags_before).time_s
@@ -797,11 +797,12 @@ class RescueSim:
         new_tags: list[Tag] = []
         n_victims = 0
         if len(w.tags) > n_tags_before:
-            at = np.flatnonzero(prims == _TAG)
-            for tag, i in zip(w.tags[n_tags_before:], at.tolist(), strict=True):
-                if flags[3, i]:
+            at = [i for i, p in enumerate(prims.tolist()) if p == _TAG]
+            fresh_tag, victim_cell = flags[3].tolist(), flags[4].tolist()
+            for tag, i in zip(w.tags[n_tags_before:], at, strict=True):
+                if fresh_tag[i]:
                     new_tags.append(Tag(tag.row, tag.col, tag.robot))
-                n_victims += int(flags[4, i])
+                n_victims += victim_cell[i]
         tm.kernel_updated(calls, len(terrain) > 0, new_tags, n_victims)
         self._n_found += n_found
         self._plan_map_version = tm.version
