@@ -18,7 +18,11 @@ peers come with the ``bench`` extra: ``.venv/bin/pip install -e ".[bench]"``.
 pipeline's parts and of the env layer's functions under ``cProfile`` (16 worlds, 100 steps;
 the profiler adds its own cost per call, so the shares are indicative).
 
-Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2] [--where]``
+``--stages`` (alone) times each call of the batch's world-step instead (64 worlds x 5 robots,
+wall microseconds per world-step, the Python between the calls as the rest).
+
+Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2] [--where]`` or
+``.venv/bin/python benchmarks/envs.py --stages``
 """
 
 from __future__ import annotations
@@ -151,15 +155,18 @@ def best_of(
 
 WHERE = (
     ("pipeline: World.advance (world step, depth scans)", "world/world.py", "advance"),
-    ("pipeline: fold_step (plane fit, map merge, visits)", "control/mission.py", "fold_step"),
+    ("pipeline: classify_terrain (plane fits)", "perception/terrain.py", "classify_terrain"),
     (
-        "pipeline + env: RescueSim._refresh_plan (frontiers, distance map)",
-        "envs/core.py",
-        "_refresh_plan",
+        "env step: map_step_kernel (map merge, plan, observations, rewards)",
+        "envs/_kernels.py",
+        "map_step_kernel",
     ),
-    ("env layer: RescueSim._observe", "envs/core.py", "_observe"),
-    ("env layer: RescueSim.command_many", "envs/core.py", "command_many"),
-    ("env layer: RescueSim.advance (all of the above but command)", "envs/core.py", "advance"),
+    (
+        "env step: command_step_kernel (idle robots' commands)",
+        "envs/_kernels.py",
+        "command_step_kernel",
+    ),
+    ("env step: RescueSim.step_team (all of the above)", "envs/core.py", "step_team"),
     ("batch: BatchedRescue.step_arrays (everything)", "envs/batched.py", "step_arrays"),
 )
 
@@ -191,13 +198,88 @@ def where(con: Console) -> None:
     con.print(table)
 
 
+def stages(con: Console, steps: int = 300) -> None:
+    """Wall time per world-step of each call of the batch's fused step (64 x 5, default):
+    each stage's function is wrapped with a timer (about 0.3 us per wrapped call is the
+    timer's own), the rest is the Python between the calls and the batch loop."""
+    import usarteam.envs._kernels as kern
+    import usarteam.envs.core as core
+    import usarteam.perception.terrain as terrain
+    import usarteam.world.sensors as sensors
+    import usarteam.world.world as world
+
+    batch = BatchedRescue(BATCH_WORLDS, "default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+    batch.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 6, (64, BATCH_WORLDS, BATCH_ROBOTS))
+    for i in range(30):
+        batch.step_arrays(actions[i % 64])
+    spent: dict[str, float] = {}
+    patched: list[tuple[object, str, object]] = []
+
+    def wrap(owner: object, name: str, label: str) -> None:
+        f = getattr(owner, name)
+        spent[label] = 0.0
+
+        def timed_call(*a: object, **kw: object) -> object:
+            t = time.perf_counter()
+            out = f(*a, **kw)
+            spent[label] += time.perf_counter() - t
+            return out
+
+        patched.append((owner, name, f))
+        setattr(owner, name, timed_call)
+
+    wrap(kern, "command_step_kernel", "command_step_kernel (commands)")
+    wrap(world.World, "advance", "World.advance (all of it)")
+    wrap(world, "_advance_kernel", "  _advance_kernel (completions, visibility cache)")
+    wrap(sensors, "_points_kernel", "  _points_kernel (points, range noise)")
+    wrap(core, "classify_terrain", "classify_terrain (all of it)")
+    wrap(terrain, "_classify_kernel", "  _classify_kernel (groups, plane fits)")
+    wrap(terrain, "_finish_kernel", "  _finish_kernel (class rule)")
+    wrap(kern, "map_step_kernel", "map_step_kernel (map, plan, observations, rewards)")
+    n_before = sum(c.steps for c in batch._cores)
+    t0 = time.perf_counter()
+    try:
+        for i in range(steps):
+            batch.step_arrays(actions[i % 64])
+    finally:
+        wall = time.perf_counter() - t0
+        for owner, name, f in patched:
+            setattr(owner, name, f)
+    n = max(1, sum(c.steps for c in batch._cores) - n_before)
+    table = Table(title=f"Where a world-step goes (64 x {BATCH_ROBOTS}, default, {steps} steps)")
+    table.add_column("call")
+    table.add_column("us per world-step", justify="right")
+    table.add_column("share", justify="right")
+    top = sum(v for k, v in spent.items() if not k.startswith(" "))
+    for label, v in spent.items():
+        table.add_row(label, f"{v / n * 1e6:.1f}", f"{v / wall:.0%}")
+    rest = wall - top
+    table.add_row(
+        "the rest (Python between the calls, the batch loop)",
+        f"{rest / n * 1e6:.1f}",
+        f"{rest / wall:.0%}",
+    )
+    table.add_row("world-step", f"{wall / n * 1e6:.1f}", "100%")
+    con.print(table)
+    load = Path("/proc/loadavg")
+    if load.exists():
+        con.print(f"load average {load.read_text().split()[0]}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
     ap.add_argument("--repeats", type=int, default=2, help="alternating runs (best is shown)")
     ap.add_argument("--resets", type=int, default=30, help="fresh seeds per reset() timing")
     ap.add_argument("--where", action="store_true", help="profile a batch's world-steps")
+    ap.add_argument(
+        "--stages", action="store_true", help="only time the batch's world-step call by call"
+    )
     args = ap.parse_args()
+    if args.stages:
+        stages(Console(width=150))
+        return
     try:
         import minigrid  # noqa: F401  (registers the MiniGrid ids)
         from mpe2 import simple_spread_v4
