@@ -141,3 +141,29 @@ def test_step_team_matches_command_many_and_advance_and_the_numpy_reference(
     assert n_ref == 0  # and the reference did not
     assert steps < 1500  # the mission ended
     assert (2 in states) == scipy
+
+
+def test_step_team_raises_what_command_many_raises() -> None:
+    """A TAG facing off the grid: the fused command step starts nothing and raises the
+    world's error, as ``command_many`` does."""
+    from usarteam.scene.cells import HEADING_DELTAS
+
+    errors = []
+    for step in ("fused", "unfused"):
+        sim = RescueSim(builtin_scene("default"), 2, WorldConfig())
+        sim.reset(3)
+        state = sim.get_state()
+        north = int(np.flatnonzero((HEADING_DELTAS[:, 0] == -1) & (HEADING_DELTAS[:, 1] == 0))[0])
+        state["world"]["rows"] = np.array([0, *state["world"]["rows"][1:]])
+        state["world"]["headings"] = np.array([north, *state["world"]["headings"][1:]])
+        sim.set_state(state)
+        acts = np.array([int(Primitive.TAG), int(Primitive.STANDBY)], dtype=np.int64)
+        with pytest.raises(ValueError, match="off the") as err:
+            if step == "fused":
+                sim.step_team(acts)
+            else:
+                idle = sim.world.idle_robots()
+                sim.command_many(idle, acts[idle])
+        errors.append(str(err.value))
+        assert sim.world.busy_robots().size == 0  # nothing was started
+    assert errors[0] == errors[1]

@@ -416,28 +416,27 @@ def dense_kernel(robots, rewards, prims, collided, durations, new_cells, o_rewar
 def command_step_kernel(actions, dist, time_s, o_direction, o_neighbours, o_adjacent,
                         heading_deltas, c_direction, c_heading, c_row, c_col, c_front_blocked,
                         c_cost, c_cost_to, c_start_s, o_busy, o_mask, busy_mask, cand_conf,
-                        current, until, target, rows, cols, heads, move, move_ticks, fixed_ticks,
-                        deltas, n_rows, n_cols, tick):  # fmt: skip
+                        out_robots, out_prims, out_ticks, current, until, target, rows, cols,
+                        heads, move, move_ticks, fixed_ticks, deltas, n_rows, n_cols,
+                        tick):  # fmt: skip
     """Command every idle robot (``current < 0``, ascending) with its entry of ``actions``:
     :func:`command_kernel`'s context, then the world's ``_command_kernel`` (its arguments
-    from ``current`` on). Returns ``(robots, primitives, ticks, state)``: ``state`` 0 when the
-    world was commanded (``ticks`` is empty when a pair was invalid: nothing was started), 1
-    when a TAG may aim at a victim candidate (the world is left to the caller)."""
+    from ``current`` on). Writes the ``m`` robots, their primitives and durations in ticks
+    into ``out_robots[:m]``, ``out_prims[:m]``, ``out_ticks[:m]`` and returns ``(m, state)``:
+    ``state`` 0 when the world was commanded, 1 when a TAG may aim at a victim candidate (the
+    world is left to the caller), 2 when a pair was invalid (nothing was started: the caller
+    raises the world's error)."""
     n = current.shape[0]
     m = 0
     for r in range(n):
         if current[r] < 0:
+            out_robots[m] = r
+            out_prims[m] = actions[r]
             m += 1
-    robots = np.empty(m, np.int64)
-    prims = np.empty(m, np.int64)
-    j = 0
-    for r in range(n):
-        if current[r] < 0:
-            robots[j] = r
-            prims[j] = actions[r]
-            j += 1
     if m == 0:
-        return robots, prims, np.empty(0, np.int64), 0
+        return 0, 0
+    robots = out_robots[:m]
+    prims = out_prims[:m]
     tagging = command_kernel(robots, prims, rows, cols, heads, o_direction, o_neighbours,
                              o_adjacent, dist, time_s, heading_deltas, c_direction, c_heading,
                              c_row, c_col, c_front_blocked, c_cost, c_cost_to, c_start_s, o_busy,
@@ -445,10 +444,13 @@ def command_step_kernel(actions, dist, time_s, o_direction, o_neighbours, o_adja
     if tagging:
         for v in cand_conf.ravel():
             if v != 0:
-                return robots, prims, np.empty(0, np.int64), 1
+                return m, 1
     ticks = _command_kernel(robots, prims, current, until, target, rows, cols, heads, move,
                             move_ticks, fixed_ticks, deltas, n_rows, n_cols, tick)  # fmt: skip
-    return robots, prims, ticks, 0
+    if ticks.shape[0] != m:
+        return m, 2
+    out_ticks[:m] = ticks
+    return m, 0
 
 
 @njit

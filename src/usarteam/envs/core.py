@@ -323,6 +323,10 @@ class RescueSim:
         # Per completed robot: entered unvisited, tag found a new victim / one found before,
         # new tag, new victim cell, faced unvisited; and the rewards (map_step_kernel's).
         self._step_flags = np.zeros((6, n), dtype=bool)
+        # The robots command_step_kernel commanded, their primitives and durations (ticks).
+        self._cmd_robots = np.zeros(n, dtype=np.int64)
+        self._cmd_prims = np.zeros(n, dtype=np.int64)
+        self._cmd_ticks = np.zeros(n, dtype=np.int64)
         self._step_rewards = np.zeros(n, dtype=np.float64)
         self._no_outcome = {
             "reward": np.zeros(n, dtype=np.float64),
@@ -652,18 +656,19 @@ class RescueSim:
         fused = self._fused
         if fused is None:
             fused = self._fused = self._fused_args()
-        robots, prims, ticks, state = kern.command_step_kernel(
+        m, state = kern.command_step_kernel(
             actions, self._dist, w.time_s, *fused[0], *w.command_kernel_args()
         )
-        if robots.shape[0]:
-            if state == 1:
+        if m:
+            robots = self._cmd_robots[:m]
+            if state == 0:
+                w.queue_completions(robots, self._cmd_ticks[:m])
+            elif state == 1:
                 # A TAG may aim at a candidate: command one by one, as command_many does.
-                for r, p in zip(robots.tolist(), prims.tolist(), strict=True):
+                for r, p in zip(robots.tolist(), self._cmd_prims[:m].tolist(), strict=True):
                     w.command(r, p, self._tag_target(r) if p == _TAG else None)
-            elif ticks.shape[0] != robots.shape[0]:
-                w.command_many(robots, prims)  # an invalid pair: raises the world's error
-            else:
-                w.queue_completions(robots, ticks)
+            else:  # an invalid pair: raises the world's error
+                w.command_many(robots.copy(), self._cmd_prims[:m].copy())
         return self._advance_fused(fused[1], fused[2])
 
     def _fused_args(self) -> tuple[tuple, tuple, tuple]:
@@ -711,6 +716,9 @@ class RescueSim:
             obs["action_mask"],
             BUSY_MASK,
             tm.candidate_conf,
+            self._cmd_robots,
+            self._cmd_prims,
+            self._cmd_ticks,
         )
         step = (
             self._w_rows,
