@@ -19,7 +19,9 @@ pipeline's parts and of the env layer's functions under ``cProfile`` (16 worlds,
 the profiler adds its own cost per call, so the shares are indicative).
 
 ``--stages`` (alone) times each call of the batch's world-step instead (64 worlds x 5 robots,
-wall microseconds per world-step, the Python between the calls as the rest).
+wall microseconds per world-step, the Python between the calls as the rest), then the fused
+step (``RescueSim.step_team``) against the same batch stepped through ``command_many`` +
+``advance``, alternated.
 
 Run: ``.venv/bin/python benchmarks/envs.py [--seconds 3] [--repeats 2] [--where]`` or
 ``.venv/bin/python benchmarks/envs.py --stages``
@@ -262,6 +264,43 @@ def stages(con: Console, steps: int = 300) -> None:
     )
     table.add_row("world-step", f"{wall / n * 1e6:.1f}", "100%")
     con.print(table)
+    # The fused step against the same batch stepped through command_many + advance (the
+    # unfused calls), alternated in this process: the same trajectories, so the same work.
+    fused = BatchedRescue(BATCH_WORLDS, "default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+    plain = BatchedRescue(BATCH_WORLDS, "default", BATCH_ROBOTS, num_layouts=BATCH_LAYOUTS)
+    fused.reset(seed=0)
+    plain.reset(seed=0)
+    count = {"fused": 0, "plain": 0}
+
+    def fused_step() -> int:
+        fused.step_arrays(actions[count["fused"] % 64])
+        count["fused"] += 1
+        return BATCH_WORLDS * BATCH_ROBOTS
+
+    def plain_step() -> int:
+        acts = actions[count["plain"] % 64]
+        count["plain"] += 1
+        for w, world_core in enumerate(plain._cores):
+            if plain._needs_reset[w]:
+                plain._reset_world(w, None, None)
+                continue
+            sim = world_core.sim
+            idle = sim.world.idle_robots()
+            sim.command_many(idle, acts[w, idle])
+            sim.advance()
+            world_core.steps += 1
+            plain._needs_reset[w] = sim.mission_over or world_core.truncated()
+        return BATCH_WORLDS * BATCH_ROBOTS
+
+    res = best_of(
+        3, {"fused": lambda: timed(fused_step, 2.0), "plain": lambda: timed(plain_step, 2.0)}
+    )
+    (fw, fc), (pw, pc) = res["fused"], res["plain"]
+    con.print(
+        f"step_team (fused): {fw:,.0f} agent-steps/s ({fc:,.0f} per CPU-s); command_many + "
+        f"advance: {pw:,.0f} ({pc:,.0f} per CPU-s); {fc / pc:.2f}x per CPU-s (best of 3 "
+        "alternating runs of 2 s)"
+    )
     load = Path("/proc/loadavg")
     if load.exists():
         con.print(f"load average {load.read_text().split()[0]}")
