@@ -406,7 +406,7 @@ def dense_kernel(robots, rewards, prims, collided, durations, new_cells, o_rewar
 
 # ---------------------------------------------------------------------- the fused env step
 #
-# ``RescueSim.step_team`` runs one env step of a team in a few calls instead of about fifteen:
+# ``RescueSim.step_team`` runs one env step of a team in a few calls instead of about sixteen:
 # each of these kernels calls the kernels above and the world's and the map's in the order
 # their Python wrappers call them, with the wrappers' bookkeeping (map versions, the plan's
 # change checks) returned for the caller to apply, so the results are the same bit for bit.

@@ -636,7 +636,7 @@ class RescueSim:
         With the kernels, the default reward, no camera checks, no INS noise and no event
         log, the step runs in a few kernel calls (``usarteam.envs._kernels``:
         ``command_step_kernel``, the world's advance and points, the terrain classification,
-        ``map_step_kernel``) instead of about fifteen; otherwise it calls the two methods.
+        ``map_step_kernel``) instead of about sixteen; otherwise it calls the two methods.
 
         Args:
             actions: ``int64 [n]`` one primitive per robot (C-contiguous; a busy robot's entry
