@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("16727abdba4ae5d6", "0a5380337c125da0", "52b441289fda1d1d"),
-    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "af500eb8486d8b5e", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("59b3ba10ab31bad3", "0c644034bc54d0e1", "c1c6035134f3cdab"),
+    ("default", 10, "semi", 0): ("d76f6dc36c3c8465", "3a62f42380a9cb18", "4ce60b291fc607ef"),
+    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "b140a919b437ae17", "1752430b81b4bf24"),
+    ("study-5", 5, "semi", 1): ("7ba94ed360be2983", "b793ace3dc7c58e4", "2d9d4892c904e48c"),
 }
 
 

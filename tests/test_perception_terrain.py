@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from usarteam.perception import (
+    DEFAULT_PLANE_FIT,
     PlaneFitConfig,
     TerrainClassifier,
     TerrainObservation,
@@ -280,3 +281,30 @@ def test_documented_thresholds_match_the_shared_rule() -> None:
             match = re.search(rf"``?{f.name}``?\s*\|?\s*([0-9.]+)", text)
             assert match, f"{f.name} missing from a threshold table"
             assert float(match.group(1)) == getattr(DEFAULT_THRESHOLDS, f.name), f.name
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])  # the numba path and numpy's
+def test_few_points_slope_rule_drops_steep_low_fits_only(
+    rng: np.random.Generator, dtype: type
+) -> None:
+    """A steep plane through a few low points (rubble) casts no vote; with more points, a
+    higher mean, or the rule off (``min_points_slope=4``) the slope still makes it
+    NON_CLIMBABLE."""
+
+    def tilted(mean_m: float) -> Surface:
+        return lambda x, y: mean_m + np.tan(np.radians(35.0)) * (x - 1.75)
+
+    def classes(scan: DepthScan, fit: PlaneFitConfig = DEFAULT_PLANE_FIT) -> list[int]:
+        pts = scan.points_m.astype(dtype)
+        obs = classify_terrain(DepthScan(pts, scan.robot, scan.sensor), SHAPE, CELL_M, fit=fit)
+        return obs.cls.tolist()
+
+    low4 = _scan_of(tilted(0.08), [(3, 3)], rng, per_cell=4)
+    assert classes(low4) == []
+    assert classes(low4, PlaneFitConfig(min_points_slope=4)) == [CellClass.NON_CLIMBABLE]
+    low6 = _scan_of(tilted(0.08), [(3, 3)], rng, per_cell=6)
+    assert classes(low6) == [CellClass.NON_CLIMBABLE]
+    high4 = _scan_of(tilted(0.3), [(3, 3)], rng, per_cell=4)
+    assert classes(high4) == [CellClass.NON_CLIMBABLE]
+    with pytest.raises(ValueError, match="min_points_slope"):
+        classes(low4, PlaneFitConfig(min_points_slope=-1))

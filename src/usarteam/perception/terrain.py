@@ -83,6 +83,15 @@ class PlaneFitConfig:
     it has at least this many points and their mean height exceeds ``climb_height_m``: the
     front edge of a wall or of tall furniture, whose top is above the sensors and so yields
     only one or two points per ray. Its ``slope_deg`` and ``step_m`` are NaN (not fitted)."""
+    min_points_slope: int = 5
+    """The few-points slope rule: a plane fitted to fewer points than this that is steeper than
+    ``climb_slope_deg``, while its step is climbable and the mean height of its points is at
+    most ``climb_step_m`` (low rubble, a rise the robot climbs as a step), is dropped: the fit
+    casts no vote and the cell stays as the other fits say. The tilt of a plane through four
+    points of rubble is mostly the rubble's roughness (its fits of one climbable cell swing
+    between 5 and 35 degrees), while the steep few-point fits of true obstacles (the foot of
+    a wall or of a block) lie higher. ``4`` (the fewest points of a fit): off. See
+    ``docs/perception.md`` for the figures."""
     noise_sigma_m: float = 0.003
     """Effective vertical noise of the points about the true surface. The depth sensors' range
     noise (1 cm) acts along the beam, which is nearly horizontal, so its vertical part is a few
@@ -496,6 +505,8 @@ def _check_fit_args(min_points: int, fit: PlaneFitConfig) -> None:
         raise ValueError(f"step_method must be 'rms' or 'range', got {fit.step_method!r}")
     if fit.min_points_tall < 1:
         raise ValueError(f"min_points_tall must be >= 1, got {fit.min_points_tall}")
+    if fit.min_points_slope < 0:
+        raise ValueError(f"min_points_slope must be >= 0, got {fit.min_points_slope}")
 
 
 def fit_cell_planes(
@@ -700,6 +711,19 @@ class TerrainClassifier:
             mz[present],
             tall[present],
         )
+        weak = self._weak_slope(n_pts, slope, step, mz, tall)
+        if weak is not None:
+            keep = ~weak
+            present, n_pts, slope, step, mz, tall = (
+                present[keep],
+                n_pts[keep],
+                slope[keep],
+                step[keep],
+                mz[keep],
+                tall[keep],
+            )
+            if present.size == 0:
+                return TerrainObservation.empty()
         cls = classify_surface(slope, step, mz, self.thresholds)
         if tall.any():
             slope[tall] = np.nan
@@ -718,6 +742,25 @@ class TerrainClassifier:
             step_m=step.astype(np.float32),
             height_m=mz.astype(np.float32),
         )
+
+    def _weak_slope(
+        self,
+        n_pts: np.ndarray,
+        slope_deg: np.ndarray,
+        step_m: np.ndarray,
+        height_m: np.ndarray,
+        tall: np.ndarray,
+    ) -> np.ndarray | None:
+        """Fits that the few-points slope rule drops (``PlaneFitConfig.min_points_slope``):
+        fewer points than the rule's minimum, steeper than ``climb_slope_deg``, a climbable
+        step and a mean height of at most ``climb_step_m``; ``None`` when there is none."""
+        th = self.thresholds
+        few = n_pts < self.fit.min_points_slope
+        if not few.any():
+            return None
+        weak = few & (slope_deg > th.climb_slope_deg) & (step_m <= th.climb_step_m)
+        weak &= (height_m <= th.climb_step_m) & ~(tall != 0)
+        return weak if weak.any() else None
 
     def _classify_jit(
         self,
@@ -741,6 +784,12 @@ class TerrainClassifier:
         slope = packed[4, :m]
         np.arctan(slope, out=slope)  # numpy's arctan, as numpy's path, then its product:
         slope *= 180.0 / math.pi  # packed[4] now holds the slopes in degrees
+        weak = self._weak_slope(packed[3, :m], slope, packed[5, :m], packed[6, :m], packed[7, :m])
+        if weak is not None:
+            packed = packed[:, :m][:, ~weak]
+            m = int(packed.shape[1])
+            if m == 0:
+                return TerrainObservation.empty()
         ints, floats, cls = _finish_kernel(m, packed, *self._finish_args)
         return TerrainObservation(
             ints[0], ints[1], ints[2], cls, ints[3], floats[0], floats[1], floats[2]
