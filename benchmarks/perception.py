@@ -12,15 +12,22 @@ of the frame's pixels see its skin (ground-truth albedo); a detection is a true 
 its cell is within one cell (Chebyshev) of a victim's body. We print precision and recall at
 the two confidence bands, and the confidence distributions of victims' and distractors' blobs.
 
-    .venv/bin/python benchmarks/perception.py [--seeds 2] [--steps 600] [--quick]
-        [--step-method range|rms] [--vote-weights 1,1,4] [--ins-noise 0.02] [--no-victims]
+    .venv/bin/python benchmarks/perception.py [--seeds 2] [--first-seed 0] [--steps 600]
+        [--quick] [--step-method range|rms] [--vote-weights 1,1,4] [--ins-noise 0.02]
+        [--no-victims] [--slope-rule]
+
+``--slope-rule`` measures the few-points slope rule (``PlaneFitConfig.min_points_slope``): every
+scan of the exploration (driven by the default fit) is also classified with the rule off
+(``min_points_slope=4``) into a second team map, so both maps see the same points; we print the
+merged maps' wrong cells per true class for both, and the true classes of the fits the rule
+drops.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -29,6 +36,7 @@ from usarteam.perception import (
     DEFAULT_PLANE_FIT,
     PlaneFitConfig,
     TerrainClassifier,
+    TerrainObservation,
     VictimDetectorConfig,
     detect_victims,
 )
@@ -65,6 +73,16 @@ class TerrainRun:
     classify_s: float
     update_s: float
     advances: int
+    shadows: list[TeamMap] = field(default_factory=list)
+    """Team maps of ``explore``'s ``shadow_fits``, fed the same scans."""
+    dropped_truth: list[int] = field(default_factory=list)
+    """True class of every fit that a shadow fit keeps and the main fit drops."""
+
+
+def _fit_keys(obs: TerrainObservation, scene: Scene) -> np.ndarray:
+    """One integer per ``(robot, row, col)`` entry of ``obs``."""
+    rows, cols = scene.shape
+    return (obs.robot.astype(np.int64) * rows + obs.row) * cols + obs.col
 
 
 def explore(
@@ -75,15 +93,30 @@ def explore(
     fit: PlaneFitConfig = DEFAULT_PLANE_FIT,
     map_config: TeamMapConfig = DEFAULT_TEAM_MAP,
     world_config: WorldConfig = DEFAULT_WORLD,
+    shadow_fits: tuple[PlaneFitConfig, ...] = (),
 ) -> TerrainRun:
-    """Explore ``scene`` with a minimal frontier descent; classify and merge every scan."""
+    """Explore ``scene`` with a minimal frontier descent; classify and merge every scan.
+
+    Each of ``shadow_fits`` gets a team map of its own (``TerrainRun.shadows``), fed the same
+    scans classified with that fit; the exploration follows ``fit``'s map.
+    """
     world = World(scene, n_robots, world_config, seed=seed)
     team = TeamMap(scene.shape, n_robots, scene.region, config=map_config)
     clf = TerrainClassifier(scene.shape, scene.cell_size_m, fit=fit)
+    shadows = [
+        (
+            TerrainClassifier(scene.shape, scene.cell_size_m, fit=f),
+            TeamMap(scene.shape, n_robots, scene.region, config=map_config),
+        )
+        for f in shadow_fits
+    ]
     first = world.reset()
     team.update(clf.classify(first.scan, n_robots))
     team.mark_visited(np.arange(n_robots), world.rows, world.cols)
-    run = TerrainRun(scene, team, 0, 0, n_robots, 0.0, 0.0, 0)
+    for s_clf, s_team in shadows:
+        s_team.update(s_clf.classify(first.scan, n_robots))
+        s_team.mark_visited(np.arange(n_robots), world.rows, world.cols)
+    run = TerrainRun(scene, team, 0, 0, n_robots, 0.0, 0.0, 0, [t for _, t in shadows])
     rng = np.random.default_rng(seed)
     bumped = np.zeros(n_robots, dtype=bool)
     for _ in range(n_steps):
@@ -123,6 +156,14 @@ def explore(
         run.advances += 1
         run.obs_correct += int((scene.terrain[obs.row, obs.col] == obs.cls).sum())
         run.obs_total += len(obs)
+        for s_clf, s_team in shadows:
+            s_obs = s_clf.classify(step.scan, n_robots)
+            s_team.update(s_obs)
+            s_team.mark_visited(step.robots, world.rows[step.robots], world.cols[step.robots])
+            if len(s_obs) > len(obs):
+                # Fits the main rule dropped: the shadow's entries not in the main observation.
+                extra = ~np.isin(_fit_keys(s_obs, scene), _fit_keys(obs, scene))
+                run.dropped_truth += scene.terrain[s_obs.row[extra], s_obs.col[extra]].tolist()
     return run
 
 
@@ -183,6 +224,33 @@ def terrain_report(runs: list[TerrainRun]) -> dict[str, float]:
         **{f"agreement_{k.lower()}": v for k, v in per_class.items()},
         "us_per_robot_scan": (cls_us + upd_us) / scans,
     }
+
+
+def slope_rule_report(runs: list[TerrainRun]) -> None:
+    """Wrong cells of the merged maps with the few-points slope rule and without it (the
+    shadow map of ``min_points_slope=4``), on the cells both observed; the true classes of
+    the fits the rule dropped."""
+    names = {c: c.name for c in TERRAIN_CLASSES}
+    wrong = {"rule on": np.zeros((4, 4), np.int64), "rule off": np.zeros((4, 4), np.int64)}
+    for run in runs:
+        truth = run.scene.terrain
+        on, off = run.team, run.shadows[0]
+        seen = (on.votes.sum(axis=0) > 0) & (off.votes.sum(axis=0) > 0)
+        for label, tm in (("rule on", on), ("rule off", off)):
+            np.add.at(wrong[label], (truth[seen], tm.merged[seen]), 1)
+    print("\n== Few-points slope rule (PlaneFitConfig.min_points_slope) ==")
+    print("merged map vs scene.terrain on the cells both maps observed:")
+    for label, m in wrong.items():
+        parts = [
+            f"{names[g]}->{names[c]} {int(m[g, c])}"
+            for g in TERRAIN_CLASSES
+            for c in TERRAIN_CLASSES
+            if g != c
+        ]
+        print(f"  {label:<9} of {int(m.sum())} cells: " + ", ".join(parts))
+    dropped = np.array([t for run in runs for t in run.dropped_truth], np.int64)
+    counts = ", ".join(f"{names[c]} {int((dropped == c).sum())}" for c in TERRAIN_CLASSES)
+    print(f"fits the rule dropped: {dropped.size} ({counts} by ground truth)")
 
 
 def scan_timing(scene: Scene, repeats: int = 200) -> None:
@@ -418,6 +486,12 @@ def victim_report(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=2, help="scene seeds per built-in")
+    parser.add_argument("--first-seed", type=int, default=0, help="first scene seed")
+    parser.add_argument(
+        "--slope-rule",
+        action="store_true",
+        help="compare the few-points slope rule with it off on the same scans (terrain only)",
+    )
     parser.add_argument("--steps", type=int, default=600, help="advances per exploration")
     parser.add_argument("--quick", action="store_true", help="one seed, fewer steps")
     parser.add_argument(
@@ -445,13 +519,16 @@ def main() -> None:
         ins_xy_noise_m=args.ins_noise, ins_heading_noise_rad=args.ins_noise / 2.0
     )
     runs = []
+    fit = PlaneFitConfig(step_method=args.step_method)
+    shadow = (replace(fit, min_points_slope=4),) if args.slope_rule else ()
     for name, n in specs:
-        for seed in range(seeds):
-            fit = PlaneFitConfig(step_method=args.step_method)
-            runs.append(
-                explore(builtin_scene(name, seed=seed), n, steps, seed, fit, map_cfg, world_cfg)
-            )
+        for seed in range(args.first_seed, args.first_seed + seeds):
+            scene = builtin_scene(name, seed=seed)
+            runs.append(explore(scene, n, steps, seed, fit, map_cfg, world_cfg, shadow))
     terrain_report(runs)
+    if args.slope_rule:
+        slope_rule_report(runs)
+        return
     if args.no_victims:
         return
     scan_timing(builtin_scene("study-20", seed=0))

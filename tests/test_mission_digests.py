@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("d76f6dc36c3c8465", "3a62f42380a9cb18", "4ce60b291fc607ef"),
-    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "b140a919b437ae17", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("7ba94ed360be2983", "b793ace3dc7c58e4", "2d9d4892c904e48c"),
+    ("default", 10, "semi", 0): ("a18d2752181728ec", "0fb4d0bb7ec2bed4", "ac59551f96798fac"),
+    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "8c17660d3a0a4dca", "1752430b81b4bf24"),
+    ("study-5", 5, "semi", 1): ("59b3ba10ab31bad3", "79a3f0c92395a3b7", "c1c6035134f3cdab"),
 }
 
 

@@ -287,12 +287,12 @@ def test_documented_thresholds_match_the_shared_rule() -> None:
 def test_few_points_slope_rule_drops_steep_low_fits_only(
     rng: np.random.Generator, dtype: type
 ) -> None:
-    """A steep plane through a few low points (rubble) casts no vote; with more points, a
-    higher mean, or the rule off (``min_points_slope=4``) the slope still makes it
-    NON_CLIMBABLE."""
+    """A plane of 35 degrees through a few low points (rubble) casts no vote; with more
+    points, a higher mean, a slope above ``few_points_slope_deg`` or the rule off
+    (``min_points_slope=4``) the slope still makes it NON_CLIMBABLE."""
 
-    def tilted(mean_m: float) -> Surface:
-        return lambda x, y: mean_m + np.tan(np.radians(35.0)) * (x - 1.75)
+    def tilted(mean_m: float, deg: float = 35.0) -> Surface:
+        return lambda x, y: mean_m + np.tan(np.radians(deg)) * (x - 1.75)
 
     def classes(scan: DepthScan, fit: PlaneFitConfig = DEFAULT_PLANE_FIT) -> list[int]:
         pts = scan.points_m.astype(dtype)
@@ -306,5 +306,8 @@ def test_few_points_slope_rule_drops_steep_low_fits_only(
     assert classes(low6) == [CellClass.NON_CLIMBABLE]
     high4 = _scan_of(tilted(0.3), [(3, 3)], rng, per_cell=4)
     assert classes(high4) == [CellClass.NON_CLIMBABLE]
+    steep4 = _scan_of(tilted(0.08, deg=45.0), [(3, 3)], rng, per_cell=4)
+    assert classes(steep4) == [CellClass.NON_CLIMBABLE]
+    assert classes(steep4, PlaneFitConfig(few_points_slope_deg=50.0)) == []
     with pytest.raises(ValueError, match="min_points_slope"):
         classes(low4, PlaneFitConfig(min_points_slope=-1))

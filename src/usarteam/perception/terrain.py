@@ -84,14 +84,18 @@ class PlaneFitConfig:
     front edge of a wall or of tall furniture, whose top is above the sensors and so yields
     only one or two points per ray. Its ``slope_deg`` and ``step_m`` are NaN (not fitted)."""
     min_points_slope: int = 5
-    """The few-points slope rule: a plane fitted to fewer points than this that is steeper than
-    ``climb_slope_deg``, while its step is climbable and the mean height of its points is at
-    most ``climb_step_m`` (low rubble, a rise the robot climbs as a step), is dropped: the fit
-    casts no vote and the cell stays as the other fits say. The tilt of a plane through four
-    points of rubble is mostly the rubble's roughness (its fits of one climbable cell swing
-    between 5 and 35 degrees), while the steep few-point fits of true obstacles (the foot of
-    a wall or of a block) lie higher. ``4`` (the fewest points of a fit): off. See
-    ``docs/perception.md`` for the figures."""
+    """The few-points slope rule: a plane fitted to fewer points than this whose slope alone
+    would make the cell NON_CLIMBABLE, but by no more than ``few_points_slope_deg``, is
+    dropped (it casts no vote; the cell stays as the other fits say) when its step is
+    climbable and the mean height of its points is at most ``climb_step_m`` (low rubble: a
+    rise the robot climbs as a step). The tilt of a plane through four points of rubble is
+    mostly the rubble's roughness: such fits of one climbable cell swing between 5 and 36
+    degrees, while the steep four-point fits of true obstacles (the foot of a wall or of a
+    block) are mostly steeper than 40 degrees. ``4`` (the fewest points of a fit) turns the
+    rule off. See ``docs/perception.md`` for the figures."""
+    few_points_slope_deg: float = 40.0
+    """Steepest slope the few-points slope rule discounts (see ``min_points_slope``); a steeper
+    plane makes the cell NON_CLIMBABLE however few its points."""
     noise_sigma_m: float = 0.003
     """Effective vertical noise of the points about the true surface. The depth sensors' range
     noise (1 cm) acts along the beam, which is nearly horizontal, so its vertical part is a few
@@ -752,13 +756,15 @@ class TerrainClassifier:
         tall: np.ndarray,
     ) -> np.ndarray | None:
         """Fits that the few-points slope rule drops (``PlaneFitConfig.min_points_slope``):
-        fewer points than the rule's minimum, steeper than ``climb_slope_deg``, a climbable
-        step and a mean height of at most ``climb_step_m``; ``None`` when there is none."""
+        fewer points than the rule's minimum, a slope above ``climb_slope_deg`` and at most
+        ``few_points_slope_deg``, a climbable step and a mean height of at most
+        ``climb_step_m``; ``None`` when there is none."""
         th = self.thresholds
         few = n_pts < self.fit.min_points_slope
         if not few.any():
             return None
-        weak = few & (slope_deg > th.climb_slope_deg) & (step_m <= th.climb_step_m)
+        weak = few & (slope_deg > th.climb_slope_deg) & (slope_deg <= self.fit.few_points_slope_deg)
+        weak &= step_m <= th.climb_step_m
         weak &= (height_m <= th.climb_step_m) & ~(tall != 0)
         return weak if weak.any() else None
 
