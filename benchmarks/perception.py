@@ -43,6 +43,7 @@ from usarteam.perception import (
 from usarteam.perception.victims import skin_mask, to_ycrcb
 from usarteam.scene import HEADING_DELTAS, CellClass, Scene, builtin_scene
 from usarteam.scene.render import victim_footprint_cells
+from usarteam.scene.traversability import DEFAULT_THRESHOLDS
 from usarteam.world import Primitive, World, WorldConfig
 from usarteam.world.types import CameraFrame
 
@@ -77,6 +78,10 @@ class TerrainRun:
     """Team maps of ``explore``'s ``shadow_fits``, fed the same scans."""
     dropped_truth: list[int] = field(default_factory=list)
     """True class of every fit that a shadow fit keeps and the main fit drops."""
+    low_steep_fits: list[tuple[float, int]] = field(default_factory=list)
+    """``(slope_deg, true class)`` of the shadow fits with fewer than the main fit's
+    ``min_points_slope`` points, steeper than ``climb_slope_deg``, a climbable step and a mean
+    height of at most ``climb_step_m`` (what the rule looks at, before its slope cap)."""
 
 
 def _fit_keys(obs: TerrainObservation, scene: Scene) -> np.ndarray:
@@ -160,6 +165,20 @@ def explore(
             s_obs = s_clf.classify(step.scan, n_robots)
             s_team.update(s_obs)
             s_team.mark_visited(step.robots, world.rows[step.robots], world.cols[step.robots])
+            th = DEFAULT_THRESHOLDS
+            low_steep = (
+                (s_obs.n_points < fit.min_points_slope)
+                & (s_obs.slope_deg > th.climb_slope_deg)
+                & (s_obs.step_m <= th.climb_step_m)
+                & (s_obs.height_m <= th.climb_step_m)
+            )
+            run.low_steep_fits += list(
+                zip(
+                    s_obs.slope_deg[low_steep].tolist(),
+                    scene.terrain[s_obs.row[low_steep], s_obs.col[low_steep]].tolist(),
+                    strict=True,
+                )
+            )
             if len(s_obs) > len(obs):
                 # Fits the main rule dropped: the shadow's entries not in the main observation.
                 extra = ~np.isin(_fit_keys(s_obs, scene), _fit_keys(obs, scene))
@@ -248,6 +267,13 @@ def slope_rule_report(runs: list[TerrainRun]) -> None:
             if g != c
         ]
         print(f"  {label:<9} of {int(m.sum())} cells: " + ", ".join(parts))
+    fits = np.array([f for run in runs for f in run.low_steep_fits]).reshape(-1, 2)
+    print("few-point, low, steep fits (rule off) by true class: slope deg 10/25/50/75/90 % / max")
+    for c in (CellClass.CLIMBABLE, CellClass.NON_CLIMBABLE):
+        sl = fits[fits[:, 1] == c, 0]
+        if sl.size:
+            q = " / ".join(f"{v:.1f}" for v in np.percentile(sl, [10, 25, 50, 75, 90]))
+            print(f"  {names[c]:<14} {sl.size:6d} fits: {q} / {sl.max():.1f}")
     dropped = np.array([t for run in runs for t in run.dropped_truth], np.int64)
     counts = ", ".join(f"{names[c]} {int((dropped == c).sum())}" for c in TERRAIN_CLASSES)
     print(f"fits the rule dropped: {dropped.size} ({counts} by ground truth)")
