@@ -1,9 +1,10 @@
 """The empty-cycle rule: a robot whose every Root option ends at once waits instead of looping.
 
-Regression test from the ratio study: trial ``P02/semi/15`` of the default design once stopped
-on the controller's zero-time guard (Select -> Standby -> ESS over and over). The trial is
-replayed as it ran then, without the camera's ``look_sides`` rule (which changes what the
-camera renders, hence the mission, and no longer leads this trial there).
+The ratio study's trials could stop on the controller's zero-time guard (Select -> Standby ->
+ESS over and over). Trial ``P02/semi/10`` of that design, with the shipped model and the
+default ``SemiConfig``, reaches that state (7 times): the rule must turn it into waits and let
+the mission finish. A change of the model or of what perception maps can move the state to
+another trial; ``controller.empty_cycles`` finds it.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from usarteam.operators import make_operator
 
 
 def test_the_study_trial_that_looped_now_finishes() -> None:
-    spec = next(s for s in design_for("ratio").trials if s.key == "P02/semi/15")
-    controller = SemiAutonomousController(SemiConfig(look_sides=False))
+    spec = next(s for s in design_for("ratio").trials if s.key == "P02/semi/10")
+    controller = SemiAutonomousController(SemiConfig())
     operator = make_operator("semi", spec.profile.at_trial(spec.order))
     trial = run_trial(
         experiment_scene(spec.scene, spec.scene_seed),

@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("a18d2752181728ec", "0fb4d0bb7ec2bed4", "ac59551f96798fac"),
+    ("default", 10, "semi", 0): ("7f7828e68ab6e962", "f1565e64d3bb44d8", "c0c347f609d73083"),
     ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "8c17660d3a0a4dca", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("59b3ba10ab31bad3", "79a3f0c92395a3b7", "c1c6035134f3cdab"),
+    ("study-5", 5, "semi", 1): ("139423af4e907767", "753b93274cb16c85", "7c67de47ca8fdba4"),
 }
 
 
