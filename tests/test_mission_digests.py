@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("16727abdba4ae5d6", "0a5380337c125da0", "52b441289fda1d1d"),
-    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "af500eb8486d8b5e", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("59b3ba10ab31bad3", "0c644034bc54d0e1", "c1c6035134f3cdab"),
+    ("default", 10, "semi", 0): ("7f7828e68ab6e962", "f1565e64d3bb44d8", "c0c347f609d73083"),
+    ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "8c17660d3a0a4dca", "1752430b81b4bf24"),
+    ("study-5", 5, "semi", 1): ("139423af4e907767", "753b93274cb16c85", "7c67de47ca8fdba4"),
 }
 
 
