@@ -479,6 +479,93 @@ def _ziggurat_f32_kernel(
         out[i] = x
 
 
+@dataclass(frozen=True)
+class _RayTables:
+    """The depth sensors' per-heading ray tables of one geometry (read-only, shared)."""
+
+    n_samples: int
+    n_rays: int
+    sensor_of_ray: np.ndarray
+    off_shr: np.ndarray
+    inv_dist_shr: np.ndarray
+    keep_shr: np.ndarray
+    keep_hsr: np.ndarray
+    off_hrs: np.ndarray
+    inv_dist_hrs: np.ndarray
+    keep_hrs: np.ndarray
+    off_flat: np.ndarray
+    rel_x_flat: np.ndarray
+    rel_y_flat: np.ndarray
+    sigma_inv_dist_flat: np.ndarray
+    sensor_flat: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -> _RayTables:
+    """The ray tables of sensors ``config`` on a padded heightmap of row stride ``width_px``
+    (``px`` metres per pixel, ``ppc`` pixels per cell side). They depend on that geometry
+    only, not on the scene's heights, so scenes of one padded width share them: cached (at
+    most 16 geometries), every array read-only."""
+    n_rays = int(config.rays_per_sensor)
+    fov = math.radians(config.fov_deg)
+    rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
+    ray_rel = (SENSOR_CENTRES_RAD[:, None] + rel[None, :]).ravel()  # sensor-major
+    n_total = ray_rel.size
+    n_samples = math.floor((config.range_m - config.min_range_m) / config.sample_step_m) + 1
+    dist = config.min_range_m + config.sample_step_m * np.arange(n_samples)
+    sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
+
+    keep = _keep_masks(config, ppc, px, ray_rel.tobytes(), dist.tobytes())
+    # Tables per heading, [heading, sample, ray], with a virtual sample 0 at the robot's
+    # own pixel: it is never returned, and it keeps samples outside the scene (stored far
+    # below the floor) from ever being visible, so no bounds test is needed.
+    s1 = n_samples + 1
+    off = np.zeros((8, s1, n_total), dtype=np.intp)
+    inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
+    inv_dist[:, 0] = 1.0 / (0.5 * px)
+    keep3 = np.zeros((8, s1, n_total), dtype=bool)
+    rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
+    for h in range(8):
+        dr, dc = _ray_pixels(h, ray_rel, dist, px)
+        off[h, 1:] = dr * width_px + dc
+        d_px = np.maximum(np.hypot(dr, dc), 0.5)
+        inv_dist[h, 1:] = 1.0 / (d_px * px)
+        keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
+        rel[h, 1:, :, 0] = dc * px
+        rel[h, 1:, :, 1] = dr * px
+    # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
+    # numpy's elementwise loops over the shifted sample slices are then contiguous and
+    # about twice as fast as over a middle axis.
+    off_shr = np.ascontiguousarray(off.transpose(1, 0, 2))
+    inv_dist_shr = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
+    keep_shr = np.ascontiguousarray(keep3.transpose(1, 0, 2))
+    # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
+    off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
+    inv_dist_hrs = np.ascontiguousarray(inv_dist.transpose(0, 2, 1))
+    keep_hrs = np.ascontiguousarray(keep3.transpose(0, 2, 1))
+    tables = _RayTables(
+        n_samples=n_samples,
+        n_rays=n_total,
+        sensor_of_ray=sensor_of_ray,
+        off_shr=off_shr,
+        inv_dist_shr=inv_dist_shr,
+        keep_shr=keep_shr,
+        keep_hsr=keep3,
+        off_hrs=off_hrs,
+        inv_dist_hrs=inv_dist_hrs,
+        keep_hrs=keep_hrs,
+        off_flat=off.reshape(-1),
+        rel_x_flat=np.ascontiguousarray(rel[..., 0]).reshape(-1),
+        rel_y_flat=np.ascontiguousarray(rel[..., 1]).reshape(-1),
+        sigma_inv_dist_flat=(inv_dist * np.float32(config.range_noise_m)).reshape(-1),
+        sensor_flat=np.tile(sensor_of_ray, 8 * s1),
+    )
+    for a in vars(tables).values():
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return tables
+
+
 class DepthSensors:
     """Precomputed ray tables of the four depth sensors for one scene."""
 
@@ -497,48 +584,21 @@ class DepthSensors:
                 f"padded heightmap border {heights.pad_px} px x {px} m is narrower than the "
                 f"depth range {config.range_m} m"
             )
-        n_rays = int(config.rays_per_sensor)
-        fov = math.radians(config.fov_deg)
-        rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
-        ray_rel = (SENSOR_CENTRES_RAD[:, None] + rel[None, :]).ravel()  # sensor-major
-        n_total = ray_rel.size
-        n_samples = math.floor((config.range_m - config.min_range_m) / config.sample_step_m) + 1
-        dist = config.min_range_m + config.sample_step_m * np.arange(n_samples)
-        self.n_samples = n_samples
-        self.n_rays = n_total
-        self.sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
-
-        keep = _keep_masks(config, heights.px_per_cell, px, ray_rel.tobytes(), dist.tobytes())
-        # Tables per heading, [heading, sample, ray], with a virtual sample 0 at the robot's
-        # own pixel: it is never returned, and it keeps samples outside the scene (stored far
-        # below the floor) from ever being visible, so no bounds test is needed.
-        s1 = n_samples + 1
+        t = _ray_tables(config, heights.px_per_cell, px, heights.width_px)
+        self.n_samples = t.n_samples
+        self.n_rays = t.n_rays
+        self.sensor_of_ray = t.sensor_of_ray
+        s1 = t.n_samples + 1
+        n_total = t.n_rays
         self._s1 = s1
-        off = np.zeros((8, s1, n_total), dtype=np.intp)
-        inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
-        inv_dist[:, 0] = 1.0 / (0.5 * px)
-        keep3 = np.zeros((8, s1, n_total), dtype=bool)
-        rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
-        for h in range(8):
-            dr, dc = _ray_pixels(h, ray_rel, dist, px)
-            off[h, 1:] = dr * heights.width_px + dc
-            d_px = np.maximum(np.hypot(dr, dc), 0.5)
-            inv_dist[h, 1:] = 1.0 / (d_px * px)
-            keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
-            rel[h, 1:, :, 0] = dc * px
-            rel[h, 1:, :, 1] = dr * px
-        # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
-        # numpy's elementwise loops over the shifted sample slices are then contiguous and
-        # about twice as fast as over a middle axis.
-        self._off = np.ascontiguousarray(off.transpose(1, 0, 2))
-        self._inv_dist = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
-        self._keep = np.ascontiguousarray(keep3.transpose(1, 0, 2))
-        self._keep_per_heading = keep3
-        # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
-        self._off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
-        self._inv_dist_hrs = np.ascontiguousarray(inv_dist.transpose(0, 2, 1))
-        self._keep_hrs = np.ascontiguousarray(keep3.transpose(0, 2, 1))
-        self._off_flat = off.reshape(-1)
+        self._off = t.off_shr
+        self._inv_dist = t.inv_dist_shr
+        self._keep = t.keep_shr
+        self._keep_per_heading = t.keep_hsr
+        self._off_hrs = t.off_hrs
+        self._inv_dist_hrs = t.inv_dist_hrs
+        self._keep_hrs = t.keep_hrs
+        self._off_flat = t.off_flat
         self._loc_dtype = np.int16 if s1 * n_total < 2**15 else np.int32
         self._cache: dict[int, np.ndarray] | None = (
             {} if config.visibility_cache_poses > 0 else None
@@ -548,10 +608,10 @@ class DepthSensors:
         """Scans answered from the visibility cache (poses seen before)."""
         self.cache_misses = 0
         """Scans whose line of sight was computed."""
-        self._rel_x_flat = np.ascontiguousarray(rel[..., 0]).reshape(-1)
-        self._rel_y_flat = np.ascontiguousarray(rel[..., 1]).reshape(-1)
-        self._sigma_inv_dist_flat = (inv_dist * np.float32(config.range_noise_m)).reshape(-1)
-        self._sensor_flat = np.tile(self.sensor_of_ray, 8 * s1)
+        self._rel_x_flat = t.rel_x_flat
+        self._rel_y_flat = t.rel_y_flat
+        self._sigma_inv_dist_flat = t.sigma_inv_dist_flat
+        self._sensor_flat = t.sensor_flat
         self.sensor_of_sample = self._sensor_flat
         """``uint8 [8 * S * R]``: sensor code of each table index ``heading * S * R + sample``."""
         ppc = heights.px_per_cell
