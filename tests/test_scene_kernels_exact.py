@@ -166,3 +166,33 @@ def test_plane_fit_step_matches_the_reference() -> None:
         for g, r in zip(got, ref, strict=True):
             np.testing.assert_array_equal(g, r)
         np.testing.assert_array_equal(ground_truth_terrain(hm, P), ref_terrain)
+
+
+def test_terrain_kernel_gives_the_reference_classes() -> None:
+    """The compiled ground-truth classes (fit sums in sample order, not OpenBLAS's) equal the
+    numpy reference's on random blocks of random heightmaps: level floor, terraces at the
+    renderer's multiples, slopes near the thresholds, tall cells."""
+    from usarteam.scene.traversability import (
+        cell_surface_stats,
+        classify_surface,
+        ground_truth_terrain,
+        terrain_of_block,
+    )
+
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        rows, cols = int(rng.integers(2, 16)), int(rng.integers(2, 16))
+        hm, _ = _canvas(rng, rows, cols)
+        terraces = np.ceil(rng.uniform(0, 0.45, hm.shape) / 0.05) * 0.05
+        hm = np.where(rng.random(hm.shape) < 0.3, terraces, hm).astype(np.float32)
+        xx = np.mgrid[0 : hm.shape[0], 0 : hm.shape[1]][1] * 0.1
+        ramp = (np.tan(np.radians(rng.uniform(5, 35))) * (xx % 0.5)).astype(np.float32)
+        hm = np.where(rng.random(hm.shape) < 0.2, ramp, hm).astype(np.float32)
+        r0, c0 = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        r1, c1 = int(rng.integers(r0 + 1, rows + 1)), int(rng.integers(c0 + 1, cols + 1))
+        got = terrain_of_block(hm, r0 * P, c0 * P, r1 - r0, c1 - c0, P)
+        with scene_jit.numpy_only():
+            ref = classify_surface(*cell_surface_stats(hm[r0 * P : r1 * P, c0 * P : c1 * P], P))
+            ref_all = ground_truth_terrain(hm, P)
+        np.testing.assert_array_equal(got, ref)
+        np.testing.assert_array_equal(ground_truth_terrain(hm, P), ref_all)

@@ -28,6 +28,7 @@ from usarteam.scene.traversability import (
     TerrainThresholds,
     ground_truth_terrain,
     reachable_from,
+    terrain_of_block,
 )
 from usarteam.scene.types import (
     Distractor,
@@ -131,12 +132,36 @@ class Canvas:
     def terrain(self, rect: Rect | None = None) -> np.ndarray:
         """Ground-truth classes of ``rect`` (default: the whole scene).
 
-        The generator asks for the same sub-scene's classes over and over, often with its
+        With the kernels on, one compiled pass over the block's samples
+        (:func:`~usarteam.scene.traversability.terrain_of_block`). The numpy reference: the
+        generator asks for the same sub-scene's classes over and over, often with its
         heights unchanged since the last call (a victim placed, then the next one starts
-        from there): the last result is kept with a copy of the heights it came from and
+        from there), so the last result is kept with a copy of the heights it came from and
         handed out again (a copy) while they are equal.
         """
         p = self.px_per_cell
+        if _jit.enabled():  # one compiled pass over the block: cheaper than the comparison
+            if rect is None:
+                return terrain_of_block(
+                    self.heightmap_m,
+                    0,
+                    0,
+                    self.rows,
+                    self.cols,
+                    p,
+                    self.thresholds,
+                    self.cell_size_m / p,
+                )
+            return terrain_of_block(
+                self.heightmap_m,
+                rect.row0 * p,
+                rect.col0 * p,
+                rect.row1 - rect.row0,
+                rect.col1 - rect.col0,
+                p,
+                self.thresholds,
+                self.cell_size_m / p,
+            )
         hm = self.heightmap_m if rect is None else self.heightmap_m[rect.px_slices(p)]
         last = self._last_terrain
         if last is not None and last[0] == rect and np.array_equal(last[1], hm):

@@ -660,3 +660,64 @@ def step_kernel(z: np.ndarray, plane: np.ndarray) -> np.ndarray:
                     mn = r
             out[i, j] = mx - mn
     return out
+
+
+@njit
+def terrain_kernel(
+    heightmap_m: np.ndarray,
+    r0: int,
+    c0: int,
+    rows: int,
+    cols: int,
+    p: int,
+    proj: np.ndarray,
+    design: np.ndarray,
+    sample_m: float,
+    thresholds: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.traversability.ground_truth_terrain` of the ``rows x cols``
+    cells whose first sample is ``(r0, c0)`` of ``heightmap_m`` (no copy of the block): the
+    plane fit's coefficients as sums in sample order (not OpenBLAS's ``matmul``: the last
+    bits of a fit may differ, the classes are checked equal on generated scenes), the step,
+    slope and height rounded to float32 and compared with the float32 thresholds
+    (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
+    float32 array with a Python float."""
+    n = p * p
+    z = np.empty(n)
+    deg = 180.0 / math.pi
+    for i in range(rows):
+        for j in range(cols):
+            a = 0.0
+            b = 0.0
+            c = 0.0
+            k = 0
+            for ii in range(p):
+                for jj in range(p):
+                    v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
+                    z[k] = v
+                    a += v * proj[k, 0]
+                    b += v * proj[k, 1]
+                    c += v * proj[k, 2]
+                    k += 1
+            r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
+            mx = r
+            mn = r
+            for k in range(1, n):
+                r = z[k] - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
+                if r > mx:
+                    mx = r
+                if r < mn:
+                    mn = r
+            step = np.float32(mx - mn)
+            if a == 0.0 and b == 0.0:  # a level cell (atan(0) is 0)
+                slope = np.float32(0.0)
+            else:
+                slope = np.float32(math.atan(math.hypot(a, b) / sample_m) * deg)
+            height = np.float32(c)
+            cls = 2  # CLIMBABLE
+            if slope <= thresholds[0] and step <= thresholds[1] and height <= thresholds[1]:
+                cls = 1  # OPEN
+            if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
+                cls = 3  # NON_CLIMBABLE
+            out[i, j] = cls

@@ -166,8 +166,64 @@ def ground_truth_terrain(
     Returns:
         ``uint8 [rows, cols]`` of :class:`CellClass` (OPEN, CLIMBABLE, NON_CLIMBABLE).
     """
+    if _jit.enabled() and heightmap_m.ndim == 2:
+        h_px, w_px = heightmap_m.shape
+        p = int(px_per_cell)
+        if p >= 2 and not h_px % p and not w_px % p:
+            return terrain_of_block(
+                heightmap_m, 0, 0, h_px // p, w_px // p, p, thresholds, sample_m
+            )
     slope, step, height = cell_surface_stats(heightmap_m, px_per_cell, sample_m)
     return classify_surface(slope, step, height, thresholds)
+
+
+def terrain_of_block(
+    heightmap_m: np.ndarray,
+    row0_px: int,
+    col0_px: int,
+    rows: int,
+    cols: int,
+    px_per_cell: int,
+    thresholds: TerrainThresholds = DEFAULT_THRESHOLDS,
+    sample_m: float = HEIGHTMAP_SAMPLE_M,
+) -> np.ndarray:
+    """:func:`ground_truth_terrain` of the ``rows x cols`` cells of ``heightmap_m`` whose
+    first sample is ``(row0_px, col0_px)``, by one compiled kernel (numba on): the fit's sums
+    run in sample order instead of OpenBLAS's, the classes are the reference's
+    (``tests/test_scene_kernels_exact.py``, and every generated scene's digest)."""
+    from usarteam.scene import kernels
+
+    hm = heightmap_m
+    if hm.dtype != np.float32 or not hm.flags.c_contiguous:
+        hm = np.ascontiguousarray(hm, dtype=np.float32)
+    design, proj = _plane_design(int(px_per_cell))
+    out = np.empty((rows, cols), dtype=np.uint8)
+    kernels.terrain_kernel(
+        hm,
+        int(row0_px),
+        int(col0_px),
+        int(rows),
+        int(cols),
+        int(px_per_cell),
+        proj,
+        design,
+        float(sample_m),
+        _threshold_array(thresholds),
+        out,
+    )
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _threshold_array(t: TerrainThresholds) -> np.ndarray:
+    """``float32 [5]`` thresholds as :func:`classify_surface` compares them with float32
+    arrays: ``open_slope, open_step, climb_slope, climb_step, climb_height``."""
+    a = np.array(
+        [t.open_slope_deg, t.open_step_m, t.climb_slope_deg, t.climb_step_m, t.climb_height_m],
+        dtype=np.float32,
+    )
+    a.setflags(write=False)
+    return a
 
 
 def traversable(terrain: np.ndarray) -> np.ndarray:
