@@ -196,3 +196,81 @@ def test_terrain_kernel_gives_the_reference_classes() -> None:
             ref_all = ground_truth_terrain(hm, P)
         np.testing.assert_array_equal(got, ref)
         np.testing.assert_array_equal(ground_truth_terrain(hm, P), ref_all)
+
+
+def _furnishing_states(seed: int):
+    """A canvas laid out and carved, and one sub-scene's work state with its rubble placed
+    (the generator's own steps), for the victim and distractor kernels."""
+    import math as _math
+
+    from usarteam.scene import generator as gen
+    from usarteam.scene.build import Canvas
+
+    rng = np.random.default_rng(seed)
+    layout = gen.HIGHLY_CLUTTERED_LAYOUT if seed % 3 == 0 else gen.DEFAULT_LAYOUT
+    area, n = (96.0, 2) if seed % 3 == 0 else (288.0, 5)
+    rows, cols, hall, rects = gen._lay_out(area, n, layout, rng)
+    canvas = Canvas(rows, cols, rng)
+    gen._carve_regions(canvas, hall, rects)
+    gen._cut_doorways(canvas, hall, rects, layout, rng)
+    index = int(rng.integers(len(rects)))
+    rect = rects[index]
+    entries, hall_entries = gen._entry_mask(canvas, rect, index)
+    shape = entries.shape
+    work = gen._Work(
+        rect,
+        np.zeros(shape, bool),
+        np.zeros(shape, bool),
+        entries.copy(),
+        hall_entries,
+        np.zeros(shape, bool),
+        [],
+        [],
+        [],
+    )
+    target = _math.ceil(0.6 * rect.n_cells) if seed % 2 else 0
+    if target:
+        gen._place_rubble(canvas, work, target, layout, rng)
+    return canvas, work, index, rng
+
+
+def _copied(canvas, work, rng):
+    import copy
+
+    c = copy.copy(canvas)
+    c.heightmap_m, c.albedo = canvas.heightmap_m.copy(), canvas.albedo.copy()
+    w = copy.copy(work)
+    w.covered, w.keep_clear, w.occupied = (
+        work.covered.copy(),
+        work.keep_clear.copy(),
+        work.occupied.copy(),
+    )
+    w.victims, w.distractors = list(work.victims), list(work.distractors)
+    g = np.random.default_rng()
+    g.bit_generator.state = rng.bit_generator.state
+    return c, w, g
+
+
+def test_place_victims_kernel_matches_the_reference() -> None:
+    """Victims placed by the kernel and by ``_place_victim`` one by one: the same victims,
+    success, heights, albedo, occupied cells and generator state (rubble-free and cluttered
+    sub-scenes, up to 6 victims, so that some placements fail)."""
+    from usarteam.scene import generator as gen
+
+    outcomes = set()
+    for seed in range(40):
+        canvas, work, index, rng = _furnishing_states(seed)
+        n_victims = int(np.random.default_rng(seed).integers(1, 7))
+        ca, wa, ga = _copied(canvas, work, rng)
+        ok_a = gen._place_victims_jit(ca, wa, index, n_victims, ga)
+        cb, wb, gb = _copied(canvas, work, rng)
+        with scene_jit.numpy_only():
+            ok_b = all(gen._place_victim(cb, wb, index, gb) for _ in range(n_victims))
+        outcomes.add(ok_a)
+        assert ok_a == ok_b
+        assert wa.victims == wb.victims
+        np.testing.assert_array_equal(ca.heightmap_m, cb.heightmap_m)
+        np.testing.assert_array_equal(ca.albedo, cb.albedo)
+        np.testing.assert_array_equal(wa.occupied, wb.occupied)
+        assert ga.bit_generator.state == gb.bit_generator.state
+    assert outcomes == {True, False}

@@ -25,8 +25,13 @@ import numpy as np
 
 from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
-from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
+from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
+    CLOTH_RGBS,
+    CONCRETE_RGB,
+    COVER_RAISE_M,
+    SKIN_RGB,
+    _victim_template,
     render_distractor,
     render_object,
     render_unit_piles,
@@ -36,11 +41,20 @@ from usarteam.scene.render import (
 )
 from usarteam.scene.traversability import (
     FOUR_CONNECTIVITY,
+    TerrainThresholds,
+    _plane_design,
+    _threshold_array,
     reachable_from,
     traversable,
 )
 from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene, Victim
-from usarteam.scene.visibility import skin_visible
+from usarteam.scene.visibility import (
+    _RAY_STEP_M,
+    _TARGET_CLEARANCE_M,
+    CAMERA_HEIGHT_M,
+    VIEW_RANGE_M,
+    skin_visible,
+)
 
 SUBSCENE_MIN_M2: float = 32.0
 """Smallest sub-scene (paper, section 5.1)."""
@@ -364,7 +378,10 @@ def _furnish_subscene(
         if int(work.covered.sum()) > hi_n:
             continue
         n_victims = int(rng.integers(victims[0], victims[1] + 1))
-        if not all(_place_victim(canvas, work, index, rng) for _ in range(n_victims)):
+        if jit.enabled():  # the victims in one compiled pass: the same draws and checks
+            if not _place_victims_jit(canvas, work, index, n_victims, rng):
+                continue
+        elif not all(_place_victim(canvas, work, index, rng) for _ in range(n_victims)):
             continue
         d_lo, d_hi = layout.distractors_range
         n_distractors = int(rng.integers(d_lo, d_hi + 1))
@@ -743,6 +760,103 @@ def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Genera
         canvas.heightmap_m[prs, pcs] = hm0
         canvas.albedo[prs, pcs] = al0
     return False
+
+
+def _place_victims_jit(
+    canvas: Canvas, work: _Work, index: int, n_victims: int, rng: np.random.Generator
+) -> bool:
+    """``all(_place_victim(...) for _ in range(n_victims))`` by
+    :func:`usarteam.scene.kernels.place_victims_kernel`; the victims placed (all of them, or
+    those before the first that failed) are appended to ``work.victims``."""
+    rect = work.rect
+    p = canvas.px_per_cell
+    n_skin = victim_skin_count()
+    geometry = np.array(
+        [
+            rect.row0,
+            rect.col0,
+            rect.row1,
+            rect.col1,
+            canvas.rows,
+            canvas.cols,
+            p,
+            n_skin,
+            math.floor(MAX_COVERED_FRACTION * n_skin),
+        ],
+        dtype=np.int64,
+    )
+    fit, views, templates, t_hz = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)
+    out = np.empty((max(n_victims, 1), 4), dtype=np.int64)
+    placed = kernels.place_victims_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.keep_clear,
+        work.occupied,
+        work.hall_entries,
+        geometry,
+        fit,
+        _threshold_array(canvas.thresholds),
+        views,
+        _VICTIM_HEADING_STEPS,
+        templates,
+        t_hz,
+        _VICTIM_COLOURS,
+        n_victims,
+        out,
+    )
+    for r, c, heading, k in out[:placed].tolist():
+        work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
+    return placed == n_victims
+
+
+_VICTIM_HEADING_STEPS = np.array(
+    [(h, *(int(v) for v in HEADING_DELTAS[h])) for h in _VICTIM_HEADINGS], dtype=np.int64
+)
+"""``(heading, d_row, d_col)`` of the victims' headings, in ``_VICTIM_HEADINGS``' order."""
+_VICTIM_COLOURS = np.array([SKIN_RGB, CONCRETE_RGB, *CLOTH_RGBS], dtype=np.float64)
+"""Skin, concrete, then the cloths: :func:`render_victim`'s colours, one array."""
+
+
+@functools.lru_cache(maxsize=8)
+def _victim_tables(
+    p: int, cell_size_m: float, thresholds: TerrainThresholds
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constant arguments of :func:`usarteam.scene.kernels.place_victims_kernel`: the
+    plane fit ``[p*p, 6]`` (projection, design), the view geometry, the bodies of the four
+    headings (``int64 [5 + samples, 4]``: the first 5 rows hold each heading's first row,
+    then ``(unused, row, col, part)`` per sample; heights apart), built once."""
+    design, proj = _plane_design(p)
+    fit = np.ascontiguousarray(np.concatenate([proj, design], axis=1))
+    views = np.array(
+        [
+            cell_size_m / p,
+            cell_size_m,
+            CAMERA_HEIGHT_M,
+            VIEW_RANGE_M,
+            _TARGET_CLEARANCE_M,
+            max(2, int(np.ceil(VIEW_RANGE_M / _RAY_STEP_M))),
+            COVER_RAISE_M,
+        ],
+        dtype=np.float64,
+    )
+    bodies = [_victim_template(h, p) for h in _VICTIM_HEADINGS]
+    total = sum(b[0].size for b in bodies)
+    templates = np.zeros((5 + total, 4), dtype=np.int64)
+    t_hz = np.zeros(5 + total, dtype=np.float64)
+    at = 5
+    for h, (oy, ox, hz, part) in enumerate(bodies):
+        templates[h, 0] = at
+        templates[at : at + oy.size, 1] = oy
+        templates[at : at + oy.size, 2] = ox
+        templates[at : at + oy.size, 3] = part
+        t_hz[at : at + oy.size] = hz
+        at += oy.size
+    templates[4, 0] = at
+    for a in (fit, views, templates, t_hz):
+        a.setflags(write=False)
+    return fit, views, templates, t_hz
 
 
 def _victim_ok(

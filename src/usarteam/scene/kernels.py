@@ -721,3 +721,188 @@ def terrain_kernel(
             if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
                 cls = 3  # NON_CLIMBABLE
             out[i, j] = cls
+
+
+@njit
+def place_victims_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    colours: np.ndarray,
+    n_victims: int,
+    out: np.ndarray,
+) -> int:
+    """``n_victims`` calls of :func:`usarteam.scene.generator._place_victim` (stopping at
+    the first that fails, as ``all()`` does): per victim the free cells from the ground
+    truth, then up to 40 tries of a cell, heading and cover (the same draws), the body
+    rendered (:func:`render_victim_kernel`), :func:`usarteam.scene.generator._victim_ok`'s
+    tests (:func:`terrain_kernel`, the flood fill, an accessible neighbour,
+    :func:`skin_visible_kernel`) and the sub-scene's samples put back on a failed try.
+
+    Arguments are packed to keep the call cheap (see
+    :func:`usarteam.scene.generator._place_victims_jit`): ``geometry`` ``int64 [row0, col0,
+    row1, col1, canvas rows, canvas cols, p, n_skin, max_cover]``; ``fit`` ``[p*p, 6]`` the
+    plane fit's projection and design; ``views`` ``[sample_m, cell_size_m, camera height,
+    range, clearance, ray steps, cover raise]``; ``headings`` ``int64 [4, 3]`` (heading, row
+    and col step); ``templates`` ``int64 [offsets | rows, cols, parts]`` and ``t_hz`` the
+    bodies per heading; ``colours`` skin, concrete, then the cloths. Writes ``(row, col,
+    heading, cover count)`` (local cells) of each victim placed to ``out`` and returns how
+    many were placed.
+    """
+    row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
+    n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
+    n_skin_count, max_cover = geometry[7], geometry[8]
+    rows, cols = row1 - row0, col1 - col0
+    pr0, pc0, hp, wp = row0 * p, col0 * p, rows * p, cols * p
+    n = p * p
+    proj = fit[:n, 0:3]
+    design = fit[:n, 3:6]
+    sample_m = views[0]
+    cell_size_m, cam_h, max_range, clearance = views[1], views[2], views[3], views[4]
+    n_steps = np.int64(views[5])
+    cover_raise = np.float32(views[6])
+    skin_rgb = colours[0, :3].copy()
+    concrete = np.empty(3, dtype=np.int64)
+    for ch in range(3):
+        concrete[ch] = np.int64(colours[1, ch])
+    cloth = colours[2:, :3].copy()
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    reach = np.empty((rows, cols), dtype=np.bool_)
+    free = np.empty((rows, cols), dtype=np.bool_)
+    cand = np.empty(rows * cols, dtype=np.int64)
+    mask = np.zeros((n_rows_c, n_cols_c), dtype=np.bool_)
+    hm0 = np.empty((hp, wp), dtype=np.float32)
+    al0 = np.empty((hp, wp, 3), dtype=np.uint8)
+    placed = 0
+    for _v in range(n_victims):
+        terrain_kernel(
+            heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+        )
+        n_cand = 0
+        for i in range(rows):
+            for j in range(cols):
+                f = terrain[i, j] == 1 and not (covered[i, j] or keep_clear[i, j] or occupied[i, j])
+                free[i, j] = f
+                if f:
+                    cand[n_cand] = i * cols + j
+                    n_cand += 1
+        if n_cand == 0:
+            return placed
+        ok = False
+        for _try in range(40):
+            r, c = divmod(cand[rng.integers(0, n_cand)], cols)
+            h = rng.integers(0, headings.shape[0])
+            k_cover = rng.integers(0, max_cover + 1)
+            heading, dr, dc = headings[h, 0], headings[h, 1], headings[h, 2]
+            fr, fc = r - dr, c - dc
+            if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
+                continue
+            for i in range(hp):
+                for j in range(wp):
+                    hm0[i, j] = heightmap_m[pr0 + i, pc0 + j]
+                    for ch in range(3):
+                        al0[i, j, ch] = albedo[pr0 + i, pc0 + j, ch]
+            a, b = templates[h, 0], templates[h + 1, 0]
+            m_body = b - a
+            sy = (row0 + min(r, fr)) * p
+            sx = (col0 + min(c, fc)) * p
+            py = np.empty(m_body, dtype=np.int64)
+            px = np.empty(m_body, dtype=np.int64)
+            hz = np.empty(m_body)
+            part = np.empty(m_body, dtype=np.int8)
+            n_skin_t = 0
+            for q in range(m_body):
+                py[q] = templates[a + q, 1] + sy
+                px[q] = templates[a + q, 2] + sx
+                part[q] = templates[a + q, 3]
+                hz[q] = t_hz[a + q]
+                if part[q] == 1:
+                    n_skin_t += 1
+            n_cover = np.int64(np.rint(k_cover / n_skin_count * n_skin_t))
+            visible = np.empty(n_skin_t, dtype=np.int64)
+            m = render_victim_kernel(
+                rng,
+                heightmap_m,
+                albedo,
+                py,
+                px,
+                hz,
+                part,
+                n_cover,
+                skin_rgb,
+                cloth,
+                concrete,
+                cover_raise,
+                visible,
+            )
+            # _victim_ok: nothing cut off, an accessible neighbour, the skin seen from one.
+            good = False
+            terrain_kernel(
+                heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+            )
+            if reach_all_kernel(terrain, hall_entries, reach):
+                for q in range(8):
+                    br, bc = (r, c) if q < 4 else (fr, fc)
+                    k4 = q % 4
+                    nr = br + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+                    nc = bc + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+                    if (nr == r and nc == c) or (nr == fr and nc == fc):
+                        continue
+                    if 0 <= nr < rows and 0 <= nc < cols and reach[nr, nc]:
+                        good = True
+                        break
+            if good:
+                good = False
+                if m > 0:
+                    for i in range(rows):
+                        for j in range(cols):
+                            mask[row0 + i, col0 + j] = reach[i, j]
+                    skin = np.empty((m, 2), dtype=np.int64)
+                    for q in range(m):
+                        skin[q, 0] = py[visible[q]]
+                        skin[q, 1] = px[visible[q]]
+                    good = skin_visible_kernel(
+                        heightmap_m,
+                        mask,
+                        skin,
+                        p,
+                        cell_size_m,
+                        cam_h,
+                        max_range,
+                        clearance,
+                        n_steps,
+                    )
+                    for i in range(rows):
+                        for j in range(cols):
+                            mask[row0 + i, col0 + j] = False
+            if good:
+                out[placed, 0] = r
+                out[placed, 1] = c
+                out[placed, 2] = heading
+                out[placed, 3] = k_cover
+                placed += 1
+                for br, bc in ((r, c), (fr, fc)):
+                    for i in range(max(0, br - 1), min(rows, br + 2)):
+                        for j in range(max(0, bc - 1), min(cols, bc + 2)):
+                            occupied[i, j] = True
+                ok = True
+                break
+            for i in range(hp):
+                for j in range(wp):
+                    heightmap_m[pr0 + i, pc0 + j] = hm0[i, j]
+                    for ch in range(3):
+                        albedo[pr0 + i, pc0 + j, ch] = al0[i, j, ch]
+        if not ok:
+            return placed
+    return placed
