@@ -228,3 +228,33 @@ def test_a_sim_replaced_in_a_batch_row_gets_private_buffers_back() -> None:
         assert shares == (sim is current)
     for k, v in current.stacked_observations().items():
         assert np.array_equal(v, batch.observations[k][0])
+
+
+def test_victim_lookup_kernel_matches_the_numpy_path_and_the_rule() -> None:
+    """The tag lookup (kernel, numpy path) equals the rule over whole grids: each cell
+    within TAG_RADIUS_CELLS of bodies takes the nearest victim, ties to the first."""
+    from usarteam.envs.core import TAG_RADIUS_CELLS, _victim_lookup
+    from usarteam.scene import builtin_scene
+    from usarteam.scene.render import victim_cells
+
+    def rule(scene) -> np.ndarray:
+        h, w = scene.shape
+        best = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
+        out = np.full((h, w), -1, dtype=np.int64)
+        rr, cc = np.mgrid[0:h, 0:w]
+        for i, v in enumerate(scene.victims):
+            d = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
+            for br, bc in victim_cells(v):
+                d = np.minimum(d, np.maximum(np.abs(rr - br), np.abs(cc - bc)))
+            closer = (d <= TAG_RADIUS_CELLS) & (d < best)
+            out[closer] = i
+            best[closer] = d[closer]
+        return out
+
+    for name, seeds in (("default", range(12)), ("cluttered-96", range(6)), ("study-20", [3])):
+        for seed in seeds:
+            scene = builtin_scene(name, 4000 + seed)
+            expected = rule(scene)
+            np.testing.assert_array_equal(_victim_lookup(scene), expected)
+            with jit.numpy_only():
+                np.testing.assert_array_equal(_victim_lookup(scene), expected)

@@ -399,3 +399,23 @@ def dense_kernel(robots, rewards, prims, collided, durations, new_cells, o_rewar
         o_collided[r] = collided[i]
         o_duration[r] = durations[i]
         o_new_cells[r] = new_cells[r]
+
+
+@njit
+def victim_lookup_kernel(body, rad, out):
+    """``usarteam.envs.core._victim_lookup``: ``out [rows, cols]`` (all -1 on entry) gets,
+    for each cell within ``rad`` (Chebyshev) of a victim's body (``body [V, 2, 2]``: head and
+    feet cells), the nearest victim, ties to the first."""
+    h, w = out.shape
+    best = np.full((h, w), rad + 1, dtype=np.int64)
+    for i in range(body.shape[0]):
+        for b in range(2):
+            br, bc = body[i, b, 0], body[i, b, 1]
+            for r in range(max(0, br - rad), min(h, br + rad + 1)):
+                for c in range(max(0, bc - rad), min(w, bc + rad + 1)):
+                    d = max(abs(r - br), abs(c - bc))
+                    other = body[i, 1 - b]
+                    d = min(d, max(abs(r - other[0]), abs(c - other[1])))
+                    if d < best[r, c]:
+                        best[r, c] = d
+                        out[r, c] = i

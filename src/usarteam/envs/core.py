@@ -98,18 +98,35 @@ cell: the rule of ``usarteam.experiments.metrics.match_tags``."""
 
 
 def _victim_lookup(scene: Scene) -> np.ndarray:
-    """``int64 [rows, cols]``: the victim a tag of each cell finds (nearest body), or -1."""
+    """``int64 [rows, cols]``: the victim a tag of each cell finds (nearest body), or -1.
+
+    A cell within :data:`TAG_RADIUS_CELLS` (Chebyshev) of victims' bodies takes the nearest
+    (ties: the first victim). Only the cells around the bodies are computed: every
+    (victim, nearby cell) pair with its distance, sorted by cell, distance and victim."""
     h, w = scene.shape
-    best = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
     out = np.full((h, w), -1, dtype=np.int64)
-    rr, cc = np.mgrid[0:h, 0:w]
-    for i, v in enumerate(scene.victims):
-        d = np.full((h, w), np.iinfo(np.int64).max, dtype=np.int64)
-        for br, bc in victim_cells(v):
-            d = np.minimum(d, np.maximum(np.abs(rr - br), np.abs(cc - bc)))
-        closer = (d <= TAG_RADIUS_CELLS) & (d < best)
-        out[closer] = i
-        best[closer] = d[closer]
+    if not scene.victims:
+        return out
+    body = np.array([victim_cells(v) for v in scene.victims], dtype=np.int64)  # [V, 2, 2]
+    rad = TAG_RADIUS_CELLS
+    if jit.enabled():
+        kern.victim_lookup_kernel(body, rad, out)
+        return out
+    span = np.arange(-rad, rad + 1)
+    dr, dc = (a.ravel() for a in np.meshgrid(span, span, indexing="ij"))
+    # Candidate cells around each body cell: [V, 2 * (2 rad + 1)^2].
+    r = (body[:, :, None, 0] + dr).reshape(len(body), -1)
+    c = (body[:, :, None, 1] + dc).reshape(len(body), -1)
+    d = np.maximum(
+        np.abs(r[:, :, None] - body[:, None, :, 0]), np.abs(c[:, :, None] - body[:, None, :, 1])
+    ).min(axis=2)
+    victim = np.broadcast_to(np.arange(len(body))[:, None], r.shape)
+    ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    key, d, victim = (r * w + c)[ok], d[ok], victim[ok]
+    order = np.lexsort((victim, d, key))
+    key, victim = key[order], victim[order]
+    first = np.r_[True, key[1:] != key[:-1]]
+    out.ravel()[key[first]] = victim[first]
     return out
 
 
