@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -153,3 +155,22 @@ def test_visibility_cache_gives_identical_scans() -> None:
     sensors = cached.depth_sensors
     assert sensors.cache_hits > 0 and sensors.cache_misses > 0
     assert len(small.depth_sensors._cache) <= 3
+
+
+def test_noise_table_drawn_as_read_gives_make_noise_tables_values() -> None:
+    """The world's range-noise table, drawn in pieces as windows reach past what is drawn,
+    holds the values of one ``make_noise_table`` draw (kernels on and off)."""
+    from usarteam.world import jit
+    from usarteam.world.sensors import NoiseTable, make_noise_table
+
+    for on in (True, False):
+        with jit.numpy_only() if not on else contextlib.nullcontext():
+            for seed in (0, 7, 123456789):
+                ref = make_noise_table(np.random.default_rng(seed), 1 << 14)
+                table = NoiseTable(seed, 1 << 14, out=np.full(1 << 14, 9.0, np.float32))
+                rng = np.random.default_rng(seed)
+                ends = [*rng.integers(1, 1 << 14, size=6).tolist(), 1 << 14, 1 << 14]
+                for end in ends:
+                    got = table.upto(end)
+                    np.testing.assert_array_equal(got[:end], ref[:end])
+                np.testing.assert_array_equal(table.values, ref)

@@ -384,12 +384,22 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
     (as numba ships them); the generator gets the kernel's final state back.
     ``tests/test_scene_digests.py`` compares both.
     """
-    from numba.np.random import _constants as zig  # numba ships numpy's ziggurat tables
-
     bitgen = rng.bit_generator
     state = bitgen.state
+    st = _pcg64_words(state)
+    _ziggurat_f32_kernel(st, out, *_zig_tables())
+    hi, lo = int(st[0]), int(st[1])
+    state["state"]["state"] = (hi << 64) | lo
+    state["has_uint32"] = int(st[6])
+    state["uinteger"] = int(st[7])
+    bitgen.state = state
+    return out
+
+
+def _pcg64_words(state: dict) -> np.ndarray:
+    """A PCG64 ``bit_generator.state`` as :func:`_pcg64_next32`'s ``uint64 [8]``."""
     s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
-    st = np.array(
+    return np.array(
         [
             s >> 64,
             s & _U64,
@@ -402,13 +412,65 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
         ],
         dtype=np.uint64,
     )
-    _ziggurat_f32_kernel(st, out, zig.wi_float, zig.ki_float, zig.fi_float)
-    hi, lo = int(st[0]), int(st[1])
-    state["state"]["state"] = (hi << 64) | lo
-    state["has_uint32"] = int(st[6])
-    state["uinteger"] = int(st[7])
-    bitgen.state = state
-    return out
+
+
+@functools.cache
+def _zig_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """numpy's float32 ziggurat tables ``(wi, ki, fi)``, as numba ships them."""
+    from numba.np.random import _constants as zig
+
+    return zig.wi_float, zig.ki_float, zig.fi_float
+
+
+class NoiseTable:
+    """:func:`make_noise_table`'s values, drawn as far as they are read.
+
+    ``rng.standard_normal(size, dtype=np.float32)`` draws the normals in order from one
+    stream, so its first ``k`` values are the first ``k`` of any longer draw: the table
+    keeps the generator's state after the values drawn so far and draws more when a window
+    reaches past them (:meth:`upto`). A world's first scan (at reset) reads one window at a
+    random offset, i.e. about half the table on average; the first scans after it fill the
+    rest. The same values as :func:`make_noise_table` (``tests/test_world_sensors.py``).
+    Without the kernels (or for another bit generator) the whole table is drawn at once, by
+    numpy.
+    """
+
+    def __init__(self, seed: int, size: int, out: np.ndarray | None = None) -> None:
+        """Start the table of ``size`` normals from ``numpy.random.default_rng(seed)``;
+        ``out`` (float32 ``[size]``) is reused as its storage."""
+        self.size = int(size)
+        if out is None or out.shape != (self.size,) or out.dtype != np.float32:
+            out = np.empty(self.size, dtype=np.float32)
+        self.values = out
+        """``float32 [size]``; valid up to :attr:`filled`."""
+        rng = np.random.default_rng(seed)
+        state = rng.bit_generator.state
+        if jit.enabled() and state.get("bit_generator") == "PCG64":
+            self._state = _pcg64_words(state)
+            self.filled = 0
+        else:
+            rng.standard_normal(self.size, dtype=np.float32, out=out)
+            self.filled = self.size
+
+    def upto(self, end: int) -> np.ndarray:
+        """:attr:`values` with at least the first ``end`` drawn."""
+        if end > self.filled:
+            end = min(int(end), self.size)
+            _ziggurat_f32_kernel(self._state, self.values[self.filled : end], *_zig_tables())
+            self.filled = end
+        return self.values
+
+
+def _table_size(table: np.ndarray | NoiseTable | None) -> int:
+    """Size of a noise table (0 for ``None``)."""
+    if table is None:
+        return 0
+    return table.size if isinstance(table, NoiseTable) else int(table.shape[0])
+
+
+def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
+    """The table's values, drawn at least up to ``end``."""
+    return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
 @jit.njit
@@ -690,12 +752,15 @@ class DepthSensors:
         return f, f // (s1 * self.n_rays)
 
     @staticmethod
-    def _normals(rng: np.random.Generator, n: int, table: np.ndarray | None) -> np.ndarray:
+    def _normals(
+        rng: np.random.Generator, n: int, table: np.ndarray | NoiseTable | None
+    ) -> np.ndarray:
         """``n`` standard normals (float32): a window of ``table`` at a random offset."""
-        if table is None or table.shape[0] < 2 * n:
+        size = _table_size(table)
+        if size < 2 * n:
             return rng.standard_normal(n, dtype=np.float32)
-        start = int(rng.integers(0, table.shape[0] - n + 1))
-        return table[start : start + n].copy()
+        start = int(rng.integers(0, size - n + 1))
+        return _table_upto(table, start + n)[start : start + n].copy()
 
     def cache_args(self, k: int) -> tuple:
         """The visibility cache's arrays and geometry, as :func:`_lookup_kernel` takes them
@@ -762,7 +827,7 @@ class DepthSensors:
         headings: np.ndarray,
         ids: np.ndarray,
         rng: np.random.Generator,
-        noise_table: np.ndarray | None,
+        noise_table: np.ndarray | NoiseTable | None,
         looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """A scan of the poses ``sel`` (rows of ``pixel``, ``origin``, ``headings``, ``ids``)
@@ -798,12 +863,14 @@ class DepthSensors:
 
     @staticmethod
     def _normal_window(
-        rng: np.random.Generator, n: int, table: np.ndarray | None
+        rng: np.random.Generator, n: int, table: np.ndarray | NoiseTable | None
     ) -> tuple[np.ndarray, int]:
         """:meth:`_normals` as ``(array, offset)`` without the copy (same draws from ``rng``)."""
-        if table is None or table.shape[0] < 2 * n:
+        size = _table_size(table)
+        if size < 2 * n:
             return rng.standard_normal(n, dtype=np.float32), 0
-        return table, int(rng.integers(0, table.shape[0] - n + 1))
+        start = int(rng.integers(0, size - n + 1))
+        return _table_upto(table, start + n), start
 
     def origin_of(self, row: int, col: int) -> tuple[int, float, float, float]:
         """Scalar :meth:`origins` of one cell: ``(pixel, x_m, y_m, z_m)`` (cheap per move)."""
@@ -857,7 +924,7 @@ class DepthSensors:
         rng: np.random.Generator,
         *,
         ins_error: np.ndarray | None = None,
-        noise_table: np.ndarray | None = None,
+        noise_table: np.ndarray | NoiseTable | None = None,
         looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).

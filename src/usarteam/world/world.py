@@ -27,9 +27,9 @@ from usarteam.world import jit
 from usarteam.world.config import WorldConfig
 from usarteam.world.sensors import (
     DepthSensors,
+    NoiseTable,
     PaddedHeights,
     _lookup_kernel,
-    make_noise_table,
 )
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
 
@@ -218,21 +218,30 @@ class World:
         (a world built and then re-seeded by ``reset(seed=...)`` draws one table, not two)."""
         self._noise_seed = noise_seed
         if not hasattr(self, "_noise_table"):
-            self._noise_table: np.ndarray | None = None
-            self._noise_of: int | None = None  # the seed the table was drawn from
+            self._noise_table: NoiseTable | None = None
+            self._noise_of: int | None = None  # the seed the table was started from
 
-    @property
-    def _noise(self) -> np.ndarray | None:
-        """The range-noise table of ``_noise_seed`` (2^18 normals by default; drawn when first
-        needed, refilled in place on a new seed)."""
+    def _noise_lazy(self) -> NoiseTable | None:
+        """The range-noise table of ``_noise_seed`` (2^18 normals by default), drawn as far
+        as scans read it (:class:`~usarteam.world.sensors.NoiseTable`), restarted in place
+        on a new seed; ``None`` without a table."""
+        size = self.config.depth.noise_table_size
+        if size <= 0:
+            return None
         if self._noise_of != self._noise_seed:
-            self._noise_table = make_noise_table(
-                np.random.default_rng(self._noise_seed),
-                self.config.depth.noise_table_size,
-                out=self._noise_table,
+            old = self._noise_table
+            self._noise_table = NoiseTable(
+                self._noise_seed, size, out=None if old is None else old.values
             )
             self._noise_of = self._noise_seed
         return self._noise_table
+
+    @property
+    def _noise(self) -> np.ndarray | None:
+        """The whole range-noise table of ``_noise_seed``
+        (:func:`~usarteam.world.sensors.make_noise_table`'s values)."""
+        table = self._noise_lazy()
+        return None if table is None else table.upto(table.size)
 
     def _ticks(self, duration_s: float) -> int:
         return max(1, round(duration_s / self._quantum_s))
@@ -840,7 +849,7 @@ class World:
             self._ids32.take(robots),
             self._rng,
             ins_error=ins_error,
-            noise_table=self._noise,
+            noise_table=self._noise_lazy(),
         )
 
     def ins_pose(self, robot: int) -> tuple[float, float, float]:
