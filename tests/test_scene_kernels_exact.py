@@ -274,3 +274,25 @@ def test_place_victims_kernel_matches_the_reference() -> None:
         np.testing.assert_array_equal(wa.occupied, wb.occupied)
         assert ga.bit_generator.state == gb.bit_generator.state
     assert outcomes == {True, False}
+
+
+def test_place_distractors_kernel_matches_the_reference() -> None:
+    """Distractors placed by the kernel and by ``_place_distractor`` one by one (after some
+    victims): the same distractors, heights, albedo, occupied cells and generator state."""
+    from usarteam.scene import generator as gen
+
+    for seed in range(30):
+        canvas, work, index, rng = _furnishing_states(seed)
+        gen._place_victims_jit(canvas, work, index, 2, rng)
+        n = int(np.random.default_rng(seed).integers(0, 5))
+        ca, wa, ga = _copied(canvas, work, rng)
+        gen._place_distractors_jit(ca, wa, index, n, ga)
+        cb, wb, gb = _copied(canvas, work, rng)
+        with scene_jit.numpy_only():
+            for _ in range(n):
+                gen._place_distractor(cb, wb, index, gb)
+        assert wa.distractors == wb.distractors
+        np.testing.assert_array_equal(ca.heightmap_m, cb.heightmap_m)
+        np.testing.assert_array_equal(ca.albedo, cb.albedo)
+        np.testing.assert_array_equal(wa.occupied, wb.occupied)
+        assert ga.bit_generator.state == gb.bit_generator.state

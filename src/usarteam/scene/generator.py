@@ -27,10 +27,13 @@ from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
 from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
+    CARDBOARD_RGB,
     CLOTH_RGBS,
     CONCRETE_RGB,
     COVER_RAISE_M,
+    DISTRACTOR_HEIGHT_M,
     SKIN_RGB,
+    WOOD_RGB,
     _victim_template,
     render_distractor,
     render_object,
@@ -385,8 +388,11 @@ def _furnish_subscene(
             continue
         d_lo, d_hi = layout.distractors_range
         n_distractors = int(rng.integers(d_lo, d_hi + 1))
-        for _ in range(n_distractors):
-            _place_distractor(canvas, work, index, rng)
+        if jit.enabled():  # in one compiled pass: the same draws and writes
+            _place_distractors_jit(canvas, work, index, n_distractors, rng)
+        else:
+            for _ in range(n_distractors):
+                _place_distractor(canvas, work, index, rng)
         canvas.objects.extend(work.objects)
         canvas.victims.extend(work.victims)
         canvas.distractors.extend(work.distractors)
@@ -896,6 +902,59 @@ def _place_distractor(canvas: Canvas, work: _Work, index: int, rng: np.random.Ge
     render_distractor(canvas.heightmap_m, canvas.albedo, d, canvas.px_per_cell, rng)
     work.distractors.append(d)
     work.occupied[r, c] = True
+
+
+def _place_distractors_jit(
+    canvas: Canvas, work: _Work, index: int, n_distractors: int, rng: np.random.Generator
+) -> None:
+    """``n_distractors`` calls of :func:`_place_distractor` by
+    :func:`usarteam.scene.kernels.place_distractors_kernel`."""
+    if n_distractors <= 0:
+        return
+    rect = work.rect
+    p = canvas.px_per_cell
+    fit = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)[0]
+    out = np.empty((n_distractors, 3), dtype=np.int64)
+    placed = kernels.place_distractors_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.keep_clear,
+        work.occupied,
+        np.array([rect.row0, rect.col0, rect.row1, rect.col1, p], dtype=np.int64),
+        fit,
+        _threshold_array(canvas.thresholds),
+        canvas.cell_size_m / p,
+        _distractor_sizes(p),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+        n_distractors,
+        out,
+    )
+    for r, c, kind in out[:placed].tolist():
+        work.distractors.append(
+            Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], index)
+        )
+
+
+_DISTRACTOR_KINDS = tuple(DistractorKind)
+_DISTRACTOR_COLOURS = np.array([WOOD_RGB, CARDBOARD_RGB], dtype=np.float64)
+_DISTRACTOR_HEIGHTS = np.array(
+    [DISTRACTOR_HEIGHT_M[DistractorKind.WOOD], DISTRACTOR_HEIGHT_M[DistractorKind.CARDBOARD]],
+    dtype=np.float32,
+)
+
+
+@functools.lru_cache(maxsize=8)
+def _distractor_sizes(p: int) -> np.ndarray:
+    """``int64 [plank long, plank short, sheet]`` sides in samples, as
+    :func:`render_distractor` computes them."""
+    out = np.array(
+        [max(1, round(0.8 * p)), max(1, round(0.4 * p)), max(1, round(0.6 * p))], dtype=np.int64
+    )
+    out.setflags(write=False)
+    return out
 
 
 # --- 4. starts and 5. checks ----------------------------------------------------------------

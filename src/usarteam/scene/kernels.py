@@ -906,3 +906,91 @@ def place_victims_kernel(
         if not ok:
             return placed
     return placed
+
+
+@njit
+def place_distractors_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    sizes: np.ndarray,
+    colours: np.ndarray,
+    heights: np.ndarray,
+    n_distractors: int,
+    out: np.ndarray,
+) -> int:
+    """``n_distractors`` calls of :func:`usarteam.scene.generator._place_distractor` with
+    :func:`usarteam.scene.render.render_distractor` (the same draws and writes): per
+    distractor the free floor cells from the ground truth (none: skipped), a cell, a kind,
+    the plank's orientation, the offset in the cell, the raise and the tinted texture.
+
+    ``geometry`` ``int64 [row0, col0, row1, col1, p]``; ``sizes`` ``int64 [plank long side,
+    plank short side, sheet side]`` in samples; ``colours`` ``[2, 3]`` and ``heights``
+    ``float32 [2]`` by kind (wood, cardboard). Writes ``(row, col, kind)`` (local cells) to
+    ``out``; returns how many were placed."""
+    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
+    rows, cols = row1 - row0, col1 - col0
+    n = p * p
+    proj = fit[:n, 0:3]
+    design = fit[:n, 3:6]
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    cand = np.empty(rows * cols, dtype=np.int64)
+    placed = 0
+    for _d in range(n_distractors):
+        terrain_kernel(
+            heightmap_m,
+            row0 * p,
+            col0 * p,
+            rows,
+            cols,
+            p,
+            proj,
+            design,
+            sample_m,
+            thresholds,
+            terrain,
+        )
+        n_cand = 0
+        for i in range(rows):
+            for j in range(cols):
+                if terrain[i, j] == 1 and not (covered[i, j] or keep_clear[i, j] or occupied[i, j]):
+                    cand[n_cand] = i * cols + j
+                    n_cand += 1
+        if n_cand == 0:
+            continue
+        r, c = divmod(cand[rng.integers(0, n_cand)], cols)
+        kind = rng.integers(0, 2)
+        if kind == 0:
+            if rng.random() < 0.5:
+                h, w = sizes[0], sizes[1]
+            else:
+                h, w = sizes[1], sizes[0]
+        else:
+            h, w = sizes[2], sizes[2]
+        oy = rng.integers(0, p - h + 1)
+        ox = rng.integers(0, p - w + 1)
+        y0 = (row0 + r) * p + oy
+        x0 = (col0 + c) * p + ox
+        for i in range(h):
+            for j in range(w):
+                heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
+        scale = rng.uniform(0.92, 1.05)
+        delta = rng.integers(-6, 7, size=(h, w, 3))
+        for i in range(h):
+            for j in range(w):
+                for ch in range(3):
+                    v = np.rint(colours[kind, ch] * scale) + delta[i, j, ch]
+                    albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
+        out[placed, 0] = r
+        out[placed, 1] = c
+        out[placed, 2] = kind
+        placed += 1
+        occupied[r, c] = True
+    return placed
