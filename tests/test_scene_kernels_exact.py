@@ -296,3 +296,51 @@ def test_place_distractors_kernel_matches_the_reference() -> None:
         np.testing.assert_array_equal(ca.albedo, cb.albedo)
         np.testing.assert_array_equal(wa.occupied, wb.occupied)
         assert ga.bit_generator.state == gb.bit_generator.state
+
+
+def test_choice_kernel_is_numpys_choice_without_replacement() -> None:
+    from usarteam.scene import kernels
+
+    for seed in range(200):
+        pop = int(np.random.default_rng(seed).integers(1, 400))
+        size = int(np.random.default_rng(seed + 1).integers(0, pop + 1))
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        np.testing.assert_array_equal(
+            kernels.choice_kernel(a, pop, size), b.choice(pop, size, replace=False)
+        )
+        assert a.bit_generator.state == b.bit_generator.state
+
+
+def test_rubble_kernel_matches_the_reference() -> None:
+    """``_place_rubble`` with the kernels and under ``numpy_only``: the same outcome,
+    objects, heights, albedo, covered and blocked cells and generator state (study and highly
+    cluttered layouts, clutter targets from none to most of the sub-scene)."""
+    from usarteam.scene import generator as gen
+
+    outcomes = set()
+    for seed in range(40):
+        canvas, work, _, rng = _furnishing_states(2 * seed)  # no rubble placed yet
+        layout = gen.HIGHLY_CLUTTERED_LAYOUT if seed % 3 == 0 else gen.DEFAULT_LAYOUT
+        target = int(np.random.default_rng(seed).integers(0, int(0.9 * work.covered.size)))
+        results = []
+        for on in (True, False):
+            c, w, g = _copied(canvas, work, rng)
+            w.blocked, w.objects = work.blocked.copy(), list(work.objects)
+            if on:
+                ok = gen._place_rubble(c, w, target, layout, g)
+            else:
+                with scene_jit.numpy_only():
+                    ok = gen._place_rubble(c, w, target, layout, g)
+            results.append((ok, c, w, g))
+        (ok_a, ca, wa, ga), (ok_b, cb, wb, gb) = results
+        outcomes.add(ok_a)
+        assert ok_a == ok_b
+        assert ga.bit_generator.state == gb.bit_generator.state
+        np.testing.assert_array_equal(ca.heightmap_m, cb.heightmap_m)
+        np.testing.assert_array_equal(ca.albedo, cb.albedo)
+        if ok_a:
+            assert wa.objects == wb.objects
+            np.testing.assert_array_equal(wa.covered, wb.covered)
+            np.testing.assert_array_equal(wa.blocked, wb.blocked)
+            np.testing.assert_array_equal(wa.keep_clear, wb.keep_clear)
+    assert True in outcomes

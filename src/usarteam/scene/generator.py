@@ -469,10 +469,9 @@ def _place_rubble(
             _place_dead_end(canvas, work, reserved, rng)
     entries = work.keep_clear.copy()
     work.keep_clear |= reserved
-    if jit.enabled():  # steps (c) and (d) in one compiled pass: the same draws and objects
-        _rubble_jit(canvas, work, target, nc_target, rng)
-    else:
-        _rubble_reference(canvas, work, target, nc_target, rng)
+    if jit.enabled():  # the rest in one compiled pass: the same draws and objects
+        return _rubble_all_jit(canvas, work, target, nc_target, entries, layout, rng)
+    _rubble_reference(canvas, work, target, nc_target, rng)
     left = target - int(work.covered.sum())
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
     work.keep_clear = entries
@@ -519,7 +518,7 @@ def _rubble_reference(
 ) -> None:
     """Steps (c) and (d): non-climbable objects first, each checked not to wall off any free
     cell, then climbable piles (they never disconnect anything); the numpy reference of
-    :func:`_rubble_jit`."""
+    :func:`_rubble_all_jit`."""
     n_rows, n_cols = work.covered.shape
     for _ in range(80):
         if work.covered.sum() >= nc_target:
@@ -552,38 +551,55 @@ def _rubble_reference(
         )
 
 
-def _rubble_jit(
-    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
-) -> None:
-    """:func:`_rubble_reference` by :func:`usarteam.scene.kernels.rubble_kernel`."""
+def _rubble_all_jit(
+    canvas: Canvas,
+    work: _Work,
+    target: int,
+    nc_target: int,
+    entries: np.ndarray,
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> bool:
+    """:func:`_place_rubble` after steps (a) and (b) by
+    :func:`usarteam.scene.kernels.rubble_all_kernel` (``work.keep_clear`` holds the entries
+    and the reserved cells; ``entries`` the entries alone, which it holds afterwards)."""
     n = work.covered.size + 1  # every object covers a cell of its own
     cells = np.empty((n, 5), dtype=np.int64)
     heights = np.empty(n, dtype=np.float64)
     rect = work.rect
-    k = kernels.rubble_kernel(
+    p = canvas.px_per_cell
+    max_pockets = -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells)
+    k = kernels.rubble_all_kernel(
         rng,
         canvas.heightmap_m,
         canvas.albedo,
         work.covered,
         work.blocked,
         work.keep_clear,
+        entries,
         work.hall_entries,
-        rect.row0,
-        rect.col0,
-        canvas.px_per_cell,
-        int(target),
-        int(nc_target),
+        np.array([rect.row0, rect.col0, p, target, nc_target, max_pockets], dtype=np.int64),
         _NC_CDF,
         _NC_KIND_VALUES,
         kernels.SURFACE_CONSTANTS,
         kernels.SURFACE_COLOURS,
+        _victim_tables(p, canvas.cell_size_m, canvas.thresholds)[0],
+        _threshold_array(canvas.thresholds),
+        canvas.cell_size_m / p,
         cells,
         heights,
     )
-    for (kind, r0, c0, r1, c1), height_m in zip(
-        cells[:k].tolist(), heights[:k].tolist(), strict=True
-    ):
-        work.objects.append(RubbleObject(_OBJECT_KINDS[kind], r0, c0, r1, c1, height_m))
+    work.keep_clear = entries
+    if k < 0:
+        return False
+    kinds = _OBJECT_KINDS
+    work.objects.extend(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(
+            cells[:k].tolist(), heights[:k].tolist(), strict=True
+        )
+    )
+    return True
 
 
 def _place_ridge(

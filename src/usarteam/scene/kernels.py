@@ -994,3 +994,184 @@ def place_distractors_kernel(
         placed += 1
         occupied[r, c] = True
     return placed
+
+
+@njit(inline=True)
+def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
+    """``rng.choice(pop, size, replace=False)`` into ``out[:size]`` (numpy's algorithm for
+    ``pop <= 10000``: Floyd's sampling through a linear-probing hash set, then a shuffle of
+    the sample; the same draws)."""
+    set_size = np.uint64(1.2 * size)
+    mask = set_size
+    for s in (1, 2, 4, 8, 16, 32):
+        mask |= mask >> np.uint64(s)
+    empty = np.uint64(0xFFFFFFFFFFFFFFFF)
+    hash_set = np.full(np.int64(mask) + 1, empty, dtype=np.uint64)
+    for j in range(pop - size, pop):
+        val = np.uint64(rng.integers(0, j + 1))
+        loc = val & mask
+        while hash_set[loc] != empty and hash_set[loc] != val:
+            loc = (loc + np.uint64(1)) & mask
+        if hash_set[loc] == empty:
+            hash_set[loc] = val
+            out[j - pop + size] = np.int64(val)
+        else:
+            loc = np.uint64(j) & mask
+            while hash_set[loc] != empty:
+                loc = (loc + np.uint64(1)) & mask
+            hash_set[loc] = np.uint64(j)
+            out[j - pop + size] = j
+    for i in range(size - 1, 0, -1):  # numpy's _shuffle_int(size, 1, ...)
+        k = rng.integers(0, i + 1)
+        t = out[k]
+        out[k] = out[i]
+        out[i] = t
+
+
+@njit
+def choice_kernel(rng, pop: int, size: int) -> np.ndarray:
+    """``rng.choice(pop, size, replace=False)`` (:func:`_choice_no_replace`; for its test)."""
+    out = np.empty(size, dtype=np.int64)
+    _choice_no_replace(rng, pop, size, out)
+    return out
+
+
+@njit
+def rubble_all_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    blocked: np.ndarray,
+    keep_clear: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator._place_rubble` after steps (a) and (b): steps (c) and
+    (d) (:func:`rubble_kernel`), the single-cell piles to the target (``rng.choice`` of the
+    free cells, caps rounded as ``np.round(x, 3)``, :func:`render_unit_piles_kernel`), the
+    ground-truth check and the pockets turned into obstacles, the same draws in the same
+    order. ``keep_clear`` holds the entries and the reserved cells (ridges, dead ends),
+    ``entries`` the entries alone. ``geometry`` ``int64 [row0, col0, p, target, nc_target,
+    max_pocket_cells or -1]``. Writes the objects (``kind, row0, col0, row1, col1`` and
+    height) and returns their number, or ``-1 - number`` when the attempt fails (not enough
+    free cells, or too large pockets)."""
+    row0, col0, p = geometry[0], geometry[1], geometry[2]
+    target, nc_target, max_pockets = geometry[3], geometry[4], geometry[5]
+    n_rows, n_cols = covered.shape
+    k = rubble_kernel(
+        rng,
+        heightmap_m,
+        albedo,
+        covered,
+        blocked,
+        keep_clear,
+        hall_entries,
+        row0,
+        col0,
+        p,
+        target,
+        nc_target,
+        nc_cdf,
+        nc_kinds,
+        consts,
+        colours,
+        out_cells,
+        out_heights,
+    )
+    n_covered = 0
+    n_free = 0
+    free = np.empty(n_rows * n_cols, dtype=np.int64)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if covered[i, j]:
+                n_covered += 1
+            elif not keep_clear[i, j]:
+                free[n_free] = i * n_cols + j
+                n_free += 1
+    left = target - n_covered
+    if left > n_free:
+        return -1 - k
+    if left > 0:
+        pick = np.empty(left, dtype=np.int64)
+        _choice_no_replace(rng, n_free, left, pick)
+        flat = np.sort(free[pick])
+        caps = rng.uniform(0.12, 0.30, size=left)
+        cells = np.empty((left, 2), dtype=np.int64)
+        for q in range(left):
+            r, c = divmod(flat[q], n_cols)
+            caps[q] = np.rint(caps[q] * 1000.0) / 1000.0
+            cells[q, 0] = row0 + r
+            cells[q, 1] = col0 + c
+            covered[r, c] = True
+            out_cells[k, 0] = _KIND_CLIMB
+            out_cells[k, 1] = row0 + r
+            out_cells[k, 2] = col0 + c
+            out_cells[k, 3] = row0 + r + 1
+            out_cells[k, 4] = col0 + c + 1
+            out_heights[k] = caps[q]
+            k += 1
+        render_unit_piles_kernel(rng, heightmap_m, albedo, cells, caps, p, consts, colours)
+    n = p * p
+    terrain = np.empty((n_rows, n_cols), dtype=np.uint8)
+    terrain_kernel(
+        heightmap_m,
+        row0 * p,
+        col0 * p,
+        n_rows,
+        n_cols,
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        sample_m,
+        thresholds,
+        terrain,
+    )
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    reach = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            passable[i, j] = terrain[i, j] == 1 or terrain[i, j] == 2
+    _flood_fill(passable, hall_entries, np.empty(n_rows * n_cols, dtype=np.int64), reach)
+    n_pockets = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                n_pockets += 1
+    if max_pockets >= 0 and n_pockets > max_pockets:
+        return -1 - k
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                k = _add(
+                    rng,
+                    heightmap_m,
+                    albedo,
+                    covered,
+                    blocked,
+                    _KIND_NC,
+                    i,
+                    j,
+                    1,
+                    1,
+                    0.6,
+                    row0,
+                    col0,
+                    p,
+                    consts,
+                    colours,
+                    out_cells,
+                    out_heights,
+                    k,
+                )
+    return k
