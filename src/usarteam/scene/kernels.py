@@ -764,7 +764,7 @@ def place_victims_kernel(
     n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
     rows, cols = row1 - row0, col1 - col0
-    pr0, pc0, hp, wp = row0 * p, col0 * p, rows * p, cols * p
+    pr0, pc0 = row0 * p, col0 * p
     n = p * p
     proj = fit[:n, 0:3]
     design = fit[:n, 3:6]
@@ -782,13 +782,17 @@ def place_victims_kernel(
     free = np.empty((rows, cols), dtype=np.bool_)
     cand = np.empty(rows * cols, dtype=np.int64)
     mask = np.zeros((n_rows_c, n_cols_c), dtype=np.bool_)
-    hm0 = np.empty((hp, wp), dtype=np.float32)
-    al0 = np.empty((hp, wp, 3), dtype=np.uint8)
+    hm0 = np.empty((2 * p, 2 * p), dtype=np.float32)
+    al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
+    saved = np.empty((2, 2), dtype=np.uint8)
     placed = 0
+    # The classes of the sub-scene as it stands: a try changes the samples of the body's
+    # cells only (their bounding box), so only those cells are fitted again, and put back
+    # with the samples when the try fails.
+    terrain_kernel(
+        heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+    )
     for _v in range(n_victims):
-        terrain_kernel(
-            heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
-        )
         n_cand = 0
         for i in range(rows):
             for j in range(cols):
@@ -808,11 +812,17 @@ def place_victims_kernel(
             fr, fc = r - dr, c - dc
             if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
                 continue
-            for i in range(hp):
-                for j in range(wp):
-                    hm0[i, j] = heightmap_m[pr0 + i, pc0 + j]
+            br0, bc0 = min(r, fr), min(c, fc)
+            bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+            y0, x0 = pr0 + br0 * p, pc0 + bc0 * p
+            for i in range(bh * p):
+                for j in range(bw * p):
+                    hm0[i, j] = heightmap_m[y0 + i, x0 + j]
                     for ch in range(3):
-                        al0[i, j, ch] = albedo[pr0 + i, pc0 + j, ch]
+                        al0[i, j, ch] = albedo[y0 + i, x0 + j, ch]
+            for i in range(bh):
+                for j in range(bw):
+                    saved[i, j] = terrain[br0 + i, bc0 + j]
             a, b = templates[h, 0], templates[h + 1, 0]
             m_body = b - a
             sy = (row0 + min(r, fr)) * p
@@ -849,7 +859,17 @@ def place_victims_kernel(
             # _victim_ok: nothing cut off, an accessible neighbour, the skin seen from one.
             good = False
             terrain_kernel(
-                heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+                heightmap_m,
+                y0,
+                x0,
+                bh,
+                bw,
+                p,
+                proj,
+                design,
+                sample_m,
+                thresholds,
+                terrain[br0 : br0 + bh, bc0 : bc0 + bw],
             )
             if reach_all_kernel(terrain, hall_entries, reach):
                 for q in range(8):
@@ -898,11 +918,14 @@ def place_victims_kernel(
                             occupied[i, j] = True
                 ok = True
                 break
-            for i in range(hp):
-                for j in range(wp):
-                    heightmap_m[pr0 + i, pc0 + j] = hm0[i, j]
+            for i in range(bh * p):
+                for j in range(bw * p):
+                    heightmap_m[y0 + i, x0 + j] = hm0[i, j]
                     for ch in range(3):
-                        albedo[pr0 + i, pc0 + j, ch] = al0[i, j, ch]
+                        albedo[y0 + i, x0 + j, ch] = al0[i, j, ch]
+            for i in range(bh):
+                for j in range(bw):
+                    terrain[br0 + i, bc0 + j] = saved[i, j]
         if not ok:
             return placed
     return placed
@@ -943,20 +966,11 @@ def place_distractors_kernel(
     terrain = np.empty((rows, cols), dtype=np.uint8)
     cand = np.empty(rows * cols, dtype=np.int64)
     placed = 0
+    # The classes of the sub-scene, then of the one cell each distractor changes.
+    terrain_kernel(
+        heightmap_m, row0 * p, col0 * p, rows, cols, p, proj, design, sample_m, thresholds, terrain
+    )
     for _d in range(n_distractors):
-        terrain_kernel(
-            heightmap_m,
-            row0 * p,
-            col0 * p,
-            rows,
-            cols,
-            p,
-            proj,
-            design,
-            sample_m,
-            thresholds,
-            terrain,
-        )
         n_cand = 0
         for i in range(rows):
             for j in range(cols):
@@ -993,6 +1007,19 @@ def place_distractors_kernel(
         out[placed, 2] = kind
         placed += 1
         occupied[r, c] = True
+        terrain_kernel(
+            heightmap_m,
+            (row0 + r) * p,
+            (col0 + c) * p,
+            1,
+            1,
+            p,
+            proj,
+            design,
+            sample_m,
+            thresholds,
+            terrain[r : r + 1, c : c + 1],
+        )
     return placed
 
 
