@@ -3,6 +3,8 @@ bit for bit, the same answers, and the generator left in the same state."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -344,3 +346,30 @@ def test_rubble_kernel_matches_the_reference() -> None:
             np.testing.assert_array_equal(wa.blocked, wb.blocked)
             np.testing.assert_array_equal(wa.keep_clear, wb.keep_clear)
     assert True in outcomes
+
+
+def test_carve_and_doorway_kernels_match_the_reference() -> None:
+    """Regions carved and doorways cut by the kernels and under ``numpy_only``: the same
+    heights, albedo, regions, sub-scenes, doorways and generator state (both layouts, side
+    doorways drawn or not)."""
+    from usarteam.scene import generator as gen
+    from usarteam.scene.build import Canvas
+
+    for seed in range(30):
+        area, n = ((96.0, 2), (288.0, 5), (544.0, 10), (1184.0, 20))[seed % 4]
+        layout = gen.HIGHLY_CLUTTERED_LAYOUT if n == 2 else gen.DEFAULT_LAYOUT
+        results = []
+        for on in (True, False):
+            rng = np.random.default_rng(seed)
+            with contextlib.nullcontext() if on else scene_jit.numpy_only():
+                rows, cols, hall, rects = gen._lay_out(area, n, layout, rng)
+                canvas = Canvas(rows, cols, rng)
+                gen._carve_regions(canvas, hall, rects)
+                gen._cut_doorways(canvas, hall, rects, layout, rng)
+            results.append((canvas, rng.bit_generator.state))
+        (a, sa), (b, sb) = results
+        for name in ("heightmap_m", "albedo", "region"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert a.subscenes == b.subscenes
+        assert a.doorways == b.doorways
+        assert sa == sb

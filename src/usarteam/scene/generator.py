@@ -32,8 +32,11 @@ from usarteam.scene.render import (
     CONCRETE_RGB,
     COVER_RAISE_M,
     DISTRACTOR_HEIGHT_M,
+    FLOOR_RGB,
+    HALL_FLOOR_RGB,
     SKIN_RGB,
     WOOD_RGB,
+    _grey_levels,
     _victim_template,
     render_distractor,
     render_object,
@@ -50,7 +53,7 @@ from usarteam.scene.traversability import (
     reachable_from,
     traversable,
 )
-from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene, Victim
+from usarteam.scene.types import Distractor, Doorway, Pose, RubbleObject, Scene, SubScene, Victim
 from usarteam.scene.visibility import (
     _RAY_STEP_M,
     _TARGET_CLEARANCE_M,
@@ -276,6 +279,21 @@ def _split_widths(
 
 
 def _carve_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
+    if jit.enabled():  # the heights and textures of every region in one compiled pass
+        p = canvas.px_per_cell
+        boxes = np.array(
+            [
+                (r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall))
+                for r in (*rects, hall)
+            ],
+            dtype=np.int64,
+        )
+        kernels.carve_kernel(canvas.rng, canvas.heightmap_m, canvas.albedo, boxes, _FLOORS)
+        for i, rect in enumerate(rects):
+            canvas.region[rect.slices] = i
+            canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
+        canvas.region[hall.slices] = len(rects)
+        return
     for i, rect in enumerate(rects):
         canvas.carve_region(rect, i)
         canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
@@ -288,6 +306,26 @@ def _cut_doorways(
     """A doorway from every sub-scene into the hall; some between neighbours in a row."""
     w = layout.doorway_cells
     hall_id = len(rects)
+    if jit.enabled():  # the draws, heights and textures in one compiled pass
+        out = np.empty((2 * len(rects), 4), dtype=np.int64)
+        k = kernels.doorways_kernel(
+            rng,
+            canvas.heightmap_m,
+            canvas.albedo,
+            np.array([(r.row0, r.col0, r.row1, r.col1) for r in rects], dtype=np.int64),
+            hall.row0,
+            w,
+            float(layout.side_door_prob),
+            canvas.px_per_cell,
+            _FLOORS[0],
+            out,
+        )
+        for i, r, c, into_hall in out[:k].tolist():
+            cells = [(r, c + j) if into_hall else (r + j, c) for j in range(w)]
+            for cell in cells:
+                canvas.region[cell] = i
+            canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
+        return
     for i, rect in enumerate(rects):
         wall_row = rect.row1 if rect.row1 == hall.row0 - 1 else rect.row0 - 1
         c = int(rng.integers(rect.col0 + 1, rect.col1 - w))  # not in the corner
@@ -298,6 +336,10 @@ def _cut_doorways(
             continue
         r = int(rng.integers(a.row0 + 1, a.row1 - w))
         canvas.cut_doorway([(r + j, a.col1) for j in range(w)], i, i + 1)
+
+
+_FLOORS = np.stack([_grey_levels(FLOOR_RGB, 6), _grey_levels(HALL_FLOOR_RGB, 6)])
+"""Floor texture levels (``paint_floor``'s): sub-scenes and doorways, hall."""
 
 
 def _entry_mask(canvas: Canvas, rect: Rect, index: int) -> tuple[np.ndarray, np.ndarray]:

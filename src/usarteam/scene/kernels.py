@@ -1202,3 +1202,100 @@ def rubble_all_kernel(
                     k,
                 )
     return k
+
+
+@njit(inline=True)
+def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
+    """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
+    deltas = rng.integers(-noise, noise + 1, size=(r1 - r0, c1 - c0))
+    for i in range(r1 - r0):
+        for j in range(c1 - c0):
+            heightmap_m[r0 + i, c0 + j] = 0.0
+            k = deltas[i, j] + noise
+            for ch in range(3):
+                albedo[r0 + i, c0 + j, ch] = levels[k, ch]
+
+
+@njit
+def carve_kernel(
+    rng, heightmap_m: np.ndarray, albedo: np.ndarray, boxes: np.ndarray, levels: np.ndarray
+) -> None:
+    """:meth:`usarteam.scene.build.Canvas.carve_region` of every region in turn (the heights
+    and the floor textures; the region ids are written by the caller): ``boxes`` ``int64
+    [k, 5]`` sample rows and cols ``r0, r1, c0, c1`` and the texture ``levels`` index (``[2,
+    13, 3]``: sub-scene floor, hall floor)."""
+    for b in range(boxes.shape[0]):
+        _floor_box(
+            rng,
+            heightmap_m,
+            albedo,
+            boxes[b, 0],
+            boxes[b, 1],
+            boxes[b, 2],
+            boxes[b, 3],
+            levels[boxes[b, 4]],
+            6,
+        )
+
+
+@njit
+def doorways_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    rects: np.ndarray,
+    hall_row0: int,
+    width: int,
+    side_door_prob: float,
+    p: int,
+    levels: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator._cut_doorways`' draws and writes (heights, floor
+    textures; the caller writes the regions and records the doorways): a doorway from
+    every sub-scene (``rects`` ``int64 [n, 4]`` cells ``row0, col0, row1, col1``) into the
+    hall, then one between row neighbours with probability ``side_door_prob``. Writes
+    ``(sub-scene, first cell row, first cell col, horizontal)`` per doorway to ``out`` and
+    returns their number."""
+    k = 0
+    n = rects.shape[0]
+    for i in range(n):
+        row0, col0, row1, col1 = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
+        wall_row = row1 if row1 == hall_row0 - 1 else row0 - 1
+        c = rng.integers(col0 + 1, col1 - width)
+        for j in range(width):
+            _floor_box(
+                rng,
+                heightmap_m,
+                albedo,
+                wall_row * p,
+                (wall_row + 1) * p,
+                (c + j) * p,
+                (c + j + 1) * p,
+                levels,
+                6,
+            )
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = i, wall_row, c, 1
+        k += 1
+    for i in range(n - 1):
+        if rects[i, 0] != rects[i + 1, 0] or rects[i, 3] + 1 != rects[i + 1, 1]:
+            continue
+        if rng.random() >= side_door_prob:
+            continue
+        r = rng.integers(rects[i, 0] + 1, rects[i, 2] - width)
+        col = rects[i, 3]
+        for j in range(width):
+            _floor_box(
+                rng,
+                heightmap_m,
+                albedo,
+                (r + j) * p,
+                (r + j + 1) * p,
+                col * p,
+                (col + 1) * p,
+                levels,
+                6,
+            )
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = i, r, col, 0
+        k += 1
+    return k
