@@ -32,6 +32,11 @@ from usarteam.scene import render
 from usarteam.scene.cells import ObjectKind
 from usarteam.scene.jit import njit
 
+try:  # numba's bounded draw on the 32-bit stream (the kernels run only with numba)
+    from numba.np.random.random_methods import buffered_bounded_lemire_uint32
+except ImportError:  # pragma: no cover - without numba the numpy references run
+    buffered_bounded_lemire_uint32 = None
+
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
 _KIND_WALL = int(ObjectKind.WALL)
@@ -61,6 +66,21 @@ SURFACE_COLOURS = np.array(
     dtype=np.int64,
 )
 """Base colours of :func:`usarteam.scene.render.object_surface`."""
+
+
+@njit(inline=True)
+def _randint(rng, low, high):
+    """``rng.integers(low, high)`` (a scalar): numba's ``integers`` on its 32-bit path
+    (Lemire's rejection on the buffered 32-bit stream) without the one-element array numba
+    allocates per scalar draw (~20 times the draw's cost); wider ranges go to numba's."""
+    span = high - 1 - low
+    if span == 0:
+        return np.int64(low)
+    if 0 < span < 0xFFFFFFFF:
+        return np.int64(low) + np.int64(
+            buffered_bounded_lemire_uint32(rng.bit_generator, np.uint32(span))
+        )
+    return np.int64(rng.integers(low, high))
 
 
 @njit
@@ -139,7 +159,7 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
-        base = 3 + rng.integers(0, colours.shape[0] - 3)
+        base = 3 + _randint(rng, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
     # One batch, as the reference draws it (numba's scalar integers is several times slower).
@@ -297,19 +317,19 @@ def rubble_kernel(
                 pick = k + 1
         kind = nc_kinds[pick]
         if kind == _KIND_NC:
-            h = rng.integers(2, 5)
-            w = rng.integers(2, 5)
+            h = _randint(rng, 2, 5)
+            w = _randint(rng, 2, 5)
             height_m = rng.uniform(0.6, 1.4)
         elif kind == _KIND_WALL:
-            length = rng.integers(2, 7)
+            length = _randint(rng, 2, 7)
             if rng.random() < 0.5:
                 h, w = 1, length
             else:
                 h, w = length, 1
             height_m = rng.uniform(1.0, 2.0)
         else:
-            a = rng.integers(1, 3)
-            b = rng.integers(2, 5)
+            a = _randint(rng, 1, 3)
+            b = _randint(rng, 2, 5)
             if rng.random() < 0.5:
                 h, w = a, b
             else:
@@ -317,8 +337,8 @@ def rubble_kernel(
             height_m = rng.uniform(0.5, 0.9)
         if h > n_rows or w > n_cols or n_covered + h * w > target:
             continue
-        r = rng.integers(0, n_rows - h + 1)
-        c = rng.integers(0, n_cols - w + 1)
+        r = _randint(rng, 0, n_rows - h + 1)
+        c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
         for i in range(n_rows):
@@ -355,12 +375,12 @@ def rubble_kernel(
         left = target - n_covered
         if left < 4:
             break
-        h = rng.integers(1, 4)
-        w = rng.integers(1, 5)
+        h = _randint(rng, 1, 4)
+        w = _randint(rng, 1, 5)
         if h > n_rows or w > n_cols or h * w > left:
             continue
-        r = rng.integers(0, n_rows - h + 1)
-        c = rng.integers(0, n_cols - w + 1)
+        r = _randint(rng, 0, n_rows - h + 1)
+        c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
         height_m = rng.uniform(0.12, 0.30)
@@ -416,7 +436,7 @@ def render_victim_kernel(
         if part[k] == 1:
             n_skin += 1
     skin_scale = rng.uniform(0.85, 1.04)
-    cloth = rng.integers(0, cloth_rgbs.shape[0])
+    cloth = _randint(rng, 0, cloth_rgbs.shape[0])
     delta = rng.integers(-5, 6, size=(n_skin, 3))
     j = 0
     for k in range(n):
@@ -805,9 +825,9 @@ def place_victims_kernel(
             return placed
         ok = False
         for _try in range(40):
-            r, c = divmod(cand[rng.integers(0, n_cand)], cols)
-            h = rng.integers(0, headings.shape[0])
-            k_cover = rng.integers(0, max_cover + 1)
+            r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+            h = _randint(rng, 0, headings.shape[0])
+            k_cover = _randint(rng, 0, max_cover + 1)
             heading, dr, dc = headings[h, 0], headings[h, 1], headings[h, 2]
             fr, fc = r - dr, c - dc
             if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
@@ -979,8 +999,8 @@ def place_distractors_kernel(
                     n_cand += 1
         if n_cand == 0:
             continue
-        r, c = divmod(cand[rng.integers(0, n_cand)], cols)
-        kind = rng.integers(0, 2)
+        r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+        kind = _randint(rng, 0, 2)
         if kind == 0:
             if rng.random() < 0.5:
                 h, w = sizes[0], sizes[1]
@@ -988,8 +1008,8 @@ def place_distractors_kernel(
                 h, w = sizes[1], sizes[0]
         else:
             h, w = sizes[2], sizes[2]
-        oy = rng.integers(0, p - h + 1)
-        ox = rng.integers(0, p - w + 1)
+        oy = _randint(rng, 0, p - h + 1)
+        ox = _randint(rng, 0, p - w + 1)
         y0 = (row0 + r) * p + oy
         x0 = (col0 + c) * p + ox
         for i in range(h):
@@ -1035,7 +1055,7 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
     empty = np.uint64(0xFFFFFFFFFFFFFFFF)
     hash_set = np.full(np.int64(mask) + 1, empty, dtype=np.uint64)
     for j in range(pop - size, pop):
-        val = np.uint64(rng.integers(0, j + 1))
+        val = np.uint64(_randint(rng, 0, j + 1))
         loc = val & mask
         while hash_set[loc] != empty and hash_set[loc] != val:
             loc = (loc + np.uint64(1)) & mask
@@ -1049,7 +1069,7 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
             hash_set[loc] = np.uint64(j)
             out[j - pop + size] = j
     for i in range(size - 1, 0, -1):  # numpy's _shuffle_int(size, 1, ...)
-        k = rng.integers(0, i + 1)
+        k = _randint(rng, 0, i + 1)
         t = out[k]
         out[k] = out[i]
         out[i] = t
@@ -1262,7 +1282,7 @@ def doorways_kernel(
     for i in range(n):
         row0, col0, row1, col1 = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
         wall_row = row1 if row1 == hall_row0 - 1 else row0 - 1
-        c = rng.integers(col0 + 1, col1 - width)
+        c = _randint(rng, col0 + 1, col1 - width)
         for j in range(width):
             _floor_box(
                 rng,
@@ -1282,7 +1302,7 @@ def doorways_kernel(
             continue
         if rng.random() >= side_door_prob:
             continue
-        r = rng.integers(rects[i, 0] + 1, rects[i, 2] - width)
+        r = _randint(rng, rects[i, 0] + 1, rects[i, 2] - width)
         col = rects[i, 3]
         for j in range(width):
             _floor_box(
