@@ -27,6 +27,7 @@ draws them).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -81,17 +82,21 @@ class PaddedHeights:
                 f"scene.heightmap_m has shape {hm.shape}, expected {(rows * ppc, cols * ppc)} "
                 f"for a {rows}x{cols} cell grid at px_per_cell={ppc}"
             )
-        padded = np.pad(hm, pad_px, mode="constant", constant_values=OUTSIDE_HEIGHT_M)
         albedo = np.asarray(scene.albedo, dtype=np.uint8)
         if albedo.shape != (*hm.shape, 3):
             raise ValueError(
                 f"scene.albedo has shape {albedo.shape}, expected {(*hm.shape, 3)} (RGB per "
                 "heightmap sample)"
             )
-        albedo_p = np.pad(albedo, ((pad_px, pad_px), (pad_px, pad_px), (0, 0)))
+        # np.pad's constant border, written directly (np.pad costs ~10x the copy here).
+        h_px, w_px = hm.shape
+        padded = np.full((h_px + 2 * pad_px, w_px + 2 * pad_px), OUTSIDE_HEIGHT_M, np.float32)
+        padded[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = hm
+        albedo_p = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
+        albedo_p[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
         return cls(
-            flat=np.ascontiguousarray(padded).ravel(),
-            albedo_flat=np.ascontiguousarray(albedo_p).reshape(-1, 3),
+            flat=padded.ravel(),
+            albedo_flat=albedo_p.reshape(-1, 3),
             pad_px=int(pad_px),
             width_px=int(padded.shape[1]),
             px_m=float(scene.cell_size_m) / ppc,
@@ -567,7 +572,30 @@ def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -
     """The ray tables of sensors ``config`` on a padded heightmap of row stride ``width_px``
     (``px`` metres per pixel, ``ppc`` pixels per cell side). They depend on that geometry
     only, not on the scene's heights, so scenes of one padded width share them: cached (at
-    most 16 geometries), every array read-only."""
+    most 16 widths), every array read-only. Only the flat pixel offsets depend on the width
+    (``d_row * width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
+    g = _ray_geometry(config, ppc, px)
+    off = g.off_shr * width_px + g.off_hrs  # the geometry holds d_row, d_col [h, s, r] there
+    off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
+    tables = dataclasses.replace(
+        g,
+        # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
+        # numpy's elementwise loops over the shifted sample slices are then contiguous and
+        # about twice as fast as over a middle axis.
+        off_shr=np.ascontiguousarray(off.transpose(1, 0, 2)),
+        # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
+        off_hrs=off_hrs,
+        off_flat=off.reshape(-1),
+    )
+    for arr in (tables.off_shr, tables.off_hrs, tables.off_flat):
+        arr.flags.writeable = False
+    return tables
+
+
+@functools.lru_cache(maxsize=4)
+def _ray_geometry(config: DepthSensorConfig, ppc: int, px: float) -> _RayTables:
+    """:func:`_ray_tables` but the offsets: ``off_shr`` and ``off_hrs`` hold each sample's
+    pixel ``d_row`` and ``d_col`` ``[heading, sample, ray]`` instead (cached, read-only)."""
     n_rays = int(config.rays_per_sensor)
     fov = math.radians(config.fov_deg)
     rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
@@ -582,49 +610,41 @@ def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -
     # own pixel: it is never returned, and it keeps samples outside the scene (stored far
     # below the floor) from ever being visible, so no bounds test is needed.
     s1 = n_samples + 1
-    off = np.zeros((8, s1, n_total), dtype=np.intp)
+    d_row = np.zeros((8, s1, n_total), dtype=np.intp)
+    d_col = np.zeros((8, s1, n_total), dtype=np.intp)
     inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
     inv_dist[:, 0] = 1.0 / (0.5 * px)
     keep3 = np.zeros((8, s1, n_total), dtype=bool)
     rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
     for h in range(8):
         dr, dc = _ray_pixels(h, ray_rel, dist, px)
-        off[h, 1:] = dr * width_px + dc
+        d_row[h, 1:] = dr
+        d_col[h, 1:] = dc
         d_px = np.maximum(np.hypot(dr, dc), 0.5)
         inv_dist[h, 1:] = 1.0 / (d_px * px)
         keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
         rel[h, 1:, :, 0] = dc * px
         rel[h, 1:, :, 1] = dr * px
-    # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
-    # numpy's elementwise loops over the shifted sample slices are then contiguous and
-    # about twice as fast as over a middle axis.
-    off_shr = np.ascontiguousarray(off.transpose(1, 0, 2))
-    inv_dist_shr = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
-    keep_shr = np.ascontiguousarray(keep3.transpose(1, 0, 2))
-    # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
-    off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
-    inv_dist_hrs = np.ascontiguousarray(inv_dist.transpose(0, 2, 1))
-    keep_hrs = np.ascontiguousarray(keep3.transpose(0, 2, 1))
     tables = _RayTables(
         n_samples=n_samples,
         n_rays=n_total,
         sensor_of_ray=sensor_of_ray,
-        off_shr=off_shr,
-        inv_dist_shr=inv_dist_shr,
-        keep_shr=keep_shr,
+        off_shr=d_row,
+        inv_dist_shr=np.ascontiguousarray(inv_dist.transpose(1, 0, 2)),
+        keep_shr=np.ascontiguousarray(keep3.transpose(1, 0, 2)),
         keep_hsr=keep3,
-        off_hrs=off_hrs,
-        inv_dist_hrs=inv_dist_hrs,
-        keep_hrs=keep_hrs,
-        off_flat=off.reshape(-1),
+        off_hrs=d_col,
+        inv_dist_hrs=np.ascontiguousarray(inv_dist.transpose(0, 2, 1)),
+        keep_hrs=np.ascontiguousarray(keep3.transpose(0, 2, 1)),
+        off_flat=d_row.reshape(-1),
         rel_x_flat=np.ascontiguousarray(rel[..., 0]).reshape(-1),
         rel_y_flat=np.ascontiguousarray(rel[..., 1]).reshape(-1),
         sigma_inv_dist_flat=(inv_dist * np.float32(config.range_noise_m)).reshape(-1),
         sensor_flat=np.tile(sensor_of_ray, 8 * s1),
     )
-    for a in vars(tables).values():
-        if isinstance(a, np.ndarray):
-            a.flags.writeable = False
+    for arr in vars(tables).values():
+        if isinstance(arr, np.ndarray):
+            arr.flags.writeable = False
     return tables
 
 
