@@ -373,3 +373,52 @@ def test_carve_and_doorway_kernels_match_the_reference() -> None:
         assert a.subscenes == b.subscenes
         assert a.doorways == b.doorways
         assert sa == sb
+
+
+def test_furnish_kernel_matches_the_reference() -> None:
+    """A whole sub-scene furnished by the kernel (every attempt in one call) and under
+    ``numpy_only``: the same clutter fraction (or error), objects, victims, distractors,
+    heights, albedo and generator state; the study layout with few attempts, and clutter
+    and victim ranges that need several attempts or fail."""
+    import dataclasses
+
+    from usarteam.scene import generator as gen
+
+    outcomes = set()
+    for seed in range(24):
+        canvas, _, index, rng = _furnishing_states(2 * seed + 2)
+        sub = canvas.subscenes[index]
+        rect = gen.Rect(sub.row0, sub.col0, sub.row1, sub.col1)
+        clutter = ((0.6, 0.75), (0.3, 0.4), (0.85, 0.89))[seed % 3]
+        victims = ((1, 4), (5, 6), (30, 30))[seed % 3]  # 30 never fit: every attempt fails
+        layout = dataclasses.replace(
+            gen.DEFAULT_LAYOUT,
+            furnish_attempts=1 + seed % 4,
+            max_pocket_cells=0 if seed % 3 == 2 else None,
+        )
+        results = []
+        for on in (True, False):
+            c, _, g = _copied(canvas, _empty_work(canvas, rect, index), rng)
+            c.objects, c.victims, c.distractors = [], [], []
+            with contextlib.nullcontext() if on else scene_jit.numpy_only():
+                try:
+                    got = gen._furnish_subscene(c, rect, index, clutter, victims, layout, g)
+                except ValueError as err:
+                    got = str(err)
+            results.append((got, c, g))
+        (fa, ca, ga), (fb, cb, gb) = results
+        outcomes.add(isinstance(fa, float))
+        assert fa == fb
+        assert (ca.objects, ca.victims, ca.distractors) == (cb.objects, cb.victims, cb.distractors)
+        np.testing.assert_array_equal(ca.heightmap_m, cb.heightmap_m)
+        np.testing.assert_array_equal(ca.albedo, cb.albedo)
+        assert ga.bit_generator.state == gb.bit_generator.state
+    assert outcomes == {True, False}
+
+
+def _empty_work(canvas, rect, index):
+    from usarteam.scene import generator as gen
+
+    entries, hall_entries = gen._entry_mask(canvas, rect, index)
+    z = np.zeros(entries.shape, bool)
+    return gen._Work(rect, z, z.copy(), entries, hall_entries, z.copy(), [], [], [])

@@ -391,8 +391,6 @@ def _furnish_subscene(
     """Place rubble, victims and distractors in one sub-scene; return its clutter fraction."""
     p = canvas.px_per_cell
     prs, pcs = rect.px_slices(p)
-    hm0 = canvas.heightmap_m[prs, pcs].copy()
-    al0 = canvas.albedo[prs, pcs].copy()
     n_cells = rect.n_cells
     lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
     hi_n = math.floor(clutter[1] * n_cells + 1e-9)
@@ -402,6 +400,19 @@ def _furnish_subscene(
             f"{n_cells} cells; widen it"
         )
     entries, hall_entries = _entry_mask(canvas, rect, index)
+    if jit.enabled() and layout.ridges_range[1] <= 0 and layout.dead_ends_range[1] <= 0:
+        fraction = _furnish_jit(
+            canvas, rect, index, (entries, hall_entries), (lo_n, hi_n), victims, layout, rng
+        )
+        if fraction is not None:
+            return fraction
+        raise ValueError(
+            f"could not furnish sub-scene {index} ({rect.row1 - rect.row0}x"
+            f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
+            f"{layout.furnish_attempts} attempts"
+        )
+    hm0 = canvas.heightmap_m[prs, pcs].copy()
+    al0 = canvas.albedo[prs, pcs].copy()
     for _ in range(layout.furnish_attempts):
         canvas.heightmap_m[prs, pcs] = hm0
         canvas.albedo[prs, pcs] = al0
@@ -443,6 +454,102 @@ def _furnish_subscene(
         f"could not furnish sub-scene {index} ({rect.row1 - rect.row0}x{rect.col1 - rect.col0} "
         f"cells) with clutter {clutter} and victims {victims} in {layout.furnish_attempts} attempts"
     )
+
+
+def _furnish_jit(
+    canvas: Canvas,
+    rect: Rect,
+    index: int,
+    masks: tuple[np.ndarray, np.ndarray],
+    cells: tuple[int, int],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> float | None:
+    """:func:`_furnish_subscene`'s attempts (a layout without ridges and dead ends) by
+    :func:`usarteam.scene.kernels.furnish_kernel`; records the objects, victims and
+    distractors of the attempt that succeeded on the canvas and returns its clutter
+    fraction, or ``None`` if every attempt failed. ``masks``: the sub-scene's doorway
+    entries and hall entries; ``cells``: the clutter range in cells."""
+    p = canvas.px_per_cell
+    entries, hall_entries = masks
+    n_skin = victim_skin_count()
+    d_lo, d_hi = layout.distractors_range
+    geometry = np.array(
+        [
+            rect.row0,
+            rect.col0,
+            rect.row1,
+            rect.col1,
+            canvas.rows,
+            canvas.cols,
+            p,
+            n_skin,
+            math.floor(MAX_COVERED_FRACTION * n_skin),
+            cells[0],
+            cells[1],
+            victims[0],
+            victims[1],
+            d_lo,
+            d_hi,
+            layout.furnish_attempts,
+            -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+        ],
+        dtype=np.int64,
+    )
+    fit, views, templates, t_hz = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)
+    out_cells = np.empty((rect.n_cells + 1, 5), dtype=np.int64)
+    out_heights = np.empty(rect.n_cells + 1, dtype=np.float64)
+    out_victims = np.empty((max(victims[1], 1), 4), dtype=np.int64)
+    out_distractors = np.empty((max(d_hi, 1), 3), dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    ok = kernels.furnish_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        entries,
+        hall_entries,
+        geometry,
+        np.array(layout.nc_share_range, dtype=np.float64),
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        fit,
+        _threshold_array(canvas.thresholds),
+        views,
+        _VICTIM_HEADING_STEPS,
+        templates,
+        t_hz,
+        _VICTIM_COLOURS,
+        _distractor_sizes(p),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+        out_cells,
+        out_heights,
+        out_victims,
+        out_distractors,
+        counts,
+    )
+    if not ok:
+        return None
+    n_obj, n_vic, n_dis, n_covered = counts.tolist()
+    kinds = _OBJECT_KINDS
+    canvas.objects.extend(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(
+            out_cells[:n_obj].tolist(), out_heights[:n_obj].tolist(), strict=True
+        )
+    )
+    canvas.victims.extend(
+        Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index)
+        for r, c, heading, k in out_victims[:n_vic].tolist()
+    )
+    canvas.distractors.extend(
+        Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], index)
+        for r, c, kind in out_distractors[:n_dis].tolist()
+    )
+    return float(n_covered) / rect.n_cells
 
 
 def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:

@@ -1319,3 +1319,143 @@ def doorways_kernel(
         out[k, 0], out[k, 1], out[k, 2], out[k, 3] = i, r, col, 0
         k += 1
     return k
+
+
+@njit
+def furnish_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    nc_share: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    victim_colours: np.ndarray,
+    sizes: np.ndarray,
+    d_colours: np.ndarray,
+    d_heights: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+    out_victims: np.ndarray,
+    out_distractors: np.ndarray,
+    counts: np.ndarray,
+) -> bool:
+    """:func:`usarteam.scene.generator._furnish_subscene`'s attempts for a layout without
+    ridges or dead ends, in one call: per attempt the sub-scene's samples put back, the
+    target and non-climbable share drawn, :func:`rubble_all_kernel`, the clutter check,
+    :func:`place_victims_kernel` and :func:`place_distractors_kernel` (the same draws in the
+    same order). ``geometry`` ``int64 [row0, col0, row1, col1, canvas rows, canvas cols, p,
+    n_skin, max_cover, lo_n, hi_n, victims lo, hi, distractors lo, hi, attempts,
+    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; the other tables as those kernels
+    take them. On success writes the records of the last attempt and ``counts`` ``[objects,
+    victims, distractors, covered cells]`` and returns True; False when every attempt
+    failed."""
+    row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
+    p = geometry[6]
+    lo_n, hi_n = geometry[9], geometry[10]
+    v_lo, v_hi, d_lo, d_hi = geometry[11], geometry[12], geometry[13], geometry[14]
+    attempts, max_pockets = geometry[15], geometry[16]
+    rows, cols = row1 - row0, col1 - col0
+    y0, x0, hp, wp = row0 * p, col0 * p, rows * p, cols * p
+    hm0 = heightmap_m[y0 : y0 + hp, x0 : x0 + wp].copy()
+    al0 = albedo[y0 : y0 + hp, x0 : x0 + wp].copy()
+    v_geometry = geometry[:9].copy()
+    d_geometry = np.array([row0, col0, row1, col1, p], dtype=np.int64)
+    r_geometry = np.zeros(6, dtype=np.int64)
+    r_geometry[0], r_geometry[1], r_geometry[2], r_geometry[5] = row0, col0, p, max_pockets
+    covered = np.empty((rows, cols), dtype=np.bool_)
+    blocked = np.empty((rows, cols), dtype=np.bool_)
+    keep_clear = np.empty((rows, cols), dtype=np.bool_)
+    occupied = np.empty((rows, cols), dtype=np.bool_)
+    for _attempt in range(attempts):
+        heightmap_m[y0 : y0 + hp, x0 : x0 + wp] = hm0
+        albedo[y0 : y0 + hp, x0 : x0 + wp] = al0
+        covered[:] = False
+        blocked[:] = False
+        keep_clear[:] = entries
+        occupied[:] = False
+        target = _randint(rng, lo_n, hi_n + 1)
+        nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
+        r_geometry[3], r_geometry[4] = target, nc_target
+        k = rubble_all_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            keep_clear,
+            entries,
+            hall_entries,
+            r_geometry,
+            nc_cdf,
+            nc_kinds,
+            consts,
+            colours,
+            fit,
+            thresholds,
+            views[0],
+            out_cells,
+            out_heights,
+        )
+        if k < 0:
+            continue
+        n_covered = 0
+        for i in range(rows):
+            for j in range(cols):
+                if covered[i, j]:
+                    n_covered += 1
+        if n_covered > hi_n:
+            continue
+        n_victims = _randint(rng, v_lo, v_hi + 1)
+        placed = place_victims_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            entries,
+            occupied,
+            hall_entries,
+            v_geometry,
+            fit,
+            thresholds,
+            views,
+            headings,
+            templates,
+            t_hz,
+            victim_colours,
+            n_victims,
+            out_victims,
+        )
+        if placed != n_victims:
+            continue
+        n_distractors = _randint(rng, d_lo, d_hi + 1)
+        n_d = place_distractors_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            entries,
+            occupied,
+            d_geometry,
+            fit,
+            thresholds,
+            views[0],
+            sizes,
+            d_colours,
+            d_heights,
+            n_distractors,
+            out_distractors,
+        )
+        counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
+        return True
+    return False
