@@ -1,0 +1,155 @@
+"""Rescue-v0 ``reset()`` on fresh layouts, in parts: CPU ms per call.
+
+Three figures per batch of fresh ``default`` layouts (seeds no batch used before), best of
+``--repeats`` batches: the layout generation (``builtin_scene``), the world and sim build
+with the first reset (``RescueSim(scene, 1, ...)`` then ``reset``) on those layouts, and the
+env's ``reset(seed=k)`` (which generates its own fresh layouts). ``--baseline DIR`` runs the
+same in a subprocess on the package in ``DIR`` (e.g. ``src/`` of another revision, through
+``PYTHONPATH``), alternating with this checkout, so both see the same load. ``--where`` adds
+where a fresh reset's time goes: the generator's kernels and the world's parts, instrumented
+(wall time, indicative under load).
+
+Run: ``.venv/bin/python benchmarks/reset.py [--batch 20] [--repeats 5] [--baseline DIR]
+[--where]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+
+
+def parts(batch: int, repeats: int, base: int) -> dict[str, float]:
+    """Best-of-``repeats`` CPU ms per call of generation, sim build + reset, env reset."""
+    from usarteam.envs.core import RescueSim
+    from usarteam.envs.rescue import RescueEnv
+    from usarteam.scene import builtin_scene
+    from usarteam.world import WorldConfig
+
+    builtin_scene("default", 10_000_000)  # compiles (or loads) the kernels
+    env = RescueEnv("default")
+    env.reset(seed=10_000_001)
+    config = WorldConfig()
+    best = {"env reset()": 1e9, "generation": 1e9, "world + sim + first reset": 1e9}
+    for rep in range(repeats):
+        seeds = range(base + rep * 1000, base + rep * 1000 + batch)
+        c0 = time.process_time()
+        for k in seeds:
+            env.reset(seed=k + 500)
+        best["env reset()"] = min(best["env reset()"], (time.process_time() - c0) / batch)
+        c0 = time.process_time()
+        scenes = [builtin_scene("default", k) for k in seeds]
+        best["generation"] = min(best["generation"], (time.process_time() - c0) / batch)
+        c0 = time.process_time()
+        for i, scene in enumerate(scenes):
+            RescueSim(scene, 1, config).reset(i)
+        t = (time.process_time() - c0) / batch
+        best["world + sim + first reset"] = min(best["world + sim + first reset"], t)
+    return {k: v * 1e3 for k, v in best.items()}
+
+
+def where(batch: int, base: int) -> list[tuple[str, float]]:
+    """Wall ms per fresh layout of the generator's kernels, the rest of the generator, and
+    the world's parts (functions wrapped with timers)."""
+    from usarteam.envs import core
+    from usarteam.scene import builtin_scene, kernels
+    from usarteam.world import WorldConfig, sensors
+    from usarteam.world import world as world_mod
+
+    acc: dict[str, float] = {}
+
+    def wrap(owner: object, name: str, label: str) -> None:
+        func: Callable = getattr(owner, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return func(*args, **kwargs)
+            finally:
+                acc[label] = acc.get(label, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, timed)
+
+    gen_kernels = (
+        "furnish_kernel",
+        "rubble_all_kernel",
+        "place_victims_kernel",
+        "place_distractors_kernel",
+        "grey_texture_kernel",
+        "terrain_kernel",
+        "carve_kernel",
+        "doorways_kernel",
+        "reachable_kernel",
+    )
+    for name in gen_kernels:
+        if hasattr(kernels, name):
+            wrap(kernels, name, f"generation: {name}")
+    wrap(core.RescueSim, "__init__", "sim: RescueSim.__init__ (world build included)")
+    wrap(world_mod.World, "__init__", "sim:   of which World.__init__")
+    wrap(core.RescueSim, "reset", "sim: RescueSim.reset (first scans, map, plan, obs)")
+    wrap(sensors.NoiseTable, "upto", "sim:   of which the noise table drawn")
+    config = WorldConfig()
+    for k in range(3):  # kernels compiled or loaded, the tables of a few widths built
+        core.RescueSim(builtin_scene("default", 10_000_002 + k), 1, config).reset(k)
+    acc.clear()
+    t0 = time.perf_counter()
+    scenes = [builtin_scene("default", base + k) for k in range(batch)]
+    gen_total = time.perf_counter() - t0
+    gen_kernel_total = sum(v for k, v in acc.items() if k.startswith("generation"))
+    acc["generation: Python between the kernels"] = gen_total - gen_kernel_total
+    for i, scene in enumerate(scenes):
+        core.RescueSim(scene, 1, config).reset(i)
+    return [(k, v / batch * 1e3) for k, v in sorted(acc.items())]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--batch", type=int, default=20, help="fresh layouts per batch")
+    ap.add_argument("--repeats", type=int, default=5, help="batches (the best is shown)")
+    ap.add_argument("--seed", type=int, default=2_000_000, help="first layout seed")
+    ap.add_argument("--baseline", help="src/ directory of another revision to alternate with")
+    ap.add_argument("--where", action="store_true", help="where a fresh reset's time goes")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.json:  # the baseline's subprocess
+        print(json.dumps(parts(args.batch, args.repeats, args.seed)))
+        return
+    runs: dict[str, list[dict[str, float]]] = {"this checkout": []}
+    if args.baseline:
+        runs["baseline"] = []
+    for rep in range(2):
+        seed = args.seed + rep * 100_000
+        for name in runs:
+            env = dict(os.environ)
+            if name == "baseline":
+                env["PYTHONPATH"] = os.path.abspath(args.baseline)
+            cmd = [sys.executable, __file__, "--json", "--batch", str(args.batch)]
+            cmd += ["--repeats", str(args.repeats), "--seed", str(seed)]
+            out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+            runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"fresh default layouts, CPU ms per call (best of {args.repeats} batches of")
+    print(f"{args.batch}; two runs each, alternating; load average {load:.1f})")
+    keys = list(runs["this checkout"][0])
+    print(f"  {'':28s}" + "".join(f"{name:>22s}" for name in runs))
+    for key in keys:
+        cells = "".join(
+            f"{' / '.join(f'{r[key]:.2f}' for r in results):>22s}" for results in runs.values()
+        )
+        print(f"  {key:28s}{cells}")
+    if args.where:
+        print("\nwhere a fresh reset goes (wall ms per layout, instrumented)")
+        rows = where(args.batch, args.seed + 500_000)
+        total = sum(v for k, v in rows if not k.startswith("sim:   "))
+        for label, ms in rows:
+            print(f"  {label:58s} {ms:6.3f}  {ms / total:4.0%}")
+        print(f"  {'total':58s} {total:6.3f}")
+
+
+if __name__ == "__main__":
+    main()
