@@ -217,19 +217,7 @@ def _furnishing_states(seed: int):
     gen._cut_doorways(canvas, hall, rects, layout, rng)
     index = int(rng.integers(len(rects)))
     rect = rects[index]
-    entries, hall_entries = gen._entry_mask(canvas, rect, index)
-    shape = entries.shape
-    work = gen._Work(
-        rect,
-        np.zeros(shape, bool),
-        np.zeros(shape, bool),
-        entries.copy(),
-        hall_entries,
-        np.zeros(shape, bool),
-        [],
-        [],
-        [],
-    )
+    work = gen._Work.fresh(rect, *gen._entry_mask(canvas, rect, index))
     target = _math.ceil(0.6 * rect.n_cells) if seed % 2 else 0
     if target:
         gen._place_rubble(canvas, work, target, layout, rng)
@@ -419,6 +407,4 @@ def test_furnish_kernel_matches_the_reference() -> None:
 def _empty_work(canvas, rect, index):
     from usarteam.scene import generator as gen
 
-    entries, hall_entries = gen._entry_mask(canvas, rect, index)
-    z = np.zeros(entries.shape, bool)
-    return gen._Work(rect, z, z.copy(), entries, hall_entries, z.copy(), [], [], [])
+    return gen._Work.fresh(rect, *gen._entry_mask(canvas, rect, index))

@@ -378,6 +378,14 @@ class _Work:
     victims: list[Victim]
     distractors: list[Distractor]
 
+    @classmethod
+    def fresh(cls, rect: Rect, entries: np.ndarray, hall_entries: np.ndarray) -> _Work:
+        """An empty sub-scene: nothing covered, blocked or occupied; ``entries`` (copied)
+        kept clear."""
+        shape = entries.shape
+        z = np.zeros(shape, bool)
+        return cls(rect, z, z.copy(), entries.copy(), hall_entries, z.copy(), [], [], [])
+
 
 def _furnish_subscene(
     canvas: Canvas,
@@ -416,18 +424,7 @@ def _furnish_subscene(
     for _ in range(layout.furnish_attempts):
         canvas.heightmap_m[prs, pcs] = hm0
         canvas.albedo[prs, pcs] = al0
-        shape = entries.shape
-        work = _Work(
-            rect,
-            np.zeros(shape, bool),
-            np.zeros(shape, bool),
-            entries.copy(),
-            hall_entries,
-            np.zeros(shape, bool),
-            [],
-            [],
-            [],
-        )
+        work = _Work.fresh(rect, entries, hall_entries)
         target = int(rng.integers(lo_n, hi_n + 1))
         if not _place_rubble(canvas, work, target, layout, rng):
             continue
@@ -477,15 +474,7 @@ def _furnish_jit(
     d_lo, d_hi = layout.distractors_range
     geometry = np.array(
         [
-            rect.row0,
-            rect.col0,
-            rect.row1,
-            rect.col1,
-            canvas.rows,
-            canvas.cols,
-            p,
-            n_skin,
-            math.floor(MAX_COVERED_FRACTION * n_skin),
+            *_victim_geometry(canvas, rect),
             cells[0],
             cells[1],
             victims[0],
@@ -942,20 +931,7 @@ def _place_victims_jit(
     rect = work.rect
     p = canvas.px_per_cell
     n_skin = victim_skin_count()
-    geometry = np.array(
-        [
-            rect.row0,
-            rect.col0,
-            rect.row1,
-            rect.col1,
-            canvas.rows,
-            canvas.cols,
-            p,
-            n_skin,
-            math.floor(MAX_COVERED_FRACTION * n_skin),
-        ],
-        dtype=np.int64,
-    )
+    geometry = np.array(_victim_geometry(canvas, rect), dtype=np.int64)
     fit, views, templates, t_hz = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)
     out = np.empty((max(n_victims, 1), 4), dtype=np.int64)
     placed = kernels.place_victims_kernel(
@@ -980,6 +956,24 @@ def _place_victims_jit(
     for r, c, heading, k in out[:placed].tolist():
         work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
     return placed == n_victims
+
+
+def _victim_geometry(canvas: Canvas, rect: Rect) -> list[int]:
+    """:func:`usarteam.scene.kernels.place_victims_kernel`'s ``geometry``: the sub-scene's
+    cells, the canvas's size, samples per cell, skin samples and the most that may be
+    covered."""
+    n_skin = victim_skin_count()
+    return [
+        rect.row0,
+        rect.col0,
+        rect.row1,
+        rect.col1,
+        canvas.rows,
+        canvas.cols,
+        canvas.px_per_cell,
+        n_skin,
+        math.floor(MAX_COVERED_FRACTION * n_skin),
+    ]
 
 
 _VICTIM_HEADING_STEPS = np.array(
