@@ -486,7 +486,6 @@ def _furnish_jit(
         ],
         dtype=np.int64,
     )
-    fit, views, templates, t_hz = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)
     out_cells = np.empty((rect.n_cells + 1, 5), dtype=np.int64)
     out_heights = np.empty(rect.n_cells + 1, dtype=np.float64)
     out_victims = np.empty((max(victims[1], 1), 4), dtype=np.int64)
@@ -504,13 +503,7 @@ def _furnish_jit(
         _NC_KIND_VALUES,
         kernels.SURFACE_CONSTANTS,
         kernels.SURFACE_COLOURS,
-        fit,
-        _threshold_array(canvas.thresholds),
-        views,
-        _VICTIM_HEADING_STEPS,
-        templates,
-        t_hz,
-        _VICTIM_COLOURS,
+        *_victim_args(canvas),
         _distractor_sizes(p),
         _DISTRACTOR_COLOURS,
         _DISTRACTOR_HEIGHTS,
@@ -929,10 +922,8 @@ def _place_victims_jit(
     :func:`usarteam.scene.kernels.place_victims_kernel`; the victims placed (all of them, or
     those before the first that failed) are appended to ``work.victims``."""
     rect = work.rect
-    p = canvas.px_per_cell
     n_skin = victim_skin_count()
     geometry = np.array(_victim_geometry(canvas, rect), dtype=np.int64)
-    fit, views, templates, t_hz = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)
     out = np.empty((max(n_victims, 1), 4), dtype=np.int64)
     placed = kernels.place_victims_kernel(
         rng,
@@ -943,19 +934,23 @@ def _place_victims_jit(
         work.occupied,
         work.hall_entries,
         geometry,
-        fit,
-        _threshold_array(canvas.thresholds),
-        views,
-        _VICTIM_HEADING_STEPS,
-        templates,
-        t_hz,
-        _VICTIM_COLOURS,
+        *_victim_args(canvas),
         n_victims,
         out,
     )
     for r, c, heading, k in out[:placed].tolist():
         work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
     return placed == n_victims
+
+
+def _victim_args(canvas: Canvas) -> tuple[np.ndarray, ...]:
+    """:func:`usarteam.scene.kernels.place_victims_kernel`'s constant arguments after
+    ``geometry``: ``fit, thresholds, views, headings, templates, t_hz, colours``."""
+    fit, views, templates, t_hz = _victim_tables(
+        canvas.px_per_cell, canvas.cell_size_m, canvas.thresholds
+    )
+    thresholds = _threshold_array(canvas.thresholds)
+    return fit, thresholds, views, _VICTIM_HEADING_STEPS, templates, t_hz, _VICTIM_COLOURS
 
 
 def _victim_geometry(canvas: Canvas, rect: Rect) -> list[int]:
