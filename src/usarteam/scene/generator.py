@@ -25,8 +25,19 @@ import numpy as np
 
 from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
-from usarteam.scene.cells import CellClass, DistractorKind, Heading, ObjectKind
+from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
+    CARDBOARD_RGB,
+    CLOTH_RGBS,
+    CONCRETE_RGB,
+    COVER_RAISE_M,
+    DISTRACTOR_HEIGHT_M,
+    FLOOR_RGB,
+    HALL_FLOOR_RGB,
+    SKIN_RGB,
+    WOOD_RGB,
+    _grey_levels,
+    _victim_template,
     render_distractor,
     render_object,
     render_unit_piles,
@@ -36,11 +47,20 @@ from usarteam.scene.render import (
 )
 from usarteam.scene.traversability import (
     FOUR_CONNECTIVITY,
+    TerrainThresholds,
+    _plane_design,
+    _threshold_array,
     reachable_from,
     traversable,
 )
-from usarteam.scene.types import Distractor, Pose, RubbleObject, Scene, SubScene, Victim
-from usarteam.scene.visibility import skin_visible
+from usarteam.scene.types import Distractor, Doorway, Pose, RubbleObject, Scene, SubScene, Victim
+from usarteam.scene.visibility import (
+    _RAY_STEP_M,
+    _TARGET_CLEARANCE_M,
+    CAMERA_HEIGHT_M,
+    VIEW_RANGE_M,
+    skin_visible,
+)
 
 SUBSCENE_MIN_M2: float = 32.0
 """Smallest sub-scene (paper, section 5.1)."""
@@ -259,6 +279,21 @@ def _split_widths(
 
 
 def _carve_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
+    if jit.enabled():  # the heights and textures of every region in one compiled pass
+        p = canvas.px_per_cell
+        boxes = np.array(
+            [
+                (r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall))
+                for r in (*rects, hall)
+            ],
+            dtype=np.int64,
+        )
+        kernels.carve_kernel(canvas.rng, canvas.heightmap_m, canvas.albedo, boxes, _FLOORS)
+        for i, rect in enumerate(rects):
+            canvas.region[rect.slices] = i
+            canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
+        canvas.region[hall.slices] = len(rects)
+        return
     for i, rect in enumerate(rects):
         canvas.carve_region(rect, i)
         canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
@@ -271,6 +306,26 @@ def _cut_doorways(
     """A doorway from every sub-scene into the hall; some between neighbours in a row."""
     w = layout.doorway_cells
     hall_id = len(rects)
+    if jit.enabled():  # the draws, heights and textures in one compiled pass
+        out = np.empty((2 * len(rects), 4), dtype=np.int64)
+        k = kernels.doorways_kernel(
+            rng,
+            canvas.heightmap_m,
+            canvas.albedo,
+            np.array([(r.row0, r.col0, r.row1, r.col1) for r in rects], dtype=np.int64),
+            hall.row0,
+            w,
+            float(layout.side_door_prob),
+            canvas.px_per_cell,
+            _FLOORS[0],
+            out,
+        )
+        for i, r, c, into_hall in out[:k].tolist():
+            cells = [(r, c + j) if into_hall else (r + j, c) for j in range(w)]
+            for cell in cells:
+                canvas.region[cell] = i
+            canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
+        return
     for i, rect in enumerate(rects):
         wall_row = rect.row1 if rect.row1 == hall.row0 - 1 else rect.row0 - 1
         c = int(rng.integers(rect.col0 + 1, rect.col1 - w))  # not in the corner
@@ -281,6 +336,10 @@ def _cut_doorways(
             continue
         r = int(rng.integers(a.row0 + 1, a.row1 - w))
         canvas.cut_doorway([(r + j, a.col1) for j in range(w)], i, i + 1)
+
+
+_FLOORS = np.stack([_grey_levels(FLOOR_RGB, 6), _grey_levels(HALL_FLOOR_RGB, 6)])
+"""Floor texture levels (``paint_floor``'s): sub-scenes and doorways, hall."""
 
 
 def _entry_mask(canvas: Canvas, rect: Rect, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -319,6 +378,14 @@ class _Work:
     victims: list[Victim]
     distractors: list[Distractor]
 
+    @classmethod
+    def fresh(cls, rect: Rect, entries: np.ndarray, hall_entries: np.ndarray) -> _Work:
+        """An empty sub-scene: nothing covered, blocked or occupied; ``entries`` (copied)
+        kept clear."""
+        shape = entries.shape
+        z = np.zeros(shape, bool)
+        return cls(rect, z, z.copy(), entries.copy(), hall_entries, z.copy(), [], [], [])
+
 
 def _furnish_subscene(
     canvas: Canvas,
@@ -332,8 +399,6 @@ def _furnish_subscene(
     """Place rubble, victims and distractors in one sub-scene; return its clutter fraction."""
     p = canvas.px_per_cell
     prs, pcs = rect.px_slices(p)
-    hm0 = canvas.heightmap_m[prs, pcs].copy()
-    al0 = canvas.albedo[prs, pcs].copy()
     n_cells = rect.n_cells
     lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
     hi_n = math.floor(clutter[1] * n_cells + 1e-9)
@@ -343,33 +408,41 @@ def _furnish_subscene(
             f"{n_cells} cells; widen it"
         )
     entries, hall_entries = _entry_mask(canvas, rect, index)
+    if jit.enabled() and layout.ridges_range[1] <= 0 and layout.dead_ends_range[1] <= 0:
+        fraction = _furnish_jit(
+            canvas, rect, index, (entries, hall_entries), (lo_n, hi_n), victims, layout, rng
+        )
+        if fraction is not None:
+            return fraction
+        raise ValueError(
+            f"could not furnish sub-scene {index} ({rect.row1 - rect.row0}x"
+            f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
+            f"{layout.furnish_attempts} attempts"
+        )
+    hm0 = canvas.heightmap_m[prs, pcs].copy()
+    al0 = canvas.albedo[prs, pcs].copy()
     for _ in range(layout.furnish_attempts):
         canvas.heightmap_m[prs, pcs] = hm0
         canvas.albedo[prs, pcs] = al0
-        shape = entries.shape
-        work = _Work(
-            rect,
-            np.zeros(shape, bool),
-            np.zeros(shape, bool),
-            entries.copy(),
-            hall_entries,
-            np.zeros(shape, bool),
-            [],
-            [],
-            [],
-        )
+        work = _Work.fresh(rect, entries, hall_entries)
         target = int(rng.integers(lo_n, hi_n + 1))
         if not _place_rubble(canvas, work, target, layout, rng):
             continue
         if int(work.covered.sum()) > hi_n:
             continue
         n_victims = int(rng.integers(victims[0], victims[1] + 1))
-        if not all(_place_victim(canvas, work, index, rng) for _ in range(n_victims)):
+        if jit.enabled():  # the victims in one compiled pass: the same draws and checks
+            if not _place_victims_jit(canvas, work, index, n_victims, rng):
+                continue
+        elif not all(_place_victim(canvas, work, index, rng) for _ in range(n_victims)):
             continue
         d_lo, d_hi = layout.distractors_range
         n_distractors = int(rng.integers(d_lo, d_hi + 1))
-        for _ in range(n_distractors):
-            _place_distractor(canvas, work, index, rng)
+        if jit.enabled():  # in one compiled pass: the same draws and writes
+            _place_distractors_jit(canvas, work, index, n_distractors, rng)
+        else:
+            for _ in range(n_distractors):
+                _place_distractor(canvas, work, index, rng)
         canvas.objects.extend(work.objects)
         canvas.victims.extend(work.victims)
         canvas.distractors.extend(work.distractors)
@@ -378,6 +451,87 @@ def _furnish_subscene(
         f"could not furnish sub-scene {index} ({rect.row1 - rect.row0}x{rect.col1 - rect.col0} "
         f"cells) with clutter {clutter} and victims {victims} in {layout.furnish_attempts} attempts"
     )
+
+
+def _furnish_jit(
+    canvas: Canvas,
+    rect: Rect,
+    index: int,
+    masks: tuple[np.ndarray, np.ndarray],
+    cells: tuple[int, int],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> float | None:
+    """:func:`_furnish_subscene`'s attempts (a layout without ridges and dead ends) by
+    :func:`usarteam.scene.kernels.furnish_kernel`; records the objects, victims and
+    distractors of the attempt that succeeded on the canvas and returns its clutter
+    fraction, or ``None`` if every attempt failed. ``masks``: the sub-scene's doorway
+    entries and hall entries; ``cells``: the clutter range in cells."""
+    p = canvas.px_per_cell
+    entries, hall_entries = masks
+    n_skin = victim_skin_count()
+    d_lo, d_hi = layout.distractors_range
+    geometry = np.array(
+        [
+            *_victim_geometry(canvas, rect),
+            cells[0],
+            cells[1],
+            victims[0],
+            victims[1],
+            d_lo,
+            d_hi,
+            layout.furnish_attempts,
+            -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+        ],
+        dtype=np.int64,
+    )
+    out_cells = np.empty((rect.n_cells + 1, 5), dtype=np.int64)
+    out_heights = np.empty(rect.n_cells + 1, dtype=np.float64)
+    out_victims = np.empty((max(victims[1], 1), 4), dtype=np.int64)
+    out_distractors = np.empty((max(d_hi, 1), 3), dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    ok = kernels.furnish_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        entries,
+        hall_entries,
+        geometry,
+        np.array(layout.nc_share_range, dtype=np.float64),
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        *_victim_args(canvas),
+        _distractor_sizes(p),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+        out_cells,
+        out_heights,
+        out_victims,
+        out_distractors,
+        counts,
+    )
+    if not ok:
+        return None
+    n_obj, n_vic, n_dis, n_covered = counts.tolist()
+    kinds = _OBJECT_KINDS
+    canvas.objects.extend(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(
+            out_cells[:n_obj].tolist(), out_heights[:n_obj].tolist(), strict=True
+        )
+    )
+    canvas.victims.extend(
+        Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index)
+        for r, c, heading, k in out_victims[:n_vic].tolist()
+    )
+    canvas.distractors.extend(
+        Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], index)
+        for r, c, kind in out_distractors[:n_dis].tolist()
+    )
+    return float(n_covered) / rect.n_cells
 
 
 def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
@@ -446,10 +600,9 @@ def _place_rubble(
             _place_dead_end(canvas, work, reserved, rng)
     entries = work.keep_clear.copy()
     work.keep_clear |= reserved
-    if jit.enabled():  # steps (c) and (d) in one compiled pass: the same draws and objects
-        _rubble_jit(canvas, work, target, nc_target, rng)
-    else:
-        _rubble_reference(canvas, work, target, nc_target, rng)
+    if jit.enabled():  # the rest in one compiled pass: the same draws and objects
+        return _rubble_all_jit(canvas, work, target, nc_target, entries, layout, rng)
+    _rubble_reference(canvas, work, target, nc_target, rng)
     left = target - int(work.covered.sum())
     free = np.flatnonzero(~(work.covered | work.keep_clear).ravel())
     work.keep_clear = entries
@@ -496,7 +649,7 @@ def _rubble_reference(
 ) -> None:
     """Steps (c) and (d): non-climbable objects first, each checked not to wall off any free
     cell, then climbable piles (they never disconnect anything); the numpy reference of
-    :func:`_rubble_jit`."""
+    :func:`_rubble_all_jit`."""
     n_rows, n_cols = work.covered.shape
     for _ in range(80):
         if work.covered.sum() >= nc_target:
@@ -529,38 +682,55 @@ def _rubble_reference(
         )
 
 
-def _rubble_jit(
-    canvas: Canvas, work: _Work, target: int, nc_target: int, rng: np.random.Generator
-) -> None:
-    """:func:`_rubble_reference` by :func:`usarteam.scene.kernels.rubble_kernel`."""
+def _rubble_all_jit(
+    canvas: Canvas,
+    work: _Work,
+    target: int,
+    nc_target: int,
+    entries: np.ndarray,
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> bool:
+    """:func:`_place_rubble` after steps (a) and (b) by
+    :func:`usarteam.scene.kernels.rubble_all_kernel` (``work.keep_clear`` holds the entries
+    and the reserved cells; ``entries`` the entries alone, which it holds afterwards)."""
     n = work.covered.size + 1  # every object covers a cell of its own
     cells = np.empty((n, 5), dtype=np.int64)
     heights = np.empty(n, dtype=np.float64)
     rect = work.rect
-    k = kernels.rubble_kernel(
+    p = canvas.px_per_cell
+    max_pockets = -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells)
+    k = kernels.rubble_all_kernel(
         rng,
         canvas.heightmap_m,
         canvas.albedo,
         work.covered,
         work.blocked,
         work.keep_clear,
+        entries,
         work.hall_entries,
-        rect.row0,
-        rect.col0,
-        canvas.px_per_cell,
-        int(target),
-        int(nc_target),
+        np.array([rect.row0, rect.col0, p, target, nc_target, max_pockets], dtype=np.int64),
         _NC_CDF,
         _NC_KIND_VALUES,
         kernels.SURFACE_CONSTANTS,
         kernels.SURFACE_COLOURS,
+        _victim_tables(p, canvas.cell_size_m, canvas.thresholds)[0],
+        _threshold_array(canvas.thresholds),
+        canvas.cell_size_m / p,
         cells,
         heights,
     )
-    for (kind, r0, c0, r1, c1), height_m in zip(
-        cells[:k].tolist(), heights[:k].tolist(), strict=True
-    ):
-        work.objects.append(RubbleObject(_OBJECT_KINDS[kind], r0, c0, r1, c1, height_m))
+    work.keep_clear = entries
+    if k < 0:
+        return False
+    kinds = _OBJECT_KINDS
+    work.objects.extend(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(
+            cells[:k].tolist(), heights[:k].tolist(), strict=True
+        )
+    )
+    return True
 
 
 def _place_ridge(
@@ -745,6 +915,110 @@ def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Genera
     return False
 
 
+def _place_victims_jit(
+    canvas: Canvas, work: _Work, index: int, n_victims: int, rng: np.random.Generator
+) -> bool:
+    """``all(_place_victim(...) for _ in range(n_victims))`` by
+    :func:`usarteam.scene.kernels.place_victims_kernel`; the victims placed (all of them, or
+    those before the first that failed) are appended to ``work.victims``."""
+    rect = work.rect
+    n_skin = victim_skin_count()
+    geometry = np.array(_victim_geometry(canvas, rect), dtype=np.int64)
+    out = np.empty((max(n_victims, 1), 4), dtype=np.int64)
+    placed = kernels.place_victims_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.keep_clear,
+        work.occupied,
+        work.hall_entries,
+        geometry,
+        *_victim_args(canvas),
+        n_victims,
+        out,
+    )
+    for r, c, heading, k in out[:placed].tolist():
+        work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
+    return placed == n_victims
+
+
+def _victim_args(canvas: Canvas) -> tuple[np.ndarray, ...]:
+    """:func:`usarteam.scene.kernels.place_victims_kernel`'s constant arguments after
+    ``geometry``: ``fit, thresholds, views, headings, templates, t_hz, colours``."""
+    fit, views, templates, t_hz = _victim_tables(
+        canvas.px_per_cell, canvas.cell_size_m, canvas.thresholds
+    )
+    thresholds = _threshold_array(canvas.thresholds)
+    return fit, thresholds, views, _VICTIM_HEADING_STEPS, templates, t_hz, _VICTIM_COLOURS
+
+
+def _victim_geometry(canvas: Canvas, rect: Rect) -> list[int]:
+    """:func:`usarteam.scene.kernels.place_victims_kernel`'s ``geometry``: the sub-scene's
+    cells, the canvas's size, samples per cell, skin samples and the most that may be
+    covered."""
+    n_skin = victim_skin_count()
+    return [
+        rect.row0,
+        rect.col0,
+        rect.row1,
+        rect.col1,
+        canvas.rows,
+        canvas.cols,
+        canvas.px_per_cell,
+        n_skin,
+        math.floor(MAX_COVERED_FRACTION * n_skin),
+    ]
+
+
+_VICTIM_HEADING_STEPS = np.array(
+    [(h, *(int(v) for v in HEADING_DELTAS[h])) for h in _VICTIM_HEADINGS], dtype=np.int64
+)
+"""``(heading, d_row, d_col)`` of the victims' headings, in ``_VICTIM_HEADINGS``' order."""
+_VICTIM_COLOURS = np.array([SKIN_RGB, CONCRETE_RGB, *CLOTH_RGBS], dtype=np.float64)
+"""Skin, concrete, then the cloths: :func:`render_victim`'s colours, one array."""
+
+
+@functools.lru_cache(maxsize=8)
+def _victim_tables(
+    p: int, cell_size_m: float, thresholds: TerrainThresholds
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constant arguments of :func:`usarteam.scene.kernels.place_victims_kernel`: the
+    plane fit ``[p*p, 6]`` (projection, design), the view geometry, the bodies of the four
+    headings (``int64 [5 + samples, 4]``: the first 5 rows hold each heading's first row,
+    then ``(unused, row, col, part)`` per sample; heights apart), built once."""
+    design, proj = _plane_design(p)
+    fit = np.ascontiguousarray(np.concatenate([proj, design], axis=1))
+    views = np.array(
+        [
+            cell_size_m / p,
+            cell_size_m,
+            CAMERA_HEIGHT_M,
+            VIEW_RANGE_M,
+            _TARGET_CLEARANCE_M,
+            max(2, int(np.ceil(VIEW_RANGE_M / _RAY_STEP_M))),
+            COVER_RAISE_M,
+        ],
+        dtype=np.float64,
+    )
+    bodies = [_victim_template(h, p) for h in _VICTIM_HEADINGS]
+    total = sum(b[0].size for b in bodies)
+    templates = np.zeros((5 + total, 4), dtype=np.int64)
+    t_hz = np.zeros(5 + total, dtype=np.float64)
+    at = 5
+    for h, (oy, ox, hz, part) in enumerate(bodies):
+        templates[h, 0] = at
+        templates[at : at + oy.size, 1] = oy
+        templates[at : at + oy.size, 2] = ox
+        templates[at : at + oy.size, 3] = part
+        t_hz[at : at + oy.size] = hz
+        at += oy.size
+    templates[4, 0] = at
+    for a in (fit, views, templates, t_hz):
+        a.setflags(write=False)
+    return fit, views, templates, t_hz
+
+
 def _victim_ok(
     canvas: Canvas, work: _Work, body: list[tuple[int, int]], skin_px: np.ndarray
 ) -> bool:
@@ -782,6 +1056,59 @@ def _place_distractor(canvas: Canvas, work: _Work, index: int, rng: np.random.Ge
     render_distractor(canvas.heightmap_m, canvas.albedo, d, canvas.px_per_cell, rng)
     work.distractors.append(d)
     work.occupied[r, c] = True
+
+
+def _place_distractors_jit(
+    canvas: Canvas, work: _Work, index: int, n_distractors: int, rng: np.random.Generator
+) -> None:
+    """``n_distractors`` calls of :func:`_place_distractor` by
+    :func:`usarteam.scene.kernels.place_distractors_kernel`."""
+    if n_distractors <= 0:
+        return
+    rect = work.rect
+    p = canvas.px_per_cell
+    fit = _victim_tables(p, canvas.cell_size_m, canvas.thresholds)[0]
+    out = np.empty((n_distractors, 3), dtype=np.int64)
+    placed = kernels.place_distractors_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        work.covered,
+        work.keep_clear,
+        work.occupied,
+        np.array([rect.row0, rect.col0, rect.row1, rect.col1, p], dtype=np.int64),
+        fit,
+        _threshold_array(canvas.thresholds),
+        canvas.cell_size_m / p,
+        _distractor_sizes(p),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+        n_distractors,
+        out,
+    )
+    for r, c, kind in out[:placed].tolist():
+        work.distractors.append(
+            Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], index)
+        )
+
+
+_DISTRACTOR_KINDS = tuple(DistractorKind)
+_DISTRACTOR_COLOURS = np.array([WOOD_RGB, CARDBOARD_RGB], dtype=np.float64)
+_DISTRACTOR_HEIGHTS = np.array(
+    [DISTRACTOR_HEIGHT_M[DistractorKind.WOOD], DISTRACTOR_HEIGHT_M[DistractorKind.CARDBOARD]],
+    dtype=np.float32,
+)
+
+
+@functools.lru_cache(maxsize=8)
+def _distractor_sizes(p: int) -> np.ndarray:
+    """``int64 [plank long, plank short, sheet]`` sides in samples, as
+    :func:`render_distractor` computes them."""
+    out = np.array(
+        [max(1, round(0.8 * p)), max(1, round(0.4 * p)), max(1, round(0.6 * p))], dtype=np.int64
+    )
+    out.setflags(write=False)
+    return out
 
 
 # --- 4. starts and 5. checks ----------------------------------------------------------------

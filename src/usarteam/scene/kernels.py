@@ -32,6 +32,11 @@ from usarteam.scene import render
 from usarteam.scene.cells import ObjectKind
 from usarteam.scene.jit import njit
 
+try:  # numba's bounded draw on the 32-bit stream (the kernels run only with numba)
+    from numba.np.random.random_methods import buffered_bounded_lemire_uint32
+except ImportError:  # pragma: no cover - without numba the numpy references run
+    buffered_bounded_lemire_uint32 = None
+
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
 _KIND_WALL = int(ObjectKind.WALL)
@@ -61,6 +66,21 @@ SURFACE_COLOURS = np.array(
     dtype=np.int64,
 )
 """Base colours of :func:`usarteam.scene.render.object_surface`."""
+
+
+@njit(inline=True)
+def _randint(rng, low, high):
+    """``rng.integers(low, high)`` (a scalar): numba's ``integers`` on its 32-bit path
+    (Lemire's rejection on the buffered 32-bit stream) without the one-element array numba
+    allocates per scalar draw (~20 times the draw's cost); wider ranges go to numba's."""
+    span = high - 1 - low
+    if span == 0:
+        return np.int64(low)
+    if 0 < span < 0xFFFFFFFF:
+        return np.int64(low) + np.int64(
+            buffered_bounded_lemire_uint32(rng.bit_generator, np.uint32(span))
+        )
+    return np.int64(rng.integers(low, high))
 
 
 @njit
@@ -139,7 +159,7 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
-        base = 3 + rng.integers(0, colours.shape[0] - 3)
+        base = 3 + _randint(rng, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
     # One batch, as the reference draws it (numba's scalar integers is several times slower).
@@ -297,19 +317,19 @@ def rubble_kernel(
                 pick = k + 1
         kind = nc_kinds[pick]
         if kind == _KIND_NC:
-            h = rng.integers(2, 5)
-            w = rng.integers(2, 5)
+            h = _randint(rng, 2, 5)
+            w = _randint(rng, 2, 5)
             height_m = rng.uniform(0.6, 1.4)
         elif kind == _KIND_WALL:
-            length = rng.integers(2, 7)
+            length = _randint(rng, 2, 7)
             if rng.random() < 0.5:
                 h, w = 1, length
             else:
                 h, w = length, 1
             height_m = rng.uniform(1.0, 2.0)
         else:
-            a = rng.integers(1, 3)
-            b = rng.integers(2, 5)
+            a = _randint(rng, 1, 3)
+            b = _randint(rng, 2, 5)
             if rng.random() < 0.5:
                 h, w = a, b
             else:
@@ -317,8 +337,8 @@ def rubble_kernel(
             height_m = rng.uniform(0.5, 0.9)
         if h > n_rows or w > n_cols or n_covered + h * w > target:
             continue
-        r = rng.integers(0, n_rows - h + 1)
-        c = rng.integers(0, n_cols - w + 1)
+        r = _randint(rng, 0, n_rows - h + 1)
+        c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
         for i in range(n_rows):
@@ -355,12 +375,12 @@ def rubble_kernel(
         left = target - n_covered
         if left < 4:
             break
-        h = rng.integers(1, 4)
-        w = rng.integers(1, 5)
+        h = _randint(rng, 1, 4)
+        w = _randint(rng, 1, 5)
         if h > n_rows or w > n_cols or h * w > left:
             continue
-        r = rng.integers(0, n_rows - h + 1)
-        c = rng.integers(0, n_cols - w + 1)
+        r = _randint(rng, 0, n_rows - h + 1)
+        c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
         height_m = rng.uniform(0.12, 0.30)
@@ -416,7 +436,7 @@ def render_victim_kernel(
         if part[k] == 1:
             n_skin += 1
     skin_scale = rng.uniform(0.85, 1.04)
-    cloth = rng.integers(0, cloth_rgbs.shape[0])
+    cloth = _randint(rng, 0, cloth_rgbs.shape[0])
     delta = rng.integers(-5, 6, size=(n_skin, 3))
     j = 0
     for k in range(n):
@@ -660,3 +680,782 @@ def step_kernel(z: np.ndarray, plane: np.ndarray) -> np.ndarray:
                     mn = r
             out[i, j] = mx - mn
     return out
+
+
+@njit
+def terrain_kernel(
+    heightmap_m: np.ndarray,
+    r0: int,
+    c0: int,
+    rows: int,
+    cols: int,
+    p: int,
+    proj: np.ndarray,
+    design: np.ndarray,
+    sample_m: float,
+    thresholds: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`usarteam.scene.traversability.ground_truth_terrain` of the ``rows x cols``
+    cells whose first sample is ``(r0, c0)`` of ``heightmap_m`` (no copy of the block): the
+    plane fit's coefficients as sums in sample order (not OpenBLAS's ``matmul``: the last
+    bits of a fit may differ, the classes are checked equal on generated scenes), the step,
+    slope and height rounded to float32 and compared with the float32 thresholds
+    (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
+    float32 array with a Python float."""
+    n = p * p
+    z = np.empty(n)
+    deg = 180.0 / math.pi
+    for i in range(rows):
+        for j in range(cols):
+            a = 0.0
+            b = 0.0
+            c = 0.0
+            k = 0
+            for ii in range(p):
+                for jj in range(p):
+                    v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
+                    z[k] = v
+                    a += v * proj[k, 0]
+                    b += v * proj[k, 1]
+                    c += v * proj[k, 2]
+                    k += 1
+            r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
+            mx = r
+            mn = r
+            for k in range(1, n):
+                r = z[k] - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
+                if r > mx:
+                    mx = r
+                if r < mn:
+                    mn = r
+            step = np.float32(mx - mn)
+            if a == 0.0 and b == 0.0:  # a level cell (atan(0) is 0)
+                slope = np.float32(0.0)
+            else:
+                slope = np.float32(math.atan(math.hypot(a, b) / sample_m) * deg)
+            height = np.float32(c)
+            cls = 2  # CLIMBABLE
+            if slope <= thresholds[0] and step <= thresholds[1] and height <= thresholds[1]:
+                cls = 1  # OPEN
+            if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
+                cls = 3  # NON_CLIMBABLE
+            out[i, j] = cls
+
+
+@njit
+def place_victims_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    colours: np.ndarray,
+    n_victims: int,
+    out: np.ndarray,
+) -> int:
+    """``n_victims`` calls of :func:`usarteam.scene.generator._place_victim` (stopping at
+    the first that fails, as ``all()`` does): per victim the free cells from the ground
+    truth, then up to 40 tries of a cell, heading and cover (the same draws), the body
+    rendered (:func:`render_victim_kernel`), :func:`usarteam.scene.generator._victim_ok`'s
+    tests (:func:`terrain_kernel`, the flood fill, an accessible neighbour,
+    :func:`skin_visible_kernel`) and the sub-scene's samples put back on a failed try.
+
+    Arguments are packed to keep the call cheap (see
+    :func:`usarteam.scene.generator._place_victims_jit`): ``geometry`` ``int64 [row0, col0,
+    row1, col1, canvas rows, canvas cols, p, n_skin, max_cover]``; ``fit`` ``[p*p, 6]`` the
+    plane fit's projection and design; ``views`` ``[sample_m, cell_size_m, camera height,
+    range, clearance, ray steps, cover raise]``; ``headings`` ``int64 [4, 3]`` (heading, row
+    and col step); ``templates`` ``int64 [offsets | rows, cols, parts]`` and ``t_hz`` the
+    bodies per heading; ``colours`` skin, concrete, then the cloths. Writes ``(row, col,
+    heading, cover count)`` (local cells) of each victim placed to ``out`` and returns how
+    many were placed.
+    """
+    row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
+    n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
+    n_skin_count, max_cover = geometry[7], geometry[8]
+    rows, cols = row1 - row0, col1 - col0
+    pr0, pc0 = row0 * p, col0 * p
+    n = p * p
+    proj = fit[:n, 0:3]
+    design = fit[:n, 3:6]
+    sample_m = views[0]
+    cell_size_m, cam_h, max_range, clearance = views[1], views[2], views[3], views[4]
+    n_steps = np.int64(views[5])
+    cover_raise = np.float32(views[6])
+    skin_rgb = colours[0, :3].copy()
+    concrete = np.empty(3, dtype=np.int64)
+    for ch in range(3):
+        concrete[ch] = np.int64(colours[1, ch])
+    cloth = colours[2:, :3].copy()
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    reach = np.empty((rows, cols), dtype=np.bool_)
+    free = np.empty((rows, cols), dtype=np.bool_)
+    cand = np.empty(rows * cols, dtype=np.int64)
+    mask = np.zeros((n_rows_c, n_cols_c), dtype=np.bool_)
+    hm0 = np.empty((2 * p, 2 * p), dtype=np.float32)
+    al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
+    saved = np.empty((2, 2), dtype=np.uint8)
+    placed = 0
+    # The classes of the sub-scene as it stands: a try changes the samples of the body's
+    # cells only (their bounding box), so only those cells are fitted again, and put back
+    # with the samples when the try fails.
+    terrain_kernel(
+        heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+    )
+    for _v in range(n_victims):
+        n_cand = 0
+        for i in range(rows):
+            for j in range(cols):
+                f = terrain[i, j] == 1 and not (covered[i, j] or keep_clear[i, j] or occupied[i, j])
+                free[i, j] = f
+                if f:
+                    cand[n_cand] = i * cols + j
+                    n_cand += 1
+        if n_cand == 0:
+            return placed
+        ok = False
+        for _try in range(40):
+            r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+            h = _randint(rng, 0, headings.shape[0])
+            k_cover = _randint(rng, 0, max_cover + 1)
+            heading, dr, dc = headings[h, 0], headings[h, 1], headings[h, 2]
+            fr, fc = r - dr, c - dc
+            if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
+                continue
+            br0, bc0 = min(r, fr), min(c, fc)
+            bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+            y0, x0 = pr0 + br0 * p, pc0 + bc0 * p
+            for i in range(bh * p):
+                for j in range(bw * p):
+                    hm0[i, j] = heightmap_m[y0 + i, x0 + j]
+                    for ch in range(3):
+                        al0[i, j, ch] = albedo[y0 + i, x0 + j, ch]
+            for i in range(bh):
+                for j in range(bw):
+                    saved[i, j] = terrain[br0 + i, bc0 + j]
+            a, b = templates[h, 0], templates[h + 1, 0]
+            m_body = b - a
+            sy = (row0 + min(r, fr)) * p
+            sx = (col0 + min(c, fc)) * p
+            py = np.empty(m_body, dtype=np.int64)
+            px = np.empty(m_body, dtype=np.int64)
+            hz = np.empty(m_body)
+            part = np.empty(m_body, dtype=np.int8)
+            n_skin_t = 0
+            for q in range(m_body):
+                py[q] = templates[a + q, 1] + sy
+                px[q] = templates[a + q, 2] + sx
+                part[q] = templates[a + q, 3]
+                hz[q] = t_hz[a + q]
+                if part[q] == 1:
+                    n_skin_t += 1
+            n_cover = np.int64(np.rint(k_cover / n_skin_count * n_skin_t))
+            visible = np.empty(n_skin_t, dtype=np.int64)
+            m = render_victim_kernel(
+                rng,
+                heightmap_m,
+                albedo,
+                py,
+                px,
+                hz,
+                part,
+                n_cover,
+                skin_rgb,
+                cloth,
+                concrete,
+                cover_raise,
+                visible,
+            )
+            # _victim_ok: nothing cut off, an accessible neighbour, the skin seen from one.
+            good = False
+            terrain_kernel(
+                heightmap_m,
+                y0,
+                x0,
+                bh,
+                bw,
+                p,
+                proj,
+                design,
+                sample_m,
+                thresholds,
+                terrain[br0 : br0 + bh, bc0 : bc0 + bw],
+            )
+            if reach_all_kernel(terrain, hall_entries, reach):
+                for q in range(8):
+                    br, bc = (r, c) if q < 4 else (fr, fc)
+                    k4 = q % 4
+                    nr = br + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+                    nc = bc + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+                    if (nr == r and nc == c) or (nr == fr and nc == fc):
+                        continue
+                    if 0 <= nr < rows and 0 <= nc < cols and reach[nr, nc]:
+                        good = True
+                        break
+            if good:
+                good = False
+                if m > 0:
+                    for i in range(rows):
+                        for j in range(cols):
+                            mask[row0 + i, col0 + j] = reach[i, j]
+                    skin = np.empty((m, 2), dtype=np.int64)
+                    for q in range(m):
+                        skin[q, 0] = py[visible[q]]
+                        skin[q, 1] = px[visible[q]]
+                    good = skin_visible_kernel(
+                        heightmap_m,
+                        mask,
+                        skin,
+                        p,
+                        cell_size_m,
+                        cam_h,
+                        max_range,
+                        clearance,
+                        n_steps,
+                    )
+                    for i in range(rows):
+                        for j in range(cols):
+                            mask[row0 + i, col0 + j] = False
+            if good:
+                out[placed, 0] = r
+                out[placed, 1] = c
+                out[placed, 2] = heading
+                out[placed, 3] = k_cover
+                placed += 1
+                for br, bc in ((r, c), (fr, fc)):
+                    for i in range(max(0, br - 1), min(rows, br + 2)):
+                        for j in range(max(0, bc - 1), min(cols, bc + 2)):
+                            occupied[i, j] = True
+                ok = True
+                break
+            for i in range(bh * p):
+                for j in range(bw * p):
+                    heightmap_m[y0 + i, x0 + j] = hm0[i, j]
+                    for ch in range(3):
+                        albedo[y0 + i, x0 + j, ch] = al0[i, j, ch]
+            for i in range(bh):
+                for j in range(bw):
+                    terrain[br0 + i, bc0 + j] = saved[i, j]
+        if not ok:
+            return placed
+    return placed
+
+
+@njit
+def place_distractors_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    sizes: np.ndarray,
+    colours: np.ndarray,
+    heights: np.ndarray,
+    n_distractors: int,
+    out: np.ndarray,
+) -> int:
+    """``n_distractors`` calls of :func:`usarteam.scene.generator._place_distractor` with
+    :func:`usarteam.scene.render.render_distractor` (the same draws and writes): per
+    distractor the free floor cells from the ground truth (none: skipped), a cell, a kind,
+    the plank's orientation, the offset in the cell, the raise and the tinted texture.
+
+    ``geometry`` ``int64 [row0, col0, row1, col1, p]``; ``sizes`` ``int64 [plank long side,
+    plank short side, sheet side]`` in samples; ``colours`` ``[2, 3]`` and ``heights``
+    ``float32 [2]`` by kind (wood, cardboard). Writes ``(row, col, kind)`` (local cells) to
+    ``out``; returns how many were placed."""
+    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
+    rows, cols = row1 - row0, col1 - col0
+    n = p * p
+    proj = fit[:n, 0:3]
+    design = fit[:n, 3:6]
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    cand = np.empty(rows * cols, dtype=np.int64)
+    placed = 0
+    # The classes of the sub-scene, then of the one cell each distractor changes.
+    terrain_kernel(
+        heightmap_m, row0 * p, col0 * p, rows, cols, p, proj, design, sample_m, thresholds, terrain
+    )
+    for _d in range(n_distractors):
+        n_cand = 0
+        for i in range(rows):
+            for j in range(cols):
+                if terrain[i, j] == 1 and not (covered[i, j] or keep_clear[i, j] or occupied[i, j]):
+                    cand[n_cand] = i * cols + j
+                    n_cand += 1
+        if n_cand == 0:
+            continue
+        r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+        kind = _randint(rng, 0, 2)
+        if kind == 0:
+            if rng.random() < 0.5:
+                h, w = sizes[0], sizes[1]
+            else:
+                h, w = sizes[1], sizes[0]
+        else:
+            h, w = sizes[2], sizes[2]
+        oy = _randint(rng, 0, p - h + 1)
+        ox = _randint(rng, 0, p - w + 1)
+        y0 = (row0 + r) * p + oy
+        x0 = (col0 + c) * p + ox
+        for i in range(h):
+            for j in range(w):
+                heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
+        scale = rng.uniform(0.92, 1.05)
+        delta = rng.integers(-6, 7, size=(h, w, 3))
+        for i in range(h):
+            for j in range(w):
+                for ch in range(3):
+                    v = np.rint(colours[kind, ch] * scale) + delta[i, j, ch]
+                    albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
+        out[placed, 0] = r
+        out[placed, 1] = c
+        out[placed, 2] = kind
+        placed += 1
+        occupied[r, c] = True
+        terrain_kernel(
+            heightmap_m,
+            (row0 + r) * p,
+            (col0 + c) * p,
+            1,
+            1,
+            p,
+            proj,
+            design,
+            sample_m,
+            thresholds,
+            terrain[r : r + 1, c : c + 1],
+        )
+    return placed
+
+
+@njit(inline=True)
+def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
+    """``rng.choice(pop, size, replace=False)`` into ``out[:size]`` (numpy's algorithm for
+    ``pop <= 10000``: Floyd's sampling through a linear-probing hash set, then a shuffle of
+    the sample; the same draws)."""
+    set_size = np.uint64(1.2 * size)
+    mask = set_size
+    for s in (1, 2, 4, 8, 16, 32):
+        mask |= mask >> np.uint64(s)
+    empty = np.uint64(0xFFFFFFFFFFFFFFFF)
+    hash_set = np.full(np.int64(mask) + 1, empty, dtype=np.uint64)
+    for j in range(pop - size, pop):
+        val = np.uint64(_randint(rng, 0, j + 1))
+        loc = val & mask
+        while hash_set[loc] != empty and hash_set[loc] != val:
+            loc = (loc + np.uint64(1)) & mask
+        if hash_set[loc] == empty:
+            hash_set[loc] = val
+            out[j - pop + size] = np.int64(val)
+        else:
+            loc = np.uint64(j) & mask
+            while hash_set[loc] != empty:
+                loc = (loc + np.uint64(1)) & mask
+            hash_set[loc] = np.uint64(j)
+            out[j - pop + size] = j
+    for i in range(size - 1, 0, -1):  # numpy's _shuffle_int(size, 1, ...)
+        k = _randint(rng, 0, i + 1)
+        t = out[k]
+        out[k] = out[i]
+        out[i] = t
+
+
+@njit
+def choice_kernel(rng, pop: int, size: int) -> np.ndarray:
+    """``rng.choice(pop, size, replace=False)`` (:func:`_choice_no_replace`; for its test)."""
+    out = np.empty(size, dtype=np.int64)
+    _choice_no_replace(rng, pop, size, out)
+    return out
+
+
+@njit
+def rubble_all_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    blocked: np.ndarray,
+    keep_clear: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator._place_rubble` after steps (a) and (b): steps (c) and
+    (d) (:func:`rubble_kernel`), the single-cell piles to the target (``rng.choice`` of the
+    free cells, caps rounded as ``np.round(x, 3)``, :func:`render_unit_piles_kernel`), the
+    ground-truth check and the pockets turned into obstacles, the same draws in the same
+    order. ``keep_clear`` holds the entries and the reserved cells (ridges, dead ends),
+    ``entries`` the entries alone. ``geometry`` ``int64 [row0, col0, p, target, nc_target,
+    max_pocket_cells or -1]``. Writes the objects (``kind, row0, col0, row1, col1`` and
+    height) and returns their number, or ``-1 - number`` when the attempt fails (not enough
+    free cells, or too large pockets)."""
+    row0, col0, p = geometry[0], geometry[1], geometry[2]
+    target, nc_target, max_pockets = geometry[3], geometry[4], geometry[5]
+    n_rows, n_cols = covered.shape
+    k = rubble_kernel(
+        rng,
+        heightmap_m,
+        albedo,
+        covered,
+        blocked,
+        keep_clear,
+        hall_entries,
+        row0,
+        col0,
+        p,
+        target,
+        nc_target,
+        nc_cdf,
+        nc_kinds,
+        consts,
+        colours,
+        out_cells,
+        out_heights,
+    )
+    n_covered = 0
+    n_free = 0
+    free = np.empty(n_rows * n_cols, dtype=np.int64)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if covered[i, j]:
+                n_covered += 1
+            elif not keep_clear[i, j]:
+                free[n_free] = i * n_cols + j
+                n_free += 1
+    left = target - n_covered
+    if left > n_free:
+        return -1 - k
+    if left > 0:
+        pick = np.empty(left, dtype=np.int64)
+        _choice_no_replace(rng, n_free, left, pick)
+        flat = np.sort(free[pick])
+        caps = rng.uniform(0.12, 0.30, size=left)
+        cells = np.empty((left, 2), dtype=np.int64)
+        for q in range(left):
+            r, c = divmod(flat[q], n_cols)
+            caps[q] = np.rint(caps[q] * 1000.0) / 1000.0
+            cells[q, 0] = row0 + r
+            cells[q, 1] = col0 + c
+            covered[r, c] = True
+            out_cells[k, 0] = _KIND_CLIMB
+            out_cells[k, 1] = row0 + r
+            out_cells[k, 2] = col0 + c
+            out_cells[k, 3] = row0 + r + 1
+            out_cells[k, 4] = col0 + c + 1
+            out_heights[k] = caps[q]
+            k += 1
+        render_unit_piles_kernel(rng, heightmap_m, albedo, cells, caps, p, consts, colours)
+    n = p * p
+    terrain = np.empty((n_rows, n_cols), dtype=np.uint8)
+    terrain_kernel(
+        heightmap_m,
+        row0 * p,
+        col0 * p,
+        n_rows,
+        n_cols,
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        sample_m,
+        thresholds,
+        terrain,
+    )
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    reach = np.empty((n_rows, n_cols), dtype=np.bool_)
+    for i in range(n_rows):
+        for j in range(n_cols):
+            passable[i, j] = terrain[i, j] == 1 or terrain[i, j] == 2
+    _flood_fill(passable, hall_entries, np.empty(n_rows * n_cols, dtype=np.int64), reach)
+    n_pockets = 0
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                n_pockets += 1
+    if max_pockets >= 0 and n_pockets > max_pockets:
+        return -1 - k
+    for i in range(n_rows):
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                k = _add(
+                    rng,
+                    heightmap_m,
+                    albedo,
+                    covered,
+                    blocked,
+                    _KIND_NC,
+                    i,
+                    j,
+                    1,
+                    1,
+                    0.6,
+                    row0,
+                    col0,
+                    p,
+                    consts,
+                    colours,
+                    out_cells,
+                    out_heights,
+                    k,
+                )
+    return k
+
+
+@njit(inline=True)
+def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
+    """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
+    deltas = rng.integers(-noise, noise + 1, size=(r1 - r0, c1 - c0))
+    for i in range(r1 - r0):
+        for j in range(c1 - c0):
+            heightmap_m[r0 + i, c0 + j] = 0.0
+            k = deltas[i, j] + noise
+            for ch in range(3):
+                albedo[r0 + i, c0 + j, ch] = levels[k, ch]
+
+
+@njit
+def carve_kernel(
+    rng, heightmap_m: np.ndarray, albedo: np.ndarray, boxes: np.ndarray, levels: np.ndarray
+) -> None:
+    """:meth:`usarteam.scene.build.Canvas.carve_region` of every region in turn (the heights
+    and the floor textures; the region ids are written by the caller): ``boxes`` ``int64
+    [k, 5]`` sample rows and cols ``r0, r1, c0, c1`` and the texture ``levels`` index (``[2,
+    13, 3]``: sub-scene floor, hall floor)."""
+    for b in range(boxes.shape[0]):
+        _floor_box(
+            rng,
+            heightmap_m,
+            albedo,
+            boxes[b, 0],
+            boxes[b, 1],
+            boxes[b, 2],
+            boxes[b, 3],
+            levels[boxes[b, 4]],
+            6,
+        )
+
+
+@njit
+def doorways_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    rects: np.ndarray,
+    hall_row0: int,
+    width: int,
+    side_door_prob: float,
+    p: int,
+    levels: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator._cut_doorways`' draws and writes (heights, floor
+    textures; the caller writes the regions and records the doorways): a doorway from
+    every sub-scene (``rects`` ``int64 [n, 4]`` cells ``row0, col0, row1, col1``) into the
+    hall, then one between row neighbours with probability ``side_door_prob``. Writes
+    ``(sub-scene, first cell row, first cell col, horizontal)`` per doorway to ``out`` and
+    returns their number."""
+    k = 0
+    n = rects.shape[0]
+    for i in range(n):
+        row0, col0, row1, col1 = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
+        wall_row = row1 if row1 == hall_row0 - 1 else row0 - 1
+        c = _randint(rng, col0 + 1, col1 - width)
+        for j in range(width):
+            _floor_box(
+                rng,
+                heightmap_m,
+                albedo,
+                wall_row * p,
+                (wall_row + 1) * p,
+                (c + j) * p,
+                (c + j + 1) * p,
+                levels,
+                6,
+            )
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = i, wall_row, c, 1
+        k += 1
+    for i in range(n - 1):
+        if rects[i, 0] != rects[i + 1, 0] or rects[i, 3] + 1 != rects[i + 1, 1]:
+            continue
+        if rng.random() >= side_door_prob:
+            continue
+        r = _randint(rng, rects[i, 0] + 1, rects[i, 2] - width)
+        col = rects[i, 3]
+        for j in range(width):
+            _floor_box(
+                rng,
+                heightmap_m,
+                albedo,
+                (r + j) * p,
+                (r + j + 1) * p,
+                col * p,
+                (col + 1) * p,
+                levels,
+                6,
+            )
+        out[k, 0], out[k, 1], out[k, 2], out[k, 3] = i, r, col, 0
+        k += 1
+    return k
+
+
+@njit
+def furnish_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    nc_share: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    victim_colours: np.ndarray,
+    sizes: np.ndarray,
+    d_colours: np.ndarray,
+    d_heights: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+    out_victims: np.ndarray,
+    out_distractors: np.ndarray,
+    counts: np.ndarray,
+) -> bool:
+    """:func:`usarteam.scene.generator._furnish_subscene`'s attempts for a layout without
+    ridges or dead ends, in one call: per attempt the sub-scene's samples put back, the
+    target and non-climbable share drawn, :func:`rubble_all_kernel`, the clutter check,
+    :func:`place_victims_kernel` and :func:`place_distractors_kernel` (the same draws in the
+    same order). ``geometry`` ``int64 [row0, col0, row1, col1, canvas rows, canvas cols, p,
+    n_skin, max_cover, lo_n, hi_n, victims lo, hi, distractors lo, hi, attempts,
+    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; the other tables as those kernels
+    take them. On success writes the records of the last attempt and ``counts`` ``[objects,
+    victims, distractors, covered cells]`` and returns True; False when every attempt
+    failed."""
+    row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
+    p = geometry[6]
+    lo_n, hi_n = geometry[9], geometry[10]
+    v_lo, v_hi, d_lo, d_hi = geometry[11], geometry[12], geometry[13], geometry[14]
+    attempts, max_pockets = geometry[15], geometry[16]
+    rows, cols = row1 - row0, col1 - col0
+    y0, x0, hp, wp = row0 * p, col0 * p, rows * p, cols * p
+    hm0 = heightmap_m[y0 : y0 + hp, x0 : x0 + wp].copy()
+    al0 = albedo[y0 : y0 + hp, x0 : x0 + wp].copy()
+    v_geometry = geometry[:9].copy()
+    d_geometry = np.array([row0, col0, row1, col1, p], dtype=np.int64)
+    r_geometry = np.zeros(6, dtype=np.int64)
+    r_geometry[0], r_geometry[1], r_geometry[2], r_geometry[5] = row0, col0, p, max_pockets
+    covered = np.empty((rows, cols), dtype=np.bool_)
+    blocked = np.empty((rows, cols), dtype=np.bool_)
+    keep_clear = np.empty((rows, cols), dtype=np.bool_)
+    occupied = np.empty((rows, cols), dtype=np.bool_)
+    for _attempt in range(attempts):
+        heightmap_m[y0 : y0 + hp, x0 : x0 + wp] = hm0
+        albedo[y0 : y0 + hp, x0 : x0 + wp] = al0
+        covered[:] = False
+        blocked[:] = False
+        keep_clear[:] = entries
+        occupied[:] = False
+        target = _randint(rng, lo_n, hi_n + 1)
+        nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
+        r_geometry[3], r_geometry[4] = target, nc_target
+        k = rubble_all_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            blocked,
+            keep_clear,
+            entries,
+            hall_entries,
+            r_geometry,
+            nc_cdf,
+            nc_kinds,
+            consts,
+            colours,
+            fit,
+            thresholds,
+            views[0],
+            out_cells,
+            out_heights,
+        )
+        if k < 0:
+            continue
+        n_covered = 0
+        for i in range(rows):
+            for j in range(cols):
+                if covered[i, j]:
+                    n_covered += 1
+        if n_covered > hi_n:
+            continue
+        n_victims = _randint(rng, v_lo, v_hi + 1)
+        placed = place_victims_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            entries,
+            occupied,
+            hall_entries,
+            v_geometry,
+            fit,
+            thresholds,
+            views,
+            headings,
+            templates,
+            t_hz,
+            victim_colours,
+            n_victims,
+            out_victims,
+        )
+        if placed != n_victims:
+            continue
+        n_distractors = _randint(rng, d_lo, d_hi + 1)
+        n_d = place_distractors_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            covered,
+            entries,
+            occupied,
+            d_geometry,
+            fit,
+            thresholds,
+            views[0],
+            sizes,
+            d_colours,
+            d_heights,
+            n_distractors,
+            out_distractors,
+        )
+        counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
+        return True
+    return False

@@ -27,6 +27,7 @@ draws them).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -81,17 +82,21 @@ class PaddedHeights:
                 f"scene.heightmap_m has shape {hm.shape}, expected {(rows * ppc, cols * ppc)} "
                 f"for a {rows}x{cols} cell grid at px_per_cell={ppc}"
             )
-        padded = np.pad(hm, pad_px, mode="constant", constant_values=OUTSIDE_HEIGHT_M)
         albedo = np.asarray(scene.albedo, dtype=np.uint8)
         if albedo.shape != (*hm.shape, 3):
             raise ValueError(
                 f"scene.albedo has shape {albedo.shape}, expected {(*hm.shape, 3)} (RGB per "
                 "heightmap sample)"
             )
-        albedo_p = np.pad(albedo, ((pad_px, pad_px), (pad_px, pad_px), (0, 0)))
+        # np.pad's constant border, written directly (np.pad costs ~10x the copy here).
+        h_px, w_px = hm.shape
+        padded = np.full((h_px + 2 * pad_px, w_px + 2 * pad_px), OUTSIDE_HEIGHT_M, np.float32)
+        padded[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = hm
+        albedo_p = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
+        albedo_p[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
         return cls(
-            flat=np.ascontiguousarray(padded).ravel(),
-            albedo_flat=np.ascontiguousarray(albedo_p).reshape(-1, 3),
+            flat=padded.ravel(),
+            albedo_flat=albedo_p.reshape(-1, 3),
             pad_px=int(pad_px),
             width_px=int(padded.shape[1]),
             px_m=float(scene.cell_size_m) / ppc,
@@ -384,12 +389,22 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
     (as numba ships them); the generator gets the kernel's final state back.
     ``tests/test_scene_digests.py`` compares both.
     """
-    from numba.np.random import _constants as zig  # numba ships numpy's ziggurat tables
-
     bitgen = rng.bit_generator
     state = bitgen.state
+    st = _pcg64_words(state)
+    _ziggurat_f32_kernel(st, out, *_zig_tables())
+    hi, lo = int(st[0]), int(st[1])
+    state["state"]["state"] = (hi << 64) | lo
+    state["has_uint32"] = int(st[6])
+    state["uinteger"] = int(st[7])
+    bitgen.state = state
+    return out
+
+
+def _pcg64_words(state: dict) -> np.ndarray:
+    """A PCG64 ``bit_generator.state`` as :func:`_pcg64_next32`'s ``uint64 [8]``."""
     s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
-    st = np.array(
+    return np.array(
         [
             s >> 64,
             s & _U64,
@@ -402,13 +417,65 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
         ],
         dtype=np.uint64,
     )
-    _ziggurat_f32_kernel(st, out, zig.wi_float, zig.ki_float, zig.fi_float)
-    hi, lo = int(st[0]), int(st[1])
-    state["state"]["state"] = (hi << 64) | lo
-    state["has_uint32"] = int(st[6])
-    state["uinteger"] = int(st[7])
-    bitgen.state = state
-    return out
+
+
+@functools.cache
+def _zig_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """numpy's float32 ziggurat tables ``(wi, ki, fi)``, as numba ships them."""
+    from numba.np.random import _constants as zig
+
+    return zig.wi_float, zig.ki_float, zig.fi_float
+
+
+class NoiseTable:
+    """:func:`make_noise_table`'s values, drawn as far as they are read.
+
+    ``rng.standard_normal(size, dtype=np.float32)`` draws the normals in order from one
+    stream, so its first ``k`` values are the first ``k`` of any longer draw: the table
+    keeps the generator's state after the values drawn so far and draws more when a window
+    reaches past them (:meth:`upto`). A world's first scan (at reset) reads one window at a
+    random offset, i.e. about half the table on average; the first scans after it fill the
+    rest. The same values as :func:`make_noise_table` (``tests/test_world_sensors.py``).
+    Without the kernels (or for another bit generator) the whole table is drawn at once, by
+    numpy.
+    """
+
+    def __init__(self, seed: int, size: int, out: np.ndarray | None = None) -> None:
+        """Start the table of ``size`` normals from ``numpy.random.default_rng(seed)``;
+        ``out`` (float32 ``[size]``) is reused as its storage."""
+        self.size = int(size)
+        if out is None or out.shape != (self.size,) or out.dtype != np.float32:
+            out = np.empty(self.size, dtype=np.float32)
+        self.values = out
+        """``float32 [size]``; valid up to :attr:`filled`."""
+        rng = np.random.default_rng(seed)
+        state = rng.bit_generator.state
+        if jit.enabled() and state.get("bit_generator") == "PCG64":
+            self._state = _pcg64_words(state)
+            self.filled = 0
+        else:
+            rng.standard_normal(self.size, dtype=np.float32, out=out)
+            self.filled = self.size
+
+    def upto(self, end: int) -> np.ndarray:
+        """:attr:`values` with at least the first ``end`` drawn."""
+        if end > self.filled:
+            end = min(int(end), self.size)
+            _ziggurat_f32_kernel(self._state, self.values[self.filled : end], *_zig_tables())
+            self.filled = end
+        return self.values
+
+
+def _table_size(table: np.ndarray | NoiseTable | None) -> int:
+    """Size of a noise table (0 for ``None``)."""
+    if table is None:
+        return 0
+    return table.size if isinstance(table, NoiseTable) else int(table.shape[0])
+
+
+def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
+    """The table's values, drawn at least up to ``end``."""
+    return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
 @jit.njit
@@ -479,6 +546,108 @@ def _ziggurat_f32_kernel(
         out[i] = x
 
 
+@dataclass(frozen=True)
+class _RayTables:
+    """The depth sensors' per-heading ray tables of one geometry (read-only, shared)."""
+
+    n_samples: int
+    n_rays: int
+    sensor_of_ray: np.ndarray
+    off_shr: np.ndarray
+    inv_dist_shr: np.ndarray
+    keep_shr: np.ndarray
+    keep_hsr: np.ndarray
+    off_hrs: np.ndarray
+    inv_dist_hrs: np.ndarray
+    keep_hrs: np.ndarray
+    off_flat: np.ndarray
+    rel_x_flat: np.ndarray
+    rel_y_flat: np.ndarray
+    sigma_inv_dist_flat: np.ndarray
+    sensor_flat: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -> _RayTables:
+    """The ray tables of sensors ``config`` on a padded heightmap of row stride ``width_px``
+    (``px`` metres per pixel, ``ppc`` pixels per cell side). They depend on that geometry
+    only, not on the scene's heights, so scenes of one padded width share them: cached (at
+    most 16 widths), every array read-only. Only the flat pixel offsets depend on the width
+    (``d_row * width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
+    g = _ray_geometry(config, ppc, px)
+    off = g.off_shr * width_px + g.off_hrs  # the geometry holds d_row, d_col [h, s, r] there
+    off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
+    tables = dataclasses.replace(
+        g,
+        # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
+        # numpy's elementwise loops over the shifted sample slices are then contiguous and
+        # about twice as fast as over a middle axis.
+        off_shr=np.ascontiguousarray(off.transpose(1, 0, 2)),
+        # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
+        off_hrs=off_hrs,
+        off_flat=off.reshape(-1),
+    )
+    for arr in (tables.off_shr, tables.off_hrs, tables.off_flat):
+        arr.flags.writeable = False
+    return tables
+
+
+@functools.lru_cache(maxsize=4)
+def _ray_geometry(config: DepthSensorConfig, ppc: int, px: float) -> _RayTables:
+    """:func:`_ray_tables` but the offsets: ``off_shr`` and ``off_hrs`` hold each sample's
+    pixel ``d_row`` and ``d_col`` ``[heading, sample, ray]`` instead (cached, read-only)."""
+    n_rays = int(config.rays_per_sensor)
+    fov = math.radians(config.fov_deg)
+    rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
+    ray_rel = (SENSOR_CENTRES_RAD[:, None] + rel[None, :]).ravel()  # sensor-major
+    n_total = ray_rel.size
+    n_samples = math.floor((config.range_m - config.min_range_m) / config.sample_step_m) + 1
+    dist = config.min_range_m + config.sample_step_m * np.arange(n_samples)
+    sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
+
+    keep = _keep_masks(config, ppc, px, ray_rel.tobytes(), dist.tobytes())
+    # Tables per heading, [heading, sample, ray], with a virtual sample 0 at the robot's
+    # own pixel: it is never returned, and it keeps samples outside the scene (stored far
+    # below the floor) from ever being visible, so no bounds test is needed.
+    s1 = n_samples + 1
+    d_row = np.zeros((8, s1, n_total), dtype=np.intp)
+    d_col = np.zeros((8, s1, n_total), dtype=np.intp)
+    inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
+    inv_dist[:, 0] = 1.0 / (0.5 * px)
+    keep3 = np.zeros((8, s1, n_total), dtype=bool)
+    rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
+    for h in range(8):
+        dr, dc = _ray_pixels(h, ray_rel, dist, px)
+        d_row[h, 1:] = dr
+        d_col[h, 1:] = dc
+        d_px = np.maximum(np.hypot(dr, dc), 0.5)
+        inv_dist[h, 1:] = 1.0 / (d_px * px)
+        keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
+        rel[h, 1:, :, 0] = dc * px
+        rel[h, 1:, :, 1] = dr * px
+    tables = _RayTables(
+        n_samples=n_samples,
+        n_rays=n_total,
+        sensor_of_ray=sensor_of_ray,
+        off_shr=d_row,
+        inv_dist_shr=np.ascontiguousarray(inv_dist.transpose(1, 0, 2)),
+        keep_shr=np.ascontiguousarray(keep3.transpose(1, 0, 2)),
+        keep_hsr=keep3,
+        off_hrs=d_col,
+        inv_dist_hrs=np.ascontiguousarray(inv_dist.transpose(0, 2, 1)),
+        keep_hrs=np.ascontiguousarray(keep3.transpose(0, 2, 1)),
+        off_flat=d_row.reshape(-1),
+        rel_x_flat=np.ascontiguousarray(rel[..., 0]).reshape(-1),
+        rel_y_flat=np.ascontiguousarray(rel[..., 1]).reshape(-1),
+        sigma_inv_dist_flat=(inv_dist * np.float32(config.range_noise_m)).reshape(-1),
+        sensor_flat=np.tile(sensor_of_ray, 8 * s1),
+    )
+    for arr in vars(tables).values():
+        if isinstance(arr, np.ndarray):
+            arr.flags.writeable = False
+    return tables
+
+
 class DepthSensors:
     """Precomputed ray tables of the four depth sensors for one scene."""
 
@@ -497,48 +666,21 @@ class DepthSensors:
                 f"padded heightmap border {heights.pad_px} px x {px} m is narrower than the "
                 f"depth range {config.range_m} m"
             )
-        n_rays = int(config.rays_per_sensor)
-        fov = math.radians(config.fov_deg)
-        rel = -0.5 * fov + (np.arange(n_rays) + 0.5) * (fov / n_rays)
-        ray_rel = (SENSOR_CENTRES_RAD[:, None] + rel[None, :]).ravel()  # sensor-major
-        n_total = ray_rel.size
-        n_samples = math.floor((config.range_m - config.min_range_m) / config.sample_step_m) + 1
-        dist = config.min_range_m + config.sample_step_m * np.arange(n_samples)
-        self.n_samples = n_samples
-        self.n_rays = n_total
-        self.sensor_of_ray = np.repeat(np.arange(4, dtype=np.uint8), n_rays)
-
-        keep = _keep_masks(config, heights.px_per_cell, px, ray_rel.tobytes(), dist.tobytes())
-        # Tables per heading, [heading, sample, ray], with a virtual sample 0 at the robot's
-        # own pixel: it is never returned, and it keeps samples outside the scene (stored far
-        # below the floor) from ever being visible, so no bounds test is needed.
-        s1 = n_samples + 1
+        t = _ray_tables(config, heights.px_per_cell, px, heights.width_px)
+        self.n_samples = t.n_samples
+        self.n_rays = t.n_rays
+        self.sensor_of_ray = t.sensor_of_ray
+        s1 = t.n_samples + 1
+        n_total = t.n_rays
         self._s1 = s1
-        off = np.zeros((8, s1, n_total), dtype=np.intp)
-        inv_dist = np.empty((8, s1, n_total), dtype=np.float32)
-        inv_dist[:, 0] = 1.0 / (0.5 * px)
-        keep3 = np.zeros((8, s1, n_total), dtype=bool)
-        rel = np.zeros((8, s1, n_total, 3), dtype=np.float32)
-        for h in range(8):
-            dr, dc = _ray_pixels(h, ray_rel, dist, px)
-            off[h, 1:] = dr * heights.width_px + dc
-            d_px = np.maximum(np.hypot(dr, dc), 0.5)
-            inv_dist[h, 1:] = 1.0 / (d_px * px)
-            keep3[h, 1:] = keep[h].reshape(n_samples, n_total)
-            rel[h, 1:, :, 0] = dc * px
-            rel[h, 1:, :, 1] = dr * px
-        # Line of sight runs on [sample, robot, ray] batches (gathered as [:, headings]):
-        # numpy's elementwise loops over the shifted sample slices are then contiguous and
-        # about twice as fast as over a middle axis.
-        self._off = np.ascontiguousarray(off.transpose(1, 0, 2))
-        self._inv_dist = np.ascontiguousarray(inv_dist.transpose(1, 0, 2))
-        self._keep = np.ascontiguousarray(keep3.transpose(1, 0, 2))
-        self._keep_per_heading = keep3
-        # The cache kernel walks each ray's samples in turn: [heading, ray, sample] tables.
-        self._off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
-        self._inv_dist_hrs = np.ascontiguousarray(inv_dist.transpose(0, 2, 1))
-        self._keep_hrs = np.ascontiguousarray(keep3.transpose(0, 2, 1))
-        self._off_flat = off.reshape(-1)
+        self._off = t.off_shr
+        self._inv_dist = t.inv_dist_shr
+        self._keep = t.keep_shr
+        self._keep_per_heading = t.keep_hsr
+        self._off_hrs = t.off_hrs
+        self._inv_dist_hrs = t.inv_dist_hrs
+        self._keep_hrs = t.keep_hrs
+        self._off_flat = t.off_flat
         self._loc_dtype = np.int16 if s1 * n_total < 2**15 else np.int32
         self._cache: dict[int, np.ndarray] | None = (
             {} if config.visibility_cache_poses > 0 else None
@@ -548,10 +690,10 @@ class DepthSensors:
         """Scans answered from the visibility cache (poses seen before)."""
         self.cache_misses = 0
         """Scans whose line of sight was computed."""
-        self._rel_x_flat = np.ascontiguousarray(rel[..., 0]).reshape(-1)
-        self._rel_y_flat = np.ascontiguousarray(rel[..., 1]).reshape(-1)
-        self._sigma_inv_dist_flat = (inv_dist * np.float32(config.range_noise_m)).reshape(-1)
-        self._sensor_flat = np.tile(self.sensor_of_ray, 8 * s1)
+        self._rel_x_flat = t.rel_x_flat
+        self._rel_y_flat = t.rel_y_flat
+        self._sigma_inv_dist_flat = t.sigma_inv_dist_flat
+        self._sensor_flat = t.sensor_flat
         self.sensor_of_sample = self._sensor_flat
         """``uint8 [8 * S * R]``: sensor code of each table index ``heading * S * R + sample``."""
         ppc = heights.px_per_cell
@@ -630,12 +772,15 @@ class DepthSensors:
         return f, f // (s1 * self.n_rays)
 
     @staticmethod
-    def _normals(rng: np.random.Generator, n: int, table: np.ndarray | None) -> np.ndarray:
+    def _normals(
+        rng: np.random.Generator, n: int, table: np.ndarray | NoiseTable | None
+    ) -> np.ndarray:
         """``n`` standard normals (float32): a window of ``table`` at a random offset."""
-        if table is None or table.shape[0] < 2 * n:
+        size = _table_size(table)
+        if size < 2 * n:
             return rng.standard_normal(n, dtype=np.float32)
-        start = int(rng.integers(0, table.shape[0] - n + 1))
-        return table[start : start + n].copy()
+        start = int(rng.integers(0, size - n + 1))
+        return _table_upto(table, start + n)[start : start + n].copy()
 
     def cache_args(self, k: int) -> tuple:
         """The visibility cache's arrays and geometry, as :func:`_lookup_kernel` takes them
@@ -702,7 +847,7 @@ class DepthSensors:
         headings: np.ndarray,
         ids: np.ndarray,
         rng: np.random.Generator,
-        noise_table: np.ndarray | None,
+        noise_table: np.ndarray | NoiseTable | None,
         looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """A scan of the poses ``sel`` (rows of ``pixel``, ``origin``, ``headings``, ``ids``)
@@ -738,12 +883,14 @@ class DepthSensors:
 
     @staticmethod
     def _normal_window(
-        rng: np.random.Generator, n: int, table: np.ndarray | None
+        rng: np.random.Generator, n: int, table: np.ndarray | NoiseTable | None
     ) -> tuple[np.ndarray, int]:
         """:meth:`_normals` as ``(array, offset)`` without the copy (same draws from ``rng``)."""
-        if table is None or table.shape[0] < 2 * n:
+        size = _table_size(table)
+        if size < 2 * n:
             return rng.standard_normal(n, dtype=np.float32), 0
-        return table, int(rng.integers(0, table.shape[0] - n + 1))
+        start = int(rng.integers(0, size - n + 1))
+        return _table_upto(table, start + n), start
 
     def origin_of(self, row: int, col: int) -> tuple[int, float, float, float]:
         """Scalar :meth:`origins` of one cell: ``(pixel, x_m, y_m, z_m)`` (cheap per move)."""
@@ -797,7 +944,7 @@ class DepthSensors:
         rng: np.random.Generator,
         *,
         ins_error: np.ndarray | None = None,
-        noise_table: np.ndarray | None = None,
+        noise_table: np.ndarray | NoiseTable | None = None,
         looked_up: tuple[np.ndarray, np.ndarray, int, int, int] | None = None,
     ) -> DepthScan:
         """:meth:`scan` from precomputed :meth:`origins` (the world caches them per robot).
