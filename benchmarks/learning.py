@@ -23,6 +23,10 @@ tables choose), overall and per node. A bar plot of time per setting is written 
 ``--paired A B`` adds A - B mission by mission (same scene, robots, layout) with a paired
 t-test and a Wilcoxon signed-rank test.
 
+``--model NAME=FILE`` runs controller ``NAME`` (``paper`` or ``shielded``) with the model file
+``FILE`` instead of its shipped one; the file must record that controller's hierarchy
+configuration. Each mission's JSON line names the file and its SHA-256 (``"model"``).
+
 Run: ``.venv/bin/python benchmarks/learning.py`` (``--layouts 2`` for a shorter run,
 ``--workers 2`` to use both cores).
 """
@@ -30,9 +34,11 @@ Run: ``.venv/bin/python benchmarks/learning.py`` (``--layouts 2`` for a shorter 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +48,10 @@ from usarteam.control.choices import ChoiceCounter
 from usarteam.control.frontier import NearestFrontierExplorer
 from usarteam.control.hierarchy import PAPER_CONFIG, SHIELDED_CONFIG
 from usarteam.control.mission import MissionConfig, run_mission
+from usarteam.control.model import model_config
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
 from usarteam.experiments.metrics import coverage_pct, match_tags, victims_found_pct
+from usarteam.maxq.checkpoint import CheckpointError
 from usarteam.operators.scripted import ScriptedOperator
 from usarteam.scene import builtin_scene
 
@@ -51,23 +59,89 @@ CONTROLLERS = ("paper", "shielded", "zero-shielded", "zero-paper", "frontier")
 NODES = ("Root", "SSS", "NUR", "VI", "NG")
 
 
-def make_controller(name: str) -> tuple[Any, bool]:
-    """``(controller, with the scripted operator)`` for a controller name."""
+MODEL_CONTROLLERS = {"paper": PAPER_CONFIG, "shielded": SHIELDED_CONFIG}
+"""The controllers that run a trained model, and the hierarchy configuration each needs."""
+
+
+def make_controller(name: str, model: str | None = None) -> tuple[Any, bool]:
+    """``(controller, with the scripted operator)`` for a controller name; ``model``: a model
+    file in place of the shipped one (``paper`` and ``shielded`` only)."""
     if name == "frontier":
         return NearestFrontierExplorer(), False
-    cfg = {"paper": PAPER_CONFIG, "shielded": SHIELDED_CONFIG}[name.removeprefix("zero-")]
+    cfg = MODEL_CONTROLLERS[name.removeprefix("zero-")]
     if name.startswith("zero-"):
         return SemiAutonomousController(
             SemiConfig(hierarchy=cfg, learn_online=False), tables=None
         ), True
-    return SemiAutonomousController(SemiConfig(hierarchy=cfg)), True
+    tables = "shipped" if model is None else Path(model)
+    return SemiAutonomousController(SemiConfig(hierarchy=cfg), tables=tables), True
 
 
-def run_one(job: tuple[str, str, int, int, float]) -> dict[str, Any]:
-    """One mission: ``(controller, scene name, robots, layout seed, max time)``."""
+def parse_models(specs: list[str]) -> dict[str, str]:
+    """``NAME=FILE`` specs to ``{controller: file}``, each file checked against the
+    controller's hierarchy configuration.
+
+    Raises:
+        ValueError: On a malformed spec, a controller without a model, a missing or unreadable
+            file, or a file trained with another configuration (one line, naming the file).
+    """
+    models: dict[str, str] = {}
+    for spec in specs:
+        name, sep, file = spec.partition("=")
+        if not sep or not file:
+            raise ValueError(f"--model {spec}: expected NAME=FILE")
+        if name not in MODEL_CONTROLLERS:
+            raise ValueError(
+                f"--model {spec}: only {sorted(MODEL_CONTROLLERS)} run a model, not {name!r}"
+            )
+        if name in models:
+            raise ValueError(f"--model {spec}: a second model for {name!r}")
+        path = Path(file)
+        if not path.is_file():
+            raise ValueError(f"--model {spec}: no such model file")
+        try:
+            recorded = model_config(path)
+        except CheckpointError as exc:
+            raise ValueError(f"--model {spec}: {exc}") from None
+        want = MODEL_CONTROLLERS[name]
+        if recorded.identity() != want.identity():
+            raise ValueError(
+                f"--model {spec}: the file was trained with the {recorded.name!r} configuration"
+                f" ({recorded.identity()}), not {name!r}'s"
+            )
+        models[name] = str(path)
+    return models
+
+
+def model_record(path: str) -> dict[str, str]:
+    """What a mission's JSON line records of a model file: its path and SHA-256."""
+    return {"path": path, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+
+
+def mixed_models(rows: list[dict[str, Any]]) -> str | None:
+    """A one-line complaint if the missions of one controller ran with different models (the
+    shipped one and files, or two files), else ``None``: their means would mix two models."""
+    for name in dict.fromkeys(r["job"][0] for r in rows):
+        used = {
+            (r.get("model") or {}).get("sha256", "shipped") for r in rows if r["job"][0] == name
+        }
+        if len(used) > 1:
+            return (
+                f"{name}'s missions ran with {len(used)} different models "
+                f"({', '.join(sorted(u[:12] for u in used))}): give them in separate runs"
+            )
+    return None
+
+
+def run_one(
+    job: tuple[str, str, int, int, float], models: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """One mission: ``(controller, scene name, robots, layout seed, max time)``; ``models``:
+    model files in place of the shipped ones, by controller name."""
     name, scene_name, n, seed, max_time_s = job
     scene = builtin_scene(scene_name, seed=seed)
-    ctrl, with_operator = make_controller(name)
+    model = (models or {}).get(name)
+    ctrl, with_operator = make_controller(name, model)
     out = run_mission(
         scene,
         n,
@@ -86,6 +160,8 @@ def run_one(job: tuple[str, str, int, int, float]) -> dict[str, Any]:
         "help": int(sum(getattr(ctrl, "help_counts", {}).values())),
         "ended_by": out.ended_by,
     }
+    if model is not None:
+        row["model"] = model_record(model)
     counter: ChoiceCounter | None = getattr(ctrl, "choices", None)
     if counter is not None:
         t = counter.total()
@@ -182,11 +258,25 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="also compare controllers A and B mission by mission (same scene, robots, layout)",
     )
+    ap.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="run controller NAME (paper or shielded) with this model file (repeatable)",
+    )
     args = ap.parse_args(argv)
     bad = [c for c in args.controllers if c not in CONTROLLERS]
     if bad:
         print(f"learning.py: unknown controller(s) {bad}; valid: {list(CONTROLLERS)}")
         return 2
+    try:
+        models = parse_models(args.model)
+    except ValueError as exc:
+        print(f"learning.py: {exc}")
+        return 2
+    for name, path in models.items():
+        print(f"{name}: model {path}")
     settings = [("study", n) for n in args.sizes] + [("cluttered-96", n) for n in args.cluttered]
     jobs = [
         (name, f"study-{n}" if sc == "study" else sc, n, args.first_seed + k, args.max_time)
@@ -210,6 +300,10 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
         args.controllers = list(dict.fromkeys(r["job"][0] for r in rows))
+        mixed = mixed_models(rows)
+        if mixed:
+            print(f"learning.py: {mixed}")
+            return 2
         seeds = sorted({r["job"][3] for r in rows})
         args.first_seed, args.layouts = seeds[0], len(seeds)
         jobs = []
@@ -225,12 +319,12 @@ def main(argv: list[str] | None = None) -> int:
         task = bar.add_task("missions", total=len(jobs))
         if args.workers > 1:
             with ProcessPoolExecutor(args.workers) as pool:
-                for r in pool.map(run_one, jobs):
+                for r in pool.map(partial(run_one, models=models), jobs):
                     keep(r)
                     bar.advance(task)
         else:
             for job in jobs:
-                keep(run_one(job))
+                keep(run_one(job, models))
                 bar.advance(task)
     results: dict[tuple[str, int, str], dict[str, Any]] = {}
     for sc, n in settings:
