@@ -46,9 +46,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/perception.py
 
 # The shipped MAXQ models (src/usarteam/data/), made by the training command: the shielded
-# configuration (every shield on) and the paper configuration (no shield).
+# configuration (every shield on) and the paper configuration (no shield). The shielded seed is
+# the one selected on the tuning layouts (benchmarks/model_selection.py, docs/control.md).
 model: $(STAMP)
-	$(BIN)/python -m usarteam.control.training --config shielded --robots 10 --trials 30 --seed 0 \
+	$(BIN)/python -m usarteam.control.training --config shielded --robots 10 --trials 30 --seed 2 \
 		--out src/usarteam/data/maxq_team.maxq.json \
 		--csv $(OUT)/train/maxq_team.csv --png $(OUT)/train/maxq_team.png
 	$(BIN)/python -m usarteam.control.training --config paper --robots 10 --trials 60 --seed 0 \

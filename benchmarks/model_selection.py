@@ -116,7 +116,7 @@ def _print(out: dict[str, dict[str, Any]], chosen: str | None, reference: str) -
     )
     for label, s in out.items():
         print(
-            f"{label:<10} {s['study_time']:>12.1f} {s['study_victims']:>16.1f} "
+            f"{label:<10} {s['study_time']:>12.1f} {s['study_victims']:>16.2f} "
             f"{'yes' if s['full_coverage'] else 'no':>15} {'yes' if s['eligible'] else 'no':>9}"
         )
     print(

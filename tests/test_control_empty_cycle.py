@@ -1,34 +1,33 @@
 """The empty-cycle rule: a robot whose every Root option ends at once waits instead of looping.
 
-The ratio study's trials could stop on the controller's zero-time guard (Select -> Standby ->
-ESS over and over). Trial ``P02/semi/10`` of that design, with the shipped model and the
-default ``SemiConfig``, reaches that state (7 times): the rule must turn it into waits and let
-the mission finish. A change of the model or of what perception maps can move the state to
-another trial; ``controller.empty_cycles`` finds it.
+A robot can reach the state where Select -> Standby -> ESS ends at once over and over (no
+simulated time passing): the rule turns it into waits and lets the mission finish. With the
+shipped model and the default ``SemiConfig``, the 15-robot mission on ``study-15`` layout 7
+(scene and mission seed 7, the scripted operator) reaches that state (10 times). A change of
+the model or of what perception maps can move the state to another mission;
+``controller.empty_cycles`` finds it.
 """
 
 from __future__ import annotations
 
-from usarteam.control.mission import MissionConfig
+from usarteam.control.mission import MissionConfig, run_mission
 from usarteam.control.semi import SemiAutonomousController, SemiConfig
-from usarteam.experiments.design import design_for, experiment_scene
-from usarteam.experiments.trial import run_trial
-from usarteam.operators import make_operator
+from usarteam.experiments.metrics import coverage_pct
+from usarteam.operators.scripted import ScriptedOperator
+from usarteam.scene import builtin_scene
 
 
-def test_the_study_trial_that_looped_now_finishes() -> None:
-    spec = next(s for s in design_for("ratio").trials if s.key == "P02/semi/10")
+def test_a_mission_that_reaches_the_empty_cycle_finishes() -> None:
+    scene = builtin_scene("study-15", seed=7)
     controller = SemiAutonomousController(SemiConfig())
-    operator = make_operator("semi", spec.profile.at_trial(spec.order))
-    trial = run_trial(
-        experiment_scene(spec.scene, spec.scene_seed),
-        spec.robots,
-        "semi",
-        spec.seed,
-        controller=controller,
-        operator=operator,
-        config=MissionConfig(max_time_s=spec.max_time_s, record_trails=False),
+    out = run_mission(
+        scene,
+        15,
+        controller,
+        seed=7,
+        operator=ScriptedOperator(),
+        config=MissionConfig(max_time_s=1500.0, record_trails=False),
     )
-    assert controller.empty_cycles >= 1  # the rule fired where the guard used to stop it
-    assert trial.metrics.ended_by == "controller"
-    assert trial.metrics.coverage_pct == 100.0
+    assert controller.empty_cycles >= 1  # the rule fired where the zero-time guard would stop
+    assert out.ended_by == "controller"
+    assert coverage_pct(scene, out.team_map.merged) == 100.0

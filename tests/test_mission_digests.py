@@ -22,9 +22,9 @@ from usarteam.world.types import Primitive
 
 # (scene, robots, mode, seed) -> (metrics digest, map digest, trails digest)
 DIGESTS = {
-    ("default", 10, "semi", 0): ("7f7828e68ab6e962", "f1565e64d3bb44d8", "c0c347f609d73083"),
+    ("default", 10, "semi", 0): ("30201c2d4c07a956", "100a4387b03eb5bf", "464002ba63e0a0b0"),
     ("default", 10, "frontier", 0): ("8a04b78ba724eb08", "8c17660d3a0a4dca", "1752430b81b4bf24"),
-    ("study-5", 5, "semi", 1): ("139423af4e907767", "753b93274cb16c85", "7c67de47ca8fdba4"),
+    ("study-5", 5, "semi", 1): ("6b8e084019aa9aae", "47eb17971d7f1f5e", "d444375ccf1c545b"),
 }
 
 
