@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from test_envs_kernels_exact import _feed  # the digest feed the env kernels' test uses
 from usarteam.envs import _kernels as kern
 from usarteam.envs import core
 from usarteam.envs.core import NO_DIRECTION, RescueSim
@@ -36,21 +37,6 @@ _OUTCOME = {
     "duration_s": np.float64,
     "new_cells": np.int64,
 }
-
-
-def _feed(h: Any, o: Any) -> None:
-    if isinstance(o, dict):
-        for k in sorted(o):
-            h.update(str(k).encode())
-            _feed(h, o[k])
-    elif isinstance(o, (list, tuple)):
-        for x in o:
-            _feed(h, x)
-    elif isinstance(o, np.ndarray):
-        h.update(str(o.dtype).encode())
-        h.update(np.ascontiguousarray(o).tobytes())
-    else:
-        h.update(repr(o).encode())
 
 
 def _explorer_actions(sim: RescueSim, rng: np.random.Generator) -> np.ndarray:
