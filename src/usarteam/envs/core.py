@@ -319,6 +319,17 @@ class RescueSim:
             cmd["cost_to"],
         )
         self._c_start = cmd["start_s"]
+        # The eight in the kernels' argument order (command context: direction .. start).
+        self._ctx8 = (
+            self._c_direction,
+            self._c_heading,
+            self._c_row,
+            self._c_col,
+            self._c_front,
+            self._c_cost,
+            self._c_cost_to,
+            self._c_start,
+        )
         self._outcome: dict[str, np.ndarray] | None = None  # see bind()
         # The default reward's weights, scored in the transitions kernel (same arithmetic).
         self._exploration_weights: np.ndarray | None = None
@@ -590,14 +601,7 @@ class RescueSim:
             self._dist,
             self.world.time_s,
             HEADING_DELTAS,
-            self._c_direction,
-            self._c_heading,
-            self._c_row,
-            self._c_col,
-            self._c_front,
-            self._c_cost,
-            self._c_cost_to,
-            self._c_start,
+            *self._ctx8,
             obs["busy"],
             obs["action_mask"],
             BUSY_MASK,
@@ -697,16 +701,7 @@ class RescueSim:
         if out is None:
             out = self._no_outcome
         obs8 = tuple(obs[k] for k in _OBS_KEYS)
-        ctx8 = (
-            self._c_direction,
-            self._c_heading,
-            self._c_row,
-            self._c_col,
-            self._c_front,
-            self._c_cost,
-            self._c_cost_to,
-            self._c_start,
-        )
+        ctx8 = self._ctx8
         outs = (
             out["reward"],
             out["busy"],
@@ -721,14 +716,7 @@ class RescueSim:
             obs["neighbours"],
             obs["robots_adjacent"],
             HEADING_DELTAS,
-            self._c_direction,
-            self._c_heading,
-            self._c_row,
-            self._c_col,
-            self._c_front,
-            self._c_cost,
-            self._c_cost_to,
-            self._c_start,
+            *self._ctx8,
             obs["busy"],
             obs["action_mask"],
             BUSY_MASK,
@@ -943,14 +931,7 @@ class RescueSim:
             self._faced,
             self._w_heads,
             result.time_s,
-            self._c_direction,
-            self._c_heading,
-            self._c_row,
-            self._c_col,
-            self._c_front,
-            self._c_cost,
-            self._c_cost_to,
-            self._c_start,
+            *self._ctx8,
             self._bonus_used,
             self._new_cells,
             tag_new,
