@@ -214,3 +214,46 @@ def test_a_tag_next_to_a_candidate_settles_it():
     ctrl.features.tm.tag(r0, c0 + 3, 1)  # e.g. the operator tagged it through robot 1
     ctrl._settle_tagged()
     assert ctrl.claimed_candidate(0) is None and ctrl.candidates[0].resolved
+
+
+class _GiveUpAll(SemiAutonomousController):
+    """Its first end check finds every frontier given up by the whole team (as after help
+    requests nobody served)."""
+
+    gave_up_at_s: float | None = None
+
+    def finished(self, view):
+        if self.gave_up_at_s is None and view.time_s >= 5.0:
+            self.gave_up_at_s = view.time_s
+            self.features.refresh(view.rows, view.cols, view.time_s)
+            self.features.dead[:] = True
+            self.features.invalidate()
+        return super().finished(view)
+
+
+def test_revisit_given_up_opens_the_teams_given_up_frontiers_before_ending():
+    from usarteam.scene.truth import coverage_pct
+
+    scene = _scene()
+    runs = {}
+    for revisits in (0, 1):
+        ctrl = _GiveUpAll(SemiConfig(camera=False, revisit_given_up=revisits), tables=None)
+        out = run_mission(scene, 2, ctrl, seed=3, config=MissionConfig(max_time_s=400.0))
+        runs[revisits] = (out, ctrl)
+    off, ctrl_off = runs[0]
+    on, ctrl_on = runs[1]
+    # Off: the mission ends at the first check after the give-up, with the scene unexplored.
+    assert off.ended_by == "controller"
+    assert off.time_s < ctrl_off.gave_up_at_s + 2.0
+    # On: the given-up frontiers were opened again once and explored.
+    assert ctrl_on._revisits == 1
+    assert not ctrl_on.features.dead.all()
+    assert on.time_s > off.time_s + 20.0
+    assert coverage_pct(scene, on.team_map.merged) > coverage_pct(scene, off.team_map.merged) + 10
+
+
+def test_revisit_given_up_must_not_be_negative():
+    import pytest
+
+    with pytest.raises(ValueError, match="revisit_given_up must be >= 0, actual value: -1"):
+        SemiConfig(revisit_given_up=-1)

@@ -49,6 +49,11 @@ class SemiConfig:
     or nobody at the console (``operator_present`` false): decide at once."""
     avoid_s: float = 60.0
     """How long a robot leaves a target it gave up on (and the cells around it) alone."""
+    revisit_given_up: int = 1
+    """The ``revisit_given_up`` end rule: when no robot can reach a live frontier any more
+    but some robot can reach a frontier the whole team gave up on (a help request about it
+    timed out unserved), those frontiers are opened again instead of ending the mission, at
+    most this many times per mission. ``0``: the mission ends with them unexplored."""
     join_gain_fraction: float = 0.5
     """With the ``join_gain`` shield on: of the sub-scenes Root may be offered, only those
     where the robot saves at least this fraction of the best saving of the search (see
@@ -86,6 +91,11 @@ class SemiConfig:
             value = getattr(self, name)
             if value < 1:
                 raise ValueError(f"SemiConfig.{name} must be >= 1, actual value: {value!r}")
+        revisits = self.revisit_given_up
+        if revisits < 0:
+            raise ValueError(
+                f"SemiConfig.revisit_given_up must be >= 0, actual value: {revisits!r}"
+            )
         frac = self.join_gain_fraction
         if not 0.0 <= frac <= 1.0:
             raise ValueError(

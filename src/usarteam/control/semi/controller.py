@@ -190,6 +190,8 @@ class SemiAutonomousController(
         for m in self.memory:
             m.collisions = deque(maxlen=cfg.collision_window)
         self.candidates = []
+        self._revisits = 0
+        """Times the ``revisit_given_up`` end rule opened given-up frontiers again."""
         self._requests = []
         self._taken: set[int] = set()
         self._next_request_id = 0
@@ -449,9 +451,26 @@ class SemiAutonomousController(
             return False
         # Frontiers a robot gave up on for a while still count: the mission is over only when
         # no robot can reach any frontier at all.
-        return not any(
-            self._own_candidates(i) or f.reachable_for(i).any() for i in range(self.n_robots)
-        )
+        if any(self._own_candidates(i) or f.reachable_for(i).any() for i in range(self.n_robots)):
+            return False
+        return not self._revisit_given_up()
+
+    def _revisit_given_up(self) -> bool:
+        """The ``revisit_given_up`` end rule (``SemiConfig.revisit_given_up``): open the
+        frontiers the team gave up on again if some robot can reach one; ``True`` if it did."""
+        f = self.features
+        if self._revisits >= self.config.revisit_given_up or not f.dead.any():
+            return False
+        dead = f.dead.copy()
+        f.dead[:] = False
+        f.invalidate()
+        if any(f.reachable_for(i).any() for i in range(self.n_robots)):
+            self._revisits += 1
+            self._work = {}
+            return True
+        f.dead[:] = dead
+        f.invalidate()
+        return False
 
     def mode(self, robot: int) -> Mode:
         return Mode.MAN if self.memory[robot].man else Mode.AUTO
