@@ -124,6 +124,9 @@ def test_step_team_matches_command_many_and_advance_and_the_numpy_reference(
     assert fused == unfused == reference
     assert steps == steps_u == steps_r
     assert n_fused >= steps - 2  # the fused kernels ran (all but the first steps)
+    # The map step's kernel ran on every step, the first after the reset too (its map
+    # version is the reset's mark_visited, not the plan's: the kernel compares the grids).
+    assert len(states) == steps
     assert n_ref == 0  # and the reference did not
     assert steps < 1500  # the mission ended
     assert (2 in states) == scipy

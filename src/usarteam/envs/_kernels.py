@@ -475,9 +475,9 @@ def command_step_kernel(actions, dist, time_s, o_direction, o_neighbours, o_adja
 
 @njit
 def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row, t_col, t_cls,
-                    apply_cap, overlay, raw_frontier, dist, rows, cols, heads, env_now, target,
-                    n_done, visited_flat, visited_any_flat, robot_cls_flat, votes_flat,
-                    merged_flat, victim_flat, vote_weights, map_deltas, n_robots, cap,
+                    apply_cap, overlay, raw_frontier, dist, before, stale, rows, cols, heads,
+                    env_now, target, n_done, visited_flat, visited_any_flat, robot_cls_flat,
+                    votes_flat, merged_flat, victim_flat, vote_weights, map_deltas, n_robots, cap,
                     bump_votes, merged, visited_any, tagged, cand_conf, victim_at, found,
                     plan_copy, new_cells, climb_cost, accessible_cells, exclude_visited,
                     traversable, cost, frontier, passable, scratch, half_len, d_row, d_col,
@@ -493,8 +493,11 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
     the plan (``RescueSim._refresh_plan``), then :func:`tail_kernel` (observations, reward
     facts with the default reward, the dense outcome rows).
 
-    The caller has checked that the plan's copy is the map before this update (its map
-    version is the map's). Per completed robot ``i`` it writes ``flags[:, i]`` (entered
+    ``before`` is the merged map before this update: the plan's copy when its map version is
+    the map's (``stale`` false), a copy of the map otherwise (``stale``: a call since the plan
+    may have changed the grid, e.g. ``TeamMap.mark_visited`` at a reset, so the plan's copy
+    is compared with the map whatever this update does, as ``_refresh_plan`` does on a
+    version it has not seen). Per completed robot ``i`` it writes ``flags[:, i]`` (entered
     unvisited, the tag found a new victim, the tag's victim was found before, a new tag on
     the map, a new victim cell, faced unvisited) and ``reward_rows[i]``. Returns ``(state,
     map_calls, n_found, fresh, known, raw_frontier, replanned, dist, reachable)``: ``state``
@@ -564,10 +567,10 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
             tag_victim[i] = not victim_flat[cell]
             victim_flat[cell] = True
             merged_flat[cell] = 4
-    new_cells_kernel(t_robot, t_row, t_col, plan_copy, new_cells)
+    new_cells_kernel(t_robot, t_row, t_col, before, new_cells)
     # The plan (RescueSim._refresh_plan on a valid plan copy).
     fresh = False
-    if calls:
+    if calls or stale:
         fresh = sync_kernel(merged, plan_copy)
     known = 0
     if fresh:

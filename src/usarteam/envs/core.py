@@ -770,8 +770,13 @@ class RescueSim:
         env_before = self._w_env_collisions.copy()
         n_tags_before = len(w.tags)
         result = w.advance()
-        if not (self._plan_valid and tm.version == self._plan_map_version):
+        if not self._plan_valid:
             return self._after_world(result, env_before, n_tags_before).time_s
+        # A map call since the plan (mark_visited at a reset): the kernel compares the plan's
+        # copy with the map and counts new cells on the map before this update, as
+        # _after_world does then.
+        stale = tm.version != self._plan_map_version
+        before = self._merged_v.copy() if stale else self._plan_copy
         terrain = classify_terrain(
             result.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
         )
@@ -801,6 +806,8 @@ class RescueSim:
             *tm.kernel_update_flags(),
             self._raw_frontier,
             self._dist,
+            before,
+            stale,
             *static,
         )
         if state == 1:  # an entry out of range: the numpy path raises as the map does

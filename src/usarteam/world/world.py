@@ -236,13 +236,6 @@ class World:
             self._noise_of = self._noise_seed
         return self._noise_table
 
-    @property
-    def _noise(self) -> np.ndarray | None:
-        """The whole range-noise table of ``_noise_seed``
-        (:func:`~usarteam.world.sensors.make_noise_table`'s values)."""
-        table = self._noise_lazy()
-        return None if table is None else table.upto(table.size)
-
     def _ticks(self, duration_s: float) -> int:
         return max(1, round(duration_s / self._quantum_s))
 
@@ -833,7 +826,7 @@ class World:
                 self._ids32.take(robots),
                 self._rng,
                 ins_error=err,
-                noise_table=self._noise,
+                noise_table=self._noise_lazy(),
                 looked_up=looked_up,
             )
         else:
@@ -844,7 +837,7 @@ class World:
                 self._headings,
                 self._ids32,
                 self._rng,
-                self._noise,
+                self._noise_lazy(),
                 looked_up=looked_up,
             )
         return StepResult(time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan)
