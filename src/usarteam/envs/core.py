@@ -412,15 +412,17 @@ class RescueSim:
         each robot's newly known cells (cells its scan classified that the map had not known)."""
         tm = self.team_map
         # The plan's copy is the merged map before this update while the map's version is
-        # the one the copy was taken at.
-        copy_is_before = jit.enabled() and self._plan_valid and tm.version == self._plan_map_version
-        if not copy_is_before:
+        # the one the copy was taken at; otherwise (no plan yet at a reset, or the reset's
+        # mark_visited after its plan) the kernel reads a copy of the map.
+        kernels = jit.enabled()
+        if kernels:
+            copy_is_before = self._plan_valid and tm.version == self._plan_map_version
+            before = self._plan_copy if copy_is_before else tm.merged.copy()
+        else:
             unknown_before = tm.merged == CellClass.UNKNOWN
         terrain, _ = fold_step(self.world, tm, result, env_before)
-        if copy_is_before:
-            kern.new_cells_kernel(
-                terrain.robot, terrain.row, terrain.col, self._plan_copy, self._new_cells
-            )
+        if kernels:
+            kern.new_cells_kernel(terrain.robot, terrain.row, terrain.col, before, self._new_cells)
         elif len(terrain):
             fresh = unknown_before[terrain.row, terrain.col]
             self._new_cells[...] = np.bincount(terrain.robot[fresh], minlength=self.n_robots)
