@@ -83,8 +83,9 @@ def njit(func: Callable[..., Any] | None = None, *, inline: bool = False) -> Any
         error_model="numpy",
         inline="always" if inline else "never",
     )(func)
-    # What ``cache=True`` does (``Dispatcher.enable_caching``), with the stamp of the reach.
-    kernel._cache = _ReachCache(kernel.py_func)
+    if _is_kernel(kernel):  # not under NUMBA_DISABLE_JIT, where numba returns ``func``
+        # What ``cache=True`` does (``Dispatcher.enable_caching``), with the reach's stamp.
+        kernel._cache = _ReachCache(kernel.py_func)
     return kernel
 
 
