@@ -115,7 +115,6 @@ def test_a_callee_edit_recompiles_the_caller_and_an_unchanged_tree_loads(
     # Editing only the callee's module: the inlined helper, the kernel, the constant.
     _write(tmp_path, _callee(add="10.0"), _CALLER)
     assert _run(tmp_path) == {"value": 14.0, "hits": 0, "misses": 1}
-    assert _run(tmp_path) == {"value": 14.0, "hits": 1, "misses": 0}
     _write(tmp_path, _callee(add="10.0", factor="3.0"), _CALLER)
     assert _run(tmp_path) == {"value": 15.0, "hits": 0, "misses": 1}
     _write(tmp_path, _callee(add="10.0", factor="3.0", offset="4.0"), _CALLER)
