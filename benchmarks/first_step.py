@@ -8,12 +8,19 @@ of step 1, the mean of steps 2 to ``--steps`` and their ratio. The envs: ``usart
 ``advance``) and the batched env (``BatchedRescue``, 1 world x 5 robots, ``step_arrays``: the
 fused ``RescueSim.step_team``), all on ``default``, kernels on.
 
+``--pinned`` keeps one layout (``scene_seed=5``): each reset re-seeds the world on the layout
+already built instead of generating and building a new one.
+
+``--where`` adds the part of each mean spent drawing the range-noise table (a CPU timer around
+``usarteam.world.sensors._ziggurat_f32_kernel``, which ``NoiseTable`` calls when a window first
+reaches values not drawn yet).
+
 ``--baseline DIR`` runs the same in a subprocess on the package in ``DIR`` (``src/`` of another
 revision, through ``PYTHONPATH``), alternating with this checkout ``--rounds`` times, so both
 see the same load; the figures are the medians over the rounds.
 
 Run: ``.venv/bin/python benchmarks/first_step.py [--resets 30] [--steps 50] [--rounds 3]
-[--baseline DIR]``
+[--baseline DIR] [--where] [--pinned]``
 """
 
 from __future__ import annotations
@@ -31,16 +38,30 @@ import numpy as np
 ENVS = ("Rescue-v0", "team env", "batched env")
 
 
-def measure(resets: int, steps: int) -> dict[str, list[float]]:
-    """``{env: [mean CPU us of step 1, mean CPU us of steps 2..steps]}`` in this process."""
+def measure(resets: int, steps: int, where: bool, pinned: bool) -> dict[str, list[float]]:
+    """``{env: [mean CPU us of step 1, mean of steps 2..steps]}`` in this process, then (with
+    ``where``) the same two means of the noise table's draws."""
     from usarteam.envs.batched import BatchedRescue
     from usarteam.envs.rescue import RescueEnv
     from usarteam.envs.rescue_team import RescueTeamEnv
+    from usarteam.world import sensors
+
+    drawn = [0]  # CPU ns drawing the noise table since the last reset of the counter
+    if where:
+        draw = sensors._ziggurat_f32_kernel
+
+        def timed(*args: object) -> None:
+            c0 = time.process_time_ns()
+            draw(*args)
+            drawn[0] += time.process_time_ns() - c0
+
+        sensors._ziggurat_f32_kernel = timed
 
     rng = np.random.default_rng(0)
-    single = RescueEnv("default")
-    team = RescueTeamEnv("default", 5)
-    batch = BatchedRescue(1, "default", 5)
+    layout = {"scene_seed": 5} if pinned else {}
+    single = RescueEnv("default", **layout)
+    team = RescueTeamEnv("default", 5, **layout)
+    batch = BatchedRescue(1, "default", 5, **layout)
 
     def step_single() -> bool:
         _, _, term, trunc, _ = single.step(int(rng.integers(0, 6)))
@@ -67,15 +88,20 @@ def measure(resets: int, steps: int) -> dict[str, list[float]]:
             step()
         first: list[int] = []
         later: list[int] = []
+        first_noise: list[int] = []
+        later_noise: list[int] = []
         for k in range(resets):
             reset(12000 + k)
             for i in range(steps):
+                drawn[0] = 0
                 c0 = time.process_time_ns()
                 done = step()
                 (first if i == 0 else later).append(time.process_time_ns() - c0)
+                (first_noise if i == 0 else later_noise).append(drawn[0])
                 if done:
                     break
-        out[name] = [float(np.mean(first)) / 1e3, float(np.mean(later)) / 1e3]
+        means = [np.mean(first), np.mean(later), np.mean(first_noise), np.mean(later_noise)]
+        out[name] = [float(m) / 1e3 for m in means]
     return out
 
 
@@ -85,10 +111,12 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--rounds", type=int, default=3, help="alternations with --baseline")
     ap.add_argument("--baseline", help="src/ directory of another revision to alternate with")
+    ap.add_argument("--where", action="store_true", help="the noise table's part of each mean")
+    ap.add_argument("--pinned", action="store_true", help="one layout (scene_seed=5)")
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.json:  # a subprocess
-        print(json.dumps(measure(args.resets, args.steps)))
+        print(json.dumps(measure(args.resets, args.steps, args.where, args.pinned)))
         return
     packages: dict[str, str | None] = {"this checkout": None}
     if args.baseline:
@@ -101,20 +129,29 @@ def main() -> None:
             if src is not None:
                 env["PYTHONPATH"] = src
             cmd = [sys.executable, __file__, "--json", "--resets", str(args.resets)]
-            cmd += ["--steps", str(args.steps)]
+            cmd += ["--steps", str(args.steps)] + (["--where"] if args.where else [])
+            cmd += ["--pinned"] if args.pinned else []
             out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
             runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
     print(
-        f"load average {os.getloadavg()[0]:.1f}; CPU us per step, {args.resets} fresh resets, "
+        f"load average {os.getloadavg()[0]:.1f}; CPU us per step, {args.resets} "
+        f"{'resets on one layout' if args.pinned else 'fresh resets'}, "
         f"median of {rounds} round(s)"
     )
-    print(f"{'package':<14} {'env':<12} {'step 1':>8} {'steps 2-' + str(args.steps):>11} "
-          f"{'ratio':>6}")  # fmt: skip
+    later_label = f"steps 2-{args.steps}"
+    head = f"{'package':<14} {'env':<12} {'step 1':>8} {later_label:>11} {'ratio':>6}"
+    if args.where:
+        head += f" {'noise, step 1':>14} {'noise, later':>13}"
+    print(head)
     for name, rows in runs.items():
         for env_name in ENVS:
-            first = statistics.median(r[env_name][0] for r in rows)
-            later = statistics.median(r[env_name][1] for r in rows)
-            print(f"{name:<14} {env_name:<12} {first:>8.1f} {later:>11.1f} {first / later:>6.2f}")
+            first, later, first_noise, later_noise = (
+                statistics.median(r[env_name][j] for r in rows) for j in range(4)
+            )
+            line = f"{name:<14} {env_name:<12} {first:>8.1f} {later:>11.1f} {first / later:>6.2f}"
+            if args.where:
+                line += f" {first_noise:>14.1f} {later_noise:>13.1f}"
+            print(line)
 
 
 if __name__ == "__main__":
