@@ -174,7 +174,7 @@ def _function_part(func: types.FunctionType, package: str) -> tuple[str, list[ty
         if _is_kernel(value):
             children.append(value.py_func)
         elif isinstance(value, types.FunctionType):
-            if value.__module__.split(".")[0] == package:
+            if (value.__module__ or "").split(".")[0] == package:
                 children.append(value)
         elif isinstance(value, tuple | list):
             values += [(f"{name}[{i}]", v) for i, v in enumerate(value) if callable(v)]
@@ -185,7 +185,7 @@ def _function_part(func: types.FunctionType, package: str) -> tuple[str, list[ty
 
 def _walk(func: types.FunctionType) -> dict[str, str]:
     """``{qualified name: digest of its part}`` of ``func`` and every function it reaches."""
-    package = func.__module__.split(".")[0]
+    package = (func.__module__ or "").split(".")[0]
     found: dict[int, tuple[str, str]] = {}
     todo = [func]
     while todo:
