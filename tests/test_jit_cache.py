@@ -154,3 +154,34 @@ def test_the_reach_of_the_fused_and_world_kernels() -> None:
     assert jit.reach_digest(_kernels.map_step_kernel) == jit.reach_digest(
         _kernels.map_step_kernel.py_func
     )
+
+
+_DIGESTS = """\
+import json
+from usarteam import jit
+from usarteam.envs import _kernels
+from usarteam.scene import kernels
+from usarteam.world import camera, world
+
+out = {}
+for module in (_kernels, kernels, camera, world):
+    for name, value in sorted(vars(module).items()):
+        if hasattr(value, "py_func") and value.py_func.__module__ == module.__name__:
+            out[f"{module.__name__}.{name}"] = jit.reach_digest(value)
+print(json.dumps(out))
+"""
+
+
+def test_the_stamps_are_the_same_in_every_process() -> None:
+    """The digests of the package's kernels do not depend on the process (string hashing,
+    object ids): two processes with other hash seeds give the same ones (else no process
+    would ever load another's cache)."""
+    digests = []
+    for seed in ("1", "2"):
+        env = dict(os.environ, PYTHONHASHSEED=seed, USARTEAM_NUMBA="1")
+        out = subprocess.run(
+            [sys.executable, "-c", _DIGESTS], env=env, capture_output=True, text=True, check=True
+        )
+        digests.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert len(digests[0]) > 30
+    assert digests[0] == digests[1]
