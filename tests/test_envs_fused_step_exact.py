@@ -156,3 +156,50 @@ def test_step_team_raises_what_command_many_raises() -> None:
         errors.append(str(err.value))
         assert sim.world.busy_robots().size == 0  # nothing was started
     assert errors[0] == errors[1]
+
+
+def test_a_map_call_between_steps_keeps_the_fused_step_exact(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A ``TeamMap`` call between two steps (here ``mark_visited`` on a random cell every
+    seventh step) leaves the plan's map version behind the map's, as a reset does: the fused
+    step still runs and gives what ``command_many`` + ``advance`` and the numpy reference give."""
+    step_kernel = kern.map_step_kernel
+    calls = [0]
+
+    def counted(*args: Any) -> tuple:
+        calls[0] += 1
+        return step_kernel(*args)
+
+    monkeypatch.setattr(kern, "map_step_kernel", counted)
+
+    def mission(fused: bool) -> tuple[str, int]:
+        sim = RescueSim(builtin_scene("default"), 3, WorldConfig())
+        sim.reset(11)
+        h = hashlib.sha256()
+        rng, poke = np.random.default_rng(4), np.random.default_rng(9)
+        rows, cols = sim.scene.shape
+        t = 0
+        for t in range(300):
+            if t % 7 == 3:
+                cell = (np.array([poke.integers(rows)]), np.array([poke.integers(cols)]))
+                sim.team_map.mark_visited(np.array([0]), *cell)
+            acts = _explorer_actions(sim, rng)
+            if fused:
+                _feed(h, sim.step_team(acts))
+            else:
+                idle = sim.world.idle_robots()
+                sim.command_many(idle, acts[idle])
+                _feed(h, sim.advance().time_s)
+            _feed(h, sim.stacked_observations())
+            _feed(h, (sim.coverage(), sim.mission_over, sim.victims_found))
+            if sim.mission_over:
+                break
+        _feed(h, sim.get_state())
+        return h.hexdigest(), t + 1
+
+    fused, steps = mission(True)
+    assert calls[0] == steps
+    assert mission(False) == (fused, steps)
+    with jit.numpy_only():
+        assert mission(True) == (fused, steps)
