@@ -412,15 +412,17 @@ class RescueSim:
         each robot's newly known cells (cells its scan classified that the map had not known)."""
         tm = self.team_map
         # The plan's copy is the merged map before this update while the map's version is
-        # the one the copy was taken at.
-        copy_is_before = jit.enabled() and self._plan_valid and tm.version == self._plan_map_version
-        if not copy_is_before:
+        # the one the copy was taken at; otherwise (no plan yet at a reset, or the reset's
+        # mark_visited after its plan) the kernel reads a copy of the map.
+        kernels = jit.enabled()
+        if kernels:
+            copy_is_before = self._plan_valid and tm.version == self._plan_map_version
+            before = self._plan_copy if copy_is_before else tm.merged.copy()
+        else:
             unknown_before = tm.merged == CellClass.UNKNOWN
         terrain, _ = fold_step(self.world, tm, result, env_before)
-        if copy_is_before:
-            kern.new_cells_kernel(
-                terrain.robot, terrain.row, terrain.col, self._plan_copy, self._new_cells
-            )
+        if kernels:
+            kern.new_cells_kernel(terrain.robot, terrain.row, terrain.col, before, self._new_cells)
         elif len(terrain):
             fresh = unknown_before[terrain.row, terrain.col]
             self._new_cells[...] = np.bincount(terrain.robot[fresh], minlength=self.n_robots)
@@ -770,8 +772,13 @@ class RescueSim:
         env_before = self._w_env_collisions.copy()
         n_tags_before = len(w.tags)
         result = w.advance()
-        if not (self._plan_valid and tm.version == self._plan_map_version):
+        if not self._plan_valid:
             return self._after_world(result, env_before, n_tags_before).time_s
+        # A map call since the plan (mark_visited at a reset): the kernel compares the plan's
+        # copy with the map and counts new cells on the map before this update, as
+        # _after_world does then.
+        stale = tm.version != self._plan_map_version
+        before = self._merged_v.copy() if stale else self._plan_copy
         terrain = classify_terrain(
             result.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
         )
@@ -801,6 +808,8 @@ class RescueSim:
             *tm.kernel_update_flags(),
             self._raw_frontier,
             self._dist,
+            before,
+            stale,
             *static,
         )
         if state == 1:  # an entry out of range: the numpy path raises as the map does
