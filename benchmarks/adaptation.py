@@ -295,21 +295,22 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for key in ("time_s", "help", "collisions", "victims", "coverage"):
         lrn, frz = curves[f"learning:{key}"], curves[f"frozen:{key}"]
-        d = lrn - frz
+        # The paired counts are over the same missions as the difference: the second half.
+        d = (lrn - frz)[:, half:]
         print(
             f"{key:<10} learning first/second half {lrn[:, :half].mean():8.1f} / "
             f"{lrn[:, half:].mean():8.1f}   frozen {frz[:, :half].mean():8.1f} / "
-            f"{frz[:, half:].mean():8.1f}   learning - frozen, 2nd half {d[:, half:].mean():+7.1f} "
+            f"{frz[:, half:].mean():8.1f}   learning - frozen, 2nd half {d.mean():+7.1f} "
             f"(lower in {int((d < 0).sum())}, equal in {int((d == 0).sum())}, higher in "
             f"{int((d > 0).sum())} of {d.size} missions)"
         )
         if "constant" in args.modes:
             con = curves[f"constant:{key}"]
-            dc = con - frz
+            dc = (con - frz)[:, half:]
             print(
                 f"{'':<10} constant first/second half {con[:, :half].mean():8.1f} / "
                 f"{con[:, half:].mean():8.1f}   constant - frozen, 2nd half "
-                f"{dc[:, half:].mean():+7.1f} (lower in {int((dc < 0).sum())}, higher in "
+                f"{dc.mean():+7.1f} (lower in {int((dc < 0).sum())}, higher in "
                 f"{int((dc > 0).sum())} of {dc.size} missions)"
             )
     _plot(
