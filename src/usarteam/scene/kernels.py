@@ -706,20 +706,40 @@ def terrain_kernel(
     n = p * p
     z = np.empty(n)
     deg = 180.0 / math.pi
+    # A level cell (every sample the same height: floors, structural walls) has the class
+    # of its height alone: the classes of the last few heights computed are kept and handed
+    # out again for the next level cells of those heights (the same operations on the same
+    # inputs give the same class; a signed zero gives the class of zero).
+    level_h = np.full(4, np.nan)
+    level_cls = np.zeros(4, dtype=np.uint8)
+    n_level = 0
     for i in range(rows):
         for j in range(cols):
-            a = 0.0
-            b = 0.0
-            c = 0.0
             k = 0
+            level = True
             for ii in range(p):
                 for jj in range(p):
                     v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
                     z[k] = v
-                    a += v * proj[k, 0]
-                    b += v * proj[k, 1]
-                    c += v * proj[k, 2]
+                    level = level and v == z[0]
                     k += 1
+            if level:
+                hit = -1
+                for q in range(4):
+                    if z[0] == level_h[q]:
+                        hit = q
+                        break
+                if hit >= 0:
+                    out[i, j] = level_cls[hit]
+                    continue
+            a = 0.0
+            b = 0.0
+            c = 0.0
+            for k in range(n):
+                v = z[k]
+                a += v * proj[k, 0]
+                b += v * proj[k, 1]
+                c += v * proj[k, 2]
             r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
             mx = r
             mn = r
@@ -741,6 +761,10 @@ def terrain_kernel(
             if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
                 cls = 3  # NON_CLIMBABLE
             out[i, j] = cls
+            if level:
+                level_h[n_level % 4] = z[0]
+                level_cls[n_level % 4] = cls
+                n_level += 1
 
 
 @njit
@@ -780,6 +804,71 @@ def place_victims_kernel(
     heading, cover count)`` (local cells) of each victim placed to ``out`` and returns how
     many were placed.
     """
+    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[6]
+    rows, cols = row1 - row0, col1 - col0
+    n = p * p
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    # The classes of the sub-scene as it stands: a try changes the samples of the body's
+    # cells only (their bounding box), so only those cells are fitted again, and put back
+    # with the samples when the try fails.
+    terrain_kernel(
+        heightmap_m,
+        row0 * p,
+        col0 * p,
+        rows,
+        cols,
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        views[0],
+        thresholds,
+        terrain,
+    )
+    return _place_victims(
+        rng,
+        heightmap_m,
+        albedo,
+        covered,
+        keep_clear,
+        occupied,
+        hall_entries,
+        geometry,
+        fit,
+        thresholds,
+        views,
+        headings,
+        templates,
+        t_hz,
+        colours,
+        n_victims,
+        out,
+        terrain,
+    )
+
+
+@njit
+def _place_victims(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    colours: np.ndarray,
+    n_victims: int,
+    out: np.ndarray,
+    terrain: np.ndarray,
+) -> int:
+    """:func:`place_victims_kernel` given ``terrain``, the sub-scene's classes as its
+    samples stand (kept so: they are the classes after the victims placed)."""
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
@@ -797,7 +886,6 @@ def place_victims_kernel(
     for ch in range(3):
         concrete[ch] = np.int64(colours[1, ch])
     cloth = colours[2:, :3].copy()
-    terrain = np.empty((rows, cols), dtype=np.uint8)
     reach = np.empty((rows, cols), dtype=np.bool_)
     free = np.empty((rows, cols), dtype=np.bool_)
     cand = np.empty(rows * cols, dtype=np.int64)
@@ -806,12 +894,6 @@ def place_victims_kernel(
     al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
     saved = np.empty((2, 2), dtype=np.uint8)
     placed = 0
-    # The classes of the sub-scene as it stands: a try changes the samples of the body's
-    # cells only (their bounding box), so only those cells are fitted again, and put back
-    # with the samples when the try fails.
-    terrain_kernel(
-        heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
-    )
     for _v in range(n_victims):
         n_cand = 0
         for i in range(rows):
@@ -981,15 +1063,69 @@ def place_distractors_kernel(
     row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
     rows, cols = row1 - row0, col1 - col0
     n = p * p
-    proj = fit[:n, 0:3]
-    design = fit[:n, 3:6]
     terrain = np.empty((rows, cols), dtype=np.uint8)
-    cand = np.empty(rows * cols, dtype=np.int64)
-    placed = 0
     # The classes of the sub-scene, then of the one cell each distractor changes.
     terrain_kernel(
-        heightmap_m, row0 * p, col0 * p, rows, cols, p, proj, design, sample_m, thresholds, terrain
+        heightmap_m,
+        row0 * p,
+        col0 * p,
+        rows,
+        cols,
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        sample_m,
+        thresholds,
+        terrain,
     )
+    return _place_distractors(
+        rng,
+        heightmap_m,
+        albedo,
+        covered,
+        keep_clear,
+        occupied,
+        geometry,
+        fit,
+        thresholds,
+        sample_m,
+        sizes,
+        colours,
+        heights,
+        n_distractors,
+        out,
+        terrain,
+    )
+
+
+@njit
+def _place_distractors(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    keep_clear: np.ndarray,
+    occupied: np.ndarray,
+    geometry: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    sizes: np.ndarray,
+    colours: np.ndarray,
+    heights: np.ndarray,
+    n_distractors: int,
+    out: np.ndarray,
+    terrain: np.ndarray,
+) -> int:
+    """:func:`place_distractors_kernel` given ``terrain``, the sub-scene's classes as its
+    samples stand (kept so)."""
+    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
+    rows, cols = row1 - row0, col1 - col0
+    n = p * p
+    proj = fit[:n, 0:3]
+    design = fit[:n, 3:6]
+    cand = np.empty(rows * cols, dtype=np.int64)
+    placed = 0
     for _d in range(n_distractors):
         n_cand = 0
         for i in range(rows):
@@ -1113,6 +1249,54 @@ def rubble_all_kernel(
     max_pocket_cells or -1]``. Writes the objects (``kind, row0, col0, row1, col1`` and
     height) and returns their number, or ``-1 - number`` when the attempt fails (not enough
     free cells, or too large pockets)."""
+    terrain = np.empty(covered.shape, dtype=np.uint8)
+    return _rubble_all(
+        rng,
+        heightmap_m,
+        albedo,
+        covered,
+        blocked,
+        keep_clear,
+        entries,
+        hall_entries,
+        geometry,
+        nc_cdf,
+        nc_kinds,
+        consts,
+        colours,
+        fit,
+        thresholds,
+        sample_m,
+        out_cells,
+        out_heights,
+        terrain,
+    )
+
+
+@njit
+def _rubble_all(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    covered: np.ndarray,
+    blocked: np.ndarray,
+    keep_clear: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometry: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    sample_m: float,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+    terrain: np.ndarray,
+) -> int:
+    """:func:`rubble_all_kernel`, leaving in ``terrain`` (``uint8 [rows, cols]``) the
+    sub-scene's classes after the rubble (the pockets made obstacles) when it succeeds."""
     row0, col0, p = geometry[0], geometry[1], geometry[2]
     target, nc_target, max_pockets = geometry[3], geometry[4], geometry[5]
     n_rows, n_cols = covered.shape
@@ -1170,7 +1354,6 @@ def rubble_all_kernel(
             k += 1
         render_unit_piles_kernel(rng, heightmap_m, albedo, cells, caps, p, consts, colours)
     n = p * p
-    terrain = np.empty((n_rows, n_cols), dtype=np.uint8)
     terrain_kernel(
         heightmap_m,
         row0 * p,
@@ -1220,6 +1403,22 @@ def rubble_all_kernel(
                     out_cells,
                     out_heights,
                     k,
+                )
+    for i in range(n_rows):  # the pockets' classes, as the piles left them
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                terrain_kernel(
+                    heightmap_m,
+                    (row0 + i) * p,
+                    (col0 + j) * p,
+                    1,
+                    1,
+                    p,
+                    fit[:n, 0:3],
+                    fit[:n, 3:6],
+                    sample_m,
+                    thresholds,
+                    terrain[i : i + 1, j : j + 1],
                 )
     return k
 
@@ -1377,6 +1576,9 @@ def furnish_kernel(
     blocked = np.empty((rows, cols), dtype=np.bool_)
     keep_clear = np.empty((rows, cols), dtype=np.bool_)
     occupied = np.empty((rows, cols), dtype=np.bool_)
+    # The sub-scene's classes: fitted once per attempt after the rubble, then kept up to
+    # date by the victims' and distractors' steps (which refit the cells they change).
+    terrain = np.empty((rows, cols), dtype=np.uint8)
     for _attempt in range(attempts):
         heightmap_m[y0 : y0 + hp, x0 : x0 + wp] = hm0
         albedo[y0 : y0 + hp, x0 : x0 + wp] = al0
@@ -1387,7 +1589,7 @@ def furnish_kernel(
         target = _randint(rng, lo_n, hi_n + 1)
         nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
         r_geometry[3], r_geometry[4] = target, nc_target
-        k = rubble_all_kernel(
+        k = _rubble_all(
             rng,
             heightmap_m,
             albedo,
@@ -1406,6 +1608,7 @@ def furnish_kernel(
             views[0],
             out_cells,
             out_heights,
+            terrain,
         )
         if k < 0:
             continue
@@ -1417,7 +1620,7 @@ def furnish_kernel(
         if n_covered > hi_n:
             continue
         n_victims = _randint(rng, v_lo, v_hi + 1)
-        placed = place_victims_kernel(
+        placed = _place_victims(
             rng,
             heightmap_m,
             albedo,
@@ -1435,11 +1638,12 @@ def furnish_kernel(
             victim_colours,
             n_victims,
             out_victims,
+            terrain,
         )
         if placed != n_victims:
             continue
         n_distractors = _randint(rng, d_lo, d_hi + 1)
-        n_d = place_distractors_kernel(
+        n_d = _place_distractors(
             rng,
             heightmap_m,
             albedo,
@@ -1455,6 +1659,7 @@ def furnish_kernel(
             d_heights,
             n_distractors,
             out_distractors,
+            terrain,
         )
         counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
         return True
