@@ -8,6 +8,7 @@ in. :meth:`Canvas.finish` derives the ground truth and freezes everything into a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,6 +32,7 @@ from usarteam.scene.traversability import (
     terrain_of_block,
 )
 from usarteam.scene.types import (
+    Deferred,
     Distractor,
     Doorway,
     Pose,
@@ -173,15 +175,23 @@ class Canvas:
     def finish(
         self,
         name: str,
-        starts: list[Pose],
+        starts: Sequence[Pose],
         seed: int | None,
         meta: dict,
+        *,
+        start_mask: np.ndarray | None = None,
+        objects: Deferred | None = None,
     ) -> Scene:
-        """Derive terrain and accessibility and freeze the scene."""
+        """Derive terrain and accessibility and freeze the scene (``start_mask``: the start
+        poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``objects``: the
+        rubble objects, deferred, instead of :attr:`objects`)."""
         terrain = self.terrain()
-        seeds = np.zeros(terrain.shape, dtype=bool)
-        for s in starts:
-            seeds[s.row, s.col] = True
+        if start_mask is None:
+            seeds = np.zeros(terrain.shape, dtype=bool)
+            for s in starts:
+                seeds[s.row, s.col] = True
+        else:
+            seeds = start_mask
         passable = (terrain == CellClass.OPEN) | (terrain == CellClass.CLIMBABLE)
         accessible = reachable_from(passable, seeds)
         arrays = (self.heightmap_m, self.albedo, terrain, self.region, accessible)
@@ -198,7 +208,7 @@ class Canvas:
             accessible=accessible,
             subscenes=tuple(self.subscenes),
             doorways=tuple(self.doorways),
-            objects=tuple(self.objects),
+            objects=tuple(self.objects) if objects is None else objects,
             victims=tuple(self.victims),
             distractors=tuple(self.distractors),
             starts=tuple(starts),

@@ -53,7 +53,16 @@ from usarteam.scene.traversability import (
     reachable_from,
     traversable,
 )
-from usarteam.scene.types import Distractor, Doorway, Pose, RubbleObject, Scene, SubScene, Victim
+from usarteam.scene.types import (
+    Deferred,
+    Distractor,
+    Doorway,
+    Pose,
+    RubbleObject,
+    Scene,
+    SubScene,
+    Victim,
+)
 from usarteam.scene.visibility import (
     _RAY_STEP_M,
     _TARGET_CLEARANCE_M,
@@ -162,10 +171,15 @@ def generate_scene(
     canvas = Canvas(rows, cols, rng)
     _carve_regions(canvas, hall, rects)
     _cut_doorways(canvas, hall, rects, layout, rng)
-    fractions = [
-        _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
-        for i, rect in enumerate(rects)
-    ]
+    furnished = _furnish_all_jit(canvas, rects, (lo, hi), (vlo, vhi), layout, rng)
+    if furnished is None:
+        objects = None
+        fractions = [
+            _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
+            for i, rect in enumerate(rects)
+        ]
+    else:
+        fractions, objects = furnished
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -177,7 +191,9 @@ def generate_scene(
         "hall": [hall.row0, hall.col0, hall.row1, hall.col1],
         "clutter_fractions": fractions,
     }
-    scene = canvas.finish(name, starts, int_seed, meta)
+    start_mask = np.zeros((rows, cols), dtype=bool)
+    start_mask[hall.slices] = True  # every hall cell is a start
+    scene = canvas.finish(name, starts, int_seed, meta, start_mask=start_mask, objects=objects)
     _check_connected(scene)
     return scene
 
@@ -532,6 +548,112 @@ def _furnish_jit(
         for r, c, kind in out_distractors[:n_dis].tolist()
     )
     return float(n_covered) / rect.n_cells
+
+
+def _furnish_all_jit(
+    canvas: Canvas,
+    rects: list[Rect],
+    clutter: tuple[float, float],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> tuple[list[float], Deferred] | None:
+    """:func:`_furnish_subscene` of every sub-scene in turn by one call of
+    :func:`usarteam.scene.kernels.furnish_scene_kernel` (the same draws, writes and records
+    as :func:`_furnish_jit` per sub-scene). Appends the victims and distractors to the
+    canvas and returns the clutter fractions and the rubble objects, deferred (built on
+    first read: :class:`~usarteam.scene.types.Deferred`); ``None`` where that path does not
+    apply (kernels off, ridges or dead ends, a clutter range that holds no whole number of
+    cells: :func:`_furnish_subscene` then runs, and raises, as it does)."""
+    if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
+        return None
+    n = len(rects)
+    geometries = np.empty((n, 17), dtype=np.int64)
+    entries = np.zeros((canvas.rows, canvas.cols), dtype=bool)
+    hall_entries = np.zeros((canvas.rows, canvas.cols), dtype=bool)
+    d_lo, d_hi = layout.distractors_range
+    tail = [
+        victims[0],
+        victims[1],
+        d_lo,
+        d_hi,
+        layout.furnish_attempts,
+        -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+    ]
+    n_obj = 0
+    for i, rect in enumerate(rects):
+        n_cells = rect.n_cells
+        lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
+        hi_n = math.floor(clutter[1] * n_cells + 1e-9)
+        if lo_n > hi_n:
+            return None
+        entries[rect.slices], hall_entries[rect.slices] = _entry_mask(canvas, rect, i)
+        geometries[i] = [*_victim_geometry(canvas, rect), lo_n, hi_n, *tail]
+        n_obj += n_cells + 1
+    out_cells = np.empty((n_obj, 5), dtype=np.int64)
+    out_heights = np.empty(n_obj, dtype=np.float64)
+    out_victims = np.empty((n * max(victims[1], 1), 4), dtype=np.int64)
+    out_distractors = np.empty((n * max(d_hi, 1), 3), dtype=np.int64)
+    counts = np.zeros((n, 4), dtype=np.int64)
+    failed = kernels.furnish_scene_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        entries,
+        hall_entries,
+        geometries,
+        np.array(layout.nc_share_range, dtype=np.float64),
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        *_victim_args(canvas),
+        _distractor_sizes(canvas.px_per_cell),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+        out_cells,
+        out_heights,
+        out_victims,
+        out_distractors,
+        counts,
+    )
+    if failed >= 0:
+        rect = rects[failed]
+        raise ValueError(
+            f"could not furnish sub-scene {failed} ({rect.row1 - rect.row0}x"
+            f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
+            f"{layout.furnish_attempts} attempts"
+        )
+    n_skin = victim_skin_count()
+    v_at = d_at = 0
+    fractions = []
+    for i, (rect, (_, n_vic, n_dis, covered)) in enumerate(
+        zip(rects, counts.tolist(), strict=True)
+    ):
+        fractions.append(float(covered) / rect.n_cells)
+        canvas.victims.extend(
+            Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, i)
+            for r, c, heading, k in out_victims[v_at : v_at + n_vic].tolist()
+        )
+        canvas.distractors.extend(
+            Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], i)
+            for r, c, kind in out_distractors[d_at : d_at + n_dis].tolist()
+        )
+        v_at += n_vic
+        d_at += n_dis
+    total = int(counts[:, 0].sum())
+    build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
+    return fractions, Deferred(build)
+
+
+def _rubble_records(cells: np.ndarray, heights: np.ndarray) -> tuple[RubbleObject, ...]:
+    """The rubble objects of ``cells`` ``int64 [k, 5]`` (kind, row0, col0, row1, col1) and
+    ``heights`` ``float64 [k]`` (the kernels' output rows)."""
+    kinds = _OBJECT_KINDS
+    return tuple(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(cells.tolist(), heights.tolist(), strict=True)
+    )
 
 
 def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
@@ -1114,17 +1236,19 @@ def _distractor_sizes(p: int) -> np.ndarray:
 # --- 4. starts and 5. checks ----------------------------------------------------------------
 
 
-def _place_starts(hall: Rect) -> list[Pose]:
+@functools.lru_cache(maxsize=64)
+def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     """Every hall cell is a start, nearest the hall's centre first; robots face the nearer
-    long wall (towards the sub-scenes)."""
+    long wall (towards the sub-scenes). A pure function of the hall (the poses are frozen):
+    computed once per hall, then shared."""
     cy = (hall.row0 + hall.row1 - 1) / 2.0
     cx = (hall.col0 + hall.col1 - 1) / 2.0
     cells = [(r, c) for r in range(hall.row0, hall.row1) for c in range(hall.col0, hall.col1)]
     cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
-    return [
+    return tuple(
         Pose(r, c, int(Heading.N if r - hall.row0 < (hall.row1 - hall.row0) / 2.0 else Heading.S))
         for r, c in cells
-    ]
+    )
 
 
 def _check_connected(scene: Scene) -> None:

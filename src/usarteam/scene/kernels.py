@@ -1664,3 +1664,81 @@ def furnish_kernel(
         counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
         return True
     return False
+
+
+@njit
+def furnish_scene_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    entries: np.ndarray,
+    hall_entries: np.ndarray,
+    geometries: np.ndarray,
+    nc_share: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    victim_colours: np.ndarray,
+    sizes: np.ndarray,
+    d_colours: np.ndarray,
+    d_heights: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+    out_victims: np.ndarray,
+    out_distractors: np.ndarray,
+    counts: np.ndarray,
+) -> int:
+    """:func:`furnish_kernel` for every sub-scene in turn, in one call: ``geometries``
+    ``int64 [n, 17]`` one ``geometry`` row per sub-scene; ``entries`` and ``hall_entries``
+    ``bool [canvas rows, canvas cols]`` hold every sub-scene's doorway entries in its own
+    cells. The records go one sub-scene after the other to ``out_cells``, ``out_heights``,
+    ``out_victims``, ``out_distractors`` (``counts [n, 4]`` says how many each has, as
+    :func:`furnish_kernel`'s ``counts``). Returns ``-1``, or the index of the first
+    sub-scene whose attempts all failed (the later ones are not furnished)."""
+    k_obj = 0
+    k_vic = 0
+    k_dis = 0
+    for i in range(geometries.shape[0]):
+        g = geometries[i].copy()
+        r0, c0, r1, c1 = g[0], g[1], g[2], g[3]
+        ok = furnish_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            entries[r0:r1, c0:c1].copy(),
+            hall_entries[r0:r1, c0:c1].copy(),
+            g,
+            nc_share,
+            nc_cdf,
+            nc_kinds,
+            consts,
+            colours,
+            fit,
+            thresholds,
+            views,
+            headings,
+            templates,
+            t_hz,
+            victim_colours,
+            sizes,
+            d_colours,
+            d_heights,
+            out_cells[k_obj:],
+            out_heights[k_obj:],
+            out_victims[k_vic:],
+            out_distractors[k_dis:],
+            counts[i],
+        )
+        if not ok:
+            return i
+        k_obj += counts[i, 0]
+        k_vic += counts[i, 1]
+        k_dis += counts[i, 2]
+    return -1

@@ -8,6 +8,7 @@ coordinates: ``x_m`` grows with ``col`` (east), ``y_m`` grows with ``row`` (sout
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,6 +98,42 @@ class Distractor:
     subscene: int = -1
 
 
+class Deferred:
+    """A record tuple to be built on first access: ``build()`` returns it (see
+    :class:`_RecordsField`). The generator hands its rubble objects to :class:`Scene` so:
+    a reset that never reads them never builds them."""
+
+    __slots__ = ("build",)
+
+    def __init__(self, build: Callable[[], tuple]) -> None:
+        self.build = build
+
+    def __reduce__(self) -> tuple:
+        return (Deferred, (self.build,))
+
+
+class _RecordsField:
+    """A record-tuple field of the frozen :class:`Scene` that may be given as a
+    :class:`Deferred`: read, it is always the tuple (built once, on first read, then kept);
+    the dataclass's ``__init__`` stores through it, assignment afterwards raises
+    ``FrozenInstanceError`` as for any field."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.key = f"_{name}_records"
+
+    def __get__(self, instance: object, owner: type | None = None) -> tuple:
+        if instance is None:  # on the class: no default value (dataclasses asks this way)
+            raise AttributeError(self.key)
+        d = instance.__dict__
+        value = d[self.key]
+        if type(value) is Deferred:
+            value = d[self.key] = tuple(value.build())
+        return value
+
+    def __set__(self, instance: object, value: tuple | Deferred) -> None:
+        instance.__dict__[self.key] = value
+
+
 @dataclass(frozen=True, eq=False)
 class Scene:
     """A complete scene, ready for the world to simulate.
@@ -122,7 +159,8 @@ class Scene:
     """``bool [rows, cols]``: traversable and reachable from the start poses (ground truth)."""
     subscenes: tuple[SubScene, ...]
     doorways: tuple[Doorway, ...]
-    objects: tuple[RubbleObject, ...]
+    objects: tuple[RubbleObject, ...] = _RecordsField()  # type: ignore[assignment]
+    """The rubble objects (a tuple; a generated scene builds it on first read)."""
     victims: tuple[Victim, ...]
     distractors: tuple[Distractor, ...]
     starts: tuple[Pose, ...]

@@ -1,0 +1,49 @@
+"""A generated scene's rubble objects are built on first read (``Deferred``): to its users
+the field behaves as the tuple it holds."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import pickle
+
+import pytest
+
+from usarteam.scene import builtin_scene, jit
+from usarteam.scene.types import Deferred, RubbleObject, Scene
+
+
+def test_deferred_objects_read_as_the_reference_tuple() -> None:
+    scene = builtin_scene("default", 12_345)
+    with jit.numpy_only():
+        ref = builtin_scene("default", 12_345)
+    objects = scene.objects
+    assert type(objects) is tuple and objects and all(type(o) is RubbleObject for o in objects)
+    assert objects == ref.objects
+    assert scene.objects is objects  # built once, then kept
+    assert [f.name for f in dataclasses.fields(Scene)][10] == "objects"
+
+
+def test_deferred_objects_survive_copies_and_stay_frozen() -> None:
+    for reads_first in (False, True):
+        scene = builtin_scene("default", 12_346)
+        if reads_first:
+            assert scene.objects
+        for other in (
+            pickle.loads(pickle.dumps(scene)),
+            copy.copy(scene),
+            copy.deepcopy(scene),
+            dataclasses.replace(scene, name="other"),
+        ):
+            assert other.objects == builtin_scene("default", 12_346).objects
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            scene.objects = ()  # type: ignore[misc]
+    assert "objects=(RubbleObject(" in repr(builtin_scene("default", 12_347))
+
+
+def test_scene_takes_a_tuple_or_a_deferred_tuple() -> None:
+    scene = builtin_scene("default", 12_348)
+    objects = scene.objects
+    given = dataclasses.replace(scene, objects=Deferred(lambda: objects[:2]))
+    assert given.objects == objects[:2]
+    assert dataclasses.replace(scene, objects=objects[:3]).objects == objects[:3]
