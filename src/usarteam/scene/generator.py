@@ -1239,15 +1239,28 @@ def _distractor_sizes(p: int) -> np.ndarray:
 @functools.lru_cache(maxsize=64)
 def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     """Every hall cell is a start, nearest the hall's centre first; robots face the nearer
-    long wall (towards the sub-scenes). A pure function of the hall (the poses are frozen):
-    computed once per hall, then shared."""
-    cy = (hall.row0 + hall.row1 - 1) / 2.0
-    cx = (hall.col0 + hall.col1 - 1) / 2.0
-    cells = [(r, c) for r in range(hall.row0, hall.row1) for c in range(hall.col0, hall.col1)]
+    long wall (towards the sub-scenes). The order is the hall size's
+    (:func:`_start_order`), shifted to the hall."""
+    d_rows, d_cols, headings = _start_order(hall.row1 - hall.row0, hall.col1 - hall.col0)
+    r0, c0 = hall.row0, hall.col0
+    return tuple(map(Pose, [r0 + d for d in d_rows], [c0 + d for d in d_cols], headings))
+
+
+@functools.lru_cache(maxsize=64)
+def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int]]:
+    """The start cells of a ``rows x cols`` hall relative to its first cell, ``(d_rows,
+    d_cols, headings)``: nearest the centre first (then by column, then by row: the order
+    does not change when the hall moves, the distances being exact), heading N in the half
+    nearer row 0, else S."""
+    cy = (rows - 1) / 2.0
+    cx = (cols - 1) / 2.0
+    cells = [(r, c) for r in range(rows) for c in range(cols)]
     cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
-    return tuple(
-        Pose(r, c, int(Heading.N if r - hall.row0 < (hall.row1 - hall.row0) / 2.0 else Heading.S))
-        for r, c in cells
+    north, south = int(Heading.N), int(Heading.S)
+    return (
+        [r for r, _ in cells],
+        [c for _, c in cells],
+        [north if r < rows / 2.0 else south for r, _ in cells],
     )
 
 

@@ -402,7 +402,7 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
 
 
 def _pcg64_words(state: dict) -> np.ndarray:
-    """A PCG64 ``bit_generator.state`` as :func:`_pcg64_next32`'s ``uint64 [8]``."""
+    """A PCG64 ``bit_generator.state`` as :func:`_ziggurat_f32_kernel`'s ``uint64 [8]``."""
     s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
     return np.array(
         [
@@ -478,32 +478,29 @@ def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
     return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
-@jit.njit
-def _pcg64_next32(st: np.ndarray) -> np.uint32:
-    """numpy's ``pcg64_next32``: the buffered high half, or a new 64-bit output's low half.
-    ``st``: ``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo, has, buffered]``."""
-    if st[6] != np.uint64(0):
-        st[6] = np.uint64(0)
-        return np.uint32(st[7])
+@jit.njit(inline=True)
+def _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml) -> tuple:
+    """numpy's ``pcg64_next32`` on a PCG64 state held in locals: the buffered high half,
+    or a new 64-bit output's low half. ``(sh, sl)`` the 128-bit state, ``(ih, il)`` the
+    increment, ``(mh, ml)`` the multiplier (64-bit halves), ``has`` / ``buf`` the buffered
+    half; returns ``(word, sh, sl, has, buf)``."""
+    if has:
+        return np.uint32(buf), sh, sl, False, buf
     m32 = np.uint64(0xFFFFFFFF)
     s32 = np.uint64(32)
-    ah, al, bh, bl = st[0], st[1], st[4], st[5]
     # state = state * mult + inc (mod 2^128), with 64-bit halves.
-    a0, a1, b0, b1 = al & m32, al >> s32, bl & m32, bl >> s32
+    a0, a1, b0, b1 = sl & m32, sl >> s32, ml & m32, ml >> s32
     p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
     mid = (p00 >> s32) + (p01 & m32) + (p10 & m32)
-    lo = al * bl
-    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + ah * bl + al * bh
-    lo2 = lo + st[3]
-    hi += st[2] + (np.uint64(1) if lo2 < lo else np.uint64(0))
-    st[0], st[1] = hi, lo2
+    lo = sl * ml
+    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + sh * ml + sl * mh
+    lo2 = lo + il
+    hi += ih + (np.uint64(1) if lo2 < lo else np.uint64(0))
     # XSL-RR output of the new state.
     x = hi ^ lo2
     rot = hi >> np.uint64(58)
     value = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
-    st[6] = np.uint64(1)
-    st[7] = value >> s32
-    return np.uint32(value & m32)
+    return np.uint32(value & m32), hi, lo2, True, value >> s32
 
 
 @jit.njit
@@ -511,13 +508,17 @@ def _ziggurat_f32_kernel(
     st: np.ndarray, out: np.ndarray, wi: np.ndarray, ki: np.ndarray, fi: np.ndarray
 ) -> None:
     """Fill ``out`` as numpy's ``random_standard_normal_f`` does, drawing 32-bit words from
-    the PCG64 state ``st`` (see :func:`_pcg64_next32`)."""
+    the PCG64 state ``st`` (``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo,
+    has, buffered]``, updated), held in locals while it runs (see :func:`_pcg64_next32`)."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
+    sh, sl, ih, il, mh, ml = st[0], st[1], st[2], st[3], st[4], st[5]
+    has = st[6] != np.uint64(0)
+    buf = st[7]
     for i in range(out.shape[0]):
         while True:
-            r = _pcg64_next32(st)
+            r, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
             idx = r & np.uint32(0xFF)
             rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
             x = np.float32(rabs) * wi[idx]
@@ -527,8 +528,10 @@ def _ziggurat_f32_kernel(
                 break
             if idx == 0:  # the tail: Marsaglia's exponential method
                 while True:
-                    f1 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
-                    f2 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+                    r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+                    r2, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+                    f1 = np.float32(r1 >> np.uint32(8)) * scale
+                    f2 = np.float32(r2 >> np.uint32(8)) * scale
                     xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
                     yy = -np.float32(np.log1p(np.float32(-f2)))
                     if yy + yy > xx * xx:
@@ -538,12 +541,16 @@ def _ziggurat_f32_kernel(
                         break
                 break
             # the wedge: numpy compares in double precision
-            f = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+            r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+            f = np.float32(r1 >> np.uint32(8)) * scale
             lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
             xd = np.float64(x)
             if np.float64(lhs) < math.exp(-0.5 * xd * xd):
                 break
         out[i] = x
+    st[0], st[1] = sh, sl
+    st[6] = np.uint64(1) if has else np.uint64(0)
+    st[7] = buf
 
 
 @dataclass(frozen=True)
