@@ -162,11 +162,10 @@ def render_object_kernel(
         base = 3 + _randint(rng, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
-    # One batch, as the reference draws it (numba's scalar integers is several times slower).
-    deltas = rng.integers(-noise, noise + 1, size=(hp, wp))
+    # The reference's batch of colour deltas, drawn one by one in its (C) order.
     for i in range(hp):
         for j in range(wp):
-            delta = deltas[i, j]
+            delta = _randint(rng, -noise, noise + 1)
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
@@ -437,22 +436,18 @@ def render_victim_kernel(
             n_skin += 1
     skin_scale = rng.uniform(0.85, 1.04)
     cloth = _randint(rng, 0, cloth_rgbs.shape[0])
-    delta = rng.integers(-5, 6, size=(n_skin, 3))
-    j = 0
+    # The reference's batches of colour deltas ([skin samples, 3], then [cloth samples,
+    # 3]), drawn one by one in their (C) order.
     for k in range(n):
         if part[k] == 1:
             for ch in range(3):
-                v = np.rint(skin_rgb[ch] * skin_scale) + delta[j, ch]
+                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(rng, -5, 6)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
-            j += 1
-    delta = rng.integers(-6, 7, size=(n - n_skin, 3))
-    j = 0
     for k in range(n):
         if part[k] != 1:
             for ch in range(3):
-                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + delta[j, ch]
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(rng, -6, 7)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
-            j += 1
     skin_idx = np.empty(n_skin, dtype=np.int64)
     j = 0
     for k in range(n):
@@ -464,11 +459,11 @@ def render_victim_kernel(
     if covered.shape[0] > 0:
         for c in covered:
             heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
-        grey = rng.integers(-14, 15, size=covered.shape[0])
-        for i in range(covered.shape[0]):
+        for i in range(covered.shape[0]):  # the batch of greys, drawn one by one
             c = covered[i]
+            grey = _randint(rng, -14, 15)
             for ch in range(3):
-                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey[i], 0), 255)
+                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey, 0), 255)
             keep[c] = False
     m = 0
     for k in range(n):
@@ -508,7 +503,7 @@ def render_unit_piles_kernel(
     """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
     k = cells.shape[0]
     noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
-    deltas = rng.integers(-14, 15, size=(k, p, p))
+    # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order.
     for n in range(k):
         cap = max(heights_m[n], consts[5])
         r0, c0 = cells[n, 0] * p, cells[n, 1] * p
@@ -519,12 +514,11 @@ def render_unit_piles_kernel(
                 v = consts[3] + rise + noise[n, i, j]
                 v = math.ceil(v / consts[4]) * consts[4]
                 v = min(v, cap)
+                delta = _randint(rng, -14, 15)
                 if v >= heightmap_m[r0 + i, c0 + j]:
                     heightmap_m[r0 + i, c0 + j] = v
                     for ch in range(3):
-                        albedo[r0 + i, c0 + j, ch] = min(
-                            max(colours[0, ch] + deltas[n, i, j], 0), 255
-                        )
+                        albedo[r0 + i, c0 + j, ch] = min(max(colours[0, ch] + delta, 0), 255)
 
 
 @njit
@@ -651,12 +645,12 @@ def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray)
 @njit
 def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int) -> None:
     """:func:`usarteam.scene.render._grey_texture` written into ``albedo [h, w, 3]`` (a view):
-    one batch of ``integers(-noise, noise + 1)`` in C order, each sample's colour looked up."""
+    one batch of ``integers(-noise, noise + 1)`` in C order (drawn one by one), each
+    sample's colour looked up."""
     h, w = albedo.shape[0], albedo.shape[1]
-    deltas = rng.integers(-noise, noise + 1, size=(h, w))
     for i in range(h):
         for j in range(w):
-            k = deltas[i, j] + noise
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
 
@@ -1152,11 +1146,10 @@ def _place_distractors(
             for j in range(w):
                 heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
         scale = rng.uniform(0.92, 1.05)
-        delta = rng.integers(-6, 7, size=(h, w, 3))
-        for i in range(h):
+        for i in range(h):  # the batch of deltas [h, w, 3], drawn one by one in C order
             for j in range(w):
                 for ch in range(3):
-                    v = np.rint(colours[kind, ch] * scale) + delta[i, j, ch]
+                    v = np.rint(colours[kind, ch] * scale) + _randint(rng, -6, 7)
                     albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
         out[placed, 0] = r
         out[placed, 1] = c
@@ -1426,11 +1419,10 @@ def _rubble_all(
 @njit(inline=True)
 def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
     """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
-    deltas = rng.integers(-noise, noise + 1, size=(r1 - r0, c1 - c0))
-    for i in range(r1 - r0):
+    for i in range(r1 - r0):  # the batch of deltas, drawn one by one in C order
         for j in range(c1 - c0):
             heightmap_m[r0 + i, c0 + j] = 0.0
-            k = deltas[i, j] + noise
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[r0 + i, c0 + j, ch] = levels[k, ch]
 
