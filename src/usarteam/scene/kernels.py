@@ -264,6 +264,61 @@ def _add(
     return n_out + 1
 
 
+@njit(inline=True)
+def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray) -> bool:
+    """Whether the free (not ``blocked``) cells 4-adjacent to the box ``[r, r + h) x [c, c +
+    w)`` are 4-connected to each other through the free cells of the one-cell ring around it
+    (``ring``: scratch ``int64 [2, >= 2 (h + w) + 8]``). Then blocking the box cuts no free
+    cell off anything it reached before: a path through the box goes round it."""
+    n_rows, n_cols = blocked.shape
+    # The ring's cells in order around the box, corners included: top row left to right,
+    # right column down, bottom row right to left, left column up.
+    n = 0
+    for j in range(c - 1, c + w + 1):
+        ring[0, n], ring[1, n] = r - 1, j
+        n += 1
+    for i in range(r, r + h):
+        ring[0, n], ring[1, n] = i, c + w
+        n += 1
+    for j in range(c + w, c - 2, -1):
+        ring[0, n], ring[1, n] = r + h, j
+        n += 1
+    for i in range(r + h - 1, r - 1, -1):
+        ring[0, n], ring[1, n] = i, c - 1
+        n += 1
+    # Going round, consecutive ring cells are 4-adjacent (and the last joins the first), so
+    # the free ring cells fall into runs; the box's free neighbours are connected through
+    # the ring if they all lie in one run. A corner touches no side of the box.
+    runs = 0
+    first_run = -1
+    last_run = -1
+    run = -1
+    in_run = False
+    for q in range(n):
+        i, j = ring[0, q], ring[1, q]
+        free = 0 <= i < n_rows and 0 <= j < n_cols and not blocked[i, j]
+        if free:
+            if not in_run:
+                run += 1
+                in_run = True
+            corner = (i == r - 1 or i == r + h) and (j == c - 1 or j == c + w)
+            if not corner:
+                if first_run < 0:
+                    first_run = run
+                if run != last_run:
+                    runs += 1
+                    last_run = run
+        else:
+            in_run = False
+    if runs <= 1:
+        return True
+    # The ring closes: a run through its start (free first and last cells) is one run.
+    i0, j0, i1, j1 = ring[0, 0], ring[1, 0], ring[0, n - 1], ring[1, n - 1]
+    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and not blocked[i0, j0]
+    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and not blocked[i1, j1]
+    return runs == 2 and free0 and free1 and first_run == 0 and last_run == run
+
+
 @njit
 def _box_free(covered, keep_clear, r, c, h, w) -> bool:
     for i in range(r, r + h):
@@ -306,6 +361,8 @@ def rubble_kernel(
     stack = np.empty(n_rows * n_cols, dtype=np.int64)
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    ring = np.empty((2, 2 * (n_rows + n_cols) + 8), dtype=np.int64)
+    connected = -1  # whether every free cell is connected to a hall entry (-1: not known)
     for _ in range(80):
         if n_covered >= nc_target:
             break
@@ -340,14 +397,28 @@ def rubble_kernel(
         c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
-        for i in range(n_rows):
-            for j in range(n_cols):
-                inside = r <= i < r + h and c <= j < c + w
-                free = not (blocked[i, j] or inside)
-                passable[i, j] = free
-                seeds[i, j] = hall_entries[i, j] and free
-        if not _all_reach(passable, seeds, stack):
-            continue
+        # The reference's test: every free cell still 4-connected to a hall entry with the
+        # box blocked. While every free cell is connected (checked once, then kept by each
+        # object accepted), the free cells around the box connected to each other around
+        # it suffice (a path through the box goes round it); otherwise the whole fill.
+        if connected < 0:
+            for i in range(n_rows):
+                for j in range(n_cols):
+                    passable[i, j] = not blocked[i, j]
+                    seeds[i, j] = hall_entries[i, j] and passable[i, j]
+            connected = 1 if _all_reach(passable, seeds, stack) else 0
+        if connected == 1 and _ring_connected(blocked, r, c, h, w, ring):
+            pass
+        else:
+            for i in range(n_rows):
+                for j in range(n_cols):
+                    inside = r <= i < r + h and c <= j < c + w
+                    free = not (blocked[i, j] or inside)
+                    passable[i, j] = free
+                    seeds[i, j] = hall_entries[i, j] and free
+            if not _all_reach(passable, seeds, stack):
+                continue
+            connected = 1
         n_out = _add(
             rng,
             heightmap_m,
