@@ -1243,7 +1243,23 @@ def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     (:func:`_start_order`), shifted to the hall."""
     d_rows, d_cols, headings = _start_order(hall.row1 - hall.row0, hall.col1 - hall.col0)
     r0, c0 = hall.row0, hall.col0
-    return tuple(map(Pose, [r0 + d for d in d_rows], [c0 + d for d in d_cols], headings))
+    poses = _POSES
+    if len(poses) > _POSES_MAX:
+        poses.clear()
+    out = []
+    for dr, dc, heading in zip(d_rows, d_cols, headings, strict=True):
+        key = ((r0 + dr) << 36) | ((c0 + dc) << 4) | heading
+        pose = poses.get(key)
+        if pose is None:
+            pose = poses[key] = Pose(r0 + dr, c0 + dc, heading)
+        out.append(pose)
+    return tuple(out)
+
+
+_POSES: dict[int, Pose] = {}
+"""The start poses made so far by cell and heading (frozen, so shared by the scenes: a new
+hall reuses the poses of the cells it shares with earlier ones)."""
+_POSES_MAX = 1 << 18
 
 
 @functools.lru_cache(maxsize=64)
