@@ -47,3 +47,20 @@ def test_scene_takes_a_tuple_or_a_deferred_tuple() -> None:
     given = dataclasses.replace(scene, objects=Deferred(lambda: objects[:2]))
     assert given.objects == objects[:2]
     assert dataclasses.replace(scene, objects=objects[:3]).objects == objects[:3]
+
+
+def test_padded_albedo_is_built_on_first_read() -> None:
+    import numpy as np
+
+    from usarteam.world.sensors import OUTSIDE_HEIGHT_M, PaddedHeights
+
+    scene = builtin_scene("default", 12_349)
+    pad = 7
+    heights = PaddedHeights.from_scene(scene, pad)
+    assert type(heights.__dict__["_albedo_flat_deferred"]) is Deferred
+    ref = np.pad(scene.albedo, ((pad, pad), (pad, pad), (0, 0))).reshape(-1, 3)
+    np.testing.assert_array_equal(heights.albedo_flat, ref)
+    assert heights.albedo_flat is heights.albedo_flat
+    flat = np.pad(scene.heightmap_m, pad, constant_values=OUTSIDE_HEIGHT_M).ravel()
+    np.testing.assert_array_equal(heights.flat, flat)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(heights)).albedo_flat, ref)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -99,38 +100,45 @@ class Distractor:
 
 
 class Deferred:
-    """A record tuple to be built on first access: ``build()`` returns it (see
-    :class:`_RecordsField`). The generator hands its rubble objects to :class:`Scene` so:
-    a reset that never reads them never builds them."""
+    """A field value to be built on first read: ``build()`` returns it (see
+    :class:`DeferredField`). The generator hands its rubble objects to :class:`Scene` so (a
+    reset that never reads them never builds them), the world its padded albedo to
+    :class:`~usarteam.world.sensors.PaddedHeights` (only the camera reads it)."""
 
     __slots__ = ("build",)
 
-    def __init__(self, build: Callable[[], tuple]) -> None:
+    def __init__(self, build: Callable[[], Any]) -> None:
         self.build = build
 
     def __reduce__(self) -> tuple:
         return (Deferred, (self.build,))
 
 
-class _RecordsField:
-    """A record-tuple field of the frozen :class:`Scene` that may be given as a
-    :class:`Deferred`: read, it is always the tuple (built once, on first read, then kept);
-    the dataclass's ``__init__`` stores through it, assignment afterwards raises
-    ``FrozenInstanceError`` as for any field."""
+class DeferredField:
+    """A field of a frozen dataclass that may be given as a :class:`Deferred`: read, it is
+    always the value (``convert(build())``, built once on first read, then kept); the
+    dataclass's ``__init__`` stores through it, assignment afterwards raises
+    ``FrozenInstanceError`` as for any field. The field has no default value."""
+
+    def __init__(self, convert: Callable[[Any], Any] | None = None) -> None:
+        self.convert = convert
 
     def __set_name__(self, owner: type, name: str) -> None:
-        self.key = f"_{name}_records"
+        self.key = f"_{name}_deferred"
 
-    def __get__(self, instance: object, owner: type | None = None) -> tuple:
+    def __get__(self, instance: object, owner: type | None = None) -> Any:
         if instance is None:  # on the class: no default value (dataclasses asks this way)
             raise AttributeError(self.key)
         d = instance.__dict__
         value = d[self.key]
         if type(value) is Deferred:
-            value = d[self.key] = tuple(value.build())
+            value = value.build()
+            if self.convert is not None:
+                value = self.convert(value)
+            d[self.key] = value
         return value
 
-    def __set__(self, instance: object, value: tuple | Deferred) -> None:
+    def __set__(self, instance: object, value: Any) -> None:
         instance.__dict__[self.key] = value
 
 
@@ -159,7 +167,7 @@ class Scene:
     """``bool [rows, cols]``: traversable and reachable from the start poses (ground truth)."""
     subscenes: tuple[SubScene, ...]
     doorways: tuple[Doorway, ...]
-    objects: tuple[RubbleObject, ...] = _RecordsField()  # type: ignore[assignment]
+    objects: tuple[RubbleObject, ...] = DeferredField(tuple)  # type: ignore[assignment]
     """The rubble objects (a tuple; a generated scene builds it on first read)."""
     victims: tuple[Victim, ...]
     distractors: tuple[Distractor, ...]

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usarteam.scene.types import Scene
+from usarteam.scene.types import Deferred, DeferredField, Scene
 from usarteam.world import jit
 from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import DepthScan
@@ -53,14 +53,24 @@ never occludes, and behind the virtual first sample at the robot's own pixel it 
 visible either (the camera treats it as background)."""
 
 
+def _padded_albedo(albedo: np.ndarray, pad_px: int) -> np.ndarray:
+    """``albedo [H, W, 3]`` padded by ``pad_px`` black pixels on every side, flattened to
+    ``[(H + 2 pad) * (W + 2 pad), 3]``."""
+    h_px, w_px = albedo.shape[:2]
+    out = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
+    out[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
+    return out.reshape(-1, 3)
+
+
 @dataclass(frozen=True)
 class PaddedHeights:
     """The scene heightmap with a border of :data:`OUTSIDE_HEIGHT_M`, flattened for gathers."""
 
     flat: np.ndarray
     """``float32 [(H + 2 pad) * (W + 2 pad)]`` padded heights, C order."""
-    albedo_flat: np.ndarray
-    """``uint8 [(H + 2 pad) * (W + 2 pad), 3]`` padded albedo (black outside)."""
+    albedo_flat: np.ndarray = DeferredField()  # type: ignore[assignment]  # noqa: RUF009
+    """``uint8 [(H + 2 pad) * (W + 2 pad), 3]`` padded albedo (black outside); made on
+    first read by :meth:`from_scene`'s heights (only the camera reads it)."""
     pad_px: int
     """Border width in heightmap pixels."""
     width_px: int
@@ -90,13 +100,15 @@ class PaddedHeights:
             )
         # np.pad's constant border, written directly (np.pad costs ~10x the copy here).
         h_px, w_px = hm.shape
-        padded = np.full((h_px + 2 * pad_px, w_px + 2 * pad_px), OUTSIDE_HEIGHT_M, np.float32)
+        padded = np.empty((h_px + 2 * pad_px, w_px + 2 * pad_px), np.float32)
+        padded[:pad_px] = OUTSIDE_HEIGHT_M
+        padded[pad_px + h_px :] = OUTSIDE_HEIGHT_M
+        padded[pad_px : pad_px + h_px, :pad_px] = OUTSIDE_HEIGHT_M
+        padded[pad_px : pad_px + h_px, pad_px + w_px :] = OUTSIDE_HEIGHT_M
         padded[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = hm
-        albedo_p = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
-        albedo_p[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
         return cls(
             flat=padded.ravel(),
-            albedo_flat=albedo_p.reshape(-1, 3),
+            albedo_flat=Deferred(functools.partial(_padded_albedo, albedo, pad_px)),
             pad_px=int(pad_px),
             width_px=int(padded.shape[1]),
             px_m=float(scene.cell_size_m) / ppc,
