@@ -181,11 +181,14 @@ class Canvas:
         *,
         start_mask: np.ndarray | None = None,
         objects: Deferred | None = None,
+        terrain: np.ndarray | None = None,
     ) -> Scene:
         """Derive terrain and accessibility and freeze the scene (``start_mask``: the start
         poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``objects``: the
-        rubble objects, deferred, instead of :attr:`objects`)."""
-        terrain = self.terrain()
+        rubble objects, deferred, instead of :attr:`objects`; ``terrain``: the ground-truth
+        classes of the canvas as it stands, if the caller has them)."""
+        if terrain is None:
+            terrain = self.terrain()
         if start_mask is None:
             seeds = np.zeros(terrain.shape, dtype=bool)
             for s in starts:

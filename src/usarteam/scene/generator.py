@@ -173,13 +173,13 @@ def generate_scene(
     _cut_doorways(canvas, hall, rects, layout, rng)
     furnished = _furnish_all_jit(canvas, rects, (lo, hi), (vlo, vhi), layout, rng)
     if furnished is None:
-        objects = None
+        objects = terrain = None
         fractions = [
             _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
             for i, rect in enumerate(rects)
         ]
     else:
-        fractions, objects = furnished
+        fractions, objects, terrain = furnished
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -193,7 +193,9 @@ def generate_scene(
     }
     start_mask = np.zeros((rows, cols), dtype=bool)
     start_mask[hall.slices] = True  # every hall cell is a start
-    scene = canvas.finish(name, starts, int_seed, meta, start_mask=start_mask, objects=objects)
+    scene = canvas.finish(
+        name, starts, int_seed, meta, start_mask=start_mask, objects=objects, terrain=terrain
+    )
     _check_connected(scene)
     return scene
 
@@ -528,6 +530,7 @@ def _furnish_jit(
         out_victims,
         out_distractors,
         counts,
+        np.empty(entries.shape, dtype=np.uint8),
     )
     if not ok:
         return None
@@ -557,12 +560,13 @@ def _furnish_all_jit(
     victims: tuple[int, int],
     layout: LayoutConfig,
     rng: np.random.Generator,
-) -> tuple[list[float], Deferred] | None:
+) -> tuple[list[float], Deferred, np.ndarray] | None:
     """:func:`_furnish_subscene` of every sub-scene in turn by one call of
     :func:`usarteam.scene.kernels.furnish_scene_kernel` (the same draws, writes and records
     as :func:`_furnish_jit` per sub-scene). Appends the victims and distractors to the
-    canvas and returns the clutter fractions and the rubble objects, deferred (built on
-    first read: :class:`~usarteam.scene.types.Deferred`); ``None`` where that path does not
+    canvas and returns the clutter fractions, the rubble objects, deferred (built on first
+    read: :class:`~usarteam.scene.types.Deferred`), and the canvas's ground-truth classes
+    (final: nothing changes the heights afterwards); ``None`` where that path does not
     apply (kernels off, ridges or dead ends, a clutter range that holds no whole number of
     cells: :func:`_furnish_subscene` then runs, and raises, as it does)."""
     if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
@@ -595,6 +599,7 @@ def _furnish_all_jit(
     out_victims = np.empty((n * max(victims[1], 1), 4), dtype=np.int64)
     out_distractors = np.empty((n * max(d_hi, 1), 3), dtype=np.int64)
     counts = np.zeros((n, 4), dtype=np.int64)
+    terrain = np.empty((canvas.rows, canvas.cols), dtype=np.uint8)
     failed = kernels.furnish_scene_kernel(
         rng,
         canvas.heightmap_m,
@@ -616,6 +621,7 @@ def _furnish_all_jit(
         out_victims,
         out_distractors,
         counts,
+        terrain,
     )
     if failed >= 0:
         rect = rects[failed]
@@ -643,7 +649,7 @@ def _furnish_all_jit(
         d_at += n_dis
     total = int(counts[:, 0].sum())
     build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
-    return fractions, Deferred(build)
+    return fractions, Deferred(build), terrain
 
 
 def _rubble_records(cells: np.ndarray, heights: np.ndarray) -> tuple[RubbleObject, ...]:

@@ -768,6 +768,40 @@ def terrain_kernel(
     slope and height rounded to float32 and compared with the float32 thresholds
     (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
     float32 array with a Python float."""
+    _terrain(
+        heightmap_m,
+        r0,
+        c0,
+        rows,
+        cols,
+        p,
+        proj,
+        design,
+        sample_m,
+        thresholds,
+        out,
+        np.zeros((0, 0), dtype=np.bool_),
+    )
+
+
+@njit
+def _terrain(
+    heightmap_m: np.ndarray,
+    r0: int,
+    c0: int,
+    rows: int,
+    cols: int,
+    p: int,
+    proj: np.ndarray,
+    design: np.ndarray,
+    sample_m: float,
+    thresholds: np.ndarray,
+    out: np.ndarray,
+    known: np.ndarray,
+) -> None:
+    """:func:`terrain_kernel`, leaving the cells where ``known`` (``bool [rows, cols]``, or
+    empty: none) is set as they are in ``out``."""
+    skip = known.shape[0] > 0
     n = p * p
     z = np.empty(n)
     deg = 180.0 / math.pi
@@ -780,6 +814,8 @@ def terrain_kernel(
     n_level = 0
     for i in range(rows):
         for j in range(cols):
+            if skip and known[i, j]:
+                continue
             k = 0
             level = True
             for ii in range(p):
@@ -1611,6 +1647,7 @@ def furnish_kernel(
     out_victims: np.ndarray,
     out_distractors: np.ndarray,
     counts: np.ndarray,
+    out_terrain: np.ndarray,
 ) -> bool:
     """:func:`usarteam.scene.generator._furnish_subscene`'s attempts for a layout without
     ridges or dead ends, in one call: per attempt the sub-scene's samples put back, the
@@ -1619,8 +1656,9 @@ def furnish_kernel(
     same order). ``geometry`` ``int64 [row0, col0, row1, col1, canvas rows, canvas cols, p,
     n_skin, max_cover, lo_n, hi_n, victims lo, hi, distractors lo, hi, attempts,
     max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; the other tables as those kernels
-    take them. On success writes the records of the last attempt and ``counts`` ``[objects,
-    victims, distractors, covered cells]`` and returns True; False when every attempt
+    take them. On success writes the records of the last attempt, ``counts`` ``[objects,
+    victims, distractors, covered cells]`` and the sub-scene's ground-truth classes
+    (``out_terrain`` ``uint8 [rows, cols]``) and returns True; False when every attempt
     failed."""
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     p = geometry[6]
@@ -1725,6 +1763,7 @@ def furnish_kernel(
             terrain,
         )
         counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
+        out_terrain[:] = terrain
         return True
     return False
 
@@ -1757,20 +1796,26 @@ def furnish_scene_kernel(
     out_victims: np.ndarray,
     out_distractors: np.ndarray,
     counts: np.ndarray,
+    terrain: np.ndarray,
 ) -> int:
     """:func:`furnish_kernel` for every sub-scene in turn, in one call: ``geometries``
     ``int64 [n, 17]`` one ``geometry`` row per sub-scene; ``entries`` and ``hall_entries``
     ``bool [canvas rows, canvas cols]`` hold every sub-scene's doorway entries in its own
     cells. The records go one sub-scene after the other to ``out_cells``, ``out_heights``,
     ``out_victims``, ``out_distractors`` (``counts [n, 4]`` says how many each has, as
-    :func:`furnish_kernel`'s ``counts``). Returns ``-1``, or the index of the first
-    sub-scene whose attempts all failed (the later ones are not furnished)."""
+    :func:`furnish_kernel`'s ``counts``). Then ``terrain`` (``uint8 [canvas rows, canvas
+    cols]``) gets the canvas's ground-truth classes: the sub-scenes' as their furnishing left
+    them, the other cells (hall, doorways, walls: final before the furnishing) fitted.
+    Returns ``-1``, or the index of the first sub-scene whose attempts all failed (the later
+    ones are not furnished, ``terrain`` is not written)."""
+    known = np.zeros(terrain.shape, dtype=np.bool_)
     k_obj = 0
     k_vic = 0
     k_dis = 0
     for i in range(geometries.shape[0]):
         g = geometries[i].copy()
         r0, c0, r1, c1 = g[0], g[1], g[2], g[3]
+        sub_terrain = np.empty((r1 - r0, c1 - c0), dtype=np.uint8)
         ok = furnish_kernel(
             rng,
             heightmap_m,
@@ -1798,10 +1843,29 @@ def furnish_scene_kernel(
             out_victims[k_vic:],
             out_distractors[k_dis:],
             counts[i],
+            sub_terrain,
         )
         if not ok:
             return i
+        terrain[r0:r1, c0:c1] = sub_terrain
+        known[r0:r1, c0:c1] = True
         k_obj += counts[i, 0]
         k_vic += counts[i, 1]
         k_dis += counts[i, 2]
+    p = geometries[0, 6] if geometries.shape[0] else 1
+    n = p * p
+    _terrain(
+        heightmap_m,
+        0,
+        0,
+        terrain.shape[0],
+        terrain.shape[1],
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        views[0],
+        thresholds,
+        terrain,
+        known,
+    )
     return -1
