@@ -9,7 +9,7 @@ in. :meth:`Canvas.finish` derives the ground truth and freezes everything into a
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
@@ -93,12 +93,17 @@ class Canvas:
     _last_terrain: tuple[Rect | None, np.ndarray, np.ndarray] | None = field(
         default=None, init=False, repr=False
     )
+    texture: InitVar[bool] = True
+    """Draw the structural walls' texture now; ``False``: the caller draws it (the same
+    draws, before any other from ``rng``) into the empty ``albedo``."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, texture: bool) -> None:
         p = self.px_per_cell
         shape_px = (self.rows * p, self.cols * p)
         self.heightmap_m = np.full(shape_px, STRUCTURAL_WALL_HEIGHT_M, dtype=np.float32)
-        if _jit.enabled():  # the same draws, written in place
+        if not texture:
+            self.albedo = np.empty((*shape_px, 3), dtype=np.uint8)
+        elif _jit.enabled():  # the same draws, written in place
             from usarteam.scene import kernels
 
             self.albedo = np.empty((*shape_px, 3), dtype=np.uint8)

@@ -35,6 +35,7 @@ from usarteam.scene.render import (
     FLOOR_RGB,
     HALL_FLOOR_RGB,
     SKIN_RGB,
+    STRUCTURAL_WALL_RGB,
     WOOD_RGB,
     _grey_levels,
     _victim_template,
@@ -168,18 +169,18 @@ def generate_scene(
     int_seed = None if isinstance(seed, np.random.Generator) else seed
 
     rows, cols, hall, rects = _lay_out(float(area_m2), int(n_subscenes), layout, rng)
-    canvas = Canvas(rows, cols, rng)
-    _carve_regions(canvas, hall, rects)
-    _cut_doorways(canvas, hall, rects, layout, rng)
-    furnished = _furnish_all_jit(canvas, rects, (lo, hi), (vlo, vhi), layout, rng)
-    if furnished is None:
+    built = _build_jit(rows, cols, hall, rects, (lo, hi), (vlo, vhi), layout, rng)
+    if built is None:
         objects = terrain = None
+        canvas = Canvas(rows, cols, rng)
+        _carve_regions(canvas, hall, rects)
+        _cut_doorways(canvas, hall, rects, layout, rng)
         fractions = [
             _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
             for i, rect in enumerate(rects)
         ]
     else:
-        fractions, objects, terrain = furnished
+        canvas, fractions, objects, terrain = built
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -299,23 +300,43 @@ def _split_widths(
 def _carve_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
     if jit.enabled():  # the heights and textures of every region in one compiled pass
         p = canvas.px_per_cell
-        boxes = np.array(
-            [
-                (r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall))
-                for r in (*rects, hall)
-            ],
-            dtype=np.int64,
-        )
+        boxes = _region_boxes(hall, rects, p)
         kernels.carve_kernel(canvas.rng, canvas.heightmap_m, canvas.albedo, boxes, _FLOORS)
-        for i, rect in enumerate(rects):
-            canvas.region[rect.slices] = i
-            canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
-        canvas.region[hall.slices] = len(rects)
+        _record_regions(canvas, hall, rects)
         return
     for i, rect in enumerate(rects):
         canvas.carve_region(rect, i)
         canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
     canvas.carve_region(hall, len(rects), hall=True)
+
+
+def _region_boxes(hall: Rect, rects: list[Rect], p: int) -> np.ndarray:
+    """:func:`usarteam.scene.kernels.carve_kernel`'s ``boxes``: the sub-scenes, then the
+    hall."""
+    return np.array(
+        [(r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall)) for r in (*rects, hall)],
+        dtype=np.int64,
+    )
+
+
+def _record_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
+    """The regions' ids on the canvas and the sub-scenes' records (the kernels carved
+    them)."""
+    for i, rect in enumerate(rects):
+        canvas.region[rect.slices] = i
+        canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
+    canvas.region[hall.slices] = len(rects)
+
+
+def _record_doorways(canvas: Canvas, doors: np.ndarray, width: int) -> None:
+    """The doorways' cells (the regions they open) and records from
+    :func:`usarteam.scene.kernels.doorways_kernel`'s rows (the kernel cut them)."""
+    hall_id = len(canvas.subscenes)
+    for i, r, c, into_hall in doors.tolist():
+        cells = [(r, c + j) if into_hall else (r + j, c) for j in range(width)]
+        for cell in cells:
+            canvas.region[cell] = i
+        canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
 
 
 def _cut_doorways(
@@ -338,11 +359,7 @@ def _cut_doorways(
             _FLOORS[0],
             out,
         )
-        for i, r, c, into_hall in out[:k].tolist():
-            cells = [(r, c + j) if into_hall else (r + j, c) for j in range(w)]
-            for cell in cells:
-                canvas.region[cell] = i
-            canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
+        _record_doorways(canvas, out[:k], w)
         return
     for i, rect in enumerate(rects):
         wall_row = rect.row1 if rect.row1 == hall.row0 - 1 else rect.row0 - 1
@@ -358,6 +375,8 @@ def _cut_doorways(
 
 _FLOORS = np.stack([_grey_levels(FLOOR_RGB, 6), _grey_levels(HALL_FLOOR_RGB, 6)])
 """Floor texture levels (``paint_floor``'s): sub-scenes and doorways, hall."""
+_WALL_LEVELS = _grey_levels(STRUCTURAL_WALL_RGB, 4)
+"""The structural walls' texture levels (:class:`Canvas`'s, noise 4)."""
 
 
 def _entry_mask(canvas: Canvas, rect: Rect, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -553,28 +572,31 @@ def _furnish_jit(
     return float(n_covered) / rect.n_cells
 
 
-def _furnish_all_jit(
-    canvas: Canvas,
+def _build_jit(
+    rows: int,
+    cols: int,
+    hall: Rect,
     rects: list[Rect],
     clutter: tuple[float, float],
     victims: tuple[int, int],
     layout: LayoutConfig,
     rng: np.random.Generator,
-) -> tuple[list[float], Deferred, np.ndarray] | None:
-    """:func:`_furnish_subscene` of every sub-scene in turn by one call of
-    :func:`usarteam.scene.kernels.furnish_scene_kernel` (the same draws, writes and records
-    as :func:`_furnish_jit` per sub-scene). Appends the victims and distractors to the
-    canvas and returns the clutter fractions, the rubble objects, deferred (built on first
-    read: :class:`~usarteam.scene.types.Deferred`), and the canvas's ground-truth classes
-    (final: nothing changes the heights afterwards); ``None`` where that path does not
-    apply (kernels off, ridges or dead ends, a clutter range that holds no whole number of
-    cells: :func:`_furnish_subscene` then runs, and raises, as it does)."""
+) -> tuple[Canvas, list[float], Deferred, np.ndarray] | None:
+    """Steps 2 and 3 (the canvas's walls, the regions, the doorways, every sub-scene's
+    furnishing) by one call of :func:`usarteam.scene.kernels.generate_kernel`: the same
+    draws, writes and records as :class:`Canvas`, :func:`_carve_regions`,
+    :func:`_cut_doorways` and :func:`_furnish_jit` per sub-scene. Returns the canvas (its
+    records but the rubble objects), the clutter fractions, the rubble objects, deferred
+    (built on first read: :class:`~usarteam.scene.types.Deferred`), and the canvas's
+    ground-truth classes (final: nothing changes the heights afterwards); ``None``, before
+    any draw, where that path does not apply (kernels off, ridges or dead ends, a clutter
+    range that holds no whole number of a sub-scene's cells: the step-by-step path then
+    runs, and raises, as it does)."""
     if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
         return None
     n = len(rects)
+    canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
     geometries = np.empty((n, 17), dtype=np.int64)
-    entries = np.zeros((canvas.rows, canvas.cols), dtype=bool)
-    hall_entries = np.zeros((canvas.rows, canvas.cols), dtype=bool)
     d_lo, d_hi = layout.distractors_range
     tail = [
         victims[0],
@@ -591,7 +613,6 @@ def _furnish_all_jit(
         hi_n = math.floor(clutter[1] * n_cells + 1e-9)
         if lo_n > hi_n:
             return None
-        entries[rect.slices], hall_entries[rect.slices] = _entry_mask(canvas, rect, i)
         geometries[i] = [*_victim_geometry(canvas, rect), lo_n, hi_n, *tail]
         n_obj += n_cells + 1
     out_cells = np.empty((n_obj, 5), dtype=np.int64)
@@ -599,15 +620,21 @@ def _furnish_all_jit(
     out_victims = np.empty((n * max(victims[1], 1), 4), dtype=np.int64)
     out_distractors = np.empty((n * max(d_hi, 1), 3), dtype=np.int64)
     counts = np.zeros((n, 4), dtype=np.int64)
-    terrain = np.empty((canvas.rows, canvas.cols), dtype=np.uint8)
-    failed = kernels.furnish_scene_kernel(
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    doors = np.empty((2 * n, 4), dtype=np.int64)
+    width = layout.doorway_cells
+    status = kernels.generate_kernel(
         rng,
         canvas.heightmap_m,
         canvas.albedo,
-        entries,
-        hall_entries,
+        _WALL_LEVELS,
+        _region_boxes(hall, rects, canvas.px_per_cell),
+        _FLOORS,
+        np.array([(r.row0, r.col0, r.row1, r.col1) for r in rects], dtype=np.int64),
+        doors,
+        np.array([hall.row0, width], dtype=np.int64),
         geometries,
-        np.array(layout.nc_share_range, dtype=np.float64),
+        np.array([*layout.nc_share_range, layout.side_door_prob], dtype=np.float64),
         _NC_CDF,
         _NC_KIND_VALUES,
         kernels.SURFACE_CONSTANTS,
@@ -623,13 +650,16 @@ def _furnish_all_jit(
         counts,
         terrain,
     )
-    if failed >= 0:
+    if status < 0:
+        failed = -1 - status
         rect = rects[failed]
         raise ValueError(
             f"could not furnish sub-scene {failed} ({rect.row1 - rect.row0}x"
             f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
             f"{layout.furnish_attempts} attempts"
         )
+    _record_regions(canvas, hall, rects)
+    _record_doorways(canvas, doors[:status], width)
     n_skin = victim_skin_count()
     v_at = d_at = 0
     fractions = []
@@ -649,7 +679,7 @@ def _furnish_all_jit(
         d_at += n_dis
     total = int(counts[:, 0].sum())
     build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
-    return fractions, Deferred(build), terrain
+    return canvas, fractions, Deferred(build), terrain
 
 
 def _rubble_records(cells: np.ndarray, heights: np.ndarray) -> tuple[RubbleObject, ...]:

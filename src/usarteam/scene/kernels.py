@@ -1869,3 +1869,105 @@ def furnish_scene_kernel(
         known,
     )
     return -1
+
+
+@njit
+def generate_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    wall_levels: np.ndarray,
+    boxes: np.ndarray,
+    floor_levels: np.ndarray,
+    rects: np.ndarray,
+    doors: np.ndarray,
+    layout: np.ndarray,
+    geometries: np.ndarray,
+    nc_share: np.ndarray,
+    nc_cdf: np.ndarray,
+    nc_kinds: np.ndarray,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    fit: np.ndarray,
+    thresholds: np.ndarray,
+    views: np.ndarray,
+    headings: np.ndarray,
+    templates: np.ndarray,
+    t_hz: np.ndarray,
+    victim_colours: np.ndarray,
+    sizes: np.ndarray,
+    d_colours: np.ndarray,
+    d_heights: np.ndarray,
+    out_cells: np.ndarray,
+    out_heights: np.ndarray,
+    out_victims: np.ndarray,
+    out_distractors: np.ndarray,
+    counts: np.ndarray,
+    terrain: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator.generate_scene`'s steps 2 and 3 on a canvas of
+    structural wall (``heightmap_m`` at the wall height), in one call: the walls' texture
+    (:func:`grey_texture_kernel`, ``wall_levels``, noise 4), the regions' floors
+    (:func:`carve_kernel` of ``boxes``), the doorways (:func:`doorways_kernel` of ``rects``
+    into ``doors``; ``layout`` ``int64 [hall row0, doorway width]`` and ``nc_share``'s third
+    value the side-door probability), every sub-scene's doorway entries
+    (``generator._entry_mask``'s cells) and the furnishing
+    (:func:`furnish_scene_kernel`, the other arguments as it takes them). Returns the number
+    of doorways, or ``-1 - i`` if sub-scene ``i`` could not be furnished."""
+    p = geometries[0, 6]
+    grey_texture_kernel(rng, albedo, wall_levels, 4)
+    carve_kernel(rng, heightmap_m, albedo, boxes, floor_levels)
+    hall_row0, width = layout[0], layout[1]
+    n_doors = doorways_kernel(
+        rng, heightmap_m, albedo, rects, hall_row0, width, nc_share[2], p, floor_levels[0], doors
+    )
+    n = rects.shape[0]
+    entries = np.zeros(terrain.shape, dtype=np.bool_)
+    hall_entries = np.zeros(terrain.shape, dtype=np.bool_)
+    for d in range(n_doors):
+        i, r, c, into_hall = doors[d, 0], doors[d, 1], doors[d, 2], doors[d, 3]
+        a = i
+        b = n if into_hall else i + 1
+        for j in range(width):
+            cr = r if into_hall else r + j
+            cc = c + j if into_hall else c
+            for k4 in range(4):
+                rr = cr + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+                c2 = cc + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+                for idx in (a, b):
+                    if idx >= n:
+                        continue
+                    if rects[idx, 0] <= rr < rects[idx, 2] and rects[idx, 1] <= c2 < rects[idx, 3]:
+                        entries[rr, c2] = True
+                        if b == n:
+                            hall_entries[rr, c2] = True
+    failed = furnish_scene_kernel(
+        rng,
+        heightmap_m,
+        albedo,
+        entries,
+        hall_entries,
+        geometries,
+        nc_share[:2],
+        nc_cdf,
+        nc_kinds,
+        consts,
+        colours,
+        fit,
+        thresholds,
+        views,
+        headings,
+        templates,
+        t_hz,
+        victim_colours,
+        sizes,
+        d_colours,
+        d_heights,
+        out_cells,
+        out_heights,
+        out_victims,
+        out_distractors,
+        counts,
+        terrain,
+    )
+    return n_doors if failed < 0 else -1 - failed
