@@ -98,6 +98,20 @@ TAG_RADIUS_CELLS = 1
 cell: the rule of ``usarteam.experiments.metrics.match_tags``."""
 
 
+def _windows(a: np.ndarray, c: int) -> np.ndarray:
+    """``numpy.lib.stride_tricks.sliding_window_view(a, (c, c), axis=(-2, -1))``: the
+    read-only ``c x c`` windows of ``a``'s last two axes, ``[..., rows - c + 1, cols - c + 1,
+    c, c]`` (the same view, without that function's argument handling)."""
+    *lead, rows, cols = a.shape
+    s_r, s_c = a.strides[-2:]
+    return np.lib.stride_tricks.as_strided(
+        a,
+        (*lead, rows - c + 1, cols - c + 1, c, c),
+        (*a.strides[:-2], s_r, s_c, s_r, s_c),
+        writeable=False,
+    )
+
+
 def _victim_lookup(scene: Scene) -> np.ndarray:
     """``int64 [rows, cols]``: the victim a tag of each cell finds (nearest body), or -1.
 
@@ -294,8 +308,8 @@ class RescueSim:
         self._robot_cells: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))
         # Read-only windows of the padded layers: _windows[:, r, c] is the crop of (r, c).
         c = self.crop_size
-        self._windows = np.lib.stride_tricks.sliding_window_view(self._layers, (c, c), (1, 2))
-        self._conf_windows = np.lib.stride_tricks.sliding_window_view(self._conf, (c, c))
+        self._windows = _windows(self._layers, c)
+        self._conf_windows = _windows(self._conf, c)
         self._faced = np.zeros(0, dtype=bool)
         self._had_candidates = True  # first observation writes the candidate layers
         # The plan's copy of the merged map (valid after the first plan); scratch of the
