@@ -76,7 +76,7 @@ def where(batch: int, base: int) -> list[tuple[str, float]]:
         setattr(owner, name, timed)
 
     gen_kernels = (
-        "furnish_scene_kernel",
+        "generate_kernel",
         "furnish_kernel",
         "rubble_all_kernel",
         "place_victims_kernel",

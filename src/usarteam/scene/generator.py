@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -54,16 +55,7 @@ from usarteam.scene.traversability import (
     reachable_from,
     traversable,
 )
-from usarteam.scene.types import (
-    Deferred,
-    Distractor,
-    Doorway,
-    Pose,
-    RubbleObject,
-    Scene,
-    SubScene,
-    Victim,
-)
+from usarteam.scene.types import Deferred, Distractor, Doorway, Pose, RubbleObject, SubScene, Victim
 from usarteam.scene.visibility import (
     _RAY_STEP_M,
     _TARGET_CLEARANCE_M,
@@ -71,6 +63,9 @@ from usarteam.scene.visibility import (
     VIEW_RANGE_M,
     skin_visible,
 )
+
+if TYPE_CHECKING:
+    from usarteam.scene.types import Scene
 
 SUBSCENE_MIN_M2: float = 32.0
 """Smallest sub-scene (paper, section 5.1)."""
@@ -505,28 +500,11 @@ def _furnish_jit(
     distractors of the attempt that succeeded on the canvas and returns its clutter
     fraction, or ``None`` if every attempt failed. ``masks``: the sub-scene's doorway
     entries and hall entries; ``cells``: the clutter range in cells."""
-    p = canvas.px_per_cell
     entries, hall_entries = masks
     n_skin = victim_skin_count()
-    d_lo, d_hi = layout.distractors_range
-    geometry = np.array(
-        [
-            *_victim_geometry(canvas, rect),
-            cells[0],
-            cells[1],
-            victims[0],
-            victims[1],
-            d_lo,
-            d_hi,
-            layout.furnish_attempts,
-            -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
-        ],
-        dtype=np.int64,
-    )
-    out_cells = np.empty((rect.n_cells + 1, 5), dtype=np.int64)
-    out_heights = np.empty(rect.n_cells + 1, dtype=np.float64)
-    out_victims = np.empty((max(victims[1], 1), 4), dtype=np.int64)
-    out_distractors = np.empty((max(d_hi, 1), 3), dtype=np.int64)
+    geometry = np.array(_furnish_geometry(canvas, rect, cells, victims, layout), dtype=np.int64)
+    outs = _furnish_outputs(rect.n_cells + 1, 1, victims, layout)
+    out_cells, out_heights, out_victims, out_distractors, _ = outs
     counts = np.zeros(4, dtype=np.int64)
     ok = kernels.furnish_kernel(
         rng,
@@ -536,18 +514,8 @@ def _furnish_jit(
         hall_entries,
         geometry,
         np.array(layout.nc_share_range, dtype=np.float64),
-        _NC_CDF,
-        _NC_KIND_VALUES,
-        kernels.SURFACE_CONSTANTS,
-        kernels.SURFACE_COLOURS,
-        *_victim_args(canvas),
-        _distractor_sizes(p),
-        _DISTRACTOR_COLOURS,
-        _DISTRACTOR_HEIGHTS,
-        out_cells,
-        out_heights,
-        out_victims,
-        out_distractors,
+        _furnish_tables(canvas),
+        *outs[:4],
         counts,
         np.empty(entries.shape, dtype=np.uint8),
     )
@@ -597,15 +565,6 @@ def _build_jit(
     n = len(rects)
     canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
     geometries = np.empty((n, 17), dtype=np.int64)
-    d_lo, d_hi = layout.distractors_range
-    tail = [
-        victims[0],
-        victims[1],
-        d_lo,
-        d_hi,
-        layout.furnish_attempts,
-        -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
-    ]
     n_obj = 0
     for i, rect in enumerate(rects):
         n_cells = rect.n_cells
@@ -613,13 +572,10 @@ def _build_jit(
         hi_n = math.floor(clutter[1] * n_cells + 1e-9)
         if lo_n > hi_n:
             return None
-        geometries[i] = [*_victim_geometry(canvas, rect), lo_n, hi_n, *tail]
+        geometries[i] = _furnish_geometry(canvas, rect, (lo_n, hi_n), victims, layout)
         n_obj += n_cells + 1
-    out_cells = np.empty((n_obj, 5), dtype=np.int64)
-    out_heights = np.empty(n_obj, dtype=np.float64)
-    out_victims = np.empty((n * max(victims[1], 1), 4), dtype=np.int64)
-    out_distractors = np.empty((n * max(d_hi, 1), 3), dtype=np.int64)
-    counts = np.zeros((n, 4), dtype=np.int64)
+    outs = _furnish_outputs(n_obj, n, victims, layout)
+    out_cells, out_heights, out_victims, out_distractors, counts = outs
     terrain = np.empty((rows, cols), dtype=np.uint8)
     doors = np.empty((2 * n, 4), dtype=np.int64)
     width = layout.doorway_cells
@@ -635,19 +591,8 @@ def _build_jit(
         np.array([hall.row0, width], dtype=np.int64),
         geometries,
         np.array([*layout.nc_share_range, layout.side_door_prob], dtype=np.float64),
-        _NC_CDF,
-        _NC_KIND_VALUES,
-        kernels.SURFACE_CONSTANTS,
-        kernels.SURFACE_COLOURS,
-        *_victim_args(canvas),
-        _distractor_sizes(canvas.px_per_cell),
-        _DISTRACTOR_COLOURS,
-        _DISTRACTOR_HEIGHTS,
-        out_cells,
-        out_heights,
-        out_victims,
-        out_distractors,
-        counts,
+        _furnish_tables(canvas),
+        outs,
         terrain,
     )
     if status < 0:
@@ -680,6 +625,58 @@ def _build_jit(
     total = int(counts[:, 0].sum())
     build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
     return canvas, fractions, Deferred(build), terrain
+
+
+def _furnish_geometry(
+    canvas: Canvas,
+    rect: Rect,
+    cells: tuple[int, int],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+) -> list[int]:
+    """:func:`usarteam.scene.kernels.furnish_kernel`'s ``geometry`` of the sub-scene
+    ``rect`` (``cells``: its clutter range in cells)."""
+    return [
+        *_victim_geometry(canvas, rect),
+        cells[0],
+        cells[1],
+        victims[0],
+        victims[1],
+        *layout.distractors_range,
+        layout.furnish_attempts,
+        -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+    ]
+
+
+def _furnish_outputs(
+    n_objects: int, n_subscenes: int, victims: tuple[int, int], layout: LayoutConfig
+) -> tuple[np.ndarray, ...]:
+    """The furnishing kernels' outputs for ``n_subscenes`` sub-scenes: ``out_cells``,
+    ``out_heights`` (room for ``n_objects``), ``out_victims``, ``out_distractors`` (room for
+    the most of each per sub-scene) and ``counts`` ``[n_subscenes, 4]``."""
+    n = n_subscenes
+    return (
+        np.empty((n_objects, 5), dtype=np.int64),
+        np.empty(n_objects, dtype=np.float64),
+        np.empty((n * max(victims[1], 1), 4), dtype=np.int64),
+        np.empty((n * max(layout.distractors_range[1], 1), 3), dtype=np.int64),
+        np.zeros((n, 4), dtype=np.int64),
+    )
+
+
+def _furnish_tables(canvas: Canvas) -> tuple[np.ndarray, ...]:
+    """:func:`usarteam.scene.kernels.furnish_kernel`'s ``tables``, ``nc_cdf`` to
+    ``d_heights`` (:func:`usarteam.scene.kernels.generate_kernel` takes them too)."""
+    return (
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        *_victim_args(canvas),
+        _distractor_sizes(canvas.px_per_cell),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+    )
 
 
 def _rubble_records(cells: np.ndarray, heights: np.ndarray) -> tuple[RubbleObject, ...]:
@@ -877,6 +874,7 @@ def _rubble_all_jit(
         canvas.cell_size_m / p,
         cells,
         heights,
+        np.empty(work.covered.shape, dtype=np.uint8),
     )
     work.keep_clear = entries
     if k < 0:
@@ -1095,6 +1093,8 @@ def _place_victims_jit(
         *_victim_args(canvas),
         n_victims,
         out,
+        np.empty(work.covered.shape, dtype=np.uint8),
+        True,
     )
     for r, c, heading, k in out[:placed].tolist():
         work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
@@ -1243,6 +1243,8 @@ def _place_distractors_jit(
         _DISTRACTOR_HEIGHTS,
         n_distractors,
         out,
+        np.empty(work.covered.shape, dtype=np.uint8),
+        True,
     )
     for r, c, kind in out[:placed].tolist():
         work.distractors.append(

@@ -760,6 +760,7 @@ def terrain_kernel(
     sample_m: float,
     thresholds: np.ndarray,
     out: np.ndarray,
+    known: np.ndarray | None = None,
 ) -> None:
     """:func:`usarteam.scene.traversability.ground_truth_terrain` of the ``rows x cols``
     cells whose first sample is ``(r0, c0)`` of ``heightmap_m`` (no copy of the block): the
@@ -767,41 +768,8 @@ def terrain_kernel(
     bits of a fit may differ, the classes are checked equal on generated scenes), the step,
     slope and height rounded to float32 and compared with the float32 thresholds
     (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
-    float32 array with a Python float."""
-    _terrain(
-        heightmap_m,
-        r0,
-        c0,
-        rows,
-        cols,
-        p,
-        proj,
-        design,
-        sample_m,
-        thresholds,
-        out,
-        np.zeros((0, 0), dtype=np.bool_),
-    )
-
-
-@njit
-def _terrain(
-    heightmap_m: np.ndarray,
-    r0: int,
-    c0: int,
-    rows: int,
-    cols: int,
-    p: int,
-    proj: np.ndarray,
-    design: np.ndarray,
-    sample_m: float,
-    thresholds: np.ndarray,
-    out: np.ndarray,
-    known: np.ndarray,
-) -> None:
-    """:func:`terrain_kernel`, leaving the cells where ``known`` (``bool [rows, cols]``, or
-    empty: none) is set as they are in ``out``."""
-    skip = known.shape[0] > 0
+    float32 array with a Python float. ``known`` (``bool [rows, cols]``): cells left as
+    they are in ``out``."""
     n = p * p
     z = np.empty(n)
     deg = 180.0 / math.pi
@@ -814,7 +782,7 @@ def _terrain(
     n_level = 0
     for i in range(rows):
         for j in range(cols):
-            if skip and known[i, j]:
+            if known is not None and known[i, j]:
                 continue
             k = 0
             level = True
@@ -887,6 +855,8 @@ def place_victims_kernel(
     colours: np.ndarray,
     n_victims: int,
     out: np.ndarray,
+    terrain: np.ndarray,
+    fit_terrain: bool,
 ) -> int:
     """``n_victims`` calls of :func:`usarteam.scene.generator._place_victim` (stopping at
     the first that fails, as ``all()`` does): per victim the free cells from the ground
@@ -903,73 +873,12 @@ def place_victims_kernel(
     and col step); ``templates`` ``int64 [offsets | rows, cols, parts]`` and ``t_hz`` the
     bodies per heading; ``colours`` skin, concrete, then the cloths. Writes ``(row, col,
     heading, cover count)`` (local cells) of each victim placed to ``out`` and returns how
-    many were placed.
+    many were placed. ``terrain`` (``uint8 [rows, cols]``) holds the sub-scene's classes as
+    its samples stand (``fit_terrain``: fitted first): a try changes the samples of the
+    body's cells only (their bounding box), so only those cells are fitted again, and put
+    back with the samples when the try fails; afterwards it holds the classes with the
+    victims placed.
     """
-    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[6]
-    rows, cols = row1 - row0, col1 - col0
-    n = p * p
-    terrain = np.empty((rows, cols), dtype=np.uint8)
-    # The classes of the sub-scene as it stands: a try changes the samples of the body's
-    # cells only (their bounding box), so only those cells are fitted again, and put back
-    # with the samples when the try fails.
-    terrain_kernel(
-        heightmap_m,
-        row0 * p,
-        col0 * p,
-        rows,
-        cols,
-        p,
-        fit[:n, 0:3],
-        fit[:n, 3:6],
-        views[0],
-        thresholds,
-        terrain,
-    )
-    return _place_victims(
-        rng,
-        heightmap_m,
-        albedo,
-        covered,
-        keep_clear,
-        occupied,
-        hall_entries,
-        geometry,
-        fit,
-        thresholds,
-        views,
-        headings,
-        templates,
-        t_hz,
-        colours,
-        n_victims,
-        out,
-        terrain,
-    )
-
-
-@njit
-def _place_victims(
-    rng,
-    heightmap_m: np.ndarray,
-    albedo: np.ndarray,
-    covered: np.ndarray,
-    keep_clear: np.ndarray,
-    occupied: np.ndarray,
-    hall_entries: np.ndarray,
-    geometry: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    views: np.ndarray,
-    headings: np.ndarray,
-    templates: np.ndarray,
-    t_hz: np.ndarray,
-    colours: np.ndarray,
-    n_victims: int,
-    out: np.ndarray,
-    terrain: np.ndarray,
-) -> int:
-    """:func:`place_victims_kernel` given ``terrain``, the sub-scene's classes as its
-    samples stand (kept so: they are the classes after the victims placed)."""
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
@@ -982,6 +891,10 @@ def _place_victims(
     cell_size_m, cam_h, max_range, clearance = views[1], views[2], views[3], views[4]
     n_steps = np.int64(views[5])
     cover_raise = np.float32(views[6])
+    if fit_terrain:
+        terrain_kernel(
+            heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+        )
     skin_rgb = colours[0, :3].copy()
     concrete = np.empty(3, dtype=np.int64)
     for ch in range(3):
@@ -1151,6 +1064,8 @@ def place_distractors_kernel(
     heights: np.ndarray,
     n_distractors: int,
     out: np.ndarray,
+    terrain: np.ndarray,
+    fit_terrain: bool,
 ) -> int:
     """``n_distractors`` calls of :func:`usarteam.scene.generator._place_distractor` with
     :func:`usarteam.scene.render.render_distractor` (the same draws and writes): per
@@ -1160,71 +1075,28 @@ def place_distractors_kernel(
     ``geometry`` ``int64 [row0, col0, row1, col1, p]``; ``sizes`` ``int64 [plank long side,
     plank short side, sheet side]`` in samples; ``colours`` ``[2, 3]`` and ``heights``
     ``float32 [2]`` by kind (wood, cardboard). Writes ``(row, col, kind)`` (local cells) to
-    ``out``; returns how many were placed."""
-    row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
-    rows, cols = row1 - row0, col1 - col0
-    n = p * p
-    terrain = np.empty((rows, cols), dtype=np.uint8)
-    # The classes of the sub-scene, then of the one cell each distractor changes.
-    terrain_kernel(
-        heightmap_m,
-        row0 * p,
-        col0 * p,
-        rows,
-        cols,
-        p,
-        fit[:n, 0:3],
-        fit[:n, 3:6],
-        sample_m,
-        thresholds,
-        terrain,
-    )
-    return _place_distractors(
-        rng,
-        heightmap_m,
-        albedo,
-        covered,
-        keep_clear,
-        occupied,
-        geometry,
-        fit,
-        thresholds,
-        sample_m,
-        sizes,
-        colours,
-        heights,
-        n_distractors,
-        out,
-        terrain,
-    )
-
-
-@njit
-def _place_distractors(
-    rng,
-    heightmap_m: np.ndarray,
-    albedo: np.ndarray,
-    covered: np.ndarray,
-    keep_clear: np.ndarray,
-    occupied: np.ndarray,
-    geometry: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    sample_m: float,
-    sizes: np.ndarray,
-    colours: np.ndarray,
-    heights: np.ndarray,
-    n_distractors: int,
-    out: np.ndarray,
-    terrain: np.ndarray,
-) -> int:
-    """:func:`place_distractors_kernel` given ``terrain``, the sub-scene's classes as its
-    samples stand (kept so)."""
+    ``out``; returns how many were placed. ``terrain`` (``uint8 [rows, cols]``) holds the
+    sub-scene's classes as its samples stand (``fit_terrain``: fitted first), then of the
+    one cell each distractor changes."""
     row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
     rows, cols = row1 - row0, col1 - col0
     n = p * p
     proj = fit[:n, 0:3]
     design = fit[:n, 3:6]
+    if fit_terrain:
+        terrain_kernel(
+            heightmap_m,
+            row0 * p,
+            col0 * p,
+            rows,
+            cols,
+            p,
+            proj,
+            design,
+            sample_m,
+            thresholds,
+            terrain,
+        )
     cand = np.empty(rows * cols, dtype=np.int64)
     placed = 0
     for _d in range(n_distractors):
@@ -1339,6 +1211,7 @@ def rubble_all_kernel(
     sample_m: float,
     out_cells: np.ndarray,
     out_heights: np.ndarray,
+    terrain: np.ndarray,
 ) -> int:
     """:func:`usarteam.scene.generator._place_rubble` after steps (a) and (b): steps (c) and
     (d) (:func:`rubble_kernel`), the single-cell piles to the target (``rng.choice`` of the
@@ -1348,55 +1221,8 @@ def rubble_all_kernel(
     ``entries`` the entries alone. ``geometry`` ``int64 [row0, col0, p, target, nc_target,
     max_pocket_cells or -1]``. Writes the objects (``kind, row0, col0, row1, col1`` and
     height) and returns their number, or ``-1 - number`` when the attempt fails (not enough
-    free cells, or too large pockets)."""
-    terrain = np.empty(covered.shape, dtype=np.uint8)
-    return _rubble_all(
-        rng,
-        heightmap_m,
-        albedo,
-        covered,
-        blocked,
-        keep_clear,
-        entries,
-        hall_entries,
-        geometry,
-        nc_cdf,
-        nc_kinds,
-        consts,
-        colours,
-        fit,
-        thresholds,
-        sample_m,
-        out_cells,
-        out_heights,
-        terrain,
-    )
-
-
-@njit
-def _rubble_all(
-    rng,
-    heightmap_m: np.ndarray,
-    albedo: np.ndarray,
-    covered: np.ndarray,
-    blocked: np.ndarray,
-    keep_clear: np.ndarray,
-    entries: np.ndarray,
-    hall_entries: np.ndarray,
-    geometry: np.ndarray,
-    nc_cdf: np.ndarray,
-    nc_kinds: np.ndarray,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    sample_m: float,
-    out_cells: np.ndarray,
-    out_heights: np.ndarray,
-    terrain: np.ndarray,
-) -> int:
-    """:func:`rubble_all_kernel`, leaving in ``terrain`` (``uint8 [rows, cols]``) the
-    sub-scene's classes after the rubble (the pockets made obstacles) when it succeeds."""
+    free cells, or too large pockets); on success ``terrain`` (``uint8 [rows, cols]``) holds
+    the sub-scene's classes after the rubble (the pockets made obstacles)."""
     row0, col0, p = geometry[0], geometry[1], geometry[2]
     target, nc_target, max_pockets = geometry[3], geometry[4], geometry[5]
     n_rows, n_cols = covered.shape
@@ -1628,20 +1454,7 @@ def furnish_kernel(
     hall_entries: np.ndarray,
     geometry: np.ndarray,
     nc_share: np.ndarray,
-    nc_cdf: np.ndarray,
-    nc_kinds: np.ndarray,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    views: np.ndarray,
-    headings: np.ndarray,
-    templates: np.ndarray,
-    t_hz: np.ndarray,
-    victim_colours: np.ndarray,
-    sizes: np.ndarray,
-    d_colours: np.ndarray,
-    d_heights: np.ndarray,
+    tables: tuple,
     out_cells: np.ndarray,
     out_heights: np.ndarray,
     out_victims: np.ndarray,
@@ -1655,11 +1468,14 @@ def furnish_kernel(
     :func:`place_victims_kernel` and :func:`place_distractors_kernel` (the same draws in the
     same order). ``geometry`` ``int64 [row0, col0, row1, col1, canvas rows, canvas cols, p,
     n_skin, max_cover, lo_n, hi_n, victims lo, hi, distractors lo, hi, attempts,
-    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; the other tables as those kernels
-    take them. On success writes the records of the last attempt, ``counts`` ``[objects,
-    victims, distractors, covered cells]`` and the sub-scene's ground-truth classes
-    (``out_terrain`` ``uint8 [rows, cols]``) and returns True; False when every attempt
-    failed."""
+    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; ``tables`` the other tables as
+    those kernels take them: ``(nc_cdf, nc_kinds, consts, colours, fit, thresholds, views,
+    headings, templates, t_hz, victim_colours, sizes, d_colours, d_heights)``. On success
+    writes the records of the last attempt, ``counts`` ``[objects, victims, distractors,
+    covered cells]`` and the sub-scene's ground-truth classes (``out_terrain`` ``uint8
+    [rows, cols]``) and returns True; False when every attempt failed."""
+    nc_cdf, nc_kinds, consts, colours, fit, thresholds, views = tables[:7]
+    headings, templates, t_hz, victim_colours, sizes, d_colours, d_heights = tables[7:]
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     p = geometry[6]
     lo_n, hi_n = geometry[9], geometry[10]
@@ -1690,7 +1506,7 @@ def furnish_kernel(
         target = _randint(rng, lo_n, hi_n + 1)
         nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
         r_geometry[3], r_geometry[4] = target, nc_target
-        k = _rubble_all(
+        k = rubble_all_kernel(
             rng,
             heightmap_m,
             albedo,
@@ -1721,7 +1537,7 @@ def furnish_kernel(
         if n_covered > hi_n:
             continue
         n_victims = _randint(rng, v_lo, v_hi + 1)
-        placed = _place_victims(
+        placed = place_victims_kernel(
             rng,
             heightmap_m,
             albedo,
@@ -1740,11 +1556,12 @@ def furnish_kernel(
             n_victims,
             out_victims,
             terrain,
+            False,
         )
         if placed != n_victims:
             continue
         n_distractors = _randint(rng, d_lo, d_hi + 1)
-        n_d = _place_distractors(
+        n_d = place_distractors_kernel(
             rng,
             heightmap_m,
             albedo,
@@ -1761,114 +1578,12 @@ def furnish_kernel(
             n_distractors,
             out_distractors,
             terrain,
+            False,
         )
         counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
         out_terrain[:] = terrain
         return True
     return False
-
-
-@njit
-def furnish_scene_kernel(
-    rng,
-    heightmap_m: np.ndarray,
-    albedo: np.ndarray,
-    entries: np.ndarray,
-    hall_entries: np.ndarray,
-    geometries: np.ndarray,
-    nc_share: np.ndarray,
-    nc_cdf: np.ndarray,
-    nc_kinds: np.ndarray,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    views: np.ndarray,
-    headings: np.ndarray,
-    templates: np.ndarray,
-    t_hz: np.ndarray,
-    victim_colours: np.ndarray,
-    sizes: np.ndarray,
-    d_colours: np.ndarray,
-    d_heights: np.ndarray,
-    out_cells: np.ndarray,
-    out_heights: np.ndarray,
-    out_victims: np.ndarray,
-    out_distractors: np.ndarray,
-    counts: np.ndarray,
-    terrain: np.ndarray,
-) -> int:
-    """:func:`furnish_kernel` for every sub-scene in turn, in one call: ``geometries``
-    ``int64 [n, 17]`` one ``geometry`` row per sub-scene; ``entries`` and ``hall_entries``
-    ``bool [canvas rows, canvas cols]`` hold every sub-scene's doorway entries in its own
-    cells. The records go one sub-scene after the other to ``out_cells``, ``out_heights``,
-    ``out_victims``, ``out_distractors`` (``counts [n, 4]`` says how many each has, as
-    :func:`furnish_kernel`'s ``counts``). Then ``terrain`` (``uint8 [canvas rows, canvas
-    cols]``) gets the canvas's ground-truth classes: the sub-scenes' as their furnishing left
-    them, the other cells (hall, doorways, walls: final before the furnishing) fitted.
-    Returns ``-1``, or the index of the first sub-scene whose attempts all failed (the later
-    ones are not furnished, ``terrain`` is not written)."""
-    known = np.zeros(terrain.shape, dtype=np.bool_)
-    k_obj = 0
-    k_vic = 0
-    k_dis = 0
-    for i in range(geometries.shape[0]):
-        g = geometries[i].copy()
-        r0, c0, r1, c1 = g[0], g[1], g[2], g[3]
-        sub_terrain = np.empty((r1 - r0, c1 - c0), dtype=np.uint8)
-        ok = furnish_kernel(
-            rng,
-            heightmap_m,
-            albedo,
-            entries[r0:r1, c0:c1].copy(),
-            hall_entries[r0:r1, c0:c1].copy(),
-            g,
-            nc_share,
-            nc_cdf,
-            nc_kinds,
-            consts,
-            colours,
-            fit,
-            thresholds,
-            views,
-            headings,
-            templates,
-            t_hz,
-            victim_colours,
-            sizes,
-            d_colours,
-            d_heights,
-            out_cells[k_obj:],
-            out_heights[k_obj:],
-            out_victims[k_vic:],
-            out_distractors[k_dis:],
-            counts[i],
-            sub_terrain,
-        )
-        if not ok:
-            return i
-        terrain[r0:r1, c0:c1] = sub_terrain
-        known[r0:r1, c0:c1] = True
-        k_obj += counts[i, 0]
-        k_vic += counts[i, 1]
-        k_dis += counts[i, 2]
-    p = geometries[0, 6] if geometries.shape[0] else 1
-    n = p * p
-    _terrain(
-        heightmap_m,
-        0,
-        0,
-        terrain.shape[0],
-        terrain.shape[1],
-        p,
-        fit[:n, 0:3],
-        fit[:n, 3:6],
-        views[0],
-        thresholds,
-        terrain,
-        known,
-    )
-    return -1
 
 
 @njit
@@ -1884,25 +1599,8 @@ def generate_kernel(
     layout: np.ndarray,
     geometries: np.ndarray,
     nc_share: np.ndarray,
-    nc_cdf: np.ndarray,
-    nc_kinds: np.ndarray,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    views: np.ndarray,
-    headings: np.ndarray,
-    templates: np.ndarray,
-    t_hz: np.ndarray,
-    victim_colours: np.ndarray,
-    sizes: np.ndarray,
-    d_colours: np.ndarray,
-    d_heights: np.ndarray,
-    out_cells: np.ndarray,
-    out_heights: np.ndarray,
-    out_victims: np.ndarray,
-    out_distractors: np.ndarray,
-    counts: np.ndarray,
+    tables: tuple,
+    outs: tuple,
     terrain: np.ndarray,
 ) -> int:
     """:func:`usarteam.scene.generator.generate_scene`'s steps 2 and 3 on a canvas of
@@ -1911,9 +1609,21 @@ def generate_kernel(
     (:func:`carve_kernel` of ``boxes``), the doorways (:func:`doorways_kernel` of ``rects``
     into ``doors``; ``layout`` ``int64 [hall row0, doorway width]`` and ``nc_share``'s third
     value the side-door probability), every sub-scene's doorway entries
-    (``generator._entry_mask``'s cells) and the furnishing
-    (:func:`furnish_scene_kernel`, the other arguments as it takes them). Returns the number
-    of doorways, or ``-1 - i`` if sub-scene ``i`` could not be furnished."""
+    (``generator._entry_mask``'s cells) and the furnishing (below; ``tables`` as
+    :func:`furnish_kernel` takes it). Returns the number of doorways, or ``-1 - i`` if
+    sub-scene ``i`` could not be furnished (the later ones are not furnished, ``terrain`` is
+    not written).
+
+    The furnishing: :func:`furnish_kernel` for every sub-scene in turn (``geometries``
+    ``int64 [n, 17]``, one ``geometry`` row per sub-scene; ``entries`` and ``hall_entries``
+    of the whole canvas hold every sub-scene's in its own cells); the records go one
+    sub-scene after the other to ``outs`` ``(out_cells, out_heights, out_victims,
+    out_distractors, counts)`` (``counts [n, 4]`` says how many each has, as
+    :func:`furnish_kernel`'s ``counts``). Then ``terrain`` (``uint8 [canvas rows, canvas
+    cols]``) gets the canvas's ground-truth classes: the sub-scenes' as their furnishing left
+    them, the other cells (hall, doorways, walls: final before the furnishing) fitted."""
+    fit, thresholds, views = tables[4], tables[5], tables[6]
+    out_cells, out_heights, out_victims, out_distractors, counts = outs
     p = geometries[0, 6]
     grey_texture_kernel(rng, albedo, wall_levels, 4)
     carve_kernel(rng, heightmap_m, albedo, boxes, floor_levels)
@@ -1941,33 +1651,50 @@ def generate_kernel(
                         entries[rr, c2] = True
                         if b == n:
                             hall_entries[rr, c2] = True
-    failed = furnish_scene_kernel(
-        rng,
+    known = np.zeros(terrain.shape, dtype=np.bool_)
+    k_obj = 0
+    k_vic = 0
+    k_dis = 0
+    for i in range(geometries.shape[0]):
+        g = geometries[i].copy()
+        r0, c0, r1, c1 = g[0], g[1], g[2], g[3]
+        sub_terrain = np.empty((r1 - r0, c1 - c0), dtype=np.uint8)
+        ok = furnish_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            entries[r0:r1, c0:c1].copy(),
+            hall_entries[r0:r1, c0:c1].copy(),
+            g,
+            nc_share[:2],
+            tables,
+            out_cells[k_obj:],
+            out_heights[k_obj:],
+            out_victims[k_vic:],
+            out_distractors[k_dis:],
+            counts[i],
+            sub_terrain,
+        )
+        if not ok:
+            return -1 - i
+        terrain[r0:r1, c0:c1] = sub_terrain
+        known[r0:r1, c0:c1] = True
+        k_obj += counts[i, 0]
+        k_vic += counts[i, 1]
+        k_dis += counts[i, 2]
+    n = p * p
+    terrain_kernel(
         heightmap_m,
-        albedo,
-        entries,
-        hall_entries,
-        geometries,
-        nc_share[:2],
-        nc_cdf,
-        nc_kinds,
-        consts,
-        colours,
-        fit,
+        0,
+        0,
+        terrain.shape[0],
+        terrain.shape[1],
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        views[0],
         thresholds,
-        views,
-        headings,
-        templates,
-        t_hz,
-        victim_colours,
-        sizes,
-        d_colours,
-        d_heights,
-        out_cells,
-        out_heights,
-        out_victims,
-        out_distractors,
-        counts,
         terrain,
+        known,
     )
-    return n_doors if failed < 0 else -1 - failed
+    return n_doors
