@@ -586,13 +586,14 @@ class _RayTables:
     sensor_flat: np.ndarray
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)
 def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -> _RayTables:
     """The ray tables of sensors ``config`` on a padded heightmap of row stride ``width_px``
     (``px`` metres per pixel, ``ppc`` pixels per cell side). They depend on that geometry
     only, not on the scene's heights, so scenes of one padded width share them: cached (at
-    most 16 widths), every array read-only. Only the flat pixel offsets depend on the width
-    (``d_row * width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
+    most 32 widths, 0.36 MB each with the default sensors: ``default``'s layouts have 19),
+    every array read-only. Only the flat pixel offsets depend on the width (``d_row *
+    width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
     g = _ray_geometry(config, ppc, px)
     off = g.off_shr * width_px + g.off_hrs  # the geometry holds d_row, d_col [h, s, r] there
     off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
