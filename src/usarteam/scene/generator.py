@@ -1274,11 +1274,12 @@ def _distractor_sizes(p: int) -> np.ndarray:
 # --- 4. starts and 5. checks ----------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=64)
+@functools.lru_cache(maxsize=1024)
 def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     """Every hall cell is a start, nearest the hall's centre first; robots face the nearer
     long wall (towards the sub-scenes). The order is the hall size's
-    (:func:`_start_order`), shifted to the hall."""
+    (:func:`_start_order`), shifted to the hall; the tuples of the last 1024 halls are kept
+    (a built-in family has 1 to 785 halls; the poses themselves are shared)."""
     d_rows, d_cols, headings = _start_order(hall.row1 - hall.row0, hall.col1 - hall.col0)
     r0, c0 = hall.row0, hall.col0
     poses = _POSES
