@@ -8,7 +8,8 @@ in. :meth:`Canvas.finish` derives the ground truth and freezes everything into a
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
@@ -31,6 +32,7 @@ from usarteam.scene.traversability import (
     terrain_of_block,
 )
 from usarteam.scene.types import (
+    Deferred,
     Distractor,
     Doorway,
     Pose,
@@ -91,12 +93,17 @@ class Canvas:
     _last_terrain: tuple[Rect | None, np.ndarray, np.ndarray] | None = field(
         default=None, init=False, repr=False
     )
+    texture: InitVar[bool] = True
+    """Draw the structural walls' texture now; ``False``: the caller draws it (the same
+    draws, before any other from ``rng``) into the empty ``albedo``."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, texture: bool) -> None:
         p = self.px_per_cell
         shape_px = (self.rows * p, self.cols * p)
         self.heightmap_m = np.full(shape_px, STRUCTURAL_WALL_HEIGHT_M, dtype=np.float32)
-        if _jit.enabled():  # the same draws, written in place
+        if not texture:
+            self.albedo = np.empty((*shape_px, 3), dtype=np.uint8)
+        elif _jit.enabled():  # the same draws, written in place
             from usarteam.scene import kernels
 
             self.albedo = np.empty((*shape_px, 3), dtype=np.uint8)
@@ -173,15 +180,26 @@ class Canvas:
     def finish(
         self,
         name: str,
-        starts: list[Pose],
+        starts: Sequence[Pose],
         seed: int | None,
         meta: dict,
+        *,
+        start_mask: np.ndarray | None = None,
+        objects: Deferred | None = None,
+        terrain: np.ndarray | None = None,
     ) -> Scene:
-        """Derive terrain and accessibility and freeze the scene."""
-        terrain = self.terrain()
-        seeds = np.zeros(terrain.shape, dtype=bool)
-        for s in starts:
-            seeds[s.row, s.col] = True
+        """Derive terrain and accessibility and freeze the scene (``start_mask``: the start
+        poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``objects``: the
+        rubble objects, deferred, instead of :attr:`objects`; ``terrain``: the ground-truth
+        classes of the canvas as it stands, if the caller has them)."""
+        if terrain is None:
+            terrain = self.terrain()
+        if start_mask is None:
+            seeds = np.zeros(terrain.shape, dtype=bool)
+            for s in starts:
+                seeds[s.row, s.col] = True
+        else:
+            seeds = start_mask
         passable = (terrain == CellClass.OPEN) | (terrain == CellClass.CLIMBABLE)
         accessible = reachable_from(passable, seeds)
         arrays = (self.heightmap_m, self.albedo, terrain, self.region, accessible)
@@ -198,7 +216,7 @@ class Canvas:
             accessible=accessible,
             subscenes=tuple(self.subscenes),
             doorways=tuple(self.doorways),
-            objects=tuple(self.objects),
+            objects=tuple(self.objects) if objects is None else objects,
             victims=tuple(self.victims),
             distractors=tuple(self.distractors),
             starts=tuple(starts),

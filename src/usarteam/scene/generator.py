@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,6 +36,7 @@ from usarteam.scene.render import (
     FLOOR_RGB,
     HALL_FLOOR_RGB,
     SKIN_RGB,
+    STRUCTURAL_WALL_RGB,
     WOOD_RGB,
     _grey_levels,
     _victim_template,
@@ -53,7 +55,7 @@ from usarteam.scene.traversability import (
     reachable_from,
     traversable,
 )
-from usarteam.scene.types import Distractor, Doorway, Pose, RubbleObject, Scene, SubScene, Victim
+from usarteam.scene.types import Deferred, Distractor, Doorway, Pose, RubbleObject, SubScene, Victim
 from usarteam.scene.visibility import (
     _RAY_STEP_M,
     _TARGET_CLEARANCE_M,
@@ -61,6 +63,9 @@ from usarteam.scene.visibility import (
     VIEW_RANGE_M,
     skin_visible,
 )
+
+if TYPE_CHECKING:
+    from usarteam.scene.types import Scene
 
 SUBSCENE_MIN_M2: float = 32.0
 """Smallest sub-scene (paper, section 5.1)."""
@@ -159,13 +164,18 @@ def generate_scene(
     int_seed = None if isinstance(seed, np.random.Generator) else seed
 
     rows, cols, hall, rects = _lay_out(float(area_m2), int(n_subscenes), layout, rng)
-    canvas = Canvas(rows, cols, rng)
-    _carve_regions(canvas, hall, rects)
-    _cut_doorways(canvas, hall, rects, layout, rng)
-    fractions = [
-        _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
-        for i, rect in enumerate(rects)
-    ]
+    built = _build_jit(rows, cols, hall, rects, (lo, hi), (vlo, vhi), layout, rng)
+    if built is None:
+        objects = terrain = None
+        canvas = Canvas(rows, cols, rng)
+        _carve_regions(canvas, hall, rects)
+        _cut_doorways(canvas, hall, rects, layout, rng)
+        fractions = [
+            _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
+            for i, rect in enumerate(rects)
+        ]
+    else:
+        canvas, fractions, objects, terrain = built
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -177,7 +187,11 @@ def generate_scene(
         "hall": [hall.row0, hall.col0, hall.row1, hall.col1],
         "clutter_fractions": fractions,
     }
-    scene = canvas.finish(name, starts, int_seed, meta)
+    start_mask = np.zeros((rows, cols), dtype=bool)
+    start_mask[hall.slices] = True  # every hall cell is a start
+    scene = canvas.finish(
+        name, starts, int_seed, meta, start_mask=start_mask, objects=objects, terrain=terrain
+    )
     _check_connected(scene)
     return scene
 
@@ -281,23 +295,43 @@ def _split_widths(
 def _carve_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
     if jit.enabled():  # the heights and textures of every region in one compiled pass
         p = canvas.px_per_cell
-        boxes = np.array(
-            [
-                (r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall))
-                for r in (*rects, hall)
-            ],
-            dtype=np.int64,
-        )
+        boxes = _region_boxes(hall, rects, p)
         kernels.carve_kernel(canvas.rng, canvas.heightmap_m, canvas.albedo, boxes, _FLOORS)
-        for i, rect in enumerate(rects):
-            canvas.region[rect.slices] = i
-            canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
-        canvas.region[hall.slices] = len(rects)
+        _record_regions(canvas, hall, rects)
         return
     for i, rect in enumerate(rects):
         canvas.carve_region(rect, i)
         canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
     canvas.carve_region(hall, len(rects), hall=True)
+
+
+def _region_boxes(hall: Rect, rects: list[Rect], p: int) -> np.ndarray:
+    """:func:`usarteam.scene.kernels.carve_kernel`'s ``boxes``: the sub-scenes, then the
+    hall."""
+    return np.array(
+        [(r.row0 * p, r.row1 * p, r.col0 * p, r.col1 * p, int(r is hall)) for r in (*rects, hall)],
+        dtype=np.int64,
+    )
+
+
+def _record_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
+    """The regions' ids on the canvas and the sub-scenes' records (the kernels carved
+    them)."""
+    for i, rect in enumerate(rects):
+        canvas.region[rect.slices] = i
+        canvas.subscenes.append(SubScene(i, rect.row0, rect.col0, rect.row1, rect.col1))
+    canvas.region[hall.slices] = len(rects)
+
+
+def _record_doorways(canvas: Canvas, doors: np.ndarray, width: int) -> None:
+    """The doorways' cells (the regions they open) and records from
+    :func:`usarteam.scene.kernels.doorways_kernel`'s rows (the kernel cut them)."""
+    hall_id = len(canvas.subscenes)
+    for i, r, c, into_hall in doors.tolist():
+        cells = [(r, c + j) if into_hall else (r + j, c) for j in range(width)]
+        for cell in cells:
+            canvas.region[cell] = i
+        canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
 
 
 def _cut_doorways(
@@ -320,11 +354,7 @@ def _cut_doorways(
             _FLOORS[0],
             out,
         )
-        for i, r, c, into_hall in out[:k].tolist():
-            cells = [(r, c + j) if into_hall else (r + j, c) for j in range(w)]
-            for cell in cells:
-                canvas.region[cell] = i
-            canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
+        _record_doorways(canvas, out[:k], w)
         return
     for i, rect in enumerate(rects):
         wall_row = rect.row1 if rect.row1 == hall.row0 - 1 else rect.row0 - 1
@@ -340,6 +370,8 @@ def _cut_doorways(
 
 _FLOORS = np.stack([_grey_levels(FLOOR_RGB, 6), _grey_levels(HALL_FLOOR_RGB, 6)])
 """Floor texture levels (``paint_floor``'s): sub-scenes and doorways, hall."""
+_WALL_LEVELS = _grey_levels(STRUCTURAL_WALL_RGB, 4)
+"""The structural walls' texture levels (:class:`Canvas`'s, noise 4)."""
 
 
 def _entry_mask(canvas: Canvas, rect: Rect, index: int) -> tuple[np.ndarray, np.ndarray]:
@@ -468,28 +500,11 @@ def _furnish_jit(
     distractors of the attempt that succeeded on the canvas and returns its clutter
     fraction, or ``None`` if every attempt failed. ``masks``: the sub-scene's doorway
     entries and hall entries; ``cells``: the clutter range in cells."""
-    p = canvas.px_per_cell
     entries, hall_entries = masks
     n_skin = victim_skin_count()
-    d_lo, d_hi = layout.distractors_range
-    geometry = np.array(
-        [
-            *_victim_geometry(canvas, rect),
-            cells[0],
-            cells[1],
-            victims[0],
-            victims[1],
-            d_lo,
-            d_hi,
-            layout.furnish_attempts,
-            -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
-        ],
-        dtype=np.int64,
-    )
-    out_cells = np.empty((rect.n_cells + 1, 5), dtype=np.int64)
-    out_heights = np.empty(rect.n_cells + 1, dtype=np.float64)
-    out_victims = np.empty((max(victims[1], 1), 4), dtype=np.int64)
-    out_distractors = np.empty((max(d_hi, 1), 3), dtype=np.int64)
+    geometry = np.array(_furnish_geometry(canvas, rect, cells, victims, layout), dtype=np.int64)
+    outs = _furnish_outputs(rect.n_cells + 1, 1, victims, layout)
+    out_cells, out_heights, out_victims, out_distractors, _ = outs
     counts = np.zeros(4, dtype=np.int64)
     ok = kernels.furnish_kernel(
         rng,
@@ -499,19 +514,10 @@ def _furnish_jit(
         hall_entries,
         geometry,
         np.array(layout.nc_share_range, dtype=np.float64),
-        _NC_CDF,
-        _NC_KIND_VALUES,
-        kernels.SURFACE_CONSTANTS,
-        kernels.SURFACE_COLOURS,
-        *_victim_args(canvas),
-        _distractor_sizes(p),
-        _DISTRACTOR_COLOURS,
-        _DISTRACTOR_HEIGHTS,
-        out_cells,
-        out_heights,
-        out_victims,
-        out_distractors,
+        _furnish_tables(canvas),
+        *outs[:4],
         counts,
+        np.empty(entries.shape, dtype=np.uint8),
     )
     if not ok:
         return None
@@ -532,6 +538,155 @@ def _furnish_jit(
         for r, c, kind in out_distractors[:n_dis].tolist()
     )
     return float(n_covered) / rect.n_cells
+
+
+def _build_jit(
+    rows: int,
+    cols: int,
+    hall: Rect,
+    rects: list[Rect],
+    clutter: tuple[float, float],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+    rng: np.random.Generator,
+) -> tuple[Canvas, list[float], Deferred, np.ndarray] | None:
+    """Steps 2 and 3 (the canvas's walls, the regions, the doorways, every sub-scene's
+    furnishing) by one call of :func:`usarteam.scene.kernels.generate_kernel`: the same
+    draws, writes and records as :class:`Canvas`, :func:`_carve_regions`,
+    :func:`_cut_doorways` and :func:`_furnish_jit` per sub-scene. Returns the canvas (its
+    records but the rubble objects), the clutter fractions, the rubble objects, deferred
+    (built on first read: :class:`~usarteam.scene.types.Deferred`), and the canvas's
+    ground-truth classes (final: nothing changes the heights afterwards); ``None``, before
+    any draw, where that path does not apply (kernels off, ridges or dead ends, a clutter
+    range that holds no whole number of a sub-scene's cells: the step-by-step path then
+    runs, and raises, as it does)."""
+    if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
+        return None
+    n = len(rects)
+    canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
+    geometries = np.empty((n, 17), dtype=np.int64)
+    n_obj = 0
+    for i, rect in enumerate(rects):
+        n_cells = rect.n_cells
+        lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
+        hi_n = math.floor(clutter[1] * n_cells + 1e-9)
+        if lo_n > hi_n:
+            return None
+        geometries[i] = _furnish_geometry(canvas, rect, (lo_n, hi_n), victims, layout)
+        n_obj += n_cells + 1
+    outs = _furnish_outputs(n_obj, n, victims, layout)
+    out_cells, out_heights, out_victims, out_distractors, counts = outs
+    terrain = np.empty((rows, cols), dtype=np.uint8)
+    doors = np.empty((2 * n, 4), dtype=np.int64)
+    width = layout.doorway_cells
+    status = kernels.generate_kernel(
+        rng,
+        canvas.heightmap_m,
+        canvas.albedo,
+        _WALL_LEVELS,
+        _region_boxes(hall, rects, canvas.px_per_cell),
+        _FLOORS,
+        np.array([(r.row0, r.col0, r.row1, r.col1) for r in rects], dtype=np.int64),
+        doors,
+        np.array([hall.row0, width], dtype=np.int64),
+        geometries,
+        np.array([*layout.nc_share_range, layout.side_door_prob], dtype=np.float64),
+        _furnish_tables(canvas),
+        outs,
+        terrain,
+    )
+    if status < 0:
+        failed = -1 - status
+        rect = rects[failed]
+        raise ValueError(
+            f"could not furnish sub-scene {failed} ({rect.row1 - rect.row0}x"
+            f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
+            f"{layout.furnish_attempts} attempts"
+        )
+    _record_regions(canvas, hall, rects)
+    _record_doorways(canvas, doors[:status], width)
+    n_skin = victim_skin_count()
+    v_at = d_at = 0
+    fractions = []
+    for i, (rect, (_, n_vic, n_dis, covered)) in enumerate(
+        zip(rects, counts.tolist(), strict=True)
+    ):
+        fractions.append(float(covered) / rect.n_cells)
+        canvas.victims.extend(
+            Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, i)
+            for r, c, heading, k in out_victims[v_at : v_at + n_vic].tolist()
+        )
+        canvas.distractors.extend(
+            Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], i)
+            for r, c, kind in out_distractors[d_at : d_at + n_dis].tolist()
+        )
+        v_at += n_vic
+        d_at += n_dis
+    total = int(counts[:, 0].sum())
+    build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
+    return canvas, fractions, Deferred(build), terrain
+
+
+def _furnish_geometry(
+    canvas: Canvas,
+    rect: Rect,
+    cells: tuple[int, int],
+    victims: tuple[int, int],
+    layout: LayoutConfig,
+) -> list[int]:
+    """:func:`usarteam.scene.kernels.furnish_kernel`'s ``geometry`` of the sub-scene
+    ``rect`` (``cells``: its clutter range in cells)."""
+    return [
+        *_victim_geometry(canvas, rect),
+        cells[0],
+        cells[1],
+        victims[0],
+        victims[1],
+        *layout.distractors_range,
+        layout.furnish_attempts,
+        -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+    ]
+
+
+def _furnish_outputs(
+    n_objects: int, n_subscenes: int, victims: tuple[int, int], layout: LayoutConfig
+) -> tuple[np.ndarray, ...]:
+    """The furnishing kernels' outputs for ``n_subscenes`` sub-scenes: ``out_cells``,
+    ``out_heights`` (room for ``n_objects``), ``out_victims``, ``out_distractors`` (room for
+    the most of each per sub-scene) and ``counts`` ``[n_subscenes, 4]``."""
+    n = n_subscenes
+    return (
+        np.empty((n_objects, 5), dtype=np.int64),
+        np.empty(n_objects, dtype=np.float64),
+        np.empty((n * max(victims[1], 1), 4), dtype=np.int64),
+        np.empty((n * max(layout.distractors_range[1], 1), 3), dtype=np.int64),
+        np.zeros((n, 4), dtype=np.int64),
+    )
+
+
+def _furnish_tables(canvas: Canvas) -> tuple[np.ndarray, ...]:
+    """:func:`usarteam.scene.kernels.furnish_kernel`'s ``tables``, ``nc_cdf`` to
+    ``d_heights`` (:func:`usarteam.scene.kernels.generate_kernel` takes them too)."""
+    return (
+        _NC_CDF,
+        _NC_KIND_VALUES,
+        kernels.SURFACE_CONSTANTS,
+        kernels.SURFACE_COLOURS,
+        *_victim_args(canvas),
+        _distractor_sizes(canvas.px_per_cell),
+        _DISTRACTOR_COLOURS,
+        _DISTRACTOR_HEIGHTS,
+    )
+
+
+def _rubble_records(cells: np.ndarray, heights: np.ndarray) -> tuple[RubbleObject, ...]:
+    """The rubble objects of ``cells`` ``int64 [k, 5]`` (kind, row0, col0, row1, col1) and
+    ``heights`` ``float64 [k]`` (the kernels' output rows)."""
+    kinds = _OBJECT_KINDS
+    return tuple(
+        RubbleObject(kinds[kind], r0, c0, r1, c1, height_m)
+        for (kind, r0, c0, r1, c1), height_m in zip(cells.tolist(), heights.tolist(), strict=True)
+    )
 
 
 def _connected_ok(passable: np.ndarray, seeds: np.ndarray) -> bool:
@@ -719,6 +874,7 @@ def _rubble_all_jit(
         canvas.cell_size_m / p,
         cells,
         heights,
+        np.empty(work.covered.shape, dtype=np.uint8),
     )
     work.keep_clear = entries
     if k < 0:
@@ -937,6 +1093,8 @@ def _place_victims_jit(
         *_victim_args(canvas),
         n_victims,
         out,
+        np.empty(work.covered.shape, dtype=np.uint8),
+        True,
     )
     for r, c, heading, k in out[:placed].tolist():
         work.victims.append(Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, index))
@@ -1085,6 +1243,8 @@ def _place_distractors_jit(
         _DISTRACTOR_HEIGHTS,
         n_distractors,
         out,
+        np.empty(work.covered.shape, dtype=np.uint8),
+        True,
     )
     for r, c, kind in out[:placed].tolist():
         work.distractors.append(
@@ -1114,17 +1274,49 @@ def _distractor_sizes(p: int) -> np.ndarray:
 # --- 4. starts and 5. checks ----------------------------------------------------------------
 
 
-def _place_starts(hall: Rect) -> list[Pose]:
+@functools.lru_cache(maxsize=1024)
+def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     """Every hall cell is a start, nearest the hall's centre first; robots face the nearer
-    long wall (towards the sub-scenes)."""
-    cy = (hall.row0 + hall.row1 - 1) / 2.0
-    cx = (hall.col0 + hall.col1 - 1) / 2.0
-    cells = [(r, c) for r in range(hall.row0, hall.row1) for c in range(hall.col0, hall.col1)]
+    long wall (towards the sub-scenes). The order is the hall size's
+    (:func:`_start_order`), shifted to the hall; the tuples of the last 1024 halls are kept
+    (a built-in family has 1 to 785 halls; the poses themselves are shared)."""
+    d_rows, d_cols, headings = _start_order(hall.row1 - hall.row0, hall.col1 - hall.col0)
+    r0, c0 = hall.row0, hall.col0
+    poses = _POSES
+    if len(poses) > _POSES_MAX:
+        poses.clear()
+    out = []
+    for dr, dc, heading in zip(d_rows, d_cols, headings, strict=True):
+        key = ((r0 + dr) << 36) | ((c0 + dc) << 4) | heading
+        pose = poses.get(key)
+        if pose is None:
+            pose = poses[key] = Pose(r0 + dr, c0 + dc, heading)
+        out.append(pose)
+    return tuple(out)
+
+
+_POSES: dict[int, Pose] = {}
+"""The start poses made so far by cell and heading (frozen, so shared by the scenes: a new
+hall reuses the poses of the cells it shares with earlier ones)."""
+_POSES_MAX = 1 << 18
+
+
+@functools.lru_cache(maxsize=64)
+def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int]]:
+    """The start cells of a ``rows x cols`` hall relative to its first cell, ``(d_rows,
+    d_cols, headings)``: nearest the centre first (then by column, then by row: the order
+    does not change when the hall moves, the distances being exact), heading N in the half
+    nearer row 0, else S."""
+    cy = (rows - 1) / 2.0
+    cx = (cols - 1) / 2.0
+    cells = [(r, c) for r in range(rows) for c in range(cols)]
     cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
-    return [
-        Pose(r, c, int(Heading.N if r - hall.row0 < (hall.row1 - hall.row0) / 2.0 else Heading.S))
-        for r, c in cells
-    ]
+    north, south = int(Heading.N), int(Heading.S)
+    return (
+        [r for r, _ in cells],
+        [c for _, c in cells],
+        [north if r < rows / 2.0 else south for r, _ in cells],
+    )
 
 
 def _check_connected(scene: Scene) -> None:

@@ -162,11 +162,10 @@ def render_object_kernel(
         base = 3 + _randint(rng, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
-    # One batch, as the reference draws it (numba's scalar integers is several times slower).
-    deltas = rng.integers(-noise, noise + 1, size=(hp, wp))
+    # The reference's batch of colour deltas, drawn one by one in its (C) order.
     for i in range(hp):
         for j in range(wp):
-            delta = deltas[i, j]
+            delta = _randint(rng, -noise, noise + 1)
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
@@ -265,6 +264,61 @@ def _add(
     return n_out + 1
 
 
+@njit(inline=True)
+def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray) -> bool:
+    """Whether the free (not ``blocked``) cells 4-adjacent to the box ``[r, r + h) x [c, c +
+    w)`` are 4-connected to each other through the free cells of the one-cell ring around it
+    (``ring``: scratch ``int64 [2, >= 2 (h + w) + 8]``). Then blocking the box cuts no free
+    cell off anything it reached before: a path through the box goes round it."""
+    n_rows, n_cols = blocked.shape
+    # The ring's cells in order around the box, corners included: top row left to right,
+    # right column down, bottom row right to left, left column up.
+    n = 0
+    for j in range(c - 1, c + w + 1):
+        ring[0, n], ring[1, n] = r - 1, j
+        n += 1
+    for i in range(r, r + h):
+        ring[0, n], ring[1, n] = i, c + w
+        n += 1
+    for j in range(c + w, c - 2, -1):
+        ring[0, n], ring[1, n] = r + h, j
+        n += 1
+    for i in range(r + h - 1, r - 1, -1):
+        ring[0, n], ring[1, n] = i, c - 1
+        n += 1
+    # Going round, consecutive ring cells are 4-adjacent (and the last joins the first), so
+    # the free ring cells fall into runs; the box's free neighbours are connected through
+    # the ring if they all lie in one run. A corner touches no side of the box.
+    runs = 0
+    first_run = -1
+    last_run = -1
+    run = -1
+    in_run = False
+    for q in range(n):
+        i, j = ring[0, q], ring[1, q]
+        free = 0 <= i < n_rows and 0 <= j < n_cols and not blocked[i, j]
+        if free:
+            if not in_run:
+                run += 1
+                in_run = True
+            corner = (i == r - 1 or i == r + h) and (j == c - 1 or j == c + w)
+            if not corner:
+                if first_run < 0:
+                    first_run = run
+                if run != last_run:
+                    runs += 1
+                    last_run = run
+        else:
+            in_run = False
+    if runs <= 1:
+        return True
+    # The ring closes: a run through its start (free first and last cells) is one run.
+    i0, j0, i1, j1 = ring[0, 0], ring[1, 0], ring[0, n - 1], ring[1, n - 1]
+    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and not blocked[i0, j0]
+    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and not blocked[i1, j1]
+    return runs == 2 and free0 and free1 and first_run == 0 and last_run == run
+
+
 @njit
 def _box_free(covered, keep_clear, r, c, h, w) -> bool:
     for i in range(r, r + h):
@@ -307,6 +361,8 @@ def rubble_kernel(
     stack = np.empty(n_rows * n_cols, dtype=np.int64)
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    ring = np.empty((2, 2 * (n_rows + n_cols) + 8), dtype=np.int64)
+    connected = -1  # whether every free cell is connected to a hall entry (-1: not known)
     for _ in range(80):
         if n_covered >= nc_target:
             break
@@ -341,14 +397,28 @@ def rubble_kernel(
         c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
-        for i in range(n_rows):
-            for j in range(n_cols):
-                inside = r <= i < r + h and c <= j < c + w
-                free = not (blocked[i, j] or inside)
-                passable[i, j] = free
-                seeds[i, j] = hall_entries[i, j] and free
-        if not _all_reach(passable, seeds, stack):
-            continue
+        # The reference's test: every free cell still 4-connected to a hall entry with the
+        # box blocked. While every free cell is connected (checked once, then kept by each
+        # object accepted), the free cells around the box connected to each other around
+        # it suffice (a path through the box goes round it); otherwise the whole fill.
+        if connected < 0:
+            for i in range(n_rows):
+                for j in range(n_cols):
+                    passable[i, j] = not blocked[i, j]
+                    seeds[i, j] = hall_entries[i, j] and passable[i, j]
+            connected = 1 if _all_reach(passable, seeds, stack) else 0
+        if connected == 1 and _ring_connected(blocked, r, c, h, w, ring):
+            pass
+        else:
+            for i in range(n_rows):
+                for j in range(n_cols):
+                    inside = r <= i < r + h and c <= j < c + w
+                    free = not (blocked[i, j] or inside)
+                    passable[i, j] = free
+                    seeds[i, j] = hall_entries[i, j] and free
+            if not _all_reach(passable, seeds, stack):
+                continue
+            connected = 1
         n_out = _add(
             rng,
             heightmap_m,
@@ -437,22 +507,18 @@ def render_victim_kernel(
             n_skin += 1
     skin_scale = rng.uniform(0.85, 1.04)
     cloth = _randint(rng, 0, cloth_rgbs.shape[0])
-    delta = rng.integers(-5, 6, size=(n_skin, 3))
-    j = 0
+    # The reference's batches of colour deltas ([skin samples, 3], then [cloth samples,
+    # 3]), drawn one by one in their (C) order.
     for k in range(n):
         if part[k] == 1:
             for ch in range(3):
-                v = np.rint(skin_rgb[ch] * skin_scale) + delta[j, ch]
+                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(rng, -5, 6)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
-            j += 1
-    delta = rng.integers(-6, 7, size=(n - n_skin, 3))
-    j = 0
     for k in range(n):
         if part[k] != 1:
             for ch in range(3):
-                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + delta[j, ch]
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(rng, -6, 7)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
-            j += 1
     skin_idx = np.empty(n_skin, dtype=np.int64)
     j = 0
     for k in range(n):
@@ -464,11 +530,11 @@ def render_victim_kernel(
     if covered.shape[0] > 0:
         for c in covered:
             heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
-        grey = rng.integers(-14, 15, size=covered.shape[0])
-        for i in range(covered.shape[0]):
+        for i in range(covered.shape[0]):  # the batch of greys, drawn one by one
             c = covered[i]
+            grey = _randint(rng, -14, 15)
             for ch in range(3):
-                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey[i], 0), 255)
+                albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey, 0), 255)
             keep[c] = False
     m = 0
     for k in range(n):
@@ -508,7 +574,7 @@ def render_unit_piles_kernel(
     """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
     k = cells.shape[0]
     noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
-    deltas = rng.integers(-14, 15, size=(k, p, p))
+    # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order.
     for n in range(k):
         cap = max(heights_m[n], consts[5])
         r0, c0 = cells[n, 0] * p, cells[n, 1] * p
@@ -519,12 +585,11 @@ def render_unit_piles_kernel(
                 v = consts[3] + rise + noise[n, i, j]
                 v = math.ceil(v / consts[4]) * consts[4]
                 v = min(v, cap)
+                delta = _randint(rng, -14, 15)
                 if v >= heightmap_m[r0 + i, c0 + j]:
                     heightmap_m[r0 + i, c0 + j] = v
                     for ch in range(3):
-                        albedo[r0 + i, c0 + j, ch] = min(
-                            max(colours[0, ch] + deltas[n, i, j], 0), 255
-                        )
+                        albedo[r0 + i, c0 + j, ch] = min(max(colours[0, ch] + delta, 0), 255)
 
 
 @njit
@@ -651,12 +716,12 @@ def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray)
 @njit
 def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int) -> None:
     """:func:`usarteam.scene.render._grey_texture` written into ``albedo [h, w, 3]`` (a view):
-    one batch of ``integers(-noise, noise + 1)`` in C order, each sample's colour looked up."""
+    one batch of ``integers(-noise, noise + 1)`` in C order (drawn one by one), each
+    sample's colour looked up."""
     h, w = albedo.shape[0], albedo.shape[1]
-    deltas = rng.integers(-noise, noise + 1, size=(h, w))
     for i in range(h):
         for j in range(w):
-            k = deltas[i, j] + noise
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
 
@@ -695,6 +760,7 @@ def terrain_kernel(
     sample_m: float,
     thresholds: np.ndarray,
     out: np.ndarray,
+    known: np.ndarray | None = None,
 ) -> None:
     """:func:`usarteam.scene.traversability.ground_truth_terrain` of the ``rows x cols``
     cells whose first sample is ``(r0, c0)`` of ``heightmap_m`` (no copy of the block): the
@@ -702,24 +768,47 @@ def terrain_kernel(
     bits of a fit may differ, the classes are checked equal on generated scenes), the step,
     slope and height rounded to float32 and compared with the float32 thresholds
     (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
-    float32 array with a Python float."""
+    float32 array with a Python float. ``known`` (``bool [rows, cols]``): cells left as
+    they are in ``out``."""
     n = p * p
     z = np.empty(n)
     deg = 180.0 / math.pi
+    # A level cell (every sample the same height: floors, structural walls) has the class
+    # of its height alone: the classes of the last few heights computed are kept and handed
+    # out again for the next level cells of those heights (the same operations on the same
+    # inputs give the same class; a signed zero gives the class of zero).
+    level_h = np.full(4, np.nan)
+    level_cls = np.zeros(4, dtype=np.uint8)
+    n_level = 0
     for i in range(rows):
         for j in range(cols):
-            a = 0.0
-            b = 0.0
-            c = 0.0
+            if known is not None and known[i, j]:
+                continue
             k = 0
+            level = True
             for ii in range(p):
                 for jj in range(p):
                     v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
                     z[k] = v
-                    a += v * proj[k, 0]
-                    b += v * proj[k, 1]
-                    c += v * proj[k, 2]
+                    level = level and v == z[0]
                     k += 1
+            if level:
+                hit = -1
+                for q in range(4):
+                    if z[0] == level_h[q]:
+                        hit = q
+                        break
+                if hit >= 0:
+                    out[i, j] = level_cls[hit]
+                    continue
+            a = 0.0
+            b = 0.0
+            c = 0.0
+            for k in range(n):
+                v = z[k]
+                a += v * proj[k, 0]
+                b += v * proj[k, 1]
+                c += v * proj[k, 2]
             r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
             mx = r
             mn = r
@@ -741,6 +830,10 @@ def terrain_kernel(
             if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
                 cls = 3  # NON_CLIMBABLE
             out[i, j] = cls
+            if level:
+                level_h[n_level % 4] = z[0]
+                level_cls[n_level % 4] = cls
+                n_level += 1
 
 
 @njit
@@ -762,6 +855,8 @@ def place_victims_kernel(
     colours: np.ndarray,
     n_victims: int,
     out: np.ndarray,
+    terrain: np.ndarray,
+    fit_terrain: bool,
 ) -> int:
     """``n_victims`` calls of :func:`usarteam.scene.generator._place_victim` (stopping at
     the first that fails, as ``all()`` does): per victim the free cells from the ground
@@ -778,7 +873,11 @@ def place_victims_kernel(
     and col step); ``templates`` ``int64 [offsets | rows, cols, parts]`` and ``t_hz`` the
     bodies per heading; ``colours`` skin, concrete, then the cloths. Writes ``(row, col,
     heading, cover count)`` (local cells) of each victim placed to ``out`` and returns how
-    many were placed.
+    many were placed. ``terrain`` (``uint8 [rows, cols]``) holds the sub-scene's classes as
+    its samples stand (``fit_terrain``: fitted first): a try changes the samples of the
+    body's cells only (their bounding box), so only those cells are fitted again, and put
+    back with the samples when the try fails; afterwards it holds the classes with the
+    victims placed.
     """
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
@@ -792,12 +891,15 @@ def place_victims_kernel(
     cell_size_m, cam_h, max_range, clearance = views[1], views[2], views[3], views[4]
     n_steps = np.int64(views[5])
     cover_raise = np.float32(views[6])
+    if fit_terrain:
+        terrain_kernel(
+            heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
+        )
     skin_rgb = colours[0, :3].copy()
     concrete = np.empty(3, dtype=np.int64)
     for ch in range(3):
         concrete[ch] = np.int64(colours[1, ch])
     cloth = colours[2:, :3].copy()
-    terrain = np.empty((rows, cols), dtype=np.uint8)
     reach = np.empty((rows, cols), dtype=np.bool_)
     free = np.empty((rows, cols), dtype=np.bool_)
     cand = np.empty(rows * cols, dtype=np.int64)
@@ -806,12 +908,6 @@ def place_victims_kernel(
     al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
     saved = np.empty((2, 2), dtype=np.uint8)
     placed = 0
-    # The classes of the sub-scene as it stands: a try changes the samples of the body's
-    # cells only (their bounding box), so only those cells are fitted again, and put back
-    # with the samples when the try fails.
-    terrain_kernel(
-        heightmap_m, pr0, pc0, rows, cols, p, proj, design, sample_m, thresholds, terrain
-    )
     for _v in range(n_victims):
         n_cand = 0
         for i in range(rows):
@@ -968,6 +1064,8 @@ def place_distractors_kernel(
     heights: np.ndarray,
     n_distractors: int,
     out: np.ndarray,
+    terrain: np.ndarray,
+    fit_terrain: bool,
 ) -> int:
     """``n_distractors`` calls of :func:`usarteam.scene.generator._place_distractor` with
     :func:`usarteam.scene.render.render_distractor` (the same draws and writes): per
@@ -977,19 +1075,30 @@ def place_distractors_kernel(
     ``geometry`` ``int64 [row0, col0, row1, col1, p]``; ``sizes`` ``int64 [plank long side,
     plank short side, sheet side]`` in samples; ``colours`` ``[2, 3]`` and ``heights``
     ``float32 [2]`` by kind (wood, cardboard). Writes ``(row, col, kind)`` (local cells) to
-    ``out``; returns how many were placed."""
+    ``out``; returns how many were placed. ``terrain`` (``uint8 [rows, cols]``) holds the
+    sub-scene's classes as its samples stand (``fit_terrain``: fitted first), then of the
+    one cell each distractor changes."""
     row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
     rows, cols = row1 - row0, col1 - col0
     n = p * p
     proj = fit[:n, 0:3]
     design = fit[:n, 3:6]
-    terrain = np.empty((rows, cols), dtype=np.uint8)
+    if fit_terrain:
+        terrain_kernel(
+            heightmap_m,
+            row0 * p,
+            col0 * p,
+            rows,
+            cols,
+            p,
+            proj,
+            design,
+            sample_m,
+            thresholds,
+            terrain,
+        )
     cand = np.empty(rows * cols, dtype=np.int64)
     placed = 0
-    # The classes of the sub-scene, then of the one cell each distractor changes.
-    terrain_kernel(
-        heightmap_m, row0 * p, col0 * p, rows, cols, p, proj, design, sample_m, thresholds, terrain
-    )
     for _d in range(n_distractors):
         n_cand = 0
         for i in range(rows):
@@ -1016,11 +1125,10 @@ def place_distractors_kernel(
             for j in range(w):
                 heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
         scale = rng.uniform(0.92, 1.05)
-        delta = rng.integers(-6, 7, size=(h, w, 3))
-        for i in range(h):
+        for i in range(h):  # the batch of deltas [h, w, 3], drawn one by one in C order
             for j in range(w):
                 for ch in range(3):
-                    v = np.rint(colours[kind, ch] * scale) + delta[i, j, ch]
+                    v = np.rint(colours[kind, ch] * scale) + _randint(rng, -6, 7)
                     albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
         out[placed, 0] = r
         out[placed, 1] = c
@@ -1103,6 +1211,7 @@ def rubble_all_kernel(
     sample_m: float,
     out_cells: np.ndarray,
     out_heights: np.ndarray,
+    terrain: np.ndarray,
 ) -> int:
     """:func:`usarteam.scene.generator._place_rubble` after steps (a) and (b): steps (c) and
     (d) (:func:`rubble_kernel`), the single-cell piles to the target (``rng.choice`` of the
@@ -1112,7 +1221,8 @@ def rubble_all_kernel(
     ``entries`` the entries alone. ``geometry`` ``int64 [row0, col0, p, target, nc_target,
     max_pocket_cells or -1]``. Writes the objects (``kind, row0, col0, row1, col1`` and
     height) and returns their number, or ``-1 - number`` when the attempt fails (not enough
-    free cells, or too large pockets)."""
+    free cells, or too large pockets); on success ``terrain`` (``uint8 [rows, cols]``) holds
+    the sub-scene's classes after the rubble (the pockets made obstacles)."""
     row0, col0, p = geometry[0], geometry[1], geometry[2]
     target, nc_target, max_pockets = geometry[3], geometry[4], geometry[5]
     n_rows, n_cols = covered.shape
@@ -1170,7 +1280,6 @@ def rubble_all_kernel(
             k += 1
         render_unit_piles_kernel(rng, heightmap_m, albedo, cells, caps, p, consts, colours)
     n = p * p
-    terrain = np.empty((n_rows, n_cols), dtype=np.uint8)
     terrain_kernel(
         heightmap_m,
         row0 * p,
@@ -1221,17 +1330,32 @@ def rubble_all_kernel(
                     out_heights,
                     k,
                 )
+    for i in range(n_rows):  # the pockets' classes, as the piles left them
+        for j in range(n_cols):
+            if passable[i, j] and not reach[i, j]:
+                terrain_kernel(
+                    heightmap_m,
+                    (row0 + i) * p,
+                    (col0 + j) * p,
+                    1,
+                    1,
+                    p,
+                    fit[:n, 0:3],
+                    fit[:n, 3:6],
+                    sample_m,
+                    thresholds,
+                    terrain[i : i + 1, j : j + 1],
+                )
     return k
 
 
 @njit(inline=True)
 def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
     """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
-    deltas = rng.integers(-noise, noise + 1, size=(r1 - r0, c1 - c0))
-    for i in range(r1 - r0):
+    for i in range(r1 - r0):  # the batch of deltas, drawn one by one in C order
         for j in range(c1 - c0):
             heightmap_m[r0 + i, c0 + j] = 0.0
-            k = deltas[i, j] + noise
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[r0 + i, c0 + j, ch] = levels[k, ch]
 
@@ -1330,25 +1454,13 @@ def furnish_kernel(
     hall_entries: np.ndarray,
     geometry: np.ndarray,
     nc_share: np.ndarray,
-    nc_cdf: np.ndarray,
-    nc_kinds: np.ndarray,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    fit: np.ndarray,
-    thresholds: np.ndarray,
-    views: np.ndarray,
-    headings: np.ndarray,
-    templates: np.ndarray,
-    t_hz: np.ndarray,
-    victim_colours: np.ndarray,
-    sizes: np.ndarray,
-    d_colours: np.ndarray,
-    d_heights: np.ndarray,
+    tables: tuple,
     out_cells: np.ndarray,
     out_heights: np.ndarray,
     out_victims: np.ndarray,
     out_distractors: np.ndarray,
     counts: np.ndarray,
+    out_terrain: np.ndarray,
 ) -> bool:
     """:func:`usarteam.scene.generator._furnish_subscene`'s attempts for a layout without
     ridges or dead ends, in one call: per attempt the sub-scene's samples put back, the
@@ -1356,10 +1468,14 @@ def furnish_kernel(
     :func:`place_victims_kernel` and :func:`place_distractors_kernel` (the same draws in the
     same order). ``geometry`` ``int64 [row0, col0, row1, col1, canvas rows, canvas cols, p,
     n_skin, max_cover, lo_n, hi_n, victims lo, hi, distractors lo, hi, attempts,
-    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; the other tables as those kernels
-    take them. On success writes the records of the last attempt and ``counts`` ``[objects,
-    victims, distractors, covered cells]`` and returns True; False when every attempt
-    failed."""
+    max_pocket_cells or -1]``; ``nc_share`` ``[lo, hi]``; ``tables`` the other tables as
+    those kernels take them: ``(nc_cdf, nc_kinds, consts, colours, fit, thresholds, views,
+    headings, templates, t_hz, victim_colours, sizes, d_colours, d_heights)``. On success
+    writes the records of the last attempt, ``counts`` ``[objects, victims, distractors,
+    covered cells]`` and the sub-scene's ground-truth classes (``out_terrain`` ``uint8
+    [rows, cols]``) and returns True; False when every attempt failed."""
+    nc_cdf, nc_kinds, consts, colours, fit, thresholds, views = tables[:7]
+    headings, templates, t_hz, victim_colours, sizes, d_colours, d_heights = tables[7:]
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     p = geometry[6]
     lo_n, hi_n = geometry[9], geometry[10]
@@ -1377,6 +1493,9 @@ def furnish_kernel(
     blocked = np.empty((rows, cols), dtype=np.bool_)
     keep_clear = np.empty((rows, cols), dtype=np.bool_)
     occupied = np.empty((rows, cols), dtype=np.bool_)
+    # The sub-scene's classes: fitted once per attempt after the rubble, then kept up to
+    # date by the victims' and distractors' steps (which refit the cells they change).
+    terrain = np.empty((rows, cols), dtype=np.uint8)
     for _attempt in range(attempts):
         heightmap_m[y0 : y0 + hp, x0 : x0 + wp] = hm0
         albedo[y0 : y0 + hp, x0 : x0 + wp] = al0
@@ -1406,6 +1525,7 @@ def furnish_kernel(
             views[0],
             out_cells,
             out_heights,
+            terrain,
         )
         if k < 0:
             continue
@@ -1435,6 +1555,8 @@ def furnish_kernel(
             victim_colours,
             n_victims,
             out_victims,
+            terrain,
+            False,
         )
         if placed != n_victims:
             continue
@@ -1455,7 +1577,124 @@ def furnish_kernel(
             d_heights,
             n_distractors,
             out_distractors,
+            terrain,
+            False,
         )
         counts[0], counts[1], counts[2], counts[3] = k, placed, n_d, n_covered
+        out_terrain[:] = terrain
         return True
     return False
+
+
+@njit
+def generate_kernel(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    wall_levels: np.ndarray,
+    boxes: np.ndarray,
+    floor_levels: np.ndarray,
+    rects: np.ndarray,
+    doors: np.ndarray,
+    layout: np.ndarray,
+    geometries: np.ndarray,
+    nc_share: np.ndarray,
+    tables: tuple,
+    outs: tuple,
+    terrain: np.ndarray,
+) -> int:
+    """:func:`usarteam.scene.generator.generate_scene`'s steps 2 and 3 on a canvas of
+    structural wall (``heightmap_m`` at the wall height), in one call: the walls' texture
+    (:func:`grey_texture_kernel`, ``wall_levels``, noise 4), the regions' floors
+    (:func:`carve_kernel` of ``boxes``), the doorways (:func:`doorways_kernel` of ``rects``
+    into ``doors``; ``layout`` ``int64 [hall row0, doorway width]`` and ``nc_share``'s third
+    value the side-door probability), every sub-scene's doorway entries
+    (``generator._entry_mask``'s cells) and the furnishing (below; ``tables`` as
+    :func:`furnish_kernel` takes it). Returns the number of doorways, or ``-1 - i`` if
+    sub-scene ``i`` could not be furnished (the later ones are not furnished, ``terrain`` is
+    not written).
+
+    The furnishing: :func:`furnish_kernel` for every sub-scene in turn (``geometries``
+    ``int64 [n, 17]``, one ``geometry`` row per sub-scene; ``entries`` and ``hall_entries``
+    of the whole canvas hold every sub-scene's in its own cells); the records go one
+    sub-scene after the other to ``outs`` ``(out_cells, out_heights, out_victims,
+    out_distractors, counts)`` (``counts [n, 4]`` says how many each has, as
+    :func:`furnish_kernel`'s ``counts``). Then ``terrain`` (``uint8 [canvas rows, canvas
+    cols]``) gets the canvas's ground-truth classes: the sub-scenes' as their furnishing left
+    them, the other cells (hall, doorways, walls: final before the furnishing) fitted."""
+    fit, thresholds, views = tables[4], tables[5], tables[6]
+    out_cells, out_heights, out_victims, out_distractors, counts = outs
+    p = geometries[0, 6]
+    grey_texture_kernel(rng, albedo, wall_levels, 4)
+    carve_kernel(rng, heightmap_m, albedo, boxes, floor_levels)
+    hall_row0, width = layout[0], layout[1]
+    n_doors = doorways_kernel(
+        rng, heightmap_m, albedo, rects, hall_row0, width, nc_share[2], p, floor_levels[0], doors
+    )
+    n = rects.shape[0]
+    entries = np.zeros(terrain.shape, dtype=np.bool_)
+    hall_entries = np.zeros(terrain.shape, dtype=np.bool_)
+    for d in range(n_doors):
+        i, r, c, into_hall = doors[d, 0], doors[d, 1], doors[d, 2], doors[d, 3]
+        a = i
+        b = n if into_hall else i + 1
+        for j in range(width):
+            cr = r if into_hall else r + j
+            cc = c + j if into_hall else c
+            for k4 in range(4):
+                rr = cr + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+                c2 = cc + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+                for idx in (a, b):
+                    if idx >= n:
+                        continue
+                    if rects[idx, 0] <= rr < rects[idx, 2] and rects[idx, 1] <= c2 < rects[idx, 3]:
+                        entries[rr, c2] = True
+                        if b == n:
+                            hall_entries[rr, c2] = True
+    known = np.zeros(terrain.shape, dtype=np.bool_)
+    k_obj = 0
+    k_vic = 0
+    k_dis = 0
+    for i in range(geometries.shape[0]):
+        g = geometries[i].copy()
+        r0, c0, r1, c1 = g[0], g[1], g[2], g[3]
+        sub_terrain = np.empty((r1 - r0, c1 - c0), dtype=np.uint8)
+        ok = furnish_kernel(
+            rng,
+            heightmap_m,
+            albedo,
+            entries[r0:r1, c0:c1].copy(),
+            hall_entries[r0:r1, c0:c1].copy(),
+            g,
+            nc_share[:2],
+            tables,
+            out_cells[k_obj:],
+            out_heights[k_obj:],
+            out_victims[k_vic:],
+            out_distractors[k_dis:],
+            counts[i],
+            sub_terrain,
+        )
+        if not ok:
+            return -1 - i
+        terrain[r0:r1, c0:c1] = sub_terrain
+        known[r0:r1, c0:c1] = True
+        k_obj += counts[i, 0]
+        k_vic += counts[i, 1]
+        k_dis += counts[i, 2]
+    n = p * p
+    terrain_kernel(
+        heightmap_m,
+        0,
+        0,
+        terrain.shape[0],
+        terrain.shape[1],
+        p,
+        fit[:n, 0:3],
+        fit[:n, 3:6],
+        views[0],
+        thresholds,
+        terrain,
+        known,
+    )
+    return n_doors

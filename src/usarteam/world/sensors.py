@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usarteam.scene.types import Scene
+from usarteam.scene.types import Deferred, DeferredField, Scene
 from usarteam.world import jit
 from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import DepthScan
@@ -53,14 +53,24 @@ never occludes, and behind the virtual first sample at the robot's own pixel it 
 visible either (the camera treats it as background)."""
 
 
+def _padded_albedo(albedo: np.ndarray, pad_px: int) -> np.ndarray:
+    """``albedo [H, W, 3]`` padded by ``pad_px`` black pixels on every side, flattened to
+    ``[(H + 2 pad) * (W + 2 pad), 3]``."""
+    h_px, w_px = albedo.shape[:2]
+    out = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
+    out[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
+    return out.reshape(-1, 3)
+
+
 @dataclass(frozen=True)
 class PaddedHeights:
     """The scene heightmap with a border of :data:`OUTSIDE_HEIGHT_M`, flattened for gathers."""
 
     flat: np.ndarray
     """``float32 [(H + 2 pad) * (W + 2 pad)]`` padded heights, C order."""
-    albedo_flat: np.ndarray
-    """``uint8 [(H + 2 pad) * (W + 2 pad), 3]`` padded albedo (black outside)."""
+    albedo_flat: np.ndarray = DeferredField()  # type: ignore[assignment]  # noqa: RUF009
+    """``uint8 [(H + 2 pad) * (W + 2 pad), 3]`` padded albedo (black outside); made on
+    first read by :meth:`from_scene`'s heights (only the camera reads it)."""
     pad_px: int
     """Border width in heightmap pixels."""
     width_px: int
@@ -90,13 +100,15 @@ class PaddedHeights:
             )
         # np.pad's constant border, written directly (np.pad costs ~10x the copy here).
         h_px, w_px = hm.shape
-        padded = np.full((h_px + 2 * pad_px, w_px + 2 * pad_px), OUTSIDE_HEIGHT_M, np.float32)
+        padded = np.empty((h_px + 2 * pad_px, w_px + 2 * pad_px), np.float32)
+        padded[:pad_px] = OUTSIDE_HEIGHT_M
+        padded[pad_px + h_px :] = OUTSIDE_HEIGHT_M
+        padded[pad_px : pad_px + h_px, :pad_px] = OUTSIDE_HEIGHT_M
+        padded[pad_px : pad_px + h_px, pad_px + w_px :] = OUTSIDE_HEIGHT_M
         padded[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = hm
-        albedo_p = np.zeros((h_px + 2 * pad_px, w_px + 2 * pad_px, 3), dtype=np.uint8)
-        albedo_p[pad_px : pad_px + h_px, pad_px : pad_px + w_px] = albedo
         return cls(
             flat=padded.ravel(),
-            albedo_flat=albedo_p.reshape(-1, 3),
+            albedo_flat=Deferred(functools.partial(_padded_albedo, albedo, pad_px)),
             pad_px=int(pad_px),
             width_px=int(padded.shape[1]),
             px_m=float(scene.cell_size_m) / ppc,
@@ -402,7 +414,7 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
 
 
 def _pcg64_words(state: dict) -> np.ndarray:
-    """A PCG64 ``bit_generator.state`` as :func:`_pcg64_next32`'s ``uint64 [8]``."""
+    """A PCG64 ``bit_generator.state`` as :func:`_ziggurat_f32_kernel`'s ``uint64 [8]``."""
     s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
     return np.array(
         [
@@ -478,32 +490,29 @@ def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
     return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
-@jit.njit
-def _pcg64_next32(st: np.ndarray) -> np.uint32:
-    """numpy's ``pcg64_next32``: the buffered high half, or a new 64-bit output's low half.
-    ``st``: ``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo, has, buffered]``."""
-    if st[6] != np.uint64(0):
-        st[6] = np.uint64(0)
-        return np.uint32(st[7])
+@jit.njit(inline=True)
+def _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml) -> tuple:
+    """numpy's ``pcg64_next32`` on a PCG64 state held in locals: the buffered high half,
+    or a new 64-bit output's low half. ``(sh, sl)`` the 128-bit state, ``(ih, il)`` the
+    increment, ``(mh, ml)`` the multiplier (64-bit halves), ``has`` / ``buf`` the buffered
+    half; returns ``(word, sh, sl, has, buf)``."""
+    if has:
+        return np.uint32(buf), sh, sl, False, buf
     m32 = np.uint64(0xFFFFFFFF)
     s32 = np.uint64(32)
-    ah, al, bh, bl = st[0], st[1], st[4], st[5]
     # state = state * mult + inc (mod 2^128), with 64-bit halves.
-    a0, a1, b0, b1 = al & m32, al >> s32, bl & m32, bl >> s32
+    a0, a1, b0, b1 = sl & m32, sl >> s32, ml & m32, ml >> s32
     p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
     mid = (p00 >> s32) + (p01 & m32) + (p10 & m32)
-    lo = al * bl
-    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + ah * bl + al * bh
-    lo2 = lo + st[3]
-    hi += st[2] + (np.uint64(1) if lo2 < lo else np.uint64(0))
-    st[0], st[1] = hi, lo2
+    lo = sl * ml
+    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + sh * ml + sl * mh
+    lo2 = lo + il
+    hi += ih + (np.uint64(1) if lo2 < lo else np.uint64(0))
     # XSL-RR output of the new state.
     x = hi ^ lo2
     rot = hi >> np.uint64(58)
     value = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
-    st[6] = np.uint64(1)
-    st[7] = value >> s32
-    return np.uint32(value & m32)
+    return np.uint32(value & m32), hi, lo2, True, value >> s32
 
 
 @jit.njit
@@ -511,13 +520,17 @@ def _ziggurat_f32_kernel(
     st: np.ndarray, out: np.ndarray, wi: np.ndarray, ki: np.ndarray, fi: np.ndarray
 ) -> None:
     """Fill ``out`` as numpy's ``random_standard_normal_f`` does, drawing 32-bit words from
-    the PCG64 state ``st`` (see :func:`_pcg64_next32`)."""
+    the PCG64 state ``st`` (``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo,
+    has, buffered]``, updated), held in locals while it runs (see :func:`_pcg64_next32`)."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
+    sh, sl, ih, il, mh, ml = st[0], st[1], st[2], st[3], st[4], st[5]
+    has = st[6] != np.uint64(0)
+    buf = st[7]
     for i in range(out.shape[0]):
         while True:
-            r = _pcg64_next32(st)
+            r, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
             idx = r & np.uint32(0xFF)
             rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
             x = np.float32(rabs) * wi[idx]
@@ -527,8 +540,10 @@ def _ziggurat_f32_kernel(
                 break
             if idx == 0:  # the tail: Marsaglia's exponential method
                 while True:
-                    f1 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
-                    f2 = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+                    r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+                    r2, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+                    f1 = np.float32(r1 >> np.uint32(8)) * scale
+                    f2 = np.float32(r2 >> np.uint32(8)) * scale
                     xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
                     yy = -np.float32(np.log1p(np.float32(-f2)))
                     if yy + yy > xx * xx:
@@ -538,12 +553,16 @@ def _ziggurat_f32_kernel(
                         break
                 break
             # the wedge: numpy compares in double precision
-            f = np.float32(_pcg64_next32(st) >> np.uint32(8)) * scale
+            r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+            f = np.float32(r1 >> np.uint32(8)) * scale
             lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
             xd = np.float64(x)
             if np.float64(lhs) < math.exp(-0.5 * xd * xd):
                 break
         out[i] = x
+    st[0], st[1] = sh, sl
+    st[6] = np.uint64(1) if has else np.uint64(0)
+    st[7] = buf
 
 
 @dataclass(frozen=True)
@@ -567,13 +586,14 @@ class _RayTables:
     sensor_flat: np.ndarray
 
 
-@functools.lru_cache(maxsize=16)
+@functools.lru_cache(maxsize=32)
 def _ray_tables(config: DepthSensorConfig, ppc: int, px: float, width_px: int) -> _RayTables:
     """The ray tables of sensors ``config`` on a padded heightmap of row stride ``width_px``
     (``px`` metres per pixel, ``ppc`` pixels per cell side). They depend on that geometry
     only, not on the scene's heights, so scenes of one padded width share them: cached (at
-    most 16 widths), every array read-only. Only the flat pixel offsets depend on the width
-    (``d_row * width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
+    most 32 widths, 0.36 MB each with the default sensors: ``default``'s layouts have 19),
+    every array read-only. Only the flat pixel offsets depend on the width (``d_row *
+    width_px + d_col``); the rest comes from :func:`_ray_geometry`."""
     g = _ray_geometry(config, ppc, px)
     off = g.off_shr * width_px + g.off_hrs  # the geometry holds d_row, d_col [h, s, r] there
     off_hrs = np.ascontiguousarray(off.transpose(0, 2, 1), dtype=np.int64)
