@@ -449,8 +449,8 @@ class SemiAutonomousController(
             return False
         if self._requests:
             return False
-        # Frontiers a robot gave up on for a while still count: the mission is over only when
-        # no robot can reach any frontier at all.
+        # Frontiers one robot gave up on for a while still count: the mission is over only
+        # when no robot can reach any frontier at all (the team's give-ups: the end rule).
         if any(self._own_candidates(i) or f.reachable_for(i).any() for i in range(self.n_robots)):
             return False
         return not self._revisit_given_up()
