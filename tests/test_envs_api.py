@@ -369,3 +369,44 @@ def test_seed_variety_checker_catches_a_seed_that_changes_nothing() -> None:
 def test_action_mask_checker() -> None:
     check_action_masks(lambda: RescueEnv(SCENE, mask_known_obstacles=True, strict=True))
     check_action_masks(lambda: parallel_env(scenario=SCENE, n_robots=3, strict=True))
+
+
+@pytest.mark.parametrize("kernels", [True, False])
+def test_a_started_sim_is_the_sim_built_then_reset(kernels: bool) -> None:
+    from contextlib import nullcontext
+
+    from usarteam.envs.core import RescueSim
+    from usarteam.world import jit
+
+    def assert_states_equal(a: object, b: object) -> None:
+        if isinstance(a, dict):
+            assert isinstance(b, dict) and a.keys() == b.keys()
+            for k in a:
+                assert_states_equal(a[k], b[k])
+        elif isinstance(a, (list, tuple)):
+            assert type(a) is type(b) and len(a) == len(b)
+            for x, y in zip(a, b, strict=True):
+                assert_states_equal(x, y)
+        elif isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b)
+            assert a.dtype == b.dtype
+        else:
+            assert a == b
+
+    options = {"crop_size": 7, "victim_check_interval": 3}
+    with nullcontext() if kernels else jit.numpy_only():
+        for n, layout in ((1, 12001), (3, 12002)):
+            scene = builtin_scene("default", layout)
+            built = RescueSim(scene, n, WorldConfig(), **options)
+            built.reset(12345 + n)
+            started = RescueSim.started(scene, n, WorldConfig(), 12345 + n, **options)
+            rng = np.random.default_rng(n)
+            for _ in range(40):
+                assert_states_equal(started.get_state(), built.get_state())
+                assert_states_equal(started.stacked_observations(), built.stacked_observations())
+                actions = rng.integers(0, 6, size=n)
+                assert started.step_team(actions) == built.step_team(actions)
+            # A reset later re-seeds both the same way.
+            built.reset(7)
+            started.reset(7)
+            assert_states_equal(started.get_state(), built.get_state())

@@ -165,23 +165,30 @@ class SimEnvCore:
             self._scene_key = key
         return self._scene
 
-    def _sim_for(self, scenario: str, layout: int | None, n_robots: int) -> RescueSim:
-        """The sim of ``layout`` and team size (built on first use, then cached)."""
+    def _sim_for(
+        self, scenario: str, layout: int | None, n_robots: int, seed: int | None = None
+    ) -> RescueSim:
+        """The sim of ``layout`` and team size (built on first use, then cached); with
+        ``seed``, reset with it (a sim built here is built started: :meth:`RescueSim.started`)."""
         key = (scenario, layout, n_robots)
         sim = self._sims.get(key)
         if sim is not None:
             self._sims.move_to_end(key)
+            if seed is not None:
+                sim.reset(seed)
             return sim
         s = self.settings
-        sim = RescueSim(
-            self._scene_for(scenario, layout),
-            n_robots,
-            s.world_config,
-            crop_size=s.crop_size,
-            victim_check_interval=s.victim_check_interval,
-            reward_fn=s.reward_fn,
-            mask_known_obstacles=s.mask_known_obstacles,
-        )
+        scene = self._scene_for(scenario, layout)
+        options: dict[str, Any] = {
+            "crop_size": s.crop_size,
+            "victim_check_interval": s.victim_check_interval,
+            "reward_fn": s.reward_fn,
+            "mask_known_obstacles": s.mask_known_obstacles,
+        }
+        if seed is None:
+            sim = RescueSim(scene, n_robots, s.world_config, **options)
+        else:
+            sim = RescueSim.started(scene, n_robots, s.world_config, seed, **options)
         self._sims[key] = sim
         while len(self._sims) > LAYOUT_CACHE_SIZE:
             self._sims.popitem(last=False)
@@ -213,11 +220,10 @@ class SimEnvCore:
         n = _check_n_robots(
             options.get("n_robots", self.n_robots), self._scene_for(scenario, layout)
         )
-        self._sim = self._sim_for(scenario, layout, n)
-        self.scenario, self.scene_seed, self.n_robots = scenario, layout, n
         # One draw per reset gives the world its seed: the same reset seed, the same episode.
         world_seed = int(self.np_random.integers(0, 2**63 - 1))
-        self.sim.reset(world_seed)
+        self._sim = self._sim_for(scenario, layout, n, world_seed)
+        self.scenario, self.scene_seed, self.n_robots = scenario, layout, n
         self.steps = 0
 
     def truncated(self) -> bool:

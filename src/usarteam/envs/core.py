@@ -122,7 +122,12 @@ def _victim_lookup(scene: Scene) -> np.ndarray:
     out = np.full((h, w), -1, dtype=np.int64)
     if not scene.victims:
         return out
-    body = np.array([victim_cells(v) for v in scene.victims], dtype=np.int64)  # [V, 2, 2]
+    # victim_cells of each victim, [V, 2, 2]: the head on the pose cell, the feet one step
+    # against the heading.
+    pose = np.array([(v.row, v.col, v.heading) for v in scene.victims], dtype=np.int64)
+    body = np.empty((len(pose), 2, 2), dtype=np.int64)
+    body[:, 0] = pose[:, :2]
+    body[:, 1] = pose[:, :2] - HEADING_DELTAS[pose[:, 2] % 8]
     rad = TAG_RADIUS_CELLS
     if jit.enabled():
         kern.victim_lookup_kernel(body, rad, out)
@@ -212,6 +217,60 @@ class RescueSim:
         reward_fn: RewardFn = exploration_reward,
         mask_known_obstacles: bool = False,
     ) -> None:
+        self._build(
+            scene,
+            n_robots,
+            world_config,
+            crop_size=crop_size,
+            victim_check_interval=victim_check_interval,
+            reward_fn=reward_fn,
+            mask_known_obstacles=mask_known_obstacles,
+        )
+        self.team_map = new_team_map(scene, self.n_robots)
+        self.view = self._new_view()
+        self._map_views()
+
+    @classmethod
+    def started(
+        cls,
+        scene: Scene,
+        n_robots: int,
+        world_config: WorldConfig,
+        seed: int,
+        **options: Any,
+    ) -> RescueSim:
+        """``RescueSim(scene, n_robots, world_config, **options)`` then ``reset(seed)``: the
+        same sim, without seeding the world, placing the robots and building the team map
+        twice.
+
+        Args:
+            scene: The scene.
+            n_robots: Team size.
+            world_config: Kinematics and sensors of the world.
+            seed: The first mission's world seed (a non-negative int).
+            **options: The constructor's keyword arguments.
+
+        Raises:
+            ValueError: Whatever the constructor or :meth:`reset` rejects.
+        """
+        sim = cls.__new__(cls)
+        sim._build(scene, n_robots, world_config, world_seed=seed, **options)
+        sim._start(sim.world._first_scans())
+        return sim
+
+    def _build(
+        self,
+        scene: Scene,
+        n_robots: int,
+        world_config: WorldConfig,
+        *,
+        crop_size: int = 11,
+        victim_check_interval: int = 0,
+        reward_fn: RewardFn = exploration_reward,
+        mask_known_obstacles: bool = False,
+        world_seed: int = 0,
+    ) -> None:
+        """The constructor's work but the team map, its view and the map views."""
         if isinstance(crop_size, bool) or int(crop_size) != crop_size or crop_size < 3:
             raise ValueError(f"crop_size must be an odd int >= 3, got {crop_size!r}")
         if crop_size % 2 == 0:
@@ -228,9 +287,9 @@ class RescueSim:
         self.victim_check_interval = int(victim_check_interval)
         self.reward_fn = reward_fn
         self.mask_known_obstacles = bool(mask_known_obstacles)
-        self.world = World(scene, self.n_robots, world_config, seed=0)
-        self.team_map: TeamMap = new_team_map(scene, self.n_robots)
-        self.view: TeamView = self._new_view()
+        self.world = World(scene, self.n_robots, world_config, seed=world_seed)
+        self.team_map: TeamMap
+        self.view: TeamView
         """The team as a controller sees it (live: updated on every advance). With
         :attr:`last_result` and :attr:`last_terrain` it lets a
         :class:`~usarteam.control.base.TeamController` drive the env (``act`` / ``observe``)."""
@@ -322,7 +381,6 @@ class RescueSim:
         w = self.world
         self._w_rows, self._w_cols, self._w_heads = w.rows, w.cols, w.headings
         self._w_env_collisions = w.env_collisions
-        self._map_views()
         # Direct references to the command context (set_state writes them in place).
         cmd = self._cmd
         self._c_direction, self._c_heading = cmd["direction"], cmd["heading"]
@@ -400,7 +458,10 @@ class RescueSim:
 
     def reset(self, seed: int | np.random.Generator) -> None:
         """Start a mission: robots at their start poses, clock 0, empty map, first scans."""
-        first = self.world.reset(seed=seed)
+        self._start(self.world.reset(seed=seed))
+
+    def _start(self, first: StepResult) -> None:
+        """:meth:`reset` after the world's: a new team map, then the first scans ingested."""
         self.team_map = new_team_map(self.scene, self.n_robots)
         self.view = self._new_view()
         self._map_views()

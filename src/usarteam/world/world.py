@@ -381,6 +381,16 @@ class World:
         if seed is not None:
             self._seed_rng(_as_generator(seed))
         self._init_state()
+        return self._first_scans()
+
+    def _first_scans(self) -> StepResult:
+        """The scans of :meth:`reset`'s result, of the world as it stands: a world just built
+        with ``seed=s`` gives what ``reset(seed=s)`` would (the same generator state and poses).
+
+        Returns:
+            A :class:`StepResult` at the current clock's start with every robot, ``primitives``
+            all ``-1`` and the depth scans of the current poses.
+        """
         robots = np.arange(self.n_robots, dtype=np.int64)
         return StepResult(
             time_s=0.0,
