@@ -355,20 +355,8 @@ class RescueSim:
         self._dist_pad = np.full((scene.shape[0] + 2, scene.shape[1] + 2), np.inf)
         self._pass_pad = np.zeros((scene.shape[0] + 2, scene.shape[1] + 2), dtype=bool)
         self._pads_stale = False
-        # Padded work layers of the observations, reused every step; beyond the grid reads
-        # NON_CLIMBABLE (the world's walls), unvisited, no robot, no candidate.
-        pad = self._pad
-        rows, cols = scene.shape
-        self._layers = np.zeros((LOCAL_CHANNELS, rows + 2 * pad, cols + 2 * pad), np.uint8)
-        self._layers[0] = CellClass.NON_CLIMBABLE
-        self._conf = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float32)
-        inner = (slice(pad, pad + rows), slice(pad, pad + cols))
-        self._inner = (*(self._layers[k][inner] for k in range(LOCAL_CHANNELS)), self._conf[inner])
-        self._robot_cells: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))
-        # Read-only windows of the padded layers: _windows[:, r, c] is the crop of (r, c).
-        c = self.crop_size
-        self._windows = _windows(self._layers, c)
-        self._conf_windows = _windows(self._conf, c)
+        # The numpy path's padded work layers of the observations (built on its first use).
+        self._layers: np.ndarray | None = None
         self._faced = np.zeros(0, dtype=bool)
         self._had_candidates = True  # first observation writes the candidate layers
         # The plan's copy of the merged map (valid after the first plan); scratch of the
@@ -559,8 +547,26 @@ class RescueSim:
         self._faced = faced
         self._had_candidates = True  # the numpy path's layers are stale: rewrite them
 
+    def _padded_layers(self) -> None:
+        """The numpy path's padded work layers, reused every step; beyond the grid reads
+        NON_CLIMBABLE (the world's walls), unvisited, no robot, no candidate."""
+        pad = self._pad
+        rows, cols = self.scene.shape
+        self._layers = np.zeros((LOCAL_CHANNELS, rows + 2 * pad, cols + 2 * pad), np.uint8)
+        self._layers[0] = CellClass.NON_CLIMBABLE
+        self._conf = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float32)
+        inner = (slice(pad, pad + rows), slice(pad, pad + cols))
+        self._inner = (*(self._layers[k][inner] for k in range(LOCAL_CHANNELS)), self._conf[inner])
+        self._robot_cells: tuple[np.ndarray, np.ndarray] = (np.zeros(0, int), np.zeros(0, int))
+        # Read-only windows of the padded layers: _windows[:, r, c] is the crop of (r, c).
+        c = self.crop_size
+        self._windows = _windows(self._layers, c)
+        self._conf_windows = _windows(self._conf, c)
+
     def _observe_numpy(self, robots: np.ndarray) -> None:
         """:meth:`_observe`'s numpy reference (padded layers, windows, the cached plan)."""
+        if self._layers is None:
+            self._padded_layers()
         w, tm, p = self.world, self.team_map, self._pad
         layers = self._layers
         cls_in, vis_in, _, cand_in, conf_in = self._inner
