@@ -460,13 +460,16 @@ class NoiseTable:
             out = np.empty(self.size, dtype=np.float32)
         self.values = out
         """``float32 [size]``; valid up to :attr:`filled`."""
-        rng = np.random.default_rng(seed)
-        state = rng.bit_generator.state
+        # default_rng(seed)'s bit generator (its Generator only when numpy draws the table).
+        bit_generator = np.random.PCG64(seed)
+        state = bit_generator.state
         if jit.enabled() and state.get("bit_generator") == "PCG64":
             self._state = _pcg64_words(state)
             self.filled = 0
         else:
-            rng.standard_normal(self.size, dtype=np.float32, out=out)
+            np.random.Generator(bit_generator).standard_normal(
+                self.size, dtype=np.float32, out=out
+            )
             self.filled = self.size
 
     def upto(self, end: int) -> np.ndarray:
