@@ -2,7 +2,8 @@
 
 Three figures per batch of fresh ``default`` layouts (seeds no batch used before), best of
 ``--repeats`` batches: the layout generation (``builtin_scene``), the world and sim build
-with the first reset (``RescueSim(scene, 1, ...)`` then ``reset``) on those layouts, and the
+with the first reset (``RescueSim.started(scene, 1, ...)``, or ``RescueSim(scene, 1, ...)``
+then ``reset`` on a revision without it) on those layouts, and the
 env's ``reset(seed=k)`` (which generates its own fresh layouts). ``--baseline DIR`` runs the
 same in a subprocess on the package in ``DIR`` (e.g. ``src/`` of another revision, through
 ``PYTHONPATH``), alternating with this checkout, so both see the same load. ``--where`` adds
@@ -47,10 +48,21 @@ def parts(batch: int, repeats: int, base: int) -> dict[str, float]:
         best["generation"] = min(best["generation"], (time.process_time() - c0) / batch)
         c0 = time.process_time()
         for i, scene in enumerate(scenes):
-            RescueSim(scene, 1, config).reset(i)
+            _started(RescueSim, scene, config, i)
         t = (time.process_time() - c0) / batch
         best["world + sim + first reset"] = min(best["world + sim + first reset"], t)
     return {k: v * 1e3 for k, v in best.items()}
+
+
+def _started(sim_class: type, scene: object, config: object, seed: int) -> object:
+    """A one-robot sim of ``scene`` after its first reset, as the env builds it: through
+    ``RescueSim.started`` where the revision has it, else built, then reset."""
+    started = getattr(sim_class, "started", None)
+    if started is not None:
+        return started(scene, 1, config, seed)
+    sim = sim_class(scene, 1, config)
+    sim.reset(seed)
+    return sim
 
 
 def where(batch: int, base: int) -> list[tuple[str, float]]:
@@ -87,16 +99,23 @@ def where(batch: int, base: int) -> list[tuple[str, float]]:
         "doorways_kernel",
         "reachable_kernel",
     )
+    config = WorldConfig()
+    # Kernels compiled or loaded before any is wrapped (a kernel compiled later would see the
+    # Python wrappers of the kernels it calls), the tables of a few widths built.
+    for k in range(3):
+        _started(core.RescueSim, builtin_scene("default", 10_000_002 + k), config, k)
     for name in gen_kernels:
         if hasattr(kernels, name):
             wrap(kernels, name, f"generation: {name}")
-    wrap(core.RescueSim, "__init__", "sim: RescueSim.__init__ (world build included)")
+    if hasattr(core.RescueSim, "started"):
+        wrap(core.RescueSim, "_build", "sim: RescueSim build (world build included)")
+        wrap(core.RescueSim, "_start", "sim: first reset (scans, map, plan, obs)")
+        wrap(world_mod.World, "_first_scans", "sim:   of which the world's first scans")
+    else:
+        wrap(core.RescueSim, "__init__", "sim: RescueSim.__init__ (world build included)")
+        wrap(core.RescueSim, "reset", "sim: RescueSim.reset (first scans, map, plan, obs)")
     wrap(world_mod.World, "__init__", "sim:   of which World.__init__")
-    wrap(core.RescueSim, "reset", "sim: RescueSim.reset (first scans, map, plan, obs)")
     wrap(sensors.NoiseTable, "upto", "sim:   of which the noise table drawn")
-    config = WorldConfig()
-    for k in range(3):  # kernels compiled or loaded, the tables of a few widths built
-        core.RescueSim(builtin_scene("default", 10_000_002 + k), 1, config).reset(k)
     acc.clear()
     t0 = time.perf_counter()
     scenes = [builtin_scene("default", base + k) for k in range(batch)]
@@ -104,7 +123,7 @@ def where(batch: int, base: int) -> list[tuple[str, float]]:
     gen_kernel_total = sum(v for k, v in acc.items() if k.startswith("generation"))
     acc["generation: Python between the kernels"] = gen_total - gen_kernel_total
     for i, scene in enumerate(scenes):
-        core.RescueSim(scene, 1, config).reset(i)
+        _started(core.RescueSim, scene, config, i)
     return [(k, v / batch * 1e3) for k, v in sorted(acc.items())]
 
 

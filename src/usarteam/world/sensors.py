@@ -467,9 +467,7 @@ class NoiseTable:
             self._state = _pcg64_words(state)
             self.filled = 0
         else:
-            np.random.Generator(bit_generator).standard_normal(
-                self.size, dtype=np.float32, out=out
-            )
+            np.random.Generator(bit_generator).standard_normal(self.size, dtype=np.float32, out=out)
             self.filled = self.size
 
     def upto(self, end: int) -> np.ndarray:
