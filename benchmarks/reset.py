@@ -109,8 +109,8 @@ def where(batch: int, base: int) -> list[tuple[str, float]]:
             wrap(kernels, name, f"generation: {name}")
     if hasattr(core.RescueSim, "started"):
         wrap(core.RescueSim, "_build", "sim: RescueSim build (world build included)")
-        wrap(core.RescueSim, "_start", "sim: first reset (scans, map, plan, obs)")
-        wrap(world_mod.World, "_first_scans", "sim:   of which the world's first scans")
+        wrap(world_mod.World, "_first_scans", "sim: first reset: the world's scans")
+        wrap(core.RescueSim, "_start", "sim: first reset: classification, map, plan, obs")
     else:
         wrap(core.RescueSim, "__init__", "sim: RescueSim.__init__ (world build included)")
         wrap(core.RescueSim, "reset", "sim: RescueSim.reset (first scans, map, plan, obs)")
