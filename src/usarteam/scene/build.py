@@ -14,7 +14,6 @@ from dataclasses import InitVar, dataclass, field
 import numpy as np
 
 from usarteam.scene import jit as _jit
-from usarteam.scene.cells import CellClass
 from usarteam.scene.render import (
     FLOOR_RGB,
     HALL_FLOOR_RGB,
@@ -30,6 +29,7 @@ from usarteam.scene.traversability import (
     ground_truth_terrain,
     reachable_from,
     terrain_of_block,
+    traversable,
 )
 from usarteam.scene.types import (
     Deferred,
@@ -185,13 +185,14 @@ class Canvas:
         meta: dict,
         *,
         start_mask: np.ndarray | None = None,
-        objects: Deferred | None = None,
+        records: dict[str, Deferred] | None = None,
         terrain: np.ndarray | None = None,
     ) -> Scene:
         """Derive terrain and accessibility and freeze the scene (``start_mask``: the start
-        poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``objects``: the
-        rubble objects, deferred, instead of :attr:`objects`; ``terrain``: the ground-truth
-        classes of the canvas as it stands, if the caller has them)."""
+        poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``records``: any
+        of ``subscenes``, ``doorways``, ``objects`` and ``distractors``, deferred, instead of
+        the canvas's lists; ``terrain``: the ground-truth classes of the canvas as it stands,
+        if the caller has them)."""
         if terrain is None:
             terrain = self.terrain()
         if start_mask is None:
@@ -200,11 +201,12 @@ class Canvas:
                 seeds[s.row, s.col] = True
         else:
             seeds = start_mask
-        passable = (terrain == CellClass.OPEN) | (terrain == CellClass.CLIMBABLE)
+        passable = traversable(terrain)
         accessible = reachable_from(passable, seeds)
         arrays = (self.heightmap_m, self.albedo, terrain, self.region, accessible)
         for a in arrays:
             a.setflags(write=False)
+        given = records or {}
         return Scene(
             name=name,
             cell_size_m=self.cell_size_m,
@@ -214,11 +216,11 @@ class Canvas:
             terrain=terrain,
             region=self.region,
             accessible=accessible,
-            subscenes=tuple(self.subscenes),
-            doorways=tuple(self.doorways),
-            objects=tuple(self.objects) if objects is None else objects,
+            subscenes=given.get("subscenes") or tuple(self.subscenes),
+            doorways=given.get("doorways") or tuple(self.doorways),
+            objects=given.get("objects") or tuple(self.objects),
             victims=tuple(self.victims),
-            distractors=tuple(self.distractors),
+            distractors=given.get("distractors") or tuple(self.distractors),
             starts=tuple(starts),
             seed=seed,
             meta=meta,

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from usarteam.scene import jit, kernels
-from usarteam.scene.build import CELL_SIZE_M, Canvas, Rect
+from usarteam.scene.build import CELL_SIZE_M, PX_PER_CELL, Canvas, Rect
 from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
 from usarteam.scene.render import (
     CARDBOARD_RGB,
@@ -166,7 +166,7 @@ def generate_scene(
     rows, cols, hall, rects = _lay_out(float(area_m2), int(n_subscenes), layout, rng)
     built = _build_jit(rows, cols, hall, rects, (lo, hi), (vlo, vhi), layout, rng)
     if built is None:
-        objects = terrain = None
+        records = terrain = None
         canvas = Canvas(rows, cols, rng)
         _carve_regions(canvas, hall, rects)
         _cut_doorways(canvas, hall, rects, layout, rng)
@@ -175,7 +175,7 @@ def generate_scene(
             for i, rect in enumerate(rects)
         ]
     else:
-        canvas, fractions, objects, terrain = built
+        canvas, fractions, records, terrain = built
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -190,7 +190,7 @@ def generate_scene(
     start_mask = np.zeros((rows, cols), dtype=bool)
     start_mask[hall.slices] = True  # every hall cell is a start
     scene = canvas.finish(
-        name, starts, int_seed, meta, start_mask=start_mask, objects=objects, terrain=terrain
+        name, starts, int_seed, meta, start_mask=start_mask, records=records, terrain=terrain
     )
     _check_connected(scene)
     return scene
@@ -199,6 +199,7 @@ def generate_scene(
 # --- 1. layout ------------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=256)
 def _row_width_bounds(depth: int, layout: LayoutConfig) -> tuple[int, int]:
     """Allowed widths (cells) of a sub-scene of ``depth`` rows."""
     cell_m2 = CELL_SIZE_M**2
@@ -281,12 +282,22 @@ def _split_widths(
     """Random widths of ``k`` sub-scenes filling a row exactly, each within the bounds."""
     w_min, w_max = _row_width_bounds(depth, layout)
     extra = n_cols - 1 - k - k * w_min
-    share = rng.dirichlet(np.full(k, 3.0))
-    add = np.minimum(np.floor(share * extra).astype(int), w_max - w_min)
-    while add.sum() < extra:  # hand out the remainder one cell at a time
-        room = np.flatnonzero(add < w_max - w_min)
+    cap = w_max - w_min
+    # The shares are ``rng.dirichlet(np.full(k, 3.0))`` as numpy computes it (k gamma draws,
+    # each times the reciprocal of their sum, added in order), in Python floats: the same
+    # draws and the same roundings at a fraction of the array calls' cost.
+    gammas = rng.standard_gamma(3.0, k).tolist()
+    total = 0.0
+    for g in gammas:
+        total += g
+    inv = 1.0 / total
+    add = [min(math.floor(g * inv * extra), cap) for g in gammas]
+    missing = extra - sum(add)
+    while missing > 0:  # hand out the remainder one cell at a time
+        room = [i for i, a in enumerate(add) if a < cap]
         add[room[int(rng.integers(len(room)))]] += 1
-    return [int(w_min + a) for a in add]
+        missing -= 1
+    return [w_min + a for a in add]
 
 
 # --- 2. regions and doorways ----------------------------------------------------------------
@@ -326,12 +337,50 @@ def _record_regions(canvas: Canvas, hall: Rect, rects: list[Rect]) -> None:
 def _record_doorways(canvas: Canvas, doors: np.ndarray, width: int) -> None:
     """The doorways' cells (the regions they open) and records from
     :func:`usarteam.scene.kernels.doorways_kernel`'s rows (the kernel cut them)."""
-    hall_id = len(canvas.subscenes)
-    for i, r, c, into_hall in doors.tolist():
-        cells = [(r, c + j) if into_hall else (r + j, c) for j in range(width)]
-        for cell in cells:
-            canvas.region[cell] = i
-        canvas.doorways.append(Doorway(i, hall_id if into_hall else i + 1, tuple(cells)))
+    rows = doors.tolist()
+    _doorway_regions(canvas.region, rows, width)
+    canvas.doorways.extend(_doorway_records(rows, width, len(canvas.subscenes)))
+
+
+def _doorway_regions(region: np.ndarray, rows: list[list[int]], width: int) -> None:
+    """Give the cells of the doorways ``rows`` (:func:`usarteam.scene.kernels.doorways_kernel`'s
+    ``(sub-scene, row, col, into the hall)``) the region they open."""
+    for i, r, c, into_hall in rows:
+        if into_hall:
+            region[r, c : c + width] = i
+        else:
+            region[r : r + width, c] = i
+
+
+def _doorway_records(rows: list[list[int]], width: int, hall_id: int) -> tuple[Doorway, ...]:
+    """The :class:`Doorway` records of the doorways ``rows`` (as :func:`_doorway_regions`
+    takes them)."""
+    out = []
+    for i, r, c, into_hall in rows:
+        cells = tuple((r, c + j) if into_hall else (r + j, c) for j in range(width))
+        out.append(Doorway(i, hall_id if into_hall else i + 1, cells))
+    return tuple(out)
+
+
+def _subscene_records(rects: tuple[Rect, ...]) -> tuple[SubScene, ...]:
+    """The :class:`SubScene` records of the sub-scenes ``rects``, in order."""
+    return tuple(SubScene(i, r.row0, r.col0, r.row1, r.col1) for i, r in enumerate(rects))
+
+
+def _distractor_records(
+    rows: list[list[int]], spans: tuple[tuple[int, int, int], ...]
+) -> tuple[Distractor, ...]:
+    """The :class:`Distractor` records of the kernels' ``rows`` ``(row, col, kind)`` in
+    sub-scene coordinates, ``spans[i]`` (first row, first col, count) of sub-scene ``i``'s
+    in turn."""
+    kinds = _DISTRACTOR_KINDS
+    out = []
+    at = 0
+    for i, (r0, c0, n) in enumerate(spans):
+        for r, c, kind in rows[at : at + n]:
+            out.append(Distractor(r0 + r, c0 + c, kinds[kind], i))
+        at += n
+    return tuple(out)
 
 
 def _cut_doorways(
@@ -501,7 +550,7 @@ def _furnish_jit(
     fraction, or ``None`` if every attempt failed. ``masks``: the sub-scene's doorway
     entries and hall entries; ``cells``: the clutter range in cells."""
     entries, hall_entries = masks
-    n_skin = victim_skin_count()
+    n_skin = _N_SKIN
     geometry = np.array(_furnish_geometry(canvas, rect, cells, victims, layout), dtype=np.int64)
     outs = _furnish_outputs(rect.n_cells + 1, 1, victims, layout)
     out_cells, out_heights, out_victims, out_distractors, _ = outs
@@ -549,31 +598,41 @@ def _build_jit(
     victims: tuple[int, int],
     layout: LayoutConfig,
     rng: np.random.Generator,
-) -> tuple[Canvas, list[float], Deferred, np.ndarray] | None:
+) -> tuple[Canvas, list[float], dict[str, Deferred], np.ndarray] | None:
     """Steps 2 and 3 (the canvas's walls, the regions, the doorways, every sub-scene's
     furnishing) by one call of :func:`usarteam.scene.kernels.generate_kernel`: the same
     draws, writes and records as :class:`Canvas`, :func:`_carve_regions`,
     :func:`_cut_doorways` and :func:`_furnish_jit` per sub-scene. Returns the canvas (its
-    records but the rubble objects), the clutter fractions, the rubble objects, deferred
-    (built on first read: :class:`~usarteam.scene.types.Deferred`), and the canvas's
-    ground-truth classes (final: nothing changes the heights afterwards); ``None``, before
+    regions and victims), the clutter fractions, the sub-scenes, doorways, rubble objects
+    and distractors, deferred (built on first read: :class:`~usarteam.scene.types.Deferred`;
+    as :meth:`Canvas.finish` takes them), and the canvas's ground-truth classes (final:
+    nothing changes the heights afterwards); ``None``, before
     any draw, where that path does not apply (kernels off, ridges or dead ends, a clutter
     range that holds no whole number of a sub-scene's cells: the step-by-step path then
     runs, and raises, as it does)."""
     if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
         return None
     n = len(rects)
-    canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
-    geometries = np.empty((n, 17), dtype=np.int64)
+    c_lo, c_hi = clutter
+    p = PX_PER_CELL
+    shared, tail, nc_share = _family_rows(victims, layout)
+    mid = (rows, cols, *shared)
+    geometries = []
+    boxes = []
     n_obj = 0
-    for i, rect in enumerate(rects):
-        n_cells = rect.n_cells
-        lo_n = math.ceil(clutter[0] * n_cells - 1e-9)
-        hi_n = math.floor(clutter[1] * n_cells + 1e-9)
+    for rect in rects:
+        r0, c0, r1, c1 = rect.row0, rect.col0, rect.row1, rect.col1
+        n_cells = (r1 - r0) * (c1 - c0)
+        lo_n = math.ceil(c_lo * n_cells - 1e-9)
+        hi_n = math.floor(c_hi * n_cells + 1e-9)
         if lo_n > hi_n:
             return None
-        geometries[i] = _furnish_geometry(canvas, rect, (lo_n, hi_n), victims, layout)
+        geometries.append((r0, c0, r1, c1, *mid, lo_n, hi_n, *tail))
+        boxes.append((r0 * p, r1 * p, c0 * p, c1 * p, 0))
         n_obj += n_cells + 1
+    boxes.append((hall.row0 * p, hall.row1 * p, hall.col0 * p, hall.col1 * p, 1))
+    geometry = np.array(geometries, dtype=np.int64)
+    canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
     outs = _furnish_outputs(n_obj, n, victims, layout)
     out_cells, out_heights, out_victims, out_distractors, counts = outs
     terrain = np.empty((rows, cols), dtype=np.uint8)
@@ -584,14 +643,14 @@ def _build_jit(
         canvas.heightmap_m,
         canvas.albedo,
         _WALL_LEVELS,
-        _region_boxes(hall, rects, canvas.px_per_cell),
+        np.array(boxes, dtype=np.int64),
         _FLOORS,
-        np.array([(r.row0, r.col0, r.row1, r.col1) for r in rects], dtype=np.int64),
+        geometry[:, :4].copy(),
         doors,
         np.array([hall.row0, width], dtype=np.int64),
-        geometries,
-        np.array([*layout.nc_share_range, layout.side_door_prob], dtype=np.float64),
-        _furnish_tables(canvas),
+        geometry,
+        nc_share,
+        _tables(p, canvas.cell_size_m, canvas.thresholds),
         outs,
         terrain,
     )
@@ -603,28 +662,60 @@ def _build_jit(
             f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
             f"{layout.furnish_attempts} attempts"
         )
-    _record_regions(canvas, hall, rects)
-    _record_doorways(canvas, doors[:status], width)
-    n_skin = victim_skin_count()
-    v_at = d_at = 0
+    region = canvas.region
+    for i, rect in enumerate(rects):
+        region[rect.row0 : rect.row1, rect.col0 : rect.col1] = i
+    region[hall.row0 : hall.row1, hall.col0 : hall.col1] = n
+    door_rows = doors[:status].tolist()
+    _doorway_regions(region, door_rows, width)
+    n_skin = _N_SKIN
+    counted = counts.tolist()
+    vic_rows = out_victims[: sum(c[1] for c in counted)].tolist()
+    victims_out = canvas.victims
+    v_at = 0
     fractions = []
-    for i, (rect, (_, n_vic, n_dis, covered)) in enumerate(
-        zip(rects, counts.tolist(), strict=True)
-    ):
+    spans = []
+    for i, (rect, (_, n_vic, n_dis, covered)) in enumerate(zip(rects, counted, strict=True)):
+        r0, c0 = rect.row0, rect.col0
         fractions.append(float(covered) / rect.n_cells)
-        canvas.victims.extend(
-            Victim(rect.row0 + r, rect.col0 + c, k / n_skin, heading, i)
-            for r, c, heading, k in out_victims[v_at : v_at + n_vic].tolist()
-        )
-        canvas.distractors.extend(
-            Distractor(rect.row0 + r, rect.col0 + c, _DISTRACTOR_KINDS[kind], i)
-            for r, c, kind in out_distractors[d_at : d_at + n_dis].tolist()
-        )
+        for r, c, heading, k in vic_rows[v_at : v_at + n_vic]:
+            victims_out.append(Victim(r0 + r, c0 + c, k / n_skin, heading, i))
         v_at += n_vic
-        d_at += n_dis
-    total = int(counts[:, 0].sum())
-    build = functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
-    return canvas, fractions, Deferred(build), terrain
+        spans.append((r0, c0, n_dis))
+    total = sum(c[0] for c in counted)
+    n_dis = sum(c[2] for c in counted)
+    records = {
+        "subscenes": Deferred(functools.partial(_subscene_records, tuple(rects))),
+        "doorways": Deferred(functools.partial(_doorway_records, door_rows, width, n)),
+        "objects": Deferred(
+            functools.partial(_rubble_records, out_cells[:total].copy(), out_heights[:total].copy())
+        ),
+        "distractors": Deferred(
+            functools.partial(_distractor_records, out_distractors[:n_dis].tolist(), tuple(spans))
+        ),
+    }
+    return canvas, fractions, records, terrain
+
+
+@functools.lru_cache(maxsize=64)
+def _family_rows(
+    victims: tuple[int, int], layout: LayoutConfig
+) -> tuple[tuple[int, ...], tuple[int, ...], np.ndarray]:
+    """What :func:`_build_jit` hands the kernel that depends only on the scene family:
+    ``geometry``'s columns 6-8 (samples per cell, skin samples, the most that may be
+    covered) and 11-16 (:func:`_furnish_geometry`'s), and ``nc_share`` (the non-climbable
+    share's range, the side-door probability)."""
+    n_skin = _N_SKIN
+    shared = (PX_PER_CELL, n_skin, math.floor(MAX_COVERED_FRACTION * n_skin))
+    tail = (
+        victims[0],
+        victims[1],
+        *layout.distractors_range,
+        layout.furnish_attempts,
+        -1 if layout.max_pocket_cells is None else int(layout.max_pocket_cells),
+    )
+    nc_share = np.array([*layout.nc_share_range, layout.side_door_prob], dtype=np.float64)
+    return shared, tail, nc_share
 
 
 def _furnish_geometry(
@@ -667,13 +758,27 @@ def _furnish_outputs(
 def _furnish_tables(canvas: Canvas) -> tuple[np.ndarray, ...]:
     """:func:`usarteam.scene.kernels.furnish_kernel`'s ``tables``, ``nc_cdf`` to
     ``d_heights`` (:func:`usarteam.scene.kernels.generate_kernel` takes them too)."""
+    return _tables(canvas.px_per_cell, canvas.cell_size_m, canvas.thresholds)
+
+
+@functools.lru_cache(maxsize=8)
+def _tables(p: int, cell_size_m: float, thresholds: TerrainThresholds) -> tuple[np.ndarray, ...]:
+    """:func:`_furnish_tables` of a canvas of ``p`` samples per ``cell_size_m`` cell and
+    ``thresholds`` (the same tuple for every layout of those)."""
+    fit, views, templates, t_hz = _victim_tables(p, cell_size_m, thresholds)
     return (
         _NC_CDF,
         _NC_KIND_VALUES,
         kernels.SURFACE_CONSTANTS,
         kernels.SURFACE_COLOURS,
-        *_victim_args(canvas),
-        _distractor_sizes(canvas.px_per_cell),
+        fit,
+        _threshold_array(thresholds),
+        views,
+        _VICTIM_HEADING_STEPS,
+        templates,
+        t_hz,
+        _VICTIM_COLOURS,
+        _distractor_sizes(p),
         _DISTRACTOR_COLOURS,
         _DISTRACTOR_HEIGHTS,
     )
@@ -1036,6 +1141,8 @@ def _dilate8(mask_cells: list[tuple[int, int]], shape: tuple[int, int]) -> np.nd
 
 
 _VICTIM_HEADINGS = (int(Heading.E), int(Heading.N), int(Heading.W), int(Heading.S))
+_N_SKIN = victim_skin_count()
+"""Skin samples of a victim (:func:`victim_skin_count`, a constant of the body template)."""
 
 
 def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Generator) -> bool:
@@ -1048,7 +1155,7 @@ def _place_victim(canvas: Canvas, work: _Work, index: int, rng: np.random.Genera
     candidates = np.argwhere(free)
     if len(candidates) == 0:
         return False
-    n_skin = victim_skin_count()
+    n_skin = _N_SKIN
     for _ in range(40):
         r, c = (int(v) for v in candidates[int(rng.integers(len(candidates)))])
         # rng.choice of the four headings: one integers(0, 4) draw.
@@ -1078,7 +1185,7 @@ def _place_victims_jit(
     :func:`usarteam.scene.kernels.place_victims_kernel`; the victims placed (all of them, or
     those before the first that failed) are appended to ``work.victims``."""
     rect = work.rect
-    n_skin = victim_skin_count()
+    n_skin = _N_SKIN
     geometry = np.array(_victim_geometry(canvas, rect), dtype=np.int64)
     out = np.empty((max(n_victims, 1), 4), dtype=np.int64)
     placed = kernels.place_victims_kernel(
@@ -1115,7 +1222,7 @@ def _victim_geometry(canvas: Canvas, rect: Rect) -> list[int]:
     """:func:`usarteam.scene.kernels.place_victims_kernel`'s ``geometry``: the sub-scene's
     cells, the canvas's size, samples per cell, skin samples and the most that may be
     covered."""
-    n_skin = victim_skin_count()
+    n_skin = _N_SKIN
     return [
         rect.row0,
         rect.col0,
@@ -1280,19 +1387,25 @@ def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     long wall (towards the sub-scenes). The order is the hall size's
     (:func:`_start_order`), shifted to the hall; the tuples of the last 1024 halls are kept
     (a built-in family has 1 to 785 halls; the poses themselves are shared)."""
-    d_rows, d_cols, headings = _start_order(hall.row1 - hall.row0, hall.col1 - hall.col0)
+    rows, cols = hall.row1 - hall.row0, hall.col1 - hall.col0
+    keys, d_rows, d_cols, headings = _start_order(rows, cols)
     r0, c0 = hall.row0, hall.col0
     poses = _POSES
     if len(poses) > _POSES_MAX:
         poses.clear()
-    out = []
-    for dr, dc, heading in zip(d_rows, d_cols, headings, strict=True):
-        key = ((r0 + dr) << 36) | ((c0 + dc) << 4) | heading
-        pose = poses.get(key)
+    base = _pose_key(r0, c0, 0)  # a cell's key is the hall's first cell's plus its offset's
+    out = list(map(poses.get, [base + k for k in keys]))
+    for at, pose in enumerate(out):
         if pose is None:
-            pose = poses[key] = Pose(r0 + dr, c0 + dc, heading)
-        out.append(pose)
+            pose = Pose(r0 + d_rows[at], c0 + d_cols[at], headings[at])
+            out[at] = poses[base + keys[at]] = pose
     return tuple(out)
+
+
+def _pose_key(row: int, col: int, heading: int) -> int:
+    """The key of a start pose in :data:`_POSES` (heading < 16, col < 2**32: the fields do
+    not overlap, so a pose's key is the sum of its offset's and its origin's)."""
+    return (row << 36) | (col << 4) | heading
 
 
 _POSES: dict[int, Pose] = {}
@@ -1302,21 +1415,22 @@ _POSES_MAX = 1 << 18
 
 
 @functools.lru_cache(maxsize=64)
-def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int]]:
-    """The start cells of a ``rows x cols`` hall relative to its first cell, ``(d_rows,
-    d_cols, headings)``: nearest the centre first (then by column, then by row: the order
-    does not change when the hall moves, the distances being exact), heading N in the half
-    nearer row 0, else S."""
+def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int], list[int]]:
+    """The start cells of a ``rows x cols`` hall relative to its first cell, ``(keys,
+    d_rows, d_cols, headings)`` (``keys``: :func:`_pose_key` of the offsets and headings):
+    nearest the centre first (then by column, then by row: the order does not change when
+    the hall moves, the distances being exact), heading N in the half nearer row 0, else
+    S."""
     cy = (rows - 1) / 2.0
     cx = (cols - 1) / 2.0
     cells = [(r, c) for r in range(rows) for c in range(cols)]
     cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
     north, south = int(Heading.N), int(Heading.S)
-    return (
-        [r for r, _ in cells],
-        [c for _, c in cells],
-        [north if r < rows / 2.0 else south for r, _ in cells],
-    )
+    d_rows = [r for r, _ in cells]
+    d_cols = [c for _, c in cells]
+    headings = [north if r < rows / 2.0 else south for r, _ in cells]
+    keys = [_pose_key(r, c, h) for r, c, h in zip(d_rows, d_cols, headings, strict=True)]
+    return keys, d_rows, d_cols, headings
 
 
 def _check_connected(scene: Scene) -> None:

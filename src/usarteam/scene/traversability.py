@@ -228,7 +228,12 @@ def _threshold_array(t: TerrainThresholds) -> np.ndarray:
 
 def traversable(terrain: np.ndarray) -> np.ndarray:
     """``bool`` mask of cells a robot may drive on (OPEN or CLIMBABLE)."""
-    return (terrain == CellClass.OPEN) | (terrain == CellClass.CLIMBABLE)
+    # Plain ints: numpy converts IntEnum members slowly (a fresh layout asks twice).
+    return (terrain == _OPEN) | (terrain == _CLIMBABLE)
+
+
+_OPEN = int(CellClass.OPEN)
+_CLIMBABLE = int(CellClass.CLIMBABLE)
 
 
 FOUR_CONNECTIVITY: np.ndarray = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)

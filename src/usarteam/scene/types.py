@@ -101,9 +101,10 @@ class Distractor:
 
 class Deferred:
     """A field value to be built on first read: ``build()`` returns it (see
-    :class:`DeferredField`). The generator hands its rubble objects to :class:`Scene` so (a
-    reset that never reads them never builds them), the world its padded albedo to
-    :class:`~usarteam.world.sensors.PaddedHeights` (only the camera reads it)."""
+    :class:`DeferredField`). The generator hands its sub-scenes, doorways, rubble objects
+    and distractors to :class:`Scene` so (a reset that never reads them never builds them),
+    the world its padded albedo to :class:`~usarteam.world.sensors.PaddedHeights` (only the
+    camera reads it)."""
 
     __slots__ = ("build",)
 
@@ -165,12 +166,15 @@ class Scene:
     Doorway cells carry the id of the sub-scene they open (``Doorway.region_a``)."""
     accessible: np.ndarray
     """``bool [rows, cols]``: traversable and reachable from the start poses (ground truth)."""
-    subscenes: tuple[SubScene, ...]
-    doorways: tuple[Doorway, ...]
+    subscenes: tuple[SubScene, ...] = DeferredField(tuple)  # type: ignore[assignment]
+    """The sub-scenes (a tuple; a generated scene builds it on first read)."""
+    doorways: tuple[Doorway, ...] = DeferredField(tuple)  # type: ignore[assignment]
+    """The doorways (a tuple; a generated scene builds it on first read)."""
     objects: tuple[RubbleObject, ...] = DeferredField(tuple)  # type: ignore[assignment]
     """The rubble objects (a tuple; a generated scene builds it on first read)."""
     victims: tuple[Victim, ...]
-    distractors: tuple[Distractor, ...]
+    distractors: tuple[Distractor, ...] = DeferredField(tuple)  # type: ignore[assignment]
+    """The distractors (a tuple; a generated scene builds it on first read)."""
     starts: tuple[Pose, ...]
     """Robot start poses; a team of ``n`` robots uses the first ``n`` of them."""
     seed: int | None = None
