@@ -1,5 +1,5 @@
-"""A generated scene's rubble objects are built on first read (``Deferred``): to its users
-the field behaves as the tuple it holds."""
+"""A generated scene's sub-scenes, doorways, rubble objects and distractors are built on
+first read (``Deferred``): to its users each field behaves as the tuple it holds."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pickle
 import pytest
 
 from usarteam.scene import builtin_scene, jit
-from usarteam.scene.types import Deferred, RubbleObject, Scene
+from usarteam.scene.types import Deferred, Distractor, Doorway, RubbleObject, Scene, SubScene
 
 
 def test_deferred_objects_read_as_the_reference_tuple() -> None:
@@ -22,6 +22,24 @@ def test_deferred_objects_read_as_the_reference_tuple() -> None:
     assert objects == ref.objects
     assert scene.objects is objects  # built once, then kept
     assert [f.name for f in dataclasses.fields(Scene)][10] == "objects"
+
+
+@pytest.mark.parametrize(
+    ("field", "record"),
+    [("subscenes", SubScene), ("doorways", Doorway), ("distractors", Distractor)],
+)
+def test_deferred_records_read_as_the_reference_tuple(field: str, record: type) -> None:
+    for seed in (12_350, 12_351, 12_352):
+        scene = builtin_scene("default", seed)
+        assert type(scene.__dict__[f"_{field}_deferred"]) is Deferred  # not built yet
+        with jit.numpy_only():
+            ref = builtin_scene("default", seed)
+        value = getattr(scene, field)
+        assert type(value) is tuple and all(type(r) is record for r in value)
+        assert value == getattr(ref, field)
+        assert getattr(scene, field) is value  # built once, then kept
+        assert getattr(pickle.loads(pickle.dumps(scene)), field) == value
+    assert scene.hall_region == len(ref.subscenes)
 
 
 def test_deferred_objects_survive_copies_and_stay_frozen() -> None:

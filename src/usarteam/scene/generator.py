@@ -606,10 +606,10 @@ def _build_jit(
     regions and victims), the clutter fractions, the sub-scenes, doorways, rubble objects
     and distractors, deferred (built on first read: :class:`~usarteam.scene.types.Deferred`;
     as :meth:`Canvas.finish` takes them), and the canvas's ground-truth classes (final:
-    nothing changes the heights afterwards); ``None``, before
-    any draw, where that path does not apply (kernels off, ridges or dead ends, a clutter
-    range that holds no whole number of a sub-scene's cells: the step-by-step path then
-    runs, and raises, as it does)."""
+    nothing changes the heights afterwards); ``None``, before any draw, where that path
+    does not apply (kernels off, ridges or dead ends, a clutter range that holds no whole
+    number of a sub-scene's cells: the step-by-step path then runs, and raises, as it
+    does)."""
     if not jit.enabled() or layout.ridges_range[1] > 0 or layout.dead_ends_range[1] > 0:
         return None
     n = len(rects)
@@ -619,6 +619,7 @@ def _build_jit(
     mid = (rows, cols, *shared)
     geometries = []
     boxes = []
+    sizes = []
     n_obj = 0
     for rect in rects:
         r0, c0, r1, c1 = rect.row0, rect.col0, rect.row1, rect.col1
@@ -630,6 +631,7 @@ def _build_jit(
         geometries.append((r0, c0, r1, c1, *mid, lo_n, hi_n, *tail))
         boxes.append((r0 * p, r1 * p, c0 * p, c1 * p, 0))
         n_obj += n_cells + 1
+        sizes.append(n_cells)
     boxes.append((hall.row0 * p, hall.row1 * p, hall.col0 * p, hall.col1 * p, 1))
     geometry = np.array(geometries, dtype=np.int64)
     canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
@@ -675,9 +677,11 @@ def _build_jit(
     v_at = 0
     fractions = []
     spans = []
-    for i, (rect, (_, n_vic, n_dis, covered)) in enumerate(zip(rects, counted, strict=True)):
+    for i, (rect, n_cells, (_, n_vic, n_dis, covered)) in enumerate(
+        zip(rects, sizes, counted, strict=True)
+    ):
         r0, c0 = rect.row0, rect.col0
-        fractions.append(float(covered) / rect.n_cells)
+        fractions.append(float(covered) / n_cells)
         for r, c, heading, k in vic_rows[v_at : v_at + n_vic]:
             victims_out.append(Victim(r0 + r, c0 + c, k / n_skin, heading, i))
         v_at += n_vic
