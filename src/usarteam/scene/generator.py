@@ -1425,16 +1425,15 @@ def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int],
     nearest the centre first (then by column, then by row: the order does not change when
     the hall moves, the distances being exact), heading N in the half nearer row 0, else
     S."""
-    cy = (rows - 1) / 2.0
-    cx = (cols - 1) / 2.0
-    cells = [(r, c) for r in range(rows) for c in range(cols)]
-    cells.sort(key=lambda rc: ((rc[0] - cy) ** 2 + (rc[1] - cx) ** 2, rc[1], rc[0]))
-    north, south = int(Heading.N), int(Heading.S)
-    d_rows = [r for r, _ in cells]
-    d_cols = [c for _, c in cells]
-    headings = [north if r < rows / 2.0 else south for r, _ in cells]
-    keys = [_pose_key(r, c, h) for r, c, h in zip(d_rows, d_cols, headings, strict=True)]
-    return keys, d_rows, d_cols, headings
+    r = np.repeat(np.arange(rows, dtype=np.int64), cols)
+    c = np.tile(np.arange(cols, dtype=np.int64), rows)
+    # Half-integer offsets: the squared distances are exact, so the order is the exact one.
+    d2 = (r - (rows - 1) / 2.0) ** 2 + (c - (cols - 1) / 2.0) ** 2
+    order = np.lexsort((r, c, d2))  # by distance, then column, then row
+    r, c = r[order], c[order]
+    headings = np.where(r < rows / 2.0, int(Heading.N), int(Heading.S))
+    keys = (r << 36) | (c << 4) | headings  # _pose_key's fields
+    return keys.tolist(), r.tolist(), c.tolist(), headings.tolist()
 
 
 def _check_connected(scene: Scene) -> None:
