@@ -768,7 +768,8 @@ def _furnish_tables(canvas: Canvas) -> tuple[np.ndarray, ...]:
 @functools.lru_cache(maxsize=8)
 def _tables(p: int, cell_size_m: float, thresholds: TerrainThresholds) -> tuple[np.ndarray, ...]:
     """:func:`_furnish_tables` of a canvas of ``p`` samples per ``cell_size_m`` cell and
-    ``thresholds`` (the same tuple for every layout of those)."""
+    ``thresholds`` (the same tuple for every layout of those; items 4 to 10 are
+    :func:`_victim_args`)."""
     fit, views, templates, t_hz = _victim_tables(p, cell_size_m, thresholds)
     return (
         _NC_CDF,
@@ -1215,11 +1216,7 @@ def _place_victims_jit(
 def _victim_args(canvas: Canvas) -> tuple[np.ndarray, ...]:
     """:func:`usarteam.scene.kernels.place_victims_kernel`'s constant arguments after
     ``geometry``: ``fit, thresholds, views, headings, templates, t_hz, colours``."""
-    fit, views, templates, t_hz = _victim_tables(
-        canvas.px_per_cell, canvas.cell_size_m, canvas.thresholds
-    )
-    thresholds = _threshold_array(canvas.thresholds)
-    return fit, thresholds, views, _VICTIM_HEADING_STEPS, templates, t_hz, _VICTIM_COLOURS
+    return _tables(canvas.px_per_cell, canvas.cell_size_m, canvas.thresholds)[4:11]
 
 
 def _victim_geometry(canvas: Canvas, rect: Rect) -> list[int]:
