@@ -708,7 +708,8 @@ def _family_rows(
     """What :func:`_build_jit` hands the kernel that depends only on the scene family:
     ``geometry``'s columns 6-8 (samples per cell, skin samples, the most that may be
     covered) and 11-16 (:func:`_furnish_geometry`'s), and ``nc_share`` (the non-climbable
-    share's range, the side-door probability)."""
+    share's range, the side-door probability; one array for every layout of the family:
+    the kernel only reads it)."""
     n_skin = _N_SKIN
     shared = (PX_PER_CELL, n_skin, math.floor(MAX_COVERED_FRACTION * n_skin))
     tail = (
