@@ -91,6 +91,8 @@ BUSY_MASK = np.zeros(N_ACTIONS, dtype=np.int8)
 BUSY_MASK[int(Primitive.STANDBY)] = 1
 BUSY_MASK.flags.writeable = False
 _NO_WEIGHTS = np.zeros(5, dtype=np.float64)
+_FRONTIER_CONFIG = FrontierConfig()
+_EXCLUDE_VISITED = bool(_FRONTIER_CONFIG.exclude_visited)
 
 
 TAG_RADIUS_CELLS = 1
@@ -255,7 +257,7 @@ class RescueSim:
         """
         sim = cls.__new__(cls)
         sim._build(scene, n_robots, world_config, world_seed=seed, **options)
-        sim._start(sim.world._first_scans())
+        sim._start(sim.world._first_scans(), fresh=True)
         return sim
 
     def _build(
@@ -297,11 +299,10 @@ class RescueSim:
         """The world's last :class:`StepResult` (the reset scan, then each advance's)."""
         self.last_terrain: TerrainObservation | None = None
         """The terrain classification of :attr:`last_result`'s scans."""
-        self._explorer = NearestFrontierExplorer(FrontierConfig())
         self._pad = self.crop_size // 2
-        # Which victim (index) a tag of each cell finds: the nearest victim whose body (head or
-        # feet cell) lies within TAG_RADIUS_CELLS (the mission metrics' rule), else -1.
-        self._victim_at = _victim_lookup(scene)
+        # Which victim (index) a tag of each cell finds (:attr:`_victim_at`): built on first
+        # use (an episode without a tag never needs it).
+        self._victim_grid: np.ndarray | None = None
         n, c = self.n_robots, self.crop_size
         self._obs: dict[str, np.ndarray] = {
             "neighbours": np.zeros((n, N_DIRECTIONS), dtype=np.int64),
@@ -351,9 +352,10 @@ class RescueSim:
         self._traversable = np.zeros(scene.shape, dtype=bool)
         self._cost = np.ones(scene.shape)
         self._dist = np.full(scene.shape, np.inf)
-        # The plan padded by one cell (unreachable, impassable) for the neighbour lookups.
-        self._dist_pad = np.full((scene.shape[0] + 2, scene.shape[1] + 2), np.inf)
-        self._pass_pad = np.zeros((scene.shape[0] + 2, scene.shape[1] + 2), dtype=bool)
+        # The plan padded by one cell (unreachable, impassable) for the numpy path's neighbour
+        # lookups (built on its first use).
+        self._dist_pad: np.ndarray | None = None
+        self._pass_pad: np.ndarray | None = None
         self._pads_stale = False
         # The numpy path's padded work layers of the observations (built on its first use).
         self._layers: np.ndarray | None = None
@@ -425,6 +427,25 @@ class RescueSim:
             "new_cells": np.zeros(n, dtype=np.int64),
         }
 
+    @property
+    def _explorer(self) -> NearestFrontierExplorer:
+        """The nearest-frontier explorer whose plan and end rule the sim keeps (its default
+        config; made on first use)."""
+        explorer = self.__dict__.get("_explorer_obj")
+        if explorer is None:
+            explorer = self._explorer_obj = NearestFrontierExplorer(_FRONTIER_CONFIG)
+        return explorer
+
+    @property
+    def _victim_at(self) -> np.ndarray:
+        """``int64 [rows, cols]``: which victim (index) a tag of each cell finds: the nearest
+        victim whose body (head or feet cell) lies within :data:`TAG_RADIUS_CELLS` (the
+        mission metrics' rule), else -1 (:func:`_victim_lookup`, built on first use)."""
+        grid = self._victim_grid
+        if grid is None:
+            grid = self._victim_grid = _victim_lookup(self.scene)
+        return grid
+
     def _map_views(self) -> None:
         tm = self.team_map
         self._merged_v, self._visited_v = tm.merged, tm.visited_any
@@ -448,21 +469,24 @@ class RescueSim:
         """Start a mission: robots at their start poses, clock 0, empty map, first scans."""
         self._start(self.world.reset(seed=seed))
 
-    def _start(self, first: StepResult) -> None:
-        """:meth:`reset` after the world's: a new team map, then the first scans ingested."""
+    def _start(self, first: StepResult, *, fresh: bool = False) -> None:
+        """:meth:`reset` after the world's: a new team map, then the first scans ingested.
+        ``fresh``: the sim was just built (its episode state already holds the values a
+        reset writes)."""
         self.team_map = new_team_map(self.scene, self.n_robots)
         self.view = self._new_view()
         self._map_views()
         self._plan_valid = False
         self._n_found = 0
-        for v in self._cmd.values():
-            v[...] = 0
-        self._cmd["direction"][...] = NO_DIRECTION
-        self._bonus_used[...] = False
-        self._n_done[...] = 0
-        self._found[...] = False
-        self._obs["busy"][...] = 0
-        self._obs["action_mask"][...] = 1
+        if not fresh:
+            for v in self._cmd.values():
+                v[...] = 0
+            self._cmd["direction"][...] = NO_DIRECTION
+            self._bonus_used[...] = False
+            self._n_done[...] = 0
+            self._found[...] = False
+            self._obs["busy"][...] = 0
+            self._obs["action_mask"][...] = 1
         self._had_candidates = True
         w = self.world
         self._ingest(first, w.env_collisions.copy())
@@ -826,7 +850,7 @@ class RescueSim:
             self._new_cells,
             float(tm.config.climb_cost),
             self._accessible_cells,
-            bool(self._explorer.config.exclude_visited),
+            _EXCLUDE_VISITED,
             self._traversable,
             self._cost,
             self._frontier,
@@ -1359,7 +1383,7 @@ class RescueSim:
                 self._cost = tm.path_cost()
                 self._fused = None  # (new arrays)
                 self._coverage = self._known_fraction(merged)
-        exclude = self._explorer.config.exclude_visited
+        exclude = _EXCLUDE_VISITED
         if kernels:
             changed = kern.plan_masks_kernel(
                 self._raw_frontier,
@@ -1395,6 +1419,11 @@ class RescueSim:
     def _next_steps(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`usarteam.mapping.grid.next_steps_towards` on the current plan (the same
         cells), reading the padded copies of the distance map and passable mask."""
+        if self._dist_pad is None:
+            h, wd = self.scene.shape
+            self._dist_pad = np.full((h + 2, wd + 2), np.inf)
+            self._pass_pad = np.zeros((h + 2, wd + 2), dtype=bool)
+            self._pads_stale = True
         if self._pads_stale:
             h, wd = self.scene.shape
             self._dist_pad[1 : h + 1, 1 : wd + 1] = self._dist

@@ -33,6 +33,28 @@ _DELTAS = np.ascontiguousarray(HEADING_DELTAS, dtype=np.int64)
 _CAP_CHECK_EVERY = 256
 """Updates between two applications of ``TeamMapConfig.vote_cap`` (a vote adds at most a few
 units per update, so the cap is far from overflow in between)."""
+_OPEN_U8 = np.uint8(CellClass.OPEN)
+_WEIGHTS: dict[tuple, np.ndarray] = {}
+
+
+def _vote_weights(weights: tuple[int, int, int]) -> np.ndarray:
+    """``int32 [3]``: ``TeamMapConfig.vote_weights`` checked and converted, kept per value
+    (maps of one config share the array; nothing writes it)."""
+    try:
+        key: tuple | None = tuple(weights)
+        out = _WEIGHTS.get(key)  # type: ignore[arg-type]
+    except TypeError:  # not a flat sequence of numbers: checked below, not kept
+        key, out = None, None
+    if out is None:
+        out = np.asarray(weights, dtype=np.int32)
+        if out.shape != (_N_TERRAIN,) or int(out.min()) < 1:
+            raise ValueError(
+                f"vote_weights must be 3 positive ints (OPEN, CLIMBABLE, NON_CLIMBABLE), got "
+                f"{weights!r}"
+            )
+        if key is not None and len(_WEIGHTS) < 64:
+            _WEIGHTS[key] = out = out.copy()
+    return out
 
 
 def _umax(a: np.ndarray) -> int:
@@ -301,11 +323,10 @@ class TeamMap:
         if region.shape != (h, w):
             raise ValueError(f"region shape {region.shape} does not match map shape {(h, w)}")
         self.region = region
-        self.n_regions = int(region.max()) + 1 if n_regions is None else int(n_regions)
-        if self.n_regions < 1 or int(region.max()) >= self.n_regions:
-            raise ValueError(
-                f"n_regions={n_regions} but the region grid holds index {int(region.max())}"
-            )
+        top = int(region.max())
+        self.n_regions = top + 1 if n_regions is None else int(n_regions)
+        if self.n_regions < 1 or top >= self.n_regions:
+            raise ValueError(f"n_regions={n_regions} but the region grid holds index {top}")
         n = self.n_robots
         self.robot_cls = np.zeros((n, h, w), dtype=np.uint8)
         self.votes = np.zeros((_N_TERRAIN, h, w), dtype=np.int32)
@@ -334,12 +355,7 @@ class TeamMap:
         self.version = 0
         """Counts the calls that may change ``merged`` or ``visited_any`` (whether they did or
         not): readers that cache what they derived from the map compare it."""
-        self._weights = np.asarray(config.vote_weights, dtype=np.int32)
-        if self._weights.shape != (_N_TERRAIN,) or int(self._weights.min()) < 1:
-            raise ValueError(
-                f"vote_weights must be 3 positive ints (OPEN, CLIMBABLE, NON_CLIMBABLE), got "
-                f"{config.vote_weights!r}"
-            )
+        self._weights = _vote_weights(config.vote_weights)
 
     # ------------------------------------------------------------------ updates
 
@@ -474,7 +490,7 @@ class TeamMap:
         self.visited[robots, rows, cols] = True
         self._visited_any[rows, cols] = True
         merged = self._merged[rows, cols]
-        self._merged[rows, cols] = np.where(merged == CellClass.UNKNOWN, CellClass.OPEN, merged)
+        self._merged[rows, cols] = np.where(merged == _UNKNOWN, _OPEN_U8, merged)
 
     def mark_blocked(self, robots: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> None:
         """Record that ``robots[i]`` bumped into ``(rows[i], cols[i])`` (a collision with the

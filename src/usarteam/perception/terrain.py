@@ -827,7 +827,7 @@ def _robot_segments(
     return start, robot[start], length, order
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)
 def _classifier(
     rows: int,
     cols: int,
@@ -887,7 +887,7 @@ def classify_terrain(
     clf = _BY_IDENTITY.get(ident)
     if clf is None or clf.thresholds is not thresholds or clf.fit is not fit:
         clf = _classifier(rows, cols, float(cell_size_m), int(min_points), thresholds, fit)
-        if len(_BY_IDENTITY) >= 16:
+        if len(_BY_IDENTITY) >= 32:  # (a generator's layouts come in some twenty shapes)
             _BY_IDENTITY.clear()
         _BY_IDENTITY[ident] = clf
     return clf.classify(scan, n_robots=n_robots)

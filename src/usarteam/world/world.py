@@ -45,6 +45,10 @@ _BLOCKED = 0
 _DELTAS = np.ascontiguousarray(HEADING_DELTAS, dtype=np.int64)
 _OPEN = 1
 _CLIMB = 2
+# Motion class of each uint8 cell class (OPEN, CLIMBABLE; anything else blocks).
+_MOVE_OF_CLASS = np.zeros(256, dtype=np.int64)
+_MOVE_OF_CLASS[int(CellClass.OPEN)] = _OPEN
+_MOVE_OF_CLASS[int(CellClass.CLIMBABLE)] = _CLIMB
 
 
 class WorldError(RuntimeError):
@@ -145,9 +149,14 @@ class World:
         # Motion class per cell, padded by one blocked cell so that moves off the grid collide
         # without bounds checks.
         move = np.full((n_rows + 2, n_cols + 2), _BLOCKED, dtype=np.int64)
-        move[1:-1, 1:-1] = np.where(
-            terrain == CellClass.OPEN, _OPEN, np.where(terrain == CellClass.CLIMBABLE, _CLIMB, 0)
-        )
+        if terrain.dtype == np.uint8:
+            move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
+        else:
+            move[1:-1, 1:-1] = np.where(
+                terrain == CellClass.OPEN,
+                _OPEN,
+                np.where(terrain == CellClass.CLIMBABLE, _CLIMB, 0),
+            )
         self._move = move
         starts: tuple[Pose, ...] = tuple(scene.starts[:n_robots])
         seen: dict[tuple[int, int], int] = {}
@@ -194,8 +203,12 @@ class World:
         self._fixed_ticks[_ROT_R] = self._ticks(config.turn_time_s)
         self._fixed_ticks[_TAG] = self._ticks(config.tag_time_s)
         self._fixed_ticks[_STANDBY] = self._ticks(config.standby_time_s)
+        # The depth sensors' heightmap is padded for their range only; the camera, which sees
+        # farther, pads its own on first render (most worlds never render).
+        ppc = scene.px_per_cell
+        pad_px = math.ceil(config.depth.range_m * ppc / cell) + 4
         reach_m = max(config.depth.range_m, config.camera.max_range_m * 1.5)
-        pad_px = math.ceil(reach_m * scene.px_per_cell / cell) + 4
+        self._camera_pad_px = math.ceil(reach_m * ppc / cell) + 4
         self._heights = PaddedHeights.from_scene(scene, pad_px)
         self._depth = DepthSensors(self._heights, config.depth)
         self._camera: Any = None  # built on first render
@@ -899,7 +912,10 @@ class World:
         if self._camera is None:
             from usarteam.world.camera import CameraRenderer
 
-            self._camera = CameraRenderer(self._heights, self.config.camera)
+            heights = self._heights
+            if heights.pad_px != self._camera_pad_px:
+                heights = PaddedHeights.from_scene(self.scene, self._camera_pad_px)
+            self._camera = CameraRenderer(heights, self.config.camera)
         return self._camera
 
     def render_view(self, row: int, col: int, heading: int) -> CameraFrame:
