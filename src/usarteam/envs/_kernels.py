@@ -640,3 +640,96 @@ def tail_kernel(robots, prims, collided, entered, time_s, rows, cols, heads, mer
         dense_kernel(robots, rewards, prims, collided, durations, new_cells, out_reward,
                      out_busy, out_primitive, out_collided, out_duration,
                      out_new_cells)  # fmt: skip
+
+
+@njit
+def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_cap, overlay,
+                 rows, cols, heads, env_now, visited_flat, visited_any_flat, robot_cls_flat,
+                 votes_flat, merged_flat, victim_flat, vote_weights, map_deltas, n_robots, cap,
+                 bump_votes, merged, visited_any, tagged, cand_conf, plan_copy, new_cells,
+                 climb_cost, accessible_cells, exclude_visited, traversable, cost, frontier,
+                 passable, scratch, half_len, d_row, d_col, max_buckets, turned, neighbours8,
+                 delta_dir, mask_known_obstacles, o_neighbours, o_adjacent, o_direction,
+                 o_heading, o_local, o_conf, o_mask, o_busy, faced):  # fmt: skip
+    """A reset's first scans folded into a new team map, in the order of
+    ``RescueSim._start``'s numpy reference after the terrain classification: the new cells,
+    ``TeamMap.update`` / ``record_moves`` (``fold_step``; a reset completes no primitive, so
+    no tag), the first plan (``RescueSim._refresh_plan`` without a valid plan: the plan's
+    copy, frontiers, inputs, masks, distances, the end rule), ``TeamMap.mark_visited`` of
+    every scanned robot's cell, then the observations (:func:`observe_kernel`).
+
+    Returns ``(state, map_calls, known, raw_frontier, dist, reachable)``: ``state`` 0 when
+    done; 1 when a terrain entry or a robot is out of range for the map (nothing was
+    changed: the caller runs the numpy path, which raises as the map does); 2 when the
+    distance map needs the numpy path (scipy): the map is updated and the plan's masks and
+    costs are written, and the caller computes the distances, marks the visits and observes.
+    ``map_calls`` is what the map's ``version`` counts for the update and moves (not the
+    visits)."""
+    k = robots.shape[0]
+    h, w = merged.shape
+    m = t_robot.shape[0]
+    dist = np.empty((0, 0))
+    ok = True
+    for i in range(m):
+        if not (0 <= t_robot[i] < n_robots and 0 <= t_row[i] < h and 0 <= t_col[i] < w
+                and 1 <= t_cls[i] <= 3):  # fmt: skip
+            ok = False
+    for i in range(k):
+        r = robots[i]
+        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
+            ok = False
+    if not ok:
+        return 1, 0, 0, frontier, dist, False
+    # The new cells on the map before the update (read where the update writes them).
+    new_cells_kernel(t_robot, t_row, t_col, merged, new_cells)
+    calls = 0
+    if m:
+        calls += 1
+        _update_kernel(robot_cls_flat, votes_flat, merged_flat, victim_flat, vote_weights,
+                       t_robot, t_row, t_col, t_cls, n_robots, h, w, cap, apply_cap,
+                       overlay)  # fmt: skip
+    _, move_calls = _moves_kernel(visited_flat, visited_any_flat, robot_cls_flat, votes_flat,
+                                  merged_flat, victim_flat, robots, prims, collided, rows, cols,
+                                  heads, env_now, env_now, map_deltas, n_robots, h, w,
+                                  bump_votes, cap)  # fmt: skip
+    calls += move_calls
+    # The first plan.
+    copy_flat = plan_copy.ravel()
+    for i in range(h * w):
+        copy_flat[i] = merged_flat[i]
+    raw_frontier = _frontiers_kernel(merged)
+    known = plan_inputs_kernel(merged, climb_cost, accessible_cells, traversable, cost)
+    plan_masks_kernel(raw_frontier, visited_any, exclude_visited, traversable, rows, cols,
+                      frontier, passable, scratch)  # fmt: skip
+    f_flat = frontier.ravel()
+    p_flat = passable.ravel()
+    n_src = 0
+    for i in range(h * w):
+        if f_flat[i] and p_flat[i]:
+            n_src += 1
+    out = np.empty(0)
+    if n_src:
+        src = np.empty(n_src, np.int64)
+        n_src = 0
+        for i in range(h * w):
+            if f_flat[i] and p_flat[i]:
+                src[n_src] = i
+                n_src += 1
+        out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False, max_buckets)
+    if out.shape[0] != h * w:
+        return 2, calls, known, raw_frontier, dist, False
+    dist = out.reshape(h, w)
+    reachable = reachable_kernel(dist, rows, cols)
+    # TeamMap.mark_visited: a visited cell no observation classified reads OPEN.
+    for i in range(k):
+        r = robots[i]
+        cell = rows[r] * w + cols[r]
+        visited_flat[r * h * w + cell] = True
+        visited_any_flat[cell] = True
+        if merged_flat[cell] == UNKNOWN:
+            merged_flat[cell] = OPEN
+    observe_kernel(robots, rows, cols, heads, merged, visited_any, cand_conf, tagged, dist,
+                   passable, turned, neighbours8, delta_dir, mask_known_obstacles, o_neighbours,
+                   o_adjacent, o_direction, o_heading, o_local, o_conf, o_mask, o_busy,
+                   faced)  # fmt: skip
+    return 0, calls, known, raw_frontier, dist, reachable

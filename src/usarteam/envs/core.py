@@ -100,6 +100,14 @@ TAG_RADIUS_CELLS = 1
 cell: the rule of ``usarteam.experiments.metrics.match_tags``."""
 
 
+def _full(shape: int | tuple[int, ...], value: float, dtype: Any = np.float64) -> np.ndarray:
+    """``np.full(shape, value, dtype)`` without its argument handling (half its cost on the
+    few-element arrays a sim is built with)."""
+    out = np.empty(shape, dtype)
+    out.fill(value)
+    return out
+
+
 def _windows(a: np.ndarray, c: int) -> np.ndarray:
     """``numpy.lib.stride_tricks.sliding_window_view(a, (c, c), axis=(-2, -1))``: the
     read-only ``c x c`` windows of ``a``'s last two axes, ``[..., rows - c + 1, cols - c + 1,
@@ -307,18 +315,18 @@ class RescueSim:
         self._obs: dict[str, np.ndarray] = {
             "neighbours": np.zeros((n, N_DIRECTIONS), dtype=np.int64),
             "robots_adjacent": np.zeros((n, N_DIRECTIONS), dtype=np.int8),
-            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "direction": _full(n, NO_DIRECTION, np.int64),
             "heading": np.zeros(n, dtype=np.int64),
             "local_map": np.zeros((n, LOCAL_CHANNELS, c, c), dtype=np.uint8),
             "victim_confidence": np.zeros((n, 1), dtype=np.float32),
-            "action_mask": np.ones((n, N_ACTIONS), dtype=np.int8),
+            "action_mask": _full((n, N_ACTIONS), 1, np.int8),
             "busy": np.zeros(n, dtype=np.int64),
         }
         # Cells each robot's last scan classified that the team map had not known before.
         self._new_cells = np.zeros(n, dtype=np.int64)
         # What each robot saw when it was last commanded (the reward's "before" facts).
         self._cmd = {
-            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "direction": _full(n, NO_DIRECTION, np.int64),
             "heading": np.zeros(n, dtype=np.int64),
             "row": np.zeros(n, dtype=np.int64),
             "col": np.zeros(n, dtype=np.int64),
@@ -343,15 +351,15 @@ class RescueSim:
         self._plan_map_version = -1
         # Each robot's next cell on the plan, the plan version and the cell it was found from.
         self._next_cell = np.zeros((n, 2), dtype=np.int64)
-        self._next_from = np.full((n, 2), -1, dtype=np.int64)
-        self._next_at = np.full(n, -1, dtype=np.int64)
+        self._next_from = _full((n, 2), -1, np.int64)
+        self._next_at = _full(n, -1, np.int64)
         self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
         self._coverage = 0.0
         self._raw_frontier = self._frontier
         # The plan's inputs, written in place by the kernels (their own arrays).
         self._traversable = np.zeros(scene.shape, dtype=bool)
-        self._cost = np.ones(scene.shape)
-        self._dist = np.full(scene.shape, np.inf)
+        self._cost = _full(scene.shape, 1.0)
+        self._dist = _full(scene.shape, np.inf)
         # The plan padded by one cell (unreachable, impassable) for the numpy path's neighbour
         # lookups (built on its first use).
         self._dist_pad: np.ndarray | None = None
@@ -488,11 +496,93 @@ class RescueSim:
             self._obs["busy"][...] = 0
             self._obs["action_mask"][...] = 1
         self._had_candidates = True
+        if self.victim_check_interval == 0 and jit.enabled() and self._start_fused(first):
+            return
         w = self.world
         self._ingest(first, w.env_collisions.copy())
         self.team_map.mark_visited(first.robots, w.rows[first.robots], w.cols[first.robots])
         self._check_victims(first.robots)
         self._observe(first.robots)
+
+    def _start_fused(self, first: StepResult) -> bool:
+        """:meth:`_start`'s ingest, plan, visits and observations (no camera checks) with
+        :func:`~usarteam.envs._kernels.start_kernel`: the same results in one call after the
+        terrain classification. ``False`` (nothing done but the classification) where the
+        kernel does not apply: the caller then runs the step-by-step path."""
+        tm = self.team_map
+        terrain = classify_terrain(
+            first.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
+        )
+        if not (
+            terrain.robot.dtype == terrain.row.dtype == terrain.col.dtype == np.int32
+            and terrain.cls.dtype == np.uint8
+        ):
+            return False
+        robots = first.robots
+        obs = self._obs
+        faced = np.empty(robots.size, dtype=bool)
+        state, calls, known, raw_frontier, dist, reachable = kern.start_kernel(
+            robots,
+            first.primitives,
+            first.collided,
+            terrain.robot,
+            terrain.row,
+            terrain.col,
+            terrain.cls,
+            *tm.kernel_update_flags(),
+            self._w_rows,
+            self._w_cols,
+            self._w_heads,
+            self._w_env_collisions,
+            *tm.kernel_grids(),
+            self._merged_v,
+            self._visited_v,
+            tm.tagged,
+            tm.candidate_conf,
+            self._plan_copy,
+            self._new_cells,
+            float(tm.config.climb_cost),
+            self._accessible_cells,
+            _EXCLUDE_VISITED,
+            self._traversable,
+            self._cost,
+            self._frontier,
+            self._passable,
+            self._occ_scratch,
+            *DIJKSTRA_TABLES,
+            _TURNED,
+            NEIGHBOURS_8,
+            _DELTA_DIR,
+            self.mask_known_obstacles,
+            *(obs[k] for k in _OBS_KEYS),
+            faced,
+        )
+        if state == 1:  # out of range: the step-by-step path raises as the map does
+            return False
+        tm.kernel_updated(calls, len(terrain) > 0, [], 0)
+        self.last_result, self.last_terrain = first, terrain
+        self.view.time_s = first.time_s
+        # _refresh_plan's bookkeeping of a first plan.
+        self._plan_valid = True
+        self._plan_map_version = tm.version
+        self._raw_frontier = raw_frontier
+        cells = self._accessible_cells
+        self._coverage = float(known / cells.size) if cells.size else 0.0
+        if state == 2:  # the distance map's numpy path (scipy), then the visits and observations
+            dist = distance_map(self._frontier, self._passable, self._cost)
+            reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
+        self._dist = dist
+        self._plan_version += 1
+        self._pads_stale = True
+        self._reachable = reachable
+        if state == 2:
+            w = self.world
+            tm.mark_visited(robots, w.rows[robots], w.cols[robots])
+            self._observe(robots)
+        else:
+            tm.kernel_updated(1, False, [], 0)  # (mark_visited's call)
+            self._faced = faced
+        return True
 
     def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
         """The mission loop's map update (:func:`usarteam.control.mission.fold_step`); counts

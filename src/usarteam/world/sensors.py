@@ -31,6 +31,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -669,6 +670,11 @@ def _ray_geometry(config: DepthSensorConfig, ppc: int, px: float) -> _RayTables:
     return tables
 
 
+# DepthSensors._shared_attrs per (class, id(config), px_per_cell, px_m, width_px), with the
+# config (which keeps its id valid while cached).
+_SENSOR_ATTRS: dict[tuple, tuple[DepthSensorConfig, dict]] = {}
+
+
 class DepthSensors:
     """Precomputed ray tables of the four depth sensors for one scene."""
 
@@ -687,49 +693,64 @@ class DepthSensors:
                 f"padded heightmap border {heights.pad_px} px x {px} m is narrower than the "
                 f"depth range {config.range_m} m"
             )
-        t = _ray_tables(config, heights.px_per_cell, px, heights.width_px)
-        self.n_samples = t.n_samples
-        self.n_rays = t.n_rays
-        self.sensor_of_ray = t.sensor_of_ray
-        s1 = t.n_samples + 1
-        n_total = t.n_rays
-        self._s1 = s1
-        self._off = t.off_shr
-        self._inv_dist = t.inv_dist_shr
-        self._keep = t.keep_shr
-        self._keep_per_heading = t.keep_hsr
-        self._off_hrs = t.off_hrs
-        self._inv_dist_hrs = t.inv_dist_hrs
-        self._keep_hrs = t.keep_hrs
-        self._off_flat = t.off_flat
-        self._loc_dtype = np.int16 if s1 * n_total < 2**15 else np.int32
+        key = (type(self), id(config), heights.px_per_cell, px, heights.width_px)
+        shared = _SENSOR_ATTRS.get(key)
+        if shared is None or shared[0] is not config:
+            if len(_SENSOR_ATTRS) >= 64:
+                _SENSOR_ATTRS.clear()
+            shared = _SENSOR_ATTRS[key] = (config, self._shared_attrs(heights, config))
+        # The tables and scalars below (read-only, shared by every scene of this geometry).
+        self.__dict__.update(shared[1])
+        self.n_samples: int
+        self.n_rays: int
+        self.sensor_of_ray: np.ndarray
+        self.sensor_of_sample: np.ndarray
+        """``uint8 [8 * S * R]``: sensor code of each table index ``heading * S * R + sample``."""
+        self.points_args: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+        """:func:`_points_kernel`'s table arguments (after the store, before the noise)."""
         self._cache: dict[int, np.ndarray] | None = (
             {} if config.visibility_cache_poses > 0 else None
         )
-        self._cache_cap = int(config.visibility_cache_poses)
         self.cache_hits = 0
         """Scans answered from the visibility cache (poses seen before)."""
         self.cache_misses = 0
         """Scans whose line of sight was computed."""
-        self._rel_x_flat = t.rel_x_flat
-        self._rel_y_flat = t.rel_y_flat
-        self._sigma_inv_dist_flat = t.sigma_inv_dist_flat
-        self._sensor_flat = t.sensor_flat
-        self.sensor_of_sample = self._sensor_flat
-        """``uint8 [8 * S * R]``: sensor code of each table index ``heading * S * R + sample``."""
+
+    @classmethod
+    def _shared_attrs(cls, heights: PaddedHeights, config: DepthSensorConfig) -> dict[str, Any]:
+        """The attributes that follow from the geometry and ``config`` alone: the ray tables
+        of :func:`_ray_tables` and the float32 scalars of the kernels."""
+        px = heights.px_m
         ppc = heights.px_per_cell
-        self._cell_m = np.float32(px * ppc)
-        self._centre_m = np.float32((ppc // 2 + 0.5) * px)  # the robot pixel's centre
-        self._edge_step_m = np.float32(self.EDGE_STEP_M)
-        self._height_m = np.float32(config.height_m)
-        self._sigma = np.float32(config.range_noise_m)
-        self.points_args = (
-            self._rel_x_flat,
-            self._rel_y_flat,
-            self._sigma_inv_dist_flat,
-            self._sensor_flat,
-        )
-        """:func:`_points_kernel`'s table arguments (after the store, before the noise)."""
+        t = _ray_tables(config, ppc, px, heights.width_px)
+        s1 = t.n_samples + 1
+        return {
+            "n_samples": t.n_samples,
+            "n_rays": t.n_rays,
+            "sensor_of_ray": t.sensor_of_ray,
+            "_s1": s1,
+            "_off": t.off_shr,
+            "_inv_dist": t.inv_dist_shr,
+            "_keep": t.keep_shr,
+            "_keep_per_heading": t.keep_hsr,
+            "_off_hrs": t.off_hrs,
+            "_inv_dist_hrs": t.inv_dist_hrs,
+            "_keep_hrs": t.keep_hrs,
+            "_off_flat": t.off_flat,
+            "_loc_dtype": np.int16 if s1 * t.n_rays < 2**15 else np.int32,
+            "_cache_cap": int(config.visibility_cache_poses),
+            "_rel_x_flat": t.rel_x_flat,
+            "_rel_y_flat": t.rel_y_flat,
+            "_sigma_inv_dist_flat": t.sigma_inv_dist_flat,
+            "_sensor_flat": t.sensor_flat,
+            "sensor_of_sample": t.sensor_flat,
+            "_cell_m": np.float32(px * ppc),
+            "_centre_m": np.float32((ppc // 2 + 0.5) * px),  # the robot pixel's centre
+            "_edge_step_m": np.float32(cls.EDGE_STEP_M),
+            "_height_m": np.float32(config.height_m),
+            "_sigma": np.float32(config.range_noise_m),
+            "points_args": (t.rel_x_flat, t.rel_y_flat, t.sigma_inv_dist_flat, t.sensor_flat),
+        }
 
     EDGE_STEP_M: float = 0.08
     """A visible sample whose surface is this much higher than the previous sample of its ray
@@ -813,7 +834,8 @@ class DepthSensors:
             n_cols = (hgt.width_px - 2 * hgt.pad_px) // hgt.px_per_cell
             n_poses = n_rows * n_cols * 8 if self._cache_cap > 0 else 0
             self._pose_cols = n_cols
-            self._pose_start = np.full(n_poses, -1, dtype=np.int64)
+            self._pose_start = np.empty(n_poses, dtype=np.int64)
+            self._pose_start.fill(-1)
             self._pose_len = np.zeros(n_poses, dtype=np.int64)
             self._store = np.empty(1 << 16, dtype=self._loc_dtype)
             self._store_h = np.empty(1 << 16, dtype=np.float32)

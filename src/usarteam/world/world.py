@@ -148,7 +148,7 @@ class World:
             raise ValueError(f"scene.terrain has shape {terrain.shape}, expected 2-D grid")
         # Motion class per cell, padded by one blocked cell so that moves off the grid collide
         # without bounds checks.
-        move = np.full((n_rows + 2, n_cols + 2), _BLOCKED, dtype=np.int64)
+        move = np.zeros((n_rows + 2, n_cols + 2), dtype=np.int64)  # (_BLOCKED is 0)
         if terrain.dtype == np.uint8:
             move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
         else:
@@ -266,16 +266,17 @@ class World:
             self._collisions = np.zeros(n, dtype=np.int64)
             self._robot_collisions = np.zeros(n, dtype=np.int64)
             self._env_collisions = np.zeros(n, dtype=np.int64)
+        else:
+            self._until[:] = 0
+            self._target[:] = 0
+            self._collisions[:] = 0
+            self._robot_collisions[:] = 0
+            self._env_collisions[:] = 0
         self._ins_err = np.zeros((n, 3), dtype=np.float64)
         self._rows[:] = [p.row for p in self._starts]
         self._cols[:] = [p.col for p in self._starts]
         self._headings[:] = [p.heading for p in self._starts]
         self._current[:] = -1
-        self._until[:] = 0
-        self._target[:] = 0
-        self._collisions[:] = 0
-        self._robot_collisions[:] = 0
-        self._env_collisions[:] = 0
         self._refresh_derived()
         self._tick = 0
         self._events_heap: list[tuple[int, int]] = []
@@ -290,7 +291,8 @@ class World:
     def _refresh_derived(self) -> None:
         """Rebuild what follows from the poses: occupancy grid, sensor pixels and origins."""
         n = self.n_robots
-        self._occ = np.full(self._shape, -1, dtype=np.int64)
+        self._occ = np.empty(self._shape, dtype=np.int64)
+        self._occ.fill(-1)
         self._occ[self._rows, self._cols] = np.arange(n)
         self._pix, self._origin = self._depth.origins(self._rows, self._cols)
         self._ids32 = np.arange(n, dtype=np.int32)
