@@ -468,23 +468,47 @@ def _classify_kernel(
 def _finish_kernel(
     m: int,
     packed: np.ndarray,
+    deg_per_rad: float,
+    min_points_slope: float,
+    few_points_slope_deg: float,
     open_slope_deg: float,
     open_step_m: float,
     climb_slope_deg: float,
     climb_step_m: float,
     climb_height_m: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The classes (``classify_surface``'s comparisons), the tall-front rule and the output
-    dtypes of the numba path: ``int32 [4, m]`` robot, row, col, points; ``float32 [3, m]``
-    slope, step, height; ``uint8 [m]`` class."""
-    ints = np.empty((4, m), np.int32)
-    floats = np.empty((3, m), np.float32)
-    cls = np.empty(m, np.uint8)
+    """The slopes in degrees (``packed[4]`` holds numpy's arctan; the numpy path's product),
+    the few-points slope rule (:meth:`TerrainClassifier._weak_slope`'s drops), the classes
+    (``classify_surface``'s comparisons), the tall-front rule and the output dtypes of the
+    numba path, for the ``k`` fits kept: ``int32 [4, k]`` robot, row, col, points;
+    ``float32 [3, k]`` slope, step, height; ``uint8 [k]`` class."""
+    keep = np.empty(m, np.bool_)
+    k = 0
     for i in range(m):
-        ints[0, i] = np.int32(packed[0, i])
-        ints[1, i] = np.int32(packed[1, i])
-        ints[2, i] = np.int32(packed[2, i])
-        ints[3, i] = np.int32(packed[3, i])
+        sl = packed[4, i] * deg_per_rad
+        packed[4, i] = sl
+        weak = (
+            packed[3, i] < min_points_slope
+            and sl > climb_slope_deg
+            and sl <= few_points_slope_deg
+            and packed[5, i] <= climb_step_m
+            and packed[6, i] <= climb_step_m
+            and packed[7, i] == 0.0  # (not a tall front)
+        )
+        keep[i] = not weak
+        k += not weak
+    ints = np.empty((4, k), np.int32)
+    floats = np.empty((3, k), np.float32)
+    cls = np.empty(k, np.uint8)
+    j = -1
+    for i in range(m):
+        if not keep[i]:
+            continue
+        j += 1
+        ints[0, j] = np.int32(packed[0, i])
+        ints[1, j] = np.int32(packed[1, i])
+        ints[2, j] = np.int32(packed[2, i])
+        ints[3, j] = np.int32(packed[3, i])
         sl, sp, hz = packed[4, i], packed[5, i], packed[6, i]
         c = 2
         if sl <= open_slope_deg and sp <= open_step_m and hz <= open_step_m:
@@ -495,10 +519,10 @@ def _finish_kernel(
             sl = np.nan
             sp = np.nan
             c = 3
-        cls[i] = c
-        floats[0, i] = np.float32(sl)
-        floats[1, i] = np.float32(sp)
-        floats[2, i] = np.float32(hz)
+        cls[j] = c
+        floats[0, j] = np.float32(sl)
+        floats[1, j] = np.float32(sp)
+        floats[2, j] = np.float32(hz)
     return ints, floats, cls
 
 
@@ -626,6 +650,9 @@ class TerrainClassifier:
             1.0 / self.cell_size_m,
         )
         self._finish_args = (
+            180.0 / math.pi,  # the numpy path's degrees: slope * (180 / pi), one product
+            float(fit.min_points_slope),
+            float(fit.few_points_slope_deg),
             float(th.open_slope_deg),
             float(th.open_step_m),
             float(th.climb_slope_deg),
@@ -788,15 +815,10 @@ class TerrainClassifier:
         if m == 0:
             return TerrainObservation.empty()
         slope = packed[4, :m]
-        np.arctan(slope, out=slope)  # numpy's arctan, as numpy's path, then its product:
-        slope *= 180.0 / math.pi  # packed[4] now holds the slopes in degrees
-        weak = self._weak_slope(packed[3, :m], slope, packed[5, :m], packed[6, :m], packed[7, :m])
-        if weak is not None:
-            packed = packed[:, :m][:, ~weak]
-            m = int(packed.shape[1])
-            if m == 0:
-                return TerrainObservation.empty()
+        np.arctan(slope, out=slope)  # numpy's arctan, as numpy's path; the kernel the rest
         ints, floats, cls = _finish_kernel(m, packed, *self._finish_args)
+        if cls.shape[0] == 0:  # (every fit dropped by the few-points slope rule)
+            return TerrainObservation.empty()
         return TerrainObservation(
             ints[0], ints[1], ints[2], cls, ints[3], floats[0], floats[1], floats[2]
         )
