@@ -418,6 +418,18 @@ class RescueSim:
             and not (cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0)
             and not cfg.record_events
         )
+        # The fused step's scratch arrays (made with its first arguments: _fused_scratch).
+        self._step_flags: np.ndarray
+        self._cmd_robots: np.ndarray
+        self._cmd_prims: np.ndarray
+        self._cmd_ticks: np.ndarray
+        self._step_rewards: np.ndarray
+        self._no_outcome: dict[str, np.ndarray]
+
+    def _fused_scratch(self) -> None:
+        """The fused step's scratch arrays, made on its first use (the env's single-robot
+        step and the numpy path never need them)."""
+        n = self.n_robots
         # Per completed robot: entered unvisited, tag found a new victim / one found before,
         # new tag, new victim cell, faced unvisited; and the rewards (map_step_kernel's).
         self._step_flags = np.zeros((6, n), dtype=bool)
@@ -892,6 +904,8 @@ class RescueSim:
     def _fused_args(self) -> tuple[tuple, tuple, tuple]:
         """The arguments of the fused step's kernels that stay put between steps (rebuilt
         after a reset, a restore, a bind or a numpy plan, which may replace arrays)."""
+        if "_step_flags" not in self.__dict__:
+            self._fused_scratch()
         obs, tm, w = self._obs, self.team_map, self.world
         out = self._outcome
         bound = out is not None

@@ -51,6 +51,11 @@ _MOVE_OF_CLASS[int(CellClass.OPEN)] = _OPEN
 _MOVE_OF_CLASS[int(CellClass.CLIMBABLE)] = _CLIMB
 
 
+# World._config_tables per (id(config), cell_size_m, px_per_cell), with the config (which
+# keeps its id valid while cached).
+_DERIVED: dict[tuple, tuple] = {}
+
+
 class WorldError(RuntimeError):
     """A command that the world's state does not allow (e.g. commanding a busy robot)."""
 
@@ -180,44 +185,71 @@ class World:
         q = config.time_quantum_s
         self._quantum_s = q
         cell = float(scene.cell_size_m)
+        ppc = int(scene.px_per_cell)
+        key = (id(config), cell, ppc)
+        derived = _DERIVED.get(key)
+        if derived is None or derived[0] is not config:
+            if len(_DERIVED) >= 64:
+                _DERIVED.clear()
+            derived = _DERIVED[key] = (config, *self._config_tables(config, cell, ppc))
+        (
+            _,
+            self._move_ticks,
+            self._fixed_ticks,
+            pad_px,
+            self._camera_pad_px,
+            self._ins_sigma,
+            self._ins_noisy,
+        ) = derived
+        self._heights = PaddedHeights.from_scene(scene, pad_px)
+        self._depth = DepthSensors(self._heights, config.depth)
+        self._camera: Any = None  # built on first render
+        self._seed_rng(_as_generator(seed))
+        self._init_state()
+
+    @staticmethod
+    def _config_tables(config: WorldConfig, cell: float, ppc: int) -> tuple:
+        """What follows from the config and the cell geometry alone (shared by the worlds of
+        one config; nothing writes it): ``(move_ticks, fixed_ticks, pad_px, camera_pad_px,
+        ins_sigma, ins_noisy)``."""
+        q = config.time_quantum_s
+
+        def ticks(duration_s: float) -> int:
+            return max(1, round(duration_s / q))
+
         straight = cell / config.speed_m_s
-        # _move_ticks[diagonal, motion class of the target]; a blocked attempt costs the full
+        # move_ticks[diagonal, motion class of the target]; a blocked attempt costs the full
         # open-floor move (the robot drives until it bumps).
-        self._move_ticks = np.array(
+        move_ticks = np.array(
             [
                 [
-                    self._ticks(straight),
-                    self._ticks(straight),
-                    self._ticks(straight / config.climb_speed_factor),
+                    ticks(straight),
+                    ticks(straight),
+                    ticks(straight / config.climb_speed_factor),
                 ],
                 [
-                    self._ticks(straight * math.sqrt(2)),
-                    self._ticks(straight * math.sqrt(2)),
-                    self._ticks(straight * math.sqrt(2) / config.climb_speed_factor),
+                    ticks(straight * math.sqrt(2)),
+                    ticks(straight * math.sqrt(2)),
+                    ticks(straight * math.sqrt(2) / config.climb_speed_factor),
                 ],
             ],
             dtype=np.int64,
         )
-        self._fixed_ticks = np.zeros(_N_PRIMITIVES, dtype=np.int64)
-        self._fixed_ticks[_ROT_L] = self._ticks(config.turn_time_s)
-        self._fixed_ticks[_ROT_R] = self._ticks(config.turn_time_s)
-        self._fixed_ticks[_TAG] = self._ticks(config.tag_time_s)
-        self._fixed_ticks[_STANDBY] = self._ticks(config.standby_time_s)
+        fixed_ticks = np.zeros(_N_PRIMITIVES, dtype=np.int64)
+        fixed_ticks[_ROT_L] = ticks(config.turn_time_s)
+        fixed_ticks[_ROT_R] = ticks(config.turn_time_s)
+        fixed_ticks[_TAG] = ticks(config.tag_time_s)
+        fixed_ticks[_STANDBY] = ticks(config.standby_time_s)
         # The depth sensors' heightmap is padded for their range only; the camera, which sees
         # farther, pads its own on first render (most worlds never render).
-        ppc = scene.px_per_cell
         pad_px = math.ceil(config.depth.range_m * ppc / cell) + 4
         reach_m = max(config.depth.range_m, config.camera.max_range_m * 1.5)
-        self._camera_pad_px = math.ceil(reach_m * ppc / cell) + 4
-        self._heights = PaddedHeights.from_scene(scene, pad_px)
-        self._depth = DepthSensors(self._heights, config.depth)
-        self._camera: Any = None  # built on first render
-        self._ins_sigma = np.array(
+        camera_pad_px = math.ceil(reach_m * ppc / cell) + 4
+        ins_sigma = np.array(
             [config.ins_xy_noise_m, config.ins_xy_noise_m, config.ins_heading_noise_rad]
         )
-        self._ins_noisy = bool((self._ins_sigma > 0).any())
-        self._seed_rng(_as_generator(seed))
-        self._init_state()
+        ins_noisy = bool((ins_sigma > 0).any())
+        return move_ticks, fixed_ticks, pad_px, camera_pad_px, ins_sigma, ins_noisy
 
     # ------------------------------------------------------------------ state
 
@@ -248,9 +280,6 @@ class World:
             )
             self._noise_of = self._noise_seed
         return self._noise_table
-
-    def _ticks(self, duration_s: float) -> int:
-        return max(1, round(duration_s / self._quantum_s))
 
     def _init_state(self) -> None:
         n = self.n_robots
