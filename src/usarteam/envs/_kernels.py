@@ -658,7 +658,9 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
     copy, frontiers, inputs, masks, distances, the end rule), ``TeamMap.mark_visited`` of
     every scanned robot's cell, then the observations (:func:`observe_kernel`).
 
-    Returns ``(state, map_calls, known, raw_frontier, dist, reachable)``: ``state`` 0 when
+    Returns ``(state, map_calls, known, raw_frontier, dist, reachable, known_after)``:
+    ``known`` and ``known_after`` count the ``accessible_cells`` known on the plan's map and
+    after the visits (``known_after`` -1 unless ``state`` is 0); ``state`` 0 when
     done; 1 when a terrain entry or a robot is out of range for the map (nothing was
     changed: the caller runs the numpy path, which raises as the map does); 2 when the
     distance map needs the numpy path (scipy): the map is updated and the plan's masks and
@@ -679,7 +681,7 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
         if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
             ok = False
     if not ok:
-        return 1, 0, 0, frontier, dist, False
+        return 1, 0, 0, frontier, dist, False, -1
     # The new cells on the map before the update (read where the update writes them).
     new_cells_kernel(t_robot, t_row, t_col, merged, new_cells)
     calls = 0
@@ -717,7 +719,7 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
                 n_src += 1
         out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False, max_buckets)
     if out.shape[0] != h * w:
-        return 2, calls, known, raw_frontier, dist, False
+        return 2, calls, known, raw_frontier, dist, False, -1
     dist = out.reshape(h, w)
     reachable = reachable_kernel(dist, rows, cols)
     # TeamMap.mark_visited: a visited cell no observation classified reads OPEN.
@@ -728,8 +730,12 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
         visited_any_flat[cell] = True
         if merged_flat[cell] == UNKNOWN:
             merged_flat[cell] = OPEN
+    known_after = 0
+    for j in range(accessible_cells.shape[0]):
+        if merged_flat[accessible_cells[j]] != UNKNOWN:
+            known_after += 1
     observe_kernel(robots, rows, cols, heads, merged, visited_any, cand_conf, tagged, dist,
                    passable, turned, neighbours8, delta_dir, mask_known_obstacles, o_neighbours,
                    o_adjacent, o_direction, o_heading, o_local, o_conf, o_mask, o_busy,
                    faced)  # fmt: skip
-    return 0, calls, known, raw_frontier, dist, reachable
+    return 0, calls, known, raw_frontier, dist, reachable, known_after

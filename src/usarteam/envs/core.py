@@ -355,6 +355,9 @@ class RescueSim:
         self._next_at = _full(n, -1, np.int64)
         self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
         self._coverage = 0.0
+        # (map, its version, coverage) a reset's visits left (start_kernel's count; every map
+        # call raises the version).
+        self._visited_coverage: tuple[TeamMap | None, int, float] = (None, -1, 0.0)
         self._raw_frontier = self._frontier
         # The plan's inputs, written in place by the kernels (their own arrays).
         self._traversable = np.zeros(scene.shape, dtype=bool)
@@ -533,7 +536,7 @@ class RescueSim:
         robots = first.robots
         obs = self._obs
         faced = np.empty(robots.size, dtype=bool)
-        state, calls, known, raw_frontier, dist, reachable = kern.start_kernel(
+        state, calls, known, raw_frontier, dist, reachable, known_after = kern.start_kernel(
             robots,
             first.primitives,
             first.collided,
@@ -594,6 +597,12 @@ class RescueSim:
         else:
             tm.kernel_updated(1, False, [], 0)  # (mark_visited's call)
             self._faced = faced
+            # The coverage after the visits, while this map stays at this version.
+            self._visited_coverage = (
+                tm,
+                tm.version,
+                float(known_after / cells.size) if cells.size else 0.0,
+            )
         return True
 
     def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
@@ -1370,6 +1379,9 @@ class RescueSim:
         tm = self.team_map
         if self._plan_valid and tm.version == self._plan_map_version:
             return self._coverage
+        seen = self._visited_coverage
+        if seen[0] is tm and seen[1] == tm.version:
+            return seen[2]
         merged = tm.merged
         if not self._plan_valid or not np.array_equal(merged, self._plan_copy):
             return self._known_fraction(merged)
