@@ -776,8 +776,18 @@ class DepthSensors:
         """
         rows = np.asarray(rows, dtype=np.int64)
         cols = np.asarray(cols, dtype=np.int64)
+        k = rows.shape[0]
+        if k <= 8:
+            # A few robots (a world's start): origin_of's scalar arithmetic gives the same
+            # values (float64 products and sums rounded once to float32) at a fraction of
+            # the dozen numpy calls.
+            pixel = np.empty(k, dtype=np.int64)
+            origin = np.empty((k, 3), dtype=np.float32)
+            for i, (r, c) in enumerate(zip(rows.tolist(), cols.tolist(), strict=True)):
+                pixel[i], origin[i, 0], origin[i, 1], origin[i, 2] = self.origin_of(r, c)
+            return pixel, origin
         pixel = self.heights.robot_pixel(rows, cols)
-        origin = np.empty((rows.shape[0], 3), dtype=np.float32)
+        origin = np.empty((k, 3), dtype=np.float32)
         origin[:, 0] = cols * self._cell_m + self._centre_m
         origin[:, 1] = rows * self._cell_m + self._centre_m
         origin[:, 2] = self.heights.flat[pixel] + self._height_m

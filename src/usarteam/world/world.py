@@ -435,13 +435,15 @@ class World:
             A :class:`StepResult` at the current clock's start with every robot, ``primitives``
             all ``-1`` and the depth scans of the current poses.
         """
-        robots = np.arange(self.n_robots, dtype=np.int64)
+        n = self.n_robots
+        primitives = np.empty(n, dtype=np.int64)
+        primitives.fill(-1)
         return StepResult(
             time_s=0.0,
-            robots=robots,
-            primitives=np.full(self.n_robots, -1, dtype=np.int64),
-            collided=np.zeros(self.n_robots, dtype=bool),
-            scan=self.scan(robots),
+            robots=np.arange(n, dtype=np.int64),
+            primitives=primitives,
+            collided=np.zeros(n, dtype=bool),
+            scan=self._scan_rows(None),
         )
 
     # ------------------------------------------------------------------ commands
@@ -903,22 +905,29 @@ class World:
 
         Draws the range noise (and INS noise, if configured) from the world's generator.
         """
-        robots = np.asarray(robots, dtype=np.int64)
+        return self._scan_rows(np.asarray(robots, dtype=np.int64))
+
+    def _scan_rows(self, robots: np.ndarray | None) -> DepthScan:
+        """:meth:`scan` of ``robots``, or of every robot in id order (``None``: the sensor
+        state read in place, which the scan only reads)."""
+        n = self.n_robots if robots is None else robots.shape[0]
         ins_error = None
         if self._ins_noisy:
             # A fresh INS reading per scanning robot; ins_pose() reports the same reading.
-            err = self._rng.standard_normal((robots.shape[0], 3))
+            err = self._rng.standard_normal((n, 3))
             err *= self._ins_sigma
-            self._ins_err[robots] = err
+            if robots is None:
+                self._ins_err[...] = err
+            else:
+                self._ins_err[robots] = err
             ins_error = err
+        if robots is None:
+            pix, origin, heads, ids = self._pix, self._origin, self._headings, self._ids32
+        else:
+            pix, origin = self._pix.take(robots), self._origin.take(robots, axis=0)
+            heads, ids = self._headings.take(robots), self._ids32.take(robots)
         return self._depth.scan_from(
-            self._pix.take(robots),
-            self._origin.take(robots, axis=0),
-            self._headings.take(robots),
-            self._ids32.take(robots),
-            self._rng,
-            ins_error=ins_error,
-            noise_table=self._noise_lazy(),
+            pix, origin, heads, ids, self._rng, ins_error=ins_error, noise_table=self._noise_lazy()
         )
 
     def ins_pose(self, robot: int) -> tuple[float, float, float]:
