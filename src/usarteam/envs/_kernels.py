@@ -474,6 +474,45 @@ def command_step_kernel(actions, dist, time_s, o_direction, o_neighbours, o_adja
 
 
 @njit
+def _entries_in_range(t_robot, t_row, t_col, t_cls, robots, rows, cols, n_robots, h, w):
+    """Whether every terrain entry and robot cell is in range for the map (the range checks
+    of ``_update_kernel`` and ``_moves_kernel``, made before anything changes)."""
+    ok = True
+    for i in range(t_robot.shape[0]):
+        if not (0 <= t_robot[i] < n_robots and 0 <= t_row[i] < h and 0 <= t_col[i] < w
+                and 1 <= t_cls[i] <= 3):  # fmt: skip
+            ok = False
+    for i in range(robots.shape[0]):
+        r = robots[i]
+        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
+            ok = False
+    return ok
+
+
+@njit
+def _plan_distances(frontier, passable, cost, half_len, d_row, d_col, max_buckets):
+    """``distance_map(frontier, passable, cost)``'s kernel path, flat: the sources are the
+    passable frontier cells; an empty array when the kernel gives up or there is no source
+    (the numpy path then computes the map)."""
+    n = frontier.size
+    f_flat = frontier.ravel()
+    p_flat = passable.ravel()
+    n_src = 0
+    for i in range(n):
+        if f_flat[i] and p_flat[i]:
+            n_src += 1
+    if n_src == 0:
+        return np.empty(0)
+    src = np.empty(n_src, np.int64)
+    n_src = 0
+    for i in range(n):
+        if f_flat[i] and p_flat[i]:
+            src[n_src] = i
+            n_src += 1
+    return _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False, max_buckets)
+
+
+@njit
 def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row, t_col, t_cls,
                     apply_cap, overlay, raw_frontier, dist, before, stale, rows, cols, heads,
                     env_now, target, n_done, visited_flat, visited_any_flat, robot_cls_flat,
@@ -520,16 +559,7 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
     faced = flags[5, :k]
     rewards = reward_rows[:k]
     # The range checks of _update_kernel and _moves_kernel first, so that nothing changes.
-    ok = True
-    for i in range(m):
-        if not (0 <= t_robot[i] < n_robots and 0 <= t_row[i] < h and 0 <= t_col[i] < w
-                and 1 <= t_cls[i] <= 3):  # fmt: skip
-            ok = False
-    for i in range(k):
-        r = robots[i]
-        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
-            ok = False
-    if not ok:
+    if not _entries_in_range(t_robot, t_row, t_col, t_cls, robots, rows, cols, n_robots, h, w):
         return 1, 0, 0, False, 0, raw_frontier, False, dist, False
     entered_kernel(robots, prims, collided, rows, cols, visited_any, entered, n_done)
     # The tags' outcomes (victims found), in ascending robot order as the world placed them.
@@ -580,22 +610,7 @@ def map_step_kernel(robots, prims, collided, time_s, env_before, t_robot, t_row,
                                 cols, frontier, passable, scratch)  # fmt: skip
     replanned = fresh or changed
     if replanned:
-        f_flat = frontier.ravel()
-        p_flat = passable.ravel()
-        n_src = 0
-        for i in range(h * w):
-            if f_flat[i] and p_flat[i]:
-                n_src += 1
-        out = np.empty(0)
-        if n_src:
-            src = np.empty(n_src, np.int64)
-            n_src = 0
-            for i in range(h * w):
-                if f_flat[i] and p_flat[i]:
-                    src[n_src] = i
-                    n_src += 1
-            out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False,
-                                   max_buckets)  # fmt: skip
+        out = _plan_distances(frontier, passable, cost, half_len, d_row, d_col, max_buckets)
         if out.shape[0] != h * w:
             return 2, calls, n_found, fresh, known, raw_frontier, True, dist, False
         dist = out.reshape(h, w)
@@ -671,16 +686,7 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
     h, w = merged.shape
     m = t_robot.shape[0]
     dist = np.empty((0, 0))
-    ok = True
-    for i in range(m):
-        if not (0 <= t_robot[i] < n_robots and 0 <= t_row[i] < h and 0 <= t_col[i] < w
-                and 1 <= t_cls[i] <= 3):  # fmt: skip
-            ok = False
-    for i in range(k):
-        r = robots[i]
-        if not (0 <= r < n_robots and 0 <= rows[r] < h and 0 <= cols[r] < w):
-            ok = False
-    if not ok:
+    if not _entries_in_range(t_robot, t_row, t_col, t_cls, robots, rows, cols, n_robots, h, w):
         return 1, 0, 0, frontier, dist, False, -1
     # The new cells on the map before the update (read where the update writes them).
     new_cells_kernel(t_robot, t_row, t_col, merged, new_cells)
@@ -703,21 +709,7 @@ def start_kernel(robots, prims, collided, t_robot, t_row, t_col, t_cls, apply_ca
     known = plan_inputs_kernel(merged, climb_cost, accessible_cells, traversable, cost)
     plan_masks_kernel(raw_frontier, visited_any, exclude_visited, traversable, rows, cols,
                       frontier, passable, scratch)  # fmt: skip
-    f_flat = frontier.ravel()
-    p_flat = passable.ravel()
-    n_src = 0
-    for i in range(h * w):
-        if f_flat[i] and p_flat[i]:
-            n_src += 1
-    out = np.empty(0)
-    if n_src:
-        src = np.empty(n_src, np.int64)
-        n_src = 0
-        for i in range(h * w):
-            if f_flat[i] and p_flat[i]:
-                src[n_src] = i
-                n_src += 1
-        out = _dijkstra_kernel(passable, cost, src, half_len, d_row, d_col, False, max_buckets)
+    out = _plan_distances(frontier, passable, cost, half_len, d_row, d_col, max_buckets)
     if out.shape[0] != h * w:
         return 2, calls, known, raw_frontier, dist, False, -1
     dist = out.reshape(h, w)

@@ -554,21 +554,7 @@ class RescueSim:
             self._visited_v,
             tm.tagged,
             tm.candidate_conf,
-            self._plan_copy,
-            self._new_cells,
-            float(tm.config.climb_cost),
-            self._accessible_cells,
-            _EXCLUDE_VISITED,
-            self._traversable,
-            self._cost,
-            self._frontier,
-            self._passable,
-            self._occ_scratch,
-            *DIJKSTRA_TABLES,
-            _TURNED,
-            NEIGHBOURS_8,
-            _DELTA_DIR,
-            self.mask_known_obstacles,
+            *self._plan_kernel_args(),
             *(obs[k] for k in _OBS_KEYS),
             faced,
         )
@@ -577,20 +563,11 @@ class RescueSim:
         tm.kernel_updated(calls, len(terrain) > 0, [], 0)
         self.last_result, self.last_terrain = first, terrain
         self.view.time_s = first.time_s
-        # _refresh_plan's bookkeeping of a first plan.
+        # _refresh_plan's bookkeeping of a first plan (state 2: the scipy distance map).
         self._plan_valid = True
-        self._plan_map_version = tm.version
-        self._raw_frontier = raw_frontier
+        self._adopt_plan(True, True, state == 2, known, raw_frontier, dist, reachable)
         cells = self._accessible_cells
-        self._coverage = float(known / cells.size) if cells.size else 0.0
-        if state == 2:  # the distance map's numpy path (scipy), then the visits and observations
-            dist = distance_map(self._frontier, self._passable, self._cost)
-            reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
-        self._dist = dist
-        self._plan_version += 1
-        self._pads_stale = True
-        self._reachable = reachable
-        if state == 2:
+        if state == 2:  # the visits and observations in Python
             w = self.world
             tm.mark_visited(robots, w.rows[robots], w.cols[robots])
             self._observe(robots)
@@ -910,6 +887,27 @@ class RescueSim:
                 w.command_many(robots.copy(), self._cmd_prims[:m].copy())
         return self._advance_fused(fused[1], fused[2])
 
+    def _plan_kernel_args(self) -> tuple:
+        """The plan's and observations' arguments of ``start_kernel`` and
+        ``map_step_kernel`` (from the plan's copy to ``mask_known_obstacles``)."""
+        return (
+            self._plan_copy,
+            self._new_cells,
+            float(self.team_map.config.climb_cost),
+            self._accessible_cells,
+            _EXCLUDE_VISITED,
+            self._traversable,
+            self._cost,
+            self._frontier,
+            self._passable,
+            self._occ_scratch,
+            *DIJKSTRA_TABLES,
+            _TURNED,
+            NEIGHBOURS_8,
+            _DELTA_DIR,
+            self.mask_known_obstacles,
+        )
+
     def _fused_args(self) -> tuple[tuple, tuple, tuple]:
         """The arguments of the fused step's kernels that stay put between steps (rebuilt
         after a reset, a restore, a bind or a numpy plan, which may replace arrays)."""
@@ -959,21 +957,7 @@ class RescueSim:
             tm.candidate_conf,
             self._victim_at,
             self._found,
-            self._plan_copy,
-            self._new_cells,
-            float(tm.config.climb_cost),
-            self._accessible_cells,
-            _EXCLUDE_VISITED,
-            self._traversable,
-            self._cost,
-            self._frontier,
-            self._passable,
-            self._occ_scratch,
-            *DIJKSTRA_TABLES,
-            _TURNED,
-            NEIGHBOURS_8,
-            _DELTA_DIR,
-            self.mask_known_obstacles,
+            *self._plan_kernel_args(),
             *obs8,
             *ctx8,
             self._bonus_used,
@@ -983,6 +967,34 @@ class RescueSim:
             self._step_rewards,
         )
         return cmd, step, (obs8, ctx8, outs)
+
+    def _adopt_plan(
+        self,
+        fresh: bool,
+        replanned: bool,
+        scipy: bool,
+        known: int,
+        raw_frontier: np.ndarray,
+        dist: np.ndarray,
+        reachable: bool,
+    ) -> None:
+        """:meth:`_refresh_plan`'s bookkeeping of a plan a fused kernel made on the map as
+        it stands: a ``fresh`` frontier and known count, a ``replanned`` distance map
+        (``scipy``: the kernel gave it up, computed here by ``distance_map``'s numpy path),
+        the end rule."""
+        self._plan_map_version = self.team_map.version
+        if fresh:
+            self._raw_frontier = raw_frontier
+            cells = self._accessible_cells
+            self._coverage = float(known / cells.size) if cells.size else 0.0
+        if replanned:
+            if scipy:
+                dist = distance_map(self._frontier, self._passable, self._cost)
+                reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
+            self._dist = dist
+            self._plan_version += 1
+            self._pads_stale = True
+        self._reachable = reachable
 
     def _advance_fused(self, static: tuple, tail: tuple) -> float:
         """:meth:`advance` with the fused kernels (see :meth:`step_team`); the clock after."""
@@ -1045,20 +1057,8 @@ class RescueSim:
                 n_victims += victim_cell[i]
         tm.kernel_updated(calls, len(terrain) > 0, new_tags, n_victims)
         self._n_found += n_found
-        self._plan_map_version = tm.version
-        if fresh:
-            self._raw_frontier = raw_frontier
-            cells = self._accessible_cells
-            self._coverage = float(known / cells.size) if cells.size else 0.0
-        if replanned:
-            if state == 2:  # the distance map's numpy path (scipy), then the tail
-                dist = distance_map(self._frontier, self._passable, self._cost)
-                reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
-            self._dist = dist
-            self._plan_version += 1
-            self._pads_stale = True
-        self._reachable = reachable
-        if state == 2:
+        self._adopt_plan(fresh, replanned, state == 2, known, raw_frontier, dist, reachable)
+        if state == 2:  # (after the scipy distance map) the tail
             obs8, ctx8, outs = tail
             kern.tail_kernel(
                 result.robots,
@@ -1073,7 +1073,7 @@ class RescueSim:
                 self._visited_v,
                 tm.candidate_conf,
                 tm.tagged,
-                dist,
+                self._dist,  # (the scipy distance map)
                 self._passable,
                 _TURNED,
                 NEIGHBOURS_8,
