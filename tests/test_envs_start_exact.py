@@ -18,7 +18,7 @@ from usarteam.envs.core import RescueSim
 from usarteam.scene.builtins import builtin_scene
 from usarteam.world import WorldConfig, jit
 
-pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not jit.enabled(), reason="the numba kernels are off")
 
 
 def _state(sim: RescueSim) -> dict[str, Any]:
