@@ -91,11 +91,21 @@ BUSY_MASK = np.zeros(N_ACTIONS, dtype=np.int8)
 BUSY_MASK[int(Primitive.STANDBY)] = 1
 BUSY_MASK.flags.writeable = False
 _NO_WEIGHTS = np.zeros(5, dtype=np.float64)
+_FRONTIER_CONFIG = FrontierConfig()
+_EXCLUDE_VISITED = bool(_FRONTIER_CONFIG.exclude_visited)
 
 
 TAG_RADIUS_CELLS = 1
 """A tag finds a victim whose body lies within this Chebyshev distance (cells) of the tagged
 cell: the rule of ``usarteam.experiments.metrics.match_tags``."""
+
+
+def _full(shape: int | tuple[int, ...], value: float, dtype: Any = np.float64) -> np.ndarray:
+    """``np.full(shape, value, dtype)`` without its argument handling (half its cost on the
+    few-element arrays a sim is built with)."""
+    out = np.empty(shape, dtype)
+    out.fill(value)
+    return out
 
 
 def _windows(a: np.ndarray, c: int) -> np.ndarray:
@@ -255,7 +265,7 @@ class RescueSim:
         """
         sim = cls.__new__(cls)
         sim._build(scene, n_robots, world_config, world_seed=seed, **options)
-        sim._start(sim.world._first_scans())
+        sim._start(sim.world._first_scans(), fresh=True)
         return sim
 
     def _build(
@@ -297,27 +307,26 @@ class RescueSim:
         """The world's last :class:`StepResult` (the reset scan, then each advance's)."""
         self.last_terrain: TerrainObservation | None = None
         """The terrain classification of :attr:`last_result`'s scans."""
-        self._explorer = NearestFrontierExplorer(FrontierConfig())
         self._pad = self.crop_size // 2
-        # Which victim (index) a tag of each cell finds: the nearest victim whose body (head or
-        # feet cell) lies within TAG_RADIUS_CELLS (the mission metrics' rule), else -1.
-        self._victim_at = _victim_lookup(scene)
+        # Which victim (index) a tag of each cell finds (:attr:`_victim_at`): built on first
+        # use (an episode without a tag never needs it).
+        self._victim_grid: np.ndarray | None = None
         n, c = self.n_robots, self.crop_size
         self._obs: dict[str, np.ndarray] = {
             "neighbours": np.zeros((n, N_DIRECTIONS), dtype=np.int64),
             "robots_adjacent": np.zeros((n, N_DIRECTIONS), dtype=np.int8),
-            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "direction": _full(n, NO_DIRECTION, np.int64),
             "heading": np.zeros(n, dtype=np.int64),
             "local_map": np.zeros((n, LOCAL_CHANNELS, c, c), dtype=np.uint8),
             "victim_confidence": np.zeros((n, 1), dtype=np.float32),
-            "action_mask": np.ones((n, N_ACTIONS), dtype=np.int8),
+            "action_mask": _full((n, N_ACTIONS), 1, np.int8),
             "busy": np.zeros(n, dtype=np.int64),
         }
         # Cells each robot's last scan classified that the team map had not known before.
         self._new_cells = np.zeros(n, dtype=np.int64)
         # What each robot saw when it was last commanded (the reward's "before" facts).
         self._cmd = {
-            "direction": np.full(n, NO_DIRECTION, dtype=np.int64),
+            "direction": _full(n, NO_DIRECTION, np.int64),
             "heading": np.zeros(n, dtype=np.int64),
             "row": np.zeros(n, dtype=np.int64),
             "col": np.zeros(n, dtype=np.int64),
@@ -342,18 +351,22 @@ class RescueSim:
         self._plan_map_version = -1
         # Each robot's next cell on the plan, the plan version and the cell it was found from.
         self._next_cell = np.zeros((n, 2), dtype=np.int64)
-        self._next_from = np.full((n, 2), -1, dtype=np.int64)
-        self._next_at = np.full(n, -1, dtype=np.int64)
+        self._next_from = _full((n, 2), -1, np.int64)
+        self._next_at = _full(n, -1, np.int64)
         self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
         self._coverage = 0.0
+        # (map, its version, coverage) a reset's visits left (start_kernel's count; every map
+        # call raises the version).
+        self._visited_coverage: tuple[TeamMap | None, int, float] = (None, -1, 0.0)
         self._raw_frontier = self._frontier
         # The plan's inputs, written in place by the kernels (their own arrays).
         self._traversable = np.zeros(scene.shape, dtype=bool)
-        self._cost = np.ones(scene.shape)
-        self._dist = np.full(scene.shape, np.inf)
-        # The plan padded by one cell (unreachable, impassable) for the neighbour lookups.
-        self._dist_pad = np.full((scene.shape[0] + 2, scene.shape[1] + 2), np.inf)
-        self._pass_pad = np.zeros((scene.shape[0] + 2, scene.shape[1] + 2), dtype=bool)
+        self._cost = _full(scene.shape, 1.0)
+        self._dist = _full(scene.shape, np.inf)
+        # The plan padded by one cell (unreachable, impassable) for the numpy path's neighbour
+        # lookups (built on its first use).
+        self._dist_pad: np.ndarray | None = None
+        self._pass_pad: np.ndarray | None = None
         self._pads_stale = False
         # The numpy path's padded work layers of the observations (built on its first use).
         self._layers: np.ndarray | None = None
@@ -408,6 +421,18 @@ class RescueSim:
             and not (cfg.ins_xy_noise_m > 0 or cfg.ins_heading_noise_rad > 0)
             and not cfg.record_events
         )
+        # The fused step's scratch arrays (made with its first arguments: _fused_scratch).
+        self._step_flags: np.ndarray
+        self._cmd_robots: np.ndarray
+        self._cmd_prims: np.ndarray
+        self._cmd_ticks: np.ndarray
+        self._step_rewards: np.ndarray
+        self._no_outcome: dict[str, np.ndarray]
+
+    def _fused_scratch(self) -> None:
+        """The fused step's scratch arrays, made on its first use (the env's single-robot
+        step and the numpy path never need them)."""
+        n = self.n_robots
         # Per completed robot: entered unvisited, tag found a new victim / one found before,
         # new tag, new victim cell, faced unvisited; and the rewards (map_step_kernel's).
         self._step_flags = np.zeros((6, n), dtype=bool)
@@ -424,6 +449,25 @@ class RescueSim:
             "duration_s": np.zeros(n, dtype=np.float64),
             "new_cells": np.zeros(n, dtype=np.int64),
         }
+
+    @property
+    def _explorer(self) -> NearestFrontierExplorer:
+        """The nearest-frontier explorer whose plan and end rule the sim keeps (its default
+        config; made on first use)."""
+        explorer = self.__dict__.get("_explorer_obj")
+        if explorer is None:
+            explorer = self._explorer_obj = NearestFrontierExplorer(_FRONTIER_CONFIG)
+        return explorer
+
+    @property
+    def _victim_at(self) -> np.ndarray:
+        """``int64 [rows, cols]``: which victim (index) a tag of each cell finds: the nearest
+        victim whose body (head or feet cell) lies within :data:`TAG_RADIUS_CELLS` (the
+        mission metrics' rule), else -1 (:func:`_victim_lookup`, built on first use)."""
+        grid = self._victim_grid
+        if grid is None:
+            grid = self._victim_grid = _victim_lookup(self.scene)
+        return grid
 
     def _map_views(self) -> None:
         tm = self.team_map
@@ -448,27 +492,95 @@ class RescueSim:
         """Start a mission: robots at their start poses, clock 0, empty map, first scans."""
         self._start(self.world.reset(seed=seed))
 
-    def _start(self, first: StepResult) -> None:
-        """:meth:`reset` after the world's: a new team map, then the first scans ingested."""
+    def _start(self, first: StepResult, *, fresh: bool = False) -> None:
+        """:meth:`reset` after the world's: a new team map, then the first scans ingested.
+        ``fresh``: the sim was just built (its episode state already holds the values a
+        reset writes)."""
         self.team_map = new_team_map(self.scene, self.n_robots)
         self.view = self._new_view()
         self._map_views()
         self._plan_valid = False
         self._n_found = 0
-        for v in self._cmd.values():
-            v[...] = 0
-        self._cmd["direction"][...] = NO_DIRECTION
-        self._bonus_used[...] = False
-        self._n_done[...] = 0
-        self._found[...] = False
-        self._obs["busy"][...] = 0
-        self._obs["action_mask"][...] = 1
+        if not fresh:
+            for v in self._cmd.values():
+                v[...] = 0
+            self._cmd["direction"][...] = NO_DIRECTION
+            self._bonus_used[...] = False
+            self._n_done[...] = 0
+            self._found[...] = False
+            self._obs["busy"][...] = 0
+            self._obs["action_mask"][...] = 1
         self._had_candidates = True
+        if self.victim_check_interval == 0 and jit.enabled() and self._start_fused(first):
+            return
         w = self.world
         self._ingest(first, w.env_collisions.copy())
         self.team_map.mark_visited(first.robots, w.rows[first.robots], w.cols[first.robots])
         self._check_victims(first.robots)
         self._observe(first.robots)
+
+    def _start_fused(self, first: StepResult) -> bool:
+        """:meth:`_start`'s ingest, plan, visits and observations (no camera checks) with
+        :func:`~usarteam.envs._kernels.start_kernel`: the same results in one call after the
+        terrain classification. ``False`` (nothing done but the classification) where the
+        kernel does not apply: the caller then runs the step-by-step path."""
+        tm = self.team_map
+        terrain = classify_terrain(
+            first.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
+        )
+        if not (
+            terrain.robot.dtype == terrain.row.dtype == terrain.col.dtype == np.int32
+            and terrain.cls.dtype == np.uint8
+        ):
+            return False
+        robots = first.robots
+        obs = self._obs
+        faced = np.empty(robots.size, dtype=bool)
+        state, calls, known, raw_frontier, dist, reachable, known_after = kern.start_kernel(
+            robots,
+            first.primitives,
+            first.collided,
+            terrain.robot,
+            terrain.row,
+            terrain.col,
+            terrain.cls,
+            *tm.kernel_update_flags(),
+            self._w_rows,
+            self._w_cols,
+            self._w_heads,
+            self._w_env_collisions,
+            *tm.kernel_grids(),
+            self._merged_v,
+            self._visited_v,
+            tm.tagged,
+            tm.candidate_conf,
+            *self._plan_kernel_args(),
+            *(obs[k] for k in _OBS_KEYS),
+            faced,
+        )
+        if state == 1:  # out of range: the step-by-step path raises as the map does
+            return False
+        tm.kernel_updated(calls, len(terrain) > 0, [], 0)
+        self.last_result, self.last_terrain = first, terrain
+        self.view.time_s = first.time_s
+        # _refresh_plan's bookkeeping of a first plan (state 2: the scipy distance map).
+        self._plan_valid = True
+        self._adopt_plan(True, True, state == 2, known, raw_frontier, dist, reachable)
+        cells = self._accessible_cells
+        if state == 2:  # the visits and observations in Python
+            w = self.world
+            tm.mark_visited(robots, w.rows[robots], w.cols[robots])
+            self._observe(robots)
+        else:
+            tm.kernel_updated(1, False, [], 0)  # (mark_visited's call)
+            self._faced = faced
+            # The coverage after the visits, while this map stays at this version.
+            self._visited_coverage = (
+                tm,
+                tm.version,
+                float(known_after / cells.size) if cells.size else 0.0,
+            )
+        return True
 
     def _ingest(self, result: StepResult, env_before: np.ndarray) -> None:
         """The mission loop's map update (:func:`usarteam.control.mission.fold_step`); counts
@@ -775,9 +887,32 @@ class RescueSim:
                 w.command_many(robots.copy(), self._cmd_prims[:m].copy())
         return self._advance_fused(fused[1], fused[2])
 
+    def _plan_kernel_args(self) -> tuple:
+        """The plan's and observations' arguments of ``start_kernel`` and
+        ``map_step_kernel`` (from the plan's copy to ``mask_known_obstacles``)."""
+        return (
+            self._plan_copy,
+            self._new_cells,
+            float(self.team_map.config.climb_cost),
+            self._accessible_cells,
+            _EXCLUDE_VISITED,
+            self._traversable,
+            self._cost,
+            self._frontier,
+            self._passable,
+            self._occ_scratch,
+            *DIJKSTRA_TABLES,
+            _TURNED,
+            NEIGHBOURS_8,
+            _DELTA_DIR,
+            self.mask_known_obstacles,
+        )
+
     def _fused_args(self) -> tuple[tuple, tuple, tuple]:
         """The arguments of the fused step's kernels that stay put between steps (rebuilt
         after a reset, a restore, a bind or a numpy plan, which may replace arrays)."""
+        if "_step_flags" not in self.__dict__:
+            self._fused_scratch()
         obs, tm, w = self._obs, self.team_map, self.world
         out = self._outcome
         bound = out is not None
@@ -822,21 +957,7 @@ class RescueSim:
             tm.candidate_conf,
             self._victim_at,
             self._found,
-            self._plan_copy,
-            self._new_cells,
-            float(tm.config.climb_cost),
-            self._accessible_cells,
-            bool(self._explorer.config.exclude_visited),
-            self._traversable,
-            self._cost,
-            self._frontier,
-            self._passable,
-            self._occ_scratch,
-            *DIJKSTRA_TABLES,
-            _TURNED,
-            NEIGHBOURS_8,
-            _DELTA_DIR,
-            self.mask_known_obstacles,
+            *self._plan_kernel_args(),
             *obs8,
             *ctx8,
             self._bonus_used,
@@ -846,6 +967,34 @@ class RescueSim:
             self._step_rewards,
         )
         return cmd, step, (obs8, ctx8, outs)
+
+    def _adopt_plan(
+        self,
+        fresh: bool,
+        replanned: bool,
+        scipy: bool,
+        known: int,
+        raw_frontier: np.ndarray,
+        dist: np.ndarray,
+        reachable: bool,
+    ) -> None:
+        """:meth:`_refresh_plan`'s bookkeeping of a plan a fused kernel made on the map as
+        it stands: a ``fresh`` frontier and known count, a ``replanned`` distance map
+        (``scipy``: the kernel gave it up, computed here by ``distance_map``'s numpy path),
+        the end rule."""
+        self._plan_map_version = self.team_map.version
+        if fresh:
+            self._raw_frontier = raw_frontier
+            cells = self._accessible_cells
+            self._coverage = float(known / cells.size) if cells.size else 0.0
+        if replanned:
+            if scipy:
+                dist = distance_map(self._frontier, self._passable, self._cost)
+                reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
+            self._dist = dist
+            self._plan_version += 1
+            self._pads_stale = True
+        self._reachable = reachable
 
     def _advance_fused(self, static: tuple, tail: tuple) -> float:
         """:meth:`advance` with the fused kernels (see :meth:`step_team`); the clock after."""
@@ -908,20 +1057,8 @@ class RescueSim:
                 n_victims += victim_cell[i]
         tm.kernel_updated(calls, len(terrain) > 0, new_tags, n_victims)
         self._n_found += n_found
-        self._plan_map_version = tm.version
-        if fresh:
-            self._raw_frontier = raw_frontier
-            cells = self._accessible_cells
-            self._coverage = float(known / cells.size) if cells.size else 0.0
-        if replanned:
-            if state == 2:  # the distance map's numpy path (scipy), then the tail
-                dist = distance_map(self._frontier, self._passable, self._cost)
-                reachable = kern.reachable_kernel(dist, self._w_rows, self._w_cols)
-            self._dist = dist
-            self._plan_version += 1
-            self._pads_stale = True
-        self._reachable = reachable
-        if state == 2:
+        self._adopt_plan(fresh, replanned, state == 2, known, raw_frontier, dist, reachable)
+        if state == 2:  # (after the scipy distance map) the tail
             obs8, ctx8, outs = tail
             kern.tail_kernel(
                 result.robots,
@@ -936,7 +1073,7 @@ class RescueSim:
                 self._visited_v,
                 tm.candidate_conf,
                 tm.tagged,
-                dist,
+                self._dist,  # (the scipy distance map)
                 self._passable,
                 _TURNED,
                 NEIGHBOURS_8,
@@ -1242,6 +1379,9 @@ class RescueSim:
         tm = self.team_map
         if self._plan_valid and tm.version == self._plan_map_version:
             return self._coverage
+        seen = self._visited_coverage
+        if seen[0] is tm and seen[1] == tm.version:
+            return seen[2]
         merged = tm.merged
         if not self._plan_valid or not np.array_equal(merged, self._plan_copy):
             return self._known_fraction(merged)
@@ -1359,7 +1499,7 @@ class RescueSim:
                 self._cost = tm.path_cost()
                 self._fused = None  # (new arrays)
                 self._coverage = self._known_fraction(merged)
-        exclude = self._explorer.config.exclude_visited
+        exclude = _EXCLUDE_VISITED
         if kernels:
             changed = kern.plan_masks_kernel(
                 self._raw_frontier,
@@ -1395,6 +1535,11 @@ class RescueSim:
     def _next_steps(self, rows: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:func:`usarteam.mapping.grid.next_steps_towards` on the current plan (the same
         cells), reading the padded copies of the distance map and passable mask."""
+        if self._dist_pad is None:
+            h, wd = self.scene.shape
+            self._dist_pad = np.full((h + 2, wd + 2), np.inf)
+            self._pass_pad = np.zeros((h + 2, wd + 2), dtype=bool)
+            self._pads_stale = True
         if self._pads_stale:
             h, wd = self.scene.shape
             self._dist_pad[1 : h + 1, 1 : wd + 1] = self._dist

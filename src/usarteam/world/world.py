@@ -45,6 +45,15 @@ _BLOCKED = 0
 _DELTAS = np.ascontiguousarray(HEADING_DELTAS, dtype=np.int64)
 _OPEN = 1
 _CLIMB = 2
+# Motion class of each uint8 cell class (OPEN, CLIMBABLE; anything else blocks).
+_MOVE_OF_CLASS = np.zeros(256, dtype=np.int64)
+_MOVE_OF_CLASS[int(CellClass.OPEN)] = _OPEN
+_MOVE_OF_CLASS[int(CellClass.CLIMBABLE)] = _CLIMB
+
+
+# World._config_tables per (id(config), cell_size_m, px_per_cell), with the config (which
+# keeps its id valid while cached).
+_DERIVED: dict[tuple, tuple] = {}
 
 
 class WorldError(RuntimeError):
@@ -144,10 +153,15 @@ class World:
             raise ValueError(f"scene.terrain has shape {terrain.shape}, expected 2-D grid")
         # Motion class per cell, padded by one blocked cell so that moves off the grid collide
         # without bounds checks.
-        move = np.full((n_rows + 2, n_cols + 2), _BLOCKED, dtype=np.int64)
-        move[1:-1, 1:-1] = np.where(
-            terrain == CellClass.OPEN, _OPEN, np.where(terrain == CellClass.CLIMBABLE, _CLIMB, 0)
-        )
+        move = np.zeros((n_rows + 2, n_cols + 2), dtype=np.int64)  # (_BLOCKED is 0)
+        if terrain.dtype == np.uint8:
+            move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
+        else:
+            move[1:-1, 1:-1] = np.where(
+                terrain == CellClass.OPEN,
+                _OPEN,
+                np.where(terrain == CellClass.CLIMBABLE, _CLIMB, 0),
+            )
         self._move = move
         starts: tuple[Pose, ...] = tuple(scene.starts[:n_robots])
         seen: dict[tuple[int, int], int] = {}
@@ -171,40 +185,71 @@ class World:
         q = config.time_quantum_s
         self._quantum_s = q
         cell = float(scene.cell_size_m)
+        ppc = int(scene.px_per_cell)
+        key = (id(config), cell, ppc)
+        derived = _DERIVED.get(key)
+        if derived is None or derived[0] is not config:
+            if len(_DERIVED) >= 64:
+                _DERIVED.clear()
+            derived = _DERIVED[key] = (config, *self._config_tables(config, cell, ppc))
+        (
+            _,
+            self._move_ticks,
+            self._fixed_ticks,
+            pad_px,
+            self._camera_pad_px,
+            self._ins_sigma,
+            self._ins_noisy,
+        ) = derived
+        self._heights = PaddedHeights.from_scene(scene, pad_px)
+        self._depth = DepthSensors(self._heights, config.depth)
+        self._camera: Any = None  # built on first render
+        self._seed_rng(_as_generator(seed))
+        self._init_state()
+
+    @staticmethod
+    def _config_tables(config: WorldConfig, cell: float, ppc: int) -> tuple:
+        """What follows from the config and the cell geometry alone (shared by the worlds of
+        one config; nothing writes it): ``(move_ticks, fixed_ticks, pad_px, camera_pad_px,
+        ins_sigma, ins_noisy)``."""
+        q = config.time_quantum_s
+
+        def ticks(duration_s: float) -> int:
+            return max(1, round(duration_s / q))
+
         straight = cell / config.speed_m_s
-        # _move_ticks[diagonal, motion class of the target]; a blocked attempt costs the full
+        # move_ticks[diagonal, motion class of the target]; a blocked attempt costs the full
         # open-floor move (the robot drives until it bumps).
-        self._move_ticks = np.array(
+        move_ticks = np.array(
             [
                 [
-                    self._ticks(straight),
-                    self._ticks(straight),
-                    self._ticks(straight / config.climb_speed_factor),
+                    ticks(straight),
+                    ticks(straight),
+                    ticks(straight / config.climb_speed_factor),
                 ],
                 [
-                    self._ticks(straight * math.sqrt(2)),
-                    self._ticks(straight * math.sqrt(2)),
-                    self._ticks(straight * math.sqrt(2) / config.climb_speed_factor),
+                    ticks(straight * math.sqrt(2)),
+                    ticks(straight * math.sqrt(2)),
+                    ticks(straight * math.sqrt(2) / config.climb_speed_factor),
                 ],
             ],
             dtype=np.int64,
         )
-        self._fixed_ticks = np.zeros(_N_PRIMITIVES, dtype=np.int64)
-        self._fixed_ticks[_ROT_L] = self._ticks(config.turn_time_s)
-        self._fixed_ticks[_ROT_R] = self._ticks(config.turn_time_s)
-        self._fixed_ticks[_TAG] = self._ticks(config.tag_time_s)
-        self._fixed_ticks[_STANDBY] = self._ticks(config.standby_time_s)
+        fixed_ticks = np.zeros(_N_PRIMITIVES, dtype=np.int64)
+        fixed_ticks[_ROT_L] = ticks(config.turn_time_s)
+        fixed_ticks[_ROT_R] = ticks(config.turn_time_s)
+        fixed_ticks[_TAG] = ticks(config.tag_time_s)
+        fixed_ticks[_STANDBY] = ticks(config.standby_time_s)
+        # The depth sensors' heightmap is padded for their range only; the camera, which sees
+        # farther, pads its own on first render (most worlds never render).
+        pad_px = math.ceil(config.depth.range_m * ppc / cell) + 4
         reach_m = max(config.depth.range_m, config.camera.max_range_m * 1.5)
-        pad_px = math.ceil(reach_m * scene.px_per_cell / cell) + 4
-        self._heights = PaddedHeights.from_scene(scene, pad_px)
-        self._depth = DepthSensors(self._heights, config.depth)
-        self._camera: Any = None  # built on first render
-        self._ins_sigma = np.array(
+        camera_pad_px = math.ceil(reach_m * ppc / cell) + 4
+        ins_sigma = np.array(
             [config.ins_xy_noise_m, config.ins_xy_noise_m, config.ins_heading_noise_rad]
         )
-        self._ins_noisy = bool((self._ins_sigma > 0).any())
-        self._seed_rng(_as_generator(seed))
-        self._init_state()
+        ins_noisy = bool((ins_sigma > 0).any())
+        return move_ticks, fixed_ticks, pad_px, camera_pad_px, ins_sigma, ins_noisy
 
     # ------------------------------------------------------------------ state
 
@@ -236,9 +281,6 @@ class World:
             self._noise_of = self._noise_seed
         return self._noise_table
 
-    def _ticks(self, duration_s: float) -> int:
-        return max(1, round(duration_s / self._quantum_s))
-
     def _init_state(self) -> None:
         n = self.n_robots
         if not hasattr(self, "_rows"):
@@ -253,16 +295,17 @@ class World:
             self._collisions = np.zeros(n, dtype=np.int64)
             self._robot_collisions = np.zeros(n, dtype=np.int64)
             self._env_collisions = np.zeros(n, dtype=np.int64)
+        else:
+            self._until[:] = 0
+            self._target[:] = 0
+            self._collisions[:] = 0
+            self._robot_collisions[:] = 0
+            self._env_collisions[:] = 0
         self._ins_err = np.zeros((n, 3), dtype=np.float64)
         self._rows[:] = [p.row for p in self._starts]
         self._cols[:] = [p.col for p in self._starts]
         self._headings[:] = [p.heading for p in self._starts]
         self._current[:] = -1
-        self._until[:] = 0
-        self._target[:] = 0
-        self._collisions[:] = 0
-        self._robot_collisions[:] = 0
-        self._env_collisions[:] = 0
         self._refresh_derived()
         self._tick = 0
         self._events_heap: list[tuple[int, int]] = []
@@ -277,7 +320,8 @@ class World:
     def _refresh_derived(self) -> None:
         """Rebuild what follows from the poses: occupancy grid, sensor pixels and origins."""
         n = self.n_robots
-        self._occ = np.full(self._shape, -1, dtype=np.int64)
+        self._occ = np.empty(self._shape, dtype=np.int64)
+        self._occ.fill(-1)
         self._occ[self._rows, self._cols] = np.arange(n)
         self._pix, self._origin = self._depth.origins(self._rows, self._cols)
         self._ids32 = np.arange(n, dtype=np.int32)
@@ -391,13 +435,15 @@ class World:
             A :class:`StepResult` at the current clock's start with every robot, ``primitives``
             all ``-1`` and the depth scans of the current poses.
         """
-        robots = np.arange(self.n_robots, dtype=np.int64)
+        n = self.n_robots
+        primitives = np.empty(n, dtype=np.int64)
+        primitives.fill(-1)
         return StepResult(
             time_s=0.0,
-            robots=robots,
-            primitives=np.full(self.n_robots, -1, dtype=np.int64),
-            collided=np.zeros(self.n_robots, dtype=bool),
-            scan=self.scan(robots),
+            robots=np.arange(n, dtype=np.int64),
+            primitives=primitives,
+            collided=np.zeros(n, dtype=bool),
+            scan=self._scan_rows(None),
         )
 
     # ------------------------------------------------------------------ commands
@@ -859,22 +905,29 @@ class World:
 
         Draws the range noise (and INS noise, if configured) from the world's generator.
         """
-        robots = np.asarray(robots, dtype=np.int64)
+        return self._scan_rows(np.asarray(robots, dtype=np.int64))
+
+    def _scan_rows(self, robots: np.ndarray | None) -> DepthScan:
+        """:meth:`scan` of ``robots``, or of every robot in id order (``None``: the sensor
+        state read in place, which the scan only reads)."""
+        n = self.n_robots if robots is None else robots.shape[0]
         ins_error = None
         if self._ins_noisy:
             # A fresh INS reading per scanning robot; ins_pose() reports the same reading.
-            err = self._rng.standard_normal((robots.shape[0], 3))
+            err = self._rng.standard_normal((n, 3))
             err *= self._ins_sigma
-            self._ins_err[robots] = err
+            if robots is None:
+                self._ins_err[...] = err
+            else:
+                self._ins_err[robots] = err
             ins_error = err
+        if robots is None:
+            pix, origin, heads, ids = self._pix, self._origin, self._headings, self._ids32
+        else:
+            pix, origin = self._pix.take(robots), self._origin.take(robots, axis=0)
+            heads, ids = self._headings.take(robots), self._ids32.take(robots)
         return self._depth.scan_from(
-            self._pix.take(robots),
-            self._origin.take(robots, axis=0),
-            self._headings.take(robots),
-            self._ids32.take(robots),
-            self._rng,
-            ins_error=ins_error,
-            noise_table=self._noise_lazy(),
+            pix, origin, heads, ids, self._rng, ins_error=ins_error, noise_table=self._noise_lazy()
         )
 
     def ins_pose(self, robot: int) -> tuple[float, float, float]:
@@ -899,7 +952,10 @@ class World:
         if self._camera is None:
             from usarteam.world.camera import CameraRenderer
 
-            self._camera = CameraRenderer(self._heights, self.config.camera)
+            heights = self._heights
+            if heights.pad_px != self._camera_pad_px:
+                heights = PaddedHeights.from_scene(self.scene, self._camera_pad_px)
+            self._camera = CameraRenderer(heights, self.config.camera)
         return self._camera
 
     def render_view(self, row: int, col: int, heading: int) -> CameraFrame:
