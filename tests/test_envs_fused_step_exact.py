@@ -27,7 +27,9 @@ from usarteam.scene.builtins import builtin_scene
 from usarteam.world import WorldConfig, jit
 from usarteam.world.types import Primitive
 
-pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(
+    not jit.enabled(), reason="the kernels are off (numba missing or USARTEAM_NUMBA=0)"
+)
 
 _OUTCOME = {
     "reward": np.float64,
