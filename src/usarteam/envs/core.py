@@ -31,7 +31,11 @@ from usarteam.envs.rewards import (
 from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import DIJKSTRA_TABLES, NEIGHBOURS_8, distance_map
 from usarteam.mapping.team_map import Tag
-from usarteam.perception.terrain import TerrainObservation, classify_terrain
+from usarteam.perception.terrain import (
+    TerrainObservation,
+    classify_terrain,
+    terrain_classifier,
+)
 from usarteam.perception.victims import detect_victims
 from usarteam.scene.cells import HEADING_DELTAS, CellClass
 from usarteam.scene.render import victim_cells
@@ -91,6 +95,8 @@ BUSY_MASK = np.zeros(N_ACTIONS, dtype=np.int8)
 BUSY_MASK[int(Primitive.STANDBY)] = 1
 BUSY_MASK.flags.writeable = False
 _NO_WEIGHTS = np.zeros(5, dtype=np.float64)
+_INT32 = np.dtype(np.int32)
+_UINT8 = np.dtype(np.uint8)
 _FRONTIER_CONFIG = FrontierConfig()
 _EXCLUDE_VISITED = bool(_FRONTIER_CONFIG.exclude_visited)
 
@@ -885,7 +891,7 @@ class RescueSim:
                     w.command(r, p, self._tag_target(r) if p == _TAG else None)
             else:  # an invalid pair: raises the world's error
                 w.command_many(robots.copy(), self._cmd_prims[:m].copy())
-        return self._advance_fused(fused[1], fused[2])
+        return self._advance_fused(fused[1], fused[2], fused[3])
 
     def _plan_kernel_args(self) -> tuple:
         """The plan's and observations' arguments of ``start_kernel`` and
@@ -908,9 +914,10 @@ class RescueSim:
             self.mask_known_obstacles,
         )
 
-    def _fused_args(self) -> tuple[tuple, tuple, tuple]:
+    def _fused_args(self) -> tuple[tuple, tuple, tuple, Any]:
         """The arguments of the fused step's kernels that stay put between steps (rebuilt
-        after a reset, a restore, a bind or a numpy plan, which may replace arrays)."""
+        after a reset, a restore, a bind or a numpy plan, which may replace arrays), and the
+        grid's terrain classification (:func:`classify_terrain`'s classifier's ``classify``)."""
         if "_step_flags" not in self.__dict__:
             self._fused_scratch()
         obs, tm, w = self._obs, self.team_map, self.world
@@ -966,7 +973,10 @@ class RescueSim:
             self._step_flags,
             self._step_rewards,
         )
-        return cmd, step, (obs8, ctx8, outs)
+        classify = terrain_classifier(self._shape, self._cell_size_m).classify
+        # The robots' environment collisions before the world's advance (a copy a step).
+        self._env_before = np.empty_like(self._w_env_collisions)
+        return cmd, step, (obs8, ctx8, outs), classify
 
     def _adopt_plan(
         self,
@@ -996,10 +1006,12 @@ class RescueSim:
             self._pads_stale = True
         self._reachable = reachable
 
-    def _advance_fused(self, static: tuple, tail: tuple) -> float:
-        """:meth:`advance` with the fused kernels (see :meth:`step_team`); the clock after."""
+    def _advance_fused(self, static: tuple, tail: tuple, classify: Any) -> float:
+        """:meth:`advance` with the fused kernels (see :meth:`step_team`; ``classify``: the
+        grid's terrain classification); the clock after."""
         w, tm = self.world, self.team_map
-        env_before = self._w_env_collisions.copy()
+        env_before = self._env_before
+        np.copyto(env_before, self._w_env_collisions)
         n_tags_before = len(w.tags)
         result = w.advance()
         if not self._plan_valid:
@@ -1009,10 +1021,8 @@ class RescueSim:
         # _after_world does then.
         stale = tm.version != self._plan_map_version
         before = self._merged_v.copy() if stale else self._plan_copy
-        terrain = classify_terrain(
-            result.scan, self._shape, self._cell_size_m, n_robots=self.n_robots
-        )
-        if terrain.robot.dtype != np.int32 or terrain.cls.dtype != np.uint8:
+        terrain = classify(result.scan, n_robots=self.n_robots)
+        if terrain.robot.dtype != _INT32 or terrain.cls.dtype != _UINT8:
             return self._after_world(result, env_before, n_tags_before).time_s
         prims = result.primitives
         (

@@ -51,6 +51,8 @@ from usarteam.scene.traversability import (
 from usarteam.world import jit
 from usarteam.world.types import DepthScan
 
+_new_instance = object.__new__
+
 __all__ = [
     "DEFAULT_PLANE_FIT",
     "CellPlanes",
@@ -819,9 +821,20 @@ class TerrainClassifier:
         ints, floats, cls = _finish_kernel(m, packed, *self._finish_args)
         if cls.shape[0] == 0:  # (every fit dropped by the few-points slope rule)
             return TerrainObservation.empty()
-        return TerrainObservation(
-            ints[0], ints[1], ints[2], cls, ints[3], floats[0], floats[1], floats[2]
+        # The frozen dataclass's __init__ sets each field through object.__setattr__; the
+        # instance dict filled directly is the same object at half the cost (once a step).
+        obs = _new_instance(TerrainObservation)
+        obs.__dict__.update(
+            robot=ints[0],
+            row=ints[1],
+            col=ints[2],
+            cls=cls,
+            n_points=ints[3],
+            slope_deg=floats[0],
+            step_m=floats[1],
+            height_m=floats[2],
         )
+        return obs
 
 
 def _robot_segments(
@@ -902,6 +915,26 @@ def classify_terrain(
         ValueError: On a bad shape, cell size, ``min_points`` or robot index, or a malformed
             scan.
     """
+    clf = terrain_classifier(
+        shape, cell_size_m, min_points=min_points, thresholds=thresholds, fit=fit
+    )
+    return clf.classify(scan, n_robots=n_robots)
+
+
+def terrain_classifier(
+    shape: tuple[int, int],
+    cell_size_m: float,
+    *,
+    min_points: int = 4,
+    thresholds: TerrainThresholds = DEFAULT_THRESHOLDS,
+    fit: PlaneFitConfig = DEFAULT_PLANE_FIT,
+) -> TerrainClassifier:
+    """The cached :class:`TerrainClassifier` that :func:`classify_terrain` calls with these
+    arguments (for a caller that classifies many scans of one grid).
+
+    Raises:
+        ValueError: On a bad shape, cell size or ``min_points``.
+    """
     rows, cols = int(shape[0]), int(shape[1])
     # By identity first: hashing the two frozen configs costs more than a small scan's fit.
     # The classifier holds both objects, so their ids stay theirs while it is cached here.
@@ -912,4 +945,4 @@ def classify_terrain(
         if len(_BY_IDENTITY) >= 32:  # (a generator's layouts come in some twenty shapes)
             _BY_IDENTITY.clear()
         _BY_IDENTITY[ident] = clf
-    return clf.classify(scan, n_robots=n_robots)
+    return clf

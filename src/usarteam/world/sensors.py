@@ -40,6 +40,8 @@ from usarteam.world import jit
 from usarteam.world.config import DepthSensorConfig
 from usarteam.world.types import DepthScan
 
+_new_instance = object.__new__
+
 SENSOR_NAMES: tuple[str, ...] = ("front", "left", "right", "back")
 """Names of the four sensors, in the order of ``DepthScan.sensor`` codes 0..3."""
 
@@ -932,7 +934,11 @@ class DepthSensors:
             start,
             noisy,
         )
-        return DepthScan(points_m=points, robot=robot, sensor=sensor, counts=counts)
+        # (The frozen dataclass's fields set in its dict directly: its __init__ sets each
+        # through object.__setattr__, twice the cost, once a step.)
+        scan = _new_instance(DepthScan)
+        scan.__dict__.update(points_m=points, robot=robot, sensor=sensor, counts=counts)
+        return scan
 
     @staticmethod
     def _normal_window(

@@ -33,6 +33,8 @@ from usarteam.world.sensors import (
 )
 from usarteam.world.types import CameraFrame, DepthScan, Primitive, StepResult
 
+_new_instance = object.__new__
+
 _N_PRIMITIVES = len(Primitive)
 _ROT_L = int(Primitive.ROTATE_LEFT)
 _ROT_R = int(Primitive.ROTATE_RIGHT)
@@ -896,7 +898,13 @@ class World:
                 self._noise_lazy(),
                 looked_up=looked_up,
             )
-        return StepResult(time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan)
+        # (The frozen dataclass's fields set in its dict directly: its __init__ sets each
+        # through object.__setattr__, twice the cost, once a step.)
+        out = _new_instance(StepResult)
+        out.__dict__.update(
+            time_s=t_s, robots=robots, primitives=prims, collided=collided, scan=scan
+        )
+        return out
 
     # ------------------------------------------------------------------ sensors
 
