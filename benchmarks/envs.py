@@ -157,7 +157,7 @@ def best_of(
 
 WHERE = (
     ("pipeline: World.advance (world step, depth scans)", "world/world.py", "advance"),
-    ("pipeline: classify_terrain (plane fits)", "perception/terrain.py", "classify_terrain"),
+    ("pipeline: TerrainClassifier.classify (plane fits)", "perception/terrain.py", "classify"),
     (
         "env step: map_step_kernel (map merge, plan, observations, rewards)",
         "envs/_kernels.py",
@@ -205,7 +205,6 @@ def stages(con: Console, steps: int = 300) -> None:
     each stage's function is wrapped with a timer (about 0.3 us per wrapped call is the
     timer's own), the rest is the Python between the calls and the batch loop."""
     import usarteam.envs._kernels as kern
-    import usarteam.envs.core as core
     import usarteam.perception.terrain as terrain
     import usarteam.world.sensors as sensors
     import usarteam.world.world as world
@@ -235,7 +234,7 @@ def stages(con: Console, steps: int = 300) -> None:
     wrap(world.World, "advance", "World.advance (all of it)")
     wrap(world, "_advance_kernel", "  _advance_kernel (completions, visibility cache)")
     wrap(sensors, "_points_kernel", "  _points_kernel (points, range noise)")
-    wrap(core, "classify_terrain", "classify_terrain (all of it)")
+    wrap(terrain.TerrainClassifier, "classify", "TerrainClassifier.classify (all of it)")
     wrap(terrain, "_classify_kernel", "  _classify_kernel (groups, plane fits)")
     wrap(terrain, "_finish_kernel", "  _finish_kernel (class rule)")
     wrap(kern, "map_step_kernel", "map_step_kernel (map, plan, observations, rewards)")

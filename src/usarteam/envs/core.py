@@ -32,6 +32,7 @@ from usarteam.mapping import TeamMap
 from usarteam.mapping.grid import DIJKSTRA_TABLES, NEIGHBOURS_8, distance_map
 from usarteam.mapping.team_map import Tag
 from usarteam.perception.terrain import (
+    TerrainClassifier,
     TerrainObservation,
     classify_terrain,
     terrain_classifier,
@@ -914,10 +915,10 @@ class RescueSim:
             self.mask_known_obstacles,
         )
 
-    def _fused_args(self) -> tuple[tuple, tuple, tuple, Any]:
+    def _fused_args(self) -> tuple[tuple, tuple, tuple, TerrainClassifier]:
         """The arguments of the fused step's kernels that stay put between steps (rebuilt
         after a reset, a restore, a bind or a numpy plan, which may replace arrays), and the
-        grid's terrain classification (:func:`classify_terrain`'s classifier's ``classify``)."""
+        grid's terrain classifier (the one :func:`classify_terrain` calls)."""
         if "_step_flags" not in self.__dict__:
             self._fused_scratch()
         obs, tm, w = self._obs, self.team_map, self.world
@@ -973,10 +974,10 @@ class RescueSim:
             self._step_flags,
             self._step_rewards,
         )
-        classify = terrain_classifier(self._shape, self._cell_size_m).classify
+        classifier = terrain_classifier(self._shape, self._cell_size_m)
         # The robots' environment collisions before the world's advance (a copy a step).
         self._env_before = np.empty_like(self._w_env_collisions)
-        return cmd, step, (obs8, ctx8, outs), classify
+        return cmd, step, (obs8, ctx8, outs), classifier
 
     def _adopt_plan(
         self,
@@ -1006,9 +1007,9 @@ class RescueSim:
             self._pads_stale = True
         self._reachable = reachable
 
-    def _advance_fused(self, static: tuple, tail: tuple, classify: Any) -> float:
-        """:meth:`advance` with the fused kernels (see :meth:`step_team`; ``classify``: the
-        grid's terrain classification); the clock after."""
+    def _advance_fused(self, static: tuple, tail: tuple, classifier: TerrainClassifier) -> float:
+        """:meth:`advance` with the fused kernels (see :meth:`step_team`; ``classifier``:
+        the grid's terrain classifier); the clock after."""
         w, tm = self.world, self.team_map
         env_before = self._env_before
         np.copyto(env_before, self._w_env_collisions)
@@ -1021,7 +1022,7 @@ class RescueSim:
         # _after_world does then.
         stale = tm.version != self._plan_map_version
         before = self._merged_v.copy() if stale else self._plan_copy
-        terrain = classify(result.scan, n_robots=self.n_robots)
+        terrain = classifier.classify(result.scan, n_robots=self.n_robots)
         if terrain.robot.dtype != _INT32 or terrain.cls.dtype != _UINT8:
             return self._after_world(result, env_before, n_tags_before).time_s
         prims = result.primitives
