@@ -975,8 +975,6 @@ class RescueSim:
             self._step_rewards,
         )
         classifier = terrain_classifier(self._shape, self._cell_size_m)
-        # The robots' environment collisions before the world's advance (a copy a step).
-        self._env_before = np.empty_like(self._w_env_collisions)
         return cmd, step, (obs8, ctx8, outs), classifier
 
     def _adopt_plan(
@@ -1011,8 +1009,7 @@ class RescueSim:
         """:meth:`advance` with the fused kernels (see :meth:`step_team`; ``classifier``:
         the grid's terrain classifier); the clock after."""
         w, tm = self.world, self.team_map
-        env_before = self._env_before
-        np.copyto(env_before, self._w_env_collisions)
+        env_before = self._w_env_collisions.copy()
         n_tags_before = len(w.tags)
         result = w.advance()
         if not self._plan_valid:
