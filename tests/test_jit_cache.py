@@ -68,6 +68,32 @@ def kernel(x):
     return helper(x) * 2.0
 """
 
+# A kernel calling an intrinsic of another module: the codegen emits the constant.
+_INTRINSIC_CALLEE = """\
+from numba import types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def plus(typingctx, x):
+    sig = types.float64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        return builder.fadd(args[0], context.get_constant(types.float64, {add}))
+
+    return sig, codegen
+"""
+
+_INTRINSIC_CALLER = """\
+from kpkg.callee import plus
+from usarteam import jit
+
+
+@jit.njit
+def kernel(x):
+    return plus(x) * 2.0
+"""
+
 _RUN = """\
 import json
 from kpkg.caller import kernel
@@ -134,10 +160,20 @@ def test_numbas_own_stamp_misses_a_callee_edit(tmp_path: Path) -> None:
     assert _run(tmp_path) == {"value": 4.0, "hits": 1, "misses": 0}  # stale: 22.0 is right
 
 
+def test_an_intrinsics_codegen_edit_recompiles_the_caller(tmp_path: Path) -> None:
+    """An intrinsic's machine code comes from its ``codegen``: an edit there alone (in
+    another module) is a new stamp; the unchanged tree loads."""
+    _write(tmp_path, _INTRINSIC_CALLEE.format(add="1.0"), _INTRINSIC_CALLER)
+    assert _run(tmp_path) == {"value": 4.0, "hits": 0, "misses": 1}
+    assert _run(tmp_path) == {"value": 4.0, "hits": 1, "misses": 0}
+    _write(tmp_path, _INTRINSIC_CALLEE.format(add="10.0"), _INTRINSIC_CALLER)
+    assert _run(tmp_path) == {"value": 22.0, "hits": 0, "misses": 1}
+
+
 def test_the_reach_of_the_fused_and_world_kernels() -> None:
     """The kernels that compile in kernels of other modules are stamped with them."""
     from usarteam.envs import _kernels
-    from usarteam.world import world
+    from usarteam.world import sensors, world
 
     reach = jit.reached(_kernels.map_step_kernel)
     for name in (
@@ -151,6 +187,8 @@ def test_the_reach_of_the_fused_and_world_kernels() -> None:
         assert name in reach
     assert "usarteam.world.sensors._lookup_kernel" in jit.reached(world._advance_kernel)
     assert "usarteam.world.world._command_kernel" in jit.reached(_kernels.command_step_kernel)
+    # The inline PCG64's LCG step is an intrinsic: the noise table's kernel covers it.
+    assert "usarteam.pcg64._lcg_step" in jit.reached(sensors._ziggurat_f32_kernel)
     assert jit.reach_digest(_kernels.map_step_kernel) == jit.reach_digest(
         _kernels.map_step_kernel.py_func
     )

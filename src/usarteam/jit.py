@@ -12,11 +12,12 @@ them (``njit(inline=True)``).
 
 The cache of a kernel is stamped with :func:`reach_digest`: a digest of the code of every
 function the kernel compiles in (its own, its callees' in any module of the package, theirs in
-turn) and of every global value they read (numba freezes global arrays, numbers and enums into
-the machine code). numba's own stamp is the kernel's source file alone, so editing a callee in
-another file (``map_step_kernel`` inlines the kernels of ``mapping/team_map.py`` and
-``mapping/grid.py``) would leave the caller's machine code stale; with this stamp such an edit
-recompiles every kernel that reaches the callee, and an unchanged tree loads every cache.
+turn, the package's numba intrinsics' included) and of every global value they read (numba
+freezes global arrays, numbers and enums into the machine code). numba's own stamp is the
+kernel's source file alone, so editing a callee in another file (``map_step_kernel`` inlines
+the kernels of ``mapping/team_map.py`` and ``mapping/grid.py``) would leave the caller's
+machine code stale; with this stamp such an edit recompiles every kernel that reaches the
+callee, and an unchanged tree loads every cache.
 
 This module imports nothing of usarteam, so any layer may use it.
 """
@@ -98,6 +99,15 @@ def _is_kernel(value: object) -> bool:
     return _numba is not None and isinstance(value, _numba.core.dispatcher.Dispatcher)
 
 
+def _intrinsic_defn(value: object) -> types.FunctionType | None:
+    """The Python function of a ``numba.extending.intrinsic`` (its typing function, whose
+    nested ``codegen`` emits the machine code), or ``None`` for any other value."""
+    if _numba is None or not isinstance(value, _numba.core.extending._Intrinsic):
+        return None
+    defn = value._defn
+    return defn if isinstance(defn, types.FunctionType) else None
+
+
 def _code_parts(code: types.CodeType, parts: list[str], names: set[str]) -> None:
     """``code`` and its nested code objects as text (bytecode, constants, names, lines);
     the names it looks up (globals and attributes) go into ``names``."""
@@ -138,6 +148,8 @@ def _value_text(value: object) -> str:
         return f"module:{value.__name__}"
     if _is_kernel(value):
         return f"kernel:{_qualname(value.py_func)}:{sorted(value.targetoptions.items())!r}"
+    if _intrinsic_defn(value) is not None:
+        return f"intrinsic:{_qualname(value)}"
     if callable(value) and hasattr(value, "__qualname__"):
         return f"callable:{getattr(value, '__module__', '')}.{value.__qualname__}"
     return f"object:{_qualname(type(value))}"
@@ -171,8 +183,12 @@ def _function_part(func: types.FunctionType, package: str) -> tuple[str, list[ty
                 modules.add(mod_name)
                 attrs = vars(value)
                 values += [(f"{mod_name}.{n}", attrs[n]) for n in sorted(names) if n in attrs]
+        defn = _intrinsic_defn(value)
         if _is_kernel(value):
             children.append(value.py_func)
+        elif defn is not None:
+            if (defn.__module__ or "").split(".")[0] == package:
+                children.append(defn)
         elif isinstance(value, types.FunctionType):
             if (value.__module__ or "").split(".")[0] == package:
                 children.append(value)
@@ -205,10 +221,14 @@ def reach_digest(kernel: Callable[..., Any]) -> str:
     plain functions of the kernel's own top-level package), and of the values of every
     global those functions read (arrays by their bytes, numbers, enums, tuples).
 
+    An intrinsic of the package (``numba.extending.intrinsic``) is followed into its Python
+    function: its code holds its ``codegen`` (a nested function), and the globals it reads
+    count as a kernel's.
+
     The same code and values give the same digest in every process; a change in any of
     them (a callee's body, a constant imported from another module) gives another.
     Functions numba reaches in other ways (``numba.extending.overload`` implementations)
-    are not covered: the package's kernels call only kernels.
+    are not covered: the package's kernels call only kernels and intrinsics.
 
     Args:
         kernel: A kernel made by :func:`njit`, or the Python function of one.

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usarteam import pcg64
 from usarteam.scene.types import Deferred, DeferredField, Scene
 from usarteam.world import jit
 from usarteam.world.config import DepthSensorConfig
@@ -385,50 +386,21 @@ def make_noise_table(
     return _ziggurat_f32(rng, out)
 
 
-_PCG64_MULT = (2549297995355413924 << 64) + 4865540595714422341
-"""PCG64's 128-bit LCG multiplier (numpy's ``PCG_DEFAULT_MULTIPLIER_128``)."""
-_U64 = (1 << 64) - 1
-
-
 def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
     """``rng.standard_normal(out.shape[0], dtype=np.float32)`` into ``out``, with numba: the
     same values, and ``rng`` left in the same state.
 
     numpy draws each float32 normal with a 256-step ziggurat on the generator's 32-bit
     outputs (PCG64: the low, then the high half of each 64-bit output, the high half kept in
-    the state until used). :func:`_ziggurat_f32_kernel` steps the same PCG64 (128-bit LCG,
-    XSL-RR output) from the generator's state and runs the same ziggurat with numpy's tables
-    (as numba ships them); the generator gets the kernel's final state back.
+    the state until used). :func:`_ziggurat_f32_kernel` steps the same PCG64 inline
+    (:mod:`usarteam.pcg64`) from the generator's state and runs the same ziggurat with
+    numpy's tables (as numba ships them); the generator gets the kernel's final state back.
     ``tests/test_scene_digests.py`` compares both.
     """
-    bitgen = rng.bit_generator
-    state = bitgen.state
-    st = _pcg64_words(state)
+    st = pcg64.words(rng)
     _ziggurat_f32_kernel(st, out, *_zig_tables())
-    hi, lo = int(st[0]), int(st[1])
-    state["state"]["state"] = (hi << 64) | lo
-    state["has_uint32"] = int(st[6])
-    state["uinteger"] = int(st[7])
-    bitgen.state = state
+    pcg64.restore(rng, st)
     return out
-
-
-def _pcg64_words(state: dict) -> np.ndarray:
-    """A PCG64 ``bit_generator.state`` as :func:`_ziggurat_f32_kernel`'s ``uint64 [8]``."""
-    s, inc = int(state["state"]["state"]), int(state["state"]["inc"])
-    return np.array(
-        [
-            s >> 64,
-            s & _U64,
-            inc >> 64,
-            inc & _U64,
-            _PCG64_MULT >> 64,
-            _PCG64_MULT & _U64,
-            int(state["has_uint32"]),
-            int(state["uinteger"]),
-        ],
-        dtype=np.uint64,
-    )
 
 
 @functools.cache
@@ -464,7 +436,7 @@ class NoiseTable:
         bit_generator = np.random.PCG64(seed)
         state = bit_generator.state
         if jit.enabled() and state.get("bit_generator") == "PCG64":
-            self._state = _pcg64_words(state)
+            self._state = pcg64.state_words(state)
             self.filled = 0
         else:
             np.random.Generator(bit_generator).standard_normal(self.size, dtype=np.float32, out=out)
@@ -491,58 +463,32 @@ def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
     return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
-@jit.njit(inline=True)
-def _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml) -> tuple:
-    """numpy's ``pcg64_next32`` on a PCG64 state held in locals: the buffered high half,
-    or a new 64-bit output's low half. ``(sh, sl)`` the 128-bit state, ``(ih, il)`` the
-    increment, ``(mh, ml)`` the multiplier (64-bit halves), ``has`` / ``buf`` the buffered
-    half; returns ``(word, sh, sl, has, buf)``."""
-    if has:
-        return np.uint32(buf), sh, sl, False, buf
-    m32 = np.uint64(0xFFFFFFFF)
-    s32 = np.uint64(32)
-    # state = state * mult + inc (mod 2^128), with 64-bit halves.
-    a0, a1, b0, b1 = sl & m32, sl >> s32, ml & m32, ml >> s32
-    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
-    mid = (p00 >> s32) + (p01 & m32) + (p10 & m32)
-    lo = sl * ml
-    hi = p11 + (p01 >> s32) + (p10 >> s32) + (mid >> s32) + sh * ml + sl * mh
-    lo2 = lo + il
-    hi += ih + (np.uint64(1) if lo2 < lo else np.uint64(0))
-    # XSL-RR output of the new state.
-    x = hi ^ lo2
-    rot = hi >> np.uint64(58)
-    value = (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
-    return np.uint32(value & m32), hi, lo2, True, value >> s32
-
-
 @jit.njit
 def _ziggurat_f32_kernel(
     st: np.ndarray, out: np.ndarray, wi: np.ndarray, ki: np.ndarray, fi: np.ndarray
 ) -> None:
     """Fill ``out`` as numpy's ``random_standard_normal_f`` does, drawing 32-bit words from
-    the PCG64 state ``st`` (``uint64 [state_hi, state_lo, inc_hi, inc_lo, mult_hi, mult_lo,
-    has, buffered]``, updated), held in locals while it runs (see :func:`_pcg64_next32`)."""
+    the PCG64 words ``st`` (:mod:`usarteam.pcg64`, updated), held in registers while it runs."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
-    sh, sl, ih, il, mh, ml = st[0], st[1], st[2], st[3], st[4], st[5]
-    has = st[6] != np.uint64(0)
-    buf = st[7]
+    s = pcg64.load(st)
     for i in range(out.shape[0]):
         while True:
-            r, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+            r, s = pcg64.next32(s)
             idx = r & np.uint32(0xFF)
             rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
-            x = np.float32(rabs) * wi[idx]
-            if (r >> np.uint32(8)) & np.uint32(1):
-                x = -x
+            # numpy's ``if (sign) x = -x`` as a product by +-1 (exact, the same bits): the
+            # sign is a fair coin, so a branch on it mispredicts every other draw.
+            bit = np.float32((r >> np.uint32(8)) & np.uint32(1))
+            sign = np.float32(1.0) - np.float32(2.0) * bit
+            x = np.float32(rabs) * wi[idx] * sign
             if rabs < ki[idx]:
                 break
             if idx == 0:  # the tail: Marsaglia's exponential method
                 while True:
-                    r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
-                    r2, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+                    r1, s = pcg64.next32(s)
+                    r2, s = pcg64.next32(s)
                     f1 = np.float32(r1 >> np.uint32(8)) * scale
                     f2 = np.float32(r2 >> np.uint32(8)) * scale
                     xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
@@ -554,16 +500,14 @@ def _ziggurat_f32_kernel(
                         break
                 break
             # the wedge: numpy compares in double precision
-            r1, sh, sl, has, buf = _pcg64_next32(sh, sl, has, buf, ih, il, mh, ml)
+            r1, s = pcg64.next32(s)
             f = np.float32(r1 >> np.uint32(8)) * scale
             lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
             xd = np.float64(x)
             if np.float64(lhs) < math.exp(-0.5 * xd * xd):
                 break
         out[i] = x
-    st[0], st[1] = sh, sl
-    st[6] = np.uint64(1) if has else np.uint64(0)
-    st[7] = buf
+    pcg64.store(st, s)
 
 
 @dataclass(frozen=True)
