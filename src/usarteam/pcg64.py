@@ -127,7 +127,9 @@ if _intrinsic is not None:
 
 else:  # pragma: no cover
 
-    def _lcg_step(state_hi: int, state_lo: int, inc_hi: int, inc_lo: int) -> tuple[int, int]:
+    def _lcg_step(
+        state_hi: int, state_lo: int, inc_hi: int, inc_lo: int
+    ) -> tuple[np.uint64, np.uint64]:
         """The step in Python integers (no kernel runs without numba)."""
         state = (int(state_hi) << 64) | int(state_lo)
         new = (state * MULTIPLIER + ((int(inc_hi) << 64) | int(inc_lo))) & ((1 << 128) - 1)
@@ -273,8 +275,8 @@ def interval(s: tuple, max_value: np.uint64) -> tuple:
 # the type of ``rng``, the words' draw (inline) or numba's own on the Generator's bit
 # generator (the same algorithm, through its function pointers). A loop keeps the registers
 # ``s`` from :func:`begin` to :func:`end`; on a Generator ``s`` is a placeholder the draws
-# pass on unchanged. The typing functions carry no annotations: numba requires the
-# parameters of the implementations they return (lambdas) to match theirs exactly.
+# pass on unchanged. The typing functions' parameters carry no annotations: numba requires
+# the parameters of the implementations they return (lambdas) to match theirs exactly.
 
 
 def begin(rng: Any) -> tuple:
