@@ -226,7 +226,9 @@ def test_the_reach_of_the_fused_and_world_kernels() -> None:
     assert "usarteam.pcg64._lcg_step" in jit.reached(sensors._ziggurat_f32_kernel)
     # The scene's draws go through pcg64's overloads: their implementations are covered.
     reach = jit.reached(kernels.grey_texture_kernel)
-    assert {"usarteam.pcg64._take_bounded_either", "usarteam.pcg64.bounded32"} <= set(reach)
+    assert {"usarteam.pcg64._take_bounded_either", "usarteam.pcg64._bounded32_rejected"} <= set(
+        reach
+    )
     assert jit.reach_digest(_kernels.map_step_kernel) == jit.reach_digest(
         _kernels.map_step_kernel.py_func
     )

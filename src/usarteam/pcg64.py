@@ -224,23 +224,50 @@ def bounded64(s: tuple, span: np.uint64) -> tuple:
     return _mul_hi64(x, excl), s
 
 
-@njit(inline=True)
-def bounded(s: tuple, span: np.uint64) -> tuple:
-    """numpy's ``random_bounded_uint64`` (unmasked), the draw of ``Generator.integers(low,
-    low + span + 1)`` for 64-bit integers: ``(uint64 in [0, span], s)``; no draw for ``span
-    == 0``, one 32-bit word for ``span == 0xFFFFFFFF``, one 64-bit word for ``2^64 - 1``,
-    else :func:`bounded32` or :func:`bounded64`."""
-    span = np.uint64(span)
-    if span == _ZERO:
-        return _ZERO, s
-    if span < _M32:
-        return bounded32(s, np.uint32(span))
+@njit
+def _bounded32_rejected(s: tuple, span: np.uint64, m: np.uint64) -> tuple:
+    """:func:`bounded32` after a first product ``m`` that may be rejected (its low half
+    below ``span + 1``): the threshold and the redraws. On its own (not inlined): rare, and
+    it keeps the code inlined per draw small (numba's compile time grows with it)."""
+    excl = np.uint64(span) + _ONE
+    leftover = m & _M32
+    threshold = np.uint64((np.uint32(0xFFFFFFFF) - np.uint32(span)) % np.uint32(excl))
+    while leftover < threshold:
+        word, s = next32(s)
+        m = np.uint64(word) * excl
+        leftover = m & _M32
+    return m >> np.uint64(32), s
+
+
+@njit
+def _bounded_wide(s: tuple, span: np.uint64) -> tuple:
+    """:func:`bounded` for ``span >= 0xFFFFFFFF`` (on its own, as :func:`_bounded32_rejected`)."""
     if span == _M32:
         word, s = next32(s)
         return np.uint64(word), s
     if span == np.uint64(_U64):
         return next64(s)
     return bounded64(s, span)
+
+
+@njit(inline=True)
+def bounded(s: tuple, span: np.uint64) -> tuple:
+    """numpy's ``random_bounded_uint64`` (unmasked), the draw of ``Generator.integers(low,
+    low + span + 1)`` for 64-bit integers: ``(uint64 in [0, span], s)``; no draw for ``span
+    == 0``, one 32-bit word for ``span == 0xFFFFFFFF``, one 64-bit word for ``2^64 - 1``,
+    else :func:`bounded32` or :func:`bounded64`. Inlined: the first 32-bit word and its
+    product; the rest (a rejection, the 64-bit range) is called."""
+    span = np.uint64(span)
+    if span == _ZERO:
+        return _ZERO, s
+    if span < _M32:
+        excl = span + _ONE
+        word, s = next32(s)
+        m = np.uint64(word) * excl
+        if (m & _M32) < excl:
+            return _bounded32_rejected(s, span, m)
+        return m >> np.uint64(32), s
+    return _bounded_wide(s, span)
 
 
 @njit(inline=True)
