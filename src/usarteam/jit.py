@@ -12,11 +12,12 @@ them (``njit(inline=True)``).
 
 The cache of a kernel is stamped with :func:`reach_digest`: a digest of the code of every
 function the kernel compiles in (its own, its callees' in any module of the package, theirs in
-turn) and of every global value they read (numba freezes global arrays, numbers and enums into
-the machine code). numba's own stamp is the kernel's source file alone, so editing a callee in
-another file (``map_step_kernel`` inlines the kernels of ``mapping/team_map.py`` and
-``mapping/grid.py``) would leave the caller's machine code stale; with this stamp such an edit
-recompiles every kernel that reaches the callee, and an unchanged tree loads every cache.
+turn, the package's numba intrinsics and overloads included) and of every global value they
+read (numba freezes global arrays, numbers and enums into the machine code). numba's own stamp
+is the kernel's source file alone, so editing a callee in another file (``map_step_kernel``
+inlines the kernels of ``mapping/team_map.py`` and ``mapping/grid.py``) would leave the
+caller's machine code stale; with this stamp such an edit recompiles every kernel that reaches
+the callee, and an unchanged tree loads every cache.
 
 This module imports nothing of usarteam, so any layer may use it.
 """
@@ -38,7 +39,7 @@ try:  # pragma: no cover - exercised by whichever of the two is installed
 except ImportError:  # pragma: no cover
     _numba = None
 
-__all__ = ["available", "enabled", "njit", "numpy_only", "reach_digest", "reached"]
+__all__ = ["available", "enabled", "njit", "numpy_only", "overload", "reach_digest", "reached"]
 
 _ENV = "USARTEAM_NUMBA"
 _state = {"on": _numba is not None and os.environ.get(_ENV, "1") != "0"}
@@ -89,13 +90,44 @@ def njit(func: Callable[..., Any] | None = None, *, inline: bool = False) -> Any
     return kernel
 
 
+def overload(stub: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """``@overload(stub)``: the decorated function types a call of ``stub`` in a kernel and
+    returns the implementation numba compiles in for those argument types
+    (``numba.extending.overload``, inlined: ``inline="always"``), as for a function that
+    takes several kinds of argument. The implementation is recorded on ``stub`` so that
+    :func:`reach_digest` covers it in every kernel that calls ``stub``. Without numba it is
+    only recorded (no kernel runs)."""
+
+    def register(typer: Callable[..., Any]) -> Callable[..., Any]:
+        overloads = stub.__dict__.setdefault(_OVERLOADS, [])
+        overloads.append(typer)
+        if _numba is not None:
+            from numba.extending import overload as numba_overload
+
+            numba_overload(stub, inline="always")(typer)
+        return typer
+
+    return register
+
+
 # ------------------------------------------------------------------ the on-disk cache's stamp
+
+_OVERLOADS = "__usarteam_jit_overloads__"
 
 _STAMP_TAG = "usarteam.jit reach 1"
 
 
 def _is_kernel(value: object) -> bool:
     return _numba is not None and isinstance(value, _numba.core.dispatcher.Dispatcher)
+
+
+def _intrinsic_defn(value: object) -> types.FunctionType | None:
+    """The Python function of a ``numba.extending.intrinsic`` (its typing function, whose
+    nested ``codegen`` emits the machine code), or ``None`` for any other value."""
+    if _numba is None or not isinstance(value, _numba.core.extending._Intrinsic):
+        return None
+    defn = value._defn
+    return defn if isinstance(defn, types.FunctionType) else None
 
 
 def _code_parts(code: types.CodeType, parts: list[str], names: set[str]) -> None:
@@ -138,6 +170,8 @@ def _value_text(value: object) -> str:
         return f"module:{value.__name__}"
     if _is_kernel(value):
         return f"kernel:{_qualname(value.py_func)}:{sorted(value.targetoptions.items())!r}"
+    if _intrinsic_defn(value) is not None:
+        return f"intrinsic:{_qualname(value)}"
     if callable(value) and hasattr(value, "__qualname__"):
         return f"callable:{getattr(value, '__module__', '')}.{value.__qualname__}"
     return f"object:{_qualname(type(value))}"
@@ -171,8 +205,12 @@ def _function_part(func: types.FunctionType, package: str) -> tuple[str, list[ty
                 modules.add(mod_name)
                 attrs = vars(value)
                 values += [(f"{mod_name}.{n}", attrs[n]) for n in sorted(names) if n in attrs]
+        defn = _intrinsic_defn(value)
         if _is_kernel(value):
             children.append(value.py_func)
+        elif defn is not None:
+            if (defn.__module__ or "").split(".")[0] == package:
+                children.append(defn)
         elif isinstance(value, types.FunctionType):
             if (value.__module__ or "").split(".")[0] == package:
                 children.append(value)
@@ -195,6 +233,7 @@ def _walk(func: types.FunctionType) -> dict[str, str]:
         digest, children = _function_part(f, package)
         found[id(f)] = (f"{_qualname(f)}:{f.__code__.co_firstlineno}", digest)
         todo += children
+        todo += f.__dict__.get(_OVERLOADS, ())
     return dict(found.values())
 
 
@@ -205,10 +244,16 @@ def reach_digest(kernel: Callable[..., Any]) -> str:
     plain functions of the kernel's own top-level package), and of the values of every
     global those functions read (arrays by their bytes, numbers, enums, tuples).
 
+    An intrinsic of the package (``numba.extending.intrinsic``) is followed into its Python
+    function: its code holds its ``codegen`` (a nested function), and the globals it reads
+    count as a kernel's. A function with implementations registered by :func:`overload` is
+    followed into them (their code holds the implementations they return).
+
     The same code and values give the same digest in every process; a change in any of
     them (a callee's body, a constant imported from another module) gives another.
-    Functions numba reaches in other ways (``numba.extending.overload`` implementations)
-    are not covered: the package's kernels call only kernels.
+    Functions numba reaches in other ways (``numba.extending.overload`` implementations
+    not made by :func:`overload`) are not covered: the package's kernels call only kernels,
+    intrinsics and :func:`overload` stubs.
 
     Args:
         kernel: A kernel made by :func:`njit`, or the Python function of one.
