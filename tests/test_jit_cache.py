@@ -94,30 +94,6 @@ def kernel(x):
     return plus(x) * 2.0
 """
 
-# A kernel calling a function typed by a jit.overload of another module.
-_OVERLOAD_CALLEE = """\
-from usarteam import jit
-
-
-def plus(x):
-    raise NotImplementedError
-
-
-@jit.overload(plus)
-def _plus(x):
-    return lambda x: x + {add}
-"""
-
-_OVERLOAD_CALLER = """\
-from kpkg.callee import plus
-from usarteam import jit
-
-
-@jit.njit
-def kernel(x):
-    return plus(x) * 2.0
-"""
-
 _RUN = """\
 import json
 from kpkg.caller import kernel
@@ -194,20 +170,9 @@ def test_an_intrinsics_codegen_edit_recompiles_the_caller(tmp_path: Path) -> Non
     assert _run(tmp_path) == {"value": 22.0, "hits": 0, "misses": 1}
 
 
-def test_an_overloads_edit_recompiles_the_caller(tmp_path: Path) -> None:
-    """The implementation a ``jit.overload`` returns is compiled into the caller: an edit of
-    it alone (in another module) is a new stamp; the unchanged tree loads."""
-    _write(tmp_path, _OVERLOAD_CALLEE.format(add="1.0"), _OVERLOAD_CALLER)
-    assert _run(tmp_path) == {"value": 4.0, "hits": 0, "misses": 1}
-    assert _run(tmp_path) == {"value": 4.0, "hits": 1, "misses": 0}
-    _write(tmp_path, _OVERLOAD_CALLEE.format(add="10.0"), _OVERLOAD_CALLER)
-    assert _run(tmp_path) == {"value": 22.0, "hits": 0, "misses": 1}
-
-
 def test_the_reach_of_the_fused_and_world_kernels() -> None:
     """The kernels that compile in kernels of other modules are stamped with them."""
     from usarteam.envs import _kernels
-    from usarteam.scene import kernels
     from usarteam.world import sensors, world
 
     reach = jit.reached(_kernels.map_step_kernel)
@@ -224,11 +189,6 @@ def test_the_reach_of_the_fused_and_world_kernels() -> None:
     assert "usarteam.world.world._command_kernel" in jit.reached(_kernels.command_step_kernel)
     # The inline PCG64's LCG step is an intrinsic: the noise table's kernel covers it.
     assert "usarteam.pcg64._lcg_step" in jit.reached(sensors._ziggurat_f32_kernel)
-    # The scene's draws go through pcg64's overloads: their implementations are covered.
-    reach = jit.reached(kernels.grey_texture_kernel)
-    assert {"usarteam.pcg64._take_bounded_either", "usarteam.pcg64._bounded32_rejected"} <= set(
-        reach
-    )
     assert jit.reach_digest(_kernels.map_step_kernel) == jit.reach_digest(
         _kernels.map_step_kernel.py_func
     )

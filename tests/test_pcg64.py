@@ -140,30 +140,3 @@ def test_interval_shuffles_as_numpys(k: dict) -> None:
 def test_the_words_of_another_bit_generator_are_refused() -> None:
     with pytest.raises(ValueError, match="not a PCG64"):
         pcg64.words(np.random.Generator(np.random.MT19937(0)))
-
-
-def test_either_form_draws_the_same_from_a_generator_and_its_words() -> None:
-    """A kernel taking ``rng`` as a Generator or as the words: the same values, the same
-    final state (numba's draws on the bit generator, or the inline ones)."""
-    import numba
-
-    @numba.njit
-    def mixed(rng, n):
-        out = np.empty((n, 4), dtype=np.float64)
-        s = pcg64.begin(rng)
-        for i in range(n):
-            w, s = pcg64.take32(rng, s)
-            d, s = pcg64.take_double(rng, s)
-            b, s = pcg64.take_bounded(rng, s, np.uint64(i % 7 + (0 if i % 5 else 1 << 40)))
-            v, s = pcg64.take_interval(rng, s, np.uint64(i))
-            out[i, 0], out[i, 1], out[i, 2], out[i, 3] = w, d, b, v
-        pcg64.end(rng, s)
-        return out
-
-    for odd in (False, True):
-        a, st = _pair(11, odd)
-        b = np.random.default_rng()
-        b.bit_generator.state = a.bit_generator.state
-        assert np.array_equal(mixed(a, 500), mixed(st, 500))
-        pcg64.restore(b, st)
-        assert b.bit_generator.state == a.bit_generator.state

@@ -12,12 +12,12 @@ them (``njit(inline=True)``).
 
 The cache of a kernel is stamped with :func:`reach_digest`: a digest of the code of every
 function the kernel compiles in (its own, its callees' in any module of the package, theirs in
-turn, the package's numba intrinsics and overloads included) and of every global value they
-read (numba freezes global arrays, numbers and enums into the machine code). numba's own stamp
-is the kernel's source file alone, so editing a callee in another file (``map_step_kernel``
-inlines the kernels of ``mapping/team_map.py`` and ``mapping/grid.py``) would leave the
-caller's machine code stale; with this stamp such an edit recompiles every kernel that reaches
-the callee, and an unchanged tree loads every cache.
+turn, the package's numba intrinsics' included) and of every global value they read (numba
+freezes global arrays, numbers and enums into the machine code). numba's own stamp is the
+kernel's source file alone, so editing a callee in another file (``map_step_kernel`` inlines
+the kernels of ``mapping/team_map.py`` and ``mapping/grid.py``) would leave the caller's
+machine code stale; with this stamp such an edit recompiles every kernel that reaches the
+callee, and an unchanged tree loads every cache.
 
 This module imports nothing of usarteam, so any layer may use it.
 """
@@ -39,7 +39,7 @@ try:  # pragma: no cover - exercised by whichever of the two is installed
 except ImportError:  # pragma: no cover
     _numba = None
 
-__all__ = ["available", "enabled", "njit", "numpy_only", "overload", "reach_digest", "reached"]
+__all__ = ["available", "enabled", "njit", "numpy_only", "reach_digest", "reached"]
 
 _ENV = "USARTEAM_NUMBA"
 _state = {"on": _numba is not None and os.environ.get(_ENV, "1") != "0"}
@@ -90,29 +90,7 @@ def njit(func: Callable[..., Any] | None = None, *, inline: bool = False) -> Any
     return kernel
 
 
-def overload(stub: Callable[..., Any]) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """``@overload(stub)``: the decorated function types a call of ``stub`` in a kernel and
-    returns the implementation numba compiles in for those argument types
-    (``numba.extending.overload``, inlined: ``inline="always"``), as for a function that
-    takes several kinds of argument. The implementation is recorded on ``stub`` so that
-    :func:`reach_digest` covers it in every kernel that calls ``stub``. Without numba it is
-    only recorded (no kernel runs)."""
-
-    def register(typer: Callable[..., Any]) -> Callable[..., Any]:
-        overloads = stub.__dict__.setdefault(_OVERLOADS, [])
-        overloads.append(typer)
-        if _numba is not None:
-            from numba.extending import overload as numba_overload
-
-            numba_overload(stub, inline="always")(typer)
-        return typer
-
-    return register
-
-
 # ------------------------------------------------------------------ the on-disk cache's stamp
-
-_OVERLOADS = "__usarteam_jit_overloads__"
 
 _STAMP_TAG = "usarteam.jit reach 1"
 
@@ -233,7 +211,6 @@ def _walk(func: types.FunctionType) -> dict[str, str]:
         digest, children = _function_part(f, package)
         found[id(f)] = (f"{_qualname(f)}:{f.__code__.co_firstlineno}", digest)
         todo += children
-        todo += f.__dict__.get(_OVERLOADS, ())
     return dict(found.values())
 
 
@@ -246,14 +223,12 @@ def reach_digest(kernel: Callable[..., Any]) -> str:
 
     An intrinsic of the package (``numba.extending.intrinsic``) is followed into its Python
     function: its code holds its ``codegen`` (a nested function), and the globals it reads
-    count as a kernel's. A function with implementations registered by :func:`overload` is
-    followed into them (their code holds the implementations they return).
+    count as a kernel's.
 
     The same code and values give the same digest in every process; a change in any of
     them (a callee's body, a constant imported from another module) gives another.
-    Functions numba reaches in other ways (``numba.extending.overload`` implementations
-    not made by :func:`overload`) are not covered: the package's kernels call only kernels,
-    intrinsics and :func:`overload` stubs.
+    Functions numba reaches in other ways (``numba.extending.overload`` implementations)
+    are not covered: the package's kernels call only kernels and intrinsics.
 
     Args:
         kernel: A kernel made by :func:`njit`, or the Python function of one.

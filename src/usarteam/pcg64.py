@@ -27,11 +27,6 @@ the low half of a new 64-bit output, its high half kept for the next call),
 rejection of ``Generator.shuffle``).
 ``tests/test_pcg64.py`` compares every one with numpy's.
 
-The *either form* (:func:`begin`, :func:`take32`, :func:`take_double`, :func:`take_bounded`,
-:func:`take_interval`, :func:`end`) is for kernels that take ``rng`` as a ``Generator`` or as
-the words: by the type of ``rng``, numba's draws on the Generator (the same algorithms) or the
-ones above on the registers, so one kernel serves both callers.
-
 This module imports nothing of usarteam but :mod:`usarteam.jit`, so every layer may use it.
 """
 
@@ -41,16 +36,14 @@ from typing import Any
 
 import numpy as np
 
-from usarteam.jit import njit, overload
+from usarteam.jit import njit
 
 __all__ = [
     "MULTIPLIER",
     "N_WORDS",
-    "begin",
     "bounded",
     "bounded32",
     "bounded64",
-    "end",
     "interval",
     "load",
     "next32",
@@ -59,10 +52,6 @@ __all__ = [
     "restore",
     "state_words",
     "store",
-    "take32",
-    "take_bounded",
-    "take_double",
-    "take_interval",
     "words",
 ]
 
@@ -127,9 +116,7 @@ if _intrinsic is not None:
 
 else:  # pragma: no cover
 
-    def _lcg_step(
-        state_hi: int, state_lo: int, inc_hi: int, inc_lo: int
-    ) -> tuple[np.uint64, np.uint64]:
+    def _lcg_step(state_hi: int, state_lo: int, inc_hi: int, inc_lo: int) -> tuple[int, int]:
         """The step in Python integers (no kernel runs without numba)."""
         state = (int(state_hi) << 64) | int(state_lo)
         new = (state * MULTIPLIER + ((int(inc_hi) << 64) | int(inc_lo))) & ((1 << 128) - 1)
@@ -224,50 +211,23 @@ def bounded64(s: tuple, span: np.uint64) -> tuple:
     return _mul_hi64(x, excl), s
 
 
-@njit
-def _bounded32_rejected(s: tuple, span: np.uint64, m: np.uint64) -> tuple:
-    """:func:`bounded32` after a first product ``m`` that may be rejected (its low half
-    below ``span + 1``): the threshold and the redraws. On its own (not inlined): rare, and
-    it keeps the code inlined per draw small (numba's compile time grows with it)."""
-    excl = np.uint64(span) + _ONE
-    leftover = m & _M32
-    threshold = np.uint64((np.uint32(0xFFFFFFFF) - np.uint32(span)) % np.uint32(excl))
-    while leftover < threshold:
-        word, s = next32(s)
-        m = np.uint64(word) * excl
-        leftover = m & _M32
-    return m >> np.uint64(32), s
-
-
-@njit
-def _bounded_wide(s: tuple, span: np.uint64) -> tuple:
-    """:func:`bounded` for ``span >= 0xFFFFFFFF`` (on its own, as :func:`_bounded32_rejected`)."""
+@njit(inline=True)
+def bounded(s: tuple, span: np.uint64) -> tuple:
+    """numpy's ``random_bounded_uint64`` (unmasked), the draw of ``Generator.integers(low,
+    low + span + 1)`` for 64-bit integers: ``(uint64 in [0, span], s)``; no draw for ``span
+    == 0``, one 32-bit word for ``span == 0xFFFFFFFF``, one 64-bit word for ``2^64 - 1``,
+    else :func:`bounded32` or :func:`bounded64`."""
+    span = np.uint64(span)
+    if span == _ZERO:
+        return _ZERO, s
+    if span < _M32:
+        return bounded32(s, np.uint32(span))
     if span == _M32:
         word, s = next32(s)
         return np.uint64(word), s
     if span == np.uint64(_U64):
         return next64(s)
     return bounded64(s, span)
-
-
-@njit(inline=True)
-def bounded(s: tuple, span: np.uint64) -> tuple:
-    """numpy's ``random_bounded_uint64`` (unmasked), the draw of ``Generator.integers(low,
-    low + span + 1)`` for 64-bit integers: ``(uint64 in [0, span], s)``; no draw for ``span
-    == 0``, one 32-bit word for ``span == 0xFFFFFFFF``, one 64-bit word for ``2^64 - 1``,
-    else :func:`bounded32` or :func:`bounded64`. Inlined: the first 32-bit word and its
-    product; the rest (a rejection, the 64-bit range) is called."""
-    span = np.uint64(span)
-    if span == _ZERO:
-        return _ZERO, s
-    if span < _M32:
-        excl = span + _ONE
-        word, s = next32(s)
-        m = np.uint64(word) * excl
-        if (m & _M32) < excl:
-            return _bounded32_rejected(s, span, m)
-        return m >> np.uint64(32), s
-    return _bounded_wide(s, span)
 
 
 @njit(inline=True)
@@ -293,167 +253,6 @@ def interval(s: tuple, max_value: np.uint64) -> tuple:
         value, s = next64(s)
         value &= mask
     return value, s
-
-
-# ------------------------------------------- either form: the words or a numba Generator
-#
-# Kernels that take ``rng`` as either a ``numpy.random.Generator`` or the words draw through
-# these. Each is an overload (:func:`usarteam.jit.overload`, inlined) that compiles in, by
-# the type of ``rng``, the words' draw (inline) or numba's own on the Generator's bit
-# generator (the same algorithm, through its function pointers). A loop keeps the registers
-# ``s`` from :func:`begin` to :func:`end`; on a Generator ``s`` is a placeholder the draws
-# pass on unchanged. The typing functions' parameters carry no annotations: numba requires
-# the parameters of the implementations they return (lambdas) to match theirs exactly.
-
-
-def begin(rng: Any) -> tuple:
-    """``s = begin(rng)``: the registers of ``rng`` (the words, or a Generator's
-    placeholder). In kernels only (as the other draws of either form)."""
-    raise NotImplementedError("compiled in by numba")
-
-
-def end(rng: Any, s: tuple) -> None:
-    """``end(rng, s)``: the registers ``s`` back to the words ``rng`` (a Generator: nothing)."""
-    raise NotImplementedError("compiled in by numba")
-
-
-def take32(rng: Any, s: tuple) -> tuple:
-    """``word, s = take32(rng, s)``: :func:`next32`."""
-    raise NotImplementedError("compiled in by numba")
-
-
-def take_double(rng: Any, s: tuple) -> tuple:
-    """``x, s = take_double(rng, s)``: :func:`next_double`."""
-    raise NotImplementedError("compiled in by numba")
-
-
-def take_bounded(rng: Any, s: tuple, span: Any) -> tuple:
-    """``v, s = take_bounded(rng, s, span)``: :func:`bounded`."""
-    raise NotImplementedError("compiled in by numba")
-
-
-def take_interval(rng: Any, s: tuple, max_value: Any) -> tuple:
-    """``v, s = take_interval(rng, s, max_value)``: :func:`interval`."""
-    raise NotImplementedError("compiled in by numba")
-
-
-if _intrinsic is not None:
-    import warnings
-
-    from numba.core.errors import NumbaIRAssumptionWarning
-
-    # numba's inlining of an overload's implementation leaves the versioned variables of
-    # its branches and loops out of the caller's scope when it inlines it twice in one
-    # function, and its SSA pass then warns (numba issue 9489, on Python 3.11; the IR is
-    # typed and lowered as written: tests/test_scene_digests.py and tests/test_pcg64.py
-    # compare the draws with numpy's). Only those warnings, of these overloads.
-    warnings.filterwarnings(
-        "ignore",
-        message=r"variable '_\w+_either__locals___lambda",
-        category=NumbaIRAssumptionWarning,
-    )
-
-
-def _kind(rng: Any) -> str | None:
-    """``"words"`` for a ``uint64`` vector, ``"generator"`` for a numba Generator (numba
-    types, at compile time)."""
-    if isinstance(rng, _types.Array) and rng.dtype == _types.uint64 and rng.ndim == 1:
-        return "words"
-    if isinstance(rng, _types.NumPyRandomGeneratorType):
-        return "generator"
-    return None
-
-
-try:  # numba's draws on a Generator's bit generator
-    from numba.np.random.generator_core import next_double as _nb_next_double
-    from numba.np.random.generator_core import next_uint32 as _nb_next_uint32
-    from numba.np.random.generator_core import next_uint64 as _nb_next_uint64
-    from numba.np.random.random_methods import bounded_lemire_uint64 as _nb_lemire64
-    from numba.np.random.random_methods import (
-        buffered_bounded_lemire_uint32 as _nb_lemire32,
-    )
-    from numba.np.random.random_methods import random_interval as _nb_interval
-except ImportError:  # pragma: no cover
-    pass
-
-
-@njit(inline=True)
-def _bounded_generator(rng: Any, span: np.uint64) -> np.uint64:
-    """numba's ``random_bounded_uint64_fill`` for one value (``Generator.integers`` of
-    int64): :func:`bounded` on the Generator's bit generator."""
-    span = np.uint64(span)
-    if span == _ZERO:
-        return _ZERO
-    if span < _M32:
-        return np.uint64(_nb_lemire32(rng.bit_generator, np.uint32(span)))
-    if span == _M32:
-        return np.uint64(_nb_next_uint32(rng.bit_generator))
-    if span == np.uint64(_U64):
-        return np.uint64(_nb_next_uint64(rng.bit_generator))
-    return np.uint64(_nb_lemire64(rng.bit_generator, span))
-
-
-@overload(begin)
-def _begin_either(rng) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng: load(rng)
-    if kind == "generator":
-        return lambda rng: (_ZERO, _ZERO, _ZERO, _ZERO, _ZERO, _ZERO)
-    return None
-
-
-@overload(end)
-def _end_either(rng, s) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng, s: store(rng, s)
-    if kind == "generator":
-        return lambda rng, s: None
-    return None
-
-
-@overload(take32)
-def _take32_either(rng, s) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng, s: next32(s)
-    if kind == "generator":
-        return lambda rng, s: (_nb_next_uint32(rng.bit_generator), s)
-    return None
-
-
-@overload(take_double)
-def _take_double_either(rng, s) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng, s: next_double(s)
-    if kind == "generator":
-        return lambda rng, s: (_nb_next_double(rng.bit_generator), s)
-    return None
-
-
-@overload(take_bounded)
-def _take_bounded_either(rng, s, span) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng, s, span: bounded(s, span)
-    if kind == "generator":
-        return lambda rng, s, span: (_bounded_generator(rng, span), s)
-    return None
-
-
-@overload(take_interval)
-def _take_interval_either(rng, s, max_value) -> Any:
-    kind = _kind(rng)
-    if kind == "words":
-        return lambda rng, s, max_value: interval(s, max_value)
-    if kind == "generator":
-        return lambda rng, s, max_value: (
-            np.uint64(_nb_interval(rng.bit_generator, np.uint64(max_value))),
-            s,
-        )
-    return None
 
 
 # ------------------------------------------------------------------- hand-over with numpy

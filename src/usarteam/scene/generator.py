@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from usarteam import pcg64
 from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, PX_PER_CELL, Canvas, Rect
 from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
@@ -641,10 +640,8 @@ def _build_jit(
     terrain = np.empty((rows, cols), dtype=np.uint8)
     doors = np.empty((2 * n, 4), dtype=np.int64)
     width = layout.doorway_cells
-    # A PCG64's state goes in as words, drawn inline (no call per draw), and comes back.
-    draws = pcg64.words(rng) if type(rng.bit_generator) is np.random.PCG64 else rng
     status = kernels.generate_kernel(
-        draws,
+        rng,
         canvas.heightmap_m,
         canvas.albedo,
         _WALL_LEVELS,
@@ -659,8 +656,6 @@ def _build_jit(
         outs,
         terrain,
     )
-    if draws is not rng:
-        pcg64.restore(rng, draws)
     if status < 0:
         failed = -1 - status
         rect = rects[failed]

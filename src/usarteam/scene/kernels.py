@@ -15,15 +15,11 @@ numpy/Python reference, in one compiled pass (see :mod:`usarteam.scene.jit`).
 - :func:`round3`: Python's ``round(x, 3)`` (correctly rounded, ties to even), which the
   reference applies to every object's height before rendering it.
 
-Every kernel that draws takes ``rng`` as either a ``numpy.random.Generator`` or the words of
-its PCG64 state (:mod:`usarteam.pcg64`, as :func:`generate_kernel` is called: the state
-handed over and back), and draws through the either form of :mod:`usarteam.pcg64`: numpy's
-own algorithms (Lemire's bounded integers on the buffered 32-bit stream, ``uniform`` as ``low
-+ (high - low) * next_double``, ``random``, ``permutation``'s shuffle) on the generator's bit
-generator through numba, or on the words inline with the state in registers through a loop
-(``s = pcg64.begin(rng)`` ... ``pcg64.end(rng, s)``), so the kernels and the Python code draw
-from one generator in turn. Comparisons and arithmetic keep numpy's types (float32 where
-numpy computes in float32, e.g. the cover raise and the cell means).
+numba's ``numpy.random.Generator`` support runs numpy's own algorithms (Lemire's bounded
+integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``,
+``random``, ``permutation``) on the generator's bit generator, so the kernels and the Python
+code draw from one generator in turn. Comparisons and arithmetic keep numpy's types (float32
+where numpy computes in float32, e.g. the cover raise and the cell means).
 """
 
 from __future__ import annotations
@@ -32,10 +28,14 @@ import math
 
 import numpy as np
 
-from usarteam import pcg64
 from usarteam.scene import render
 from usarteam.scene.cells import ObjectKind
 from usarteam.scene.jit import njit
+
+try:  # numba's bounded draw on the 32-bit stream (the kernels run only with numba)
+    from numba.np.random.random_methods import buffered_bounded_lemire_uint32
+except ImportError:  # pragma: no cover - without numba the numpy references run
+    buffered_bounded_lemire_uint32 = None
 
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
@@ -69,68 +69,18 @@ SURFACE_COLOURS = np.array(
 
 
 @njit(inline=True)
-def _randint_s(rng, s, low, high):
-    """``rng.integers(low, high)`` (a scalar, int64) on the registers ``s`` of ``rng``
-    (:func:`usarteam.pcg64.begin`): ``(value, s)``. numba's ``integers`` (Lemire's rejection
-    on the buffered 32-bit stream, the 64-bit path for wider ranges) without the
-    one-element array numba allocates per scalar draw (~20 times the draw's cost)."""
-    span = high - 1 - low
-    if span < 0:
-        raise ValueError("low >= high")
-    v, s = pcg64.take_bounded(rng, s, np.uint64(span))
-    return np.int64(low) + np.int64(v), s
-
-
-@njit(inline=True)
 def _randint(rng, low, high):
-    """``rng.integers(low, high)`` (a scalar, int64): :func:`_randint_s` on its own."""
-    s = pcg64.begin(rng)
-    v, s = _randint_s(rng, s, low, high)
-    pcg64.end(rng, s)
-    return v
-
-
-@njit(inline=True)
-def _uniform_s(rng, s, low, high):
-    """``rng.uniform(low, high)`` on the registers ``s``: ``(value, s)``, numba's (and
-    numpy's) ``low + (high - low) * next_double``."""
-    d, s = pcg64.take_double(rng, s)
-    return low + (high - low) * d, s
-
-
-@njit(inline=True)
-def _uniform(rng, low, high):
-    """``rng.uniform(low, high)``: :func:`_uniform_s` on its own."""
-    s = pcg64.begin(rng)
-    v, s = _uniform_s(rng, s, low, high)
-    pcg64.end(rng, s)
-    return v
-
-
-@njit(inline=True)
-def _random(rng):
-    """``rng.random()``: ``next_double``."""
-    s = pcg64.begin(rng)
-    v, s = pcg64.take_double(rng, s)
-    pcg64.end(rng, s)
-    return v
-
-
-@njit(inline=True)
-def _permutation_s(rng, s, x):
-    """``rng.permutation(x)`` of a 1-d array on the registers ``s``: ``(permuted copy,
-    s)``, numba's (and numpy's) shuffle: from the last index down, a swap with an index
-    drawn by ``random_interval``."""
-    out = x.copy()
-    for i in range(out.shape[0] - 1, 0, -1):
-        j, s = pcg64.take_interval(rng, s, np.uint64(i))
-        j = np.intp(j)
-        if i == j:
-            continue
-        tmp = out[j]
-        out[j] = out[i]
-        out[i] = tmp
-    return out, s
+    """``rng.integers(low, high)`` (a scalar): numba's ``integers`` on its 32-bit path
+    (Lemire's rejection on the buffered 32-bit stream) without the one-element array numba
+    allocates per scalar draw (~20 times the draw's cost); wider ranges go to numba's."""
+    span = high - 1 - low
+    if span == 0:
+        return np.int64(low)
+    if 0 < span < 0xFFFFFFFF:
+        return np.int64(low) + np.int64(
+            buffered_bounded_lemire_uint32(rng.bit_generator, np.uint32(span))
+        )
+    return np.int64(rng.integers(low, high))
 
 
 @njit
@@ -176,7 +126,6 @@ def render_object_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
-    s = pcg64.begin(rng)
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
     z = np.empty((hp, wp), dtype=np.float64)
@@ -189,8 +138,7 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 rise = consts[0] * (z[i, j] + 0.5) * consts[2]
-                u, s = _uniform_s(rng, s, -0.01, 0.01)
-                v = consts[3] + rise + u
+                v = consts[3] + rise + rng.uniform(-0.01, 0.01)
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
         base, noise = 0, 14
@@ -199,34 +147,30 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 rise = consts[1] * (z[i, j] + 0.5) * consts[2]
-                u, s = _uniform_s(rng, s, -0.04, 0.04)
-                v = consts[6] + rise + u
+                v = consts[6] + rise + rng.uniform(-0.04, 0.04)
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
     elif kind == _KIND_WALL:  # wall segment
         for i in range(hp):
             for j in range(wp):
-                u, s = _uniform_s(rng, s, -0.02, 0.0)
-                z[i, j] = height_m + u
+                z[i, j] = height_m + rng.uniform(-0.02, 0.0)
         base, noise = 2, 6
     else:  # furniture (_KIND_FURN)
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
-        base, s = _randint_s(rng, s, 0, colours.shape[0] - 3)
-        base += 3
+        base = 3 + _randint(rng, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
     # The reference's batch of colour deltas, drawn one by one in its (C) order.
     for i in range(hp):
         for j in range(wp):
-            delta, s = _randint_s(rng, s, -noise, noise + 1)
+            delta = _randint(rng, -noise, noise + 1)
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
                 for ch in range(3):
                     albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
-    pcg64.end(rng, s)
 
 
 @njit(inline=True)
@@ -422,7 +366,7 @@ def rubble_kernel(
     for _ in range(80):
         if n_covered >= nc_target:
             break
-        u = _random(rng)  # rng.choice(3, p=weights): one uniform against the cdf
+        u = rng.random()  # rng.choice(3, p=weights): one uniform against the cdf
         pick = 0
         for k in range(nc_cdf.shape[0]):
             if nc_cdf[k] <= u:
@@ -431,22 +375,22 @@ def rubble_kernel(
         if kind == _KIND_NC:
             h = _randint(rng, 2, 5)
             w = _randint(rng, 2, 5)
-            height_m = _uniform(rng, 0.6, 1.4)
+            height_m = rng.uniform(0.6, 1.4)
         elif kind == _KIND_WALL:
             length = _randint(rng, 2, 7)
-            if _random(rng) < 0.5:
+            if rng.random() < 0.5:
                 h, w = 1, length
             else:
                 h, w = length, 1
-            height_m = _uniform(rng, 1.0, 2.0)
+            height_m = rng.uniform(1.0, 2.0)
         else:
             a = _randint(rng, 1, 3)
             b = _randint(rng, 2, 5)
-            if _random(rng) < 0.5:
+            if rng.random() < 0.5:
                 h, w = a, b
             else:
                 h, w = b, a
-            height_m = _uniform(rng, 0.5, 0.9)
+            height_m = rng.uniform(0.5, 0.9)
         if h > n_rows or w > n_cols or n_covered + h * w > target:
             continue
         r = _randint(rng, 0, n_rows - h + 1)
@@ -509,7 +453,7 @@ def rubble_kernel(
         c = _randint(rng, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
-        height_m = _uniform(rng, 0.12, 0.30)
+        height_m = rng.uniform(0.12, 0.30)
         n_out = _add(
             rng,
             heightmap_m,
@@ -561,22 +505,19 @@ def render_victim_kernel(
     for k in range(n):
         if part[k] == 1:
             n_skin += 1
-    s = pcg64.begin(rng)
-    skin_scale, s = _uniform_s(rng, s, 0.85, 1.04)
-    cloth, s = _randint_s(rng, s, 0, cloth_rgbs.shape[0])
+    skin_scale = rng.uniform(0.85, 1.04)
+    cloth = _randint(rng, 0, cloth_rgbs.shape[0])
     # The reference's batches of colour deltas ([skin samples, 3], then [cloth samples,
     # 3]), drawn one by one in their (C) order.
     for k in range(n):
         if part[k] == 1:
             for ch in range(3):
-                delta, s = _randint_s(rng, s, -5, 6)
-                v = np.rint(skin_rgb[ch] * skin_scale) + delta
+                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(rng, -5, 6)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
     for k in range(n):
         if part[k] != 1:
             for ch in range(3):
-                delta, s = _randint_s(rng, s, -6, 7)
-                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + delta
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(rng, -6, 7)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
     skin_idx = np.empty(n_skin, dtype=np.int64)
     j = 0
@@ -584,19 +525,17 @@ def render_victim_kernel(
         if part[k] == 1:
             skin_idx[j] = k
             j += 1
-    covered, s = _permutation_s(rng, s, skin_idx)
-    covered = covered[:n_cover]
+    covered = rng.permutation(skin_idx)[:n_cover]
     keep = part == 1
     if covered.shape[0] > 0:
         for c in covered:
             heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
         for i in range(covered.shape[0]):  # the batch of greys, drawn one by one
             c = covered[i]
-            grey, s = _randint_s(rng, s, -14, 15)
+            grey = _randint(rng, -14, 15)
             for ch in range(3):
                 albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey, 0), 255)
             keep[c] = False
-    pcg64.end(rng, s)
     m = 0
     for k in range(n):
         if keep[k]:
@@ -634,12 +573,7 @@ def render_unit_piles_kernel(
 ) -> None:
     """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
     k = cells.shape[0]
-    s = pcg64.begin(rng)
-    noise = np.empty((k, p, p), dtype=np.float64)  # rng.uniform(-0.01, 0.01, size=(k, p, p))
-    for n in range(k):
-        for i in range(p):
-            for j in range(p):
-                noise[n, i, j], s = _uniform_s(rng, s, -0.01, 0.01)
+    noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
     # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order.
     for n in range(k):
         cap = max(heights_m[n], consts[5])
@@ -651,12 +585,11 @@ def render_unit_piles_kernel(
                 v = consts[3] + rise + noise[n, i, j]
                 v = math.ceil(v / consts[4]) * consts[4]
                 v = min(v, cap)
-                delta, s = _randint_s(rng, s, -14, 15)
+                delta = _randint(rng, -14, 15)
                 if v >= heightmap_m[r0 + i, c0 + j]:
                     heightmap_m[r0 + i, c0 + j] = v
                     for ch in range(3):
                         albedo[r0 + i, c0 + j, ch] = min(max(colours[0, ch] + delta, 0), 255)
-    pcg64.end(rng, s)
 
 
 @njit
@@ -786,13 +719,11 @@ def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int)
     one batch of ``integers(-noise, noise + 1)`` in C order (drawn one by one), each
     sample's colour looked up."""
     h, w = albedo.shape[0], albedo.shape[1]
-    s = pcg64.begin(rng)
     for i in range(h):
         for j in range(w):
-            k, s = _randint_s(rng, s, -noise, noise + 1)
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
-                albedo[i, j, ch] = levels[k + noise, ch]
-    pcg64.end(rng, s)
+                albedo[i, j, ch] = levels[k, ch]
 
 
 @njit
@@ -990,12 +921,9 @@ def place_victims_kernel(
             return placed
         ok = False
         for _try in range(40):
-            s = pcg64.begin(rng)
-            pick, s = _randint_s(rng, s, 0, n_cand)
-            h, s = _randint_s(rng, s, 0, headings.shape[0])
-            k_cover, s = _randint_s(rng, s, 0, max_cover + 1)
-            pcg64.end(rng, s)
-            r, c = divmod(cand[pick], cols)
+            r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+            h = _randint(rng, 0, headings.shape[0])
+            k_cover = _randint(rng, 0, max_cover + 1)
             heading, dr, dc = headings[h, 0], headings[h, 1], headings[h, 2]
             fr, fc = r - dr, c - dc
             if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
@@ -1180,33 +1108,28 @@ def place_distractors_kernel(
                     n_cand += 1
         if n_cand == 0:
             continue
-        s = pcg64.begin(rng)
-        pick, s = _randint_s(rng, s, 0, n_cand)
-        r, c = divmod(cand[pick], cols)
-        kind, s = _randint_s(rng, s, 0, 2)
+        r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
+        kind = _randint(rng, 0, 2)
         if kind == 0:
-            u, s = pcg64.take_double(rng, s)
-            if u < 0.5:
+            if rng.random() < 0.5:
                 h, w = sizes[0], sizes[1]
             else:
                 h, w = sizes[1], sizes[0]
         else:
             h, w = sizes[2], sizes[2]
-        oy, s = _randint_s(rng, s, 0, p - h + 1)
-        ox, s = _randint_s(rng, s, 0, p - w + 1)
+        oy = _randint(rng, 0, p - h + 1)
+        ox = _randint(rng, 0, p - w + 1)
         y0 = (row0 + r) * p + oy
         x0 = (col0 + c) * p + ox
         for i in range(h):
             for j in range(w):
                 heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
-        scale, s = _uniform_s(rng, s, 0.92, 1.05)
+        scale = rng.uniform(0.92, 1.05)
         for i in range(h):  # the batch of deltas [h, w, 3], drawn one by one in C order
             for j in range(w):
                 for ch in range(3):
-                    delta, s = _randint_s(rng, s, -6, 7)
-                    v = np.rint(colours[kind, ch] * scale) + delta
+                    v = np.rint(colours[kind, ch] * scale) + _randint(rng, -6, 7)
                     albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
-        pcg64.end(rng, s)
         out[placed, 0] = r
         out[placed, 1] = c
         out[placed, 2] = kind
@@ -1239,10 +1162,8 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
         mask |= mask >> np.uint64(s)
     empty = np.uint64(0xFFFFFFFFFFFFFFFF)
     hash_set = np.full(np.int64(mask) + 1, empty, dtype=np.uint64)
-    s = pcg64.begin(rng)
     for j in range(pop - size, pop):
-        v, s = _randint_s(rng, s, 0, j + 1)
-        val = np.uint64(v)
+        val = np.uint64(_randint(rng, 0, j + 1))
         loc = val & mask
         while hash_set[loc] != empty and hash_set[loc] != val:
             loc = (loc + np.uint64(1)) & mask
@@ -1256,11 +1177,10 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
             hash_set[loc] = np.uint64(j)
             out[j - pop + size] = j
     for i in range(size - 1, 0, -1):  # numpy's _shuffle_int(size, 1, ...)
-        k, s = _randint_s(rng, s, 0, i + 1)
+        k = _randint(rng, 0, i + 1)
         t = out[k]
         out[k] = out[i]
         out[i] = t
-    pcg64.end(rng, s)
 
 
 @njit
@@ -1343,11 +1263,7 @@ def rubble_all_kernel(
         pick = np.empty(left, dtype=np.int64)
         _choice_no_replace(rng, n_free, left, pick)
         flat = np.sort(free[pick])
-        caps = np.empty(left, dtype=np.float64)  # rng.uniform(0.12, 0.30, size=left)
-        s = pcg64.begin(rng)
-        for q in range(left):
-            caps[q], s = _uniform_s(rng, s, 0.12, 0.30)
-        pcg64.end(rng, s)
+        caps = rng.uniform(0.12, 0.30, size=left)
         cells = np.empty((left, 2), dtype=np.int64)
         for q in range(left):
             r, c = divmod(flat[q], n_cols)
@@ -1436,14 +1352,12 @@ def rubble_all_kernel(
 @njit(inline=True)
 def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
     """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
-    s = pcg64.begin(rng)
     for i in range(r1 - r0):  # the batch of deltas, drawn one by one in C order
         for j in range(c1 - c0):
             heightmap_m[r0 + i, c0 + j] = 0.0
-            k, s = _randint_s(rng, s, -noise, noise + 1)
+            k = _randint(rng, -noise, noise + 1) + noise
             for ch in range(3):
-                albedo[r0 + i, c0 + j, ch] = levels[k + noise, ch]
-    pcg64.end(rng, s)
+                albedo[r0 + i, c0 + j, ch] = levels[k, ch]
 
 
 @njit
@@ -1510,7 +1424,7 @@ def doorways_kernel(
     for i in range(n - 1):
         if rects[i, 0] != rects[i + 1, 0] or rects[i, 3] + 1 != rects[i + 1, 1]:
             continue
-        if _random(rng) >= side_door_prob:
+        if rng.random() >= side_door_prob:
             continue
         r = _randint(rng, rects[i, 0] + 1, rects[i, 2] - width)
         col = rects[i, 3]
@@ -1590,7 +1504,7 @@ def furnish_kernel(
         keep_clear[:] = entries
         occupied[:] = False
         target = _randint(rng, lo_n, hi_n + 1)
-        nc_target = np.int64(np.rint(target * _uniform(rng, nc_share[0], nc_share[1])))
+        nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
         r_geometry[3], r_geometry[4] = target, nc_target
         k = rubble_all_kernel(
             rng,
