@@ -18,8 +18,11 @@ numpy/Python reference, in one compiled pass (see :mod:`usarteam.scene.jit`).
 numba's ``numpy.random.Generator`` support runs numpy's own algorithms (Lemire's bounded
 integers on the buffered 32-bit stream, ``uniform`` as ``low + (high - low) * next_double``,
 ``random``, ``permutation``) on the generator's bit generator, so the kernels and the Python
-code draw from one generator in turn. Comparisons and arithmetic keep numpy's types (float32
-where numpy computes in float32, e.g. the cover raise and the cell means).
+code draw from one generator in turn. The scalar draws in loops (:func:`_randint`,
+:func:`_uniform`, ``next_double``) take the bit generator (``rng.bit_generator``, read once
+per kernel), not the ``Generator``, whose reference count each use would update.
+Comparisons and arithmetic keep numpy's types (float32 where numpy computes in float32, e.g.
+the cover raise and the cell means).
 """
 
 from __future__ import annotations
@@ -32,10 +35,15 @@ from usarteam.scene import render
 from usarteam.scene.cells import ObjectKind
 from usarteam.scene.jit import njit
 
-try:  # numba's bounded draw on the 32-bit stream (the kernels run only with numba)
-    from numba.np.random.random_methods import buffered_bounded_lemire_uint32
+try:  # numba's bounded draws and bit generator words (the kernels run only with numba)
+    from numba.np.random.generator_core import next_double, next_uint32, next_uint64
+    from numba.np.random.random_methods import (
+        bounded_lemire_uint64,
+        buffered_bounded_lemire_uint32,
+    )
 except ImportError:  # pragma: no cover - without numba the numpy references run
-    buffered_bounded_lemire_uint32 = None
+    next_double = next_uint32 = next_uint64 = None
+    bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = None
 
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
@@ -69,18 +77,32 @@ SURFACE_COLOURS = np.array(
 
 
 @njit(inline=True)
-def _randint(rng, low, high):
-    """``rng.integers(low, high)`` (a scalar): numba's ``integers`` on its 32-bit path
-    (Lemire's rejection on the buffered 32-bit stream) without the one-element array numba
-    allocates per scalar draw (~20 times the draw's cost); wider ranges go to numba's."""
-    span = high - 1 - low
+def _randint(bg, low, high):
+    """``rng.integers(low, high)`` (a scalar ``int64``) from ``bg = rng.bit_generator``:
+    numpy's bounded draw (Lemire's rejection on the buffered 32-bit stream below a span of
+    2^32 - 1, else its 64-bit paths), without the one-element array numba allocates per
+    scalar draw (~20 times the draw's cost). The kernels draw from the bit generator, not
+    the ``Generator``: a ``Generator`` carries a reference count, which every inlined or
+    called use in a loop increments and decrements (two atomic operations per draw)."""
+    if high <= low:
+        raise ValueError("high <= low")
+    span = np.uint64(high - 1 - low)
     if span == 0:
         return np.int64(low)
-    if 0 < span < 0xFFFFFFFF:
-        return np.int64(low) + np.int64(
-            buffered_bounded_lemire_uint32(rng.bit_generator, np.uint32(span))
-        )
-    return np.int64(rng.integers(low, high))
+    if span < 0xFFFFFFFF:
+        return np.int64(low) + np.int64(buffered_bounded_lemire_uint32(bg, np.uint32(span)))
+    if span == 0xFFFFFFFF:
+        return np.int64(np.uint64(low) + np.uint64(next_uint32(bg)))
+    if span == 0xFFFFFFFFFFFFFFFF:
+        return np.int64(np.uint64(low) + next_uint64(bg))
+    return np.int64(np.uint64(low) + bounded_lemire_uint64(bg, span))
+
+
+@njit(inline=True)
+def _uniform(bg, low, high):
+    """``rng.uniform(low, high)`` (a scalar) from ``bg = rng.bit_generator``: numba's and
+    numpy's ``low + (high - low) * next_double``."""
+    return low + (high - low) * next_double(bg)
 
 
 @njit
@@ -126,6 +148,7 @@ def render_object_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    bg = rng.bit_generator
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
     z = np.empty((hp, wp), dtype=np.float64)
@@ -138,7 +161,7 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 rise = consts[0] * (z[i, j] + 0.5) * consts[2]
-                v = consts[3] + rise + rng.uniform(-0.01, 0.01)
+                v = consts[3] + rise + _uniform(bg, -0.01, 0.01)
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
         base, noise = 0, 14
@@ -147,25 +170,25 @@ def render_object_kernel(
         for i in range(hp):
             for j in range(wp):
                 rise = consts[1] * (z[i, j] + 0.5) * consts[2]
-                v = consts[6] + rise + rng.uniform(-0.04, 0.04)
+                v = consts[6] + rise + _uniform(bg, -0.04, 0.04)
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
     elif kind == _KIND_WALL:  # wall segment
         for i in range(hp):
             for j in range(wp):
-                z[i, j] = height_m + rng.uniform(-0.02, 0.0)
+                z[i, j] = height_m + _uniform(bg, -0.02, 0.0)
         base, noise = 2, 6
     else:  # furniture (_KIND_FURN)
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
-        base = 3 + _randint(rng, 0, colours.shape[0] - 3)
+        base = 3 + _randint(bg, 0, colours.shape[0] - 3)
         noise = 5
     r0, c0 = row0 * p, col0 * p
     # The reference's batch of colour deltas, drawn one by one in its (C) order.
     for i in range(hp):
         for j in range(wp):
-            delta = _randint(rng, -noise, noise + 1)
+            delta = _randint(bg, -noise, noise + 1)
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
@@ -351,6 +374,7 @@ def rubble_kernel(
 ) -> int:
     """Steps (c) and (d) of ``_place_rubble`` (see its reference code); returns the number of
     objects written to ``out_cells`` (``kind, row0, col0, row1, col1``) and ``out_heights``."""
+    bg = rng.bit_generator
     n_rows, n_cols = covered.shape
     n_covered = 0
     for i in range(n_rows):
@@ -366,35 +390,35 @@ def rubble_kernel(
     for _ in range(80):
         if n_covered >= nc_target:
             break
-        u = rng.random()  # rng.choice(3, p=weights): one uniform against the cdf
+        u = next_double(bg)  # rng.choice(3, p=weights): one uniform against the cdf
         pick = 0
         for k in range(nc_cdf.shape[0]):
             if nc_cdf[k] <= u:
                 pick = k + 1
         kind = nc_kinds[pick]
         if kind == _KIND_NC:
-            h = _randint(rng, 2, 5)
-            w = _randint(rng, 2, 5)
-            height_m = rng.uniform(0.6, 1.4)
+            h = _randint(bg, 2, 5)
+            w = _randint(bg, 2, 5)
+            height_m = _uniform(bg, 0.6, 1.4)
         elif kind == _KIND_WALL:
-            length = _randint(rng, 2, 7)
-            if rng.random() < 0.5:
+            length = _randint(bg, 2, 7)
+            if next_double(bg) < 0.5:
                 h, w = 1, length
             else:
                 h, w = length, 1
-            height_m = rng.uniform(1.0, 2.0)
+            height_m = _uniform(bg, 1.0, 2.0)
         else:
-            a = _randint(rng, 1, 3)
-            b = _randint(rng, 2, 5)
-            if rng.random() < 0.5:
+            a = _randint(bg, 1, 3)
+            b = _randint(bg, 2, 5)
+            if next_double(bg) < 0.5:
                 h, w = a, b
             else:
                 h, w = b, a
-            height_m = rng.uniform(0.5, 0.9)
+            height_m = _uniform(bg, 0.5, 0.9)
         if h > n_rows or w > n_cols or n_covered + h * w > target:
             continue
-        r = _randint(rng, 0, n_rows - h + 1)
-        c = _randint(rng, 0, n_cols - w + 1)
+        r = _randint(bg, 0, n_rows - h + 1)
+        c = _randint(bg, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
         # The reference's test: every free cell still 4-connected to a hall entry with the
@@ -445,15 +469,15 @@ def rubble_kernel(
         left = target - n_covered
         if left < 4:
             break
-        h = _randint(rng, 1, 4)
-        w = _randint(rng, 1, 5)
+        h = _randint(bg, 1, 4)
+        w = _randint(bg, 1, 5)
         if h > n_rows or w > n_cols or h * w > left:
             continue
-        r = _randint(rng, 0, n_rows - h + 1)
-        c = _randint(rng, 0, n_cols - w + 1)
+        r = _randint(bg, 0, n_rows - h + 1)
+        c = _randint(bg, 0, n_cols - w + 1)
         if not _box_free(covered, keep_clear, r, c, h, w):
             continue
-        height_m = rng.uniform(0.12, 0.30)
+        height_m = _uniform(bg, 0.12, 0.30)
         n_out = _add(
             rng,
             heightmap_m,
@@ -497,6 +521,7 @@ def render_victim_kernel(
 ) -> int:
     """:func:`usarteam.scene.render.render_victim` on the body's samples (its draws, its
     writes); the visible skin samples' indices go to ``visible``, their number is returned."""
+    bg = rng.bit_generator
     n = py.shape[0]
     for k in range(n):
         b = np.float64(heightmap_m[py[k], px[k]])
@@ -505,19 +530,19 @@ def render_victim_kernel(
     for k in range(n):
         if part[k] == 1:
             n_skin += 1
-    skin_scale = rng.uniform(0.85, 1.04)
-    cloth = _randint(rng, 0, cloth_rgbs.shape[0])
+    skin_scale = _uniform(bg, 0.85, 1.04)
+    cloth = _randint(bg, 0, cloth_rgbs.shape[0])
     # The reference's batches of colour deltas ([skin samples, 3], then [cloth samples,
     # 3]), drawn one by one in their (C) order.
     for k in range(n):
         if part[k] == 1:
             for ch in range(3):
-                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(rng, -5, 6)
+                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(bg, -5, 6)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
     for k in range(n):
         if part[k] != 1:
             for ch in range(3):
-                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(rng, -6, 7)
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(bg, -6, 7)
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
     skin_idx = np.empty(n_skin, dtype=np.int64)
     j = 0
@@ -532,7 +557,7 @@ def render_victim_kernel(
             heightmap_m[py[c], px[c]] = heightmap_m[py[c], px[c]] + cover_raise_m
         for i in range(covered.shape[0]):  # the batch of greys, drawn one by one
             c = covered[i]
-            grey = _randint(rng, -14, 15)
+            grey = _randint(bg, -14, 15)
             for ch in range(3):
                 albedo[py[c], px[c], ch] = min(max(concrete_rgb[ch] + grey, 0), 255)
             keep[c] = False
@@ -572,6 +597,7 @@ def render_unit_piles_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_unit_piles` (its draws, its writes)."""
+    bg = rng.bit_generator
     k = cells.shape[0]
     noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
     # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order.
@@ -585,7 +611,7 @@ def render_unit_piles_kernel(
                 v = consts[3] + rise + noise[n, i, j]
                 v = math.ceil(v / consts[4]) * consts[4]
                 v = min(v, cap)
-                delta = _randint(rng, -14, 15)
+                delta = _randint(bg, -14, 15)
                 if v >= heightmap_m[r0 + i, c0 + j]:
                     heightmap_m[r0 + i, c0 + j] = v
                     for ch in range(3):
@@ -718,10 +744,11 @@ def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int)
     """:func:`usarteam.scene.render._grey_texture` written into ``albedo [h, w, 3]`` (a view):
     one batch of ``integers(-noise, noise + 1)`` in C order (drawn one by one), each
     sample's colour looked up."""
+    bg = rng.bit_generator
     h, w = albedo.shape[0], albedo.shape[1]
     for i in range(h):
         for j in range(w):
-            k = _randint(rng, -noise, noise + 1) + noise
+            k = _randint(bg, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
 
@@ -879,6 +906,7 @@ def place_victims_kernel(
     back with the samples when the try fails; afterwards it holds the classes with the
     victims placed.
     """
+    bg = rng.bit_generator
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
     n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
@@ -921,9 +949,9 @@ def place_victims_kernel(
             return placed
         ok = False
         for _try in range(40):
-            r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
-            h = _randint(rng, 0, headings.shape[0])
-            k_cover = _randint(rng, 0, max_cover + 1)
+            r, c = divmod(cand[_randint(bg, 0, n_cand)], cols)
+            h = _randint(bg, 0, headings.shape[0])
+            k_cover = _randint(bg, 0, max_cover + 1)
             heading, dr, dc = headings[h, 0], headings[h, 1], headings[h, 2]
             fr, fc = r - dr, c - dc
             if not (0 <= fr < rows and 0 <= fc < cols) or not free[fr, fc]:
@@ -1078,6 +1106,7 @@ def place_distractors_kernel(
     ``out``; returns how many were placed. ``terrain`` (``uint8 [rows, cols]``) holds the
     sub-scene's classes as its samples stand (``fit_terrain``: fitted first), then of the
     one cell each distractor changes."""
+    bg = rng.bit_generator
     row0, col0, row1, col1, p = geometry[0], geometry[1], geometry[2], geometry[3], geometry[4]
     rows, cols = row1 - row0, col1 - col0
     n = p * p
@@ -1108,27 +1137,27 @@ def place_distractors_kernel(
                     n_cand += 1
         if n_cand == 0:
             continue
-        r, c = divmod(cand[_randint(rng, 0, n_cand)], cols)
-        kind = _randint(rng, 0, 2)
+        r, c = divmod(cand[_randint(bg, 0, n_cand)], cols)
+        kind = _randint(bg, 0, 2)
         if kind == 0:
-            if rng.random() < 0.5:
+            if next_double(bg) < 0.5:
                 h, w = sizes[0], sizes[1]
             else:
                 h, w = sizes[1], sizes[0]
         else:
             h, w = sizes[2], sizes[2]
-        oy = _randint(rng, 0, p - h + 1)
-        ox = _randint(rng, 0, p - w + 1)
+        oy = _randint(bg, 0, p - h + 1)
+        ox = _randint(bg, 0, p - w + 1)
         y0 = (row0 + r) * p + oy
         x0 = (col0 + c) * p + ox
         for i in range(h):
             for j in range(w):
                 heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
-        scale = rng.uniform(0.92, 1.05)
+        scale = _uniform(bg, 0.92, 1.05)
         for i in range(h):  # the batch of deltas [h, w, 3], drawn one by one in C order
             for j in range(w):
                 for ch in range(3):
-                    v = np.rint(colours[kind, ch] * scale) + _randint(rng, -6, 7)
+                    v = np.rint(colours[kind, ch] * scale) + _randint(bg, -6, 7)
                     albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
         out[placed, 0] = r
         out[placed, 1] = c
@@ -1156,6 +1185,7 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
     """``rng.choice(pop, size, replace=False)`` into ``out[:size]`` (numpy's algorithm for
     ``pop <= 10000``: Floyd's sampling through a linear-probing hash set, then a shuffle of
     the sample; the same draws)."""
+    bg = rng.bit_generator
     set_size = np.uint64(1.2 * size)
     mask = set_size
     for s in (1, 2, 4, 8, 16, 32):
@@ -1163,7 +1193,7 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
     empty = np.uint64(0xFFFFFFFFFFFFFFFF)
     hash_set = np.full(np.int64(mask) + 1, empty, dtype=np.uint64)
     for j in range(pop - size, pop):
-        val = np.uint64(_randint(rng, 0, j + 1))
+        val = np.uint64(_randint(bg, 0, j + 1))
         loc = val & mask
         while hash_set[loc] != empty and hash_set[loc] != val:
             loc = (loc + np.uint64(1)) & mask
@@ -1177,7 +1207,7 @@ def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
             hash_set[loc] = np.uint64(j)
             out[j - pop + size] = j
     for i in range(size - 1, 0, -1):  # numpy's _shuffle_int(size, 1, ...)
-        k = _randint(rng, 0, i + 1)
+        k = _randint(bg, 0, i + 1)
         t = out[k]
         out[k] = out[i]
         out[i] = t
@@ -1350,12 +1380,12 @@ def rubble_all_kernel(
 
 
 @njit(inline=True)
-def _floor_box(rng, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
+def _floor_box(bg, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
     """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
     for i in range(r1 - r0):  # the batch of deltas, drawn one by one in C order
         for j in range(c1 - c0):
             heightmap_m[r0 + i, c0 + j] = 0.0
-            k = _randint(rng, -noise, noise + 1) + noise
+            k = _randint(bg, -noise, noise + 1) + noise
             for ch in range(3):
                 albedo[r0 + i, c0 + j, ch] = levels[k, ch]
 
@@ -1368,9 +1398,10 @@ def carve_kernel(
     and the floor textures; the region ids are written by the caller): ``boxes`` ``int64
     [k, 5]`` sample rows and cols ``r0, r1, c0, c1`` and the texture ``levels`` index (``[2,
     13, 3]``: sub-scene floor, hall floor)."""
+    bg = rng.bit_generator
     for b in range(boxes.shape[0]):
         _floor_box(
-            rng,
+            bg,
             heightmap_m,
             albedo,
             boxes[b, 0],
@@ -1401,15 +1432,16 @@ def doorways_kernel(
     hall, then one between row neighbours with probability ``side_door_prob``. Writes
     ``(sub-scene, first cell row, first cell col, horizontal)`` per doorway to ``out`` and
     returns their number."""
+    bg = rng.bit_generator
     k = 0
     n = rects.shape[0]
     for i in range(n):
         row0, col0, row1, col1 = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
         wall_row = row1 if row1 == hall_row0 - 1 else row0 - 1
-        c = _randint(rng, col0 + 1, col1 - width)
+        c = _randint(bg, col0 + 1, col1 - width)
         for j in range(width):
             _floor_box(
-                rng,
+                bg,
                 heightmap_m,
                 albedo,
                 wall_row * p,
@@ -1424,13 +1456,13 @@ def doorways_kernel(
     for i in range(n - 1):
         if rects[i, 0] != rects[i + 1, 0] or rects[i, 3] + 1 != rects[i + 1, 1]:
             continue
-        if rng.random() >= side_door_prob:
+        if next_double(bg) >= side_door_prob:
             continue
-        r = _randint(rng, rects[i, 0] + 1, rects[i, 2] - width)
+        r = _randint(bg, rects[i, 0] + 1, rects[i, 2] - width)
         col = rects[i, 3]
         for j in range(width):
             _floor_box(
-                rng,
+                bg,
                 heightmap_m,
                 albedo,
                 (r + j) * p,
@@ -1474,6 +1506,7 @@ def furnish_kernel(
     writes the records of the last attempt, ``counts`` ``[objects, victims, distractors,
     covered cells]`` and the sub-scene's ground-truth classes (``out_terrain`` ``uint8
     [rows, cols]``) and returns True; False when every attempt failed."""
+    bg = rng.bit_generator
     nc_cdf, nc_kinds, consts, colours, fit, thresholds, views = tables[:7]
     headings, templates, t_hz, victim_colours, sizes, d_colours, d_heights = tables[7:]
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
@@ -1503,8 +1536,8 @@ def furnish_kernel(
         blocked[:] = False
         keep_clear[:] = entries
         occupied[:] = False
-        target = _randint(rng, lo_n, hi_n + 1)
-        nc_target = np.int64(np.rint(target * rng.uniform(nc_share[0], nc_share[1])))
+        target = _randint(bg, lo_n, hi_n + 1)
+        nc_target = np.int64(np.rint(target * _uniform(bg, nc_share[0], nc_share[1])))
         r_geometry[3], r_geometry[4] = target, nc_target
         k = rubble_all_kernel(
             rng,
@@ -1536,7 +1569,7 @@ def furnish_kernel(
                     n_covered += 1
         if n_covered > hi_n:
             continue
-        n_victims = _randint(rng, v_lo, v_hi + 1)
+        n_victims = _randint(bg, v_lo, v_hi + 1)
         placed = place_victims_kernel(
             rng,
             heightmap_m,
@@ -1560,7 +1593,7 @@ def furnish_kernel(
         )
         if placed != n_victims:
             continue
-        n_distractors = _randint(rng, d_lo, d_hi + 1)
+        n_distractors = _randint(bg, d_lo, d_hi + 1)
         n_d = place_distractors_kernel(
             rng,
             heightmap_m,
