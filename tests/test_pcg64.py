@@ -58,7 +58,32 @@ def _kernels() -> dict:
             x[i], x[j] = x[j], x[i]
         pcg64.store(st, s)
 
+    @numba.njit
+    def chained(st, m1, mk, k, n):
+        """The first ``n`` 64-bit words after ``st`` from ``k`` interleaved chains, each
+        jumping ``k`` steps at a time (``m1``, ``mk``: the multipliers of 1 and ``k`` steps)."""
+        out = np.empty(n, dtype=np.uint64)
+        ih, il = st[2], st[3]
+        one_h, one_l = pcg64.increment_sum(ih, il, 1)
+        add_h, add_l = pcg64.increment_sum(ih, il, k)
+        sh, sl = st[0], st[1]
+        for c in range(k):
+            sh, sl = pcg64.jump(sh, sl, m1[0], m1[1], one_h, one_l)
+            ch, cl = sh, sl
+            for i in range(c, n, k):
+                out[i] = pcg64.output(ch, cl)
+                ch, cl = pcg64.jump(ch, cl, mk[0], mk[1], add_h, add_l)
+        return out
+
+    @numba.njit
+    def jumped(st, mk, k):
+        """The state ``k`` steps on from ``st`` in one jump: ``(hi, lo)``."""
+        add_h, add_l = pcg64.increment_sum(st[2], st[3], k)
+        return pcg64.jump(st[0], st[1], mk[0], mk[1], add_h, add_l)
+
     return {
+        "chained": chained,
+        "jumped": jumped,
         "words64": words64,
         "words32": words32,
         "doubles": doubles,
@@ -135,6 +160,23 @@ def test_interval_shuffles_as_numpys(k: dict) -> None:
         back = np.random.default_rng()
         pcg64.restore(back, st)
         assert back.bit_generator.state == rng.bit_generator.state
+
+
+def test_jumps_give_the_words_of_the_steps_they_skip(k: dict) -> None:
+    """:func:`pcg64.jump` by ``multiplier_power(j)`` and ``increment_sum(inc, j)`` is ``j``
+    steps (``PCG64.advance``), and interleaved chains of such jumps give numpy's words."""
+    m1 = np.array(pcg64.multiplier_power(1), dtype=np.uint64)
+    assert (int(m1[0]) << 64) | int(m1[1]) == pcg64.MULTIPLIER
+    for seed in (0, 7):
+        for j in (1, 2, 4, 5):
+            mj = np.array(pcg64.multiplier_power(j), dtype=np.uint64)
+            rng = np.random.default_rng(seed)
+            st = pcg64.words(rng)
+            got = k["chained"](st, m1, mj, j, 103)
+            assert np.array_equal(got, rng.bit_generator.random_raw(103))
+            hi, lo = k["jumped"](pcg64.words(np.random.default_rng(seed)), mj, j)
+            want = np.random.PCG64(seed).advance(j).state["state"]["state"]
+            assert (int(hi) << 64) | int(lo) == want
 
 
 def test_the_words_of_another_bit_generator_are_refused() -> None:

@@ -19,6 +19,12 @@ Two forms of the state:
   of six ``uint64`` a loop threads through the draws (:func:`load` from the words,
   :func:`store` back): ``word, s = next32(s)``.
 
+A kernel that draws many words can step several states at once instead: :func:`jump` moves
+a state ``k`` steps on in one multiply-add (by :func:`multiplier_power` and
+:func:`increment_sum`), so ``k`` interleaved chains, each ``k`` steps at a time, give the
+states of consecutive words without the latency of one chain of steps, and :func:`output`
+is the word of a state.
+
 The draws are numpy's: :func:`next64` (``pcg64_next64``), :func:`next32` (``pcg64_next32``:
 the low half of a new 64-bit output, its high half kept for the next call),
 :func:`next_double` (``(next64 >> 11) * 2^-53``), and on them :func:`bounded` (the draw of
@@ -44,11 +50,15 @@ __all__ = [
     "bounded",
     "bounded32",
     "bounded64",
+    "increment_sum",
     "interval",
+    "jump",
     "load",
+    "multiplier_power",
     "next32",
     "next64",
     "next_double",
+    "output",
     "restore",
     "state_words",
     "store",
@@ -114,6 +124,30 @@ if _intrinsic is not None:
 
         return sig, codegen
 
+    @_intrinsic
+    def _mul_add128(
+        typingctx: Any, a_hi: Any, a_lo: Any, b_hi: Any, b_lo: Any, c_hi: Any, c_lo: Any
+    ) -> Any:
+        """``a * b + c (mod 2^128)`` on 64-bit halves: ``(hi, lo)`` (LLVM ``i128``, three
+        64-bit multiplies)."""
+        u64 = _types.uint64
+        sig = _types.UniTuple(u64, 2)(u64, u64, u64, u64, u64, u64)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            i128 = _ir.IntType(128)
+            shift = _ir.Constant(i128, 64)
+            vals = [
+                builder.zext(context.cast(builder, v, t, u64), i128)
+                for v, t in zip(args, signature.args, strict=True)
+            ]
+            a, b, c = (builder.or_(builder.shl(vals[k], shift), vals[k + 1]) for k in (0, 2, 4))
+            new = builder.add(builder.mul(a, b), c)
+            lo = builder.trunc(new, _ir.IntType(64))
+            hi = builder.trunc(builder.lshr(new, shift), _ir.IntType(64))
+            return context.make_tuple(builder, signature.return_type, (hi, lo))
+
+        return sig, codegen
+
 else:  # pragma: no cover
 
     def _lcg_step(state_hi: int, state_lo: int, inc_hi: int, inc_lo: int) -> tuple[int, int]:
@@ -125,6 +159,15 @@ else:  # pragma: no cover
     def _mul_hi64(a: int, b: int) -> np.uint64:
         """The high half of ``a * b`` in Python integers."""
         return np.uint64((int(a) * int(b)) >> 64)
+
+    def _mul_add128(
+        a_hi: int, a_lo: int, b_hi: int, b_lo: int, c_hi: int, c_lo: int
+    ) -> tuple[int, int]:
+        """``a * b + c (mod 2^128)`` in Python integers."""
+        a = (int(a_hi) << 64) | int(a_lo)
+        b = (int(b_hi) << 64) | int(b_lo)
+        new = (a * b + ((int(c_hi) << 64) | int(c_lo))) & ((1 << 128) - 1)
+        return np.uint64(new >> 64), np.uint64(new & _U64)
 
 
 _ZERO = np.uint64(0)
@@ -253,6 +296,50 @@ def interval(s: tuple, max_value: np.uint64) -> tuple:
         value, s = next64(s)
         value &= mask
     return value, s
+
+
+# ------------------------------------------------------------------ several steps at once
+
+
+def multiplier_power(k: int) -> tuple[np.uint64, np.uint64]:
+    """``MULTIPLIER ** k (mod 2^128)`` as ``(hi, lo)``: the multiplier of ``k`` steps at
+    once (:func:`jump`)."""
+    m = pow(MULTIPLIER, int(k), 1 << 128)
+    return np.uint64(m >> 64), np.uint64(m & _U64)
+
+
+@njit(inline=True)
+def increment_sum(inc_hi: np.uint64, inc_lo: np.uint64, k: int) -> tuple:
+    """The addend of ``k`` steps at once (:func:`jump`): ``inc * (M^(k-1) + ... + M + 1)``,
+    the state ``k`` steps on from zero; ``(hi, lo)``."""
+    hi, lo = _ZERO, _ZERO
+    for _ in range(k):
+        hi, lo = _lcg_step(hi, lo, inc_hi, inc_lo)
+    return hi, lo
+
+
+@njit(inline=True)
+def jump(
+    state_hi: np.uint64,
+    state_lo: np.uint64,
+    mul_hi: np.uint64,
+    mul_lo: np.uint64,
+    add_hi: np.uint64,
+    add_lo: np.uint64,
+) -> tuple:
+    """``state * mul + add (mod 2^128)``, ``(hi, lo)``: with ``mul`` of
+    :func:`multiplier_power` and ``add`` of :func:`increment_sum` for the same ``k``, the
+    state ``k`` steps on (``k = 1``: one step, as :func:`next64` takes)."""
+    return _mul_add128(mul_hi, mul_lo, state_hi, state_lo, add_hi, add_lo)
+
+
+@njit(inline=True)
+def output(state_hi: np.uint64, state_lo: np.uint64) -> np.uint64:
+    """The 64-bit word of a state (XSL-RR, as :func:`next64` returns for the state it steps
+    to): the xor of its halves rotated right by its top 6 bits."""
+    x = state_hi ^ state_lo
+    rot = state_hi >> np.uint64(58)
+    return (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
 
 
 # ------------------------------------------------------------------- hand-over with numpy

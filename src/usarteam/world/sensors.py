@@ -408,10 +408,14 @@ def _ziggurat_f32(rng: np.random.Generator, out: np.ndarray) -> np.ndarray:
 
 @functools.cache
 def _zig_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """numpy's float32 ziggurat tables ``(wi, ki, fi)``, as numba ships them."""
+    """numpy's float32 ziggurat tables, as numba ships them, for
+    :func:`_ziggurat_f32_kernel`: ``(wi2, ki, fi)``, ``wi2`` (``float32 [512]``) being ``wi``
+    then ``-wi``, indexed by a word's low 9 bits (the strip and the sign bit): the product
+    by ``-wi`` is the negated product, bit for bit."""
     from numba.np.random import _constants as zig
 
-    return zig.wi_float, zig.ki_float, zig.fi_float
+    wi2 = np.concatenate([zig.wi_float, -zig.wi_float]).astype(np.float32)
+    return wi2, zig.ki_float, zig.fi_float
 
 
 class NoiseTable:
@@ -466,32 +470,140 @@ def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
     return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
+_ZIG_CHAINS = 4
+"""Interleaved PCG64 chains of :func:`_ziggurat_f32_kernel` (a chain's step is a multiply
+whose latency one chain would wait on; four keep the multiplier busy)."""
+_ZIG_BLOCK = 256
+"""64-bit outputs (two words each) per block of :func:`_ziggurat_f32_kernel`."""
+_ZIG_MUL = tuple(pcg64.multiplier_power(k) for k in range(1, _ZIG_CHAINS + 1))
+_U32_LO = np.uint64(0xFFFFFFFF)
+
+
 @jit.njit
 def _ziggurat_f32_kernel(
-    st: np.ndarray, out: np.ndarray, wi: np.ndarray, ki: np.ndarray, fi: np.ndarray
+    st: np.ndarray, out: np.ndarray, wi2: np.ndarray, ki: np.ndarray, fi: np.ndarray
 ) -> None:
     """Fill ``out`` as numpy's ``random_standard_normal_f`` does, drawing 32-bit words from
-    the PCG64 words ``st`` (:mod:`usarteam.pcg64`, updated), held in registers while it runs."""
+    the PCG64 words ``st`` (:mod:`usarteam.pcg64`, updated: the state after the last word
+    used); ``(wi2, ki, fi)`` are :func:`_zig_tables`.
+
+    The words come in blocks: a block's first word is a buffered high half if ``st`` holds
+    one, then the outputs of :data:`_ZIG_BLOCK` states (fewer near the end of ``out``),
+    from four chains that jump four steps at a time (:func:`usarteam.pcg64.jump`), so the
+    steps do not wait on each other. Each word is an attempt (a strip, a sign, 23 bits);
+    about 1.5 % are rejected and take the next words of the stream as their uniforms
+    (numpy's tail and wedge), from the block while it lasts and past its end from the state
+    at its end, in order. When ``out`` is full inside a block, the state is rebuilt from the
+    block's start and the number of words used."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
-    s = pcg64.load(st)
-    for i in range(out.shape[0]):
+    u9 = np.uint32(9)
+    m8 = np.uint32(0xFF)
+    m9 = np.uint32(0x1FF)
+    zero = np.uint64(0)
+    s32 = np.uint64(32)
+    nout = out.shape[0]
+    ih, il = st[2], st[3]
+    # The addends of 1..4 steps at once, kept in an array: held in registers they would
+    # crowd the attempt loop's registers out.
+    add = np.empty(2 * _ZIG_CHAINS, np.uint64)
+    for k in range(_ZIG_CHAINS):
+        add[2 * k], add[2 * k + 1] = pcg64.increment_sum(ih, il, k + 1)
+    w = np.empty(2 * _ZIG_BLOCK + 1, np.uint32)
+    se = np.empty(pcg64.N_WORDS, np.uint64)  # the state at the block's end, then past it
+    se[2] = ih
+    se[3] = il
+    n = 0
+    while n < nout:
+        need = nout - n  # words: about need * 1.03 (the rejections and their uniforms)
+        n_out = min(_ZIG_BLOCK, ((need + (need >> 4) + 2) // 2 + 3) // 4 * 4)
+        sh, sl = st[0], st[1]
+        off = 0
+        if st[4] != zero:
+            w[0] = np.uint32(st[5])
+            off = 1
+        h0, l0 = pcg64.jump(sh, sl, _ZIG_MUL[0][0], _ZIG_MUL[0][1], add[0], add[1])
+        h1, l1 = pcg64.jump(sh, sl, _ZIG_MUL[1][0], _ZIG_MUL[1][1], add[2], add[3])
+        h2, l2 = pcg64.jump(sh, sl, _ZIG_MUL[2][0], _ZIG_MUL[2][1], add[4], add[5])
+        h3, l3 = pcg64.jump(sh, sl, _ZIG_MUL[3][0], _ZIG_MUL[3][1], add[6], add[7])
+        m4h, m4l = _ZIG_MUL[3]
+        a4h, a4l = add[6], add[7]
+        for t in range(n_out // 4):
+            p = off + 8 * t
+            v = pcg64.output(h0, l0)
+            w[p] = np.uint32(v & _U32_LO)
+            w[p + 1] = np.uint32(v >> s32)
+            v = pcg64.output(h1, l1)
+            w[p + 2] = np.uint32(v & _U32_LO)
+            w[p + 3] = np.uint32(v >> s32)
+            v = pcg64.output(h2, l2)
+            w[p + 4] = np.uint32(v & _U32_LO)
+            w[p + 5] = np.uint32(v >> s32)
+            v = pcg64.output(h3, l3)
+            w[p + 6] = np.uint32(v & _U32_LO)
+            w[p + 7] = np.uint32(v >> s32)
+            se[0] = h3
+            se[1] = l3
+            se[5] = v >> s32
+            h0, l0 = pcg64.jump(h0, l0, m4h, m4l, a4h, a4l)
+            h1, l1 = pcg64.jump(h1, l1, m4h, m4l, a4h, a4l)
+            h2, l2 = pcg64.jump(h2, l2, m4h, m4l, a4h, a4l)
+            h3, l3 = pcg64.jump(h3, l3, m4h, m4l, a4h, a4l)
+        se[4] = zero
+        q = off + 2 * n_out
+        p = 0
         while True:
-            r, s = pcg64.next32(s)
-            idx = r & np.uint32(0xFF)
-            rabs = (r >> np.uint32(9)) & np.uint32(0x007FFFFF)
-            # numpy's ``if (sign) x = -x`` as a product by +-1 (exact, the same bits): the
-            # sign is a fair coin, so a branch on it mispredicts every other draw.
-            bit = np.float32((r >> np.uint32(8)) & np.uint32(1))
-            sign = np.float32(1.0) - np.float32(2.0) * bit
-            x = np.float32(rabs) * wi[idx] * sign
-            if rabs < ki[idx]:
+            # The accepted attempts up to the next rejection, two a turn. Unsigned indices
+            # spare numba's negative-index wraparound.
+            lim = min(q, p + nout - n)
+            d = n - p
+            while p + 2 <= lim:
+                r = w[np.uint64(p)]
+                r1 = w[np.uint64(p + 1)]
+                rabs = r >> u9
+                rabs1 = r1 >> u9
+                if rabs >= ki[r & m8]:
+                    break
+                out[np.uint64(p + d)] = np.float32(rabs) * wi2[r & m9]
+                if rabs1 >= ki[r1 & m8]:
+                    p += 1
+                    break
+                out[np.uint64(p + d + 1)] = np.float32(rabs1) * wi2[r1 & m9]
+                p += 2
+            while p < lim:
+                r = w[np.uint64(p)]
+                rabs = r >> u9
+                if rabs >= ki[r & m8]:
+                    break
+                out[np.uint64(p + d)] = np.float32(rabs) * wi2[r & m9]
+                p += 1
+            n = p + d
+            if n == nout or p == q:
                 break
+            # The rejected attempt at word p, and its uniforms from the words after it. The
+            # code is written out here: a helper taking the arrays would count references
+            # (atomic) at each call.
+            r = w[np.uint64(p)]
+            p += 1
+            idx = r & m8
+            rabs = r >> u9
             if idx == 0:  # the tail: Marsaglia's exponential method
                 while True:
-                    r1, s = pcg64.next32(s)
-                    r2, s = pcg64.next32(s)
+                    if p < q:
+                        r1 = w[np.uint64(p)]
+                        p += 1
+                    else:
+                        s = pcg64.load(se)
+                        r1, s = pcg64.next32(s)
+                        pcg64.store(se, s)
+                    if p < q:
+                        r2 = w[np.uint64(p)]
+                        p += 1
+                    else:
+                        s = pcg64.load(se)
+                        r2, s = pcg64.next32(s)
+                        pcg64.store(se, s)
                     f1 = np.float32(r1 >> np.uint32(8)) * scale
                     f2 = np.float32(r2 >> np.uint32(8)) * scale
                     xx = -inv_r_f * np.float32(np.log1p(np.float32(-f1)))
@@ -501,16 +613,44 @@ def _ziggurat_f32_kernel(
                         if (rabs >> np.uint32(8)) & np.uint32(1):
                             x = -x
                         break
-                break
-            # the wedge: numpy compares in double precision
-            r1, s = pcg64.next32(s)
-            f = np.float32(r1 >> np.uint32(8)) * scale
-            lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
-            xd = np.float64(x)
-            if np.float64(lhs) < math.exp(-0.5 * xd * xd):
-                break
-        out[i] = x
-    pcg64.store(st, s)
+                out[np.uint64(n)] = x
+                n += 1
+            else:  # the wedge: numpy compares in double precision
+                if p < q:
+                    r1 = w[np.uint64(p)]
+                    p += 1
+                else:
+                    s = pcg64.load(se)
+                    r1, s = pcg64.next32(s)
+                    pcg64.store(se, s)
+                f = np.float32(r1 >> np.uint32(8)) * scale
+                lhs = (fi[idx - 1] - fi[idx]) * f + fi[idx]
+                x = np.float32(rabs) * wi2[r & m9]
+                xd = np.float64(x)
+                # Stored either way, kept by the count: the test is a coin a branch on it
+                # would mispredict.
+                out[np.uint64(n)] = x
+                n += np.float64(lhs) < math.exp(-0.5 * xd * xd)
+        if p == q:  # the block used up: the state at its end (or past it)
+            st[0] = se[0]
+            st[1] = se[1]
+            st[4] = se[4]
+            st[5] = se[5]
+            continue
+        # out is full inside the block: the state after its first p words
+        c = p - off  # words used from the block's outputs
+        if c > 0:
+            s = pcg64.load(st)
+            v = zero
+            for _ in range((c + 1) // 2):
+                v, s = pcg64.next64(s)
+            st[0] = s[0]
+            st[1] = s[1]
+            st[4] = np.uint64(c & 1)
+            st[5] = v >> s32
+        elif c == 0:
+            st[4] = zero
+        break
 
 
 @dataclass(frozen=True)
