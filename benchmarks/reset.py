@@ -4,7 +4,9 @@ Three figures per batch of fresh ``default`` layouts (seeds no batch used before
 ``--repeats`` batches: the layout generation (``builtin_scene``), the world and sim build
 with the first reset (``RescueSim.started(scene, 1, ...)``, or ``RescueSim(scene, 1, ...)``
 then ``reset`` on a revision without it) on those layouts, and the
-env's ``reset(seed=k)`` (which generates its own fresh layouts). ``--baseline DIR`` runs the
+env's ``reset(seed=k)`` (which generates its own fresh layouts). A fourth: the range-noise
+table's draw of 2^17 normals (``NoiseTable(seed, 2^17).upto(2^17)`` into one reused array,
+about what a reset draws of the world's 2^18), per fresh seed. ``--baseline DIR`` runs the
 same in a subprocess on the package in ``DIR`` (e.g. ``src/`` of another revision, through
 ``PYTHONPATH``), alternating with this checkout, so both see the same load. ``--where`` adds
 where a fresh reset's time goes: the generator's kernels and the world's parts, instrumented
@@ -24,6 +26,8 @@ import sys
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 
 def parts(batch: int, repeats: int, base: int) -> dict[str, float]:
     """Best-of-``repeats`` CPU ms per call of generation, sim build + reset, env reset."""
@@ -31,12 +35,22 @@ def parts(batch: int, repeats: int, base: int) -> dict[str, float]:
     from usarteam.envs.rescue import RescueEnv
     from usarteam.scene import builtin_scene
     from usarteam.world import WorldConfig
+    from usarteam.world.sensors import NoiseTable
 
     builtin_scene("default", 10_000_000)  # compiles (or loads) the kernels
     env = RescueEnv("default")
     env.reset(seed=10_000_001)
     config = WorldConfig()
-    best = {"env reset()": 1e9, "generation": 1e9, "world + sim + first reset": 1e9}
+    noise_key = "noise table, 2^17 normals"
+    best = {
+        "env reset()": 1e9,
+        "generation": 1e9,
+        "world + sim + first reset": 1e9,
+        noise_key: 1e9,
+    }
+    n_noise = 1 << 17
+    noise_out = np.empty(n_noise, dtype=np.float32)
+    NoiseTable(0, n_noise, out=noise_out).upto(n_noise)  # compiles (or loads) the kernel
     for rep in range(repeats):
         seeds = range(base + rep * 1000, base + rep * 1000 + batch)
         c0 = time.process_time()
@@ -51,6 +65,10 @@ def parts(batch: int, repeats: int, base: int) -> dict[str, float]:
             _started(RescueSim, scene, config, i)
         t = (time.process_time() - c0) / batch
         best["world + sim + first reset"] = min(best["world + sim + first reset"], t)
+        c0 = time.process_time()
+        for k in seeds:
+            NoiseTable(k, n_noise, out=noise_out).upto(n_noise)
+        best[noise_key] = min(best[noise_key], (time.process_time() - c0) / batch)
     return {k: v * 1e3 for k, v in best.items()}
 
 
