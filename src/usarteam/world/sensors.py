@@ -554,23 +554,35 @@ def _ziggurat_f32_kernel(
         q = off + 2 * n_out
         p = 0
         while True:
-            # The accepted attempts up to the next rejection, two a turn. Unsigned indices
+            # The accepted attempts up to the next rejection, four a turn. Unsigned indices
             # spare numba's negative-index wraparound.
             lim = min(q, p + nout - n)
             d = n - p
-            while p + 2 <= lim:
-                r = w[np.uint64(p)]
+            while p + 4 <= lim:
+                r0 = w[np.uint64(p)]
                 r1 = w[np.uint64(p + 1)]
-                rabs = r >> u9
-                rabs1 = r1 >> u9
-                if rabs >= ki[r & m8]:
+                r2 = w[np.uint64(p + 2)]
+                r3 = w[np.uint64(p + 3)]
+                a0 = r0 >> u9
+                a1 = r1 >> u9
+                a2 = r2 >> u9
+                a3 = r3 >> u9
+                if a0 >= ki[r0 & m8]:
                     break
-                out[np.uint64(p + d)] = np.float32(rabs) * wi2[r & m9]
-                if rabs1 >= ki[r1 & m8]:
+                out[np.uint64(p + d)] = np.float32(a0) * wi2[r0 & m9]
+                if a1 >= ki[r1 & m8]:
                     p += 1
                     break
-                out[np.uint64(p + d + 1)] = np.float32(rabs1) * wi2[r1 & m9]
-                p += 2
+                out[np.uint64(p + d + 1)] = np.float32(a1) * wi2[r1 & m9]
+                if a2 >= ki[r2 & m8]:
+                    p += 2
+                    break
+                out[np.uint64(p + d + 2)] = np.float32(a2) * wi2[r2 & m9]
+                if a3 >= ki[r3 & m8]:
+                    p += 3
+                    break
+                out[np.uint64(p + d + 3)] = np.float32(a3) * wi2[r3 & m9]
+                p += 4
             while p < lim:
                 r = w[np.uint64(p)]
                 rabs = r >> u9
