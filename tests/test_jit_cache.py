@@ -189,6 +189,8 @@ def test_the_reach_of_the_fused_and_world_kernels() -> None:
     assert "usarteam.world.world._command_kernel" in jit.reached(_kernels.command_step_kernel)
     # The inline PCG64's LCG step is an intrinsic: the noise table's kernel covers it.
     assert "usarteam.pcg64._lcg_step" in jit.reached(sensors._ziggurat_f32_kernel)
+    # and its block of outputs, an intrinsic whose LLVM code is built by a helper
+    assert "usarteam.pcg64._outputs_codegen" in jit.reached(sensors._ziggurat_f32_kernel)
     assert jit.reach_digest(_kernels.map_step_kernel) == jit.reach_digest(
         _kernels.map_step_kernel.py_func
     )

@@ -59,31 +59,18 @@ def _kernels() -> dict:
         pcg64.store(st, s)
 
     @numba.njit
-    def chained(st, m1, mk, k, n):
-        """The first ``n`` 64-bit words after ``st`` from ``k`` interleaved chains, each
-        jumping ``k`` steps at a time (``m1``, ``mk``: the multipliers of 1 and ``k`` steps)."""
-        out = np.empty(n, dtype=np.uint64)
-        ih, il = st[2], st[3]
-        one_h, one_l = pcg64.increment_sum(ih, il, 1)
-        add_h, add_l = pcg64.increment_sum(ih, il, k)
-        sh, sl = st[0], st[1]
-        for c in range(k):
-            sh, sl = pcg64.jump(sh, sl, m1[0], m1[1], one_h, one_l)
-            ch, cl = sh, sl
-            for i in range(c, n, k):
-                out[i] = pcg64.output(ch, cl)
-                ch, cl = pcg64.jump(ch, cl, mk[0], mk[1], add_h, add_l)
-        return out
-
-    @numba.njit
-    def jumped(st, mk, k):
-        """The state ``k`` steps on from ``st`` in one jump: ``(hi, lo)``."""
-        add_h, add_l = pcg64.increment_sum(st[2], st[3], k)
-        return pcg64.jump(st[0], st[1], mk[0], mk[1], add_h, add_l)
+    def block(st, base, turns):
+        """``pcg64.outputs`` of ``turns`` rounds after ``st`` into a fresh array at ``base``,
+        and the state of the last one."""
+        w64 = np.zeros(base + pcg64.BLOCK_STATES * turns + 1, dtype=np.uint64)
+        add = np.empty(pcg64.N_ADDENDS, dtype=np.uint64)
+        pcg64.block_addends(st[2], st[3], add)
+        last = np.empty(2, dtype=np.uint64)
+        pcg64.outputs(w64, base, turns, st[0], st[1], add, last)
+        return w64, last
 
     return {
-        "chained": chained,
-        "jumped": jumped,
+        "block": block,
         "words64": words64,
         "words32": words32,
         "doubles": doubles,
@@ -162,21 +149,19 @@ def test_interval_shuffles_as_numpys(k: dict) -> None:
         assert back.bit_generator.state == rng.bit_generator.state
 
 
-def test_jumps_give_the_words_of_the_steps_they_skip(k: dict) -> None:
-    """:func:`pcg64.jump` by ``multiplier_power(j)`` and ``increment_sum(inc, j)`` is ``j``
-    steps (``PCG64.advance``), and interleaved chains of such jumps give numpy's words."""
-    m1 = np.array(pcg64.multiplier_power(1), dtype=np.uint64)
-    assert (int(m1[0]) << 64) | int(m1[1]) == pcg64.MULTIPLIER
-    for seed in (0, 7):
-        for j in (1, 2, 4, 5):
-            mj = np.array(pcg64.multiplier_power(j), dtype=np.uint64)
+def test_blocks_of_outputs_are_numpys_words(k: dict) -> None:
+    """:func:`pcg64.outputs`: the next ``32 * turns`` 64-bit words in order, from ``base``
+    on (nothing written around them), and the state after the last."""
+    for seed in (0, 5, 2**63 + 11):
+        for base, turns in ((0, 1), (1, 2), (3, 9)):
             rng = np.random.default_rng(seed)
-            st = pcg64.words(rng)
-            got = k["chained"](st, m1, mj, j, 103)
-            assert np.array_equal(got, rng.bit_generator.random_raw(103))
-            hi, lo = k["jumped"](pcg64.words(np.random.default_rng(seed)), mj, j)
-            want = np.random.PCG64(seed).advance(j).state["state"]["state"]
-            assert (int(hi) << 64) | int(lo) == want
+            rng.random(3)
+            w64, last = k["block"](pcg64.words(rng), base, turns)
+            n = pcg64.BLOCK_STATES * turns
+            assert not w64[:base].any() and w64[base + n] == 0
+            assert np.array_equal(w64[base : base + n], rng.bit_generator.random_raw(n))
+            state = rng.bit_generator.state["state"]["state"]
+            assert (int(last[0]) << 64) | int(last[1]) == state
 
 
 def test_the_words_of_another_bit_generator_are_refused() -> None:

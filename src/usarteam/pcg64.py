@@ -19,11 +19,11 @@ Two forms of the state:
   of six ``uint64`` a loop threads through the draws (:func:`load` from the words,
   :func:`store` back): ``word, s = next32(s)``.
 
-A kernel that draws many words can step several states at once instead: :func:`jump` moves
-a state ``k`` steps on in one multiply-add (by :func:`multiplier_power` and
-:func:`increment_sum`), so ``k`` interleaved chains, each ``k`` steps at a time, give the
-states of consecutive words without the latency of one chain of steps, and :func:`output`
-is the word of a state.
+A kernel that wants many consecutive words takes them in blocks instead: :func:`outputs`
+writes the 64-bit outputs of the next ``32 * turns`` states to an array. Its 32 consecutive
+states (:data:`BLOCK_STATES`) step 32 steps at a time, as four LLVM vectors of 8 lanes (the
+multiply on 32-bit limbs), so no step waits on the one before as in a chain of single steps;
+its addends come from :func:`block_addends`.
 
 The draws are numpy's: :func:`next64` (``pcg64_next64``), :func:`next32` (``pcg64_next32``:
 the low half of a new 64-bit output, its high half kept for the next call),
@@ -45,20 +45,21 @@ import numpy as np
 from usarteam.jit import njit
 
 __all__ = [
+    "BLOCK_STATES",
     "MULTIPLIER",
+    "N_ADDENDS",
     "N_WORDS",
+    "block_addends",
     "bounded",
     "bounded32",
     "bounded64",
     "increment_sum",
     "interval",
-    "jump",
     "load",
-    "multiplier_power",
     "next32",
     "next64",
     "next_double",
-    "output",
+    "outputs",
     "restore",
     "state_words",
     "store",
@@ -72,6 +73,16 @@ N_WORDS = 6
 """Length of the words form: ``[state_hi, state_lo, inc_hi, inc_lo, has_uint32, uinteger]``."""
 
 _U64 = (1 << 64) - 1
+
+_LANES = 8  # lanes of one vector of :func:`outputs` (64-bit; 512 bits)
+_VECTORS = 4  # its independent vectors: a step's latency is hidden behind the others'
+
+BLOCK_STATES = _LANES * _VECTORS
+"""States :func:`outputs` steps at once (its ``turns`` count whole rounds of them)."""
+
+N_ADDENDS = 2 * _LANES + 4
+"""Length of :func:`block_addends`'s array: the addends of 1..8 steps (``hi [0:8]``, ``lo
+[8:16]``), of 8 steps (``[16:18]``) and of :data:`BLOCK_STATES` steps (``[18:20]``)."""
 
 try:  # the step as an LLVM i128 multiply-add (the kernels run only with numba)
     from llvmlite import ir as _ir
@@ -125,28 +136,146 @@ if _intrinsic is not None:
         return sig, codegen
 
     @_intrinsic
-    def _mul_add128(
-        typingctx: Any, a_hi: Any, a_lo: Any, b_hi: Any, b_lo: Any, c_hi: Any, c_lo: Any
+    def outputs(
+        typingctx: Any,
+        w64: Any,
+        base: Any,
+        turns: Any,
+        state_hi: Any,
+        state_lo: Any,
+        add: Any,
+        last: Any,
     ) -> Any:
-        """``a * b + c (mod 2^128)`` on 64-bit halves: ``(hi, lo)`` (LLVM ``i128``, three
-        64-bit multiplies)."""
-        u64 = _types.uint64
-        sig = _types.UniTuple(u64, 2)(u64, u64, u64, u64, u64, u64)
+        """``w64[base + i]`` = the 64-bit output of the state ``i + 1`` steps after
+        ``(state_hi, state_lo)`` (:func:`next64`'s words in order), for ``i < 32 * turns``
+        (``turns >= 1``); ``last`` (``uint64 [2]``) gets the state of the last one
+        ``(hi, lo)``. ``add``: :func:`block_addends` of the increment. The arrays are
+        C-contiguous ``uint64``; ``w64`` holds ``base + 32 * turns`` at least (unchecked).
+
+        The 32 states a round steps are four vectors of 8 lanes, states ``k + 1 .. k + 32``
+        stepping 32 at a time; a lane's multiply by a constant is four 32x32 products (the
+        low halves' 128-bit product) and two 64-bit ones (the cross terms)."""
+        arrays = (w64, add, last)
+        if not all(
+            isinstance(a, _types.Array)
+            and a.ndim == 1
+            and a.layout == "C"
+            and a.dtype == _types.uint64
+            for a in arrays
+        ):
+            return None
+        sig = _types.void(w64, base, turns, state_hi, state_lo, add, last)
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            i128 = _ir.IntType(128)
-            shift = _ir.Constant(i128, 64)
-            vals = [
-                builder.zext(context.cast(builder, v, t, u64), i128)
-                for v, t in zip(args, signature.args, strict=True)
-            ]
-            a, b, c = (builder.or_(builder.shl(vals[k], shift), vals[k + 1]) for k in (0, 2, 4))
-            new = builder.add(builder.mul(a, b), c)
-            lo = builder.trunc(new, _ir.IntType(64))
-            hi = builder.trunc(builder.lshr(new, shift), _ir.IntType(64))
-            return context.make_tuple(builder, signature.return_type, (hi, lo))
+            return _outputs_codegen(context, builder, signature, args)
 
         return sig, codegen
+
+    def _outputs_codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        """The LLVM code of :func:`outputs`."""
+        i32, i64 = _ir.IntType(32), _ir.IntType(64)
+        vec = _ir.VectorType(i64, _LANES)
+        vec_ptr = vec.as_pointer()
+        w_v, base_v, turns_v, sh_v, sl_v, add_v, last_v = args
+        t_w, t_base, t_turns, t_sh, t_sl, t_add, t_last = signature.args
+
+        def const(values: list[int]) -> Any:
+            return _ir.Constant(vec, [int(v) for v in values])
+
+        def splat(x: Any) -> Any:
+            v = _ir.Constant(vec, _ir.Undefined)
+            for k in range(_LANES):
+                v = builder.insert_element(v, x, _ir.Constant(i32, k))
+            return v
+
+        def at(ptr: Any, offset: Any) -> Any:
+            if isinstance(offset, int):
+                offset = _ir.Constant(i64, offset)
+            return builder.gep(ptr, [offset])
+
+        def load_vec(ptr: Any, offset: int) -> Any:
+            return builder.load(builder.bitcast(at(ptr, offset), vec_ptr), align=8)
+
+        m32, s32 = const([0xFFFFFFFF] * _LANES), const([32] * _LANES)
+
+        def mul_add(hi: Any, lo: Any, mults: list[int], c_hi: Any, c_lo: Any) -> tuple:
+            """``(hi, lo) * mults[lane] + c (mod 2^128)``."""
+            a_lo = [m & _U64 for m in mults]
+            y0 = const([a & 0xFFFFFFFF for a in a_lo])
+            y1 = const([a >> 32 for a in a_lo])
+            x0, x1 = builder.and_(lo, m32), builder.lshr(lo, s32)
+            p00, p01 = builder.mul(x0, y0), builder.mul(x0, y1)
+            p10, p11 = builder.mul(x1, y0), builder.mul(x1, y1)
+            mid = builder.add(builder.lshr(p00, s32), builder.and_(p01, m32))
+            mid = builder.add(mid, builder.and_(p10, m32))
+            lo64 = builder.or_(builder.and_(p00, m32), builder.shl(mid, s32))
+            hi64 = builder.add(p11, builder.lshr(p01, s32))
+            hi64 = builder.add(hi64, builder.add(builder.lshr(p10, s32), builder.lshr(mid, s32)))
+            cross = builder.mul(hi, const(a_lo))
+            cross = builder.add(cross, builder.mul(lo, const([m >> 64 for m in mults])))
+            new_lo = builder.add(lo64, c_lo)
+            carry = builder.zext(builder.icmp_unsigned("<", new_lo, lo64), vec)
+            new_hi = builder.add(builder.add(hi64, cross), builder.add(c_hi, carry))
+            return new_hi, new_lo
+
+        def power(k: int) -> int:
+            return pow(MULTIPLIER, k, 1 << 128)
+
+        w_data = context.make_array(t_w)(context, builder, w_v).data
+        add_data = context.make_array(t_add)(context, builder, add_v).data
+        last_data = context.make_array(t_last)(context, builder, last_v).data
+        base_i = context.cast(builder, base_v, t_base, _types.int64)
+        turns_i = context.cast(builder, turns_v, t_turns, _types.int64)
+        s_hi = splat(context.cast(builder, sh_v, t_sh, _types.uint64))
+        s_lo = splat(context.cast(builder, sl_v, t_sl, _types.uint64))
+        # The first vector: the states 1..8 steps on; each next one 8 steps on from it.
+        hi, lo = mul_add(
+            s_hi,
+            s_lo,
+            [power(k + 1) for k in range(_LANES)],
+            load_vec(add_data, 0),
+            load_vec(add_data, _LANES),
+        )
+        c8_hi, c8_lo = (splat(builder.load(at(add_data, 16 + k))) for k in (0, 1))
+        cn_hi, cn_lo = (splat(builder.load(at(add_data, 18 + k))) for k in (0, 1))
+        starts = [(hi, lo)]
+        for _ in range(1, _VECTORS):
+            hi, lo = mul_add(hi, lo, [power(_LANES)] * _LANES, c8_hi, c8_lo)
+            starts.append((hi, lo))
+        entry = builder.block
+        loop = builder.append_basic_block("pcg64_outputs.loop")
+        done = builder.append_basic_block("pcg64_outputs.done")
+        builder.branch(loop)
+        builder.position_at_end(loop)
+        turn = builder.phi(i64)
+        turn.add_incoming(_ir.Constant(i64, 0), entry)
+        states = []
+        for hi0, lo0 in starts:
+            hi, lo = builder.phi(vec), builder.phi(vec)
+            hi.add_incoming(hi0, entry)
+            lo.add_incoming(lo0, entry)
+            states.append((hi, lo))
+        row = builder.add(base_i, builder.mul(turn, _ir.Constant(i64, BLOCK_STATES)))
+        for g, (hi, lo) in enumerate(states):
+            # XSL-RR, as next64
+            x = builder.xor(hi, lo)
+            rot = builder.lshr(hi, const([58] * _LANES))
+            left = builder.and_(builder.sub(const([64] * _LANES), rot), const([63] * _LANES))
+            word = builder.or_(builder.lshr(x, rot), builder.shl(x, left))
+            ptr = at(w_data, builder.add(row, _ir.Constant(i64, _LANES * g)))
+            builder.store(word, builder.bitcast(ptr, vec_ptr), align=8)
+        for hi, lo in states:
+            new_hi, new_lo = mul_add(hi, lo, [power(BLOCK_STATES)] * _LANES, cn_hi, cn_lo)
+            hi.add_incoming(new_hi, loop)
+            lo.add_incoming(new_lo, loop)
+        next_turn = builder.add(turn, _ir.Constant(i64, 1))
+        turn.add_incoming(next_turn, loop)
+        builder.cbranch(builder.icmp_signed("<", next_turn, turns_i), loop, done)
+        builder.position_at_end(done)
+        lane = _ir.Constant(i32, _LANES - 1)
+        builder.store(builder.extract_element(states[-1][0], lane), last_data)
+        builder.store(builder.extract_element(states[-1][1], lane), at(last_data, 1))
+        return context.get_dummy_value()
 
 else:  # pragma: no cover
 
@@ -160,14 +289,25 @@ else:  # pragma: no cover
         """The high half of ``a * b`` in Python integers."""
         return np.uint64((int(a) * int(b)) >> 64)
 
-    def _mul_add128(
-        a_hi: int, a_lo: int, b_hi: int, b_lo: int, c_hi: int, c_lo: int
-    ) -> tuple[int, int]:
-        """``a * b + c (mod 2^128)`` in Python integers."""
-        a = (int(a_hi) << 64) | int(a_lo)
-        b = (int(b_hi) << 64) | int(b_lo)
-        new = (a * b + ((int(c_hi) << 64) | int(c_lo))) & ((1 << 128) - 1)
-        return np.uint64(new >> 64), np.uint64(new & _U64)
+    def outputs(
+        w64: np.ndarray,
+        base: int,
+        turns: int,
+        state_hi: int,
+        state_lo: int,
+        add: np.ndarray,
+        last: np.ndarray,
+    ) -> None:
+        """The words of the next ``32 * turns`` states, one step at a time (no kernel runs
+        without numba)."""
+        state = (int(state_hi) << 64) | int(state_lo)
+        inc = int(add[0]) << 64 | int(add[_LANES])  # the addend of one step
+        for i in range(BLOCK_STATES * int(turns)):
+            state = (state * MULTIPLIER + inc) & ((1 << 128) - 1)
+            hi, lo = state >> 64, state & _U64
+            x, rot = hi ^ lo, hi >> 58
+            w64[base + i] = ((x >> rot) | (x << ((64 - rot) & 63))) & _U64
+        last[0], last[1] = state >> 64, state & _U64
 
 
 _ZERO = np.uint64(0)
@@ -298,20 +438,13 @@ def interval(s: tuple, max_value: np.uint64) -> tuple:
     return value, s
 
 
-# ------------------------------------------------------------------ several steps at once
-
-
-def multiplier_power(k: int) -> tuple[np.uint64, np.uint64]:
-    """``MULTIPLIER ** k (mod 2^128)`` as ``(hi, lo)``: the multiplier of ``k`` steps at
-    once (:func:`jump`)."""
-    m = pow(MULTIPLIER, int(k), 1 << 128)
-    return np.uint64(m >> 64), np.uint64(m & _U64)
+# ----------------------------------------------------------------------------- the blocks
 
 
 @njit(inline=True)
 def increment_sum(inc_hi: np.uint64, inc_lo: np.uint64, k: int) -> tuple:
-    """The addend of ``k`` steps at once (:func:`jump`): ``inc * (M^(k-1) + ... + M + 1)``,
-    the state ``k`` steps on from zero; ``(hi, lo)``."""
+    """The addend of ``k`` steps at once: ``inc * (M^(k-1) + ... + M + 1)``, the state ``k``
+    steps on from zero; ``(hi, lo)``."""
     hi, lo = _ZERO, _ZERO
     for _ in range(k):
         hi, lo = _lcg_step(hi, lo, inc_hi, inc_lo)
@@ -319,27 +452,19 @@ def increment_sum(inc_hi: np.uint64, inc_lo: np.uint64, k: int) -> tuple:
 
 
 @njit(inline=True)
-def jump(
-    state_hi: np.uint64,
-    state_lo: np.uint64,
-    mul_hi: np.uint64,
-    mul_lo: np.uint64,
-    add_hi: np.uint64,
-    add_lo: np.uint64,
-) -> tuple:
-    """``state * mul + add (mod 2^128)``, ``(hi, lo)``: with ``mul`` of
-    :func:`multiplier_power` and ``add`` of :func:`increment_sum` for the same ``k``, the
-    state ``k`` steps on (``k = 1``: one step, as :func:`next64` takes)."""
-    return _mul_add128(mul_hi, mul_lo, state_hi, state_lo, add_hi, add_lo)
-
-
-@njit(inline=True)
-def output(state_hi: np.uint64, state_lo: np.uint64) -> np.uint64:
-    """The 64-bit word of a state (XSL-RR, as :func:`next64` returns for the state it steps
-    to): the xor of its halves rotated right by its top 6 bits."""
-    x = state_hi ^ state_lo
-    rot = state_hi >> np.uint64(58)
-    return (x >> rot) | (x << ((np.uint64(64) - rot) & np.uint64(63)))
+def block_addends(inc_hi: np.uint64, inc_lo: np.uint64, add: np.ndarray) -> None:
+    """Fill ``add`` (``uint64 [N_ADDENDS]``) with the addends :func:`outputs` steps by, for
+    the increment ``(inc_hi, inc_lo)``."""
+    hi, lo = _ZERO, _ZERO
+    for k in range(_LANES):
+        hi, lo = _lcg_step(hi, lo, inc_hi, inc_lo)
+        add[k] = hi
+        add[_LANES + k] = lo
+    add[2 * _LANES] = hi
+    add[2 * _LANES + 1] = lo
+    hi, lo = increment_sum(inc_hi, inc_lo, BLOCK_STATES)
+    add[2 * _LANES + 2] = hi
+    add[2 * _LANES + 3] = lo
 
 
 # ------------------------------------------------------------------- hand-over with numpy

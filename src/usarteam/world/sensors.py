@@ -470,13 +470,8 @@ def _table_upto(table: np.ndarray | NoiseTable, end: int) -> np.ndarray:
     return table.upto(end) if isinstance(table, NoiseTable) else table
 
 
-_ZIG_CHAINS = 4
-"""Interleaved PCG64 chains of :func:`_ziggurat_f32_kernel` (a chain's step is a multiply
-whose latency one chain would wait on; four keep the multiplier busy)."""
-_ZIG_BLOCK = 256
-"""64-bit outputs (two words each) per block of :func:`_ziggurat_f32_kernel`."""
-_ZIG_MUL = tuple(pcg64.multiplier_power(k) for k in range(1, _ZIG_CHAINS + 1))
-_U32_LO = np.uint64(0xFFFFFFFF)
+_ZIG_BLOCK = 8 * pcg64.BLOCK_STATES
+"""64-bit outputs (two words each) per block of :func:`_ziggurat_f32_kernel`, at most."""
 
 
 @jit.njit
@@ -488,13 +483,12 @@ def _ziggurat_f32_kernel(
     used); ``(wi2, ki, fi)`` are :func:`_zig_tables`.
 
     The words come in blocks: a block's first word is a buffered high half if ``st`` holds
-    one, then the outputs of :data:`_ZIG_BLOCK` states (fewer near the end of ``out``),
-    from four chains that jump four steps at a time (:func:`usarteam.pcg64.jump`), so the
-    steps do not wait on each other. Each word is an attempt (a strip, a sign, 23 bits);
-    about 1.5 % are rejected and take the next words of the stream as their uniforms
-    (numpy's tail and wedge), from the block while it lasts and past its end from the state
-    at its end, in order. When ``out`` is full inside a block, the state is rebuilt from the
-    block's start and the number of words used."""
+    one, then the 64-bit outputs of up to :data:`_ZIG_BLOCK` states (fewer near the end of
+    ``out``), low half first, written at once by :func:`usarteam.pcg64.outputs`. Each word
+    is an attempt (a strip, a sign, 23 bits); about 1.5 % are rejected and take the next
+    words of the stream as their uniforms (numpy's tail and wedge), from the block while it
+    lasts and past its end from the state at its end, in order. When ``out`` is full inside
+    a block, the state is rebuilt from the block's start and the number of words used."""
     r_f = np.float32(3.6541528853610087963519472518)  # numpy's ziggurat_nor_r_f
     inv_r_f = np.float32(0.27366123732975827203338247596)  # ziggurat_nor_inv_r_f
     scale = np.float32(1.0) / np.float32(16777216.0)
@@ -505,54 +499,32 @@ def _ziggurat_f32_kernel(
     s32 = np.uint64(32)
     nout = out.shape[0]
     ih, il = st[2], st[3]
-    # The addends of 1..4 steps at once, kept in an array: held in registers they would
-    # crowd the attempt loop's registers out.
-    add = np.empty(2 * _ZIG_CHAINS, np.uint64)
-    for k in range(_ZIG_CHAINS):
-        add[2 * k], add[2 * k + 1] = pcg64.increment_sum(ih, il, k + 1)
-    w = np.empty(2 * _ZIG_BLOCK + 1, np.uint32)
+    add = np.empty(pcg64.N_ADDENDS, np.uint64)
+    pcg64.block_addends(ih, il, add)
+    last = np.empty(2, np.uint64)
+    # The block's words at w[1:] (a buffered half) or w[2:], the outputs at w64[1:].
+    w64 = np.empty(_ZIG_BLOCK + 1, np.uint64)
+    w = w64.view(np.uint32)
     se = np.empty(pcg64.N_WORDS, np.uint64)  # the state at the block's end, then past it
     se[2] = ih
     se[3] = il
     n = 0
     while n < nout:
         need = nout - n  # words: about need * 1.03 (the rejections and their uniforms)
-        n_out = min(_ZIG_BLOCK, ((need + (need >> 4) + 2) // 2 + 3) // 4 * 4)
-        sh, sl = st[0], st[1]
-        off = 0
+        n_out = (need + (need >> 4) + 2) // 2
+        turns = min(_ZIG_BLOCK, n_out + pcg64.BLOCK_STATES - 1) // pcg64.BLOCK_STATES
+        n_out = turns * pcg64.BLOCK_STATES
+        off = 2
         if st[4] != zero:
-            w[0] = np.uint32(st[5])
+            w[1] = np.uint32(st[5])
             off = 1
-        h0, l0 = pcg64.jump(sh, sl, _ZIG_MUL[0][0], _ZIG_MUL[0][1], add[0], add[1])
-        h1, l1 = pcg64.jump(sh, sl, _ZIG_MUL[1][0], _ZIG_MUL[1][1], add[2], add[3])
-        h2, l2 = pcg64.jump(sh, sl, _ZIG_MUL[2][0], _ZIG_MUL[2][1], add[4], add[5])
-        h3, l3 = pcg64.jump(sh, sl, _ZIG_MUL[3][0], _ZIG_MUL[3][1], add[6], add[7])
-        m4h, m4l = _ZIG_MUL[3]
-        a4h, a4l = add[6], add[7]
-        for t in range(n_out // 4):
-            p = off + 8 * t
-            v = pcg64.output(h0, l0)
-            w[p] = np.uint32(v & _U32_LO)
-            w[p + 1] = np.uint32(v >> s32)
-            v = pcg64.output(h1, l1)
-            w[p + 2] = np.uint32(v & _U32_LO)
-            w[p + 3] = np.uint32(v >> s32)
-            v = pcg64.output(h2, l2)
-            w[p + 4] = np.uint32(v & _U32_LO)
-            w[p + 5] = np.uint32(v >> s32)
-            v = pcg64.output(h3, l3)
-            w[p + 6] = np.uint32(v & _U32_LO)
-            w[p + 7] = np.uint32(v >> s32)
-            se[0] = h3
-            se[1] = l3
-            se[5] = v >> s32
-            h0, l0 = pcg64.jump(h0, l0, m4h, m4l, a4h, a4l)
-            h1, l1 = pcg64.jump(h1, l1, m4h, m4l, a4h, a4l)
-            h2, l2 = pcg64.jump(h2, l2, m4h, m4l, a4h, a4l)
-            h3, l3 = pcg64.jump(h3, l3, m4h, m4l, a4h, a4l)
+        pcg64.outputs(w64, 1, turns, st[0], st[1], add, last)
+        se[0] = last[0]
+        se[1] = last[1]
         se[4] = zero
-        q = off + 2 * n_out
-        p = 0
+        se[5] = w64[n_out] >> s32
+        q = 2 + 2 * n_out
+        p = off
         while True:
             # The accepted attempts up to the next rejection, four a turn. Unsigned indices
             # spare numba's negative-index wraparound.
@@ -650,7 +622,7 @@ def _ziggurat_f32_kernel(
             st[5] = se[5]
             continue
         # out is full inside the block: the state after its first p words
-        c = p - off  # words used from the block's outputs
+        c = p - 2  # words used from the block's outputs
         if c > 0:
             s = pcg64.load(st)
             v = zero
