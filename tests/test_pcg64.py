@@ -58,7 +58,19 @@ def _kernels() -> dict:
             x[i], x[j] = x[j], x[i]
         pcg64.store(st, s)
 
+    @numba.njit
+    def block(st, base, turns):
+        """``pcg64.outputs`` of ``turns`` rounds after ``st`` into a fresh array at ``base``,
+        and the state of the last one."""
+        w64 = np.zeros(base + pcg64.BLOCK_STATES * turns + 1, dtype=np.uint64)
+        add = np.empty(pcg64.N_ADDENDS, dtype=np.uint64)
+        pcg64.block_addends(st[2], st[3], add)
+        last = np.empty(2, dtype=np.uint64)
+        pcg64.outputs(w64, base, turns, st[0], st[1], add, last)
+        return w64, last
+
     return {
+        "block": block,
         "words64": words64,
         "words32": words32,
         "doubles": doubles,
@@ -135,6 +147,21 @@ def test_interval_shuffles_as_numpys(k: dict) -> None:
         back = np.random.default_rng()
         pcg64.restore(back, st)
         assert back.bit_generator.state == rng.bit_generator.state
+
+
+def test_blocks_of_outputs_are_numpys_words(k: dict) -> None:
+    """:func:`pcg64.outputs`: the next ``32 * turns`` 64-bit words in order, from ``base``
+    on (nothing written around them), and the state after the last."""
+    for seed in (0, 5, 2**63 + 11):
+        for base, turns in ((0, 1), (1, 2), (3, 9)):
+            rng = np.random.default_rng(seed)
+            rng.random(3)
+            w64, last = k["block"](pcg64.words(rng), base, turns)
+            n = pcg64.BLOCK_STATES * turns
+            assert not w64[:base].any() and w64[base + n] == 0
+            assert np.array_equal(w64[base : base + n], rng.bit_generator.random_raw(n))
+            state = rng.bit_generator.state["state"]["state"]
+            assert (int(last[0]) << 64) | int(last[1]) == state
 
 
 def test_the_words_of_another_bit_generator_are_refused() -> None:
