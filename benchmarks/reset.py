@@ -9,8 +9,9 @@ table's draw of 2^17 normals (``NoiseTable(seed, 2^17).upto(2^17)`` into one reu
 about what a reset draws of the world's 2^18), per fresh seed. ``--baseline DIR`` runs the
 same in a subprocess on the package in ``DIR`` (e.g. ``src/`` of another revision, through
 ``PYTHONPATH``), alternating with this checkout, so both see the same load. ``--where`` adds
-where a fresh reset's time goes: the generator's kernels and the world's parts, instrumented
-(wall time, indicative under load).
+where a fresh reset's time goes: CPU ms per ``reset(seed=k)`` of the env and of its parts
+(the generator's kernels, the sim's build, first scans and start; timed by wrappers, so the
+parts add up to the reset).
 
 Run: ``.venv/bin/python benchmarks/reset.py [--batch 20] [--repeats 5] [--baseline DIR]
 [--where]``
@@ -84,11 +85,16 @@ def _started(sim_class: type, scene: object, config: object, seed: int) -> objec
 
 
 def where(batch: int, base: int) -> list[tuple[str, float]]:
-    """Wall ms per fresh layout of the generator's kernels, the rest of the generator, and
-    the world's parts (functions wrapped with timers)."""
+    """CPU ms per fresh ``reset(seed=k)`` of ``Rescue-v0`` and of its parts: ``batch``
+    resets on seeds no run used (after 40 on others, so the ray tables of most padded widths
+    are built), the parts timed by wrappers round the generator's kernels, the env's scene
+    and sim builders and the sim's steps; each "rest" row is its parent less its timed
+    parts."""
+    from usarteam.envs import base as env_base
     from usarteam.envs import core
-    from usarteam.scene import builtin_scene, kernels
-    from usarteam.world import WorldConfig, sensors
+    from usarteam.envs.rescue import RescueEnv
+    from usarteam.scene import kernels
+    from usarteam.world import sensors
     from usarteam.world import world as world_mod
 
     acc: dict[str, float] = {}
@@ -97,52 +103,77 @@ def where(batch: int, base: int) -> list[tuple[str, float]]:
         func: Callable = getattr(owner, name)
 
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             try:
                 return func(*args, **kwargs)
             finally:
-                acc[label] = acc.get(label, 0.0) + time.perf_counter() - t0
+                acc[label] = acc.get(label, 0.0) + time.process_time() - t0
 
         setattr(owner, name, timed)
 
-    gen_kernels = (
-        "generate_kernel",
-        "furnish_kernel",
-        "rubble_all_kernel",
-        "place_victims_kernel",
-        "place_distractors_kernel",
-        "grey_texture_kernel",
-        "terrain_kernel",
-        "carve_kernel",
-        "doorways_kernel",
-        "reachable_kernel",
-    )
-    config = WorldConfig()
-    # Kernels compiled or loaded before any is wrapped (a kernel compiled later would see the
-    # Python wrappers of the kernels it calls), the tables of a few widths built.
-    for k in range(3):
-        _started(core.RescueSim, builtin_scene("default", 10_000_002 + k), config, k)
+    env = RescueEnv("default")
+    for k in range(40):  # kernels compiled or loaded before any is wrapped
+        env.reset(seed=base + 900_000 + k)
+    gen_kernels = ("generate_kernel", "reachable_kernel", "regions_kernel")
     for name in gen_kernels:
-        if hasattr(kernels, name):
+        if hasattr(kernels, name):  # regions_kernel: on revisions that have it
             wrap(kernels, name, f"generation: {name}")
-    if hasattr(core.RescueSim, "started"):
-        wrap(core.RescueSim, "_build", "sim: RescueSim build (world build included)")
-        wrap(world_mod.World, "_first_scans", "sim: first reset: the world's scans")
-        wrap(core.RescueSim, "_start", "sim: first reset: classification, map, plan, obs")
-    else:
-        wrap(core.RescueSim, "__init__", "sim: RescueSim.__init__ (world build included)")
-        wrap(core.RescueSim, "reset", "sim: RescueSim.reset (first scans, map, plan, obs)")
-    wrap(world_mod.World, "__init__", "sim:   of which World.__init__")
-    wrap(sensors.NoiseTable, "upto", "sim:   of which the noise table drawn")
+    wrap(env_base.SimEnvCore, "_scene_for", "generation")
+    wrap(core.RescueSim, "started", "sim: RescueSim.started")
+    wrap(core.RescueSim, "_build", "sim: build (arrays, tag lookup; World.__init__)")
+    wrap(world_mod.World, "__init__", "sim: World.__init__")
+    wrap(world_mod.World, "_first_scans", "sim: the first scans")
+    wrap(sensors.NoiseTable, "upto", "sim: the noise table drawn")
+    wrap(core.RescueSim, "_start", "sim: classification, team map, plan, observation")
     acc.clear()
-    t0 = time.perf_counter()
-    scenes = [builtin_scene("default", base + k) for k in range(batch)]
-    gen_total = time.perf_counter() - t0
-    gen_kernel_total = sum(v for k, v in acc.items() if k.startswith("generation"))
-    acc["generation: Python between the kernels"] = gen_total - gen_kernel_total
-    for i, scene in enumerate(scenes):
-        _started(core.RescueSim, scene, config, i)
-    return [(k, v / batch * 1e3) for k, v in sorted(acc.items())]
+    t0 = time.process_time()
+    for k in range(batch):
+        env.reset(seed=base + k)
+    total = time.process_time() - t0
+
+    def ms(label: str) -> float:
+        return acc.get(label, 0.0) / batch * 1e3
+
+    present = [n for n in gen_kernels if hasattr(kernels, n)]
+    gen_k = sum(ms(f"generation: {n}") for n in present)
+    rows = [("env reset(), fresh layout", total / batch * 1e3)]
+    rows += [(f"  generation: {n}", ms(f"generation: {n}")) for n in present]
+    rows.append(
+        ("  generation: the rest (layout draws, canvas, records, Scene)", ms("generation") - gen_k)
+    )
+    rows.append(("  sim: build, World.__init__", ms("sim: World.__init__")))
+    rows.append(
+        (
+            "  sim: build, the rest",
+            ms("sim: build (arrays, tag lookup; World.__init__)") - ms("sim: World.__init__"),
+        )
+    )
+    rows.append(("  sim: first scans, the noise table drawn", ms("sim: the noise table drawn")))
+    rows.append(
+        (
+            "  sim: first scans, the rest (rays, depth points)",
+            ms("sim: the first scans") - ms("sim: the noise table drawn"),
+        )
+    )
+    rows.append(
+        (
+            "  sim: terrain classes, team map, plan, observation",
+            ms("sim: classification, team map, plan, observation"),
+        )
+    )
+    sim_parts = (
+        ms("sim: build (arrays, tag lookup; World.__init__)")
+        + ms("sim: the first scans")
+        + ms("sim: classification, team map, plan, observation")
+    )
+    rows.append(("  sim: the rest of RescueSim.started", ms("sim: RescueSim.started") - sim_parts))
+    rows.append(
+        (
+            "  the env's own reset (seeding, caches, observation, info)",
+            total / batch * 1e3 - ms("generation") - ms("sim: RescueSim.started"),
+        )
+    )
+    return rows
 
 
 def main() -> None:
@@ -181,12 +212,12 @@ def main() -> None:
         )
         print(f"  {key:28s}{cells}")
     if args.where:
-        print("\nwhere a fresh reset goes (wall ms per layout, instrumented)")
-        rows = where(args.batch, args.seed + 500_000)
-        total = sum(v for k, v in rows if not k.startswith("sim:   "))
+        n_where = max(args.batch * args.repeats, 200)
+        print(f"\nwhere a fresh reset goes (CPU ms per reset, {n_where} resets, timed parts)")
+        rows = where(n_where, args.seed + 500_000)
+        total = rows[0][1]
         for label, ms in rows:
-            print(f"  {label:58s} {ms:6.3f}  {ms / total:4.0%}")
-        print(f"  {'total':58s} {total:6.3f}")
+            print(f"  {label:62s} {ms:6.3f}  {ms / total:4.0%}")
 
 
 if __name__ == "__main__":
