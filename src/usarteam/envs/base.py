@@ -151,7 +151,7 @@ class SimEnvCore:
         if self._sim is None:
             scene = self._scene_for(self.scenario, self.scene_seed)
             n = _check_n_robots(self.n_robots, scene)
-            self._sim = self._sim_for(self.scenario, self.scene_seed, n)
+            self._sim = self._sim_for(self.scenario, self.scene_seed, n, scene=scene)
         return self._sim
 
     def _scene_for(self, scenario: str, layout: int | None) -> Scene:
@@ -166,10 +166,17 @@ class SimEnvCore:
         return self._scene
 
     def _sim_for(
-        self, scenario: str, layout: int | None, n_robots: int, seed: int | None = None
+        self,
+        scenario: str,
+        layout: int | None,
+        n_robots: int,
+        seed: int | None = None,
+        *,
+        scene: Scene | None = None,
     ) -> RescueSim:
         """The sim of ``layout`` and team size (built on first use, then cached); with
-        ``seed``, reset with it (a sim built here is built started: :meth:`RescueSim.started`)."""
+        ``seed``, reset with it (a sim built here is built started: :meth:`RescueSim.started`).
+        ``scene``: :meth:`_scene_for`'s scene of ``layout``, if the caller has it."""
         key = (scenario, layout, n_robots)
         sim = self._sims.get(key)
         if sim is not None:
@@ -178,7 +185,8 @@ class SimEnvCore:
                 sim.reset(seed)
             return sim
         s = self.settings
-        scene = self._scene_for(scenario, layout)
+        if scene is None:
+            scene = self._scene_for(scenario, layout)
         options: dict[str, Any] = {
             "crop_size": s.crop_size,
             "victim_check_interval": s.victim_check_interval,
@@ -203,12 +211,13 @@ class SimEnvCore:
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         options = dict(options or {})
-        unknown = sorted(set(options) - set(RESET_OPTIONS))
-        if unknown:
-            warnings.warn(
-                f"reset options {unknown} are not used (known: {', '.join(RESET_OPTIONS)})",
-                stacklevel=3,
-            )
+        if options:
+            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            if unknown:
+                warnings.warn(
+                    f"reset options {unknown} are not used (known: {', '.join(RESET_OPTIONS)})",
+                    stacklevel=3,
+                )
         scenario = str(options.get("scenario", self.scenario))
         pinned = self.settings.scene_seed
         if "scene_seed" in options:
@@ -217,12 +226,11 @@ class SimEnvCore:
         if layout is None and pinned is None and scenario in BUILTIN_SPECS:
             n_layouts = int(self.settings.num_layouts)
             layout = int(self.np_random.integers(n_layouts if n_layouts else 2**31 - 1))
-        n = _check_n_robots(
-            options.get("n_robots", self.n_robots), self._scene_for(scenario, layout)
-        )
+        scene = self._scene_for(scenario, layout)
+        n = _check_n_robots(options.get("n_robots", self.n_robots), scene)
         # One draw per reset gives the world its seed: the same reset seed, the same episode.
         world_seed = int(self.np_random.integers(0, 2**63 - 1))
-        self._sim = self._sim_for(scenario, layout, n, world_seed)
+        self._sim = self._sim_for(scenario, layout, n, world_seed, scene=scene)
         self.scenario, self.scene_seed, self.n_robots = scenario, layout, n
         self.steps = 0
 
@@ -274,7 +282,7 @@ class SimEnvCore:
         try:
             scene = self._scene_for(scenario, layout)
             n = _check_n_robots(n, scene)
-            sim = self._sim_for(scenario, layout, n)
+            sim = self._sim_for(scenario, layout, n, scene=scene)
         except (ValueError, OSError) as exc:  # a bad scenario, too many robots: untouched
             raise StateFileError(f"state: {exc}") from None
         template = {

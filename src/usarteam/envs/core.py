@@ -298,7 +298,8 @@ class RescueSim:
                 f"{victim_check_interval!r}"
             )
         self.scene = scene
-        self._shape, self._cell_size_m = scene.shape, scene.cell_size_m
+        shape = scene.shape  # (a property: read once)
+        self._shape, self._cell_size_m = shape, scene.cell_size_m
         self.n_robots = int(n_robots)
         self.crop_size = int(crop_size)
         self.victim_check_interval = int(victim_check_interval)
@@ -343,14 +344,14 @@ class RescueSim:
             "start_s": np.zeros(n, dtype=np.float64),
         }
         # Cells on which each robot has earned its avoidance / turning bonus (paid once).
-        self._bonus_used = np.zeros((n, *scene.shape), dtype=bool)
+        self._bonus_used = np.zeros((n, *shape), dtype=bool)
         # Victims found by a tag so far (a second tag of one victim earns no find).
         self._found = np.zeros(len(scene.victims), dtype=bool)
         # Primitives each robot has completed (paces the camera-based victim checks).
         self._n_done = np.zeros(n, dtype=np.int64)
         self._reachable = True
-        self._frontier = np.zeros(scene.shape, dtype=bool)
-        self._passable = np.zeros(scene.shape, dtype=bool)
+        self._frontier = np.zeros(shape, dtype=bool)
+        self._passable = np.zeros(shape, dtype=bool)
         self._plan_merged: np.ndarray | None = None  # the merged map the plan was made on
         self._plan_version = 0
         # The plan's copy of the merged map and the map version it was taken at (a version
@@ -360,16 +361,16 @@ class RescueSim:
         self._next_cell = np.zeros((n, 2), dtype=np.int64)
         self._next_from = _full((n, 2), -1, np.int64)
         self._next_at = _full(n, -1, np.int64)
-        self._accessible_cells = np.flatnonzero(np.asarray(scene.accessible, dtype=bool))
+        self._accessible_cells = np.asarray(scene.accessible, dtype=bool).ravel().nonzero()[0]
         self._coverage = 0.0
         # (map, its version, coverage) a reset's visits left (start_kernel's count; every map
         # call raises the version).
         self._visited_coverage: tuple[TeamMap | None, int, float] = (None, -1, 0.0)
         self._raw_frontier = self._frontier
         # The plan's inputs, written in place by the kernels (their own arrays).
-        self._traversable = np.zeros(scene.shape, dtype=bool)
-        self._cost = _full(scene.shape, 1.0)
-        self._dist = _full(scene.shape, np.inf)
+        self._traversable = np.zeros(shape, dtype=bool)
+        self._cost = _full(shape, 1.0)
+        self._dist = _full(shape, np.inf)
         # The plan padded by one cell (unreachable, impassable) for the numpy path's neighbour
         # lookups (built on its first use).
         self._dist_pad: np.ndarray | None = None
@@ -381,9 +382,9 @@ class RescueSim:
         self._had_candidates = True  # first observation writes the candidate layers
         # The plan's copy of the merged map (valid after the first plan); scratch of the
         # robots' cells for the passable mask.
-        self._plan_copy = np.zeros(scene.shape, dtype=np.uint8)
+        self._plan_copy = np.zeros(shape, dtype=np.uint8)
         self._plan_valid = False
-        self._occ_scratch = np.zeros(scene.shape, dtype=bool)
+        self._occ_scratch = np.zeros(shape, dtype=bool)
         self._n_found = 0
         # Live read-only views (the world and the map write their state in place).
         w = self.world

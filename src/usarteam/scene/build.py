@@ -187,22 +187,24 @@ class Canvas:
         start_mask: np.ndarray | None = None,
         records: dict[str, Deferred] | None = None,
         terrain: np.ndarray | None = None,
+        accessible: np.ndarray | None = None,
     ) -> Scene:
         """Derive terrain and accessibility and freeze the scene (``start_mask``: the start
         poses' cells as a ``bool [rows, cols]`` mask, if the caller has it; ``records``: any
         of ``subscenes``, ``doorways``, ``objects`` and ``distractors``, deferred, instead of
         the canvas's lists; ``terrain``: the ground-truth classes of the canvas as it stands,
-        if the caller has them)."""
+        if the caller has them; ``accessible``: the traversable cells 4-connected to the
+        starts' cells, if the caller has them (``terrain`` given too))."""
         if terrain is None:
             terrain = self.terrain()
-        if start_mask is None:
-            seeds = np.zeros(terrain.shape, dtype=bool)
-            for s in starts:
-                seeds[s.row, s.col] = True
-        else:
-            seeds = start_mask
-        passable = traversable(terrain)
-        accessible = reachable_from(passable, seeds)
+        if accessible is None:
+            if start_mask is None:
+                seeds = np.zeros(terrain.shape, dtype=bool)
+                for s in starts:
+                    seeds[s.row, s.col] = True
+            else:
+                seeds = start_mask
+            accessible = reachable_from(traversable(terrain), seeds)
         arrays = (self.heightmap_m, self.albedo, terrain, self.region, accessible)
         for a in arrays:
             a.setflags(write=False)

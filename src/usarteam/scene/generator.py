@@ -174,8 +174,9 @@ def generate_scene(
             _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
             for i, rect in enumerate(rects)
         ]
+        accessible, lost = None, 1
     else:
-        canvas, fractions, records, terrain = built
+        canvas, fractions, records, terrain, accessible, lost = built
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -187,12 +188,18 @@ def generate_scene(
         "hall": [hall.row0, hall.col0, hall.row1, hall.col1],
         "clutter_fractions": fractions,
     }
-    start_mask = np.zeros((rows, cols), dtype=bool)
-    start_mask[hall.slices] = True  # every hall cell is a start
-    scene = canvas.finish(
-        name, starts, int_seed, meta, start_mask=start_mask, records=records, terrain=terrain
-    )
-    _check_connected(scene)
+    if accessible is None:
+        start_mask = np.zeros((rows, cols), dtype=bool)
+        start_mask[hall.slices] = True  # every hall cell is a start
+        scene = canvas.finish(
+            name, starts, int_seed, meta, start_mask=start_mask, records=records, terrain=terrain
+        )
+    else:
+        scene = canvas.finish(
+            name, starts, int_seed, meta, records=records, terrain=terrain, accessible=accessible
+        )
+    if lost:  # (the kernels' path counted the lost cells: none, unless the generator has a bug)
+        _check_connected(scene)
     return scene
 
 
@@ -364,7 +371,12 @@ def _doorway_records(rows: list[list[int]], width: int, hall_id: int) -> tuple[D
 
 def _subscene_records(rects: tuple[Rect, ...]) -> tuple[SubScene, ...]:
     """The :class:`SubScene` records of the sub-scenes ``rects``, in order."""
-    return tuple(SubScene(i, r.row0, r.col0, r.row1, r.col1) for i, r in enumerate(rects))
+    out = []
+    for i, r in enumerate(rects):  # SubScene(i, r.row0, r.col0, r.row1, r.col1), as _victim
+        v = _new_object(SubScene)
+        v.__dict__.update(index=i, row0=r.row0, col0=r.col0, row1=r.row1, col1=r.col1)
+        out.append(v)
+    return tuple(out)
 
 
 def _distractor_records(
@@ -598,15 +610,18 @@ def _build_jit(
     victims: tuple[int, int],
     layout: LayoutConfig,
     rng: np.random.Generator,
-) -> tuple[Canvas, list[float], dict[str, Deferred], np.ndarray] | None:
+) -> tuple[Canvas, list[float], dict[str, Deferred], np.ndarray, np.ndarray, int] | None:
     """Steps 2 and 3 (the canvas's walls, the regions, the doorways, every sub-scene's
     furnishing) by one call of :func:`usarteam.scene.kernels.generate_kernel`: the same
     draws, writes and records as :class:`Canvas`, :func:`_carve_regions`,
     :func:`_cut_doorways` and :func:`_furnish_jit` per sub-scene. Returns the canvas (its
     regions and victims), the clutter fractions, the sub-scenes, doorways, rubble objects
     and distractors, deferred (built on first read: :class:`~usarteam.scene.types.Deferred`;
-    as :meth:`Canvas.finish` takes them), and the canvas's ground-truth classes (final:
-    nothing changes the heights afterwards); ``None``, before any draw, where that path
+    as :meth:`Canvas.finish` takes them), the canvas's ground-truth classes (final:
+    nothing changes the heights afterwards), its accessible cells (reachable from the hall,
+    every cell of which is a start) and the number of traversable cells of the regions
+    that are not accessible (:func:`_check_connected`'s: 0 unless the generator has a bug;
+    :func:`usarteam.scene.kernels.regions_kernel`); ``None``, before any draw, where that path
     does not apply (kernels off, ridges or dead ends, a clutter range that holds no whole
     number of a sub-scene's cells: the step-by-step path then runs, and raises, as it
     does)."""
@@ -634,6 +649,7 @@ def _build_jit(
         sizes.append(n_cells)
     boxes.append((hall.row0 * p, hall.row1 * p, hall.col0 * p, hall.col1 * p, 1))
     geometry = np.array(geometries, dtype=np.int64)
+    rect_rows = geometry[:, :4].copy()
     canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
     outs = _furnish_outputs(n_obj, n, victims, layout)
     out_cells, out_heights, out_victims, out_distractors, counts = outs
@@ -647,7 +663,7 @@ def _build_jit(
         _WALL_LEVELS,
         np.array(boxes, dtype=np.int64),
         _FLOORS,
-        geometry[:, :4].copy(),
+        rect_rows,
         doors,
         np.array([hall.row0, width], dtype=np.int64),
         geometry,
@@ -664,12 +680,20 @@ def _build_jit(
             f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
             f"{layout.furnish_attempts} attempts"
         )
-    region = canvas.region
-    for i, rect in enumerate(rects):
-        region[rect.row0 : rect.row1, rect.col0 : rect.col1] = i
-    region[hall.row0 : hall.row1, hall.col0 : hall.col1] = n
+    accessible = np.empty((rows, cols), dtype=bool)
+    lost = kernels.regions_kernel(
+        terrain,
+        canvas.region,
+        rect_rows,
+        hall.row0,
+        hall.col0,
+        hall.row1,
+        hall.col1,
+        doors[:status],
+        width,
+        accessible,
+    )
     door_rows = doors[:status].tolist()
-    _doorway_regions(region, door_rows, width)
     n_skin = _N_SKIN
     counted = counts.tolist()
     vic_rows = out_victims[: sum(c[1] for c in counted)].tolist()
@@ -683,7 +707,7 @@ def _build_jit(
         r0, c0 = rect.row0, rect.col0
         fractions.append(float(covered) / n_cells)
         for r, c, heading, k in vic_rows[v_at : v_at + n_vic]:
-            victims_out.append(Victim(r0 + r, c0 + c, k / n_skin, heading, i))
+            victims_out.append(_victim(r0 + r, c0 + c, k / n_skin, heading, i))
         v_at += n_vic
         spans.append((r0, c0, n_dis))
     total = sum(c[0] for c in counted)
@@ -698,7 +722,24 @@ def _build_jit(
             functools.partial(_distractor_records, out_distractors[:n_dis].tolist(), tuple(spans))
         ),
     }
-    return canvas, fractions, records, terrain
+    return canvas, fractions, records, terrain, accessible, lost
+
+
+def _victim(row: int, col: int, covered_fraction: float, heading: int, subscene: int) -> Victim:
+    """``Victim(row, col, covered_fraction, heading, subscene)`` (the same record): its
+    fields written to a new instance's ``__dict__`` at once, without the frozen
+    dataclass's ``object.__setattr__`` per field (half the cost; a layout has a dozen)."""
+    v = _new_object(Victim)
+    d = v.__dict__
+    d["row"] = row
+    d["col"] = col
+    d["covered_fraction"] = covered_fraction
+    d["heading"] = heading
+    d["subscene"] = subscene
+    return v
+
+
+_new_object = object.__new__
 
 
 @functools.lru_cache(maxsize=64)

@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from usarteam.scene import render
-from usarteam.scene.cells import ObjectKind
+from usarteam.scene.cells import CellClass, ObjectKind
 from usarteam.scene.jit import njit
 
 try:  # numba's bounded draws and bit generator words (the kernels run only with numba)
@@ -49,6 +49,8 @@ _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
 _KIND_WALL = int(ObjectKind.WALL)
 _KIND_FURN = int(ObjectKind.FURNITURE)
+_CLASS_OPEN = int(CellClass.OPEN)
+_CLASS_CLIMBABLE = int(CellClass.CLIMBABLE)
 
 SURFACE_CONSTANTS = np.array(
     [
@@ -737,6 +739,55 @@ def reachable_kernel(passable: np.ndarray, seeds: np.ndarray, reach: np.ndarray)
     """:func:`usarteam.scene.traversability.reachable_from` into ``reach``: the passable
     cells 4-connected to a passable seed (a flood fill: the same cells as the labelling)."""
     _flood_fill(passable, seeds, np.empty(passable.size, dtype=np.int64), reach)
+
+
+@njit
+def regions_kernel(
+    terrain: np.ndarray,
+    region: np.ndarray,
+    rects: np.ndarray,
+    hall_row0: int,
+    hall_col0: int,
+    hall_row1: int,
+    hall_col1: int,
+    doors: np.ndarray,
+    width: int,
+    accessible: np.ndarray,
+) -> int:
+    """A generated canvas's region ids and accessible cells after :func:`generate_kernel`,
+    in one call: ``region`` (the structural walls' ``-1``) gets sub-scene ``i`` over
+    ``rects[i]`` (``int64 [n, 4]`` row0, col0, row1, col1), the hall ``n`` over its box, and
+    each doorway of ``doors`` (``int64 [k, 4]`` sub-scene, row, col, into the hall; ``width``
+    cells) the sub-scene it opens, in that order (``generator._doorway_regions``'s);
+    ``accessible`` gets the traversable cells 4-connected to a hall cell
+    (:func:`reachable_kernel` of ``traversable(terrain)`` from the hall). Returns the number
+    of traversable cells of the regions that are not accessible
+    (``generator._check_connected``'s lost cells)."""
+    n = rects.shape[0]
+    for i in range(n):
+        region[rects[i, 0] : rects[i, 2], rects[i, 1] : rects[i, 3]] = i
+    region[hall_row0:hall_row1, hall_col0:hall_col1] = n
+    for d in range(doors.shape[0]):
+        i, r, c = doors[d, 0], doors[d, 1], doors[d, 2]
+        if doors[d, 3]:
+            region[r, c : c + width] = i
+        else:
+            region[r : r + width, c] = i
+    n_rows, n_cols = terrain.shape
+    passable = np.empty((n_rows, n_cols), dtype=np.bool_)
+    seeds = np.zeros((n_rows, n_cols), dtype=np.bool_)
+    for r in range(n_rows):
+        for c in range(n_cols):
+            t = terrain[r, c]
+            passable[r, c] = t in (_CLASS_OPEN, _CLASS_CLIMBABLE)
+    seeds[hall_row0:hall_row1, hall_col0:hall_col1] = True
+    _flood_fill(passable, seeds, np.empty(passable.size, dtype=np.int64), accessible)
+    lost = 0
+    for r in range(n_rows):
+        for c in range(n_cols):
+            if passable[r, c] and not accessible[r, c] and region[r, c] >= 0:
+                lost += 1
+    return lost
 
 
 @njit
