@@ -224,24 +224,55 @@ def _lay_out(
 ) -> tuple[int, int, Rect, list[Rect]]:
     """Choose the grid size, the hall and the sub-scene rectangles."""
     k_bot = n // 2
-    near = _layout_options(area_m2, n, layout)
-    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
+    plans = _layout_plans(area_m2, n, layout)
+    d_top, d_bot, h_hall, n_cols, top_bounds, bot_bounds = plans[int(rng.integers(len(plans)))]
     n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
     rects: list[Rect] = []
     r0 = 1
     col = 1
-    for w in _split_widths((n + 1) // 2, d_top, n_cols, layout, rng):
-        rects.append(Rect(r0, col, r0 + d_top, col + w))
+    for w in _split_widths((n + 1) // 2, n_cols, top_bounds, rng):
+        rects.append(_rect(r0, col, r0 + d_top, col + w))
         col += w + 1
     hall_r0 = r0 + d_top + 1
-    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
+    hall = _rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
     if k_bot:
         r0 = hall.row1 + 1
         col = 1
-        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
-            rects.append(Rect(r0, col, r0 + d_bot, col + w))
+        for w in _split_widths(k_bot, n_cols, bot_bounds, rng):
+            rects.append(_rect(r0, col, r0 + d_bot, col + w))
             col += w + 1
     return n_rows, n_cols, hall, rects
+
+
+def _rect(row0: int, col0: int, row1: int, col1: int) -> Rect:
+    """``Rect(row0, col0, row1, col1)`` (the same record), as :func:`_victim` makes it."""
+    v = _new_object(Rect)
+    d = v.__dict__
+    d["row0"] = row0
+    d["col0"] = col0
+    d["row1"] = row1
+    d["col1"] = col1
+    return v
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_plans(
+    area_m2: float, n: int, layout: LayoutConfig
+) -> tuple[tuple[int, int, int, int, tuple[int, int], tuple[int, int]], ...]:
+    """:func:`_layout_options` as :func:`_lay_out` draws from them, ``(d_top, d_bot, h_hall,
+    n_cols, top row's width bounds, bottom row's)`` (:func:`_row_width_bounds`; ``(0, 0)``
+    for a bottom row there is not)."""
+    return tuple(
+        (
+            d_top,
+            d_bot,
+            h_hall,
+            n_cols,
+            _row_width_bounds(d_top, layout),
+            _row_width_bounds(d_bot, layout) if n // 2 else (0, 0),
+        )
+        for _, d_top, d_bot, h_hall, n_cols in _layout_options(area_m2, n, layout)
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -284,10 +315,11 @@ def _row_fits(k: int, depth: int, n_cols: int, layout: LayoutConfig) -> bool:
 
 
 def _split_widths(
-    k: int, depth: int, n_cols: int, layout: LayoutConfig, rng: np.random.Generator
+    k: int, n_cols: int, bounds: tuple[int, int], rng: np.random.Generator
 ) -> list[int]:
-    """Random widths of ``k`` sub-scenes filling a row exactly, each within the bounds."""
-    w_min, w_max = _row_width_bounds(depth, layout)
+    """Random widths of ``k`` sub-scenes filling a row exactly, each within ``bounds``
+    (:func:`_row_width_bounds` of the row's depth)."""
+    w_min, w_max = bounds
     extra = n_cols - 1 - k - k * w_min
     cap = w_max - w_min
     # The shares are ``rng.dirichlet(np.full(k, 3.0))`` as numpy computes it (k gamma draws,
