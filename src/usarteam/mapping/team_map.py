@@ -67,6 +67,25 @@ def _umax(a: np.ndarray) -> int:
     return 2**63 if lo < 0 else int(a.max())
 
 
+def _grid_max(region: np.ndarray) -> int:
+    """``int(region.max())`` (a region grid: checked once per map; a scene's ``int16``
+    grid by :func:`_max_kernel`, where numpy's reduction costs ten times the loop)."""
+    if jit.enabled() and region.dtype == np.int16 and region.ndim == 2 and region.size:
+        return int(_max_kernel(region))
+    return int(region.max())
+
+
+@jit.njit
+def _max_kernel(a: np.ndarray) -> int:
+    """The largest value of the non-empty 2-D array ``a``."""
+    top = a[0, 0]
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if a[i, j] > top:
+                top = a[i, j]
+    return top
+
+
 @jit.njit
 def _update_kernel(
     robot_cls: np.ndarray,
@@ -323,7 +342,7 @@ class TeamMap:
         if region.shape != (h, w):
             raise ValueError(f"region shape {region.shape} does not match map shape {(h, w)}")
         self.region = region
-        top = int(region.max())
+        top = _grid_max(region)
         self.n_regions = top + 1 if n_regions is None else int(n_regions)
         if self.n_regions < 1 or top >= self.n_regions:
             raise ValueError(f"n_regions={n_regions} but the region grid holds index {top}")

@@ -157,7 +157,10 @@ class World:
         # without bounds checks.
         move = np.zeros((n_rows + 2, n_cols + 2), dtype=np.int64)  # (_BLOCKED is 0)
         if terrain.dtype == np.uint8:
-            move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
+            if jit.enabled() and terrain.flags.c_contiguous:  # (numpy's gather: ten times)
+                _move_grid_kernel(terrain, _MOVE_OF_CLASS, move)
+            else:
+                move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
         else:
             move[1:-1, 1:-1] = np.where(
                 terrain == CellClass.OPEN,
@@ -322,9 +325,14 @@ class World:
     def _refresh_derived(self) -> None:
         """Rebuild what follows from the poses: occupancy grid, sensor pixels and origins."""
         n = self.n_robots
-        self._occ = np.empty(self._shape, dtype=np.int64)
-        self._occ.fill(-1)
-        self._occ[self._rows, self._cols] = np.arange(n)
+        occ = self._occ = np.empty(self._shape, dtype=np.int64)
+        occ.fill(-1)
+        if n <= 8:  # (a few robots: item writes cost a fraction of the fancy-index write)
+            rows, cols = self._rows.tolist(), self._cols.tolist()
+            for i, (r, c) in enumerate(zip(rows, cols, strict=True)):
+                occ[r, c] = i
+        else:
+            occ[self._rows, self._cols] = np.arange(n)
         self._pix, self._origin = self._depth.origins(self._rows, self._cols)
         self._ids32 = np.arange(n, dtype=np.int32)
 
@@ -1088,6 +1096,16 @@ class World:
         noise_seed = int(state.get("noise_seed", self._noise_seed))
         if noise_seed != self._noise_seed:
             self._set_noise_seed(noise_seed)
+
+
+@jit.njit
+def _move_grid_kernel(terrain: np.ndarray, move_of_class: np.ndarray, move: np.ndarray) -> None:
+    """``move[1:-1, 1:-1] = move_of_class[terrain]``: the motion class of every cell of
+    the ``uint8`` class grid ``terrain`` inside the padded grid ``move`` (its border left as
+    it is)."""
+    for i in range(terrain.shape[0]):
+        for j in range(terrain.shape[1]):
+            move[i + 1, j + 1] = move_of_class[terrain[i, j]]
 
 
 @jit.njit
