@@ -1469,11 +1469,13 @@ def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     if len(poses) > _POSES_MAX:
         poses.clear()
     base = _pose_key(r0, c0, 0)  # a cell's key is the hall's first cell's plus its offset's
-    out = list(map(poses.get, [base + k for k in keys]))
-    for at, pose in enumerate(out):
-        if pose is None:
-            pose = Pose(r0 + d_rows[at], c0 + d_cols[at], headings[at])
-            out[at] = poses[base + keys[at]] = pose
+    hall_keys = (keys + base).tolist()
+    out = list(map(poses.get, hall_keys))
+    if not all(out):  # (a pose is always true: the C-level scan finds the cells not made yet)
+        for at, pose in enumerate(out):
+            if pose is None:
+                pose = Pose(r0 + d_rows[at], c0 + d_cols[at], headings[at])
+                out[at] = poses[hall_keys[at]] = pose
     return tuple(out)
 
 
@@ -1489,10 +1491,12 @@ hall reuses the poses of the cells it shares with earlier ones)."""
 _POSES_MAX = 1 << 18
 
 
-@functools.lru_cache(maxsize=64)
-def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int], list[int]]:
+@functools.lru_cache(maxsize=256)
+def _start_order(rows: int, cols: int) -> tuple[np.ndarray, list[int], list[int], list[int]]:
     """The start cells of a ``rows x cols`` hall relative to its first cell, ``(keys,
-    d_rows, d_cols, headings)`` (``keys``: :func:`_pose_key` of the offsets and headings):
+    d_rows, d_cols, headings)`` (``keys``: :func:`_pose_key` of the offsets and headings,
+    read-only ``int64``, so that a hall's are one addition; the others lists; the orders of
+    the last 256 sizes are kept, a built-in family's halls come in some 60 to 100):
     nearest the centre first (then by column, then by row: the order does not change when
     the hall moves, the distances being exact), heading N in the half nearer row 0, else
     S."""
@@ -1504,7 +1508,8 @@ def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int],
     r, c = r[order], c[order]
     headings = np.where(r < rows / 2.0, int(Heading.N), int(Heading.S))
     keys = (r << 36) | (c << 4) | headings  # _pose_key's fields
-    return keys.tolist(), r.tolist(), c.tolist(), headings.tolist()
+    keys.setflags(write=False)
+    return keys, r.tolist(), c.tolist(), headings.tolist()
 
 
 def _check_connected(scene: Scene) -> None:
