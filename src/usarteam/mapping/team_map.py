@@ -69,7 +69,8 @@ def _umax(a: np.ndarray) -> int:
 
 def _grid_max(region: np.ndarray) -> int:
     """``int(region.max())`` (a region grid: checked once per map; a scene's ``int16``
-    grid by :func:`_max_kernel`, where numpy's reduction costs ten times the loop)."""
+    grid by :func:`_max_kernel`: numpy's reduction, cold after the scene generator and the
+    world's kernels, costs a fresh sim about three times the compiled loop)."""
     if jit.enabled() and region.dtype == np.int16 and region.ndim == 2 and region.size:
         return int(_max_kernel(region))
     return int(region.max())

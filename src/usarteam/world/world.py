@@ -157,7 +157,7 @@ class World:
         # without bounds checks.
         move = np.zeros((n_rows + 2, n_cols + 2), dtype=np.int64)  # (_BLOCKED is 0)
         if terrain.dtype == np.uint8:
-            if jit.enabled() and terrain.flags.c_contiguous:  # (numpy's gather: ten times)
+            if jit.enabled() and terrain.flags.c_contiguous:  # (numpy's gather: twice)
                 _move_grid_kernel(terrain, _MOVE_OF_CLASS, move)
             else:
                 move[1:-1, 1:-1] = _MOVE_OF_CLASS[terrain]
