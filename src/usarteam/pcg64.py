@@ -61,6 +61,7 @@ __all__ = [
     "next_double",
     "outputs",
     "restore",
+    "seeded_words",
     "state_words",
     "store",
     "words",
@@ -479,6 +480,75 @@ def state_words(state: dict) -> np.ndarray:
         [s >> 64, s & _U64, inc >> 64, inc & _U64, state["has_uint32"], state["uinteger"]],
         dtype=np.uint64,
     )
+
+
+def seeded_words(seed: int) -> np.ndarray:
+    """The words ``uint64 [6]`` of ``numpy.random.PCG64(seed)`` for an int ``seed`` in
+    ``[0, 2^63)``, computed without making the bit generator (:func:`_seeded_kernel`:
+    ``SeedSequence(seed).generate_state(4, uint64)``, then PCG64's seeding)."""
+    return _seeded_kernel(np.int64(seed))
+
+
+_SS_INIT_A = np.uint64(0x43B0D7E5)  # numpy's SeedSequence constants (bit_generator.pyx)
+_SS_MULT_A = np.uint64(0x931E8875)
+_SS_INIT_B = np.uint64(0x8B51F9DD)
+_SS_MULT_B = np.uint64(0x58F38DED)
+_SS_MIX_L = np.uint64(0xCA01F9DD)
+_SS_MIX_R = np.uint64(0x4973F715)
+_M32 = np.uint64(0xFFFFFFFF)
+_SHIFT16 = np.uint64(16)
+_SHIFT32 = np.uint64(32)
+_ONE = np.uint64(1)
+_SHIFT63 = np.uint64(63)
+_ZERO = np.uint64(0)
+
+
+@njit
+def _seeded_kernel(seed: np.int64) -> np.ndarray:
+    """:func:`seeded_words`: numpy's ``SeedSequence`` of the entropy ``seed`` (its 32-bit
+    words, least significant first: one below 2^32, else two; a pool of 4 mixed by the
+    hash, 32-bit arithmetic in ``uint64`` masked), its ``generate_state(4, uint64)`` (8
+    hashed words paired little-endian), then ``pcg64_set_seed``: ``inc = (words[2:4] << 1)
+    | 1``, ``state = 0`` stepped, plus ``words[0:2]``, stepped."""
+    s = np.uint64(seed)
+    n_words = 1 if s <= _M32 else 2
+    entropy = (s & _M32, s >> _SHIFT32)
+    pool = np.empty(4, dtype=np.uint64)
+    h = _SS_INIT_A
+    for i in range(4):  # hashmix of each entropy word, of 0 past them
+        v = entropy[i] if i < n_words else _ZERO
+        v ^= h
+        h = (h * _SS_MULT_A) & _M32
+        v = (v * h) & _M32
+        pool[i] = v ^ (v >> _SHIFT16)
+    for i_src in range(4):  # every word mixed into every other
+        for i_dst in range(4):
+            if i_src != i_dst:
+                v = pool[i_src] ^ h
+                h = (h * _SS_MULT_A) & _M32
+                v = (v * h) & _M32
+                v ^= v >> _SHIFT16
+                r = (_SS_MIX_L * pool[i_dst] - _SS_MIX_R * v) & _M32
+                pool[i_dst] = r ^ (r >> _SHIFT16)
+    out = np.zeros(N_WORDS, dtype=np.uint64)
+    h = _SS_INIT_B
+    for k in range(4):  # generate_state: two 32-bit words per 64-bit one
+        word = _ZERO
+        for half in range(2):
+            v = pool[(2 * k + half) % 4] ^ h
+            h = (h * _SS_MULT_B) & _M32
+            v = (v * h) & _M32
+            v ^= v >> _SHIFT16
+            word |= v << (_SHIFT32 * np.uint64(half))
+        out[k] = word
+    inc_hi = (out[2] << _ONE) | (out[3] >> _SHIFT63)
+    inc_lo = (out[3] << _ONE) | _ONE
+    hi, lo = _lcg_step(_ZERO, _ZERO, inc_hi, inc_lo)
+    lo2 = lo + out[1]
+    hi = hi + out[0] + (_ONE if lo2 < lo else _ZERO)
+    hi, lo = _lcg_step(hi, lo2, inc_hi, inc_lo)
+    out[0], out[1], out[2], out[3] = hi, lo, inc_hi, inc_lo
+    return out
 
 
 def words(rng: np.random.Generator | np.random.PCG64) -> np.ndarray:

@@ -439,6 +439,12 @@ class NoiseTable:
             out = np.empty(self.size, dtype=np.float32)
         self.values = out
         """``float32 [size]``; valid up to :attr:`filled`."""
+        if jit.enabled() and 0 <= seed < 2**63:
+            # default_rng(seed)'s bit generator's words, without making it (an eighth of
+            # the cost: a fresh world starts a table).
+            self._state = pcg64.seeded_words(seed)
+            self.filled = 0
+            return
         # default_rng(seed)'s bit generator (its Generator only when numpy draws the table).
         bit_generator = np.random.PCG64(seed)
         state = bit_generator.state
