@@ -174,8 +174,9 @@ def generate_scene(
             _furnish_subscene(canvas, rect, i, (lo, hi), (vlo, vhi), layout, rng)
             for i, rect in enumerate(rects)
         ]
+        accessible, lost = None, 1
     else:
-        canvas, fractions, records, terrain = built
+        canvas, fractions, records, terrain, accessible, lost = built
     starts = _place_starts(hall)
     meta = {
         "generator": {
@@ -187,12 +188,18 @@ def generate_scene(
         "hall": [hall.row0, hall.col0, hall.row1, hall.col1],
         "clutter_fractions": fractions,
     }
-    start_mask = np.zeros((rows, cols), dtype=bool)
-    start_mask[hall.slices] = True  # every hall cell is a start
-    scene = canvas.finish(
-        name, starts, int_seed, meta, start_mask=start_mask, records=records, terrain=terrain
-    )
-    _check_connected(scene)
+    if accessible is None:
+        start_mask = np.zeros((rows, cols), dtype=bool)
+        start_mask[hall.slices] = True  # every hall cell is a start
+        scene = canvas.finish(
+            name, starts, int_seed, meta, start_mask=start_mask, records=records, terrain=terrain
+        )
+    else:
+        scene = canvas.finish(
+            name, starts, int_seed, meta, records=records, terrain=terrain, accessible=accessible
+        )
+    if lost:  # (the kernels' path counted the lost cells: none, unless the generator has a bug)
+        _check_connected(scene)
     return scene
 
 
@@ -217,24 +224,55 @@ def _lay_out(
 ) -> tuple[int, int, Rect, list[Rect]]:
     """Choose the grid size, the hall and the sub-scene rectangles."""
     k_bot = n // 2
-    near = _layout_options(area_m2, n, layout)
-    _, d_top, d_bot, h_hall, n_cols = near[int(rng.integers(len(near)))]
+    plans = _layout_plans(area_m2, n, layout)
+    d_top, d_bot, h_hall, n_cols, top_bounds, bot_bounds = plans[int(rng.integers(len(plans)))]
     n_rows = 3 + d_top + h_hall + (d_bot + 1 if k_bot else 0)
     rects: list[Rect] = []
     r0 = 1
     col = 1
-    for w in _split_widths((n + 1) // 2, d_top, n_cols, layout, rng):
-        rects.append(Rect(r0, col, r0 + d_top, col + w))
+    for w in _split_widths((n + 1) // 2, n_cols, top_bounds, rng):
+        rects.append(_rect(r0, col, r0 + d_top, col + w))
         col += w + 1
     hall_r0 = r0 + d_top + 1
-    hall = Rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
+    hall = _rect(hall_r0, 1, hall_r0 + h_hall, n_cols - 1)
     if k_bot:
         r0 = hall.row1 + 1
         col = 1
-        for w in _split_widths(k_bot, d_bot, n_cols, layout, rng):
-            rects.append(Rect(r0, col, r0 + d_bot, col + w))
+        for w in _split_widths(k_bot, n_cols, bot_bounds, rng):
+            rects.append(_rect(r0, col, r0 + d_bot, col + w))
             col += w + 1
     return n_rows, n_cols, hall, rects
+
+
+def _rect(row0: int, col0: int, row1: int, col1: int) -> Rect:
+    """``Rect(row0, col0, row1, col1)`` (the same record), as :func:`_victim` makes it."""
+    v = _new_object(Rect)
+    d = v.__dict__
+    d["row0"] = row0
+    d["col0"] = col0
+    d["row1"] = row1
+    d["col1"] = col1
+    return v
+
+
+@functools.lru_cache(maxsize=64)
+def _layout_plans(
+    area_m2: float, n: int, layout: LayoutConfig
+) -> tuple[tuple[int, int, int, int, tuple[int, int], tuple[int, int]], ...]:
+    """:func:`_layout_options` as :func:`_lay_out` draws from them, ``(d_top, d_bot, h_hall,
+    n_cols, top row's width bounds, bottom row's)`` (:func:`_row_width_bounds`; ``(0, 0)``
+    for a bottom row there is not)."""
+    return tuple(
+        (
+            d_top,
+            d_bot,
+            h_hall,
+            n_cols,
+            _row_width_bounds(d_top, layout),
+            _row_width_bounds(d_bot, layout) if n // 2 else (0, 0),
+        )
+        for _, d_top, d_bot, h_hall, n_cols in _layout_options(area_m2, n, layout)
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -277,10 +315,11 @@ def _row_fits(k: int, depth: int, n_cols: int, layout: LayoutConfig) -> bool:
 
 
 def _split_widths(
-    k: int, depth: int, n_cols: int, layout: LayoutConfig, rng: np.random.Generator
+    k: int, n_cols: int, bounds: tuple[int, int], rng: np.random.Generator
 ) -> list[int]:
-    """Random widths of ``k`` sub-scenes filling a row exactly, each within the bounds."""
-    w_min, w_max = _row_width_bounds(depth, layout)
+    """Random widths of ``k`` sub-scenes filling a row exactly, each within ``bounds``
+    (:func:`_row_width_bounds` of the row's depth)."""
+    w_min, w_max = bounds
     extra = n_cols - 1 - k - k * w_min
     cap = w_max - w_min
     # The shares are ``rng.dirichlet(np.full(k, 3.0))`` as numpy computes it (k gamma draws,
@@ -364,7 +403,12 @@ def _doorway_records(rows: list[list[int]], width: int, hall_id: int) -> tuple[D
 
 def _subscene_records(rects: tuple[Rect, ...]) -> tuple[SubScene, ...]:
     """The :class:`SubScene` records of the sub-scenes ``rects``, in order."""
-    return tuple(SubScene(i, r.row0, r.col0, r.row1, r.col1) for i, r in enumerate(rects))
+    out = []
+    for i, r in enumerate(rects):  # SubScene(i, r.row0, r.col0, r.row1, r.col1), as _victim
+        v = _new_object(SubScene)
+        v.__dict__.update(index=i, row0=r.row0, col0=r.col0, row1=r.row1, col1=r.col1)
+        out.append(v)
+    return tuple(out)
 
 
 def _distractor_records(
@@ -598,15 +642,18 @@ def _build_jit(
     victims: tuple[int, int],
     layout: LayoutConfig,
     rng: np.random.Generator,
-) -> tuple[Canvas, list[float], dict[str, Deferred], np.ndarray] | None:
+) -> tuple[Canvas, list[float], dict[str, Deferred], np.ndarray, np.ndarray, int] | None:
     """Steps 2 and 3 (the canvas's walls, the regions, the doorways, every sub-scene's
     furnishing) by one call of :func:`usarteam.scene.kernels.generate_kernel`: the same
     draws, writes and records as :class:`Canvas`, :func:`_carve_regions`,
     :func:`_cut_doorways` and :func:`_furnish_jit` per sub-scene. Returns the canvas (its
     regions and victims), the clutter fractions, the sub-scenes, doorways, rubble objects
     and distractors, deferred (built on first read: :class:`~usarteam.scene.types.Deferred`;
-    as :meth:`Canvas.finish` takes them), and the canvas's ground-truth classes (final:
-    nothing changes the heights afterwards); ``None``, before any draw, where that path
+    as :meth:`Canvas.finish` takes them), the canvas's ground-truth classes (final:
+    nothing changes the heights afterwards), its accessible cells (reachable from the hall,
+    every cell of which is a start) and the number of traversable cells of the regions
+    that are not accessible (:func:`_check_connected`'s: 0 unless the generator has a bug;
+    :func:`usarteam.scene.kernels.regions_kernel`); ``None``, before any draw, where that path
     does not apply (kernels off, ridges or dead ends, a clutter range that holds no whole
     number of a sub-scene's cells: the step-by-step path then runs, and raises, as it
     does)."""
@@ -634,6 +681,7 @@ def _build_jit(
         sizes.append(n_cells)
     boxes.append((hall.row0 * p, hall.row1 * p, hall.col0 * p, hall.col1 * p, 1))
     geometry = np.array(geometries, dtype=np.int64)
+    rect_rows = geometry[:, :4].copy()
     canvas = Canvas(rows, cols, rng, texture=False)  # the kernel draws the walls' texture
     outs = _furnish_outputs(n_obj, n, victims, layout)
     out_cells, out_heights, out_victims, out_distractors, counts = outs
@@ -647,7 +695,7 @@ def _build_jit(
         _WALL_LEVELS,
         np.array(boxes, dtype=np.int64),
         _FLOORS,
-        geometry[:, :4].copy(),
+        rect_rows,
         doors,
         np.array([hall.row0, width], dtype=np.int64),
         geometry,
@@ -664,12 +712,20 @@ def _build_jit(
             f"{rect.col1 - rect.col0} cells) with clutter {clutter} and victims {victims} in "
             f"{layout.furnish_attempts} attempts"
         )
-    region = canvas.region
-    for i, rect in enumerate(rects):
-        region[rect.row0 : rect.row1, rect.col0 : rect.col1] = i
-    region[hall.row0 : hall.row1, hall.col0 : hall.col1] = n
+    accessible = np.empty((rows, cols), dtype=bool)
+    lost = kernels.regions_kernel(
+        terrain,
+        canvas.region,
+        rect_rows,
+        hall.row0,
+        hall.col0,
+        hall.row1,
+        hall.col1,
+        doors[:status],
+        width,
+        accessible,
+    )
     door_rows = doors[:status].tolist()
-    _doorway_regions(region, door_rows, width)
     n_skin = _N_SKIN
     counted = counts.tolist()
     vic_rows = out_victims[: sum(c[1] for c in counted)].tolist()
@@ -683,7 +739,7 @@ def _build_jit(
         r0, c0 = rect.row0, rect.col0
         fractions.append(float(covered) / n_cells)
         for r, c, heading, k in vic_rows[v_at : v_at + n_vic]:
-            victims_out.append(Victim(r0 + r, c0 + c, k / n_skin, heading, i))
+            victims_out.append(_victim(r0 + r, c0 + c, k / n_skin, heading, i))
         v_at += n_vic
         spans.append((r0, c0, n_dis))
     total = sum(c[0] for c in counted)
@@ -698,7 +754,24 @@ def _build_jit(
             functools.partial(_distractor_records, out_distractors[:n_dis].tolist(), tuple(spans))
         ),
     }
-    return canvas, fractions, records, terrain
+    return canvas, fractions, records, terrain, accessible, lost
+
+
+def _victim(row: int, col: int, covered_fraction: float, heading: int, subscene: int) -> Victim:
+    """``Victim(row, col, covered_fraction, heading, subscene)`` (the same record): its
+    fields written to a new instance's ``__dict__`` at once, without the frozen
+    dataclass's ``object.__setattr__`` per field (half the cost; a layout has a dozen)."""
+    v = _new_object(Victim)
+    d = v.__dict__
+    d["row"] = row
+    d["col"] = col
+    d["covered_fraction"] = covered_fraction
+    d["heading"] = heading
+    d["subscene"] = subscene
+    return v
+
+
+_new_object = object.__new__
 
 
 @functools.lru_cache(maxsize=64)
@@ -1396,11 +1469,13 @@ def _place_starts(hall: Rect) -> tuple[Pose, ...]:
     if len(poses) > _POSES_MAX:
         poses.clear()
     base = _pose_key(r0, c0, 0)  # a cell's key is the hall's first cell's plus its offset's
-    out = list(map(poses.get, [base + k for k in keys]))
-    for at, pose in enumerate(out):
-        if pose is None:
-            pose = Pose(r0 + d_rows[at], c0 + d_cols[at], headings[at])
-            out[at] = poses[base + keys[at]] = pose
+    hall_keys = (keys + base).tolist()
+    out = list(map(poses.get, hall_keys))
+    if not all(out):  # (a pose is always true: the C-level scan finds the cells not made yet)
+        for at, pose in enumerate(out):
+            if pose is None:
+                pose = Pose(r0 + d_rows[at], c0 + d_cols[at], headings[at])
+                out[at] = poses[hall_keys[at]] = pose
     return tuple(out)
 
 
@@ -1416,10 +1491,12 @@ hall reuses the poses of the cells it shares with earlier ones)."""
 _POSES_MAX = 1 << 18
 
 
-@functools.lru_cache(maxsize=64)
-def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int], list[int]]:
+@functools.lru_cache(maxsize=256)
+def _start_order(rows: int, cols: int) -> tuple[np.ndarray, list[int], list[int], list[int]]:
     """The start cells of a ``rows x cols`` hall relative to its first cell, ``(keys,
-    d_rows, d_cols, headings)`` (``keys``: :func:`_pose_key` of the offsets and headings):
+    d_rows, d_cols, headings)`` (``keys``: :func:`_pose_key` of the offsets and headings,
+    read-only ``int64``, so that a hall's are one addition; the others lists; the orders of
+    the last 256 sizes are kept, a built-in family's halls come in some 60 to 100):
     nearest the centre first (then by column, then by row: the order does not change when
     the hall moves, the distances being exact), heading N in the half nearer row 0, else
     S."""
@@ -1431,7 +1508,8 @@ def _start_order(rows: int, cols: int) -> tuple[list[int], list[int], list[int],
     r, c = r[order], c[order]
     headings = np.where(r < rows / 2.0, int(Heading.N), int(Heading.S))
     keys = (r << 36) | (c << 4) | headings  # _pose_key's fields
-    return keys.tolist(), r.tolist(), c.tolist(), headings.tolist()
+    keys.setflags(write=False)
+    return keys, r.tolist(), c.tolist(), headings.tolist()
 
 
 def _check_connected(scene: Scene) -> None:
