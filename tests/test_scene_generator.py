@@ -207,6 +207,23 @@ def test_generator_argument_accepts_a_numpy_generator() -> None:
     assert a.seed is None
 
 
+def test_int_seed_draws_as_default_rng_also_from_threads() -> None:
+    """An int seed draws as ``default_rng(seed)`` (the generator reuses one per thread, its
+    state set from the seed), also with threads generating at once."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    seeds = [0, 7, 2**32 - 1, 2**32, 2**62 + 5, 2**63 - 2]
+
+    def key(scene: Scene) -> bytes:
+        return scene.heightmap_m.tobytes() + scene.albedo.tobytes() + repr(scene.victims).encode()
+
+    want = [key(generate_scene(150, 2, seed=np.random.default_rng(s))) for s in seeds]
+    assert [key(generate_scene(150, 2, seed=s)) for s in seeds] == want
+    with ThreadPoolExecutor(4) as pool:
+        got = list(pool.map(lambda s: key(generate_scene(150, 2, seed=s)), seeds * 4))
+    assert got == want * 4
+
+
 def test_different_seeds_give_different_layouts() -> None:
     scenes = [generate_scene(200, 3, seed=s) for s in range(6)]
     terrains = {s.terrain.tobytes() + s.region.tobytes() for s in scenes}

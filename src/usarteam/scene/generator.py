@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from usarteam import pcg64
 from usarteam.scene import jit, kernels
 from usarteam.scene.build import CELL_SIZE_M, PX_PER_CELL, Canvas, Rect
 from usarteam.scene.cells import HEADING_DELTAS, CellClass, DistractorKind, Heading, ObjectKind
@@ -160,7 +162,7 @@ def generate_scene(
         )
     if int(n_subscenes) < 1:
         raise ValueError(f"n_subscenes must be >= 1, got {n_subscenes!r}")
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    rng = seed if isinstance(seed, np.random.Generator) else _seeded_rng(seed)
     int_seed = None if isinstance(seed, np.random.Generator) else seed
 
     rows, cols, hall, rects = _lay_out(float(area_m2), int(n_subscenes), layout, rng)
@@ -201,6 +203,25 @@ def generate_scene(
     if lost:  # (the kernels' path counted the lost cells: none, unless the generator has a bug)
         _check_connected(scene)
     return scene
+
+
+_THREAD = threading.local()
+
+
+def _seeded_rng(seed: int | None) -> np.random.Generator:
+    """A generator in the state of ``numpy.random.default_rng(seed)``, for one layout's
+    draws only (nothing of it outlives :func:`generate_scene`): with the kernels on and an
+    int ``seed`` in ``[0, 2^63)``, this thread's one generator, its state set from
+    :func:`usarteam.pcg64.seeded_words` (a new generator costs ``SeedSequence`` in Python,
+    and its first hand-over to a kernel builds ctypes objects that only the GC frees;
+    the reused one's are built once). One per thread: threads may generate at once."""
+    if type(seed) is not int or not 0 <= seed < 1 << 63 or not jit.enabled():
+        return np.random.default_rng(seed)
+    rng = getattr(_THREAD, "rng", None)
+    if rng is None:
+        rng = _THREAD.rng = np.random.default_rng(0)
+    pcg64.restore(rng, pcg64.seeded_words(seed))
+    return rng
 
 
 # --- 1. layout ------------------------------------------------------------------------------
