@@ -562,7 +562,7 @@ def restore(rng: np.random.Generator | np.random.PCG64, st: np.ndarray) -> None:
     """Set the state of ``rng`` (a PCG64 generator or bit generator) to the words ``st``:
     it then draws on from where the kernel stopped."""
     bit_generator = getattr(rng, "bit_generator", rng)
-    hi, lo, inc_hi, inc_lo, has, buf = (int(v) for v in st[:N_WORDS])
+    hi, lo, inc_hi, inc_lo, has, buf = st[:N_WORDS].tolist()  # (one call: Python ints)
     bit_generator.state = {
         "bit_generator": "PCG64",
         "state": {"state": (hi << 64) | lo, "inc": (inc_hi << 64) | inc_lo},
