@@ -290,9 +290,22 @@ def _add(
 
 
 @njit(inline=True)
-def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray) -> bool:
-    """Whether the free (not ``blocked``) cells 4-adjacent to the box ``[r, r + h) x [c, c +
-    w)`` are 4-connected to each other through the free cells of the one-cell ring around it
+def _free_cell(grid: np.ndarray, i: int, j: int, by_class: bool) -> bool:
+    """Whether cell ``(i, j)`` is free: traversable (OPEN or CLIMBABLE) when ``grid`` holds
+    classes (``by_class``), else not blocked (``grid`` the blocked cells)."""
+    if by_class:
+        t = grid[i, j]
+        return t in (_CLASS_OPEN, _CLASS_CLIMBABLE)
+    return not grid[i, j]
+
+
+@njit(inline=True)
+def _ring_connected(
+    blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray, by_class: bool = False
+) -> bool:
+    """Whether the free (not ``blocked``; ``by_class``: ``blocked`` holds classes, free the
+    OPEN and CLIMBABLE ones) cells 4-adjacent to the box ``[r, r + h) x [c, c + w)`` are
+    4-connected to each other through the free cells of the one-cell ring around it
     (``ring``: scratch ``int64 [2, >= 2 (h + w) + 8]``). Then blocking the box cuts no free
     cell off anything it reached before: a path through the box goes round it."""
     n_rows, n_cols = blocked.shape
@@ -321,7 +334,7 @@ def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: n
     in_run = False
     for q in range(n):
         i, j = ring[0, q], ring[1, q]
-        free = 0 <= i < n_rows and 0 <= j < n_cols and not blocked[i, j]
+        free = 0 <= i < n_rows and 0 <= j < n_cols and _free_cell(blocked, i, j, by_class)
         if free:
             if not in_run:
                 run += 1
@@ -339,8 +352,8 @@ def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: n
         return True
     # The ring closes: a run through its start (free first and last cells) is one run.
     i0, j0, i1, j1 = ring[0, 0], ring[1, 0], ring[0, n - 1], ring[1, n - 1]
-    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and not blocked[i0, j0]
-    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and not blocked[i1, j1]
+    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and _free_cell(blocked, i0, j0, by_class)
+    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and _free_cell(blocked, i1, j1, by_class)
     return runs == 2 and free0 and free1 and first_run == 0 and last_run == run
 
 
@@ -578,13 +591,65 @@ def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.nd
     n_rows, n_cols = terrain.shape
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    return _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+
+
+@njit(inline=True)
+def _reach_classes(
+    terrain: np.ndarray,
+    hall_entries: np.ndarray,
+    reach: np.ndarray,
+    passable: np.ndarray,
+    seeds: np.ndarray,
+    stack: np.ndarray,
+) -> bool:
+    """:func:`reach_all_kernel` with its scratch (``passable``, ``seeds``, ``stack``) given."""
+    n_rows, n_cols = terrain.shape
     for i in range(n_rows):
         for j in range(n_cols):
             t = terrain[i, j]
             passable[i, j] = t == 1 or t == 2
             seeds[i, j] = passable[i, j] and hall_entries[i, j]
-    stack = np.empty(n_rows * n_cols, dtype=np.int64)
     return _flood_fill(passable, seeds, stack, reach)
+
+
+@njit(inline=True)
+def _body_kept(terrain: np.ndarray, r: int, c: int, fr: int, fc: int, ring: np.ndarray) -> bool:
+    """Whether every traversable cell is still 4-connected to a traversable hall entry after
+    a body on the two adjacent cells ``(r, c)``, ``(fr, fc)`` changed their classes alone,
+    given that every traversable cell was connected before and neither cell is a hall entry:
+    the traversable cells around the pair connected around it (:func:`_ring_connected`; a
+    path through the pair goes round it) and each traversable cell of the pair next to a
+    traversable cell outside it, directly or through the other. False: not shown (the flood
+    fill decides)."""
+    n_rows, n_cols = terrain.shape
+    br0, bc0 = min(r, fr), min(c, fc)
+    bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+    if bh * bw != 2 or not _ring_connected(terrain, br0, bc0, bh, bw, ring, True):
+        return False
+    n0 = False  # cell (r, c) has a traversable neighbour outside the pair
+    n1 = False  # and (fr, fc)
+    for q in range(2):
+        a, b = (r, c) if q == 0 else (fr, fc)
+        for k4 in range(4):
+            nr = a + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+            nc = b + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+            inside = (nr == r and nc == c) or (nr == fr and nc == fc)
+            if (
+                not inside
+                and 0 <= nr < n_rows
+                and 0 <= nc < n_cols
+                and _free_cell(terrain, nr, nc, True)
+            ):
+                if q == 0:
+                    n0 = True
+                else:
+                    n1 = True
+    t0 = _free_cell(terrain, r, c, True)
+    t1 = _free_cell(terrain, fr, fc, True)
+    linked = (n0 and t0) or (n1 and t1)  # the pair reaches outside
+    return (not t0 or n0 or (t1 and linked)) and (not t1 or n1 or (t0 and linked))
 
 
 @njit
@@ -664,17 +729,54 @@ def skin_visible_kernel(
     """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
     viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
     the first viewpoint that sees a target (the reference's chunks give the same answer)."""
+    return _skin_visible(
+        heightmap_m,
+        viewpoint_mask,
+        0,
+        0,
+        skin_px,
+        p,
+        cell_size_m,
+        camera_height_m,
+        max_range_m,
+        clearance_m,
+        n_steps,
+    )
+
+
+_SELECT_FIRST = 8
+"""Viewpoints taken nearest first by selection before the rest are sorted: the first few
+usually see the skin, and a selection of those costs less than sorting them all."""
+
+
+@njit
+def _skin_visible(
+    heightmap_m: np.ndarray,
+    viewpoint_mask: np.ndarray,
+    mr0: int,
+    mc0: int,
+    skin_px: np.ndarray,
+    p: int,
+    cell_size_m: float,
+    camera_height_m: float,
+    max_range_m: float,
+    clearance_m: float,
+    n_steps: int,
+) -> bool:
+    """:func:`skin_visible_kernel` with ``viewpoint_mask`` the window of the canvas's mask
+    whose first cell is ``(mr0, mc0)`` (the canvas's mask is false outside it): the same
+    viewpoints in the same (row-major) order. The nearest viewpoints come by selection (the
+    least distance, the first of equals: the stable order) until one sees the skin, the
+    rest, if needed, by the stable sort."""
     k = skin_px.shape[0]
     sample_m = cell_size_m / p
-    tx = np.empty(k)
-    ty = np.empty(k)
-    tz = np.empty(k)
+    tw = np.empty((3, k))
     sr = 0.0
     sc = 0.0
     for i in range(k):
-        tx[i] = (skin_px[i, 1] + 0.5) * sample_m
-        ty[i] = (skin_px[i, 0] + 0.5) * sample_m
-        tz[i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
+        tw[0, i] = (skin_px[i, 1] + 0.5) * sample_m
+        tw[1, i] = (skin_px[i, 0] + 0.5) * sample_m
+        tw[2, i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
         sr += skin_px[i, 0]  # integers: exact in any order
         sc += skin_px[i, 1]
     cr = sr / k / p
@@ -685,42 +787,49 @@ def skin_visible_kernel(
         for c in range(cols):
             if viewpoint_mask[r, c]:
                 n_vp += 1
-    vr = np.empty(n_vp, dtype=np.int64)
-    vc = np.empty(n_vp, dtype=np.int64)
+    vw = np.empty((3, n_vp), dtype=np.int64)  # row, col, taken
     near = np.empty(n_vp)
     m = 0
     for r in range(rows):
         for c in range(cols):
             if viewpoint_mask[r, c]:
-                d = math.hypot(r + 0.5 - cr, c + 0.5 - cc_) * cell_size_m
+                d = math.hypot(mr0 + r + 0.5 - cr, mc0 + c + 0.5 - cc_) * cell_size_m
                 if d <= max_range_m + cell_size_m:
-                    vr[m] = r
-                    vc[m] = c
+                    vw[0, m] = mr0 + r
+                    vw[1, m] = mc0 + c
+                    vw[2, m] = 0
                     near[m] = d
                     m += 1
     if m == 0:
         return False
-    order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
-    f = np.empty(n_steps - 1)
-    for s in range(1, n_steps):
-        f[s - 1] = s / n_steps
+    order = np.empty(0, dtype=np.int64)
     h_px, w_px = heightmap_m.shape
     for q in range(m):
-        r = vr[order[q]]
-        c = vc[order[q]]
+        if q < _SELECT_FIRST:
+            best = -1
+            for e in range(m):
+                if vw[2, e] == 0 and (best < 0 or near[e] < near[best]):
+                    best = e
+            vw[2, best] = 1
+        else:
+            if q == _SELECT_FIRST:
+                order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
+            best = order[q]
+        r = vw[0, best]
+        c = vw[1, best]
         cx = (c + 0.5) * cell_size_m
         cy = (r + 0.5) * cell_size_m
         cz = np.float64(_mean_f32(heightmap_m, r * p, c * p, p)) + camera_height_m
         for t in range(k):
-            dx = tx[t] - cx
-            dy = ty[t] - cy
+            dx = tw[0, t] - cx
+            dy = tw[1, t] - cy
             dm = math.hypot(dx, dy)
             if not dm <= max_range_m:
                 continue
-            dz = tz[t] - cz
+            dz = tw[2, t] - cz
             blocked = False
-            for s in range(f.shape[0]):
-                fs = f[s]
+            for s in range(1, n_steps):
+                fs = s / n_steps
                 x = cx + dx * fs
                 y = cy + dy * fs
                 z = cz + dz * fs
@@ -959,7 +1068,7 @@ def place_victims_kernel(
     """
     bg = rng.bit_generator
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
-    n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
+    p = geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
     rows, cols = row1 - row0, col1 - col0
     pr0, pc0 = row0 * p, col0 * p
@@ -982,7 +1091,14 @@ def place_victims_kernel(
     reach = np.empty((rows, cols), dtype=np.bool_)
     free = np.empty((rows, cols), dtype=np.bool_)
     cand = np.empty(rows * cols, dtype=np.int64)
-    mask = np.zeros((n_rows_c, n_cols_c), dtype=np.bool_)
+    passable = np.empty((rows, cols), dtype=np.bool_)
+    seeds = np.empty((rows, cols), dtype=np.bool_)
+    stack = np.empty(rows * cols, dtype=np.int64)
+    ring = np.empty((2, 2 * (rows + cols) + 8), dtype=np.int64)
+    # Whether every traversable cell is connected to a hall entry (-1: not known): a flood
+    # fill once, then kept by every victim placed; while it holds, a try's two cells are
+    # checked locally (_body_kept) before the whole fill.
+    connected = -1
     hm0 = np.empty((2 * p, 2 * p), dtype=np.float32)
     al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
     saved = np.empty((2, 2), dtype=np.uint8)
@@ -1009,6 +1125,9 @@ def place_victims_kernel(
                 continue
             br0, bc0 = min(r, fr), min(c, fc)
             bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+            if connected < 0:  # the classes before the try
+                ok_all = _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+                connected = 1 if ok_all else 0
             y0, x0 = pr0 + br0 * p, pc0 + bc0 * p
             for i in range(bh * p):
                 for j in range(bw * p):
@@ -1066,7 +1185,14 @@ def place_victims_kernel(
                 thresholds,
                 terrain[br0 : br0 + bh, bc0 : bc0 + bw],
             )
-            if reach_all_kernel(terrain, hall_entries, reach):
+            if connected == 1 and _body_kept(terrain, r, c, fr, fc, ring):
+                for i in range(rows):  # every traversable cell reached
+                    for j in range(cols):
+                        reach[i, j] = _free_cell(terrain, i, j, True)
+                all_reached = True
+            else:
+                all_reached = _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+            if all_reached:
                 for q in range(8):
                     br, bc = (r, c) if q < 4 else (fr, fc)
                     k4 = q % 4
@@ -1080,16 +1206,15 @@ def place_victims_kernel(
             if good:
                 good = False
                 if m > 0:
-                    for i in range(rows):
-                        for j in range(cols):
-                            mask[row0 + i, col0 + j] = reach[i, j]
                     skin = np.empty((m, 2), dtype=np.int64)
                     for q in range(m):
                         skin[q, 0] = py[visible[q]]
                         skin[q, 1] = px[visible[q]]
-                    good = skin_visible_kernel(
+                    good = _skin_visible(
                         heightmap_m,
-                        mask,
+                        reach,
+                        row0,
+                        col0,
                         skin,
                         p,
                         cell_size_m,
@@ -1098,10 +1223,8 @@ def place_victims_kernel(
                         clearance,
                         n_steps,
                     )
-                    for i in range(rows):
-                        for j in range(cols):
-                            mask[row0 + i, col0 + j] = False
             if good:
+                connected = 1  # this try's fill (or check) reached every traversable cell
                 out[placed, 0] = r
                 out[placed, 1] = c
                 out[placed, 2] = heading
