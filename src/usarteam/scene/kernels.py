@@ -957,69 +957,88 @@ def terrain_kernel(
     (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
     float32 array with a Python float. ``known`` (``bool [rows, cols]``): cells left as
     they are in ``out``."""
-    n = p * p
-    z = np.empty(n)
     deg = 180.0 / math.pi
     # A level cell (every sample the same height: floors, structural walls) has the class
-    # of its height alone: the classes of the last few heights computed are kept and handed
-    # out again for the next level cells of those heights (the same operations on the same
-    # inputs give the same class; a signed zero gives the class of zero).
-    level_h = np.full(4, np.nan)
-    level_cls = np.zeros(4, dtype=np.uint8)
+    # of its height alone: the classes of the last four heights computed are kept (in
+    # scalars: no allocation per call) and handed out again for the next level cells of
+    # those heights (the same operations on the same inputs give the same class; a signed
+    # zero gives the class of zero; a height is kept once, so the slots hold distinct ones).
+    lh0 = lh1 = lh2 = lh3 = np.nan
+    lc0 = lc1 = lc2 = lc3 = np.uint8(0)
     n_level = 0
     for i in range(rows):
         for j in range(cols):
             if known is not None and known[i, j]:
                 continue
-            k = 0
+            y, x = r0 + i * p, c0 + j * p
+            z0 = np.float64(heightmap_m[y, x])
             level = True
             for ii in range(p):
                 for jj in range(p):
-                    v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
-                    z[k] = v
-                    level = level and v == z[0]
-                    k += 1
-            if level:
-                hit = -1
-                for q in range(4):
-                    if z[0] == level_h[q]:
-                        hit = q
+                    if np.float64(heightmap_m[y + ii, x + jj]) != z0:
+                        level = False
                         break
-                if hit >= 0:
-                    out[i, j] = level_cls[hit]
+                if not level:
+                    break
+            if level:
+                if z0 == lh0:
+                    out[i, j] = lc0
+                    continue
+                if z0 == lh1:
+                    out[i, j] = lc1
+                    continue
+                if z0 == lh2:
+                    out[i, j] = lc2
+                    continue
+                if z0 == lh3:
+                    out[i, j] = lc3
                     continue
             a = 0.0
             b = 0.0
             c = 0.0
-            for k in range(n):
-                v = z[k]
-                a += v * proj[k, 0]
-                b += v * proj[k, 1]
-                c += v * proj[k, 2]
-            r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
+            k = 0
+            for ii in range(p):  # the samples read in place, in sample order
+                for jj in range(p):
+                    v = np.float64(heightmap_m[y + ii, x + jj])
+                    a += v * proj[k, 0]
+                    b += v * proj[k, 1]
+                    c += v * proj[k, 2]
+                    k += 1
+            r = z0 - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
             mx = r
             mn = r
-            for k in range(1, n):
-                r = z[k] - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
-                if r > mx:
-                    mx = r
-                if r < mn:
-                    mn = r
+            k = 0
+            for ii in range(p):
+                for jj in range(p):
+                    v = np.float64(heightmap_m[y + ii, x + jj])
+                    r = v - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
+                    k += 1
+                    if r > mx:
+                        mx = r
+                    if r < mn:
+                        mn = r
             step = np.float32(mx - mn)
             if a == 0.0 and b == 0.0:  # a level cell (atan(0) is 0)
                 slope = np.float32(0.0)
             else:
                 slope = np.float32(math.atan(math.hypot(a, b) / sample_m) * deg)
             height = np.float32(c)
-            cls = 2  # CLIMBABLE
+            cls = np.uint8(2)  # CLIMBABLE
             if slope <= thresholds[0] and step <= thresholds[1] and height <= thresholds[1]:
-                cls = 1  # OPEN
+                cls = np.uint8(1)  # OPEN
             if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
-                cls = 3  # NON_CLIMBABLE
+                cls = np.uint8(3)  # NON_CLIMBABLE
             out[i, j] = cls
             if level:
-                level_h[n_level % 4] = z[0]
-                level_cls[n_level % 4] = cls
+                slot = n_level % 4
+                if slot == 0:
+                    lh0, lc0 = z0, cls
+                elif slot == 1:
+                    lh1, lc1 = z0, cls
+                elif slot == 2:
+                    lh2, lc2 = z0, cls
+                else:
+                    lh3, lc3 = z0, cls
                 n_level += 1
 
 
