@@ -40,10 +40,11 @@ try:  # numba's bounded draws and bit generator words (the kernels run only with
     from numba.np.random.random_methods import (
         bounded_lemire_uint64,
         buffered_bounded_lemire_uint32,
+        random_interval,
     )
 except ImportError:  # pragma: no cover - without numba the numpy references run
     next_double = next_uint32 = next_uint64 = None
-    bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = None
+    bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = random_interval = None
 
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
@@ -150,19 +151,53 @@ def render_object_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    _render_object(
+        rng,
+        heightmap_m,
+        albedo,
+        kind,
+        row0,
+        col0,
+        row1,
+        col1,
+        height_m,
+        p,
+        consts,
+        colours,
+        np.empty((0, 0), dtype=np.float64),
+    )
+
+
+@njit
+def _render_object(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    kind: int,
+    row0: int,
+    col0: int,
+    row1: int,
+    col1: int,
+    height_m: float,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
+    """:func:`render_object_kernel` with the object's heights in ``scratch`` (``float64
+    [>= rows, >= cols]`` samples; a smaller one is replaced by a new array)."""
     bg = rng.bit_generator
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
-    z = np.empty((hp, wp), dtype=np.float64)
-    for i in range(hp):
-        for j in range(wp):
-            d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
-            z[i, j] = d
+    z = scratch
+    if hp > z.shape[0] or wp > z.shape[1]:
+        z = np.empty((hp, wp), dtype=np.float64)
     if kind == _KIND_CLIMB:  # climbable pile: terraced pyramid
         cap = max(height_m, consts[5])
         for i in range(hp):
             for j in range(wp):
-                rise = consts[0] * (z[i, j] + 0.5) * consts[2]
+                d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))  # rings from the rim
+                rise = consts[0] * (d + 0.5) * consts[2]
                 v = consts[3] + rise + _uniform(bg, -0.01, 0.01)
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
@@ -171,7 +206,8 @@ def render_object_kernel(
         hi = max(height_m, consts[6])
         for i in range(hp):
             for j in range(wp):
-                rise = consts[1] * (z[i, j] + 0.5) * consts[2]
+                d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
+                rise = consts[1] * (d + 0.5) * consts[2]
                 v = consts[6] + rise + _uniform(bg, -0.04, 0.04)
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
@@ -258,8 +294,10 @@ def _add(
     out_cells,
     out_heights,
     n_out,
+    scratch,
 ) -> int:
-    """``_add_object``: mark the cells, record the object, render it."""
+    """``_add_object``: mark the cells, record the object, render it (``scratch`` as
+    :func:`_render_object` takes it)."""
     for i in range(r, r + h):
         for j in range(c, c + w):
             covered[i, j] = True
@@ -272,7 +310,7 @@ def _add(
     out_cells[n_out, 3] = row0 + r + h
     out_cells[n_out, 4] = col0 + c + w
     out_heights[n_out] = rounded
-    render_object_kernel(
+    _render_object(
         rng,
         heightmap_m,
         albedo,
@@ -285,6 +323,7 @@ def _add(
         p,
         consts,
         colours,
+        scratch,
     )
     return n_out + 1
 
@@ -401,6 +440,7 @@ def rubble_kernel(
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
     ring = np.empty((2, 2 * (n_rows + n_cols) + 8), dtype=np.int64)
+    scratch = np.empty((6 * p, 6 * p), dtype=np.float64)  # the largest objects' samples
     connected = -1  # whether every free cell is connected to a hall entry (-1: not known)
     for _ in range(80):
         if n_covered >= nc_target:
@@ -478,6 +518,7 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
+            scratch,
         )
         n_covered += h * w
     for _ in range(120):
@@ -513,6 +554,7 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
+            scratch,
         )
         n_covered += h * w
     return n_out
@@ -565,7 +607,15 @@ def render_victim_kernel(
         if part[k] == 1:
             skin_idx[j] = k
             j += 1
-    covered = rng.permutation(skin_idx)[:n_cover]
+    # rng.permutation(skin_idx): numpy's (and numba's) shuffle of a copy, Fisher-Yates with
+    # random_interval draws, here in place on the bit generator (skin_idx is this call's).
+    for i in range(n_skin - 1, 0, -1):
+        j = np.intp(random_interval(bg, i))
+        if i != j:
+            t = skin_idx[j]
+            skin_idx[j] = skin_idx[i]
+            skin_idx[i] = t
+    covered = skin_idx[:n_cover]
     keep = part == 1
     if covered.shape[0] > 0:
         for c in covered:
@@ -1529,6 +1579,7 @@ def rubble_all_kernel(
                 n_pockets += 1
     if max_pockets >= 0 and n_pockets > max_pockets:
         return -1 - k
+    scratch = np.empty((p, p), dtype=np.float64)  # a pocket's pile: one cell
     for i in range(n_rows):
         for j in range(n_cols):
             if passable[i, j] and not reach[i, j]:
@@ -1552,6 +1603,7 @@ def rubble_all_kernel(
                     out_cells,
                     out_heights,
                     k,
+                    scratch,
                 )
     for i in range(n_rows):  # the pockets' classes, as the piles left them
         for j in range(n_cols):
