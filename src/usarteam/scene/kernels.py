@@ -40,10 +40,11 @@ try:  # numba's bounded draws and bit generator words (the kernels run only with
     from numba.np.random.random_methods import (
         bounded_lemire_uint64,
         buffered_bounded_lemire_uint32,
+        random_interval,
     )
 except ImportError:  # pragma: no cover - without numba the numpy references run
     next_double = next_uint32 = next_uint64 = None
-    bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = None
+    bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = random_interval = None
 
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
@@ -150,19 +151,53 @@ def render_object_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    _render_object(
+        rng,
+        heightmap_m,
+        albedo,
+        kind,
+        row0,
+        col0,
+        row1,
+        col1,
+        height_m,
+        p,
+        consts,
+        colours,
+        np.empty((0, 0), dtype=np.float64),
+    )
+
+
+@njit
+def _render_object(
+    rng,
+    heightmap_m: np.ndarray,
+    albedo: np.ndarray,
+    kind: int,
+    row0: int,
+    col0: int,
+    row1: int,
+    col1: int,
+    height_m: float,
+    p: int,
+    consts: np.ndarray,
+    colours: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
+    """:func:`render_object_kernel` with the object's heights in ``scratch`` (``float64
+    [>= rows, >= cols]`` samples; a smaller one is replaced by a new array)."""
     bg = rng.bit_generator
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
-    z = np.empty((hp, wp), dtype=np.float64)
-    for i in range(hp):
-        for j in range(wp):
-            d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
-            z[i, j] = d
+    z = scratch
+    if hp > z.shape[0] or wp > z.shape[1]:
+        z = np.empty((hp, wp), dtype=np.float64)
     if kind == _KIND_CLIMB:  # climbable pile: terraced pyramid
         cap = max(height_m, consts[5])
         for i in range(hp):
             for j in range(wp):
-                rise = consts[0] * (z[i, j] + 0.5) * consts[2]
+                d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))  # rings from the rim
+                rise = consts[0] * (d + 0.5) * consts[2]
                 v = consts[3] + rise + _uniform(bg, -0.01, 0.01)
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
@@ -171,7 +206,8 @@ def render_object_kernel(
         hi = max(height_m, consts[6])
         for i in range(hp):
             for j in range(wp):
-                rise = consts[1] * (z[i, j] + 0.5) * consts[2]
+                d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
+                rise = consts[1] * (d + 0.5) * consts[2]
                 v = consts[6] + rise + _uniform(bg, -0.04, 0.04)
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
@@ -258,8 +294,10 @@ def _add(
     out_cells,
     out_heights,
     n_out,
+    scratch,
 ) -> int:
-    """``_add_object``: mark the cells, record the object, render it."""
+    """``_add_object``: mark the cells, record the object, render it (``scratch`` as
+    :func:`_render_object` takes it)."""
     for i in range(r, r + h):
         for j in range(c, c + w):
             covered[i, j] = True
@@ -272,7 +310,7 @@ def _add(
     out_cells[n_out, 3] = row0 + r + h
     out_cells[n_out, 4] = col0 + c + w
     out_heights[n_out] = rounded
-    render_object_kernel(
+    _render_object(
         rng,
         heightmap_m,
         albedo,
@@ -285,14 +323,28 @@ def _add(
         p,
         consts,
         colours,
+        scratch,
     )
     return n_out + 1
 
 
 @njit(inline=True)
-def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray) -> bool:
-    """Whether the free (not ``blocked``) cells 4-adjacent to the box ``[r, r + h) x [c, c +
-    w)`` are 4-connected to each other through the free cells of the one-cell ring around it
+def _free_cell(grid: np.ndarray, i: int, j: int, by_class: bool) -> bool:
+    """Whether cell ``(i, j)`` is free: traversable (OPEN or CLIMBABLE) when ``grid`` holds
+    classes (``by_class``), else not blocked (``grid`` the blocked cells)."""
+    if by_class:
+        t = grid[i, j]
+        return t in (_CLASS_OPEN, _CLASS_CLIMBABLE)
+    return not grid[i, j]
+
+
+@njit(inline=True)
+def _ring_connected(
+    blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray, by_class: bool = False
+) -> bool:
+    """Whether the free (not ``blocked``; ``by_class``: ``blocked`` holds classes, free the
+    OPEN and CLIMBABLE ones) cells 4-adjacent to the box ``[r, r + h) x [c, c + w)`` are
+    4-connected to each other through the free cells of the one-cell ring around it
     (``ring``: scratch ``int64 [2, >= 2 (h + w) + 8]``). Then blocking the box cuts no free
     cell off anything it reached before: a path through the box goes round it."""
     n_rows, n_cols = blocked.shape
@@ -321,7 +373,7 @@ def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: n
     in_run = False
     for q in range(n):
         i, j = ring[0, q], ring[1, q]
-        free = 0 <= i < n_rows and 0 <= j < n_cols and not blocked[i, j]
+        free = 0 <= i < n_rows and 0 <= j < n_cols and _free_cell(blocked, i, j, by_class)
         if free:
             if not in_run:
                 run += 1
@@ -339,8 +391,8 @@ def _ring_connected(blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: n
         return True
     # The ring closes: a run through its start (free first and last cells) is one run.
     i0, j0, i1, j1 = ring[0, 0], ring[1, 0], ring[0, n - 1], ring[1, n - 1]
-    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and not blocked[i0, j0]
-    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and not blocked[i1, j1]
+    free0 = 0 <= i0 < n_rows and 0 <= j0 < n_cols and _free_cell(blocked, i0, j0, by_class)
+    free1 = 0 <= i1 < n_rows and 0 <= j1 < n_cols and _free_cell(blocked, i1, j1, by_class)
     return runs == 2 and free0 and free1 and first_run == 0 and last_run == run
 
 
@@ -388,6 +440,7 @@ def rubble_kernel(
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
     ring = np.empty((2, 2 * (n_rows + n_cols) + 8), dtype=np.int64)
+    scratch = np.empty((6 * p, 6 * p), dtype=np.float64)  # the largest objects' samples
     connected = -1  # whether every free cell is connected to a hall entry (-1: not known)
     for _ in range(80):
         if n_covered >= nc_target:
@@ -465,6 +518,7 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
+            scratch,
         )
         n_covered += h * w
     for _ in range(120):
@@ -500,6 +554,7 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
+            scratch,
         )
         n_covered += h * w
     return n_out
@@ -552,7 +607,15 @@ def render_victim_kernel(
         if part[k] == 1:
             skin_idx[j] = k
             j += 1
-    covered = rng.permutation(skin_idx)[:n_cover]
+    # rng.permutation(skin_idx): numpy's (and numba's) shuffle of a copy, Fisher-Yates with
+    # random_interval draws, here in place on the bit generator (skin_idx is this call's).
+    for i in range(n_skin - 1, 0, -1):
+        j = np.intp(random_interval(bg, i))
+        if i != j:
+            t = skin_idx[j]
+            skin_idx[j] = skin_idx[i]
+            skin_idx[i] = t
+    covered = skin_idx[:n_cover]
     keep = part == 1
     if covered.shape[0] > 0:
         for c in covered:
@@ -578,13 +641,65 @@ def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.nd
     n_rows, n_cols = terrain.shape
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
+    stack = np.empty(n_rows * n_cols, dtype=np.int64)
+    return _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+
+
+@njit(inline=True)
+def _reach_classes(
+    terrain: np.ndarray,
+    hall_entries: np.ndarray,
+    reach: np.ndarray,
+    passable: np.ndarray,
+    seeds: np.ndarray,
+    stack: np.ndarray,
+) -> bool:
+    """:func:`reach_all_kernel` with its scratch (``passable``, ``seeds``, ``stack``) given."""
+    n_rows, n_cols = terrain.shape
     for i in range(n_rows):
         for j in range(n_cols):
             t = terrain[i, j]
             passable[i, j] = t == 1 or t == 2
             seeds[i, j] = passable[i, j] and hall_entries[i, j]
-    stack = np.empty(n_rows * n_cols, dtype=np.int64)
     return _flood_fill(passable, seeds, stack, reach)
+
+
+@njit(inline=True)
+def _body_kept(terrain: np.ndarray, r: int, c: int, fr: int, fc: int, ring: np.ndarray) -> bool:
+    """Whether every traversable cell is still 4-connected to a traversable hall entry after
+    a body on the two adjacent cells ``(r, c)``, ``(fr, fc)`` changed their classes alone,
+    given that every traversable cell was connected before and neither cell is a hall entry:
+    the traversable cells around the pair connected around it (:func:`_ring_connected`; a
+    path through the pair goes round it) and each traversable cell of the pair next to a
+    traversable cell outside it, directly or through the other. False: not shown (the flood
+    fill decides)."""
+    n_rows, n_cols = terrain.shape
+    br0, bc0 = min(r, fr), min(c, fc)
+    bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+    if bh * bw != 2 or not _ring_connected(terrain, br0, bc0, bh, bw, ring, True):
+        return False
+    n0 = False  # cell (r, c) has a traversable neighbour outside the pair
+    n1 = False  # and (fr, fc)
+    for q in range(2):
+        a, b = (r, c) if q == 0 else (fr, fc)
+        for k4 in range(4):
+            nr = a + (0 if k4 < 2 else (1 if k4 == 2 else -1))
+            nc = b + ((1 if k4 == 0 else -1) if k4 < 2 else 0)
+            inside = (nr == r and nc == c) or (nr == fr and nc == fc)
+            if (
+                not inside
+                and 0 <= nr < n_rows
+                and 0 <= nc < n_cols
+                and _free_cell(terrain, nr, nc, True)
+            ):
+                if q == 0:
+                    n0 = True
+                else:
+                    n1 = True
+    t0 = _free_cell(terrain, r, c, True)
+    t1 = _free_cell(terrain, fr, fc, True)
+    linked = (n0 and t0) or (n1 and t1)  # the pair reaches outside
+    return (not t0 or n0 or (t1 and linked)) and (not t1 or n1 or (t0 and linked))
 
 
 @njit
@@ -664,17 +779,54 @@ def skin_visible_kernel(
     """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
     viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
     the first viewpoint that sees a target (the reference's chunks give the same answer)."""
+    return _skin_visible(
+        heightmap_m,
+        viewpoint_mask,
+        0,
+        0,
+        skin_px,
+        p,
+        cell_size_m,
+        camera_height_m,
+        max_range_m,
+        clearance_m,
+        n_steps,
+    )
+
+
+_SELECT_FIRST = 8
+"""Viewpoints taken nearest first by selection before the rest are sorted: the first few
+usually see the skin, and a selection of those costs less than sorting them all."""
+
+
+@njit
+def _skin_visible(
+    heightmap_m: np.ndarray,
+    viewpoint_mask: np.ndarray,
+    mr0: int,
+    mc0: int,
+    skin_px: np.ndarray,
+    p: int,
+    cell_size_m: float,
+    camera_height_m: float,
+    max_range_m: float,
+    clearance_m: float,
+    n_steps: int,
+) -> bool:
+    """:func:`skin_visible_kernel` with ``viewpoint_mask`` the window of the canvas's mask
+    whose first cell is ``(mr0, mc0)`` (the canvas's mask is false outside it): the same
+    viewpoints in the same (row-major) order. The nearest viewpoints come by selection (the
+    least distance, the first of equals: the stable order) until one sees the skin, the
+    rest, if needed, by the stable sort."""
     k = skin_px.shape[0]
     sample_m = cell_size_m / p
-    tx = np.empty(k)
-    ty = np.empty(k)
-    tz = np.empty(k)
+    tw = np.empty((3, k))
     sr = 0.0
     sc = 0.0
     for i in range(k):
-        tx[i] = (skin_px[i, 1] + 0.5) * sample_m
-        ty[i] = (skin_px[i, 0] + 0.5) * sample_m
-        tz[i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
+        tw[0, i] = (skin_px[i, 1] + 0.5) * sample_m
+        tw[1, i] = (skin_px[i, 0] + 0.5) * sample_m
+        tw[2, i] = heightmap_m[skin_px[i, 0], skin_px[i, 1]]
         sr += skin_px[i, 0]  # integers: exact in any order
         sc += skin_px[i, 1]
     cr = sr / k / p
@@ -685,42 +837,49 @@ def skin_visible_kernel(
         for c in range(cols):
             if viewpoint_mask[r, c]:
                 n_vp += 1
-    vr = np.empty(n_vp, dtype=np.int64)
-    vc = np.empty(n_vp, dtype=np.int64)
+    vw = np.empty((3, n_vp), dtype=np.int64)  # row, col, taken
     near = np.empty(n_vp)
     m = 0
     for r in range(rows):
         for c in range(cols):
             if viewpoint_mask[r, c]:
-                d = math.hypot(r + 0.5 - cr, c + 0.5 - cc_) * cell_size_m
+                d = math.hypot(mr0 + r + 0.5 - cr, mc0 + c + 0.5 - cc_) * cell_size_m
                 if d <= max_range_m + cell_size_m:
-                    vr[m] = r
-                    vc[m] = c
+                    vw[0, m] = mr0 + r
+                    vw[1, m] = mc0 + c
+                    vw[2, m] = 0
                     near[m] = d
                     m += 1
     if m == 0:
         return False
-    order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
-    f = np.empty(n_steps - 1)
-    for s in range(1, n_steps):
-        f[s - 1] = s / n_steps
+    order = np.empty(0, dtype=np.int64)
     h_px, w_px = heightmap_m.shape
     for q in range(m):
-        r = vr[order[q]]
-        c = vc[order[q]]
+        if q < _SELECT_FIRST:
+            best = -1
+            for e in range(m):
+                if vw[2, e] == 0 and (best < 0 or near[e] < near[best]):
+                    best = e
+            vw[2, best] = 1
+        else:
+            if q == _SELECT_FIRST:
+                order = np.argsort(near[:m], kind="mergesort")  # stable, as the reference's
+            best = order[q]
+        r = vw[0, best]
+        c = vw[1, best]
         cx = (c + 0.5) * cell_size_m
         cy = (r + 0.5) * cell_size_m
         cz = np.float64(_mean_f32(heightmap_m, r * p, c * p, p)) + camera_height_m
         for t in range(k):
-            dx = tx[t] - cx
-            dy = ty[t] - cy
+            dx = tw[0, t] - cx
+            dy = tw[1, t] - cy
             dm = math.hypot(dx, dy)
             if not dm <= max_range_m:
                 continue
-            dz = tz[t] - cz
+            dz = tw[2, t] - cz
             blocked = False
-            for s in range(f.shape[0]):
-                fs = f[s]
+            for s in range(1, n_steps):
+                fs = s / n_steps
                 x = cx + dx * fs
                 y = cy + dy * fs
                 z = cz + dz * fs
@@ -848,69 +1007,88 @@ def terrain_kernel(
     (``open_slope, open_step, climb_slope, climb_step, climb_height``), as numpy compares a
     float32 array with a Python float. ``known`` (``bool [rows, cols]``): cells left as
     they are in ``out``."""
-    n = p * p
-    z = np.empty(n)
     deg = 180.0 / math.pi
     # A level cell (every sample the same height: floors, structural walls) has the class
-    # of its height alone: the classes of the last few heights computed are kept and handed
-    # out again for the next level cells of those heights (the same operations on the same
-    # inputs give the same class; a signed zero gives the class of zero).
-    level_h = np.full(4, np.nan)
-    level_cls = np.zeros(4, dtype=np.uint8)
+    # of its height alone: the classes of the last four heights computed are kept (in
+    # scalars: no allocation per call) and handed out again for the next level cells of
+    # those heights (the same operations on the same inputs give the same class; a signed
+    # zero gives the class of zero; a height is kept once, so the slots hold distinct ones).
+    lh0 = lh1 = lh2 = lh3 = np.nan
+    lc0 = lc1 = lc2 = lc3 = np.uint8(0)
     n_level = 0
     for i in range(rows):
         for j in range(cols):
             if known is not None and known[i, j]:
                 continue
-            k = 0
+            y, x = r0 + i * p, c0 + j * p
+            z0 = np.float64(heightmap_m[y, x])
             level = True
             for ii in range(p):
                 for jj in range(p):
-                    v = np.float64(heightmap_m[r0 + i * p + ii, c0 + j * p + jj])
-                    z[k] = v
-                    level = level and v == z[0]
-                    k += 1
-            if level:
-                hit = -1
-                for q in range(4):
-                    if z[0] == level_h[q]:
-                        hit = q
+                    if np.float64(heightmap_m[y + ii, x + jj]) != z0:
+                        level = False
                         break
-                if hit >= 0:
-                    out[i, j] = level_cls[hit]
+                if not level:
+                    break
+            if level:
+                if z0 == lh0:
+                    out[i, j] = lc0
+                    continue
+                if z0 == lh1:
+                    out[i, j] = lc1
+                    continue
+                if z0 == lh2:
+                    out[i, j] = lc2
+                    continue
+                if z0 == lh3:
+                    out[i, j] = lc3
                     continue
             a = 0.0
             b = 0.0
             c = 0.0
-            for k in range(n):
-                v = z[k]
-                a += v * proj[k, 0]
-                b += v * proj[k, 1]
-                c += v * proj[k, 2]
-            r = z[0] - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
+            k = 0
+            for ii in range(p):  # the samples read in place, in sample order
+                for jj in range(p):
+                    v = np.float64(heightmap_m[y + ii, x + jj])
+                    a += v * proj[k, 0]
+                    b += v * proj[k, 1]
+                    c += v * proj[k, 2]
+                    k += 1
+            r = z0 - (a * design[0, 0] + b * design[0, 1] + c * design[0, 2])
             mx = r
             mn = r
-            for k in range(1, n):
-                r = z[k] - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
-                if r > mx:
-                    mx = r
-                if r < mn:
-                    mn = r
+            k = 0
+            for ii in range(p):
+                for jj in range(p):
+                    v = np.float64(heightmap_m[y + ii, x + jj])
+                    r = v - (a * design[k, 0] + b * design[k, 1] + c * design[k, 2])
+                    k += 1
+                    if r > mx:
+                        mx = r
+                    if r < mn:
+                        mn = r
             step = np.float32(mx - mn)
             if a == 0.0 and b == 0.0:  # a level cell (atan(0) is 0)
                 slope = np.float32(0.0)
             else:
                 slope = np.float32(math.atan(math.hypot(a, b) / sample_m) * deg)
             height = np.float32(c)
-            cls = 2  # CLIMBABLE
+            cls = np.uint8(2)  # CLIMBABLE
             if slope <= thresholds[0] and step <= thresholds[1] and height <= thresholds[1]:
-                cls = 1  # OPEN
+                cls = np.uint8(1)  # OPEN
             if slope > thresholds[2] or step > thresholds[3] or height > thresholds[4]:
-                cls = 3  # NON_CLIMBABLE
+                cls = np.uint8(3)  # NON_CLIMBABLE
             out[i, j] = cls
             if level:
-                level_h[n_level % 4] = z[0]
-                level_cls[n_level % 4] = cls
+                slot = n_level % 4
+                if slot == 0:
+                    lh0, lc0 = z0, cls
+                elif slot == 1:
+                    lh1, lc1 = z0, cls
+                elif slot == 2:
+                    lh2, lc2 = z0, cls
+                else:
+                    lh3, lc3 = z0, cls
                 n_level += 1
 
 
@@ -959,7 +1137,7 @@ def place_victims_kernel(
     """
     bg = rng.bit_generator
     row0, col0, row1, col1 = geometry[0], geometry[1], geometry[2], geometry[3]
-    n_rows_c, n_cols_c, p = geometry[4], geometry[5], geometry[6]
+    p = geometry[6]
     n_skin_count, max_cover = geometry[7], geometry[8]
     rows, cols = row1 - row0, col1 - col0
     pr0, pc0 = row0 * p, col0 * p
@@ -982,7 +1160,14 @@ def place_victims_kernel(
     reach = np.empty((rows, cols), dtype=np.bool_)
     free = np.empty((rows, cols), dtype=np.bool_)
     cand = np.empty(rows * cols, dtype=np.int64)
-    mask = np.zeros((n_rows_c, n_cols_c), dtype=np.bool_)
+    passable = np.empty((rows, cols), dtype=np.bool_)
+    seeds = np.empty((rows, cols), dtype=np.bool_)
+    stack = np.empty(rows * cols, dtype=np.int64)
+    ring = np.empty((2, 2 * (rows + cols) + 8), dtype=np.int64)
+    # Whether every traversable cell is connected to a hall entry (-1: not known): a flood
+    # fill once, then kept by every victim placed; while it holds, a try's two cells are
+    # checked locally (_body_kept) before the whole fill.
+    connected = -1
     hm0 = np.empty((2 * p, 2 * p), dtype=np.float32)
     al0 = np.empty((2 * p, 2 * p, 3), dtype=np.uint8)
     saved = np.empty((2, 2), dtype=np.uint8)
@@ -1009,6 +1194,9 @@ def place_victims_kernel(
                 continue
             br0, bc0 = min(r, fr), min(c, fc)
             bh, bw = max(r, fr) - br0 + 1, max(c, fc) - bc0 + 1
+            if connected < 0:  # the classes before the try
+                ok_all = _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+                connected = 1 if ok_all else 0
             y0, x0 = pr0 + br0 * p, pc0 + bc0 * p
             for i in range(bh * p):
                 for j in range(bw * p):
@@ -1066,7 +1254,14 @@ def place_victims_kernel(
                 thresholds,
                 terrain[br0 : br0 + bh, bc0 : bc0 + bw],
             )
-            if reach_all_kernel(terrain, hall_entries, reach):
+            if connected == 1 and _body_kept(terrain, r, c, fr, fc, ring):
+                for i in range(rows):  # every traversable cell reached
+                    for j in range(cols):
+                        reach[i, j] = _free_cell(terrain, i, j, True)
+                all_reached = True
+            else:
+                all_reached = _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
+            if all_reached:
                 for q in range(8):
                     br, bc = (r, c) if q < 4 else (fr, fc)
                     k4 = q % 4
@@ -1080,16 +1275,15 @@ def place_victims_kernel(
             if good:
                 good = False
                 if m > 0:
-                    for i in range(rows):
-                        for j in range(cols):
-                            mask[row0 + i, col0 + j] = reach[i, j]
                     skin = np.empty((m, 2), dtype=np.int64)
                     for q in range(m):
                         skin[q, 0] = py[visible[q]]
                         skin[q, 1] = px[visible[q]]
-                    good = skin_visible_kernel(
+                    good = _skin_visible(
                         heightmap_m,
-                        mask,
+                        reach,
+                        row0,
+                        col0,
                         skin,
                         p,
                         cell_size_m,
@@ -1098,10 +1292,8 @@ def place_victims_kernel(
                         clearance,
                         n_steps,
                     )
-                    for i in range(rows):
-                        for j in range(cols):
-                            mask[row0 + i, col0 + j] = False
             if good:
+                connected = 1  # this try's fill (or check) reached every traversable cell
                 out[placed, 0] = r
                 out[placed, 1] = c
                 out[placed, 2] = heading
@@ -1387,6 +1579,7 @@ def rubble_all_kernel(
                 n_pockets += 1
     if max_pockets >= 0 and n_pockets > max_pockets:
         return -1 - k
+    scratch = np.empty((p, p), dtype=np.float64)  # a pocket's pile: one cell
     for i in range(n_rows):
         for j in range(n_cols):
             if passable[i, j] and not reach[i, j]:
@@ -1410,6 +1603,7 @@ def rubble_all_kernel(
                     out_cells,
                     out_heights,
                     k,
+                    scratch,
                 )
     for i in range(n_rows):  # the pockets' classes, as the piles left them
         for j in range(n_cols):
