@@ -49,3 +49,39 @@ def test_ring_shortcut_implies_the_flood_fill() -> None:
                 blocked = after
                 assert _all_reach(blocked, seeds)
     assert shortcut > 100 and fills_agree > 10
+
+
+def _classes_reach(terrain: np.ndarray, entries: np.ndarray) -> bool:
+    passable = (terrain == 1) | (terrain == 2)  # OPEN, CLIMBABLE
+    return _all_reach(~passable, entries & passable)
+
+
+def test_victim_pair_shortcut_implies_the_flood_fill() -> None:
+    """``_body_kept`` (a victim try's two cells changed their classes, every traversable cell
+    connected before, neither cell a hall entry) never says connected where the fill says not."""
+    from usarteam.scene.kernels import _body_kept
+
+    rng = np.random.default_rng(1)
+    shortcut = fills_agree = 0
+    for _ in range(1500):
+        rows, cols = int(rng.integers(3, 12)), int(rng.integers(3, 12))
+        terrain = rng.choice(np.array([1, 1, 1, 2, 3], dtype=np.uint8), size=(rows, cols))
+        entries = np.zeros((rows, cols), dtype=bool)
+        entries[0, rng.integers(cols, size=2)] = True
+        if not _classes_reach(terrain, entries):
+            continue
+        r, c = int(rng.integers(rows)), int(rng.integers(cols))
+        dr, dc = ((0, 1), (0, -1), (1, 0), (-1, 0))[int(rng.integers(4))]
+        fr, fc = r - dr, c - dc
+        if not (0 <= fr < rows and 0 <= fc < cols) or entries[r, c] or entries[fr, fc]:
+            continue
+        after = terrain.copy()
+        after[r, c], after[fr, fc] = rng.choice(np.array([1, 2, 3], dtype=np.uint8), size=2)
+        ring = np.empty((2, 2 * (rows + cols) + 8), dtype=np.int64)
+        full = _classes_reach(after, entries)
+        if _body_kept(after, r, c, fr, fc, ring):
+            shortcut += 1
+            assert full, (terrain, after, r, c, fr, fc)
+        elif full:
+            fills_agree += 1
+    assert shortcut > 100 and fills_agree > 10
