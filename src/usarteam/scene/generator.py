@@ -266,13 +266,16 @@ def _lay_out(
 
 
 def _rect(row0: int, col0: int, row1: int, col1: int) -> Rect:
-    """``Rect(row0, col0, row1, col1)`` (the same record), as :func:`_victim` makes it."""
-    v = _new_object(Rect)
-    d = v.__dict__
-    d["row0"] = row0
-    d["col0"] = col0
-    d["row1"] = row1
-    d["col1"] = col1
+    """``Rect(row0, col0, row1, col1)`` (the same record), made by :func:`_record`."""
+    return _record(Rect, row0=row0, col0=col0, row1=row1, col1=col1)
+
+
+def _record(cls: type, **fields: object) -> object:
+    """``cls(**fields)`` for a frozen dataclass without ``__post_init__``: the same record,
+    its fields written to a new instance's ``__dict__`` at once instead of through the
+    frozen ``object.__setattr__`` per field (half the cost; a layout makes dozens)."""
+    v = object.__new__(cls)
+    v.__dict__.update(fields)
     return v
 
 
@@ -425,10 +428,8 @@ def _doorway_records(rows: list[list[int]], width: int, hall_id: int) -> tuple[D
 def _subscene_records(rects: tuple[Rect, ...]) -> tuple[SubScene, ...]:
     """The :class:`SubScene` records of the sub-scenes ``rects``, in order."""
     out = []
-    for i, r in enumerate(rects):  # SubScene(i, r.row0, r.col0, r.row1, r.col1), as _victim
-        v = _new_object(SubScene)
-        v.__dict__.update(index=i, row0=r.row0, col0=r.col0, row1=r.row1, col1=r.col1)
-        out.append(v)
+    for i, r in enumerate(rects):
+        out.append(_record(SubScene, index=i, row0=r.row0, col0=r.col0, row1=r.row1, col1=r.col1))
     return tuple(out)
 
 
@@ -779,20 +780,15 @@ def _build_jit(
 
 
 def _victim(row: int, col: int, covered_fraction: float, heading: int, subscene: int) -> Victim:
-    """``Victim(row, col, covered_fraction, heading, subscene)`` (the same record): its
-    fields written to a new instance's ``__dict__`` at once, without the frozen
-    dataclass's ``object.__setattr__`` per field (half the cost; a layout has a dozen)."""
-    v = _new_object(Victim)
-    d = v.__dict__
-    d["row"] = row
-    d["col"] = col
-    d["covered_fraction"] = covered_fraction
-    d["heading"] = heading
-    d["subscene"] = subscene
-    return v
-
-
-_new_object = object.__new__
+    """``Victim(row, col, covered_fraction, heading, subscene)``, made by :func:`_record`."""
+    return _record(
+        Victim,
+        row=row,
+        col=col,
+        covered_fraction=covered_fraction,
+        heading=heading,
+        subscene=subscene,
+    )
 
 
 @functools.lru_cache(maxsize=64)

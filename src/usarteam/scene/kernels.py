@@ -151,47 +151,10 @@ def render_object_kernel(
     colours: np.ndarray,
 ) -> None:
     """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
-    _render_object(
-        rng,
-        heightmap_m,
-        albedo,
-        kind,
-        row0,
-        col0,
-        row1,
-        col1,
-        height_m,
-        p,
-        consts,
-        colours,
-        np.empty((0, 0), dtype=np.float64),
-    )
-
-
-@njit
-def _render_object(
-    rng,
-    heightmap_m: np.ndarray,
-    albedo: np.ndarray,
-    kind: int,
-    row0: int,
-    col0: int,
-    row1: int,
-    col1: int,
-    height_m: float,
-    p: int,
-    consts: np.ndarray,
-    colours: np.ndarray,
-    scratch: np.ndarray,
-) -> None:
-    """:func:`render_object_kernel` with the object's heights in ``scratch`` (``float64
-    [>= rows, >= cols]`` samples; a smaller one is replaced by a new array)."""
     bg = rng.bit_generator
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
-    z = scratch
-    if hp > z.shape[0] or wp > z.shape[1]:
-        z = np.empty((hp, wp), dtype=np.float64)
+    z = np.empty((hp, wp), dtype=np.float64)
     if kind == _KIND_CLIMB:  # climbable pile: terraced pyramid
         cap = max(height_m, consts[5])
         for i in range(hp):
@@ -294,10 +257,8 @@ def _add(
     out_cells,
     out_heights,
     n_out,
-    scratch,
 ) -> int:
-    """``_add_object``: mark the cells, record the object, render it (``scratch`` as
-    :func:`_render_object` takes it)."""
+    """``_add_object``: mark the cells, record the object, render it."""
     for i in range(r, r + h):
         for j in range(c, c + w):
             covered[i, j] = True
@@ -310,7 +271,7 @@ def _add(
     out_cells[n_out, 3] = row0 + r + h
     out_cells[n_out, 4] = col0 + c + w
     out_heights[n_out] = rounded
-    _render_object(
+    render_object_kernel(
         rng,
         heightmap_m,
         albedo,
@@ -323,7 +284,6 @@ def _add(
         p,
         consts,
         colours,
-        scratch,
     )
     return n_out + 1
 
@@ -440,7 +400,6 @@ def rubble_kernel(
     passable = np.empty((n_rows, n_cols), dtype=np.bool_)
     seeds = np.empty((n_rows, n_cols), dtype=np.bool_)
     ring = np.empty((2, 2 * (n_rows + n_cols) + 8), dtype=np.int64)
-    scratch = np.empty((6 * p, 6 * p), dtype=np.float64)  # the largest objects' samples
     connected = -1  # whether every free cell is connected to a hall entry (-1: not known)
     for _ in range(80):
         if n_covered >= nc_target:
@@ -518,7 +477,6 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
-            scratch,
         )
         n_covered += h * w
     for _ in range(120):
@@ -554,7 +512,6 @@ def rubble_kernel(
             out_cells,
             out_heights,
             n_out,
-            scratch,
         )
         n_covered += h * w
     return n_out
@@ -1579,7 +1536,6 @@ def rubble_all_kernel(
                 n_pockets += 1
     if max_pockets >= 0 and n_pockets > max_pockets:
         return -1 - k
-    scratch = np.empty((p, p), dtype=np.float64)  # a pocket's pile: one cell
     for i in range(n_rows):
         for j in range(n_cols):
             if passable[i, j] and not reach[i, j]:
@@ -1603,7 +1559,6 @@ def rubble_all_kernel(
                     out_cells,
                     out_heights,
                     k,
-                    scratch,
                 )
     for i in range(n_rows):  # the pockets' classes, as the piles left them
         for j in range(n_cols):
