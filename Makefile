@@ -24,7 +24,10 @@ install: $(STAMP)
 
 install-dev: $(STAMP_DEV)
 
+# `usarteam compile` compiles the numba kernels in processes side by side (a fresh checkout's
+# first run would compile them one after the other); with a warm cache it only loads them.
 demo: $(STAMP)
+	$(BIN)/usarteam compile
 	$(BIN)/usarteam demo --out $(OUT)/demo
 
 # The console's end-to-end tests drive Debian's chromium (Playwright's own browser download
@@ -33,8 +36,10 @@ browser:
 	@test -x /usr/bin/chromium || { apt-get update && \
 		DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium; }
 
+# The kernels first (see demo), so that the suite's two workers do not both compile them.
 test: $(STAMP_DEV) browser
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/usarteam compile
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(STAMP_DEV)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -510,6 +511,33 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- compile
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    from usarteam import jit
+    from usarteam.precompile import JobResult, precompile
+
+    if not jit.enabled():
+        print("numba is off (not installed, or USARTEAM_NUMBA=0): nothing to compile")
+        return 0
+    start = time.perf_counter()
+    failed: list[JobResult] = []
+
+    def done(result: JobResult) -> None:
+        if result.error is None:
+            print(f"{result.name}: {result.cpu_s:.1f} s CPU", flush=True)
+        else:
+            failed.append(result)
+            print(f"{result.name}: failed: {_printable(result.error)}", file=sys.stderr)
+
+    precompile(args.job or None, workers=args.workers, on_done=done)
+    if failed:
+        return 1
+    print(f"kernels compiled and cached in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 # ---------------------------------------------------------------------------- parser
 
 
@@ -575,6 +603,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--seed", type=seed_int, default=0, help="mission seed")
     demo.set_defaults(func=cmd_demo)
+
+    from usarteam.precompile import JOBS
+
+    compile_ = sub.add_parser(
+        "compile",
+        help="compile the numba kernels ahead of first use (jobs side by side; later runs "
+        "load them from the cache)",
+    )
+    compile_.add_argument(
+        "--workers",
+        type=positive_int,
+        default=max(1, min(len(JOBS), os.cpu_count() or 1)),
+        help="processes at once (default: one per job, at most one per CPU)",
+    )
+    compile_.add_argument(
+        "--job", action="append", choices=list(JOBS), help="run only this job (repeatable)"
+    )
+    compile_.set_defaults(func=cmd_compile)
 
     ui = sub.add_parser("ui", help="serve the operator console (browser) for one mission")
     ui.add_argument(
