@@ -23,7 +23,8 @@ LAYERS: dict[str, int] = {
     "envs": 5,
     "ui": 6,
     "testing": 6,
-    "cli": 7,
+    "precompile": 7,
+    "cli": 8,
 }
 
 
