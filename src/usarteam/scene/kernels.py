@@ -197,7 +197,7 @@ def render_object_kernel(
                     albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
 
 
-@njit(inline=True)
+@njit
 def _flood_fill(
     passable: np.ndarray, seeds: np.ndarray, stack: np.ndarray, reach: np.ndarray
 ) -> bool:
@@ -298,7 +298,7 @@ def _free_cell(grid: np.ndarray, i: int, j: int, by_class: bool) -> bool:
     return not grid[i, j]
 
 
-@njit(inline=True)
+@njit
 def _ring_connected(
     blocked: np.ndarray, r: int, c: int, h: int, w: int, ring: np.ndarray, by_class: bool = False
 ) -> bool:
@@ -602,7 +602,7 @@ def reach_all_kernel(terrain: np.ndarray, hall_entries: np.ndarray, reach: np.nd
     return _reach_classes(terrain, hall_entries, reach, passable, seeds, stack)
 
 
-@njit(inline=True)
+@njit
 def _reach_classes(
     terrain: np.ndarray,
     hall_entries: np.ndarray,
@@ -621,7 +621,7 @@ def _reach_classes(
     return _flood_fill(passable, seeds, stack, reach)
 
 
-@njit(inline=True)
+@njit
 def _body_kept(terrain: np.ndarray, r: int, c: int, fr: int, fc: int, ring: np.ndarray) -> bool:
     """Whether every traversable cell is still 4-connected to a traversable hall entry after
     a body on the two adjacent cells ``(r, c)``, ``(fr, fc)`` changed their classes alone,
@@ -1380,7 +1380,7 @@ def place_distractors_kernel(
     return placed
 
 
-@njit(inline=True)
+@njit
 def _choice_no_replace(rng, pop: int, size: int, out: np.ndarray) -> None:
     """``rng.choice(pop, size, replace=False)`` into ``out[:size]`` (numpy's algorithm for
     ``pop <= 10000``: Floyd's sampling through a linear-probing hash set, then a shuffle of
