@@ -515,23 +515,40 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
     from usarteam import jit
-    from usarteam.precompile import JobResult, precompile
+    from usarteam.precompile import JOBS, JobResult, precompile
 
     if not jit.enabled():
         print("numba is off (not installed, or USARTEAM_NUMBA=0): nothing to compile")
         return 0
+    names = [n for n in JOBS if not args.job or n in args.job]
     start = time.perf_counter()
     failed: list[JobResult] = []
+    columns = (SpinnerColumn(), TextColumn("[bold]compiling"), BarColumn(), MofNCompleteColumn())
+    live = sys.stdout.isatty()  # (a log gets the job lines alone)
+    with Progress(
+        *columns, TextColumn("jobs"), TimeElapsedColumn(), transient=True, disable=not live
+    ) as bar:
+        task = bar.add_task("compile", total=len(names))
 
-    def done(result: JobResult) -> None:
-        if result.error is None:
-            print(f"{result.name}: {result.cpu_s:.1f} s CPU", flush=True)
-        else:
-            failed.append(result)
-            print(f"{result.name}: failed: {_printable(result.error)}", file=sys.stderr)
+        def done(result: JobResult) -> None:
+            bar.advance(task)
+            if result.error is None:
+                bar.console.print(f"{result.name}: {result.cpu_s:.1f} s CPU", highlight=False)
+            else:
+                failed.append(result)
+                print(f"{result.name}: failed: {_printable(result.error)}", file=sys.stderr)
 
-    precompile(args.job or None, workers=args.workers, on_done=done)
+        precompile(names, workers=args.workers, on_done=done)
     if failed:
         return 1
     print(f"kernels compiled and cached in {time.perf_counter() - start:.1f} s")

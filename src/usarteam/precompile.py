@@ -19,7 +19,6 @@ import multiprocessing
 import tempfile
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -167,14 +166,16 @@ def precompile(
     names = [n for n in JOBS if n in names]
     results: list[JobResult] = []
     # Fresh interpreters ("spawn"): a forked child would inherit the parent's compiled state.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(names)), mp_context=context) as pool:
-        pending: set[Future[JobResult]] = {pool.submit(_run_job, n) for n in names}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                result = future.result()
-                results.append(result)
-                if on_done is not None:
-                    on_done(result)
+    # A multiprocessing pool, so that an interrupt (Ctrl-C, SIGTERM turned into an exception)
+    # ends the children at once instead of waiting for their compiles.
+    pool = multiprocessing.get_context("spawn").Pool(min(workers, len(names)))
+    try:
+        for result in pool.imap_unordered(_run_job, names):
+            results.append(result)
+            if on_done is not None:
+                on_done(result)
+        pool.close()
+    finally:
+        pool.terminate()
+        pool.join()
     return results
