@@ -167,3 +167,45 @@ def test_blocks_of_outputs_are_numpys_words(k: dict) -> None:
 def test_the_words_of_another_bit_generator_are_refused() -> None:
     with pytest.raises(ValueError, match="not a PCG64"):
         pcg64.words(np.random.Generator(np.random.MT19937(0)))
+
+
+def test_the_bit_generators_c_state_is_read_and_written_in_place() -> None:
+    """``bg_load`` reads a ``Generator``'s bit generator state (the buffered half
+    included), draws on the registers are numpy's, and ``bg_store`` leaves the generator
+    where numpy's own draws would: the same state dict and the same draws after."""
+    import numba
+
+    assert pcg64.raw_state_matches()
+
+    @numba.njit
+    def read(rng):
+        return pcg64.bg_load(rng.bit_generator)
+
+    @numba.njit
+    def small_draws(rng, n, span):
+        bg = rng.bit_generator
+        s = pcg64.bg_load(bg)
+        out = np.empty(n, dtype=np.uint64)
+        for i in range(n):
+            out[i], s = pcg64.bounded(s, np.uint64(span))
+        pcg64.bg_store(bg, s)
+        return out
+
+    for seed, warm, n in ((0, 0, 1), (1, 3, 1000), (2, 1, 999), (3, 2, 7)):
+        rng, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+        for g in (rng, ref):
+            g.integers(0, 5, size=warm)  # an odd count leaves a buffered half
+        st = rng.bit_generator.state
+        expected = (
+            st["state"]["state"] >> 64,
+            st["state"]["state"] & (2**64 - 1),
+            st["state"]["inc"] >> 64,
+            st["state"]["inc"] & (2**64 - 1),
+            st["has_uint32"],
+            st["uinteger"],
+        )
+        assert tuple(int(w) for w in read(rng)) == expected
+        got = small_draws(rng, n, 8).astype(np.int64) - 4
+        np.testing.assert_array_equal(got, ref.integers(-4, 5, size=n))
+        assert rng.bit_generator.state == ref.bit_generator.state
+        np.testing.assert_array_equal(rng.random(5), ref.random(5))

@@ -19,6 +19,11 @@ Two forms of the state:
   of six ``uint64`` a loop threads through the draws (:func:`load` from the words,
   :func:`store` back): ``word, s = next32(s)``.
 
+A kernel handed the ``Generator`` itself can also run a loop of draws on the registers:
+:func:`bg_load` reads them from the bit generator's C state (``rng.bit_generator`` in the
+kernel) and :func:`bg_store` writes them back, so the draws before and after the loop go on
+through the bit generator as usual (:func:`raw_state_matches` checks numpy's layout).
+
 A kernel that wants many consecutive words takes them in blocks instead: :func:`outputs`
 writes the 64-bit outputs of the next ``32 * turns`` states to an array. Its 32 consecutive
 states (:data:`BLOCK_STATES`) step 32 steps at a time, as four LLVM vectors of 8 lanes (the
@@ -49,6 +54,8 @@ __all__ = [
     "MULTIPLIER",
     "N_ADDENDS",
     "N_WORDS",
+    "bg_load",
+    "bg_store",
     "block_addends",
     "bounded",
     "bounded32",
@@ -60,6 +67,7 @@ __all__ = [
     "next64",
     "next_double",
     "outputs",
+    "raw_state_matches",
     "restore",
     "seeded_words",
     "state_words",
@@ -88,6 +96,7 @@ N_ADDENDS = 2 * _LANES + 4
 try:  # the step as an LLVM i128 multiply-add (the kernels run only with numba)
     from llvmlite import ir as _ir
     from numba import types as _types
+    from numba.core import cgutils as _cgutils
     from numba.extending import intrinsic as _intrinsic
 except ImportError:  # pragma: no cover - without numba no kernel draws from here
     _intrinsic = None
@@ -116,6 +125,59 @@ if _intrinsic is not None:
             lo = builder.trunc(new, _ir.IntType(64))
             hi = builder.trunc(builder.lshr(new, shift), _ir.IntType(64))
             return context.make_tuple(builder, signature.return_type, (hi, lo))
+
+        return sig, codegen
+
+    @_intrinsic
+    def bg_load(typingctx: Any, bg: Any) -> Any:
+        """The registers form read from the C state of a numba-typed PCG64 bit generator
+        (``rng.bit_generator``): numpy's ``pcg64_state`` (``{pcg64_random_t *pcg_state; int
+        has_uint32; uint32_t uinteger}``, its ``pcg_state`` two native ``__uint128_t``:
+        ``state``, ``inc``). :func:`raw_state_matches` checks that layout against the
+        generator's ``state`` dict."""
+        if not isinstance(bg, _types.NumPyRandomBitGeneratorType):
+            return None
+        u64 = _types.uint64
+        sig = _types.UniTuple(u64, 6)(bg)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            i64, i32 = _ir.IntType(64), _ir.IntType(32)
+            proxy = _cgutils.create_struct_proxy(signature.args[0])(context, builder, value=args[0])
+            base = builder.inttoptr(proxy.state_address, i64.as_pointer())
+            pcg = builder.inttoptr(builder.load(base), i64.as_pointer())
+            flags = builder.bitcast(base, i32.as_pointer())
+            has = builder.zext(builder.load(builder.gep(flags, [_ir.Constant(i32, 2)])), i64)
+            buf = builder.zext(builder.load(builder.gep(flags, [_ir.Constant(i32, 3)])), i64)
+            lo, hi, ilo, ihi = (
+                builder.load(builder.gep(pcg, [_ir.Constant(i32, k)])) for k in range(4)
+            )
+            return context.make_tuple(builder, signature.return_type, (hi, lo, ihi, ilo, has, buf))
+
+        return sig, codegen
+
+    @_intrinsic
+    def bg_store(typingctx: Any, bg: Any, s: Any) -> Any:
+        """Write the registers ``s`` back to the C state :func:`bg_load` read (the state and
+        the buffered half; the increment never changes)."""
+        if not isinstance(bg, _types.NumPyRandomBitGeneratorType):
+            return None
+        sig = _types.void(bg, s)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            i64, i32 = _ir.IntType(64), _ir.IntType(32)
+            proxy = _cgutils.create_struct_proxy(signature.args[0])(context, builder, value=args[0])
+            words = [
+                context.cast(builder, builder.extract_value(args[1], k), t, _types.uint64)
+                for k, t in enumerate(signature.args[1])
+            ]
+            base = builder.inttoptr(proxy.state_address, i64.as_pointer())
+            pcg = builder.inttoptr(builder.load(base), i64.as_pointer())
+            flags = builder.bitcast(base, i32.as_pointer())
+            builder.store(words[1], builder.gep(pcg, [_ir.Constant(i32, 0)]))
+            builder.store(words[0], builder.gep(pcg, [_ir.Constant(i32, 1)]))
+            builder.store(builder.trunc(words[4], i32), builder.gep(flags, [_ir.Constant(i32, 2)]))
+            builder.store(builder.trunc(words[5], i32), builder.gep(flags, [_ir.Constant(i32, 3)]))
+            return context.get_dummy_value()
 
         return sig, codegen
 
@@ -289,6 +351,14 @@ else:  # pragma: no cover
     def _mul_hi64(a: int, b: int) -> np.uint64:
         """The high half of ``a * b`` in Python integers."""
         return np.uint64((int(a) * int(b)) >> 64)
+
+    def bg_load(bg: Any) -> tuple:
+        """Kernels only (numba is not installed)."""
+        raise RuntimeError("usarteam.pcg64.bg_load runs in numba kernels only")
+
+    def bg_store(bg: Any, s: tuple) -> None:
+        """Kernels only (numba is not installed)."""
+        raise RuntimeError("usarteam.pcg64.bg_store runs in numba kernels only")
 
     def outputs(
         w64: np.ndarray,
@@ -469,6 +539,33 @@ def block_addends(inc_hi: np.uint64, inc_lo: np.uint64, add: np.ndarray) -> None
 
 
 # ------------------------------------------------------------------- hand-over with numpy
+
+
+def raw_state_matches() -> bool:
+    """Whether numpy's PCG64 keeps its C state as :func:`bg_load` and :func:`bg_store` read
+    and write it (``pcg64_state``: a pointer to ``{__uint128_t state, inc}``, then
+    ``has_uint32`` and ``uinteger`` as 32-bit words), checked on a fresh generator against its
+    ``state`` dict; every pointer is checked to lie inside the generator object before it is
+    read."""
+    import ctypes
+
+    bit = np.random.PCG64(20261225)
+    np.random.Generator(bit).integers(0, 10)  # (a 32-bit draw: a buffered half)
+    lo, hi = id(bit), id(bit) + type(bit).__basicsize__
+    address = int(bit.ctypes.state_address)
+    if not lo <= address <= hi - 16:
+        return False
+    head = (ctypes.c_uint64 * 2).from_address(address)
+    if not lo <= int(head[0]) <= hi - 32:
+        return False
+    pcg = (ctypes.c_uint64 * 4).from_address(int(head[0]))
+    st = bit.state
+    return (
+        (int(pcg[1]) << 64 | int(pcg[0])) == st["state"]["state"]
+        and (int(pcg[3]) << 64 | int(pcg[2])) == st["state"]["inc"]
+        and int(head[1]) & 0xFFFFFFFF == st["has_uint32"]
+        and int(head[1]) >> 32 == st["uinteger"]
+    )
 
 
 def state_words(state: dict) -> np.ndarray:

@@ -31,7 +31,8 @@ import math
 
 import numpy as np
 
-from usarteam.scene import render
+from usarteam import pcg64
+from usarteam.scene import jit, render
 from usarteam.scene.cells import CellClass, ObjectKind
 from usarteam.scene.jit import njit
 
@@ -45,6 +46,13 @@ try:  # numba's bounded draws and bit generator words (the kernels run only with
 except ImportError:  # pragma: no cover - without numba the numpy references run
     next_double = next_uint32 = next_uint64 = None
     bounded_lemire_uint64 = buffered_bounded_lemire_uint32 = random_interval = None
+
+if jit.enabled() and not pcg64.raw_state_matches():  # pragma: no cover - numpy's layout
+    raise RuntimeError(
+        f"numpy {np.__version__} keeps PCG64's state in a layout usarteam.pcg64 does not read "
+        "(the scene kernels' texture draws read it); set USARTEAM_NUMBA=0 to run the numpy "
+        "references, or install a numpy >= 1.26 whose layout matches"
+    )
 
 _KIND_CLIMB = int(ObjectKind.CLIMBABLE_PILE)
 _KIND_NC = int(ObjectKind.NON_CLIMBABLE_PILE)
@@ -108,6 +116,26 @@ def _uniform(bg, low, high):
     return low + (high - low) * next_double(bg)
 
 
+@njit(inline=True)
+def _randint_s(s, low, high):
+    """:func:`_randint` for a span ``high - 1 - low`` in ``0 .. 2^32 - 2`` (the texture
+    draws' small ranges) on the registers ``s`` of :mod:`usarteam.pcg64` (read from the bit
+    generator by ``pcg64.bg_load``, no call per draw): ``(value, s)``, the same value (no draw
+    for a span of 0, as numpy)."""
+    span = high - 1 - low
+    if span == 0:
+        return np.int64(low), s
+    v, s = pcg64.bounded32(s, np.uint32(span))
+    return np.int64(low) + np.int64(v), s
+
+
+@njit(inline=True)
+def _uniform_s(s, low, high):
+    """:func:`_uniform` on the registers ``s``: ``(value, s)``, the same value."""
+    u, s = pcg64.next_double(s)
+    return low + (high - low) * u, s
+
+
 @njit
 def round3(x: float) -> float:
     """Python's ``round(x, 3)``: the double nearest to ``k / 1000``, ``k`` the integer nearest
@@ -150,8 +178,10 @@ def render_object_kernel(
     consts: np.ndarray,
     colours: np.ndarray,
 ) -> None:
-    """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes)."""
+    """:func:`usarteam.scene.render.render_object` of one object (its draws, its writes; on
+    the bit generator's registers: ``pcg64.bg_load`` here, ``bg_store`` at the end)."""
     bg = rng.bit_generator
+    s = pcg64.bg_load(bg)
     hp = (row1 - row0) * p
     wp = (col1 - col0) * p
     z = np.empty((hp, wp), dtype=np.float64)
@@ -161,7 +191,8 @@ def render_object_kernel(
             for j in range(wp):
                 d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))  # rings from the rim
                 rise = consts[0] * (d + 0.5) * consts[2]
-                v = consts[3] + rise + _uniform(bg, -0.01, 0.01)
+                u, s = _uniform_s(s, -0.01, 0.01)
+                v = consts[3] + rise + u
                 v = math.ceil(v / consts[4]) * consts[4]
                 z[i, j] = min(v, cap)
         base, noise = 0, 14
@@ -171,30 +202,34 @@ def render_object_kernel(
             for j in range(wp):
                 d = float(min(min(i, hp - 1 - i), min(j, wp - 1 - j)))
                 rise = consts[1] * (d + 0.5) * consts[2]
-                v = consts[6] + rise + _uniform(bg, -0.04, 0.04)
+                u, s = _uniform_s(s, -0.04, 0.04)
+                v = consts[6] + rise + u
                 z[i, j] = min(max(v, consts[6]), hi)
         base, noise = 1, 14
     elif kind == _KIND_WALL:  # wall segment
         for i in range(hp):
             for j in range(wp):
-                z[i, j] = height_m + _uniform(bg, -0.02, 0.0)
+                u, s = _uniform_s(s, -0.02, 0.0)
+                z[i, j] = height_m + u
         base, noise = 2, 6
     else:  # furniture (_KIND_FURN)
         for i in range(hp):
             for j in range(wp):
                 z[i, j] = height_m
-        base = 3 + _randint(bg, 0, colours.shape[0] - 3)
+        f, s = _randint_s(s, 0, colours.shape[0] - 3)
+        base = 3 + f
         noise = 5
     r0, c0 = row0 * p, col0 * p
     # The reference's batch of colour deltas, drawn one by one in its (C) order.
     for i in range(hp):
         for j in range(wp):
-            delta = _randint(bg, -noise, noise + 1)
+            delta, s = _randint_s(s, -noise, noise + 1)
             v = z[i, j]
             if v >= heightmap_m[r0 + i, c0 + j]:
                 heightmap_m[r0 + i, c0 + j] = v
                 for ch in range(3):
                     albedo[r0 + i, c0 + j, ch] = min(max(colours[base, ch] + delta, 0), 255)
+    pcg64.bg_store(bg, s)
 
 
 @njit
@@ -548,16 +583,20 @@ def render_victim_kernel(
     cloth = _randint(bg, 0, cloth_rgbs.shape[0])
     # The reference's batches of colour deltas ([skin samples, 3], then [cloth samples,
     # 3]), drawn one by one in their (C) order.
+    s = pcg64.bg_load(bg)  # (the batches on the bit generator's registers)
     for k in range(n):
         if part[k] == 1:
             for ch in range(3):
-                v = np.rint(skin_rgb[ch] * skin_scale) + _randint(bg, -5, 6)
+                d, s = _randint_s(s, -5, 6)
+                v = np.rint(skin_rgb[ch] * skin_scale) + d
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
     for k in range(n):
         if part[k] != 1:
             for ch in range(3):
-                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + _randint(bg, -6, 7)
+                d, s = _randint_s(s, -6, 7)
+                v = np.rint(cloth_rgbs[cloth, ch] * 1.0) + d
                 albedo[py[k], px[k], ch] = np.uint8(min(max(v, 0.0), 255.0))
+    pcg64.bg_store(bg, s)
     skin_idx = np.empty(n_skin, dtype=np.int64)
     j = 0
     for k in range(n):
@@ -674,7 +713,9 @@ def render_unit_piles_kernel(
     bg = rng.bit_generator
     k = cells.shape[0]
     noise = rng.uniform(-0.01, 0.01, size=(k, p, p))
-    # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order.
+    # Then the batch of colour deltas [k, p, p], drawn one by one in its (C) order (on the
+    # bit generator's registers).
+    s = pcg64.bg_load(bg)
     for n in range(k):
         cap = max(heights_m[n], consts[5])
         r0, c0 = cells[n, 0] * p, cells[n, 1] * p
@@ -685,11 +726,12 @@ def render_unit_piles_kernel(
                 v = consts[3] + rise + noise[n, i, j]
                 v = math.ceil(v / consts[4]) * consts[4]
                 v = min(v, cap)
-                delta = _randint(bg, -14, 15)
+                delta, s = _randint_s(s, -14, 15)
                 if v >= heightmap_m[r0 + i, c0 + j]:
                     heightmap_m[r0 + i, c0 + j] = v
                     for ch in range(3):
                         albedo[r0 + i, c0 + j, ch] = min(max(colours[0, ch] + delta, 0), 255)
+    pcg64.bg_store(bg, s)
 
 
 @njit
@@ -913,11 +955,15 @@ def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int)
     sample's colour looked up."""
     bg = rng.bit_generator
     h, w = albedo.shape[0], albedo.shape[1]
+    span = np.uint64(2 * noise)
+    s = pcg64.bg_load(bg)
     for i in range(h):
         for j in range(w):
-            k = _randint(bg, -noise, noise + 1) + noise
+            v, s = pcg64.bounded(s, span)
+            k = np.int64(v)
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
+    pcg64.bg_store(bg, s)
 
 
 @njit
@@ -1354,11 +1400,14 @@ def place_distractors_kernel(
             for j in range(w):
                 heightmap_m[y0 + i, x0 + j] = heightmap_m[y0 + i, x0 + j] + heights[kind]
         scale = _uniform(bg, 0.92, 1.05)
+        s = pcg64.bg_load(bg)  # (the batch on the bit generator's registers)
         for i in range(h):  # the batch of deltas [h, w, 3], drawn one by one in C order
             for j in range(w):
                 for ch in range(3):
-                    v = np.rint(colours[kind, ch] * scale) + _randint(bg, -6, 7)
+                    d, s = _randint_s(s, -6, 7)
+                    v = np.rint(colours[kind, ch] * scale) + d
                     albedo[y0 + i, x0 + j, ch] = np.uint8(min(max(v, 0.0), 255.0))
+        pcg64.bg_store(bg, s)
         out[placed, 0] = r
         out[placed, 1] = c
         out[placed, 2] = kind
@@ -1582,12 +1631,15 @@ def rubble_all_kernel(
 @njit(inline=True)
 def _floor_box(bg, heightmap_m, albedo, r0, r1, c0, c1, levels, noise) -> None:
     """``heightmap_m[r0:r1, c0:c1] = 0`` and a floor texture there (``paint_floor``)."""
+    s = pcg64.bg_load(bg)  # (the draws on the bit generator's registers)
     for i in range(r1 - r0):  # the batch of deltas, drawn one by one in C order
         for j in range(c1 - c0):
             heightmap_m[r0 + i, c0 + j] = 0.0
-            k = _randint(bg, -noise, noise + 1) + noise
+            k, s = _randint_s(s, -noise, noise + 1)
+            k += noise
             for ch in range(3):
                 albedo[r0 + i, c0 + j, ch] = levels[k, ch]
+    pcg64.bg_store(bg, s)
 
 
 @njit
