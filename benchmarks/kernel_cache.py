@@ -5,7 +5,8 @@ every kernel the workload calls and writes the caches, the next ``--repeats`` (w
 The workload is the Gymnasium env and the batched env's fused step: ``usarteam/Rescue-v0``
 ``reset`` and 20 steps, then a ``BatchedRescue`` of 2 worlds x 3 robots, ``reset`` and 5
 steps (the scene generator's, the world's, the classification's, the map's, the planner's and
-the fused step's kernels). Printed per run: wall seconds of the imports and of the workload,
+the fused step's kernels); with ``--workload scene`` one ``builtin_scene("default")`` (the
+generator's kernels alone). Printed per run: wall seconds of the imports and of the workload,
 CPU seconds of the whole process, and how many kernel signatures were loaded from the cache
 (hits) and compiled (misses).
 
@@ -13,7 +14,8 @@ CPU seconds of the whole process, and how many kernel signatures were loaded fro
 through ``PYTHONPATH``), its warm runs alternating with this checkout's so both see the same
 load; the cold runs go first, one after the other.
 
-Run: ``.venv/bin/python benchmarks/kernel_cache.py [--repeats 5] [--baseline DIR]``
+Run: ``.venv/bin/python benchmarks/kernel_cache.py [--repeats 5] [--baseline DIR]
+[--workload env|scene]``
 """
 
 from __future__ import annotations
@@ -29,9 +31,16 @@ import tempfile
 import time
 
 
-def workload() -> dict[str, float]:
-    """Import the envs and run the workload; the figures of this process."""
+def workload(kind: str = "env") -> dict[str, float]:
+    """Import the envs and run the workload (``kind``: ``env`` or ``scene``); the figures of
+    this process."""
     t0 = time.perf_counter()
+    if kind == "scene":
+        from usarteam.scene import builtin_scene
+
+        t1 = time.perf_counter()
+        builtin_scene("default", 3)
+        return _figures(t0, t1, time.perf_counter())
     import gymnasium
     import numpy as np
 
@@ -48,7 +57,10 @@ def workload() -> dict[str, float]:
     rng = np.random.default_rng(0)
     for _ in range(5):
         batch.step_arrays(rng.integers(0, 6, size=(2, 3)))
-    t2 = time.perf_counter()
+    return _figures(t0, t1, time.perf_counter())
+
+
+def _figures(t0: float, t1: float, t2: float) -> dict[str, float]:
     hits = misses = 0
     for name, module in list(sys.modules.items()):
         if not name.startswith("usarteam"):
@@ -68,14 +80,18 @@ def workload() -> dict[str, float]:
     }
 
 
-def run(src: str | None, cache_dir: str) -> dict[str, float]:
-    """:func:`workload` in a fresh process on the package in ``src`` (this checkout's when
-    ``None``) with ``NUMBA_CACHE_DIR=cache_dir``."""
+def run(src: str | None, cache_dir: str, kind: str = "env") -> dict[str, float]:
+    """:func:`workload` ``kind`` in a fresh process on the package in ``src`` (this
+    checkout's when ``None``) with ``NUMBA_CACHE_DIR=cache_dir``."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, USARTEAM_NUMBA="1")
     if src is not None:
         env["PYTHONPATH"] = os.path.abspath(src)
     out = subprocess.run(
-        [sys.executable, __file__, "--child"], env=env, capture_output=True, text=True, check=True
+        [sys.executable, __file__, "--child", "--workload", kind],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
     )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -84,10 +100,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="warm runs per package")
     ap.add_argument("--baseline", help="src/ directory of another revision")
+    ap.add_argument(
+        "--workload", choices=("env", "scene"), default="env", help="what each process runs"
+    )
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(workload()))
+        print(json.dumps(workload(args.workload)))
         return
     packages: dict[str, str | None] = {"this checkout": None}
     if args.baseline:
@@ -96,10 +115,10 @@ def main() -> None:
         dirs = {name: os.path.join(tmp, str(i)) for i, name in enumerate(packages)}
         rows: dict[str, list[dict[str, float]]] = {name: [] for name in packages}
         for name, src in packages.items():
-            rows[name].append(run(src, dirs[name]))
+            rows[name].append(run(src, dirs[name], args.workload))
         for _ in range(args.repeats):
             for name, src in packages.items():
-                rows[name].append(run(src, dirs[name]))
+                rows[name].append(run(src, dirs[name], args.workload))
     print(f"load average {os.getloadavg()[0]:.1f}; warm: median of {args.repeats} runs")
     print(f"{'package':<14} {'run':<5} {'import s':>9} {'work s':>8} {'CPU s':>7} {'hits':>5} "
           f"{'misses':>6}")  # fmt: skip
