@@ -530,7 +530,6 @@ def cmd_compile(args: argparse.Namespace) -> int:
     if not jit.enabled():
         print("numba is off (not installed, or USARTEAM_NUMBA=0): nothing to compile")
         return 0
-    names = [n for n in JOBS if not args.job or n in args.job]
     start = time.perf_counter()
     failed: list[JobResult] = []
     columns = (SpinnerColumn(), TextColumn("[bold]compiling"), BarColumn(), MofNCompleteColumn())
@@ -538,7 +537,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
     with Progress(
         *columns, TextColumn("jobs"), TimeElapsedColumn(), transient=True, disable=not live
     ) as bar:
-        task = bar.add_task("compile", total=len(names))
+        task = bar.add_task("compile", total=len(set(args.job or JOBS)))
 
         def done(result: JobResult) -> None:
             bar.advance(task)
@@ -548,7 +547,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
                 failed.append(result)
                 print(f"{result.name}: failed: {_printable(result.error)}", file=sys.stderr)
 
-        precompile(names, workers=args.workers, on_done=done)
+        precompile(args.job, workers=args.workers, on_done=done)
     if failed:
         return 1
     print(f"kernels compiled and cached in {time.perf_counter() - start:.1f} s")

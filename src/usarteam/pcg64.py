@@ -128,6 +128,16 @@ if _intrinsic is not None:
 
         return sig, codegen
 
+    def _bg_pointers(context: Any, builder: Any, bg_type: Any, bg: Any) -> tuple:
+        """``(pcg, flags)``: an ``i64*`` to the ``pcg64_random_t`` (``state`` low, high,
+        ``inc`` low, high) and an ``i32*`` over ``pcg64_state`` (``has_uint32`` at 2,
+        ``uinteger`` at 3) of the bit generator ``bg``."""
+        i64, i32 = _ir.IntType(64), _ir.IntType(32)
+        proxy = _cgutils.create_struct_proxy(bg_type)(context, builder, value=bg)
+        base = builder.inttoptr(proxy.state_address, i64.as_pointer())
+        pcg = builder.inttoptr(builder.load(base), i64.as_pointer())
+        return pcg, builder.bitcast(base, i32.as_pointer())
+
     @_intrinsic
     def bg_load(typingctx: Any, bg: Any) -> Any:
         """The registers form read from the C state of a numba-typed PCG64 bit generator
@@ -142,10 +152,7 @@ if _intrinsic is not None:
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
             i64, i32 = _ir.IntType(64), _ir.IntType(32)
-            proxy = _cgutils.create_struct_proxy(signature.args[0])(context, builder, value=args[0])
-            base = builder.inttoptr(proxy.state_address, i64.as_pointer())
-            pcg = builder.inttoptr(builder.load(base), i64.as_pointer())
-            flags = builder.bitcast(base, i32.as_pointer())
+            pcg, flags = _bg_pointers(context, builder, signature.args[0], args[0])
             has = builder.zext(builder.load(builder.gep(flags, [_ir.Constant(i32, 2)])), i64)
             buf = builder.zext(builder.load(builder.gep(flags, [_ir.Constant(i32, 3)])), i64)
             lo, hi, ilo, ihi = (
@@ -164,15 +171,12 @@ if _intrinsic is not None:
         sig = _types.void(bg, s)
 
         def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            i64, i32 = _ir.IntType(64), _ir.IntType(32)
-            proxy = _cgutils.create_struct_proxy(signature.args[0])(context, builder, value=args[0])
+            i32 = _ir.IntType(32)
             words = [
                 context.cast(builder, builder.extract_value(args[1], k), t, _types.uint64)
                 for k, t in enumerate(signature.args[1])
             ]
-            base = builder.inttoptr(proxy.state_address, i64.as_pointer())
-            pcg = builder.inttoptr(builder.load(base), i64.as_pointer())
-            flags = builder.bitcast(base, i32.as_pointer())
+            pcg, flags = _bg_pointers(context, builder, signature.args[0], args[0])
             builder.store(words[1], builder.gep(pcg, [_ir.Constant(i32, 0)]))
             builder.store(words[0], builder.gep(pcg, [_ir.Constant(i32, 1)]))
             builder.store(builder.trunc(words[4], i32), builder.gep(flags, [_ir.Constant(i32, 2)]))

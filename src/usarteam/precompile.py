@@ -111,7 +111,8 @@ JOBS: dict[str, Callable[[], None]] = {
     "world": _world,
     "ridged-scenes": _ridged_scenes,
 }
-"""The jobs by name, the longest first (about 73, 51 and 9 s of CPU from a cold cache)."""
+"""The jobs by name, the longest first from a cold cache (``usarteam compile`` prints each
+job's CPU seconds)."""
 
 
 @dataclass(frozen=True)

@@ -955,12 +955,11 @@ def grey_texture_kernel(rng, albedo: np.ndarray, levels: np.ndarray, noise: int)
     sample's colour looked up."""
     bg = rng.bit_generator
     h, w = albedo.shape[0], albedo.shape[1]
-    span = np.uint64(2 * noise)
-    s = pcg64.bg_load(bg)
+    s = pcg64.bg_load(bg)  # (the batch on the bit generator's registers)
     for i in range(h):
         for j in range(w):
-            v, s = pcg64.bounded(s, span)
-            k = np.int64(v)
+            k, s = _randint_s(s, -noise, noise + 1)
+            k += noise
             for ch in range(3):
                 albedo[i, j, ch] = levels[k, ch]
     pcg64.bg_store(bg, s)
