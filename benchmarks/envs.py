@@ -3,7 +3,9 @@
 Each figure is printed next to a peer measured in the same process, interleaved (best of
 ``--repeats`` alternating runs), so the ratio holds on a shared machine:
 
-- ``usarteam/Rescue-v0`` env steps/s and ``reset()`` ms vs MiniGrid ``MiniGrid-Empty-8x8-v0``;
+- ``usarteam/Rescue-v0`` env steps/s and ``reset()`` ms vs MiniGrid ``MiniGrid-Empty-8x8-v0``
+  (``reset()`` on fresh layouts, the target's; then, as MiniGrid's Empty grid is the same at
+  every reset, on layouts built before: ``num_layouts=8`` and one pinned layout);
 - the team env (``rescue_team_v0``, ``study-20``, 20 robots) agent-steps/s vs PettingZoo MPE
   ``simple_spread`` with N = 20 (``mpe2.simple_spread_v4``);
 - the pipeline (``benchmarks/world.py``: depth sensing, plane fit, map merge; 20 robots,
@@ -51,6 +53,8 @@ from usarteam.world import jit
 
 BATCH_WORLDS, BATCH_ROBOTS = 64, 5
 BATCH_LAYOUTS = 8  # the batch draws its layouts from 8 seeds: generating 64 takes ~20 s
+BOUNDED_LAYOUTS = 8
+BOUNDED = {"num_layouts": BOUNDED_LAYOUTS}
 
 
 def _load_world_bench():
@@ -391,6 +395,32 @@ def main() -> None:
     table.add_row(
         "  the rest (world, first scans, map, obs)", f"{r_ms - gen_ms:.2f} ms", "", "", "", ""
     )
+    # MiniGrid-Empty-8x8 builds the same grid at every reset: our like-for-like is a reset
+    # that builds no layout (a bounded set of layouts, each generated once, or one pinned).
+    for label, kwargs in (
+        (f"Rescue-v0 reset(), num_layouts={BOUNDED_LAYOUTS} (generated once)", BOUNDED),
+        ("Rescue-v0 reset(), one pinned layout (scene_seed)", {"scene_seed": 0}),
+    ):
+        bounded = gymnasium.make("usarteam/Rescue-v0", **kwargs)
+        seen, k = set(), 0
+        while len(seen) < (1 if "scene_seed" in kwargs else BOUNDED_LAYOUTS):
+            seen.add(bounded.reset(seed=k)[1]["layout"])  # every layout generated and built
+            k += 1
+        b_runs, g_runs = [], []
+        for i in range(rep):
+            seeds = range(5000 + i * n, 5000 + (i + 1) * n)
+            b_runs.append(reset_ms(bounded, seeds)[0])
+            g_runs.append(reset_ms(grid, seeds)[0])
+        b_ms, g_ms = min(b_runs), min(g_runs)
+        table.add_row(
+            label,
+            f"{b_ms:.2f} ms",
+            "MiniGrid-Empty-8x8-v0",
+            f"{g_ms:.2f} ms",
+            f"{b_ms / g_ms:.1f}x the time",
+            "",
+        )
+        bounded.close()
     rescue.close()
     grid.close()
 
