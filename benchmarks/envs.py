@@ -53,8 +53,7 @@ from usarteam.world import jit
 
 BATCH_WORLDS, BATCH_ROBOTS = 64, 5
 BATCH_LAYOUTS = 8  # the batch draws its layouts from 8 seeds: generating 64 takes ~20 s
-BOUNDED_LAYOUTS = 8
-BOUNDED = {"num_layouts": BOUNDED_LAYOUTS}
+BOUNDED_LAYOUTS = 8  # the bounded-layout reset row's set
 
 
 def _load_world_bench():
@@ -397,13 +396,17 @@ def main() -> None:
     )
     # MiniGrid-Empty-8x8 builds the same grid at every reset: our like-for-like is a reset
     # that builds no layout (a bounded set of layouts, each generated once, or one pinned).
-    for label, kwargs in (
-        (f"Rescue-v0 reset(), num_layouts={BOUNDED_LAYOUTS} (generated once)", BOUNDED),
-        ("Rescue-v0 reset(), one pinned layout (scene_seed)", {"scene_seed": 0}),
+    for label, kwargs, n_layouts in (
+        (
+            f"Rescue-v0 reset(), num_layouts={BOUNDED_LAYOUTS} (generated once)",
+            {"num_layouts": BOUNDED_LAYOUTS},
+            BOUNDED_LAYOUTS,
+        ),
+        ("Rescue-v0 reset(), one pinned layout (scene_seed)", {"scene_seed": 0}, 1),
     ):
         bounded = gymnasium.make("usarteam/Rescue-v0", **kwargs)
         seen, k = set(), 0
-        while len(seen) < (1 if "scene_seed" in kwargs else BOUNDED_LAYOUTS):
+        while len(seen) < n_layouts:
             seen.add(bounded.reset(seed=k)[1]["layout"])  # every layout generated and built
             k += 1
         b_runs, g_runs = [], []

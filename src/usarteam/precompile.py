@@ -26,9 +26,9 @@ from usarteam import jit
 
 __all__ = ["JOBS", "JobResult", "precompile"]
 
-# A small hand-made scenario (the repository's scenarios/small-handmade.yaml, two robots' worth):
-# the world job loads it instead of a generated layout, so that it never compiles the generator's
-# kernels (the scene jobs' work).
+# A small hand-made scenario (scenarios/small-handmade.yaml trimmed to four objects and two
+# starts; the package does not ship that directory): the world job loads it instead of a
+# generated layout, so that it never compiles the generator's kernels (the scene jobs' work).
 _SCENARIO_YAML = """\
 name: precompile
 seed: 3

@@ -763,43 +763,13 @@ def _mean_f32(heightmap_m: np.ndarray, r0: int, c0: int, p: int) -> np.float32:
     return np.float32(res / np.float32(n))
 
 
-@njit
-def skin_visible_kernel(
-    heightmap_m: np.ndarray,
-    viewpoint_mask: np.ndarray,
-    skin_px: np.ndarray,
-    p: int,
-    cell_size_m: float,
-    camera_height_m: float,
-    max_range_m: float,
-    clearance_m: float,
-    n_steps: int,
-) -> bool:
-    """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
-    viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
-    the first viewpoint that sees a target (the reference's chunks give the same answer)."""
-    return _skin_visible(
-        heightmap_m,
-        viewpoint_mask,
-        0,
-        0,
-        skin_px,
-        p,
-        cell_size_m,
-        camera_height_m,
-        max_range_m,
-        clearance_m,
-        n_steps,
-    )
-
-
 _SELECT_FIRST = 8
 """Viewpoints taken nearest first by selection before the rest are sorted: the first few
 usually see the skin, and a selection of those costs less than sorting them all."""
 
 
 @njit
-def _skin_visible(
+def skin_visible_kernel(
     heightmap_m: np.ndarray,
     viewpoint_mask: np.ndarray,
     mr0: int,
@@ -812,8 +782,12 @@ def _skin_visible(
     clearance_m: float,
     n_steps: int,
 ) -> bool:
-    """:func:`skin_visible_kernel` with ``viewpoint_mask`` the window of the canvas's mask
-    whose first cell is ``(mr0, mc0)`` (the canvas's mask is false outside it): the same
+    """:func:`usarteam.scene.visibility.skin_visible` (``p * p <= 128``): the same targets,
+    viewpoint order (nearest first, stable), cell means and per-ray arithmetic, stopping at
+    the first viewpoint that sees a target (the reference's chunks give the same answer).
+
+    ``viewpoint_mask`` is the window of the canvas's mask whose first cell is ``(mr0, mc0)``
+    (``0, 0``: the whole mask; the canvas's mask is false outside the window): the same
     viewpoints in the same (row-major) order. The nearest viewpoints come by selection (the
     least distance, the first of equals: the stable order) until one sees the skin, the
     rest, if needed, by the stable sort."""
@@ -1281,7 +1255,7 @@ def place_victims_kernel(
                     for q in range(m):
                         skin[q, 0] = py[visible[q]]
                         skin[q, 1] = px[visible[q]]
-                    good = _skin_visible(
+                    good = skin_visible_kernel(
                         heightmap_m,
                         reach,
                         row0,

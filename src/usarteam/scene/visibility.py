@@ -103,6 +103,8 @@ def skin_visible(
             kernels.skin_visible_kernel(
                 heightmap_m,
                 np.ascontiguousarray(viewpoint_mask, dtype=bool),
+                0,
+                0,
                 np.ascontiguousarray(skin_px),
                 int(px_per_cell),
                 float(cell_size_m),
